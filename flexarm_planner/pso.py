@@ -1,0 +1,187 @@
+"""Offline PSO search for the via-points that minimise J (paper Sec. III.B, eq. 55).
+
+The search vector X is the (N, n, 3) via-point array (theta, omega, alpha per
+via-point and joint) flattened, D = 3 n N (27 for the paper's arm).  The whole
+swarm is evaluated in one batched call of :func:`objective_batch`.
+
+Search box (per dimension, centred on X0 = the QC state at the via times):
+with s_i = max(|theta_if - theta_i0|, ``min_scale``) the joint's displacement
+and T the duration, half-widths are ``theta_span`` s_i, ``omega_span`` s_i / T
+and ``alpha_span`` s_i / T^2; via-point angles are also kept inside the joint
+limits.  X0 itself is particle 0, so the result is never worse than QC.
+No ROS imports.
+"""
+from __future__ import annotations
+
+import dataclasses
+import time
+from typing import Callable
+
+import numpy as np
+
+from .arm import ArmParameters
+from .qc import via_point_coefficients, x0_via_points
+from .vibration import objective_batch
+
+__all__ = ["PsoSettings", "PsoResult", "pso_search", "search_box"]
+
+
+@dataclasses.dataclass(frozen=True)
+class PsoSettings:
+    """PSO settings; defaults are the paper's (Sec. IV.B) plus our search box.
+
+    Attributes:
+        particles, iterations: swarm size and iteration count (paper: 99 x 80).
+        inertia, cognitive, social: w, c1, c2 of eq. 55 (paper: 0.7298, 1.49618, 1.49618).
+        velocity_clamp: v_max per dimension as a fraction of the box width.
+        init_spread: initial particles uniform in X0 +- init_spread * half-width.
+        theta_span, omega_span, alpha_span, min_scale: the search box (module docstring).
+        n_via: via-points per joint (N = 3).
+        dt: objective resolution, s (1 ms).
+        patience: stop early after this many iterations without a relative improvement of
+            ``tolerance`` in the best J (None: run all iterations).
+    """
+
+    particles: int = 99
+    iterations: int = 80
+    inertia: float = 0.7298
+    cognitive: float = 1.49618
+    social: float = 1.49618
+    velocity_clamp: float = 0.2
+    init_spread: float = 0.5
+    theta_span: float = 0.3
+    omega_span: float = 1.5
+    alpha_span: float = 10.0
+    min_scale: float = 0.1
+    n_via: int = 3
+    dt: float = 1e-3
+    patience: int | None = None
+    tolerance: float = 1e-4
+
+    def __post_init__(self) -> None:
+        for name in ("particles", "iterations", "n_via"):
+            if int(getattr(self, name)) < 1:
+                raise ValueError(f"PSO {name} must be at least 1, got {getattr(self, name)}")
+        for name in ("velocity_clamp", "init_spread", "theta_span", "omega_span", "alpha_span",
+                     "min_scale", "dt"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v > 0):
+                raise ValueError(f"PSO {name} must be positive, got {v}")
+        for name in ("inertia", "cognitive", "social"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v >= 0):
+                raise ValueError(f"PSO {name} must be non-negative, got {v}")
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+@dataclasses.dataclass
+class PsoResult:
+    """Outcome of one search.
+
+    via_points (N, n, 3); x0 (N, n, 3); objective = best J; objective_qc = J of X0
+    (QC); history (iterations + 1,) best J after each iteration (entry 0: initial swarm)."""
+
+    via_points: np.ndarray
+    x0: np.ndarray
+    objective: float
+    objective_qc: float
+    history: np.ndarray
+    evaluations: int
+    wall_time: float
+
+    @property
+    def suppression(self) -> float:
+        """1 - J_pso / J_qc (Sec. IV.D)."""
+        return 1.0 - self.objective / self.objective_qc if self.objective_qc > 0 else 0.0
+
+
+def search_box(arm: ArmParameters, start: np.ndarray, goal: np.ndarray, duration: float,
+               settings: PsoSettings) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """X0 and the box (lower, upper), each (N, n, 3)."""
+    x0 = x0_via_points(start, goal, duration, settings.n_via)
+    scale = np.maximum(np.abs(np.asarray(goal, float)[:, 0] - np.asarray(start, float)[:, 0]),
+                       settings.min_scale)                                       # (n,)
+    half = np.stack([settings.theta_span * scale,
+                     settings.omega_span * scale / duration,
+                     settings.alpha_span * scale / duration**2], axis=-1)        # (n, 3)
+    lower = x0 - half
+    upper = x0 + half
+    lower[..., 0] = np.maximum(lower[..., 0], arm.lower)
+    upper[..., 0] = np.minimum(upper[..., 0], arm.upper)
+    return x0, lower, upper
+
+
+def pso_search(arm: ArmParameters, start: np.ndarray, goal: np.ndarray, duration: float,
+               settings: PsoSettings | None = None, seed: int | np.random.Generator | None = 0,
+               initial: np.ndarray | None = None,
+               progress: Callable[[int, float], None] | None = None) -> PsoResult:
+    """Search the via-points minimising J between ``start`` and ``goal`` (n, 3) states.
+
+    Args:
+        seed: seed or Generator; the same seed gives the same result.
+        initial: optional extra particle (N, n, 3), e.g. a network's prediction, kept
+            in the swarm beside X0.
+        progress: called as progress(iteration, best_J) after each iteration.
+    """
+    settings = settings or PsoSettings()
+    t_start = time.perf_counter()
+    rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+    start = np.asarray(start, float)
+    goal = np.asarray(goal, float)
+    x0, lower, upper = search_box(arm, start, goal, duration, settings)
+    shape = x0.shape
+    lo, hi, x0f = lower.ravel(), upper.ravel(), x0.ravel()
+    width = hi - lo
+    P, D = settings.particles, x0f.size
+    vmax = settings.velocity_clamp * width
+
+    def cost(X: np.ndarray) -> np.ndarray:
+        times, coeffs = via_point_coefficients(start, goal, X.reshape((-1,) + shape), duration)
+        return objective_batch(arm, times, coeffs, settings.dt)
+
+    # Initial swarm around X0; particle 0 is X0 itself (never worse than QC).
+    X = x0f + settings.init_spread * (rng.uniform(lo, hi, size=(P, D)) - x0f)
+    X[0] = x0f
+    if initial is not None and P > 1:
+        X[1] = np.clip(np.asarray(initial, float).ravel(), lo, hi)
+    X = np.clip(X, lo, hi)
+    Vel = rng.uniform(-vmax, vmax, size=(P, D)) * 0.1
+    f = cost(X)
+    evaluations = P
+    J_qc = float(f[0])
+    pbest, pbest_f = X.copy(), f.copy()
+    g = int(np.argmin(f))
+    gbest, gbest_f = X[g].copy(), float(f[g])
+    history = [gbest_f]
+    stall = 0
+    for it in range(settings.iterations):
+        r1 = rng.random((P, D))
+        r2 = rng.random((P, D))
+        # eq. 55: v <- w v + c1 r1 (pbest - x) + c2 r2 (gbest - x); x <- x + v
+        Vel = (settings.inertia * Vel + settings.cognitive * r1 * (pbest - X)
+               + settings.social * r2 * (gbest - X))
+        np.clip(Vel, -vmax, vmax, out=Vel)
+        X = X + Vel
+        out = (X < lo) | (X > hi)
+        Vel[out] = 0.0  # absorbing walls: stop at the box edge
+        np.clip(X, lo, hi, out=X)
+        f = cost(X)
+        evaluations += P
+        better = f < pbest_f
+        pbest[better] = X[better]
+        pbest_f[better] = f[better]
+        g = int(np.argmin(pbest_f))
+        improved = pbest_f[g] < gbest_f * (1.0 - settings.tolerance)
+        if pbest_f[g] < gbest_f:
+            gbest, gbest_f = pbest[g].copy(), float(pbest_f[g])
+        history.append(gbest_f)
+        if progress is not None:
+            progress(it + 1, gbest_f)
+        stall = 0 if improved else stall + 1
+        if settings.patience is not None and stall >= settings.patience:
+            break
+    return PsoResult(via_points=gbest.reshape(shape), x0=x0, objective=gbest_f, objective_qc=J_qc,
+                     history=np.asarray(history), evaluations=evaluations,
+                     wall_time=time.perf_counter() - t_start)

@@ -1,0 +1,229 @@
+"""Piecewise-quintic joint trajectories over knots (paper eq. 47-52).
+
+A knot holds (theta, omega, alpha) per joint; consecutive knots are joined by the
+unique quintic matching both ends' position, velocity and acceleration, which
+is exactly what a ros2_control ``joint_trajectory_controller`` does with
+points that carry positions, velocities and accelerations.
+
+Shapes: ``knot_times`` (K+1,), ``knots`` (..., K+1, n, 3) with the last axis
+(theta, omega, alpha), quintic coefficients (..., K, n, 6) in local time
+tau = t - t_k, p(tau) = sum_j c_j tau^j.
+
+The JSON document mirrors ``trajectory_msgs/JointTrajectory``::
+
+    {"joint_names": [...],
+     "points": [{"time_from_start": 0.0, "positions": [...],
+                 "velocities": [...], "accelerations": [...]}, ...]}
+
+No ROS imports.
+"""
+from __future__ import annotations
+
+import json
+import math
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+from numba import njit
+
+__all__ = [
+    "quintic_coefficients",
+    "Trajectory",
+    "via_point_times",
+    "segment_state",
+    "trajectory_state",
+]
+
+
+def quintic_coefficients(knot_times: np.ndarray, knots: np.ndarray) -> np.ndarray:
+    """Coefficients of the quintics joining consecutive knots (paper eq. 49-50).
+
+    Args:
+        knot_times: (K+1,) strictly increasing, s.
+        knots: (..., K+1, n, 3) with (theta, omega, alpha) per joint.
+    Returns:
+        (..., K, n, 6) coefficients c_0..c_5 in local time of each segment.
+    """
+    knots = np.asarray(knots, dtype=float)
+    h = np.diff(np.asarray(knot_times, dtype=float))[:, None]  # (K, 1), broadcast over joints
+    p0, v0, a0 = (knots[..., :-1, :, i] for i in range(3))
+    p1, v1, a1 = (knots[..., 1:, :, i] for i in range(3))
+    dp = p1 - p0
+    c = np.empty(knots.shape[:-3] + (knots.shape[-3] - 1, knots.shape[-2], 6))
+    c[..., 0] = p0
+    c[..., 1] = v0
+    c[..., 2] = 0.5 * a0
+    c[..., 3] = (20 * dp - (8 * v1 + 12 * v0) * h - (3 * a0 - a1) * h**2) / (2 * h**3)
+    c[..., 4] = (-30 * dp + (14 * v1 + 16 * v0) * h + (3 * a0 - 2 * a1) * h**2) / (2 * h**4)
+    c[..., 5] = (12 * dp - 6 * (v1 + v0) * h - (a0 - a1) * h**2) / (2 * h**5)
+    return c
+
+
+@njit(cache=True, nogil=True, inline="always")
+def segment_state(c, tau):
+    """Position, velocity, acceleration of one quintic with coefficients c (6,) at local time tau."""
+    p = c[0] + tau * (c[1] + tau * (c[2] + tau * (c[3] + tau * (c[4] + tau * c[5]))))
+    v = c[1] + tau * (2 * c[2] + tau * (3 * c[3] + tau * (4 * c[4] + tau * 5 * c[5])))
+    a = 2 * c[2] + tau * (6 * c[3] + tau * (12 * c[4] + tau * 20 * c[5]))
+    return p, v, a
+
+
+@njit(cache=True, nogil=True)
+def trajectory_state(knot_times, coeffs, t, pos, vel, acc):
+    """Commanded state at time t, written into pos, vel, acc (n,).
+
+    coeffs (K, n, 6).  Before the first knot the start state is held; after the
+    last knot the final position is held at rest (the motion is over)."""
+    K = coeffs.shape[0]
+    n = coeffs.shape[1]
+    if t <= knot_times[0]:
+        for j in range(n):
+            p, v, a = segment_state(coeffs[0, j], 0.0)
+            pos[j] = p
+            vel[j] = v
+            acc[j] = a
+        return
+    if t >= knot_times[K]:
+        h = knot_times[K] - knot_times[K - 1]
+        for j in range(n):
+            p, v, a = segment_state(coeffs[K - 1, j], h)
+            pos[j] = p
+            vel[j] = 0.0
+            acc[j] = 0.0
+        return
+    s = 0
+    while s < K - 1 and t >= knot_times[s + 1]:
+        s += 1
+    tau = t - knot_times[s]
+    for j in range(n):
+        p, v, a = segment_state(coeffs[s, j], tau)
+        pos[j] = p
+        vel[j] = v
+        acc[j] = a
+
+
+@njit(cache=True, nogil=True)
+def _sample(knot_times, coeffs, times, pos, vel, acc):
+    for i in range(times.shape[0]):
+        trajectory_state(knot_times, coeffs, times[i], pos[i], vel[i], acc[i])
+
+
+def via_point_times(t0: float, tf: float, n_via: int = 3) -> np.ndarray:
+    """Knot times t0 + k (tf - t0)/(N+1), k = 0..N+1: start, N equally spaced via-points, goal."""
+    return t0 + (tf - t0) * np.arange(n_via + 2) / (n_via + 1)
+
+
+class Trajectory:
+    """Piecewise-quintic joint trajectory (ruckig-like API: ``duration``, ``at_time``).
+
+    Args:
+        knot_times: (K+1,) time from start of each knot, s; strictly increasing, first is 0.
+        knots: (K+1, n, 3) (theta, omega, alpha) per knot and joint.
+        joint_names: n names (defaults joint1..jointn).
+    """
+
+    def __init__(self, knot_times: Sequence[float], knots: np.ndarray,
+                 joint_names: Sequence[str] | None = None):
+        self.knot_times = np.ascontiguousarray(knot_times, dtype=float)
+        self.knots = np.ascontiguousarray(knots, dtype=float)
+        if self.knots.ndim != 3 or self.knots.shape[2] != 3:
+            raise ValueError(f"knots must have shape (K+1, n, 3), got {self.knots.shape}")
+        if self.knot_times.shape != (self.knots.shape[0],) or self.knots.shape[0] < 2:
+            raise ValueError(f"need one time per knot and at least 2 knots, got "
+                             f"{self.knot_times.shape[0]} times for {self.knots.shape[0]} knots")
+        if not np.all(np.diff(self.knot_times) > 0):
+            raise ValueError("knot times must be strictly increasing")
+        if not np.all(np.isfinite(self.knots)) or not np.all(np.isfinite(self.knot_times)):
+            raise ValueError("knots and knot times must be finite")
+        n = self.knots.shape[1]
+        self.joint_names = list(joint_names) if joint_names is not None else [
+            f"joint{i + 1}" for i in range(n)]
+        if len(self.joint_names) != n:
+            raise ValueError(f"{len(self.joint_names)} joint names for {n} joints")
+        self.coefficients = np.ascontiguousarray(quintic_coefficients(self.knot_times, self.knots))
+
+    @property
+    def n_joints(self) -> int:
+        return self.knots.shape[1]
+
+    @property
+    def duration(self) -> float:
+        """Time from the first to the last knot, s."""
+        return float(self.knot_times[-1] - self.knot_times[0])
+
+    @property
+    def via_points(self) -> np.ndarray:
+        """Interior knots, (K-1, n, 3)."""
+        return self.knots[1:-1]
+
+    def at_time(self, t: float | np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Positions, velocities, accelerations at time(s) t (time from start).
+
+        Returns three arrays of shape ``np.shape(t) + (n,)``.  Outside [0, duration]
+        the start state is held before, and the goal position at rest after."""
+        t_arr = np.asarray(t, dtype=float)
+        flat = np.ascontiguousarray(t_arr.reshape(-1))
+        n = self.n_joints
+        pos, vel, acc = (np.empty((flat.size, n)) for _ in range(3))
+        _sample(self.knot_times, self.coefficients, flat, pos, vel, acc)
+        shape = t_arr.shape + (n,)
+        return pos.reshape(shape), vel.reshape(shape), acc.reshape(shape)
+
+    # ------------------------------------------------------------------ JSON
+    def to_dict(self) -> dict[str, Any]:
+        """Mirror of trajectory_msgs/JointTrajectory (time_from_start in seconds)."""
+        return {
+            "joint_names": list(self.joint_names),
+            "points": [
+                {"time_from_start": float(t),
+                 "positions": [float(x) for x in k[:, 0]],
+                 "velocities": [float(x) for x in k[:, 1]],
+                 "accelerations": [float(x) for x in k[:, 2]]}
+                for t, k in zip(self.knot_times, self.knots)],
+        }
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> "Trajectory":
+        try:
+            names = list(data["joint_names"])
+            points = data["points"]
+            times = [float(p["time_from_start"]) for p in points]
+            n = len(names)
+            knots = []
+            for i, p in enumerate(points):
+                pos = [float(x) for x in p["positions"]]
+                vel = [float(x) for x in p.get("velocities") or [0.0] * n]
+                acc = [float(x) for x in p.get("accelerations") or [0.0] * n]
+                if not len(pos) == len(vel) == len(acc) == n:
+                    raise ValueError(f"point {i}: expected {n} positions, velocities and "
+                                     f"accelerations")
+                knots.append(np.stack([pos, vel, acc], axis=-1))
+        except (KeyError, TypeError) as exc:
+            raise ValueError(f"not a JointTrajectory document: missing or bad field {exc}") from None
+        return cls(times, np.array(knots), names)
+
+    def to_json(self, **kwargs: Any) -> str:
+        return json.dumps(self.to_dict(), **kwargs)
+
+    @classmethod
+    def from_json(cls, text: str) -> "Trajectory":
+        return cls.from_dict(json.loads(text))
+
+    def __eq__(self, other: object) -> bool:
+        return (isinstance(other, Trajectory) and self.joint_names == other.joint_names
+                and np.array_equal(self.knot_times, other.knot_times)
+                and np.array_equal(self.knots, other.knots))
+
+    def __repr__(self) -> str:
+        return (f"Trajectory(n_joints={self.n_joints}, knots={len(self.knot_times)}, "
+                f"duration={self.duration:g} s)")
+
+
+def rest_state(positions: Sequence[float]) -> np.ndarray:
+    """(n, 3) state at rest at the given positions."""
+    p = np.asarray(positions, dtype=float)
+    return np.stack([p, np.zeros_like(p), np.zeros_like(p)], axis=-1)
+
+
+def _is_close(a: float, b: float) -> bool:
+    return math.isclose(a, b, rel_tol=1e-12, abs_tol=1e-12)

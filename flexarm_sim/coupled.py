@@ -1,0 +1,253 @@
+"""Coupled flexible-link dynamics: the simulator's ground truth (beyond the paper).
+
+    M(phi) phi'' + c(phi, phi') = -K (phi - theta(t))
+
+theta(t) is the commanded trajectory (an ideal position servo drives the
+motor side), phi the actual link angles, K = diag(k_i).  Unlike the paper's
+model the inertial coupling between joints is kept.
+
+* :class:`CoupledSimulator`: fixed-step classical RK4 (compiled), the stepper
+  of the real-time simulator node (default 1 ms).
+* :func:`simulate`: a whole trajectory (plus optional settling time) at the
+  fixed step, as a :class:`~flexarm_planner.vibration.VibrationResponse`.
+* :func:`simulate_reference`: adaptive DOP853 at tight tolerances, for checks.
+
+Mass matrix and bias forces come from :func:`flexarm_planner.dynamics.rigid_kernel`.
+No ROS imports.
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from flexarm_planner.arm import ArmParameters
+from flexarm_planner.dynamics import bias_forces, mass_matrix, rigid_kernel
+from flexarm_planner.trajectory import Trajectory, trajectory_state
+from flexarm_planner.vibration import VibrationResponse, n_steps
+
+__all__ = ["CoupledSimulator", "simulate", "simulate_reference", "coupled_energy"]
+
+
+@njit(cache=True, nogil=True)
+def _acceleration(phi, phid, theta, l, m, lg, k, M, c, zeros, work, out):
+    """phi'' = M(phi)^-1 (-c(phi, phi') - K (phi - theta)), Cholesky solve (M is SPD)."""
+    n = phi.shape[0]
+    rigid_kernel(phi, phid, zeros, l, m, lg, M, c, work)
+    for i in range(n):
+        out[i] = -c[i] - k[i] * (phi[i] - theta[i])
+    # In-place Cholesky M = L L^T (lower triangle of M overwritten).
+    for j in range(n):
+        s = M[j, j]
+        for p in range(j):
+            s -= M[j, p] * M[j, p]
+        M[j, j] = np.sqrt(s)
+        for i in range(j + 1, n):
+            s = M[i, j]
+            for p in range(j):
+                s -= M[i, p] * M[j, p]
+            M[i, j] = s / M[j, j]
+    for i in range(n):
+        s = out[i]
+        for p in range(i):
+            s -= M[i, p] * out[p]
+        out[i] = s / M[i, i]
+    for i in range(n - 1, -1, -1):
+        s = out[i]
+        for p in range(i + 1, n):
+            s -= M[p, i] * out[p]
+        out[i] = s / M[i, i]
+
+
+@njit(cache=True, nogil=True)
+def _rk4_run(knot_times, coeffs, t0, h, steps, phi, phid, l, m, lg, k,
+             out_t, out_theta, out_omega, out_phi, out_phid, record_every):
+    """Advance (phi, phid) in place by ``steps`` RK4 steps of size h from t0.
+
+    Every ``record_every`` steps (and at the start) the state is written to the
+    out_* arrays (if they have rows).  Returns the number of rows written."""
+    n = phi.shape[0]
+    M = np.empty((n, n))
+    c = np.empty(n)
+    zeros = np.zeros(n)
+    work = np.empty((6, n))
+    pos = np.empty(n)
+    vel = np.empty(n)
+    acc = np.empty(n)
+    k1p = np.empty(n); k1v = np.empty(n)
+    k2p = np.empty(n); k2v = np.empty(n)
+    k3p = np.empty(n); k3v = np.empty(n)
+    k4p = np.empty(n); k4v = np.empty(n)
+    yp = np.empty(n); yv = np.empty(n)
+    rows = out_t.shape[0]
+    r = 0
+    if rows > 0 and record_every > 0:
+        trajectory_state(knot_times, coeffs, t0, pos, vel, acc)
+        out_t[0] = t0
+        for i in range(n):
+            out_theta[0, i] = pos[i]
+            out_omega[0, i] = vel[i]
+            out_phi[0, i] = phi[i]
+            out_phid[0, i] = phid[i]
+        r = 1
+    for s in range(steps):
+        t = t0 + s * h
+        trajectory_state(knot_times, coeffs, t, pos, vel, acc)
+        for i in range(n):
+            k1p[i] = phid[i]
+        _acceleration(phi, phid, pos, l, m, lg, k, M, c, zeros, work, k1v)
+        trajectory_state(knot_times, coeffs, t + 0.5 * h, pos, vel, acc)
+        for i in range(n):
+            yp[i] = phi[i] + 0.5 * h * k1p[i]
+            yv[i] = phid[i] + 0.5 * h * k1v[i]
+            k2p[i] = yv[i]
+        _acceleration(yp, yv, pos, l, m, lg, k, M, c, zeros, work, k2v)
+        for i in range(n):
+            yp[i] = phi[i] + 0.5 * h * k2p[i]
+            yv[i] = phid[i] + 0.5 * h * k2v[i]
+            k3p[i] = yv[i]
+        _acceleration(yp, yv, pos, l, m, lg, k, M, c, zeros, work, k3v)
+        trajectory_state(knot_times, coeffs, t + h, pos, vel, acc)
+        for i in range(n):
+            yp[i] = phi[i] + h * k3p[i]
+            yv[i] = phid[i] + h * k3v[i]
+            k4p[i] = yv[i]
+        _acceleration(yp, yv, pos, l, m, lg, k, M, c, zeros, work, k4v)
+        for i in range(n):
+            phi[i] += h / 6.0 * (k1p[i] + 2.0 * k2p[i] + 2.0 * k3p[i] + k4p[i])
+            phid[i] += h / 6.0 * (k1v[i] + 2.0 * k2v[i] + 2.0 * k3v[i] + k4v[i])
+        if record_every > 0 and (s + 1) % record_every == 0 and r < rows:
+            out_t[r] = t + h
+            for i in range(n):
+                out_theta[r, i] = pos[i]
+                out_omega[r, i] = vel[i]
+                out_phi[r, i] = phi[i]
+                out_phid[r, i] = phid[i]
+            r += 1
+    return r
+
+
+def _hold(positions: np.ndarray) -> Trajectory:
+    """A trajectory that holds ``positions`` at rest (used when nothing is commanded)."""
+    p = np.asarray(positions, dtype=float)
+    knot = np.stack([p, np.zeros_like(p), np.zeros_like(p)], axis=-1)
+    return Trajectory([0.0, 1.0], np.stack([knot, knot]))
+
+
+class CoupledSimulator:
+    """Stateful fixed-step simulator of the coupled model (what the sim node runs).
+
+    Time ``t`` is simulation time in seconds.  A trajectory is executed from
+    ``start_time`` on (its time_from_start is relative to that); a new one
+    replaces the running one at once, as a joint_trajectory_controller does.
+
+    Args:
+        arm: the simulated (true) arm.
+        dt: fixed RK4 step, s (1 ms default: >= 1 kHz internal rate).
+        initial_positions: (n,) commanded = actual at rest, rad.
+    """
+
+    def __init__(self, arm: ArmParameters, dt: float = 1e-3,
+                 initial_positions: np.ndarray | None = None):
+        if not dt > 0:
+            raise ValueError(f"step must be positive, got {dt}")
+        self.arm = arm
+        self.dt = float(dt)
+        p0 = np.zeros(arm.n) if initial_positions is None else np.asarray(initial_positions, float)
+        self.phi = p0.copy()
+        self.phi_rate = np.zeros(arm.n)
+        self.t = 0.0
+        self.trajectory = _hold(p0)
+        self.start_time = 0.0
+        self._arrays = arm.arrays()
+        self._empty1 = np.empty(0)
+        self._empty2 = np.empty((0, arm.n))
+
+    def set_trajectory(self, trajectory: Trajectory, start_time: float | None = None) -> None:
+        """Execute ``trajectory`` from ``start_time`` (default: now)."""
+        if trajectory.n_joints != self.arm.n:
+            raise ValueError(f"trajectory has {trajectory.n_joints} joints, the arm has {self.arm.n}")
+        self.trajectory = trajectory
+        self.start_time = self.t if start_time is None else float(start_time)
+
+    def commanded(self, t: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Commanded (theta, omega, alpha) at simulation time t (default now)."""
+        t = self.t if t is None else t
+        return self.trajectory.at_time(t - self.start_time)
+
+    @property
+    def motion_active(self) -> bool:
+        return self.t - self.start_time < self.trajectory.duration
+
+    def step(self, steps: int = 1) -> None:
+        """Advance by ``steps`` fixed steps."""
+        if steps <= 0:
+            return
+        l, m, lg, k = self._arrays
+        tr = self.trajectory
+        _rk4_run(tr.knot_times, tr.coefficients, self.t - self.start_time, self.dt, int(steps),
+                 self.phi, self.phi_rate, l, m, lg, k,
+                 self._empty1, self._empty2, self._empty2, self._empty2, self._empty2, 0)
+        self.t += steps * self.dt
+
+
+def simulate(arm: ArmParameters, trajectory: Trajectory, dt: float = 1e-3,
+             t_after: float = 0.0, record_every: int = 1) -> VibrationResponse:
+    """Simulate ``trajectory`` on the coupled model from delta = 0 (phi = theta(0),
+    phi' = omega(0)) for its duration plus ``t_after`` seconds of holding the goal."""
+    steps_motion = n_steps(trajectory.duration, dt)
+    h = trajectory.duration / steps_motion
+    steps = steps_motion + int(round(t_after / h))
+    n = trajectory.n_joints
+    th0, om0, _ = trajectory.at_time(0.0)
+    phi, phid = th0.copy(), om0.copy()
+    rows = steps // record_every + 1
+    out_t = np.empty(rows)
+    out = [np.empty((rows, n)) for _ in range(4)]
+    l, m, lg, k = arm.arrays()
+    r = _rk4_run(trajectory.knot_times, trajectory.coefficients, trajectory.knot_times[0], h, steps,
+                 phi, phid, l, m, lg, k, out_t, *out, record_every)
+    th, om, ph, phd = (a[:r] for a in out)
+    return VibrationResponse.from_states("coupled", arm, out_t[:r], th, om, ph - th, phd - om,
+                                         t_end=trajectory.knot_times[-1])
+
+
+def simulate_reference(arm: ArmParameters, trajectory: Trajectory, dt: float = 1e-3,
+                       t_after: float = 0.0, rtol: float = 1e-11,
+                       atol: float = 1e-12) -> VibrationResponse:
+    """Adaptive DOP853 integration of the coupled model (reference for the RK4 stepper)."""
+    from scipy.integrate import solve_ivp
+
+    n = trajectory.n_joints
+    k = arm.stiffness
+    t0 = trajectory.knot_times[0]
+    tf = trajectory.knot_times[-1] + t_after
+
+    def rhs(t, y):
+        phi, phid = y[:n], y[n:]
+        th, _, _ = trajectory.at_time(t)
+        M = mass_matrix(arm, phi)
+        c = bias_forces(arm, phi, phid)
+        return np.concatenate([phid, np.linalg.solve(M, -c - k * (phi - th))])
+
+    th0, om0, _ = trajectory.at_time(0.0)
+    steps = n_steps(tf - t0, dt)
+    t_eval = t0 + (tf - t0) * np.arange(steps + 1) / steps
+    sol = solve_ivp(rhs, (t0, tf), np.concatenate([th0, om0]), method="DOP853", rtol=rtol,
+                    atol=atol, t_eval=t_eval)
+    if not sol.success:
+        raise RuntimeError(f"reference integration failed: {sol.message}")
+    th, om, _ = trajectory.at_time(sol.t)
+    return VibrationResponse.from_states("coupled_reference", arm, sol.t, th, om,
+                                         sol.y[:n].T - th, sol.y[n:].T - om,
+                                         t_end=trajectory.knot_times[-1])
+
+
+def coupled_energy(arm: ArmParameters, phi: np.ndarray, phi_rate: np.ndarray,
+                   theta: np.ndarray) -> np.ndarray:
+    """Total mechanical energy 1/2 phi'^T M(phi) phi' + 1/2 sum k (phi - theta)^2, (...).
+
+    Conserved when the commanded arm is at rest (free vibration)."""
+    M = mass_matrix(arm, phi)
+    pr = np.asarray(phi_rate, float)
+    kin = 0.5 * np.einsum("...i,...ij,...j->...", pr, M, pr)
+    return kin + 0.5 * np.sum(arm.stiffness * (np.asarray(phi, float) - theta) ** 2, axis=-1)
