@@ -1,0 +1,313 @@
+"""Shallow BPNN that predicts the via-point correction online (paper Sec. III.C, eq. 56-67).
+
+Input IN = [Q, X0] ((8 + 3N) n = 51 values for the paper's arm), one hidden
+layer of 256 tanh units, linear output ADN = the normalised adjustment
+AD = X_pso - X0 (3 n N = 27 values).  Final via-points OU = X0 + AD (Fig. 13).
+Every input and output feature is min-max normalised to [-1, 1] with the
+training set's statistics (constant features map to 0), stored with the model.
+
+Training uses torch (mini-batch Adam on the MSE, eq. 62-67); online inference
+is numpy (two small matrix products: faster than torch for one request).
+
+Model file: a ``.npz`` (zip with CRC, so truncation is detected) holding the
+weights, the normalisation and a JSON ``meta`` entry: format version, arm
+fingerprint, stiffness formula, n_via, training domain, dataset size and hash,
+training losses and the command that made it.
+No ROS imports.
+"""
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import time
+import zipfile
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from .arm import ArmParameters
+from .qc import request_features, x0_via_points
+
+__all__ = ["FORMAT_VERSION", "ModelFileError", "BpnnModel", "network_input", "train_bpnn",
+           "dataset_hash", "MinMax"]
+
+FORMAT_VERSION = 1
+
+
+class ModelFileError(ValueError):
+    """A model file that is missing, corrupt, of another format version, or for another arm."""
+
+
+def network_input(start: np.ndarray, goal: np.ndarray, duration: float, n_via: int = 3) -> np.ndarray:
+    """IN = [Q, X0] flattened, ((8 + 3 N) n,), for (n, 3) start and goal states."""
+    q = request_features(start, goal, duration)
+    x0 = x0_via_points(start, goal, duration, n_via)
+    return np.concatenate([q.ravel(), x0.ravel()])
+
+
+@dataclasses.dataclass
+class MinMax:
+    """Min-max map of each feature to [-1, 1] (eq. 60-61, as the spec reads them)."""
+
+    lo: np.ndarray
+    hi: np.ndarray
+
+    @classmethod
+    def fit(cls, x: np.ndarray) -> "MinMax":
+        return cls(np.min(x, axis=0), np.max(x, axis=0))
+
+    @property
+    def _span(self) -> np.ndarray:
+        span = self.hi - self.lo
+        return np.where(span > 1e-12, span, 1.0)
+
+    def forward(self, x: np.ndarray) -> np.ndarray:
+        z = 2.0 * (x - self.lo) / self._span - 1.0
+        return np.where(self.hi - self.lo > 1e-12, z, 0.0)  # constant features -> 0
+
+    def inverse(self, z: np.ndarray) -> np.ndarray:
+        mid = np.where(self.hi - self.lo > 1e-12, (z + 1.0) * 0.5 * self._span + self.lo,
+                       self.lo)
+        return mid
+
+
+def dataset_hash(inputs: np.ndarray, targets: np.ndarray) -> str:
+    h = hashlib.sha256()
+    h.update(np.ascontiguousarray(inputs, dtype=np.float64).tobytes())
+    h.update(np.ascontiguousarray(targets, dtype=np.float64).tobytes())
+    return h.hexdigest()[:16]
+
+
+@dataclasses.dataclass
+class BpnnModel:
+    """Trained network and everything needed to use it safely.
+
+    Weights: W1 (I, H), b1 (H,), W2 (H, O), b2 (O,).  ``domain`` holds the
+    training domain: ``start_lower/upper`` (n, 3), ``goal_lower/upper`` (n, 3),
+    ``duration_lower/upper`` (s)."""
+
+    W1: np.ndarray
+    b1: np.ndarray
+    W2: np.ndarray
+    b2: np.ndarray
+    input_norm: MinMax
+    output_norm: MinMax
+    arm_fingerprint: str
+    stiffness_formula: str
+    n_joints: int
+    n_via: int
+    domain: dict[str, Any]
+    dataset: dict[str, Any]
+    training: dict[str, Any] = dataclasses.field(default_factory=dict)
+    format_version: int = FORMAT_VERSION
+
+    # ------------------------------------------------------------------ inference
+    def predict_normalised(self, features: np.ndarray) -> np.ndarray:
+        """ADN for normalised inputs (..., I) -> (..., O)."""
+        return np.tanh(features @ self.W1 + self.b1) @ self.W2 + self.b2
+
+    def predict_adjustment(self, features: np.ndarray) -> np.ndarray:
+        """AD = X_pso - X0 (physical units) for raw inputs IN (..., I) -> (..., O)."""
+        return self.output_norm.inverse(self.predict_normalised(self.input_norm.forward(features)))
+
+    def via_points(self, start: np.ndarray, goal: np.ndarray, duration: float) -> np.ndarray:
+        """OU = X0 + AD, (N, n, 3), for one request (Fig. 13)."""
+        x0 = x0_via_points(start, goal, duration, self.n_via)
+        q = request_features(start, goal, duration)
+        ad = self.predict_adjustment(np.concatenate([q.ravel(), x0.ravel()]))
+        return x0 + ad.reshape(x0.shape)
+
+    # ------------------------------------------------------------------ domain
+    def domain_violations(self, start: np.ndarray, goal: np.ndarray, duration: float,
+                          tolerance: float = 1e-6) -> list[str]:
+        """Human-readable reasons why a request lies outside the training domain (empty: inside)."""
+        d = self.domain
+        out = []
+        for name, value in (("start", np.asarray(start, float)), ("goal", np.asarray(goal, float))):
+            lo = np.asarray(d[f"{name}_lower"])
+            hi = np.asarray(d[f"{name}_upper"])
+            bad = (value < lo - tolerance) | (value > hi + tolerance)
+            for j, c in zip(*np.nonzero(bad)):
+                comp = ("position", "velocity", "acceleration")[c]
+                out.append(f"{name} {comp} of joint {j + 1} = {value[j, c]:.6g} is outside the "
+                           f"training domain [{lo[j, c]:.6g}, {hi[j, c]:.6g}]")
+        if not (d["duration_lower"] - tolerance <= duration <= d["duration_upper"] + tolerance):
+            out.append(f"duration {duration:.6g} s is outside the training domain "
+                       f"[{d['duration_lower']:.6g}, {d['duration_upper']:.6g}] s")
+        return out
+
+    def check_arm(self, arm: ArmParameters) -> None:
+        """Raise ModelFileError unless the model was trained for ``arm``."""
+        if arm.n != self.n_joints:
+            raise ModelFileError(f"model is for a {self.n_joints}-joint arm, this arm has {arm.n}")
+        if arm.fingerprint() != self.arm_fingerprint:
+            raise ModelFileError(
+                f"model was trained for arm {self.arm_fingerprint} (stiffness formula "
+                f"{self.stiffness_formula}), this arm is {arm.fingerprint()} (stiffness formula "
+                f"{arm.stiffness_formula}); retrain with `flexarm train` for this arm")
+
+    # ------------------------------------------------------------------ file format
+    def meta(self) -> dict[str, Any]:
+        return {"format": "flexarm-bpnn", "format_version": self.format_version,
+                "arm_fingerprint": self.arm_fingerprint,
+                "stiffness_formula": self.stiffness_formula, "n_joints": self.n_joints,
+                "n_via": self.n_via, "hidden": int(self.W1.shape[1]),
+                "domain": _jsonable(self.domain), "dataset": _jsonable(self.dataset),
+                "training": _jsonable(self.training)}
+
+    def save(self, path: str | Path) -> None:
+        path = Path(path)
+        tmp = path.with_name(path.name + ".tmp")
+        with open(tmp, "wb") as fh:
+            np.savez_compressed(fh, W1=self.W1, b1=self.b1, W2=self.W2, b2=self.b2,
+                                in_lo=self.input_norm.lo, in_hi=self.input_norm.hi,
+                                out_lo=self.output_norm.lo, out_hi=self.output_norm.hi,
+                                meta=np.array(json.dumps(self.meta())))
+        tmp.replace(path)  # atomic: a crash never leaves a half-written model
+
+    @classmethod
+    def load(cls, path: str | Path, arm: ArmParameters | None = None) -> "BpnnModel":
+        """Load a model file; with ``arm`` also check that it belongs to that arm."""
+        path = Path(path)
+        if not path.is_file():
+            raise ModelFileError(f"model file not found: {path}")
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                arrays = {k: z[k] for k in ("W1", "b1", "W2", "b2", "in_lo", "in_hi", "out_lo",
+                                            "out_hi", "meta")}
+            meta = json.loads(str(arrays["meta"]))
+        except (zipfile.BadZipFile, KeyError, ValueError, OSError, EOFError) as exc:
+            raise ModelFileError(f"model file {path} is corrupt or not a flexarm model: {exc}") from None
+        if meta.get("format") != "flexarm-bpnn":
+            raise ModelFileError(f"model file {path} is not a flexarm BPNN model")
+        if meta.get("format_version") != FORMAT_VERSION:
+            raise ModelFileError(f"model file {path} has format version {meta.get('format_version')},"
+                                 f" this flexarm reads version {FORMAT_VERSION}")
+        W1, W2 = arrays["W1"], arrays["W2"]
+        if W1.ndim != 2 or W2.ndim != 2 or W1.shape[1] != W2.shape[0]:
+            raise ModelFileError(f"model file {path} has inconsistent weight shapes")
+        model = cls(W1=W1, b1=arrays["b1"], W2=W2, b2=arrays["b2"],
+                    input_norm=MinMax(arrays["in_lo"], arrays["in_hi"]),
+                    output_norm=MinMax(arrays["out_lo"], arrays["out_hi"]),
+                    arm_fingerprint=meta["arm_fingerprint"],
+                    stiffness_formula=meta["stiffness_formula"], n_joints=int(meta["n_joints"]),
+                    n_via=int(meta["n_via"]), domain=meta["domain"], dataset=meta["dataset"],
+                    training=meta.get("training", {}), format_version=meta["format_version"])
+        expected_in = (8 + 3 * model.n_via) * model.n_joints
+        if W1.shape[0] != expected_in or W2.shape[1] != 3 * model.n_via * model.n_joints:
+            raise ModelFileError(f"model file {path}: weight shapes {W1.shape}, {W2.shape} do not "
+                                 f"match a {model.n_joints}-joint arm with {model.n_via} via-points")
+        if arm is not None:
+            model.check_arm(arm)
+        return model
+
+
+def _jsonable(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {k: _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    if isinstance(x, np.generic):
+        return x.item()
+    return x
+
+
+def domain_from_samples(starts: np.ndarray, goals: np.ndarray, durations: np.ndarray) -> dict:
+    """Training domain = the bounding box of the training requests."""
+    return {"start_lower": starts.min(axis=0), "start_upper": starts.max(axis=0),
+            "goal_lower": goals.min(axis=0), "goal_upper": goals.max(axis=0),
+            "duration_lower": float(np.min(durations)), "duration_upper": float(np.max(durations))}
+
+
+def train_bpnn(arm: ArmParameters, starts: np.ndarray, goals: np.ndarray, durations: np.ndarray,
+               via_points: np.ndarray, *, hidden: int = 256, epochs: int = 3000,
+               batch_size: int = 64, learning_rate: float = 3e-3, weight_decay: float = 0.0,
+               validation_fraction: float = 0.1, seed: int = 0, n_via: int = 3,
+               domain: dict | None = None,
+               progress: Callable[[int, float, float], None] | None = None,
+               max_seconds: float | None = None) -> tuple[BpnnModel, dict[str, list[float]]]:
+    """Train the BPNN on a PSO database (eq. 56-67).
+
+    Args:
+        starts, goals: (S, n, 3) request states; durations (S,); via_points (S, N, n, 3)
+            best PSO via-points.
+        domain: training domain to record (default: bounding box of the requests).
+        progress: called as progress(epoch, train_loss, val_loss) each epoch.
+    Returns:
+        (model, history) with history['train'], history['val'] MSE per epoch in
+        normalised units.  The weights of the epoch with the lowest validation loss are kept.
+    """
+    import torch
+
+    t_start = time.perf_counter()
+    starts = np.asarray(starts, float)
+    goals = np.asarray(goals, float)
+    durations = np.asarray(durations, float)
+    S = starts.shape[0]
+    inputs = np.stack([network_input(starts[i], goals[i], durations[i], n_via) for i in range(S)])
+    x0 = inputs[:, 8 * arm.n:]
+    targets = np.asarray(via_points, float).reshape(S, -1) - x0
+    in_norm, out_norm = MinMax.fit(inputs), MinMax.fit(targets)
+    X = in_norm.forward(inputs)
+    Y = out_norm.forward(targets)
+
+    rng = np.random.default_rng(seed)
+    order = rng.permutation(S)
+    n_val = int(round(validation_fraction * S)) if S > 1 else 0
+    val_idx, train_idx = order[:n_val], order[n_val:]
+
+    torch.manual_seed(seed)
+    gen = torch.Generator().manual_seed(seed)
+    dtype = torch.float64
+    net = torch.nn.Sequential(torch.nn.Linear(X.shape[1], hidden), torch.nn.Tanh(),
+                              torch.nn.Linear(hidden, Y.shape[1])).to(dtype)
+    opt = torch.optim.Adam(net.parameters(), lr=learning_rate, weight_decay=weight_decay)
+    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=epochs, eta_min=learning_rate * 0.01)
+    Xt = torch.tensor(X[train_idx], dtype=dtype)
+    Yt = torch.tensor(Y[train_idx], dtype=dtype)
+    Xv = torch.tensor(X[val_idx], dtype=dtype)
+    Yv = torch.tensor(Y[val_idx], dtype=dtype)
+    loss_fn = torch.nn.MSELoss()
+    history: dict[str, list[float]] = {"train": [], "val": []}
+    best = (float("inf"), None)
+    for epoch in range(epochs):
+        net.train()
+        perm = torch.randperm(Xt.shape[0], generator=gen)
+        total = 0.0
+        for b in range(0, Xt.shape[0], batch_size):
+            idx = perm[b:b + batch_size]
+            opt.zero_grad()
+            loss = loss_fn(net(Xt[idx]), Yt[idx])
+            loss.backward()
+            opt.step()
+            total += float(loss) * idx.numel()
+        sched.step()
+        net.eval()
+        with torch.no_grad():
+            train_loss = float(loss_fn(net(Xt), Yt))
+            val_loss = float(loss_fn(net(Xv), Yv)) if n_val else train_loss
+        history["train"].append(train_loss)
+        history["val"].append(val_loss)
+        if val_loss < best[0]:
+            best = (val_loss, [p.detach().clone() for p in net.parameters()])
+        if progress is not None:
+            progress(epoch + 1, train_loss, val_loss)
+        if max_seconds is not None and time.perf_counter() - t_start > max_seconds:
+            break
+    W1, b1, W2, b2 = (p.numpy().astype(np.float64) for p in best[1])
+    model = BpnnModel(
+        W1=np.ascontiguousarray(W1.T), b1=b1, W2=np.ascontiguousarray(W2.T), b2=b2,
+        input_norm=in_norm, output_norm=out_norm, arm_fingerprint=arm.fingerprint(),
+        stiffness_formula=arm.stiffness_formula, n_joints=arm.n, n_via=n_via,
+        domain=domain if domain is not None else domain_from_samples(starts, goals, durations),
+        dataset={"size": int(S), "sha256": dataset_hash(inputs, targets)},
+        training={"epochs_run": len(history["train"]), "best_val_loss": best[0],
+                  "final_train_loss": history["train"][-1], "final_val_loss": history["val"][-1],
+                  "validation_size": int(n_val), "hidden": hidden, "learning_rate": learning_rate,
+                  "batch_size": batch_size, "seed": seed,
+                  "wall_time": time.perf_counter() - t_start})
+    return model, history

@@ -1,0 +1,231 @@
+"""One planning API over the three methods: ``qc``, ``pso`` and ``bpnn``.
+
+    planner = Planner(arm, model="models/default.npz")
+    result = planner.plan(start, goal, duration=1.0, method="bpnn")
+    result.trajectory.at_time(0.5); result.objective; result.objective_qc; result.warnings
+
+Requests are checked by :func:`validate_request`, a pure function with one
+precise message per failure (raised as :class:`PlanningRequestError`).
+
+Out-of-domain policy for ``bpnn``: a request outside the model's training
+domain is never answered with a silent extrapolation.  The planner falls back
+to a short PSO search seeded with the network's prediction (settings
+``fallback_pso``) and says so in ``warnings``.  Whatever the method, if the
+planned trajectory's predicted J is above the QC baseline's, the QC trajectory
+is returned instead, with a warning (the plan is never worse than QC under the
+model).
+No ROS imports.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from .arm import ArmParameters
+from .bpnn import BpnnModel
+from .pso import PsoSettings, pso_search
+from .qc import qc_trajectory, via_point_coefficients, via_point_trajectory
+from .trajectory import Trajectory
+from .vibration import objective_batch
+
+__all__ = ["METHODS", "PlanningRequestError", "PlanResult", "Planner", "validate_request",
+           "as_state", "default_model_path"]
+
+METHODS = ("qc", "pso", "bpnn")
+
+#: Shortest and longest motion the planner accepts, s.
+MIN_DURATION = 0.05
+MAX_DURATION = 60.0
+
+
+class PlanningRequestError(ValueError):
+    """A request the planner refuses; the message says what is wrong."""
+
+
+def default_model_path() -> Path:
+    """The shipped model: ``models/default.npz`` in the source tree or the installed share."""
+    here = Path(__file__).resolve().parent.parent / "models" / "default.npz"
+    if here.is_file():
+        return here
+    try:
+        from ament_index_python.packages import get_package_share_directory  # type: ignore
+
+        return Path(get_package_share_directory("flexarm")) / "models" / "default.npz"
+    except Exception:  # noqa: BLE001 - no ament index outside a ROS install
+        return here
+
+
+def as_state(value: Sequence[float] | np.ndarray, n: int, name: str) -> np.ndarray:
+    """(n,) positions (at rest) or (n, 3) (theta, omega, alpha) -> (n, 3) float array."""
+    try:
+        a = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise PlanningRequestError(f"{name}: expected numbers, got {value!r}") from None
+    if a.shape == (n,):
+        a = np.stack([a, np.zeros(n), np.zeros(n)], axis=-1)
+    if a.shape != (n, 3):
+        raise PlanningRequestError(
+            f"{name}: expected {n} joint positions (or {n} x (position, velocity, acceleration)), "
+            f"got shape {a.shape}")
+    return a
+
+
+def validate_request(arm: ArmParameters, start, goal, duration, method: str,
+                     joint_names: Sequence[str] | None = None) -> tuple[np.ndarray, np.ndarray, float]:
+    """Check a planning request; return (start (n, 3), goal (n, 3), duration).
+
+    Raises PlanningRequestError with one precise message per failure."""
+    n = arm.n
+    if method not in METHODS:
+        raise PlanningRequestError(f"method {method!r} is unknown; choose one of {', '.join(METHODS)}")
+    if joint_names is not None and len(joint_names) > 0:
+        names = list(joint_names)
+        if len(names) != n:
+            raise PlanningRequestError(f"joint_names: expected {n} joints {list(arm.joint_names)}, "
+                                       f"got {len(names)} {names}")
+        if names != list(arm.joint_names):
+            raise PlanningRequestError(f"joint_names: expected {list(arm.joint_names)} in this "
+                                       f"order, got {names}")
+    s = as_state(start, n, "start")
+    g = as_state(goal, n, "goal")
+    for name, st in (("start", s), ("goal", g)):
+        if not np.all(np.isfinite(st)):
+            j, c = (int(x[0]) for x in np.nonzero(~np.isfinite(st)))
+            comp = ("position", "velocity", "acceleration")[c]
+            raise PlanningRequestError(f"{name} {comp} of joint {j + 1} ({arm.joint_names[j]}) is "
+                                       f"not a finite number: {st[j, c]}")
+        out = (st[:, 0] < arm.lower) | (st[:, 0] > arm.upper)
+        if out.any():
+            j = int(np.argmax(out))
+            raise PlanningRequestError(
+                f"{name} position of joint {j + 1} ({arm.joint_names[j]}) = {st[j, 0]:.6g} rad is "
+                f"outside the joint limits [{arm.lower[j]:.6g}, {arm.upper[j]:.6g}]")
+    try:
+        T = float(duration)
+    except (TypeError, ValueError):
+        raise PlanningRequestError(f"duration: expected a number of seconds, got {duration!r}") from None
+    if not math.isfinite(T):
+        raise PlanningRequestError(f"duration must be a finite number of seconds, got {duration}")
+    if T <= 0:
+        raise PlanningRequestError(f"duration must be positive, got {T:g} s")
+    if not MIN_DURATION <= T <= MAX_DURATION:
+        raise PlanningRequestError(f"duration {T:g} s is outside [{MIN_DURATION:g}, "
+                                   f"{MAX_DURATION:g}] s")
+    return s, g, T
+
+
+@dataclasses.dataclass
+class PlanResult:
+    """A planned trajectory and its predicted vibration (paper model, 1 ms)."""
+
+    trajectory: Trajectory
+    objective: float
+    objective_qc: float
+    method: str
+    planning_time: float
+    warnings: list[str]
+
+    @property
+    def suppression(self) -> float:
+        return 1.0 - self.objective / self.objective_qc if self.objective_qc > 0 else 0.0
+
+    def to_dict(self) -> dict:
+        """The trajectory JSON plus objective, objective_qc, method, planning_time, warnings."""
+        d = self.trajectory.to_dict()
+        d.update(objective=self.objective, objective_qc=self.objective_qc, method=self.method,
+                 planning_time=self.planning_time, warnings=list(self.warnings))
+        return d
+
+
+class Planner:
+    """Plans trajectories for one arm.
+
+    Args:
+        arm: the arm the plans are for.
+        model: a BpnnModel, a path to a model file, or None (then ``bpnn`` requests are refused).
+            A model for another arm raises ModelFileError.
+        pso: settings of the ``pso`` method.
+        fallback_pso: settings of the short PSO used for ``bpnn`` requests outside the
+            model's domain (seeded with the network's output).
+        dt: objective resolution, s.
+    """
+
+    def __init__(self, arm: ArmParameters, model: BpnnModel | str | Path | None = None,
+                 pso: PsoSettings | None = None, fallback_pso: PsoSettings | None = None,
+                 dt: float = 1e-3):
+        self.arm = arm
+        if isinstance(model, (str, Path)):
+            model = BpnnModel.load(model, arm)
+        elif model is not None:
+            model.check_arm(arm)
+        self.model = model
+        self.pso = pso or PsoSettings()
+        self.fallback_pso = fallback_pso or PsoSettings(particles=30, iterations=20,
+                                                        polish_iterations=20)
+        self.dt = dt
+
+    def _objectives(self, start, goal, duration, via_sets: list[np.ndarray]) -> np.ndarray:
+        """J of QC (entry 0) and of each via-point set, one batched call."""
+        from .qc import x0_via_points
+
+        x0 = x0_via_points(start, goal, duration, via_sets[0].shape[0] if via_sets else 3)
+        times, coeffs = via_point_coefficients(start, goal, np.stack([x0] + via_sets), duration)
+        return objective_batch(self.arm, times, coeffs, self.dt)
+
+    def plan(self, start, goal, duration: float = 1.0, method: str = "bpnn", seed: int = 0,
+             joint_names: Sequence[str] | None = None) -> PlanResult:
+        """Plan from ``start`` to ``goal``: (n,) positions at rest or (n, 3) states."""
+        t0 = time.perf_counter()
+        start, goal, duration = validate_request(self.arm, start, goal, duration, method,
+                                                 joint_names)
+        names = list(self.arm.joint_names)
+        warnings: list[str] = []
+        used = method
+        if method == "qc":
+            traj = qc_trajectory(start, goal, duration, names)
+            J_qc = float(self._objectives(start, goal, duration, [])[0])
+            return PlanResult(traj, J_qc, J_qc, "qc", time.perf_counter() - t0, warnings)
+        if method == "pso":
+            res = pso_search(self.arm, start, goal, duration, self.pso, seed=seed)
+            via, J, J_qc = res.via_points, res.objective, res.objective_qc
+        else:  # bpnn
+            if self.model is None:
+                raise PlanningRequestError("method 'bpnn' needs a trained model; none is loaded "
+                                           "(train one with `flexarm train`)")
+            via = self.model.via_points(start, goal, duration)
+            reasons = self.model.domain_violations(start, goal, duration)
+            if reasons:
+                res = pso_search(self.arm, start, goal, duration, self.fallback_pso, seed=seed,
+                                 initial=via)
+                via, J, J_qc = res.via_points, res.objective, res.objective_qc
+                used = "bpnn+pso"
+                warnings.append("request outside the model's training domain (" + "; ".join(reasons)
+                                + "): answered with a short PSO search seeded by the network "
+                                f"({self.fallback_pso.particles} particles x "
+                                f"{self.fallback_pso.iterations} iterations)")
+            else:
+                J_qc, J = (float(x) for x in self._objectives(start, goal, duration, [via]))
+        via = via.copy()
+        clipped = (via[..., 0] < self.arm.lower) | (via[..., 0] > self.arm.upper)
+        if clipped.any():
+            via[..., 0] = np.clip(via[..., 0], self.arm.lower, self.arm.upper)
+            J_qc, J = (float(x) for x in self._objectives(start, goal, duration, [via]))
+            warnings.append("via-point positions clipped to the joint limits")
+        traj = via_point_trajectory(start, goal, via, duration, names)
+        pos = traj.at_time(np.linspace(0.0, duration, 201))[0]
+        if np.any(pos < self.arm.lower - 1e-9) or np.any(pos > self.arm.upper + 1e-9):
+            warnings.append(f"{used} trajectory leaves the joint limits between knots: "
+                            "answered with the quintic (QC) trajectory instead")
+            return PlanResult(qc_trajectory(start, goal, duration, names), J_qc, J_qc, "qc",
+                              time.perf_counter() - t0, warnings)
+        if J > J_qc:
+            warnings.append(f"{used} plan predicted J {J:.6g} above the quintic's {J_qc:.6g}: "
+                            "answered with the quintic (QC) trajectory instead")
+            return PlanResult(qc_trajectory(start, goal, duration, names), J_qc, J_qc, "qc",
+                              time.perf_counter() - t0, warnings)
+        return PlanResult(traj, float(J), float(J_qc), used, time.perf_counter() - t0, warnings)
