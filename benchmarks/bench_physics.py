@@ -1,0 +1,176 @@
+"""Physics-core benchmark (issue 3, Performance): prints figures, asserts nothing.
+
+    PYTHONPATH=. .venv/bin/python benchmarks/bench_physics.py [--quick]
+
+Pinned to one core with one thread; compiled kernels are warmed up first.
+  1. J of the paper's model (fast stepper, objective_batch) for 99 random via-point
+     trajectories of 1 s at 1 ms: median and p90 (target: median <= 25 ms).
+  2. One full PSO search (pso_search, default settings: 99 particles x 80 iterations),
+     median of 5 (the issue expects about 2 s; the paper took 24480 s).
+  3. Coupled simulation (RK4) of 1 s of motion at the simulator step 1e-4 s, as a
+     real-time factor (target >= 20x).
+"""
+from __future__ import annotations
+
+import os
+
+# One thread everywhere, set before numpy/numba are imported.
+for _var in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ[_var] = "1"
+
+import argparse  # noqa: E402
+import platform  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+PINNED = "no (sched_setaffinity unavailable)"
+if hasattr(os, "sched_setaffinity"):
+    try:
+        _core = min(os.sched_getaffinity(0))
+        os.sched_setaffinity(0, {_core})
+        PINNED = f"core {_core}"
+    except OSError as exc:  # pragma: no cover
+        PINNED = f"no ({exc})"
+
+import numba  # noqa: E402
+
+from flexarm_planner.arm import default_arm  # noqa: E402
+from flexarm_planner.pso import PsoSettings, pso_search  # noqa: E402
+from flexarm_planner.qc import qc_trajectory, via_point_coefficients, x0_via_points  # noqa: E402
+from flexarm_planner.trajectory import rest_state  # noqa: E402
+from flexarm_planner.vibration import objective_batch  # noqa: E402
+from flexarm_sim.coupled import CoupledSimulator, simulate  # noqa: E402
+
+SIM_STEP = 1e-4
+
+
+def _cpu_name() -> str:
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown CPU"
+
+
+def _times(fn, repeats: int) -> np.ndarray:
+    out = np.empty(repeats)
+    for i in range(repeats):
+        t = time.perf_counter()
+        fn()
+        out[i] = time.perf_counter() - t
+    return out
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="fewer repeats (smoke run)")
+    ap.add_argument("--accuracy", action="store_true",
+                    help="also print the solver accuracy table of docs/physics.md")
+    args = ap.parse_args()
+    reps_batch, reps_pso, reps_sim = (5, 1, 3) if args.quick else (50, 5, 10)
+
+    arm = default_arm()
+    start, goal = rest_state([0.0, 0.0, 0.0]), rest_state([1.5, -1.0, 2.0])
+    duration = 1.0
+    rng = np.random.default_rng(0)
+    x0 = x0_via_points(start, goal, duration)
+    via = x0 + rng.normal(scale=[0.05, 0.2, 1.5], size=(99,) + x0.shape)
+    times, coeffs = via_point_coefficients(start, goal, via, duration)
+    qc = qc_trajectory(start, goal, duration)
+
+    # Warm-up: compile (or load from cache) every kernel used below.
+    objective_batch(arm, times, coeffs[:2], dt=1e-3)
+    pso_search(arm, start, goal, duration, PsoSettings(particles=4, iterations=1), seed=0)
+    CoupledSimulator(arm, dt=SIM_STEP).step(10)
+    simulate(arm, qc, dt=SIM_STEP, record_every=10)
+
+    # 1. Batched objective.
+    tb = _times(lambda: objective_batch(arm, times, coeffs, dt=1e-3), reps_batch)
+    batch_med, batch_p90 = np.median(tb), np.percentile(tb, 90)
+
+    # 2. Full PSO search, default settings.
+    results = []
+
+    def one_pso():
+        results.append(pso_search(arm, start, goal, duration, seed=len(results)))
+
+    tp = _times(one_pso, reps_pso)
+    pso_med = np.median(tp)
+    supp = np.median([r.suppression for r in results])
+    evals = results[0].evaluations
+
+    # 3. Coupled simulation, 1 s of motion at the simulator step.
+    def stateful():
+        sim = CoupledSimulator(arm, dt=SIM_STEP)
+        sim.set_trajectory(qc)
+        sim.step(int(round(duration / SIM_STEP)))
+
+    ts = _times(stateful, reps_sim)
+    tr = _times(lambda: simulate(arm, qc, dt=SIM_STEP, record_every=10), reps_sim)
+    rtf_step = duration / np.median(ts)
+    rtf_rec = duration / np.median(tr)
+
+    print("flexarm physics benchmark")
+    print(f"  CPU: {_cpu_name()}; pinned: {PINNED}; NUMBA_NUM_THREADS="
+          f"{os.environ['NUMBA_NUM_THREADS']}; python {sys.version.split()[0]}, "
+          f"numpy {np.__version__}, numba {numba.__version__}")
+    print(f"  repeats: objective_batch {reps_batch}, pso {reps_pso}, coupled {reps_sim}")
+    print()
+    rows = [
+        ("objective_batch, 99 traj x 1 s @ 1 ms, median", f"{batch_med * 1e3:8.2f} ms",
+         "<= 25 ms", batch_med <= 25e-3),
+        ("objective_batch, 99 traj x 1 s @ 1 ms, p90", f"{batch_p90 * 1e3:8.2f} ms", "(info)", None),
+        ("  per trajectory (median)", f"{batch_med / 99 * 1e6:8.1f} us", "(info)", None),
+        (f"pso_search default (99 x 80, {evals} evals), median", f"{pso_med:8.2f} s",
+         "~2 s (<= 2.5 s)", pso_med <= 2.5),
+        ("  PSO suppression vs QC (median)", f"{supp * 100:8.1f} %", "(info)", None),
+        ("coupled RK4, 1 s motion @ 1e-4 s, CoupledSimulator.step",
+         f"{rtf_step:8.1f} x RT", ">= 20x", rtf_step >= 20),
+        ("coupled RK4, 1 s motion @ 1e-4 s, simulate (recorded 1 kHz)",
+         f"{rtf_rec:8.1f} x RT", ">= 20x", rtf_rec >= 20),
+    ]
+    w = max(len(r[0]) for r in rows)
+    print(f"  {'figure':<{w}}  {'measured':>12}  {'target':<16} result")
+    print(f"  {'-' * w}  {'-' * 12}  {'-' * 16} ------")
+    for name, val, target, ok in rows:
+        word = "" if ok is None else ("PASS" if ok else "FAIL")
+        print(f"  {name:<{w}}  {val:>12}  {target:<16} {word}")
+    if args.accuracy:
+        accuracy(arm, start, goal, x0)
+    return 0
+
+
+def accuracy(arm, start, goal, x0) -> None:
+    """Relative error of J of each solver against DOP853 (the figures in docs/physics.md)."""
+    from flexarm_planner.qc import via_point_trajectory
+    from flexarm_planner.vibration import (exact_objective, paper_response, reference_response,
+                                           theorem2_response)
+    from flexarm_sim.coupled import simulate_reference
+
+    rng = np.random.default_rng(7)  # the via-point case of test/test_vibration.py
+    via = via_point_trajectory(start, goal, x0 + rng.normal(scale=[0.05, 0.15, 1.0],
+                                                            size=x0.shape), 1.0)
+    qc = qc_trajectory(start, goal, 1.0)
+    print()
+    print("  accuracy: relative error of J vs DOP853 (rtol 1e-11) of the same ODE")
+    print(f"  {'case':<5} {'J reference':>12}  {'solver':<10} {'2 ms':>9} {'1 ms':>9} {'0.5 ms':>9}"
+          f"  order")
+    for name, traj in (("qc", qc), ("via", via)):
+        J_ref = exact_objective(reference_response(arm, traj))
+        for solver, label in ((paper_response, "fast"), (theorem2_response, "theorem2")):
+            e = [abs(solver(arm, traj, dt=dt).J - J_ref) / J_ref for dt in (2e-3, 1e-3, 5e-4)]
+            print(f"  {name:<5} {J_ref:12.2f}  {label:<10} {e[0]:9.2e} {e[1]:9.2e} {e[2]:9.2e}"
+                  f"  {np.log2(e[0] / e[2]) / 2:5.2f}")
+    rk4 = simulate(arm, qc, dt=SIM_STEP, record_every=10)
+    ref = simulate_reference(arm, qc)
+    print(f"  coupled qc: RK4 @ 1e-4 J = {rk4.J:.2f}, DOP853 J = {ref.J:.2f}, "
+          f"relative difference {abs(rk4.J - ref.J) / ref.J:.1e}")
+
+
+if __name__ == "__main__":
+    sys.exit(main())
