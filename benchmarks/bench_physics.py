@@ -5,8 +5,9 @@
 Pinned to one core with one thread; compiled kernels are warmed up first.
   1. J of the paper's model (fast stepper, objective_batch) for 99 random via-point
      trajectories of 1 s at 1 ms: median and p90 (target: median <= 25 ms).
-  2. One full PSO search (pso_search, default settings: 99 particles x 80 iterations),
-     median of 5 (the issue expects about 2 s; the paper took 24480 s).
+  2. One full PSO search, median of 5: the paper's plain PSO (99 particles x 80 iterations,
+     no local polish; the issue expects about 2 s, the paper took 24480 s), and pso_search
+     with the project's current defaults (which may add a polish stage), for information.
   3. Coupled simulation (RK4) of 1 s of motion at the simulator step 1e-4 s, as a
      real-time factor (target >= 20x).
 """
@@ -19,6 +20,7 @@ for _var in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MK
     os.environ[_var] = "1"
 
 import argparse  # noqa: E402
+import dataclasses  # noqa: E402
 import platform  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
@@ -93,16 +95,21 @@ def main() -> int:
     tb = _times(lambda: objective_batch(arm, times, coeffs, dt=1e-3), reps_batch)
     batch_med, batch_p90 = np.median(tb), np.percentile(tb, 90)
 
-    # 2. Full PSO search, default settings.
-    results = []
+    # 2. Full PSO search: the paper's plain 99 x 80 swarm, and the current defaults.
+    def pso_stats(settings):
+        results = []
 
-    def one_pso():
-        results.append(pso_search(arm, start, goal, duration, seed=len(results)))
+        def one_pso():
+            results.append(pso_search(arm, start, goal, duration, settings, seed=len(results)))
 
-    tp = _times(one_pso, reps_pso)
-    pso_med = np.median(tp)
-    supp = np.median([r.suppression for r in results])
-    evals = results[0].evaluations
+        t = _times(one_pso, reps_pso)
+        return (np.median(t), np.median([r.suppression for r in results]),
+                int(np.median([r.evaluations for r in results])))
+
+    fields = {f.name for f in dataclasses.fields(PsoSettings)}
+    plain = PsoSettings(**({"polish_iterations": 0} if "polish_iterations" in fields else {}))
+    pso_med, supp, evals = pso_stats(plain)
+    pso_def_med, supp_def, evals_def = pso_stats(PsoSettings())
 
     # 3. Coupled simulation, 1 s of motion at the simulator step.
     def stateful():
@@ -126,9 +133,12 @@ def main() -> int:
          "<= 25 ms", batch_med <= 25e-3),
         ("objective_batch, 99 traj x 1 s @ 1 ms, p90", f"{batch_p90 * 1e3:8.2f} ms", "(info)", None),
         ("  per trajectory (median)", f"{batch_med / 99 * 1e6:8.1f} us", "(info)", None),
-        (f"pso_search default (99 x 80, {evals} evals), median", f"{pso_med:8.2f} s",
+        (f"pso_search paper PSO (99 x 80, {evals} evals), median", f"{pso_med:8.2f} s",
          "~2 s (<= 2.5 s)", pso_med <= 2.5),
-        ("  PSO suppression vs QC (median)", f"{supp * 100:8.1f} %", "(info)", None),
+        ("  its suppression vs QC (median)", f"{supp * 100:8.1f} %", "(info)", None),
+        (f"pso_search current defaults ({evals_def} evals), median", f"{pso_def_med:8.2f} s",
+         "(info)", None),
+        ("  its suppression vs QC (median)", f"{supp_def * 100:8.1f} %", "(info)", None),
         ("coupled RK4, 1 s motion @ 1e-4 s, CoupledSimulator.step",
          f"{rtf_step:8.1f} x RT", ">= 20x", rtf_step >= 20),
         ("coupled RK4, 1 s motion @ 1e-4 s, simulate (recorded 1 kHz)",
