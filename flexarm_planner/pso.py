@@ -44,6 +44,14 @@ class PsoSettings:
             constrained, forward-difference gradient evaluated as one batch) from the best
             particle; 0 gives the paper's plain PSO.  The swarm finds the basin, the polish
             its bottom: on random goals it adds about 5 points of suppression.
+        polish_objective: what the polish minimises: ``paper`` (J of the paper's decoupled
+            model, as the swarm), ``coupled`` (J measured on the coupled model, the
+            simulator's ground truth) or ``both`` (default): paper_weight * J/J_qc (paper) +
+            (1 - paper_weight) * J/J_qc (coupled).  The paper's model drops the inertial
+            coupling between joints; a plan optimal for it alone can vibrate more than QC on
+            the real arm, so the default keeps both low.
+        coupled_dt: RK4 step of the coupled objective (4 ms: J within ~1e-3 of the 0.1 ms
+            simulator, enough to steer the polish; reported J is always re-measured).
     """
 
     particles: int = 99
@@ -61,9 +69,17 @@ class PsoSettings:
     dt: float = 1e-3
     patience: int | None = None
     tolerance: float = 1e-4
-    polish_iterations: int = 60
+    polish_iterations: int = 100
+    polish_objective: str = "both"
+    paper_weight: float = 0.6
+    coupled_dt: float = 4e-3
 
     def __post_init__(self) -> None:
+        if self.polish_objective not in ("paper", "coupled", "both"):
+            raise ValueError(f"PSO polish_objective must be paper, coupled or both, got "
+                             f"{self.polish_objective!r}")
+        if not 0.0 <= self.paper_weight <= 1.0:
+            raise ValueError(f"PSO paper_weight must lie in [0, 1], got {self.paper_weight}")
         if int(self.polish_iterations) < 0:
             raise ValueError(f"PSO polish_iterations must be >= 0, got {self.polish_iterations}")
         for name in ("particles", "iterations", "n_via"):
@@ -99,6 +115,8 @@ class PsoResult:
     evaluations: int
     wall_time: float
     objective_swarm: float = float("nan")
+    objective_coupled: float = float("nan")
+    objective_coupled_qc: float = float("nan")
 
     @property
     def suppression(self) -> float:
@@ -146,9 +164,13 @@ def pso_search(arm: ArmParameters, start: np.ndarray, goal: np.ndarray, duration
     P, D = settings.particles, x0f.size
     vmax = settings.velocity_clamp * width
 
+    def coefficients(X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return via_point_coefficients(start, goal, X.reshape((-1,) + shape), duration)
+
     def cost(X: np.ndarray) -> np.ndarray:
-        times, coeffs = via_point_coefficients(start, goal, X.reshape((-1,) + shape), duration)
-        return objective_batch(arm, times, coeffs, settings.dt)
+        times, coeffs = coefficients(X)
+        J = objective_batch(arm, times, coeffs, settings.dt)
+        return np.where(limit_violation(arm, coeffs, duration) > 0.0, np.inf, J)
 
     # Initial swarm around X0; particle 0 is X0 itself (never worse than QC).
     X = x0f + settings.init_spread * (rng.uniform(lo, hi, size=(P, D)) - x0f)
@@ -192,14 +214,47 @@ def pso_search(arm: ArmParameters, start: np.ndarray, goal: np.ndarray, duration
         if settings.patience is not None and stall >= settings.patience:
             break
     swarm_f = gbest_f
+    from flexarm_sim.coupled import coupled_objective_batch
+
+    def coupled_cost(X: np.ndarray) -> np.ndarray:
+        times, coeffs = coefficients(X)
+        return coupled_objective_batch(arm, times, coeffs, settings.coupled_dt)
+
+    Jc_qc = float(coupled_cost(x0f[None])[0])
     if settings.polish_iterations > 0:
-        x, f_best, n_eval = _polish(cost, gbest, gbest_f, lo, hi, settings.polish_iterations)
+        wp = {"paper": 1.0, "coupled": 0.0, "both": settings.paper_weight}[settings.polish_objective]
+
+        def polish_cost(X: np.ndarray) -> np.ndarray:
+            f = cost(X) / J_qc if wp > 0 else np.zeros(X.shape[0])
+            if wp < 1:
+                f = wp * f + (1.0 - wp) * coupled_cost(X) / Jc_qc
+            return f
+
+        f_start = float(polish_cost(gbest[None])[0])
+        x, f_best, n_eval = _polish(polish_cost, gbest, f_start, lo, hi, settings.polish_iterations)
         evaluations += n_eval
-        if f_best < gbest_f:
-            gbest, gbest_f = x, f_best
+        if f_best < f_start:
+            gbest = x
+            gbest_f = float(cost(gbest[None])[0])
+    Jc = float(coupled_cost(gbest[None])[0])
     return PsoResult(via_points=gbest.reshape(shape), x0=x0, objective=gbest_f, objective_qc=J_qc,
                      history=np.asarray(history), evaluations=evaluations,
-                     wall_time=time.perf_counter() - t_start, objective_swarm=swarm_f)
+                     wall_time=time.perf_counter() - t_start, objective_swarm=swarm_f,
+                     objective_coupled=Jc, objective_coupled_qc=Jc_qc)
+
+
+def limit_violation(arm: ArmParameters, coeffs: np.ndarray, duration: float,
+                    samples: int = 16) -> np.ndarray:
+    """Largest excursion beyond the joint limits (rad, 0 if none) of each trajectory
+    (B, K, n, 6), checked at ``samples`` points per segment, shape (B,)."""
+    K = coeffs.shape[-3]
+    tau = np.linspace(0.0, duration / K, samples)
+    powers = tau[:, None] ** np.arange(6)                                 # (S, 6)
+    pos = np.einsum("...knc,sc->...kns", coeffs, powers)                 # (B, K, n, S)
+    lo = arm.lower[:, None]
+    hi = arm.upper[:, None]
+    over = np.maximum(pos - hi, lo - pos).max(axis=(-3, -1))              # (B, n)
+    return np.maximum(over.max(axis=-1), 0.0)
 
 
 def _polish(cost: Callable[[np.ndarray], np.ndarray], x: np.ndarray, fx: float, lo: np.ndarray,
@@ -222,6 +277,8 @@ def _polish(cost: Callable[[np.ndarray], np.ndarray], x: np.ndarray, fx: float, 
         h = np.where(z + eps <= 1.0, eps, -eps)
         P = np.vstack([xc, xc + np.diag(h * width)])
         f = cost(P)
+        # infeasible probes (joint limits) get a large finite cost so the gradient stays finite
+        f = np.where(np.isfinite(f), f, 1e3 * max(abs(fx), 1.0))
         count[0] += D + 1
         if f[0] < best[0]:
             best[0], best[1] = float(f[0]), xc.copy()

@@ -7,7 +7,7 @@ motor side), phi the actual link angles, K = diag(k_i).  Unlike the paper's
 model the inertial coupling between joints is kept.
 
 * :class:`CoupledSimulator`: fixed-step classical RK4 (compiled), the stepper
-  of the real-time simulator node (default 1 ms).
+  of the real-time simulator node (default 0.1 ms).
 * :func:`simulate`: a whole trajectory (plus optional settling time) at the
   fixed step, as a :class:`~flexarm_planner.vibration.VibrationResponse`.
 * :func:`simulate_reference`: adaptive DOP853 at tight tolerances, for checks.
@@ -142,11 +142,13 @@ class CoupledSimulator:
 
     Args:
         arm: the simulated (true) arm.
-        dt: fixed RK4 step, s (1 ms default: >= 1 kHz internal rate).
+        dt: fixed RK4 step, s (0.1 ms default, a 10 kHz internal rate: the stiffest coupled
+            mode of the paper's arm is 529 rad/s, and at 1 ms RK4 loses 28 % of its
+            free-vibration energy in 2 s; at 0.1 ms the drift is about 4e-6).
         initial_positions: (n,) commanded = actual at rest, rad.
     """
 
-    def __init__(self, arm: ArmParameters, dt: float = 1e-3,
+    def __init__(self, arm: ArmParameters, dt: float = 1e-4,
                  initial_positions: np.ndarray | None = None):
         if not dt > 0:
             raise ValueError(f"step must be positive, got {dt}")
@@ -190,7 +192,7 @@ class CoupledSimulator:
         self.t += steps * self.dt
 
 
-def simulate(arm: ArmParameters, trajectory: Trajectory, dt: float = 1e-3,
+def simulate(arm: ArmParameters, trajectory: Trajectory, dt: float = 1e-4,
              t_after: float = 0.0, record_every: int = 1) -> VibrationResponse:
     """Simulate ``trajectory`` on the coupled model from delta = 0 (phi = theta(0),
     phi' = omega(0)) for its duration plus ``t_after`` seconds of holding the goal."""
@@ -251,3 +253,81 @@ def coupled_energy(arm: ArmParameters, phi: np.ndarray, phi_rate: np.ndarray,
     pr = np.asarray(phi_rate, float)
     kin = 0.5 * np.einsum("...i,...ij,...j->...", pr, M, pr)
     return kin + 0.5 * np.sum(arm.stiffness * (np.asarray(phi, float) - theta) ** 2, axis=-1)
+
+
+@njit(cache=True, nogil=True)
+def _coupled_objective_kernel(knot_times, coeffs, h, steps, l, m, lg, k, J):
+    """J of the coupled model (same V formula as the paper's model, eq. 43-45, 53) for B
+    trajectories coeffs (B, K, n, 6), RK4 with step h, from delta = 0."""
+    B = coeffs.shape[0]
+    n = coeffs.shape[2]
+    M = np.empty((n, n))
+    Mc = np.empty((n, n))
+    c = np.empty(n)
+    zeros = np.zeros(n)
+    work = np.empty((6, n))
+    pos = np.empty(n); vel = np.empty(n); acc = np.empty(n)
+    phi = np.empty(n); phid = np.empty(n)
+    k1v = np.empty(n); k2v = np.empty(n); k3v = np.empty(n); k4v = np.empty(n)
+    k2p = np.empty(n); k3p = np.empty(n); k4p = np.empty(n)
+    yp = np.empty(n); yv = np.empty(n)
+    t0 = knot_times[0]
+    T = steps * h
+    for b in range(B):
+        cb = coeffs[b]
+        trajectory_state(knot_times, cb, t0, pos, vel, acc)
+        for i in range(n):
+            phi[i] = pos[i]
+            phid[i] = vel[i]
+        V = 0.0
+        integral = 0.0
+        for s in range(steps):
+            t = t0 + s * h
+            trajectory_state(knot_times, cb, t, pos, vel, acc)
+            _acceleration(phi, phid, pos, l, m, lg, k, M, c, zeros, work, k1v)
+            trajectory_state(knot_times, cb, t + 0.5 * h, pos, vel, acc)
+            for i in range(n):
+                yp[i] = phi[i] + 0.5 * h * phid[i]
+                yv[i] = phid[i] + 0.5 * h * k1v[i]
+                k2p[i] = yv[i]
+            _acceleration(yp, yv, pos, l, m, lg, k, M, c, zeros, work, k2v)
+            for i in range(n):
+                yp[i] = phi[i] + 0.5 * h * k2p[i]
+                yv[i] = phid[i] + 0.5 * h * k2v[i]
+                k3p[i] = yv[i]
+            _acceleration(yp, yv, pos, l, m, lg, k, M, c, zeros, work, k3v)
+            trajectory_state(knot_times, cb, t + h, pos, vel, acc)
+            for i in range(n):
+                yp[i] = phi[i] + h * k3p[i]
+                yv[i] = phid[i] + h * k3v[i]
+                k4p[i] = yv[i]
+            _acceleration(yp, yv, pos, l, m, lg, k, M, c, zeros, work, k4v)
+            for i in range(n):
+                phi[i] += h / 6.0 * (phid[i] + 2.0 * k2p[i] + 2.0 * k3p[i] + k4p[i])
+                phid[i] += h / 6.0 * (k1v[i] + 2.0 * k2v[i] + 2.0 * k3v[i] + k4v[i])
+            # V at t + h with M_ii of the commanded configuration (same formula as the paper's)
+            rigid_kernel(pos, vel, acc, l, m, lg, Mc, c, work)
+            Vnew = 0.0
+            for i in range(n):
+                d = phi[i] - pos[i]
+                dv = phid[i] - vel[i]
+                Vnew += 0.5 * k[i] * d * d + 0.5 * Mc[i, i] * dv * dv
+            integral += 0.5 * h * (V + Vnew)
+            V = Vnew
+        J[b] = V + integral / T
+
+
+def coupled_objective_batch(arm: ArmParameters, knot_times: np.ndarray, coeffs: np.ndarray,
+                            dt: float = 2e-3) -> np.ndarray:
+    """J measured on the coupled model for a batch of trajectories (B, K, n, 6), shape (B,).
+
+    RK4 at ``dt`` (2 ms default: the motion barely excites the stiff 529 rad/s mode, and
+    J agrees with the 0.1 ms simulation to about 1e-3; see test_coupled)."""
+    coeffs = np.ascontiguousarray(coeffs, dtype=float)
+    knot_times = np.ascontiguousarray(knot_times, dtype=float)
+    duration = knot_times[-1] - knot_times[0]
+    steps = n_steps(duration, dt)
+    J = np.empty(coeffs.shape[0])
+    l, m, lg, k = arm.arrays()
+    _coupled_objective_kernel(knot_times, coeffs, duration / steps, steps, l, m, lg, k, J)
+    return J
