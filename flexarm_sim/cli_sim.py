@@ -1,0 +1,22 @@
+"""``flexarm sim``: run the coupled flexible-arm simulator node."""
+from __future__ import annotations
+
+import argparse
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--arm", metavar="FILE", help="arm parameters YAML (parameter arm_file)")
+    parser.add_argument("--rate", type=float, metavar="HZ", help="parameter publish_rate")
+    parser.add_argument("--step", type=float, metavar="S", help="parameter step (default 1e-4)")
+    parser.add_argument("--settle-time", type=float, metavar="S", help="parameter settle_time")
+    parser.add_argument("ros_args", nargs=argparse.REMAINDER,
+                        help="further ROS arguments after --ros-args (e.g. -p name:=value)")
+
+
+def run(args: argparse.Namespace) -> int:
+    from flexarm_planner.cli_planner import ros_arguments
+    from flexarm_sim.node import main
+
+    return main(["flexarm_sim_node"] + ros_arguments(args, {
+        "arm": "arm_file", "rate": "publish_rate", "step": "step",
+        "settle_time": "settle_time"}))

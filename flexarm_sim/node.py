@@ -1,0 +1,376 @@
+"""The simulator ROS 2 node: runs the coupled flexible-arm model in real time.
+
+    flexarm sim                          # or: flexarm_sim_node
+
+Node ``sim`` in namespace ``/flexarm`` (default).
+Subscribes ``joint_trajectory`` (trajectory_msgs/JointTrajectory): like a
+joint_trajectory_controller, a new trajectory replaces the running one at once (its
+time_from_start counts from its arrival; a first point after 0 is reached from the current
+commanded state); joints may come in any order but must be the arm's joints.
+Publishes at ``publish_rate``: ``joint_states`` (actual link angles phi and rates),
+``commanded_joint_states`` (theta, omega), ``vibration`` (flexarm_interfaces/VibrationState),
+``markers`` (visualization_msgs/MarkerArray: commanded and actual arm as LINE_STRIPs); after
+each motion plus ``settle_time``: ``motion_summary`` (flexarm_interfaces/MotionSummary) and a
+log line.  Service ``reset`` (std_srvs/Trigger): the arm at rest at initial_positions.
+
+Physics and metrics are the core's: :class:`flexarm_sim.coupled.CoupledSimulator` steps the
+model; the summary is :meth:`flexarm_planner.vibration.VibrationResponse.metrics` of the states
+sampled every ``sample_period`` (1 ms) from the start of the motion to its end + settle_time.
+"""
+from __future__ import annotations
+
+import time
+from typing import Optional
+
+import numpy as np
+import rclpy
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import Point
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, ParameterType
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+from std_msgs.msg import ColorRGBA
+from trajectory_msgs.msg import JointTrajectory
+from visualization_msgs.msg import Marker, MarkerArray
+
+from flexarm_interfaces.msg import MotionSummary, VibrationState
+from flexarm_planner.arm import ArmParameterError
+from flexarm_planner.dynamics import forward_kinematics
+from flexarm_planner.node import default_arm_file, load_arm_parameter
+from flexarm_planner.ros_conversions import trajectory_from_msg
+from flexarm_planner.trajectory import Trajectory
+from flexarm_planner.vibration import VibrationResponse, residual_energy
+from flexarm_sim.coupled import CoupledSimulator
+
+__all__ = ["SimulatorNode", "SimulatorStartError", "MotionRecorder", "main"]
+
+NODE_NAME = "sim"
+NAMESPACE = "flexarm"
+
+
+class SimulatorStartError(RuntimeError):
+    pass
+
+
+class MotionRecorder:
+    """Samples the simulator state every ``every`` steps from the start of a motion until
+    motion end + settle_time; turns the samples into the core's VibrationResponse metrics."""
+
+    def __init__(self, sim: CoupledSimulator, every: int, duration: float, settle_time: float):
+        self.sim = sim
+        self.every = every
+        self.duration = duration
+        self.end_time = sim.start_time + duration + settle_time
+        self.t, self.theta, self.omega, self.phi, self.phi_rate = [], [], [], [], []
+        self.steps_to_sample = 0
+        self.record()
+
+    def record(self) -> None:
+        s = self.sim
+        th, om, _ = s.commanded()
+        self.t.append(s.t - s.start_time)
+        self.theta.append(th)
+        self.omega.append(om)
+        self.phi.append(s.phi.copy())
+        self.phi_rate.append(s.phi_rate.copy())
+        self.steps_to_sample = self.every
+
+    @property
+    def done(self) -> bool:
+        return self.sim.t >= self.end_time - 0.5 * self.sim.dt
+
+    def response(self) -> VibrationResponse:
+        th = np.array(self.theta)
+        om = np.array(self.omega)
+        return VibrationResponse.from_states("coupled", self.sim.arm, np.array(self.t), th, om,
+                                             np.array(self.phi) - th,
+                                             np.array(self.phi_rate) - om, t_end=self.duration)
+
+
+def _float_desc(text: str, lo: float, hi: float, read_only: bool = False) -> ParameterDescriptor:
+    return ParameterDescriptor(description=text, read_only=read_only,
+                               floating_point_range=[FloatingPointRange(from_value=lo, to_value=hi)])
+
+
+class SimulatorNode(Node):
+    def __init__(self, node_name: str = NODE_NAME, namespace: str = NAMESPACE, **kwargs):
+        super().__init__(node_name, namespace=namespace, **kwargs)
+        d = self.declare_parameter
+        d("arm_file", default_arm_file(), ParameterDescriptor(
+            type=ParameterType.PARAMETER_STRING, read_only=True,
+            description="arm parameters YAML of the simulated arm; empty = built-in paper arm"))
+        d("joint_names", Parameter.Type.STRING_ARRAY, ParameterDescriptor(
+            type=ParameterType.PARAMETER_STRING_ARRAY, read_only=True,
+            description="joint names in order; empty = those of arm_file"))
+        d("step", 1e-4, _float_desc(
+            "fixed RK4 step of the coupled model [s] (1e-4 = 10 kHz; coarser steps damp the "
+            "stiff coupled mode)", 1e-6, 1e-3, read_only=True))
+        d("publish_rate", 100.0, _float_desc("rate of joint_states, commanded_joint_states, "
+                                             "vibration and markers [Hz]", 1.0, 1000.0, True))
+        d("settle_time", 1.0, _float_desc("time after the end of a motion that is simulated and "
+                                          "measured before motion_summary is published [s]",
+                                          0.0, 60.0, True))
+        d("sample_period", 1e-3, _float_desc("sampling period of the measured J and deflections "
+                                             "[s] (rounded to a multiple of step)", 1e-6, 0.1, True))
+        d("initial_positions", Parameter.Type.DOUBLE_ARRAY, ParameterDescriptor(
+            type=ParameterType.PARAMETER_DOUBLE_ARRAY, read_only=True,
+            description="joint angles at start, arm at rest [rad]; empty = all zero"))
+        d("frame_id", "world", ParameterDescriptor(
+            type=ParameterType.PARAMETER_STRING, read_only=True,
+            description="frame of the vibration end-effector points and of the markers"))
+        p = self.get_parameter
+        try:
+            names = self._optional("joint_names") or []
+            self.arm = load_arm_parameter(p("arm_file").value, [str(x) for x in names])
+        except ArmParameterError as exc:
+            self.get_logger().error(f"cannot load the arm: {exc}")
+            raise SimulatorStartError(f"cannot load the arm: {exc}") from None
+        init = self._optional("initial_positions")
+        init = np.zeros(self.arm.n) if not init else np.asarray(init, dtype=float)
+        if init.shape != (self.arm.n,) or not np.all(np.isfinite(init)):
+            msg = f"initial_positions: expected {self.arm.n} finite angles, got {list(init)}"
+            self.get_logger().error(msg)
+            raise SimulatorStartError(msg)
+        self.dt = float(p("step").value)
+        self.rate = float(p("publish_rate").value)
+        self.settle_time = float(p("settle_time").value)
+        self.sample_every = max(1, int(round(float(p("sample_period").value) / self.dt)))
+        self.frame_id = p("frame_id").value
+        self.names = list(self.arm.joint_names)
+        self.sim = CoupledSimulator(self.arm, dt=self.dt, initial_positions=init)
+        self.sim.step(1)  # load the compiled kernels now, not during the first motion
+        self.sim = CoupledSimulator(self.arm, dt=self.dt, initial_positions=init)
+        self.recorder: Optional[MotionRecorder] = None
+        self.motions = 0
+
+        self.pub_joint = self.create_publisher(JointState, "joint_states", 10)
+        self.pub_cmd = self.create_publisher(JointState, "commanded_joint_states", 10)
+        self.pub_vib = self.create_publisher(VibrationState, "vibration", 10)
+        self.pub_markers = self.create_publisher(MarkerArray, "markers", 10)
+        self.pub_summary = self.create_publisher(MotionSummary, "motion_summary", 10)
+        self.sub = self.create_subscription(JointTrajectory, "joint_trajectory",
+                                            self._on_trajectory, 10)
+        self.init_positions = init
+        self.reset_service = self.create_service(Trigger, "reset", self._on_reset)
+        self._t0_wall = time.monotonic()
+        self._t0_stamp = self.get_clock().now().nanoseconds
+        self._steps_done = 0
+        self._last_behind_log = 0.0
+        self.timer = self.create_timer(1.0 / self.rate, self._on_timer)
+        self.get_logger().info(
+            f"simulator ready: arm {self.arm.fingerprint()} ({self.arm.n} joints {self.names}), "
+            f"step {self.dt:g} s ({1.0 / self.dt:.0f} Hz internal), publishing at {self.rate:g} Hz "
+            f"on {self.resolve_topic_name('joint_states')}, trajectories on "
+            f"{self.resolve_topic_name('joint_trajectory')}")
+
+    def _optional(self, name: str):
+        from rclpy.exceptions import ParameterUninitializedException
+
+        try:
+            return self.get_parameter(name).value
+        except ParameterUninitializedException:
+            return None
+
+    # ------------------------------------------------------------------ trajectories
+    def _on_trajectory(self, msg: JointTrajectory) -> None:
+        try:
+            if len(msg.points) == 1:  # a single point: go there from the current command
+                msg = self._prepend_current(msg)
+            traj = trajectory_from_msg(msg, self.names)
+        except ValueError as exc:
+            self.get_logger().error(f"ignored trajectory: {exc}")
+            return
+        if traj.knot_times[0] > 0.0:  # reach the first point from the current commanded state
+            traj = self._from_current(traj)
+        elif traj.knot_times[0] < 0.0:
+            self.get_logger().error("ignored trajectory: first time_from_start is negative")
+            return
+        theta_now = self.sim.commanded()[0]
+        jump = np.max(np.abs(traj.knots[0, :, 0] - theta_now))
+        if jump > 1e-3:
+            self.get_logger().warning(f"trajectory starts {jump:.3g} rad away from the current "
+                                      "commanded position: the command jumps")
+        if self.recorder is not None:
+            self._finish_motion(interrupted=True)
+        self.sim.set_trajectory(traj)
+        self.motions += 1
+        self.recorder = MotionRecorder(self.sim, self.sample_every, traj.duration, self.settle_time)
+        self.get_logger().info(f"executing trajectory {self.motions}: {len(traj.knot_times)} "
+                               f"knots, {traj.duration:.3f} s")
+
+    def _on_reset(self, _request, response):
+        """std_srvs/Trigger ``reset``: the arm at rest at initial_positions (no vibration),
+        nothing commanded; a motion being measured is dropped without a summary.  (The coupled
+        model is undamped: without a reset, a motion's residual vibration lasts forever.)"""
+        self.recorder = None
+        p = self.init_positions
+        knot = np.stack([p, np.zeros_like(p), np.zeros_like(p)], axis=-1)
+        self.sim.set_trajectory(Trajectory([0.0, 1.0], np.stack([knot, knot]), self.names))
+        self.sim.phi[:] = p
+        self.sim.phi_rate[:] = 0.0
+        response.success = True
+        response.message = f"arm at rest at {p.tolist()}"
+        self.get_logger().info(f"reset: {response.message}")
+        return response
+
+    def _from_current(self, traj: Trajectory) -> Trajectory:
+        th, om, al = self.sim.commanded()
+        first = np.stack([th, om, al], axis=-1)[None]
+        return Trajectory(np.concatenate([[0.0], traj.knot_times]),
+                          np.concatenate([first, traj.knots]), traj.joint_names)
+
+    def _prepend_current(self, msg: JointTrajectory) -> JointTrajectory:
+        from trajectory_msgs.msg import JointTrajectoryPoint
+
+        out = JointTrajectory()
+        out.header = msg.header
+        out.joint_names = list(self.names)
+        th = self.sim.commanded()[0]
+        p0 = JointTrajectoryPoint(positions=th.tolist())
+        # the given point keeps its own joint order: reorder to ours
+        pt = msg.points[0]
+        if sorted(msg.joint_names) == sorted(self.names) and len(pt.positions) == len(self.names):
+            idx = [list(msg.joint_names).index(j) for j in self.names]
+            q = JointTrajectoryPoint(time_from_start=pt.time_from_start,
+                                     positions=[pt.positions[i] for i in idx])
+            if len(pt.velocities) == len(idx):
+                q.velocities = [pt.velocities[i] for i in idx]
+            if len(pt.accelerations) == len(idx):
+                q.accelerations = [pt.accelerations[i] for i in idx]
+            out.points = [p0, q]
+            return out
+        return msg  # let trajectory_from_msg report the problem
+
+    # ------------------------------------------------------------------ stepping
+    def _advance(self, steps: int) -> None:
+        """Step the simulator, sampling the running motion every sample_every steps."""
+        while steps > 0:
+            rec = self.recorder
+            if rec is None:
+                self.sim.step(steps)
+                return
+            n = min(steps, rec.steps_to_sample)
+            self.sim.step(n)
+            steps -= n
+            rec.steps_to_sample -= n
+            if rec.steps_to_sample == 0:
+                rec.record()
+            if rec.done:
+                self._finish_motion()
+
+    def _on_timer(self) -> None:
+        target = int((time.monotonic() - self._t0_wall) / self.dt)
+        behind = target - self._steps_done
+        max_chunk = int(0.5 / self.dt)
+        if behind > max_chunk:  # more than 0.5 s behind: log, drop the backlog
+            now = time.monotonic()
+            if now - self._last_behind_log > 5.0:
+                self.get_logger().warning(f"simulation fell {behind * self.dt:.2f} s behind the "
+                                          "wall clock: skipping ahead (CPU overloaded?)")
+                self._last_behind_log = now
+            self._steps_done = target - max_chunk
+            behind = max_chunk
+        if behind > 0:
+            self._advance(behind)
+            self._steps_done += behind
+        self._publish()
+
+    # ------------------------------------------------------------------ output
+    def _stamp(self) -> Time:
+        ns = self._t0_stamp + int(round(self.sim.t * 1e9))
+        return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+    def _publish(self) -> None:
+        s = self.sim
+        stamp = self._stamp()
+        th, om, _ = s.commanded()
+        phi, phid = s.phi.copy(), s.phi_rate.copy()
+        js = JointState(name=self.names, position=phi.tolist(), velocity=phid.tolist())
+        js.header.stamp = stamp
+        self.pub_joint.publish(js)
+        cj = JointState(name=self.names, position=th.tolist(), velocity=om.tolist())
+        cj.header.stamp = stamp
+        self.pub_cmd.publish(cj)
+        delta, delta_rate = phi - th, phid - om
+        pts_cmd = forward_kinematics(self.arm, th)[0]
+        pts_act = forward_kinematics(self.arm, phi)[0]
+        v = VibrationState()
+        v.header.stamp = stamp
+        v.header.frame_id = self.frame_id
+        v.joint_names = self.names
+        v.deflection = delta.tolist()
+        v.deflection_rate = delta_rate.tolist()
+        v.residual_energy = float(residual_energy(self.arm, th, delta, delta_rate))
+        v.end_effector_commanded = Point(x=float(pts_cmd[-1, 0]), y=float(pts_cmd[-1, 1]))
+        v.end_effector_actual = Point(x=float(pts_act[-1, 0]), y=float(pts_act[-1, 1]))
+        v.end_effector_deflection = float(np.linalg.norm(pts_act[-1] - pts_cmd[-1]))
+        self.pub_vib.publish(v)
+        self.pub_markers.publish(self._markers(stamp, pts_cmd, pts_act))
+
+    def _markers(self, stamp, pts_cmd, pts_act) -> MarkerArray:
+        out = MarkerArray()
+        for i, (ns, pts, color) in enumerate((("commanded", pts_cmd, (0.2, 0.4, 1.0, 0.6)),
+                                               ("actual", pts_act, (1.0, 0.3, 0.1, 1.0)))):
+            m = Marker()
+            m.header.stamp = stamp
+            m.header.frame_id = self.frame_id
+            m.ns = ns
+            m.id = i
+            m.type = Marker.LINE_STRIP
+            m.action = Marker.ADD
+            m.pose.orientation.w = 1.0
+            m.scale.x = 0.04
+            m.color = ColorRGBA(r=color[0], g=color[1], b=color[2], a=color[3])
+            m.points = [Point(x=float(x), y=float(y)) for x, y in pts]
+            out.markers.append(m)
+        return out
+
+    def _finish_motion(self, interrupted: bool = False) -> None:
+        rec, self.recorder = self.recorder, None
+        if rec is None or len(rec.t) < 2:
+            return
+        resp = rec.response()
+        m = resp.metrics()
+        s = MotionSummary()
+        s.header.stamp = self._stamp()
+        s.header.frame_id = self.frame_id
+        s.duration = float(rec.duration)
+        s.objective = float(m["J"])
+        s.peak_end_effector_deflection = float(np.max(resp.end_effector_deflection))
+        s.residual_amplitude = float(m["residual_amplitude"])
+        s.residual_energy_final = float(resp.V[-1])
+        self.pub_summary.publish(s)
+        how = "interrupted by a new trajectory" if interrupted else "finished"
+        self.get_logger().info(
+            f"motion {self.motions} {how}: measured J {s.objective:.6g}, peak end-effector "
+            f"deflection {s.peak_end_effector_deflection:.4g} m, residual amplitude "
+            f"{s.residual_amplitude:.4g} m after {resp.t[-1] - rec.duration:.2f} s settle, "
+            f"final V {s.residual_energy_final:.4g} J")
+
+
+def main(args=None) -> int:
+    rc = 0
+    node = None
+    try:
+        rclpy.init(args=args)
+        node = SimulatorNode()
+        rclpy.spin(node)
+    except SimulatorStartError as exc:
+        print(f"flexarm sim: {exc}", flush=True)
+        rc = 1
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return rc
+
+
+if __name__ == "__main__":
+    import sys
+
+    sys.exit(main())
