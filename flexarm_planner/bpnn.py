@@ -284,7 +284,7 @@ def train_bpnn(arm: ArmParameters, starts: np.ndarray, goals: np.ndarray, durati
             loss = loss_fn(net(Xt[idx]), Yt[idx])
             loss.backward()
             opt.step()
-            total += float(loss) * idx.numel()
+            total += float(loss.detach()) * idx.numel()
         sched.step()
         net.eval()
         with torch.no_grad():

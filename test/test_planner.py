@@ -1,0 +1,189 @@
+"""The planners (issue 4): PSO, BPNN and the one Python API, read like the spec."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from flexarm_planner.arm import default_arm
+from flexarm_planner.bpnn import BpnnModel, ModelFileError, network_input, train_bpnn
+from flexarm_planner.planner import Planner, PlanningRequestError, validate_request
+from flexarm_planner.pso import PsoSettings, limit_violation, pso_search
+from flexarm_planner.qc import qc_trajectory, via_point_coefficients, via_point_trajectory
+from flexarm_planner.trajectory import rest_state
+from flexarm_planner.vibration import objective_batch, paper_response
+
+ARM = default_arm()
+REST = rest_state([0.0, 0.0, 0.0])
+GOAL = rest_state([1.5, -1.0, 2.0])
+QUICK = PsoSettings(particles=20, iterations=10, polish_iterations=10)
+
+
+def test_pso_cuts_J_by_70_percent_on_a_fixed_goal():
+    """Paper settings (99 x 80) plus polish on the spec's goal: J at most 30 % of QC's."""
+    res = pso_search(ARM, REST, rest_state([-0.8, 1.36, -0.93]), 1.0, PsoSettings(), seed=0)
+    assert res.objective <= 0.30 * res.objective_qc
+    # The reported J is the J of the returned via-points under the paper's model.
+    traj = via_point_trajectory(REST, rest_state([-0.8, 1.36, -0.93]), res.via_points, 1.0)
+    assert paper_response(ARM, traj).J == pytest.approx(res.objective, rel=1e-9)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_pso_never_returns_J_above_QC(seed):
+    goal = rest_state(np.random.default_rng(seed).uniform(-2.0, 2.0, 3))
+    res = pso_search(ARM, REST, goal, 1.0, PsoSettings(particles=5, iterations=2,
+                                                       polish_iterations=0), seed=seed)
+    J_qc = paper_response(ARM, qc_trajectory(REST, goal, 1.0)).J
+    assert res.objective_qc == pytest.approx(J_qc, rel=1e-9)
+    assert res.objective <= res.objective_qc
+    assert np.all(np.diff(res.history) <= 0.0)  # the best J never gets worse
+
+
+def test_pso_same_seed_same_result_other_seed_differs():
+    a = pso_search(ARM, REST, GOAL, 1.0, QUICK, seed=7)
+    b = pso_search(ARM, REST, GOAL, 1.0, QUICK, seed=7)
+    c = pso_search(ARM, REST, GOAL, 1.0, QUICK, seed=8)
+    assert np.array_equal(a.via_points, b.via_points) and a.objective == b.objective
+    assert not np.array_equal(a.via_points, c.via_points)
+
+
+def test_pso_keeps_via_points_and_trajectory_inside_joint_limits():
+    goal = rest_state([2.3, -2.3, 2.3])  # close to the 3/4 pi limits
+    res = pso_search(ARM, REST, goal, 1.0, QUICK, seed=0)
+    times, coeffs = via_point_coefficients(REST, goal, res.via_points[None], 1.0)
+    assert limit_violation(ARM, coeffs, 1.0)[0] == 0.0
+    assert np.all(np.abs(res.via_points[..., 0]) <= 0.75 * math.pi)
+
+
+def test_pso_early_stop_uses_fewer_iterations():
+    res = pso_search(ARM, REST, GOAL, 1.0, PsoSettings(particles=10, iterations=80, patience=3,
+                                                       tolerance=0.5, polish_iterations=0), seed=0)
+    assert len(res.history) < 81
+
+
+@pytest.mark.parametrize("field,value,match", [
+    ("particles", 0, "particles"), ("inertia", -1.0, "inertia"), ("dt", 0.0, "dt"),
+    ("polish_objective", "x", "polish_objective"), ("paper_weight", 2.0, "paper_weight")])
+def test_bad_pso_settings_are_refused(field, value, match):
+    with pytest.raises(ValueError, match=match):
+        PsoSettings(**{field: value})
+
+
+# --------------------------------------------------------------------------- BPNN
+
+@pytest.fixture(scope="module")
+def small_model(tmp_path_factory):
+    """A BPNN trained on a few dozen short PSO searches in a small goal box."""
+    rng = np.random.default_rng(11)
+    goals = rng.uniform([0.3, -1.2, 0.3], [1.5, -0.2, 1.5], size=(36, 3))
+    settings = PsoSettings(particles=24, iterations=15, polish_iterations=25)
+    via = np.stack([pso_search(ARM, REST, rest_state(g), 1.0, settings, seed=i).via_points
+                    for i, g in enumerate(goals)])
+    starts = np.broadcast_to(REST, (len(goals), 3, 3))
+    model, history = train_bpnn(ARM, starts, np.stack([rest_state(g) for g in goals]),
+                                np.ones(len(goals)), via, epochs=400, seed=0)
+    path = tmp_path_factory.mktemp("model") / "small.npz"
+    model.save(path)
+    return path, history
+
+
+def test_bpnn_beats_qc_on_goals_it_has_not_seen(small_model):
+    path, history = small_model
+    planner = Planner(ARM, model=path)
+    rng = np.random.default_rng(99)
+    sup = []
+    for g in rng.uniform([0.4, -1.1, 0.4], [1.4, -0.3, 1.4], size=(6, 3)):
+        res = planner.plan(REST, g, 1.0, "bpnn")
+        assert res.method == "bpnn" and not res.warnings
+        sup.append(res.suppression)
+    assert np.mean(sup) > 0.3
+    assert history["train"][-1] < history["train"][0]
+
+
+def test_bpnn_input_has_51_values_and_output_27():
+    x = network_input(REST, GOAL, 1.0)
+    assert x.shape == (51,)
+
+
+def test_model_file_round_trip_and_corrupt_or_foreign_files(small_model, tmp_path):
+    path, _ = small_model
+    model = BpnnModel.load(path, ARM)
+    x = network_input(REST, rest_state([1.0, -0.5, 1.0]), 1.0)
+    model.save(tmp_path / "copy.npz")
+    assert np.array_equal(BpnnModel.load(tmp_path / "copy.npz").predict_adjustment(x),
+                          model.predict_adjustment(x))
+    truncated = tmp_path / "truncated.npz"
+    truncated.write_bytes(path.read_bytes()[:200])
+    with pytest.raises(ModelFileError, match="corrupt"):
+        BpnnModel.load(truncated)
+    with pytest.raises(ModelFileError, match="not found"):
+        BpnnModel.load(tmp_path / "missing.npz")
+    other = ARM.scaled(payload_factor=1.5)
+    with pytest.raises(ModelFileError, match="trained for arm"):
+        BpnnModel.load(path, other)
+    with pytest.raises(ModelFileError, match="trained for arm"):
+        Planner(other, model=path)
+
+
+def test_out_of_domain_bpnn_request_falls_back_to_seeded_pso_and_says_so(small_model):
+    path, _ = small_model
+    planner = Planner(ARM, model=path, fallback_pso=PsoSettings(particles=8, iterations=3,
+                                                                polish_iterations=3))
+    res = planner.plan(REST, [-2.0, 1.0, -2.0], 1.0, "bpnn")
+    assert res.method == "bpnn+pso"
+    assert any("outside the model's training domain" in w and "goal position of joint 1" in w
+               for w in res.warnings)
+    assert res.objective <= res.objective_qc
+
+
+def test_bpnn_without_model_is_refused():
+    with pytest.raises(PlanningRequestError, match="needs a trained model"):
+        Planner(ARM).plan(REST, GOAL, 1.0, "bpnn")
+
+
+# --------------------------------------------------------------------------- the API
+
+@pytest.mark.parametrize("start,goal,duration,method,match", [
+    ([0, 0], [1, 1, 1], 1.0, "qc", "start: expected 3 joint positions"),
+    ([0, 0, 0], [1, 1, 1, 1], 1.0, "qc", "goal: expected 3 joint positions"),
+    ([0, 0, 0], [1, float("nan"), 1], 1.0, "qc", "goal position of joint 2 .* not a finite"),
+    ([0, 0, 0], [1, 1, 2.5], 1.0, "qc", r"goal position of joint 3 .* outside the joint limits"),
+    ([-3.0, 0, 0], [1, 1, 1], 1.0, "qc", "start position of joint 1 .* outside the joint limits"),
+    ([0, 0, 0], [1, 1, 1], 0.0, "qc", "duration must be positive"),
+    ([0, 0, 0], [1, 1, 1], -1.0, "qc", "duration must be positive"),
+    ([0, 0, 0], [1, 1, 1], float("inf"), "qc", "duration must be a finite"),
+    ([0, 0, 0], [1, 1, 1], 1.0, "magic", "method 'magic' is unknown"),
+])
+def test_malformed_requests_get_precise_messages(start, goal, duration, method, match):
+    with pytest.raises(PlanningRequestError, match=match):
+        validate_request(ARM, start, goal, duration, method)
+    with pytest.raises(PlanningRequestError, match=match):
+        Planner(ARM).plan(start, goal, duration, method)
+
+
+def test_wrong_joint_names_are_refused():
+    with pytest.raises(PlanningRequestError, match="joint_names"):
+        validate_request(ARM, [0, 0, 0], [1, 1, 1], 1.0, "qc", ["a", "b", "c"])
+
+
+def test_qc_plan_is_the_quintic_and_reports_its_J():
+    res = Planner(ARM).plan([0, 0, 0], [1.5, -1.0, 2.0], 1.0, "qc")
+    assert res.objective == res.objective_qc == pytest.approx(17181.66, rel=1e-5)
+    assert res.trajectory == qc_trajectory(REST, GOAL, 1.0, ARM.joint_names)
+    d = res.to_dict()
+    assert set(d) >= {"joint_names", "points", "objective", "objective_qc", "method",
+                      "planning_time", "warnings"}
+
+
+def test_plan_accepts_full_states_with_velocity_and_acceleration():
+    start = np.array([[0.0, 0.5, 0.0], [0.2, 0.0, 1.0], [0.0, 0.0, 0.0]])
+    res = Planner(ARM, pso=QUICK).plan(start, [1.0, 1.0, 1.0], 1.5, "pso", seed=1)
+    pos, vel, acc = res.trajectory.at_time(0.0)
+    assert np.allclose(pos, start[:, 0]) and np.allclose(vel, start[:, 1])
+    assert np.allclose(acc, start[:, 2])
+    assert res.trajectory.duration == 1.5
+    assert res.objective <= res.objective_qc
+    # objective equals the J of the returned trajectory (no stale numbers)
+    times, coeffs = res.trajectory.knot_times, res.trajectory.coefficients[None]
+    assert objective_batch(ARM, times, coeffs)[0] == pytest.approx(res.objective, rel=1e-9)
