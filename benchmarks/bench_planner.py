@@ -1,0 +1,187 @@
+"""Planner benchmark (issue 7): prints a table, asserts nothing.
+
+    PYTHONPATH=. .venv/bin/python benchmarks/bench_planner.py [--quick] [--goals 20] [--model PATH]
+
+Pinned to one core with one thread; compiled kernels are warmed up first.
+  1. One PSO search, paper settings (99 particles x 80 iterations) at 1 ms, with the planner's
+     default L-BFGS-B polish (60 iterations) and without (the paper's plain PSO): median of 5.
+     Target: <= 3 s.
+  2. Mean suppression of J vs QC over the evaluation goals (20, seed 2020) with ``pso`` through
+     the Planner (which answers QC when a plan leaves the joint limits), under the paper model
+     and in the coupled simulator (1e-4 s); also the raw search result before that check.
+     Target: >= 80 % under the paper model.
+  3. One BPNN plan in process (Planner.plan(method="bpnn"): validation, network, J of the plan
+     and of QC), median over 200 calls.  Uses models/default.npz if present, else trains a tiny
+     model on a few short PSO searches (says so; its suppression means nothing).
+     Target: median < 1 ms.
+"""
+from __future__ import annotations
+
+import os
+
+for _var in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ[_var] = "1"
+
+import argparse  # noqa: E402
+import sys  # noqa: E402
+import tempfile  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+PINNED = "no (sched_setaffinity unavailable)"
+if hasattr(os, "sched_setaffinity"):
+    try:
+        _core = min(os.sched_getaffinity(0))
+        os.sched_setaffinity(0, {_core})
+        PINNED = f"core {_core}"
+    except OSError as exc:  # pragma: no cover
+        PINNED = f"no ({exc})"
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from flexarm_planner.arm import default_arm  # noqa: E402
+from flexarm_planner.evaluation import EVAL_SEED, evaluation_goals  # noqa: E402
+from flexarm_planner.planner import Planner, default_model_path  # noqa: E402
+from flexarm_planner.pso import PsoSettings, pso_search  # noqa: E402
+from flexarm_planner.qc import qc_trajectory, via_point_trajectory  # noqa: E402
+from flexarm_planner.trajectory import rest_state  # noqa: E402
+from flexarm_planner.vibration import paper_response  # noqa: E402
+from flexarm_sim.coupled import simulate  # noqa: E402
+
+
+def _cpu_name() -> str:
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return "unknown CPU"
+
+
+def _tiny_model(arm, path: Path) -> Path:
+    from flexarm_planner.bpnn import train_bpnn
+
+    rng = np.random.default_rng(7)
+    goals = rng.uniform(arm.lower, arm.upper, size=(12, arm.n))
+    starts = np.stack([rest_state(np.zeros(arm.n))] * len(goals))
+    ends = np.stack([rest_state(g) for g in goals])
+    short = PsoSettings(particles=20, iterations=10, polish_iterations=5)
+    via = np.stack([pso_search(arm, s, g, 1.0, short, seed=i).via_points
+                    for i, (s, g) in enumerate(zip(starts, ends))])
+    z = np.zeros((arm.n, 3))
+    lo, hi = z.copy(), z.copy()
+    lo[:, 0], hi[:, 0] = arm.lower, arm.upper
+    domain = {"start_lower": z, "start_upper": z, "goal_lower": lo, "goal_upper": hi,
+              "duration_lower": 1.0, "duration_upper": 1.0}
+    model, _ = train_bpnn(arm, starts, ends, np.ones(len(goals)), via, epochs=100, domain=domain)
+    model.save(path)
+    return path
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="fewer repeats and goals (smoke run)")
+    ap.add_argument("--goals", type=int, default=None, help="goals for the suppression figure (20)")
+    ap.add_argument("--model", default=None, help="BPNN model (default models/default.npz)")
+    args = ap.parse_args()
+    reps_pso, n_goals, reps_bpnn = (1, 3, 50) if args.quick else (5, 20, 200)
+    if args.goals:
+        n_goals = args.goals
+    arm = default_arm()
+    start, goal = rest_state(np.zeros(3)), rest_state([1.5, -1.0, 2.0])
+
+    # warm-up
+    pso_search(arm, start, goal, 1.0, PsoSettings(particles=4, iterations=1, polish_iterations=1))
+    qc = qc_trajectory(start, goal, 1.0)
+    paper_response(arm, qc)
+    simulate(arm, qc, dt=1e-4, record_every=10)
+
+    # 1. PSO search time, paper settings
+    rows = []
+    for label, settings in (("99 x 80 + 60 polish (planner default)", PsoSettings()),
+                            ("99 x 80, no polish (paper's plain PSO)",
+                             PsoSettings(polish_iterations=0))):
+        times, supp = [], []
+        for i in range(reps_pso):
+            t = time.perf_counter()
+            r = pso_search(arm, start, goal, 1.0, settings, seed=i)
+            times.append(time.perf_counter() - t)
+            supp.append(r.suppression)
+        med = float(np.median(times))
+        rows.append((f"PSO search {label}, median of {reps_pso}", f"{med:8.2f} s", "<= 3 s",
+                     med <= 3.0))
+        rows.append((f"  its suppression on [1.5, -1, 2] (median)", f"{100 * np.median(supp):8.1f} %",
+                     "(info)", None))
+
+    # 2. PSO suppression over the evaluation goals
+    planner = Planner(arm)
+    goals = evaluation_goals(arm, n_goals, EVAL_SEED)
+    sp, sc, raw, fallbacks = [], [], [], 0
+    t_all = time.perf_counter()
+    for i, g in enumerate(goals):
+        res = planner.plan(np.zeros(3), g, 1.0, "pso", seed=EVAL_SEED + i)
+        fallbacks += res.method != "pso"
+        q = qc_trajectory(rest_state(np.zeros(3)), rest_state(g), 1.0)
+        jq_p, jq_c = paper_response(arm, q).J, simulate(arm, q, dt=1e-4, record_every=10).J
+        sp.append(1 - paper_response(arm, res.trajectory).J / jq_p)
+        sc.append(1 - simulate(arm, res.trajectory, dt=1e-4, record_every=10).J / jq_c)
+        r = pso_search(arm, rest_state(np.zeros(3)), rest_state(g), 1.0, seed=EVAL_SEED + i)
+        raw.append(r.suppression)
+    t_all = time.perf_counter() - t_all
+    rows += [
+        (f"PSO (planner) mean suppression, paper model, {n_goals} goals",
+         f"{100 * np.mean(sp):8.1f} %", ">= 80 %", np.mean(sp) >= 0.80),
+        ("  median", f"{100 * np.median(sp):8.1f} %", "(info)", None),
+        (f"PSO (planner) mean suppression, coupled simulator", f"{100 * np.mean(sc):8.1f} %",
+         "(info; issue: >= 80 %)", None),
+        ("  goals answered with QC (plan left the joint limits)", f"{fallbacks:8d}", "(info)", None),
+        ("raw pso_search mean suppression, paper model", f"{100 * np.mean(raw):8.1f} %",
+         "(info)", None),
+        ("  wall time of part 2", f"{t_all:8.1f} s", "(info)", None),
+    ]
+
+    # 3. BPNN plan time
+    path = Path(args.model) if args.model else default_model_path()
+    note = f"model {path}"
+    tmp = None
+    if not path.is_file():
+        tmp = tempfile.TemporaryDirectory()
+        path = _tiny_model(arm, Path(tmp.name) / "tiny.npz")
+        note = "no models/default.npz: a TINY model trained here (timing only)"
+    bp = Planner(arm, model=path)
+    g = goals[0]
+    bp.plan(np.zeros(3), g, 1.0, "bpnn")
+    ts, inner = [], []
+    for i in range(reps_bpnn):
+        gi = goals[i % len(goals)]
+        t = time.perf_counter()
+        r = bp.plan(np.zeros(3), gi, 1.0, "bpnn")
+        ts.append(time.perf_counter() - t)
+        inner.append(r.planning_time)
+    med = float(np.median(ts))
+    rows += [(f"BPNN plan in process, median of {reps_bpnn}", f"{med * 1e3:8.3f} ms", "< 1 ms",
+              med < 1e-3),
+             ("  p90", f"{np.percentile(ts, 90) * 1e3:8.3f} ms", "(info)", None),
+             (f"  ({note})", "", "", None)]
+    if tmp is not None:
+        tmp.cleanup()
+
+    print("flexarm planner benchmark")
+    print(f"  CPU: {_cpu_name()}; pinned: {PINNED}; NUMBA_NUM_THREADS="
+          f"{os.environ['NUMBA_NUM_THREADS']}; python {sys.version.split()[0]}")
+    print()
+    w = max(len(r[0]) for r in rows)
+    print(f"  {'figure':<{w}}  {'measured':>12}  {'target':<22} result")
+    print(f"  {'-' * w}  {'-' * 12}  {'-' * 22} ------")
+    for name, val, target, ok in rows:
+        word = "" if ok is None else ("PASS" if ok else "FAIL")
+        print(f"  {name:<{w}}  {val:>12}  {target:<22} {word}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
