@@ -143,7 +143,7 @@ class NodeProcess:
     def output_unlocked(self) -> str:
         return "\n".join(self.lines)
 
-    def stop(self, timeout: float = 10.0) -> int:
+    def stop(self, timeout: float = 5.0) -> int:
         if self.proc.poll() is None:
             self.proc.terminate()
             try:

@@ -106,3 +106,31 @@ def test_roundtrip_pytest_process_client(node_starter):
         node.destroy_node()
     finally:
         rclpy.shutdown(context=ctx)
+
+
+def _igmp_groups():
+    """{device: set of IPv4 multicast groups joined}, from /proc/net/igmp (Linux)."""
+    groups, dev = {}, None
+    with open("/proc/net/igmp") as f:
+        next(f)
+        for line in f:
+            if not line.startswith("\t\t"):
+                dev = line.split()[1]
+                groups.setdefault(dev, set())
+            else:
+                hexaddr = line.split()[0]  # little-endian hex
+                b = bytes.fromhex(hexaddr)[::-1]
+                groups[dev].add(".".join(str(x) for x in b))
+    return groups
+
+
+@pytest.mark.skipif(not os.path.exists("/proc/net/igmp"), reason="needs Linux /proc/net/igmp")
+def test_dds_joins_no_multicast_off_loopback(node_starter):
+    """With LOCALHOST discovery Fast DDS must not join its discovery multicast group
+    (239.255.0.1) on any network interface: discovery stays on 127.0.0.1 unicast."""
+    node_starter(SERVER, _service_name())
+    for dev, groups in _igmp_groups().items():
+        if dev == "lo":
+            continue
+        dds = {g for g in groups if g.startswith("239.255.")}
+        assert not dds, f"DDS multicast group(s) {dds} joined on {dev}"
