@@ -1,9 +1,16 @@
-# Planner node parameters (placeholders until the planner node lands; see issue 6).
+# Planner node parameters (flexarm_planner/node.py; README "ROS nodes and commands").
+# Node `planner` in namespace /flexarm; all are read-only, set at start.
 /**:
   ros__parameters:
-    planner:
-      model_file: ""            # trained BPNN model (models/...); "" = none (bpnn falls back to qc)
-      default_method: bpnn      # qc | pso | bpnn, used when a request's method is empty
-      pso:
-        particles: 99
-        iterations: 80
+    model_file: ""            # trained BPNN model (.npz); "" = shipped models/default.npz
+                              # (bpnn disabled with a warning while it does not exist); "none" = no model
+    default_method: bpnn      # qc | pso | bpnn, used when a request's method is empty
+    pso:
+      particles: 99
+      iterations: 80
+      inertia: 0.7298
+      cognitive: 1.49618
+      social: 1.49618
+      polish_iterations: 100
+    max_concurrent_pso: 2     # more simultaneous PSO requests are refused as "busy"
+    executor_threads: 6

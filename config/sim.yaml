@@ -1,6 +1,9 @@
-# Simulator node parameters (placeholders until the simulator node lands; see issue 6).
+# Simulator node parameters (flexarm_sim/node.py; README "ROS nodes and commands").
+# Node `sim` in namespace /flexarm; all are read-only, set at start.
 /**:
   ros__parameters:
-    sim:
-      step: 0.001               # s, integration step of the coupled model
-      publish_rate: 100.0       # Hz, VibrationState publish rate
+    step: 0.0001              # s, RK4 step of the coupled model (10 kHz; 1e-3 damps the 529 rad/s mode)
+    publish_rate: 100.0       # Hz, joint_states / commanded_joint_states / vibration / markers
+    settle_time: 1.0          # s simulated after each motion before motion_summary
+    sample_period: 0.001      # s, sampling of the measured J and deflections
+    frame_id: world

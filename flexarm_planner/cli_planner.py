@@ -14,23 +14,23 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--pso-iterations", type=int, metavar="N", help="parameter pso.iterations")
     parser.add_argument("--pso-polish", type=int, metavar="N",
                         help="parameter pso.polish_iterations")
-    parser.add_argument("ros_args", nargs=argparse.REMAINDER,
+    parser.add_argument("--ros-args", dest="ros_args", nargs=argparse.REMAINDER, default=[],
                         help="further ROS arguments after --ros-args (e.g. -p name:=value, -r "
                              "__ns:=/other)")
 
 
 def ros_arguments(args: argparse.Namespace, mapping: dict[str, str]) -> list[str]:
-    """['--ros-args', '-p', 'param:=value', ...] from the CLI options in ``mapping``, plus the
-    user's own trailing ROS arguments."""
-    out = ["--ros-args"]
+    """['--ros-args', <the user's --ros-args ...>, '-p', 'param:=value', ...]: the explicit CLI
+    options come last, so they win over a --params-file given after --ros-args."""
+    extra = list(getattr(args, "ros_args", None) or [])
+    if extra and extra[0] == "--ros-args":
+        extra = extra[1:]
+    out = ["--ros-args"] + extra
     for opt, param in mapping.items():
         value = getattr(args, opt, None)
         if value is not None:
             out += ["-p", f"{param}:={value}"]
-    extra = list(getattr(args, "ros_args", None) or [])
-    if extra and extra[0] == "--ros-args":
-        extra = extra[1:]
-    return out + extra
+    return out
 
 
 def run(args: argparse.Namespace) -> int:

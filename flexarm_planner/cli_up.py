@@ -36,8 +36,13 @@ def start_nodes(arm=None, model=None, method=None, env=None, **popen) -> list[su
     return [subprocess.Popen(sim, env=env, **popen), subprocess.Popen(planner, env=env, **popen)]
 
 
-def stop_nodes(procs: list[subprocess.Popen], timeout: float = 10.0) -> None:
-    """SIGINT (a clean rclpy shutdown) to each child still running, then wait; kill stragglers."""
+def stop_nodes(procs: list[subprocess.Popen], timeout: float = 10.0, grace: float = 0.0) -> None:
+    """Let the children exit on their own for ``grace`` s (after a terminal Ctrl-C they got the
+    SIGINT already; a second one makes rclpy log errors), then SIGINT (a clean rclpy shutdown)
+    each child still running and wait; kill stragglers."""
+    deadline = time.monotonic() + grace
+    while grace > 0 and time.monotonic() < deadline and any(p.poll() is None for p in procs):
+        time.sleep(0.05)
     for p in procs:
         if p.poll() is None:
             try:
@@ -65,10 +70,11 @@ def run(args: argparse.Namespace) -> int:
             time.sleep(0.2)
         rc = next(p.returncode for p in procs if p.poll() is not None) or 0
         print(f"flexarm up: a node exited with code {rc}; stopping the other", file=sys.stderr)
+        stop_nodes(procs, grace=2.0)
     except KeyboardInterrupt:
         # The children got the same SIGINT from the terminal; give them time to shut down.
         try:
-            stop_nodes(procs)
+            stop_nodes(procs, grace=10.0)
         except KeyboardInterrupt:
             for p in procs:
                 p.kill()

@@ -151,6 +151,7 @@ class PlannerNode(Node):
     # ------------------------------------------------------------------ parameters
     def _declare_parameters(self) -> None:
         d = self.declare_parameter
+        dp = PsoSettings()  # defaults of the core
         str_t = ParameterType.PARAMETER_STRING
         d("arm_file", default_arm_file(), ParameterDescriptor(
             type=str_t, read_only=True,
@@ -166,12 +167,12 @@ class PlannerNode(Node):
             type=str_t, read_only=True,
             description="method used when a request's method is empty: " + " | ".join(METHODS),
             additional_constraints="one of " + ", ".join(METHODS)))
-        d("pso.particles", 99, _int_desc("PSO swarm size (paper: 99)", 1, 10000, True))
-        d("pso.iterations", 80, _int_desc("PSO iterations (paper: 80)", 1, 100000, True))
-        d("pso.inertia", 0.7298, _float_desc("PSO inertia weight w (eq. 55)", 0.0, 2.0, True))
-        d("pso.cognitive", 1.49618, _float_desc("PSO cognitive factor c1 (eq. 55)", 0.0, 5.0, True))
-        d("pso.social", 1.49618, _float_desc("PSO social factor c2 (eq. 55)", 0.0, 5.0, True))
-        d("pso.polish_iterations", 60, _int_desc(
+        d("pso.particles", dp.particles, _int_desc("PSO swarm size (paper: 99)", 1, 10000, True))
+        d("pso.iterations", dp.iterations, _int_desc("PSO iterations (paper: 80)", 1, 100000, True))
+        d("pso.inertia", dp.inertia, _float_desc("PSO inertia weight w (eq. 55)", 0.0, 2.0, True))
+        d("pso.cognitive", dp.cognitive, _float_desc("PSO cognitive factor c1 (eq. 55)", 0.0, 5.0, True))
+        d("pso.social", dp.social, _float_desc("PSO social factor c2 (eq. 55)", 0.0, 5.0, True))
+        d("pso.polish_iterations", dp.polish_iterations, _int_desc(
             "L-BFGS-B polish iterations after the swarm (0 = plain PSO)", 0, 10000, True))
         d("max_concurrent_pso", 2, _int_desc(
             "PSO searches run at once; more are refused as busy (quick requests stay served)",

@@ -9,7 +9,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rate", type=float, metavar="HZ", help="parameter publish_rate")
     parser.add_argument("--step", type=float, metavar="S", help="parameter step (default 1e-4)")
     parser.add_argument("--settle-time", type=float, metavar="S", help="parameter settle_time")
-    parser.add_argument("ros_args", nargs=argparse.REMAINDER,
+    parser.add_argument("--ros-args", dest="ros_args", nargs=argparse.REMAINDER, default=[],
                         help="further ROS arguments after --ros-args (e.g. -p name:=value)")
 
 

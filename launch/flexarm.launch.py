@@ -18,15 +18,17 @@ def generate_launch_description():
         Node(
             package="flexarm",
             executable="flexarm_planner_node",
-            name="flexarm_planner",
+            name="planner",
+            namespace="flexarm",
             output="screen",
-            parameters=[arm, os.path.join(config, "planner.yaml")],
+            parameters=[{"arm_file": arm}, os.path.join(config, "planner.yaml")],
         ),
         Node(
             package="flexarm",
             executable="flexarm_sim_node",
-            name="flexarm_sim",
+            name="sim",
+            namespace="flexarm",
             output="screen",
-            parameters=[arm, os.path.join(config, "sim.yaml")],
+            parameters=[{"arm_file": arm}, os.path.join(config, "sim.yaml")],
         ),
     ])
