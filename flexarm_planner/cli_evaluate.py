@@ -3,7 +3,7 @@ robustness study; writes a report folder (README.md, results.json, PNG figures).
 
     flexarm evaluate [--goals 20] [--seed 2020] [--model PATH] [--methods qc,pso,bpnn,zv,zvd,zv_mm]
                      [--pso-particles 99 --pso-iterations 80 --pso-polish 60] [--out report/]
-                     [--robustness | --no-robustness] [--factors -0.2,-0.1,0.1,0.2] [--workers 2]
+                     [--robustness | --no-robustness] [--factors -0.2 -0.1 0.1 0.2] [--workers 2]
 """
 from __future__ import annotations
 
@@ -11,13 +11,6 @@ import argparse
 import shlex
 import sys
 from pathlib import Path
-
-
-def _floats(text: str) -> tuple[float, ...]:
-    try:
-        return tuple(float(x) for x in text.split(",") if x.strip())
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from None
 
 
 def _methods(text: str) -> tuple[str, ...]:
@@ -51,8 +44,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", default="report", help="report folder (default report/)")
     parser.add_argument("--robustness", action=argparse.BooleanOptionalAction, default=True,
                         help="stiffness/payload robustness study (default on)")
-    parser.add_argument("--factors", type=_floats, default=DEFAULT_FACTORS,
-                        help="relative errors of the robustness study (default -0.2,-0.1,0.1,0.2)")
+    parser.add_argument("--factors", type=float, nargs="+", default=DEFAULT_FACTORS,
+                        metavar="E",
+                        help="relative errors of the robustness study (default -0.2 -0.1 0.1 0.2)")
     parser.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
     parser.add_argument("--sample", type=int, default=1,
                         help="goal number (1-based) shown in the per-sample figures (default 1)")

@@ -10,8 +10,8 @@ Protocol (spec "The paper's results to beat"):
   ``numpy.random.default_rng(seed)``, default seed :data:`EVAL_SEED` = 2020.  The trainer
   (issue 5, spec "BPNN") uses the 7^3 grid over the joint-limit box plus random goals drawn
   with seed :data:`TRAINING_SEED` = 0; the evaluation refuses seed 0 and asserts that no goal
-  lies within ``GRID_TOLERANCE`` rad (max-norm) of a grid point or of the first
-  :data:`TRAINING_RANDOM_GOALS` seed-0 draws (:func:`evaluation_goals`).
+  lies within ``GRID_TOLERANCE`` rad (max-norm) of a grid point or of a goal of the trainer's
+  default sample plan (:func:`training_goals`, :func:`evaluation_goals`).
 * Every motion: from rest at 0 to rest at the goal in ``duration`` = 1 s.
 * Methods: ``qc``, ``pso``, ``bpnn`` (the :class:`~flexarm_planner.planner.Planner`), and the
   input-shaping peers ``zv``, ``zvd`` (the QC quintic shaped per joint, see
@@ -44,7 +44,7 @@ from .arm import ArmParameters, default_arm
 from .pso import PsoSettings
 
 __all__ = ["EVAL_SEED", "TRAINING_SEED", "ALL_METHODS", "DEFAULT_METHODS", "PLANNER_METHODS",
-           "SHAPED_METHODS", "EvaluationConfig", "evaluation_goals", "perturbations",
+           "SHAPED_METHODS", "EvaluationConfig", "evaluation_goals", "training_goals", "perturbations",
            "run_evaluation", "sample_histories", "summarise"]
 
 #: Seed of the evaluation goals (disjoint from the trainer's).
@@ -116,24 +116,42 @@ def _training_grid(arm: ArmParameters, points: int) -> list[np.ndarray]:
     return [np.linspace(lo, hi, points) for lo, hi in zip(arm.lower, arm.upper)]
 
 
+def training_goals(arm: ArmParameters) -> np.ndarray:
+    """Goal positions of the trainer's default sample plan (7^3 grid + 300 random, seed 0).
+
+    Taken from :class:`flexarm_planner.trainer.database.SamplePlan` when the trainer is
+    installed; otherwise rebuilt the same way (grid by ``linspace``, random goals by
+    ``default_rng([0, 1])``)."""
+    try:
+        from .trainer.database import SamplePlan
+
+        return np.stack([s.goal[:, 0] for s in SamplePlan(seed=TRAINING_SEED).samples(arm)])
+    except ImportError:  # pragma: no cover - trainer not present
+        axes = _training_grid(arm, TRAINING_GRID_POINTS)
+        mesh = np.meshgrid(*axes, indexing="ij")
+        grid = np.stack([m.ravel() for m in mesh], axis=-1)
+        rnd = np.random.default_rng([TRAINING_SEED, 1]).uniform(
+            arm.lower, arm.upper, size=(TRAINING_RANDOM_GOALS, arm.n))
+        return np.concatenate([grid, rnd])
+
+
 def evaluation_goals(arm: ArmParameters, count: int, seed: int = EVAL_SEED) -> np.ndarray:
     """``count`` goals (count, n), uniform in the joint-limit box, disjoint from the training set.
 
+    Drawn with ``default_rng(seed)`` (the trainer draws with ``default_rng([seed, 1])``).
     Raises ValueError for the training seed; AssertionError if a goal falls within
-    GRID_TOLERANCE of a training grid point or of a seed-0 training draw."""
+    GRID_TOLERANCE (max-norm) of a training grid point or of a training goal."""
     if seed == TRAINING_SEED:
         raise ValueError(f"seed {seed} is the trainer's seed: evaluation goals must be held out")
     goals = np.random.default_rng(seed).uniform(arm.lower, arm.upper, size=(count, arm.n))
     grid = _training_grid(arm, TRAINING_GRID_POINTS)
-    # distance of each coordinate to the nearest grid value; a goal is on the grid only if
-    # every coordinate is (max-norm distance to the nearest grid point)
+    # a goal is on the grid only if every coordinate is near a grid value
     near = np.stack([np.min(np.abs(goals[:, j, None] - grid[j][None, :]), axis=1)
                      for j in range(arm.n)], axis=1)
     assert np.all(near.max(axis=1) > GRID_TOLERANCE), "an evaluation goal coincides with a grid point"
-    train = np.random.default_rng(TRAINING_SEED).uniform(arm.lower, arm.upper,
-                                                         size=(TRAINING_RANDOM_GOALS, arm.n))
+    train = training_goals(arm)
     d = np.max(np.abs(goals[:, None, :] - train[None, :, :]), axis=-1)
-    assert np.all(d > GRID_TOLERANCE), "an evaluation goal coincides with a seed-0 training goal"
+    assert np.all(d > GRID_TOLERANCE), "an evaluation goal coincides with a training goal"
     return goals
 
 

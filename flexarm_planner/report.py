@@ -8,7 +8,8 @@ Writes into one folder:
   ``joints_<method>.png`` (Fig. 15/16 QC, 19/20 PSO, 24/25 BPNN: commanded vs actual joint
   angles and joint deflection), ``end_effector_<method>.png`` (Fig. 17/18, 21/22, 26/27: path
   and deflection), ``fig30_suppression_per_sample.png``, ``fig31_average_performance.png``,
-  ``fig23_bpnn_loss.png`` (from ``<model stem>_loss.csv``, columns epoch,train,val) and
+  ``fig23_bpnn_loss.png`` (from ``<model stem>_loss.csv``, columns epoch,train_loss,val_loss as
+  ``flexarm train`` writes them; epoch,train,val also read) and
   ``robustness.png``.
 No ROS imports.
 """
@@ -51,6 +52,10 @@ def figure_names(methods) -> list[str]:
         names += [f"joints_{m}.png", f"end_effector_{m}.png"]
     return names + ["fig30_suppression_per_sample.png", "fig31_average_performance.png",
                     "robustness.png"]
+
+
+def _finite(x) -> bool:
+    return x is not None and math.isfinite(x)
 
 
 def _pct(x: float | None, digits: int = 1) -> str:
@@ -215,8 +220,12 @@ def _fig_loss(plt, csv_path, path) -> str | None:
     with open(csv_path, newline="") as fh:
         for row in csv.DictReader(fh):
             ep.append(float(row["epoch"]))
-            tr.append(float(row["train"]))
-            va.append(float(row["val"]) if row.get("val") not in (None, "") else np.nan)
+            t = row.get("train", row.get("train_loss"))
+            v = row.get("val", row.get("val_loss"))
+            if t is None:
+                return f"loss curve CSV {csv_path} has no train/train_loss column"
+            tr.append(float(t))
+            va.append(float(v) if v not in (None, "") else np.nan)
     if not ep:
         return f"loss curve CSV {csv_path} is empty"
     fig, ax = plt.subplots(figsize=(7, 4))
@@ -245,10 +254,10 @@ def _fig_robustness(plt, result, methods, path):
             sup, amp = [], []
             for c in cases:
                 if c["name"] == "nominal":
-                    sup.append(summ[m]["coupled"]["mean_suppression"])
+                    sup.append(summ[m]["coupled"]["median_suppression"])
                     amp.append(summ[m]["coupled"]["mean_residual_amplitude"])
                 else:
-                    sup.append(rob[c["name"]][m]["coupled_mean_suppression"])
+                    sup.append(rob[c["name"]][m]["coupled_median_suppression"])
                     amp.append(rob[c["name"]][m]["coupled_mean_residual_amplitude"])
             if m != "qc":
                 ax[0, col].plot(x, 100 * np.asarray(sup, float), "o-", label=LABELS.get(m, m),
@@ -256,7 +265,12 @@ def _fig_robustness(plt, result, methods, path):
             ax[1, col].plot(x, 1000 * np.asarray(amp, float), "o-", label=LABELS.get(m, m),
                             color=COLORS.get(m))
         ax[0, col].set_title(f"{kind} error (simulated arm vs planning model)")
-        ax[0, col].set_ylabel("mean suppression of J vs QC (%)")
+        ax[0, col].set_ylabel("median suppression of J vs QC (%)")
+        lo = ax[0, col].get_ylim()[0]
+        if lo < -100:
+            ax[0, col].set_ylim(-100, 105)
+            ax[0, col].text(0.01, 0.02, "clipped at -100 %", transform=ax[0, col].transAxes,
+                            fontsize=7)
         ax[1, col].set_ylabel("mean residual amplitude (mm)")
         ax[1, col].set_xlabel(f"{kind} error (%)")
         for a in ax[:, col]:
@@ -312,17 +326,21 @@ def _targets(result, methods) -> list[str]:
         for m in ("pso", "bpnn"):
             if m not in methods:
                 continue
+            pe = summ[peer]
+            feas = (f", {LABELS[peer]} feasible on {pe['feasible']}/{pe['feasible'] + pe['infeasible']}"
+                    " goals" if pe["infeasible"] else "")
             for mod in ("paper", "coupled"):
                 a = summ[m][mod]["mean_suppression"]
                 b = summ[peer][mod]["mean_suppression"]
-                ok = (a > b) if math.isfinite(b) else True
-                row(f"{m.upper()} beats {LABELS[peer]} ({mod})", f"{_pct(a)} vs {_pct(b)}", ok)
-                if not ok:
+                ok = (a > b) if _finite(b) else None
+                row(f"{m.upper()} beats {LABELS[peer]} ({mod}, mean{feas})",
+                    f"{_pct(a)} vs {_pct(b)}", ok)
+                if ok is False:
                     verdicts.append(f"{m.upper()} does not beat {LABELS[peer]} under the {mod} "
                                     f"model ({_pct(a)} vs {_pct(b)}).")
             a = summ[m]["coupled"]["mean_residual_amplitude"]
             b = summ[peer]["coupled"]["mean_residual_amplitude"]
-            if math.isfinite(b):
+            if _finite(b):
                 ok = a < b
                 row(f"{m.upper()} residual amplitude below {LABELS[peer]} (coupled)",
                     f"{_mm(a)} vs {_mm(b)} mm", ok)
@@ -389,8 +407,9 @@ def _markdown(result, methods, figures, skipped, command) -> str:
     if rob:
         L.append("## Robustness (coupled simulator, perturbed arm)")
         L.append("")
-        L.append("Mean suppression of J vs the QC trajectory on the same perturbed arm; the plans "
-                 "were made for the nominal arm.")
+        L.append("Suppression of J vs the QC trajectory on the same perturbed arm, mean (median) "
+                 "over the goals; the plans were made for the nominal arm. The plot shows the "
+                 "median (the shapers' means are dominated by a few goals).")
         L.append("")
         names = ["nominal"] + list(rob)
         L.append("| method | " + " | ".join(names) + " |")
@@ -398,8 +417,10 @@ def _markdown(result, methods, figures, skipped, command) -> str:
         for m in methods:
             if m == "qc":
                 continue
-            cells = [_pct(summ[m]["coupled"]["mean_suppression"])]
-            cells += [_pct(rob[k][m]["coupled_mean_suppression"]) for k in rob]
+            cells = [f"{_pct(summ[m]['coupled']['mean_suppression'])} "
+                     f"({_pct(summ[m]['coupled']['median_suppression'])})"]
+            cells += [f"{_pct(rob[k][m]['coupled_mean_suppression'])} "
+                      f"({_pct(rob[k][m]['coupled_median_suppression'])})" for k in rob]
             L.append(f"| {LABELS.get(m, m)} | " + " | ".join(cells) + " |")
         L.append("")
         L.append("Mean residual amplitude (mm, coupled):")

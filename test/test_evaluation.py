@@ -41,7 +41,7 @@ def tiny_model(tmp_path_factory):
     model.save(path)
     with open(d / "tiny_loss.csv", "w", newline="") as fh:
         w = csv.writer(fh)
-        w.writerow(["epoch", "train", "val"])
+        w.writerow(["epoch", "train_loss", "val_loss"])
         for i, (a, b) in enumerate(zip(hist["train"], hist["val"])):
             w.writerow([i + 1, a, b])
     return path
@@ -105,3 +105,14 @@ def test_evaluation_in_process_without_bpnn_or_robustness(tmp_path):
     assert any("robustness" in s for s in info["skipped"])
     assert any("Fig. 23" in s for s in info["skipped"])
     assert (tmp_path / "README.md").is_file()
+
+
+def test_goals_disjoint_from_trainer_plan():
+    from flexarm_planner.evaluation import training_goals
+
+    arm = default_arm()
+    train = training_goals(arm)
+    assert train.shape == (7**3 + 300, 3)
+    g = evaluation_goals(arm, 50)
+    d = np.max(np.abs(g[:, None] - train[None]), axis=-1)
+    assert d.min() > 1e-3
