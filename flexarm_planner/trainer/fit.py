@@ -1,0 +1,242 @@
+"""Fit the BPNN on a PSO database and write the model, its loss curve and a training report.
+
+Uses :func:`flexarm_planner.bpnn.train_bpnn` (validation split, seeded; the weights of
+the epoch with the lowest validation loss are kept).  Next to the model
+``X.npz`` it writes ``X_loss.csv`` (epoch, train_loss, val_loss in normalised units)
+and ``X_loss.png``; the model file's ``training`` entry records the command line, the
+database and its statistics.  No ROS imports.
+"""
+from __future__ import annotations
+
+import dataclasses
+import datetime as _dt
+import json
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from .database import DatabaseError, DatabaseMismatchError, load_database
+
+__all__ = ["FitSummary", "fit_database", "loss_paths", "write_report"]
+
+
+@dataclasses.dataclass
+class FitSummary:
+    model_path: str
+    samples: int
+    epochs_run: int
+    final_train_loss: float
+    final_val_loss: float
+    best_val_loss: float
+    best_epoch: int
+    wall_time: float
+    csv_path: str
+    png_path: str | None
+    mean_suppression: float
+
+    def lines(self) -> list[str]:
+        return [f"model {self.model_path}: {self.samples} samples, {self.epochs_run} epochs in "
+                f"{self.wall_time:.1f} s",
+                f"final loss (normalised MSE): train {self.final_train_loss:.3e}, validation "
+                f"{self.final_val_loss:.3e}; best validation {self.best_val_loss:.3e} at epoch "
+                f"{self.best_epoch} (the weights kept)",
+                f"loss curve: {self.csv_path}" + (f", {self.png_path}" if self.png_path else "")]
+
+
+def loss_paths(model_path: str | Path) -> tuple[Path, Path]:
+    """(CSV, PNG) paths of the loss curve next to ``model_path``."""
+    p = Path(model_path)
+    stem = p.name[:-4] if p.name.endswith(".npz") else p.name
+    return p.with_name(stem + "_loss.csv"), p.with_name(stem + "_loss.png")
+
+
+def _write_csv(path: Path, history: dict[str, list[float]]) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "w") as fh:
+        fh.write("epoch,train_loss,val_loss\n")
+        for i, (a, b) in enumerate(zip(history["train"], history["val"])):
+            fh.write(f"{i + 1},{a:.9e},{b:.9e}\n")
+    tmp.replace(path)
+
+
+def _write_png(path: Path, history: dict[str, list[float]], title: str) -> bool:
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except Exception:  # noqa: BLE001 - the plot is a convenience
+        return False
+    epochs = np.arange(1, len(history["train"]) + 1)
+    fig, ax = plt.subplots(figsize=(6.4, 4.0), dpi=100)
+    ax.semilogy(epochs, history["train"], label="train")
+    ax.semilogy(epochs, history["val"], label="validation")
+    ax.set_xlabel("epoch")
+    ax.set_ylabel("MSE (normalised)")
+    ax.set_title(title, fontsize=9)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    tmp = path.with_name(path.name + ".tmp.png")
+    fig.savefig(tmp)
+    plt.close(fig)
+    tmp.replace(path)
+    return True
+
+
+def fit_database(db_path: str | Path, model_path: str | Path, *, arm=None, hidden: int = 256,
+                 epochs: int = 3000, batch_size: int = 64, learning_rate: float = 3e-3,
+                 weight_decay: float = 0.0, validation_fraction: float = 0.1, seed: int = 0,
+                 max_seconds: float | None = None, log_every: int = 100,
+                 command: str | None = None, report: str | Path | None = None,
+                 threads: int | None = 1,
+                 log: Callable[[str], None] | None = None) -> FitSummary:
+    """Train the BPNN on the database at ``db_path`` and write ``model_path``.
+
+    Args:
+        arm: ArmParameters to check against the database's arm (default: the database's).
+        log_every: print a loss line every this many epochs (0: none).
+        report: also write a markdown training report there.
+        threads: torch intra-op threads during the fit (default 1: the network is tiny, and
+            on 2 cores 2 threads measured about 10x slower than 1; None: torch's default).
+    Raises:
+        DatabaseError: missing/corrupt database, too few samples, or another arm.
+    """
+    from ..arm import ArmParameters
+    from ..bpnn import train_bpnn
+
+    log = log or (lambda s: print(s, flush=True))
+    data = load_database(db_path)
+    meta = data["meta"]
+    db_arm = ArmParameters.from_dict(meta["arm"])
+    if arm is not None and arm.fingerprint() != db_arm.fingerprint():
+        raise DatabaseMismatchError(
+            f"{db_path} was built for arm {db_arm.fingerprint()}, the given arm is "
+            f"{arm.fingerprint()}: refusing to train a model for one arm on another's data")
+    arm = arm or db_arm
+    S = int(data["index"].size)
+    if S < 2:
+        raise DatabaseError(f"{db_path} holds {S} sample(s); the fit needs at least 2")
+    supp = 1.0 - data["j_pso"] / data["j_qc"]
+    planned = int(meta.get("samples_planned", S))
+    if S < planned:
+        log(f"note: {db_path} holds {S} of its {planned} planned samples (the database run is "
+            f"unfinished); fitting on those")
+    t0 = time.perf_counter()
+    last = [t0]
+
+    def progress(epoch: int, train: float, val: float) -> None:
+        if log_every and (epoch % log_every == 0 or epoch == 1):
+            now = time.perf_counter()
+            log(f"epoch {epoch:5d}/{epochs}  train {train:.3e}  val {val:.3e}  "
+                f"({now - t0:.1f} s)")
+            last[0] = now
+
+    import torch
+
+    saved_threads = torch.get_num_threads()
+    if threads is not None:
+        torch.set_num_threads(max(1, int(threads)))
+    try:
+        model, history = train_bpnn(
+            arm, data["starts"], data["goals"], data["durations"], data["via_points"],
+            hidden=hidden, epochs=epochs, batch_size=batch_size, learning_rate=learning_rate,
+            weight_decay=weight_decay, validation_fraction=validation_fraction, seed=seed,
+            n_via=int(meta["n_via"]), progress=progress, max_seconds=max_seconds)
+    finally:
+        torch.set_num_threads(saved_threads)
+    wall = time.perf_counter() - t0
+    best_epoch = int(np.argmin(history["val"])) + 1
+    model_path = Path(model_path)
+    model_path.parent.mkdir(parents=True, exist_ok=True)
+    csv_path, png_path = loss_paths(model_path)
+    summary = data["summary"]
+    model.training.update({
+        "command": command,
+        "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        "fit_wall_time": wall, "epochs": epochs, "best_epoch": best_epoch,
+        "weight_decay": weight_decay, "validation_fraction": validation_fraction,
+        "max_seconds": max_seconds, "torch_threads": threads, "loss_csv": csv_path.name,
+        "loss_png": png_path.name,
+        "database": {"path": str(db_path), "samples": S, "samples_planned": planned,
+                     "plan": meta["plan"], "pso": meta["pso"], "pso_hash": meta["pso_hash"],
+                     "created": meta.get("created"),
+                     "mean_pso_suppression": float(np.mean(supp)),
+                     "median_pso_suppression": float(np.median(supp)),
+                     "min_pso_suppression": float(np.min(supp)),
+                     "search_time_total": summary["search_time"],
+                     "search_cpu_time_total": summary["search_cpu_time"],
+                     "run_wall_time": summary["run_wall_time"],
+                     "commands": [r["command"] for r in data["runs"] if r["command"]]},
+    })
+    model.save(model_path)
+    _write_csv(csv_path, history)
+    wrote_png = _write_png(png_path, history, f"{model_path.name}: {S} samples, hidden {hidden}")
+    fs = FitSummary(model_path=str(model_path), samples=S, epochs_run=len(history["train"]),
+                    final_train_loss=history["train"][-1], final_val_loss=history["val"][-1],
+                    best_val_loss=float(np.min(history["val"])), best_epoch=best_epoch,
+                    wall_time=wall, csv_path=str(csv_path),
+                    png_path=str(png_path) if wrote_png else None,
+                    mean_suppression=float(np.mean(supp)))
+    if report is not None:
+        write_report(report, fs, data, model.training)
+    return fs
+
+
+def write_report(path: str | Path, fs: FitSummary, data: dict[str, Any],
+                 training: dict[str, Any]) -> None:
+    """A small markdown training report (how the model was made, what it cost, its losses)."""
+    meta = data["meta"]
+    db = training["database"]
+    supp = 1.0 - data["j_pso"] / data["j_qc"]
+    supp_c = 1.0 - data["j_coupled"] / data["j_coupled_qc"]
+    runs = data["runs"]
+    lines = [
+        f"# Training report: `{Path(fs.model_path).name}`", "",
+        f"Created {training['created']} on {platform.node() or 'unknown host'} "
+        f"({os.cpu_count()} cores, Python {platform.python_version()}, {platform.machine()}).", "",
+        "## Commands", "",
+        "Database:", "",
+        *([f"    {c}" for c in db["commands"]] or ["    (not recorded)"]), "",
+        "Fit:", "", f"    {training.get('command') or '(not recorded)'}", "",
+        "## PSO database", "",
+        f"- file: `{db['path']}`, {fs.samples} of {db['samples_planned']} planned samples",
+        f"- plan: {json.dumps(meta['plan'], sort_keys=True)}",
+        f"- PSO settings ({meta['pso_hash']}): {json.dumps(meta['pso'], sort_keys=True)}",
+        f"- arm fingerprint `{meta['arm_fingerprint']}`, stiffness formula "
+        f"`{meta['arm']['stiffness_formula']}`",
+        f"- wall time of the database runs: {db['run_wall_time']:.1f} s "
+        f"({len(runs)} run(s): " + ", ".join(f"{r['status']} {r['wall_time']:.0f} s on {r['backend']}"
+                                              for r in runs) + ")",
+        f"- sum of per-sample search times: {db['search_time_total']:.1f} s "
+        f"(mean {np.mean(data['wall_time']):.2f} s wall, {np.mean(data['cpu_time']):.2f} s CPU "
+        f"per search)",
+        f"- PSO suppression over QC on the training set (paper model): mean "
+        f"{100 * np.mean(supp):.1f} %, median {100 * np.median(supp):.1f} %, min "
+        f"{100 * np.min(supp):.1f} %",
+        *([f"- the same on the coupled model (where measured, {int(np.sum(np.isfinite(supp_c)))} "
+           f"samples): mean {100 * np.nanmean(supp_c):.1f} %, median "
+           f"{100 * np.nanmedian(supp_c):.1f} %, min {100 * np.nanmin(supp_c):.1f} %"]
+          if np.any(np.isfinite(supp_c)) else []), "",
+        "## Fit", "",
+        f"- {fs.epochs_run} epochs in {fs.wall_time:.1f} s (hidden {training['hidden']}, batch "
+        f"{training['batch_size']}, learning rate {training['learning_rate']}, seed "
+        f"{training['seed']}, validation {training['validation_size']} samples)",
+        f"- final loss (normalised MSE): train {fs.final_train_loss:.3e}, validation "
+        f"{fs.final_val_loss:.3e}",
+        f"- best validation loss {fs.best_val_loss:.3e} at epoch {fs.best_epoch} (weights kept)",
+        f"- loss curve: `{Path(fs.csv_path).name}`"
+        + (f", `{Path(fs.png_path).name}`" if fs.png_path else ""),
+        f"- model file: `{Path(fs.model_path).name}`, "
+        f"{Path(fs.model_path).stat().st_size / 1024:.0f} KiB", "",
+    ]
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text("\n".join(lines))
+    tmp.replace(path)
