@@ -3,6 +3,8 @@
 Input IN = [Q, X0] ((8 + 3N) n = 51 values for the paper's arm), one hidden
 layer of 256 tanh units, linear output ADN = the normalised adjustment
 AD = X_pso - X0 (3 n N = 27 values).  Final via-points OU = X0 + AD (Fig. 13).
+Beyond the paper, AD is divided by the motion's size (:func:`motion_scale`) before
+the min-max normalisation, so that small and large moves are learned equally well.
 Every input and output feature is min-max normalised to [-1, 1] with the
 training set's statistics (constant features map to 0), stored with the model.
 
@@ -33,11 +35,27 @@ from .qc import request_features, x0_via_points
 __all__ = ["FORMAT_VERSION", "ModelFileError", "BpnnModel", "network_input", "train_bpnn",
            "dataset_hash", "MinMax"]
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: targets divided by motion_scale
 
 
 class ModelFileError(ValueError):
     """A model file that is missing, corrupt, of another format version, or for another arm."""
+
+
+def motion_scale(start: np.ndarray, goal: np.ndarray, duration: float, n_via: int = 3,
+                 min_scale: float = 0.1) -> np.ndarray:
+    """Scale of the via-point adjustment, (N, n, 3): s [1, 1/T, 1/T^2] per component with
+    s = max(max_j |theta_jf - theta_j0|, min_scale) rad.
+
+    Under the vibration model the deflection is nearly linear in the size of the motion, so
+    the optimal adjustment is too; dividing it by s makes the network's targets O(1) for
+    small and large moves alike (the paper feeds AD to the min-max normalisation directly,
+    which leaves small moves with a relatively huge error)."""
+    s = max(float(np.max(np.abs(np.asarray(goal, float)[:, 0] - np.asarray(start, float)[:, 0]))),
+            min_scale)
+    n = np.asarray(start).shape[0]
+    per = s * np.array([1.0, 1.0 / duration, 1.0 / duration**2])
+    return np.broadcast_to(per, (n_via, n, 3))
 
 
 def network_input(start: np.ndarray, goal: np.ndarray, duration: float, n_via: int = 3) -> np.ndarray:
@@ -109,15 +127,15 @@ class BpnnModel:
         return np.tanh(features @ self.W1 + self.b1) @ self.W2 + self.b2
 
     def predict_adjustment(self, features: np.ndarray) -> np.ndarray:
-        """AD = X_pso - X0 (physical units) for raw inputs IN (..., I) -> (..., O)."""
+        """AD / motion_scale for raw inputs IN (..., I) -> (..., O)."""
         return self.output_norm.inverse(self.predict_normalised(self.input_norm.forward(features)))
 
     def via_points(self, start: np.ndarray, goal: np.ndarray, duration: float) -> np.ndarray:
         """OU = X0 + AD, (N, n, 3), for one request (Fig. 13)."""
         x0 = x0_via_points(start, goal, duration, self.n_via)
         q = request_features(start, goal, duration)
-        ad = self.predict_adjustment(np.concatenate([q.ravel(), x0.ravel()]))
-        return x0 + ad.reshape(x0.shape)
+        ad = self.predict_adjustment(np.concatenate([q.ravel(), x0.ravel()])).reshape(x0.shape)
+        return x0 + ad * motion_scale(start, goal, duration, self.n_via)
 
     # ------------------------------------------------------------------ domain
     def domain_violations(self, start: np.ndarray, goal: np.ndarray, duration: float,
@@ -250,7 +268,9 @@ def train_bpnn(arm: ArmParameters, starts: np.ndarray, goals: np.ndarray, durati
     S = starts.shape[0]
     inputs = np.stack([network_input(starts[i], goals[i], durations[i], n_via) for i in range(S)])
     x0 = inputs[:, 8 * arm.n:]
-    targets = np.asarray(via_points, float).reshape(S, -1) - x0
+    scales = np.stack([motion_scale(starts[i], goals[i], durations[i], n_via).ravel()
+                       for i in range(S)])
+    targets = (np.asarray(via_points, float).reshape(S, -1) - x0) / scales
     in_norm, out_norm = MinMax.fit(inputs), MinMax.fit(targets)
     X = in_norm.forward(inputs)
     Y = out_norm.forward(targets)

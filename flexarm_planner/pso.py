@@ -50,6 +50,12 @@ class PsoSettings:
             (1 - paper_weight) * J/J_qc (coupled).  The paper's model drops the inertial
             coupling between joints; a plan optimal for it alone can vibrate more than QC on
             the real arm, so the default keeps both low.
+        regularization: lambda of the polish's Tikhonov term lambda * sum(((X - X0) / width)^2)
+            (box-normalised).  J is flat along some via-point directions (equal J for
+            quite different X), which would make the database a noisy function of the
+            request; the small pull towards X0 makes the optimum unique and smooth in the
+            request, so the BPNN can learn it, at almost no cost in J.  The polish starts from
+            X0; the swarm's best is kept instead when its regularised cost is lower.
         coupled_dt: RK4 step of the coupled objective (4 ms: J within ~1e-3 of the 0.1 ms
             simulator, enough to steer the polish; reported J is always re-measured).
     """
@@ -61,8 +67,8 @@ class PsoSettings:
     social: float = 1.49618
     velocity_clamp: float = 0.2
     init_spread: float = 0.5
-    theta_span: float = 0.3
-    omega_span: float = 1.5
+    theta_span: float = 0.5
+    omega_span: float = 2.5
     alpha_span: float = 10.0
     min_scale: float = 0.1
     n_via: int = 3
@@ -73,11 +79,14 @@ class PsoSettings:
     polish_objective: str = "both"
     paper_weight: float = 0.6
     coupled_dt: float = 4e-3
+    regularization: float = 0.03
 
     def __post_init__(self) -> None:
         if self.polish_objective not in ("paper", "coupled", "both"):
             raise ValueError(f"PSO polish_objective must be paper, coupled or both, got "
                              f"{self.polish_objective!r}")
+        if not (np.isfinite(self.regularization) and self.regularization >= 0):
+            raise ValueError(f"PSO regularization must be >= 0, got {self.regularization}")
         if not 0.0 <= self.paper_weight <= 1.0:
             raise ValueError(f"PSO paper_weight must lie in [0, 1], got {self.paper_weight}")
         if int(self.polish_iterations) < 0:
@@ -221,19 +230,22 @@ def pso_search(arm: ArmParameters, start: np.ndarray, goal: np.ndarray, duration
         return coupled_objective_batch(arm, times, coeffs, settings.coupled_dt)
 
     Jc_qc = float(coupled_cost(x0f[None])[0])
-    if settings.polish_iterations > 0:
+    if settings.polish_iterations > 0 and J_qc > 0 and Jc_qc > 0:  # J_qc = 0: no motion
         wp = {"paper": 1.0, "coupled": 0.0, "both": settings.paper_weight}[settings.polish_objective]
 
         def polish_cost(X: np.ndarray) -> np.ndarray:
             f = cost(X) / J_qc if wp > 0 else np.zeros(X.shape[0])
             if wp < 1:
                 f = wp * f + (1.0 - wp) * coupled_cost(X) / Jc_qc
-            return f
+            return f + settings.regularization * np.sum(((X - x0f) / width) ** 2, axis=-1)
 
-        f_start = float(polish_cost(gbest[None])[0])
-        x, f_best, n_eval = _polish(polish_cost, gbest, f_start, lo, hi, settings.polish_iterations)
+        # Polish from X0: the result then moves continuously with the request (a smooth
+        # database for the BPNN); the swarm's best is kept if it is still better.
+        f_x0, f_swarm = polish_cost(np.stack([x0f, gbest]))
+        x, f_best, n_eval = _polish(polish_cost, x0f, float(f_x0), lo, hi,
+                                    settings.polish_iterations)
         evaluations += n_eval
-        if f_best < f_start:
+        if f_best < f_swarm:
             gbest = x
             gbest_f = float(cost(gbest[None])[0])
     Jc = float(coupled_cost(gbest[None])[0])
