@@ -331,3 +331,110 @@ def train_bpnn(arm: ArmParameters, starts: np.ndarray, goals: np.ndarray, durati
                   "batch_size": batch_size, "seed": seed,
                   "wall_time": time.perf_counter() - t_start})
     return model, history
+
+
+def finetune_bpnn(model: BpnnModel, arm: ArmParameters, starts: np.ndarray, goals: np.ndarray,
+                  durations: np.ndarray, *, steps: int = 60, batch_size: int = 64,
+                  learning_rate: float = 3e-4, paper_weight: float = 0.6,
+                  coupled_dt: float = 4e-3, seed: int = 0,
+                  progress: Callable[[int, float], None] | None = None,
+                  max_seconds: float | None = None) -> tuple[BpnnModel, list[float]]:
+    """Fine-tune a trained network on the objective itself, not on the PSO targets.
+
+    Beyond the paper.  The PSO optimum is flat along some via-point directions, so the
+    MSE fit averages neighbours' optima; what matters online is the J of the network's
+    own plan.  Each step takes a mini-batch of requests, computes the gradient of the
+    PSO polish's cost  C = w J/J_qc (paper) + (1 - w) J/J_qc (coupled)  with respect to
+    the network's via-points by forward differences (one batched call per model), and
+    back-propagates g . OU(weights) through the network (Adam).  Returns the model with
+    the weights of the step with the lowest mean C over all requests, and the C history
+    (entry 0: before fine-tuning).  The normalisation is unchanged.
+    """
+    import torch
+
+    from flexarm_sim.coupled import coupled_objective_batch
+
+    from .pso import limit_violation
+    from .qc import via_point_coefficients
+    from .vibration import objective_batch
+
+    t_start = time.perf_counter()
+    S = starts.shape[0]
+    n, N = model.n_joints, model.n_via
+    inputs = np.stack([network_input(starts[i], goals[i], durations[i], N) for i in range(S)])
+    X0 = inputs[:, 8 * n:].reshape(S, N, n, 3)
+    scales = np.stack([motion_scale(starts[i], goals[i], durations[i], N) for i in range(S)])
+    span = np.where(model.output_norm.hi - model.output_norm.lo > 1e-12,
+                    0.5 * (model.output_norm.hi - model.output_norm.lo), 0.0)
+    Xin = torch.tensor(model.input_norm.forward(inputs))
+
+    def cost(i: int, X: np.ndarray) -> np.ndarray:
+        """C of via-point sets X (B, N, n, 3) for request i (entry 0 of X: X0)."""
+        times, coeffs = via_point_coefficients(starts[i], goals[i], X, durations[i])
+        Jp = objective_batch(arm, times, coeffs)
+        Jc = coupled_objective_batch(arm, times, coeffs, coupled_dt)
+        if Jp[0] <= 1e-9 or Jc[0] <= 1e-9:  # no motion, nothing to suppress
+            return np.ones(X.shape[0])
+        c = paper_weight * Jp / Jp[0] + (1 - paper_weight) * Jc / Jc[0]
+        # continuous penalty (per rad beyond the joint limits) so the gradient points back inside
+        return c + 20.0 * limit_violation(arm, coeffs, durations[i])
+
+    net = torch.nn.Sequential(torch.nn.Linear(model.W1.shape[0], model.W1.shape[1]),
+                              torch.nn.Tanh(),
+                              torch.nn.Linear(model.W1.shape[1], model.W2.shape[1])).double()
+    with torch.no_grad():
+        net[0].weight.copy_(torch.tensor(model.W1.T))
+        net[0].bias.copy_(torch.tensor(model.b1))
+        net[2].weight.copy_(torch.tensor(model.W2.T))
+        net[2].bias.copy_(torch.tensor(model.b2))
+    opt = torch.optim.Adam(net.parameters(), lr=learning_rate)
+    rng = np.random.default_rng(seed)
+
+    def via_of(out: np.ndarray, idx: np.ndarray) -> np.ndarray:
+        ad = model.output_norm.inverse(out).reshape(len(idx), N, n, 3)
+        return X0[idx] + ad * scales[idx]
+
+    def mean_cost() -> float:
+        with torch.no_grad():
+            out = net(Xin).numpy()
+        via = via_of(out, np.arange(S))
+        return float(np.mean([cost(i, np.stack([X0[i], via[i]]))[1] for i in range(S)]))
+
+    history = [mean_cost()]
+    best = (history[0], [p.detach().clone() for p in net.parameters()])
+    eps = 1e-7
+    D = N * n * 3
+    for step in range(steps):
+        idx = rng.choice(S, size=min(batch_size, S), replace=False)
+        out = net(Xin[idx])
+        via = via_of(out.detach().numpy(), idx)
+        grads = np.zeros((len(idx), D))
+        for b, i in enumerate(idx):
+            width = np.abs(scales[i]).ravel()
+            h = eps * np.maximum(width, 1e-9)
+            P = np.concatenate([X0[i][None], via[b][None],
+                                (via[b].ravel() + np.diag(h)).reshape(D, N, n, 3)])
+            c = cost(i, P)
+            grads[b] = (c[2:] - c[1]) / h
+        # dC/d(out) = dC/dX * dX/d(out); dX/d(out) = span * scale (min-max inverse, motion scale)
+        g_out = grads * (span[None, :] * scales[idx].reshape(len(idx), -1))
+        opt.zero_grad()
+        (out * torch.tensor(g_out)).sum().div(len(idx)).backward()
+        opt.step()
+        if (step + 1) % 10 == 0 or step + 1 == steps:
+            c_all = mean_cost()
+            history.append(c_all)
+            if c_all < best[0]:
+                best = (c_all, [p.detach().clone() for p in net.parameters()])
+            if progress is not None:
+                progress(step + 1, c_all)
+        if max_seconds is not None and time.perf_counter() - t_start > max_seconds:
+            break
+    W1, b1, W2, b2 = (p.numpy().astype(np.float64) for p in best[1])
+    tuned = dataclasses.replace(model, W1=np.ascontiguousarray(W1.T), b1=b1,
+                                W2=np.ascontiguousarray(W2.T), b2=b2,
+                                training=dict(model.training, finetune_steps=steps,
+                                              finetune_cost_before=history[0],
+                                              finetune_cost_after=best[0],
+                                              finetune_seconds=time.perf_counter() - t_start))
+    return tuned, history

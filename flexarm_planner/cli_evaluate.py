@@ -2,7 +2,7 @@
 robustness study; writes a report folder (README.md, results.json, PNG figures).
 
     flexarm evaluate [--goals 20] [--seed 2020] [--model PATH] [--methods qc,pso,bpnn,zv,zvd,zv_mm]
-                     [--pso-particles 99 --pso-iterations 80 --pso-polish 60] [--out report/]
+                     [--pso-particles 99 --pso-iterations 80 --pso-polish 100] [--out report/]
                      [--robustness | --no-robustness] [--factors -0.2 -0.1 0.1 0.2] [--workers 2]
 """
 from __future__ import annotations
@@ -40,7 +40,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--pso-particles", type=int, default=None, help="PSO swarm size (99)")
     parser.add_argument("--pso-iterations", type=int, default=None, help="PSO iterations (80)")
     parser.add_argument("--pso-polish", type=int, default=None,
-                        help="PSO L-BFGS-B polish iterations (60)")
+                        help="PSO L-BFGS-B polish iterations (default: PsoSettings, 100)")
     parser.add_argument("--out", default="report", help="report folder (default report/)")
     parser.add_argument("--robustness", action=argparse.BooleanOptionalAction, default=True,
                         help="stiffness/payload robustness study (default on)")

@@ -97,7 +97,7 @@ def _add_fit_options(p: argparse.ArgumentParser) -> None:
                         f"i.e. {DEFAULT_REPORT} for the default model; 'none': no report)")
     g = p.add_argument_group("fit")
     g.add_argument("--hidden", type=int, default=256, help="hidden tanh units (default: 256)")
-    g.add_argument("--epochs", type=int, default=3000, help="epochs (default: 3000)")
+    g.add_argument("--epochs", type=int, default=1000, help="epochs (default: 1000)")
     g.add_argument("--batch-size", type=int, default=64, help="mini-batch size (default: 64)")
     g.add_argument("--learning-rate", type=float, default=3e-3, help="Adam step (default: 3e-3)")
     g.add_argument("--weight-decay", type=float, default=0.0, help="Adam weight decay (default: 0)")
@@ -111,6 +111,14 @@ def _add_fit_options(p: argparse.ArgumentParser) -> None:
                         "0: torch's default)")
     g.add_argument("--log-every", type=int, default=100, metavar="E",
                    help="print the losses every E epochs (default: 100; 0: never)")
+    g.add_argument("--finetune-steps", type=int, default=120, metavar="K",
+                   help="after the MSE fit, K steps fine-tuning the network on the objective "
+                        "(paper + coupled J) of its own plans (default: 120; 0: the paper's "
+                        "MSE fit only)")
+    g.add_argument("--finetune-batch", type=int, default=32, metavar="B",
+                   help="requests per fine-tuning step (default: 32)")
+    g.add_argument("--finetune-learning-rate", type=float, default=3e-5, metavar="LR",
+                   help="Adam step of the fine-tuning (default: 3e-5)")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -238,7 +246,9 @@ def _fit(args: argparse.Namespace, command: str) -> int:
                       learning_rate=args.learning_rate, weight_decay=args.weight_decay,
                       validation_fraction=args.validation, seed=args.fit_seed,
                       max_seconds=args.max_seconds, log_every=args.log_every, command=command,
-                      report=report, threads=args.threads or None)
+                      report=report, threads=args.threads or None,
+                      finetune_steps=args.finetune_steps, finetune_batch=args.finetune_batch,
+                      finetune_learning_rate=args.finetune_learning_rate)
     for line in fs.lines():
         print(line, flush=True)
     if report is not None:

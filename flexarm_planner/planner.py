@@ -13,7 +13,8 @@ to a short PSO search seeded with the network's prediction (settings
 ``fallback_pso``) and says so in ``warnings``.  Whatever the method, if the
 planned trajectory's predicted J is above the QC baseline's, the QC trajectory
 is returned instead, with a warning (the plan is never worse than QC under the
-model).
+model); a correction that makes it worse, or leaves the joint limits, is first scaled
+towards X0 (by 0.5, then 0.25), and only then replaced by QC, each time with a warning.
 No ROS imports.
 """
 from __future__ import annotations
@@ -28,8 +29,8 @@ import numpy as np
 
 from .arm import ArmParameters
 from .bpnn import BpnnModel
-from .pso import PsoSettings, pso_search
-from .qc import qc_trajectory, via_point_coefficients, via_point_trajectory
+from .pso import PsoSettings, limit_violation, pso_search
+from .qc import qc_trajectory, via_point_coefficients, via_point_trajectory, x0_via_points
 from .trajectory import Trajectory
 from .vibration import objective_batch
 
@@ -171,7 +172,6 @@ class Planner:
 
     def _objectives(self, start, goal, duration, via_sets: list[np.ndarray]) -> np.ndarray:
         """J of QC (entry 0) and of each via-point set, one batched call."""
-        from .qc import x0_via_points
 
         x0 = x0_via_points(start, goal, duration, via_sets[0].shape[0] if via_sets else 3)
         times, coeffs = via_point_coefficients(start, goal, np.stack([x0] + via_sets), duration)
@@ -191,8 +191,7 @@ class Planner:
             J_qc = float(self._objectives(start, goal, duration, [])[0])
             return PlanResult(traj, J_qc, J_qc, "qc", time.perf_counter() - t0, warnings)
         if method == "pso":
-            res = pso_search(self.arm, start, goal, duration, self.pso, seed=seed)
-            via, J, J_qc = res.via_points, res.objective, res.objective_qc
+            via = pso_search(self.arm, start, goal, duration, self.pso, seed=seed).via_points
         else:  # bpnn
             if self.model is None:
                 raise PlanningRequestError("method 'bpnn' needs a trained model; none is loaded "
@@ -202,30 +201,37 @@ class Planner:
             if reasons:
                 res = pso_search(self.arm, start, goal, duration, self.fallback_pso, seed=seed,
                                  initial=via)
-                via, J, J_qc = res.via_points, res.objective, res.objective_qc
+                via = res.via_points
                 used = "bpnn+pso"
                 warnings.append("request outside the model's training domain (" + "; ".join(reasons)
                                 + "): answered with a short PSO search seeded by the network "
                                 f"({self.fallback_pso.particles} particles x "
                                 f"{self.fallback_pso.iterations} iterations)")
-            else:
-                J_qc, J = (float(x) for x in self._objectives(start, goal, duration, [via]))
         via = via.copy()
         clipped = (via[..., 0] < self.arm.lower) | (via[..., 0] > self.arm.upper)
         if clipped.any():
             via[..., 0] = np.clip(via[..., 0], self.arm.lower, self.arm.upper)
-            J_qc, J = (float(x) for x in self._objectives(start, goal, duration, [via]))
             warnings.append("via-point positions clipped to the joint limits")
-        traj = via_point_trajectory(start, goal, via, duration, names)
-        pos = traj.at_time(np.linspace(0.0, duration, 201))[0]
-        if np.any(pos < self.arm.lower - 1e-9) or np.any(pos > self.arm.upper + 1e-9):
-            warnings.append(f"{used} trajectory leaves the joint limits between knots: "
-                            "answered with the quintic (QC) trajectory instead")
-            return PlanResult(qc_trajectory(start, goal, duration, names), J_qc, J_qc, "qc",
-                              time.perf_counter() - t0, warnings)
-        if J > J_qc:
-            warnings.append(f"{used} plan predicted J {J:.6g} above the quintic's {J_qc:.6g}: "
-                            "answered with the quintic (QC) trajectory instead")
-            return PlanResult(qc_trajectory(start, goal, duration, names), J_qc, J_qc, "qc",
-                              time.perf_counter() - t0, warnings)
-        return PlanResult(traj, float(J), float(J_qc), used, time.perf_counter() - t0, warnings)
+        x0 = x0_via_points(start, goal, duration, via.shape[0])
+        # Candidates: the plan itself, then its correction scaled towards X0 (only evaluated
+        # when needed, so a good plan costs one batched J evaluation of two trajectories).
+        for factors in ((1.0,), (0.5, 0.25)):
+            cands = np.stack([x0 + f * (via - x0) for f in factors])
+            times, coeffs = via_point_coefficients(start, goal, np.concatenate([x0[None], cands]),
+                                                   duration)
+            Js = objective_batch(self.arm, times, coeffs, self.dt)
+            J_qc = float(Js[0])
+            ok = (limit_violation(self.arm, coeffs[1:], duration) == 0.0) & (Js[1:] <= J_qc)
+            if ok.any():
+                i = int(np.argmin(np.where(ok, Js[1:], np.inf)))
+                if factors[i] != 1.0:
+                    warnings.append(f"{used} plan was worse than the quintic or left the joint "
+                                    f"limits: its via-point correction was scaled by "
+                                    f"{factors[i]:g}")
+                traj = via_point_trajectory(start, goal, cands[i], duration, names)
+                return PlanResult(traj, float(Js[1 + i]), J_qc, used, time.perf_counter() - t0,
+                                  warnings)
+        warnings.append(f"{used} plan was worse than the quintic (QC) or left the joint limits, "
+                        "also with its correction scaled down: answered with the QC trajectory")
+        return PlanResult(qc_trajectory(start, goal, duration, names), J_qc, J_qc, "qc",
+                          time.perf_counter() - t0, warnings)

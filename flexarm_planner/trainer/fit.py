@@ -94,7 +94,8 @@ def fit_database(db_path: str | Path, model_path: str | Path, *, arm=None, hidde
                  weight_decay: float = 0.0, validation_fraction: float = 0.1, seed: int = 0,
                  max_seconds: float | None = None, log_every: int = 100,
                  command: str | None = None, report: str | Path | None = None,
-                 threads: int | None = 1,
+                 threads: int | None = 1, finetune_steps: int = 0,
+                 finetune_batch: int = 32, finetune_learning_rate: float = 3e-5,
                  log: Callable[[str], None] | None = None) -> FitSummary:
     """Train the BPNN on the database at ``db_path`` and write ``model_path``.
 
@@ -104,11 +105,14 @@ def fit_database(db_path: str | Path, model_path: str | Path, *, arm=None, hidde
         report: also write a markdown training report there.
         threads: torch intra-op threads during the fit (default 1: the network is tiny, and
             on 2 cores 2 threads measured about 10x slower than 1; None: torch's default).
+        finetune_steps: after the MSE fit, this many steps of
+            :func:`flexarm_planner.bpnn.finetune_bpnn` (the network fine-tuned on the
+            objective of its own plans, on the database's requests); 0: none (the paper's fit).
     Raises:
         DatabaseError: missing/corrupt database, too few samples, or another arm.
     """
     from ..arm import ArmParameters
-    from ..bpnn import train_bpnn
+    from ..bpnn import finetune_bpnn, train_bpnn
 
     log = log or (lambda s: print(s, flush=True))
     data = load_database(db_path)
@@ -148,6 +152,23 @@ def fit_database(db_path: str | Path, model_path: str | Path, *, arm=None, hidde
             hidden=hidden, epochs=epochs, batch_size=batch_size, learning_rate=learning_rate,
             weight_decay=weight_decay, validation_fraction=validation_fraction, seed=seed,
             n_via=int(meta["n_via"]), progress=progress, max_seconds=max_seconds)
+        if finetune_steps > 0:
+            t_ft = time.perf_counter()
+            pso = meta["pso"]
+
+            def ft_progress(step: int, c: float) -> None:
+                log(f"fine-tune step {step:4d}/{finetune_steps}  mean normalised cost of the "
+                    f"network's plans {c:.4f}  ({time.perf_counter() - t0:.1f} s)")
+
+            model, ft_hist = finetune_bpnn(
+                model, arm, data["starts"], data["goals"], data["durations"],
+                steps=finetune_steps, batch_size=finetune_batch,
+                learning_rate=finetune_learning_rate,
+                paper_weight=float(pso.get("paper_weight", 0.6)),
+                coupled_dt=float(pso.get("coupled_dt", 4e-3)), seed=seed, progress=ft_progress)
+            history["finetune_cost"] = ft_hist
+            log(f"fine-tune: mean normalised cost {ft_hist[0]:.4f} -> {min(ft_hist):.4f} in "
+                f"{time.perf_counter() - t_ft:.1f} s")
     finally:
         torch.set_num_threads(saved_threads)
     wall = time.perf_counter() - t0
@@ -230,6 +251,11 @@ def write_report(path: str | Path, fs: FitSummary, data: dict[str, Any],
         f"- final loss (normalised MSE): train {fs.final_train_loss:.3e}, validation "
         f"{fs.final_val_loss:.3e}",
         f"- best validation loss {fs.best_val_loss:.3e} at epoch {fs.best_epoch} (weights kept)",
+        *([f"- fine-tuned on the objective of its own plans: {training['finetune_steps']} steps, "
+           f"mean normalised cost (0.6 J/J_qc paper + 0.4 J/J_qc coupled) over the training "
+           f"requests {training['finetune_cost_before']:.4f} -> "
+           f"{training['finetune_cost_after']:.4f} in {training['finetune_seconds']:.1f} s"]
+          if training.get("finetune_steps") else []),
         f"- loss curve: `{Path(fs.csv_path).name}`"
         + (f", `{Path(fs.png_path).name}`" if fs.png_path else ""),
         f"- model file: `{Path(fs.model_path).name}`, "
