@@ -130,9 +130,11 @@ class BpnnModel:
         """AD / motion_scale for raw inputs IN (..., I) -> (..., O)."""
         return self.output_norm.inverse(self.predict_normalised(self.input_norm.forward(features)))
 
-    def via_points(self, start: np.ndarray, goal: np.ndarray, duration: float) -> np.ndarray:
-        """OU = X0 + AD, (N, n, 3), for one request (Fig. 13)."""
-        x0 = x0_via_points(start, goal, duration, self.n_via)
+    def via_points(self, start: np.ndarray, goal: np.ndarray, duration: float,
+                   x0: np.ndarray | None = None) -> np.ndarray:
+        """OU = X0 + AD, (N, n, 3), for one request (Fig. 13); ``x0`` if already computed."""
+        if x0 is None:
+            x0 = x0_via_points(start, goal, duration, self.n_via)
         q = request_features(start, goal, duration)
         ad = self.predict_adjustment(np.concatenate([q.ravel(), x0.ravel()])).reshape(x0.shape)
         return x0 + ad * motion_scale(start, goal, duration, self.n_via)

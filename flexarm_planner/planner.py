@@ -196,7 +196,8 @@ class Planner:
             if self.model is None:
                 raise PlanningRequestError("method 'bpnn' needs a trained model; none is loaded "
                                            "(train one with `flexarm train`)")
-            via = self.model.via_points(start, goal, duration)
+            x0 = x0_via_points(start, goal, duration, self.model.n_via)
+            via = self.model.via_points(start, goal, duration, x0)
             reasons = self.model.domain_violations(start, goal, duration)
             if reasons:
                 res = pso_search(self.arm, start, goal, duration, self.fallback_pso, seed=seed,
@@ -212,7 +213,8 @@ class Planner:
         if clipped.any():
             via[..., 0] = np.clip(via[..., 0], self.arm.lower, self.arm.upper)
             warnings.append("via-point positions clipped to the joint limits")
-        x0 = x0_via_points(start, goal, duration, via.shape[0])
+        if method == "pso":
+            x0 = x0_via_points(start, goal, duration, via.shape[0])
         # Candidates: the plan itself, then its correction scaled towards X0 (only evaluated
         # when needed, so a good plan costs one batched J evaluation of two trajectories).
         for factors in ((1.0,), (0.5, 0.25)):

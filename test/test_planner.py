@@ -1,6 +1,7 @@
 """The planners (issue 4): PSO, BPNN and the one Python API, read like the spec."""
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -43,9 +44,20 @@ def test_pso_never_returns_J_above_QC(seed):
 def test_pso_same_seed_same_result_other_seed_differs():
     a = pso_search(ARM, REST, GOAL, 1.0, QUICK, seed=7)
     b = pso_search(ARM, REST, GOAL, 1.0, QUICK, seed=7)
-    c = pso_search(ARM, REST, GOAL, 1.0, QUICK, seed=8)
     assert np.array_equal(a.via_points, b.via_points) and a.objective == b.objective
-    assert not np.array_equal(a.via_points, c.via_points)
+    swarm_only = dataclasses.replace(QUICK, polish_iterations=0)
+    c = pso_search(ARM, REST, GOAL, 1.0, swarm_only, seed=7)
+    d = pso_search(ARM, REST, GOAL, 1.0, swarm_only, seed=8)
+    assert not np.array_equal(c.via_points, d.via_points)  # the seed drives the swarm
+
+
+def test_polish_lowers_J_below_the_swarm_and_is_seed_independent():
+    """The polish starts from X0, so unless the swarm beats it the result is the same for
+    every seed: a database that is a smooth function of the request."""
+    a = pso_search(ARM, REST, GOAL, 1.0, QUICK, seed=7)
+    c = pso_search(ARM, REST, GOAL, 1.0, QUICK, seed=8)
+    assert a.objective < a.objective_swarm
+    assert np.allclose(a.via_points, c.via_points)
 
 
 def test_pso_keeps_via_points_and_trajectory_inside_joint_limits():

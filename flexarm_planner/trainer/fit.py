@@ -48,6 +48,14 @@ class FitSummary:
                 f"loss curve: {self.csv_path}" + (f", {self.png_path}" if self.png_path else "")]
 
 
+def suppression(j: np.ndarray, j_qc: np.ndarray) -> np.ndarray:
+    """1 - J / J_qc per sample; samples without motion (J_qc = 0, goal = start) are left out."""
+    j = np.asarray(j, dtype=float)
+    j_qc = np.asarray(j_qc, dtype=float)
+    keep = np.isfinite(j) & np.isfinite(j_qc) & (j_qc > 0)
+    return 1.0 - j[keep] / j_qc[keep]
+
+
 def loss_paths(model_path: str | Path) -> tuple[Path, Path]:
     """(CSV, PNG) paths of the loss curve next to ``model_path``."""
     p = Path(model_path)
@@ -126,7 +134,7 @@ def fit_database(db_path: str | Path, model_path: str | Path, *, arm=None, hidde
     S = int(data["index"].size)
     if S < 2:
         raise DatabaseError(f"{db_path} holds {S} sample(s); the fit needs at least 2")
-    supp = 1.0 - data["j_pso"] / data["j_qc"]
+    supp = suppression(data["j_pso"], data["j_qc"])
     planned = int(meta.get("samples_planned", S))
     if S < planned:
         log(f"note: {db_path} holds {S} of its {planned} planned samples (the database run is "
@@ -214,8 +222,8 @@ def write_report(path: str | Path, fs: FitSummary, data: dict[str, Any],
     """A small markdown training report (how the model was made, what it cost, its losses)."""
     meta = data["meta"]
     db = training["database"]
-    supp = 1.0 - data["j_pso"] / data["j_qc"]
-    supp_c = 1.0 - data["j_coupled"] / data["j_coupled_qc"]
+    supp = suppression(data["j_pso"], data["j_qc"])
+    supp_c = suppression(data["j_coupled"], data["j_coupled_qc"])
     runs = data["runs"]
     lines = [
         f"# Training report: `{Path(fs.model_path).name}`", "",
