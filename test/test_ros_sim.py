@@ -15,7 +15,8 @@ RATE = 50.0
 def system():
     sim = start_node(*cli("sim", "--rate", str(RATE), "--settle-time", "0.5"),
                      ready="simulator ready", timeout=60)
-    planner = start_node(*cli("planner", "--model", "none", "--pso-particles", "40",
+    # the shipped model (models/default.npz) serves bpnn
+    planner = start_node(*cli("planner", "--pso-particles", "40",
                               "--pso-iterations", "30", "--pso-polish", "0"),
                          ready="planner ready", timeout=60)
     from flexarm_planner.ros_client import SystemClient
@@ -30,7 +31,7 @@ def system():
 
 def test_joint_states_at_configured_rate(system):
     _, _, client = system
-    time.sleep(0.5)
+    time.sleep(1.5)  # past the nodes' start-up (first calls of the compiled kernels)
     n0 = len(client.joint_state_times)
     time.sleep(3.0)
     times = client.joint_state_times[n0:]
@@ -43,16 +44,19 @@ def test_optimised_plan_measures_lower_J_than_qc(system):
 
     sim, _, client = system
     results = {}
-    for method in ("qc", "pso"):
+    for method in ("qc", "bpnn", "pso"):
         resp, summary, vib = client.execute_and_measure(plan_request(GOAL, method=method, seed=3))
         assert resp.method == method, resp.warnings
         assert summary.duration == pytest.approx(1.0)
         assert summary.objective > 0 and summary.peak_end_effector_deflection > 0
         assert len(vib) > 0.8 * RATE * 1.5  # motion + 0.5 s settle, at the publish rate
         results[method] = summary
+    # the shipped network's plan and the PSO plan both vibrate less on the coupled arm than QC
+    assert results["bpnn"].objective < 0.5 * results["qc"].objective, results
+    assert results["bpnn"].residual_amplitude < results["qc"].residual_amplitude
     assert results["pso"].objective < 0.5 * results["qc"].objective, results
     assert results["pso"].residual_amplitude < results["qc"].residual_amplitude
-    sim.wait_for_line("motion 2 finished: measured J", timeout=5)
+    sim.wait_for_line("motion 3 finished: measured J", timeout=5)
 
 
 def test_measured_J_matches_core_simulation(system):
