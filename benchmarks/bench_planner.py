@@ -102,7 +102,7 @@ def main() -> int:
 
     # 1. PSO search time, paper settings
     rows = []
-    for label, settings in (("99 x 80 + 60 polish (planner default)", PsoSettings()),
+    for label, settings in ((f"99 x 80 + {PsoSettings().polish_iterations} polish (planner default)", PsoSettings()),
                             ("99 x 80, no polish (paper's plain PSO)",
                              PsoSettings(polish_iterations=0))):
         times, supp = [], []
