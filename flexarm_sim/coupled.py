@@ -59,6 +59,33 @@ def _acceleration(phi, phid, theta, l, m, lg, k, M, c, zeros, work, out):
 
 
 @njit(cache=True, nogil=True)
+def _rk4_step(knot_times, coeffs, t, h, phi, phid, l, m, lg, k, M, c, zeros, work, pos, vel,
+              acc, kv, kp, yp, yv):
+    """One classical RK4 step of the coupled model from t to t + h, (phi, phid) in place.
+
+    Scratch: M (n, n), c, zeros, pos, vel, acc, yp, yv (n,), work (6, n), kv and kp (4, n).
+    On return pos, vel, acc hold the commanded state at t + h."""
+    n = phi.shape[0]
+    trajectory_state(knot_times, coeffs, t, pos, vel, acc)
+    for i in range(n):
+        kp[0, i] = phid[i]
+    _acceleration(phi, phid, pos, l, m, lg, k, M, c, zeros, work, kv[0])
+    trajectory_state(knot_times, coeffs, t + 0.5 * h, pos, vel, acc)
+    for stage in range(1, 4):
+        a = 0.5 * h if stage < 3 else h
+        if stage == 3:
+            trajectory_state(knot_times, coeffs, t + h, pos, vel, acc)
+        for i in range(n):
+            yp[i] = phi[i] + a * kp[stage - 1, i]
+            yv[i] = phid[i] + a * kv[stage - 1, i]
+            kp[stage, i] = yv[i]
+        _acceleration(yp, yv, pos, l, m, lg, k, M, c, zeros, work, kv[stage])
+    for i in range(n):
+        phi[i] += h / 6.0 * (kp[0, i] + 2.0 * kp[1, i] + 2.0 * kp[2, i] + kp[3, i])
+        phid[i] += h / 6.0 * (kv[0, i] + 2.0 * kv[1, i] + 2.0 * kv[2, i] + kv[3, i])
+
+
+@njit(cache=True, nogil=True)
 def _rk4_run(knot_times, coeffs, t0, h, steps, phi, phid, l, m, lg, k,
              out_t, out_theta, out_omega, out_phi, out_phid, record_every):
     """Advance (phi, phid) in place by ``steps`` RK4 steps of size h from t0.
@@ -73,11 +100,10 @@ def _rk4_run(knot_times, coeffs, t0, h, steps, phi, phid, l, m, lg, k,
     pos = np.empty(n)
     vel = np.empty(n)
     acc = np.empty(n)
-    k1p = np.empty(n); k1v = np.empty(n)
-    k2p = np.empty(n); k2v = np.empty(n)
-    k3p = np.empty(n); k3v = np.empty(n)
-    k4p = np.empty(n); k4v = np.empty(n)
-    yp = np.empty(n); yv = np.empty(n)
+    kv = np.empty((4, n))
+    kp = np.empty((4, n))
+    yp = np.empty(n)
+    yv = np.empty(n)
     rows = out_t.shape[0]
     r = 0
     if rows > 0 and record_every > 0:
@@ -91,30 +117,8 @@ def _rk4_run(knot_times, coeffs, t0, h, steps, phi, phid, l, m, lg, k,
         r = 1
     for s in range(steps):
         t = t0 + s * h
-        trajectory_state(knot_times, coeffs, t, pos, vel, acc)
-        for i in range(n):
-            k1p[i] = phid[i]
-        _acceleration(phi, phid, pos, l, m, lg, k, M, c, zeros, work, k1v)
-        trajectory_state(knot_times, coeffs, t + 0.5 * h, pos, vel, acc)
-        for i in range(n):
-            yp[i] = phi[i] + 0.5 * h * k1p[i]
-            yv[i] = phid[i] + 0.5 * h * k1v[i]
-            k2p[i] = yv[i]
-        _acceleration(yp, yv, pos, l, m, lg, k, M, c, zeros, work, k2v)
-        for i in range(n):
-            yp[i] = phi[i] + 0.5 * h * k2p[i]
-            yv[i] = phid[i] + 0.5 * h * k2v[i]
-            k3p[i] = yv[i]
-        _acceleration(yp, yv, pos, l, m, lg, k, M, c, zeros, work, k3v)
-        trajectory_state(knot_times, coeffs, t + h, pos, vel, acc)
-        for i in range(n):
-            yp[i] = phi[i] + h * k3p[i]
-            yv[i] = phid[i] + h * k3v[i]
-            k4p[i] = yv[i]
-        _acceleration(yp, yv, pos, l, m, lg, k, M, c, zeros, work, k4v)
-        for i in range(n):
-            phi[i] += h / 6.0 * (k1p[i] + 2.0 * k2p[i] + 2.0 * k3p[i] + k4p[i])
-            phid[i] += h / 6.0 * (k1v[i] + 2.0 * k2v[i] + 2.0 * k3v[i] + k4v[i])
+        _rk4_step(knot_times, coeffs, t, h, phi, phid, l, m, lg, k, M, c, zeros, work, pos, vel,
+                  acc, kv, kp, yp, yv)
         if record_every > 0 and (s + 1) % record_every == 0 and r < rows:
             out_t[r] = t + h
             for i in range(n):
@@ -268,9 +272,10 @@ def _coupled_objective_kernel(knot_times, coeffs, h, steps, l, m, lg, k, J):
     work = np.empty((6, n))
     pos = np.empty(n); vel = np.empty(n); acc = np.empty(n)
     phi = np.empty(n); phid = np.empty(n)
-    k1v = np.empty(n); k2v = np.empty(n); k3v = np.empty(n); k4v = np.empty(n)
-    k2p = np.empty(n); k3p = np.empty(n); k4p = np.empty(n)
-    yp = np.empty(n); yv = np.empty(n)
+    kv = np.empty((4, n))
+    kp = np.empty((4, n))
+    yp = np.empty(n)
+    yv = np.empty(n)
     t0 = knot_times[0]
     T = steps * h
     for b in range(B):
@@ -282,29 +287,8 @@ def _coupled_objective_kernel(knot_times, coeffs, h, steps, l, m, lg, k, J):
         V = 0.0
         integral = 0.0
         for s in range(steps):
-            t = t0 + s * h
-            trajectory_state(knot_times, cb, t, pos, vel, acc)
-            _acceleration(phi, phid, pos, l, m, lg, k, M, c, zeros, work, k1v)
-            trajectory_state(knot_times, cb, t + 0.5 * h, pos, vel, acc)
-            for i in range(n):
-                yp[i] = phi[i] + 0.5 * h * phid[i]
-                yv[i] = phid[i] + 0.5 * h * k1v[i]
-                k2p[i] = yv[i]
-            _acceleration(yp, yv, pos, l, m, lg, k, M, c, zeros, work, k2v)
-            for i in range(n):
-                yp[i] = phi[i] + 0.5 * h * k2p[i]
-                yv[i] = phid[i] + 0.5 * h * k2v[i]
-                k3p[i] = yv[i]
-            _acceleration(yp, yv, pos, l, m, lg, k, M, c, zeros, work, k3v)
-            trajectory_state(knot_times, cb, t + h, pos, vel, acc)
-            for i in range(n):
-                yp[i] = phi[i] + h * k3p[i]
-                yv[i] = phid[i] + h * k3v[i]
-                k4p[i] = yv[i]
-            _acceleration(yp, yv, pos, l, m, lg, k, M, c, zeros, work, k4v)
-            for i in range(n):
-                phi[i] += h / 6.0 * (phid[i] + 2.0 * k2p[i] + 2.0 * k3p[i] + k4p[i])
-                phid[i] += h / 6.0 * (k1v[i] + 2.0 * k2v[i] + 2.0 * k3v[i] + k4v[i])
+            _rk4_step(knot_times, cb, t0 + s * h, h, phi, phid, l, m, lg, k, M, c, zeros, work,
+                      pos, vel, acc, kv, kp, yp, yv)
             # V at t + h with M_ii of the commanded configuration (same formula as the paper's)
             rigid_kernel(pos, vel, acc, l, m, lg, Mc, c, work)
             Vnew = 0.0
