@@ -16,8 +16,9 @@ from __future__ import annotations
 import os
 
 # One thread everywhere, set before numpy/numba are imported.
-for _var in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ[_var] = "1"
+from _common import single_core  # noqa: E402  (benchmarks/ is sys.path[0])
+
+PINNED = single_core()
 
 import argparse  # noqa: E402
 import dataclasses  # noqa: E402
@@ -27,14 +28,6 @@ import time  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-PINNED = "no (sched_setaffinity unavailable)"
-if hasattr(os, "sched_setaffinity"):
-    try:
-        _core = min(os.sched_getaffinity(0))
-        os.sched_setaffinity(0, {_core})
-        PINNED = f"core {_core}"
-    except OSError as exc:  # pragma: no cover
-        PINNED = f"no ({exc})"
 
 import numba  # noqa: E402
 

@@ -19,8 +19,9 @@ from __future__ import annotations
 
 import os
 
-for _var in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ[_var] = "1"
+from _common import single_core  # noqa: E402  (benchmarks/ is sys.path[0])
+
+PINNED = single_core()
 
 import argparse  # noqa: E402
 import sys  # noqa: E402
@@ -30,14 +31,6 @@ from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-PINNED = "no (sched_setaffinity unavailable)"
-if hasattr(os, "sched_setaffinity"):
-    try:
-        _core = min(os.sched_getaffinity(0))
-        os.sched_setaffinity(0, {_core})
-        PINNED = f"core {_core}"
-    except OSError as exc:  # pragma: no cover
-        PINNED = f"no ({exc})"
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 

@@ -15,18 +15,7 @@ from flexarm_planner.trajectory import rest_state
 from flexarm_planner.vibration import paper_response
 from flexarm_sim.coupled import CoupledSimulator, coupled_energy, simulate, simulate_reference
 
-L = 0.75 * math.pi
-ARMS = {
-    2: ArmParameters(lengths=(1.5, 1.0), masses=(80.0, 40.0), centroids=(0.75, 1.0),
-                     area_moments=(3e-6, 1e-6), joint_lower_limits=(-L,) * 2,
-                     joint_upper_limits=(L,) * 2, joint_names=("a", "b")),
-    3: default_arm(),
-    4: ArmParameters(lengths=(1.5, 1.0, 0.8, 0.5), masses=(100.0, 60.0, 40.0, 80.0),
-                     centroids=(0.75, 0.5, 0.4, 0.5), area_moments=(4e-6, 3e-6, 2e-6, 1e-6),
-                     joint_lower_limits=(-L,) * 4, joint_upper_limits=(L,) * 4,
-                     joint_names=("a", "b", "c", "d")),
-}
-GOALS = {2: [1.2, -0.8], 3: [1.5, -1.0, 2.0], 4: [1.0, -0.7, 0.9, -1.2]}
+from arms import ARMS, GOALS, L  # noqa: E402  (test/ is on sys.path)
 SIM_STEP = 1e-4   # the simulator's step: 10 kHz, ~12 steps per period of the 529 rad/s mode
 
 

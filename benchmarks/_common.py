@@ -1,0 +1,22 @@
+"""Shared set-up of the benchmark scripts: one thread everywhere and one pinned core.
+
+Call :func:`single_core` before numpy, numba or torch are imported."""
+import os
+
+THREAD_VARS = ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def single_core() -> str:
+    """Set the thread variables to 1 and pin this process to its lowest allowed core.
+
+    Returns a description for the printed header ("core 0" or why it is not pinned)."""
+    for var in THREAD_VARS:
+        os.environ[var] = "1"
+    if not hasattr(os, "sched_setaffinity"):
+        return "no (sched_setaffinity unavailable)"
+    try:
+        core = min(os.sched_getaffinity(0))
+        os.sched_setaffinity(0, {core})
+        return f"core {core}"
+    except OSError as exc:  # pragma: no cover
+        return f"no ({exc})"
