@@ -440,3 +440,40 @@ def finetune_bpnn(model: BpnnModel, arm: ArmParameters, starts: np.ndarray, goal
                                               finetune_cost_after=best[0],
                                               finetune_seconds=time.perf_counter() - t_start))
     return tuned, history
+
+
+def mirror_augment(arm: ArmParameters, starts: np.ndarray, goals: np.ndarray,
+                   durations: np.ndarray, via_points: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The database plus the mirror image theta -> -theta of each sample (beyond the paper).
+
+    A planar arm without gravity is symmetric under reflection: M(-theta) = M(theta) and
+    tau(-theta, -omega, -alpha) = -tau, so the mirror image of a plan has the same J under
+    both the paper's and the coupled model, and the mirror of an optimal plan is optimal for
+    the mirrored request (test_bpnn_mirror_symmetry).  Mirrors that leave the joint limits,
+    or repeat a request already present (the symmetric 7^3 grid), are left out.
+
+    Shapes as :func:`train_bpnn`; returns the augmented (starts, goals, durations, via_points).
+    """
+    starts, goals, durations, via_points = (np.asarray(a, float) for a in
+                                            (starts, goals, durations, via_points))
+    ms, mg, mv = -starts, -goals, -via_points
+    inside = np.ones(len(goals), dtype=bool)
+    for pos in (ms[..., 0], mg[..., 0], mv[..., 0]):
+        axes = tuple(range(1, pos.ndim))
+        inside &= np.all((pos >= arm.lower) & (pos <= arm.upper), axis=axes)
+
+    def key(s: np.ndarray, g: np.ndarray, d: float) -> bytes:
+        # + 0.0 folds -0.0 into 0.0, so a mirrored zero matches
+        return (np.round(np.concatenate([s.ravel(), g.ravel(), [d]]), 9) + 0.0).tobytes()
+
+    seen = {key(s, g, d) for s, g, d in zip(starts, goals, durations)}
+    new = []
+    for i in np.nonzero(inside)[0]:
+        k = key(ms[i], mg[i], durations[i])
+        if k not in seen:
+            seen.add(k)
+            new.append(i)
+    new = np.asarray(new, dtype=int)
+    return (np.concatenate([starts, ms[new]]), np.concatenate([goals, mg[new]]),
+            np.concatenate([durations, durations[new]]), np.concatenate([via_points, mv[new]]))

@@ -115,6 +115,9 @@ def _add_fit_options(p: argparse.ArgumentParser) -> None:
                    help="after the MSE fit, K steps fine-tuning the network on the objective "
                         "(paper + coupled J) of its own plans (default: 120; 0: the paper's "
                         "MSE fit only)")
+    g.add_argument("--no-mirror", action="store_true",
+                   help="do not add the mirror image (theta -> -theta) of each sample, which "
+                        "the arm's symmetry makes exact (default: add them)")
     g.add_argument("--finetune-batch", type=int, default=32, metavar="B",
                    help="requests per fine-tuning step (default: 32)")
     g.add_argument("--finetune-learning-rate", type=float, default=3e-5, metavar="LR",
@@ -248,7 +251,8 @@ def _fit(args: argparse.Namespace, command: str) -> int:
                       max_seconds=args.max_seconds, log_every=args.log_every, command=command,
                       report=report, threads=args.threads or None,
                       finetune_steps=args.finetune_steps, finetune_batch=args.finetune_batch,
-                      finetune_learning_rate=args.finetune_learning_rate)
+                      finetune_learning_rate=args.finetune_learning_rate,
+                      mirror=not args.no_mirror)
     for line in fs.lines():
         print(line, flush=True)
     if report is not None:

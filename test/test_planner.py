@@ -199,3 +199,32 @@ def test_plan_accepts_full_states_with_velocity_and_acceleration():
     # objective equals the J of the returned trajectory (no stale numbers)
     times, coeffs = res.trajectory.knot_times, res.trajectory.coefficients[None]
     assert objective_batch(ARM, times, coeffs)[0] == pytest.approx(res.objective, rel=1e-9)
+
+
+def test_bpnn_mirror_symmetry_the_mirror_plan_has_the_same_J():
+    """theta -> -theta maps a plan to one with the same J under both models (no gravity)."""
+    from flexarm_planner.bpnn import mirror_augment
+    from flexarm_sim.coupled import coupled_objective_batch
+
+    goal = rest_state([1.1, -0.4, 0.9])
+    via = pso_search(ARM, REST, goal, 1.0, QUICK, seed=0).via_points
+    times, c = via_point_coefficients(REST, goal, via[None], 1.0)
+    _, cm = via_point_coefficients(-REST, -goal, -via[None], 1.0)
+    assert objective_batch(ARM, times, cm)[0] == pytest.approx(objective_batch(ARM, times, c)[0],
+                                                                rel=1e-12)
+    assert coupled_objective_batch(ARM, times, cm)[0] == pytest.approx(
+        coupled_objective_batch(ARM, times, c)[0], rel=1e-12)
+    # augmentation: a mirrored copy per new request, none for a request already present,
+    # none that would leave the joint limits
+    goals = np.stack([goal, -goal, rest_state([2.3, 0.0, 0.0])])
+    vias = np.stack([via, -via, np.zeros((3, 3, 3))])
+    vias[2, ..., 0] = 2.3
+    starts = np.zeros_like(goals)
+    starts[2, 0, 0] = -2.35  # its mirror start (2.35) is inside, the mirror goal too: added
+    s, g, d, v = mirror_augment(ARM, starts, goals, np.ones(3), vias)
+    assert len(g) == 4 and np.allclose(g[3], -goals[2]) and np.allclose(v[3], -vias[2])
+    starts[2, 0, 0] = 2.35
+    goals[2, 0, 0] = -2.356194490192345 - 0.0  # at the limit: mirror stays inside
+    vias[2, 0, 0, 0] = -2.4  # a via-point beyond the limit: its mirror is left out
+    s, g, d, v = mirror_augment(ARM, starts, goals, np.ones(3), vias)
+    assert len(g) == 3

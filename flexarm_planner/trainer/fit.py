@@ -104,6 +104,7 @@ def fit_database(db_path: str | Path, model_path: str | Path, *, arm=None, hidde
                  command: str | None = None, report: str | Path | None = None,
                  threads: int | None = 1, finetune_steps: int = 0,
                  finetune_batch: int = 32, finetune_learning_rate: float = 3e-5,
+                 mirror: bool = True,
                  log: Callable[[str], None] | None = None) -> FitSummary:
     """Train the BPNN on the database at ``db_path`` and write ``model_path``.
 
@@ -116,11 +117,13 @@ def fit_database(db_path: str | Path, model_path: str | Path, *, arm=None, hidde
         finetune_steps: after the MSE fit, this many steps of
             :func:`flexarm_planner.bpnn.finetune_bpnn` (the network fine-tuned on the
             objective of its own plans, on the database's requests); 0: none (the paper's fit).
+        mirror: also train on the mirror image theta -> -theta of each sample
+            (:func:`flexarm_planner.bpnn.mirror_augment`; exact by symmetry).
     Raises:
         DatabaseError: missing/corrupt database, too few samples, or another arm.
     """
     from ..arm import ArmParameters
-    from ..bpnn import finetune_bpnn, train_bpnn
+    from ..bpnn import finetune_bpnn, mirror_augment, train_bpnn
 
     log = log or (lambda s: print(s, flush=True))
     data = load_database(db_path)
@@ -155,8 +158,14 @@ def fit_database(db_path: str | Path, model_path: str | Path, *, arm=None, hidde
     if threads is not None:
         torch.set_num_threads(max(1, int(threads)))
     try:
+        starts, goals, durations, via = (data["starts"], data["goals"], data["durations"],
+                                         data["via_points"])
+        if mirror:
+            starts, goals, durations, via = mirror_augment(arm, starts, goals, durations, via)
+            log(f"mirror images: {len(goals) - S} samples added to the {S} of the database "
+                f"({len(goals)} in all)")
         model, history = train_bpnn(
-            arm, data["starts"], data["goals"], data["durations"], data["via_points"],
+            arm, starts, goals, durations, via,
             hidden=hidden, epochs=epochs, batch_size=batch_size, learning_rate=learning_rate,
             weight_decay=weight_decay, validation_fraction=validation_fraction, seed=seed,
             n_via=int(meta["n_via"]), progress=progress, max_seconds=max_seconds)
@@ -169,7 +178,7 @@ def fit_database(db_path: str | Path, model_path: str | Path, *, arm=None, hidde
                     f"network's plans {c:.4f}  ({time.perf_counter() - t0:.1f} s)")
 
             model, ft_hist = finetune_bpnn(
-                model, arm, data["starts"], data["goals"], data["durations"],
+                model, arm, starts, goals, durations,
                 steps=finetune_steps, batch_size=finetune_batch,
                 learning_rate=finetune_learning_rate,
                 paper_weight=float(pso.get("paper_weight", 0.6)),
@@ -189,6 +198,7 @@ def fit_database(db_path: str | Path, model_path: str | Path, *, arm=None, hidde
         "command": command,
         "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
         "fit_wall_time": wall, "epochs": epochs, "best_epoch": best_epoch,
+        "mirror_samples": int(len(goals) - S),
         "weight_decay": weight_decay, "validation_fraction": validation_fraction,
         "max_seconds": max_seconds, "torch_threads": threads, "loss_csv": csv_path.name,
         "loss_png": png_path.name,
@@ -259,6 +269,9 @@ def write_report(path: str | Path, fs: FitSummary, data: dict[str, Any],
         f"- final loss (normalised MSE): train {fs.final_train_loss:.3e}, validation "
         f"{fs.final_val_loss:.3e}",
         f"- best validation loss {fs.best_val_loss:.3e} at epoch {fs.best_epoch} (weights kept)",
+        *([f"- trained on the database plus {training['mirror_samples']} mirror images "
+           f"(theta -> -theta, exact by the arm's symmetry)"] if training.get("mirror_samples")
+          else []),
         *([f"- fine-tuned on the objective of its own plans: {training['finetune_steps']} steps, "
            f"mean normalised cost (0.6 J/J_qc paper + 0.4 J/J_qc coupled) over the training "
            f"requests {training['finetune_cost_before']:.4f} -> "
