@@ -115,6 +115,9 @@ def _add_fit_options(p: argparse.ArgumentParser) -> None:
                    help="after the MSE fit, K steps fine-tuning the network on the objective "
                         "(paper + coupled J) of its own plans (default: 120; 0: the paper's "
                         "MSE fit only)")
+    g.add_argument("--extra-db", action="append", default=[], metavar="PATH",
+                   help="another PSO database (same arm and PSO settings) whose samples are "
+                        "added to the fit; repeatable")
     g.add_argument("--no-mirror", action="store_true",
                    help="do not add the mirror image (theta -> -theta) of each sample, which "
                         "the arm's symmetry makes exact (default: add them)")
@@ -252,7 +255,7 @@ def _fit(args: argparse.Namespace, command: str) -> int:
                       report=report, threads=args.threads or None,
                       finetune_steps=args.finetune_steps, finetune_batch=args.finetune_batch,
                       finetune_learning_rate=args.finetune_learning_rate,
-                      mirror=not args.no_mirror)
+                      mirror=not args.no_mirror, extra_dbs=args.extra_db)
     for line in fs.lines():
         print(line, flush=True)
     if report is not None:

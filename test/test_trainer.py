@@ -244,3 +244,27 @@ def test_cli_pso_options_reach_pso_settings():
     bad = cli.build_parser("train").parse_args(["train", "database", "--pso", "nope=1"])
     with pytest.raises(ValueError, match="FIELD=VALUE"):
         cli_train._pso_settings(bad)
+
+
+def test_fit_adds_extra_databases_of_the_same_settings_only(reference_db, tmp_path):
+    from flexarm_planner.bpnn import BpnnModel
+
+    extra = tmp_path / "extra.sqlite"
+    build_database(extra, default_arm(), SamplePlan(grid_points=0, random_goals=3, seed=9),
+                   TINY_PSO, workers=1, progress=False)
+    model = tmp_path / "more.npz"
+    rc = cli.main(["train", "fit", "--db", str(reference_db), "--extra-db", str(extra),
+                   "--model", str(model), "--epochs", "5", "--hidden", "8", "--log-every", "0",
+                   "--finetune-steps", "0", "--no-mirror"])
+    assert rc == 0
+    m = BpnnModel.load(model, default_arm())
+    assert m.training["extra_samples"] == 3 and m.dataset["size"] == 9
+    other = tmp_path / "other.sqlite"
+    build_database(other, default_arm(), SamplePlan(grid_points=0, random_goals=2, seed=9),
+                   PsoSettings(particles=8, iterations=4, polish_iterations=0), workers=1,
+                   progress=False)
+    from flexarm_planner.trainer.fit import fit_database
+
+    with pytest.raises(DatabaseMismatchError, match="other PSO settings"):
+        fit_database(reference_db, tmp_path / "x.npz", extra_dbs=[other], epochs=2,
+                     log=lambda s: None)

@@ -16,7 +16,7 @@ import platform
 import sys
 import time
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
@@ -104,7 +104,7 @@ def fit_database(db_path: str | Path, model_path: str | Path, *, arm=None, hidde
                  command: str | None = None, report: str | Path | None = None,
                  threads: int | None = 1, finetune_steps: int = 0,
                  finetune_batch: int = 32, finetune_learning_rate: float = 3e-5,
-                 mirror: bool = True,
+                 mirror: bool = True, extra_dbs: Sequence[str | Path] = (),
                  log: Callable[[str], None] | None = None) -> FitSummary:
     """Train the BPNN on the database at ``db_path`` and write ``model_path``.
 
@@ -117,6 +117,8 @@ def fit_database(db_path: str | Path, model_path: str | Path, *, arm=None, hidde
         finetune_steps: after the MSE fit, this many steps of
             :func:`flexarm_planner.bpnn.finetune_bpnn` (the network fine-tuned on the
             objective of its own plans, on the database's requests); 0: none (the paper's fit).
+        extra_dbs: more databases whose samples are added to the fit (same arm and the same
+            PSO settings as ``db_path`` are required), e.g. a second plan of random goals.
         mirror: also train on the mirror image theta -> -theta of each sample
             (:func:`flexarm_planner.bpnn.mirror_augment`; exact by symmetry).
     Raises:
@@ -160,10 +162,23 @@ def fit_database(db_path: str | Path, model_path: str | Path, *, arm=None, hidde
     try:
         starts, goals, durations, via = (data["starts"], data["goals"], data["durations"],
                                          data["via_points"])
+        for extra in extra_dbs:
+            more = load_database(extra)
+            if more["meta"]["arm_fingerprint"] != meta["arm_fingerprint"]:
+                raise DatabaseMismatchError(f"{extra} was built for another arm than {db_path}")
+            if more["meta"]["pso_hash"] != meta["pso_hash"]:
+                raise DatabaseMismatchError(f"{extra} was built with other PSO settings than "
+                                            f"{db_path}: refusing to mix them in one fit")
+            starts, goals, durations, via = (
+                np.concatenate([starts, more["starts"]]), np.concatenate([goals, more["goals"]]),
+                np.concatenate([durations, more["durations"]]),
+                np.concatenate([via, more["via_points"]]))
+            log(f"added {more['index'].size} samples of {extra}")
+        n_db = len(goals)
         if mirror:
             starts, goals, durations, via = mirror_augment(arm, starts, goals, durations, via)
-            log(f"mirror images: {len(goals) - S} samples added to the {S} of the database "
-                f"({len(goals)} in all)")
+            log(f"mirror images: {len(goals) - n_db} samples added to the {n_db} of the "
+                f"database(s) ({len(goals)} in all)")
         model, history = train_bpnn(
             arm, starts, goals, durations, via,
             hidden=hidden, epochs=epochs, batch_size=batch_size, learning_rate=learning_rate,
@@ -198,7 +213,8 @@ def fit_database(db_path: str | Path, model_path: str | Path, *, arm=None, hidde
         "command": command,
         "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
         "fit_wall_time": wall, "epochs": epochs, "best_epoch": best_epoch,
-        "mirror_samples": int(len(goals) - S),
+        "mirror_samples": int(len(goals) - n_db),
+        "extra_databases": [str(p) for p in extra_dbs], "extra_samples": int(n_db - S),
         "weight_decay": weight_decay, "validation_fraction": validation_fraction,
         "max_seconds": max_seconds, "torch_threads": threads, "loss_csv": csv_path.name,
         "loss_png": png_path.name,
@@ -269,7 +285,10 @@ def write_report(path: str | Path, fs: FitSummary, data: dict[str, Any],
         f"- final loss (normalised MSE): train {fs.final_train_loss:.3e}, validation "
         f"{fs.final_val_loss:.3e}",
         f"- best validation loss {fs.best_val_loss:.3e} at epoch {fs.best_epoch} (weights kept)",
-        *([f"- trained on the database plus {training['mirror_samples']} mirror images "
+        *([f"- also trained on {training['extra_samples']} samples of "
+           + ", ".join(f"`{p}`" for p in training["extra_databases"])]
+          if training.get("extra_samples") else []),
+        *([f"- trained on the database(s) plus {training['mirror_samples']} mirror images "
            f"(theta -> -theta, exact by the arm's symmetry)"] if training.get("mirror_samples")
           else []),
         *([f"- fine-tuned on the objective of its own plans: {training['finetune_steps']} steps, "
