@@ -142,12 +142,15 @@ def test_model_for_another_arm_fails_start(tiny_model, tmp_path):
 
 
 def test_no_model_starts_with_bpnn_disabled(tmp_path):
-    node = start_node(*cli("planner", "--model", "none"), ready="planner ready", timeout=60)
+    # its own namespace: the module's planner (with the shipped model) may still be serving
+    # /flexarm/plan_trajectory, and a client must not reach that one instead
+    node = start_node(*cli("planner", "--model", "none", "--ros-args", "-r",
+                           "__ns:=/flexarm_nomodel"), ready="planner ready", timeout=60)
     try:
         assert "method 'bpnn' is disabled" in node.output
         from flexarm_planner.ros_client import SystemClient
 
-        client = SystemClient(name="test_nomodel_client")
+        client = SystemClient(namespace="/flexarm_nomodel", name="test_nomodel_client")
         try:
             client.wait_for_system(30, sim=False)
             resp = client.plan(_req(method="bpnn"))
