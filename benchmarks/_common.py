@@ -20,3 +20,17 @@ def single_core() -> str:
         return f"core {core}"
     except OSError as exc:  # pragma: no cover
         return f"no ({exc})"
+
+
+def cpu_name() -> str:
+    """The CPU model from /proc/cpuinfo (for the printed header)."""
+    import platform
+
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown CPU"

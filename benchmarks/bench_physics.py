@@ -16,7 +16,7 @@ from __future__ import annotations
 import os
 
 # One thread everywhere, set before numpy/numba are imported.
-from _common import single_core  # noqa: E402  (benchmarks/ is sys.path[0])
+from _common import cpu_name as _cpu_name, single_core  # noqa: E402  (benchmarks/ is sys.path[0])
 
 PINNED = single_core()
 
@@ -41,15 +41,6 @@ from flexarm_sim.coupled import CoupledSimulator, simulate  # noqa: E402
 SIM_STEP = 1e-4
 
 
-def _cpu_name() -> str:
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown CPU"
 
 
 def _times(fn, repeats: int) -> np.ndarray:

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import os
 
-from _common import single_core  # noqa: E402  (benchmarks/ is sys.path[0])
+from _common import cpu_name as _cpu_name, single_core  # noqa: E402  (benchmarks/ is sys.path[0])
 
 PINNED = single_core()
 
@@ -44,15 +44,6 @@ from flexarm_planner.vibration import paper_response  # noqa: E402
 from flexarm_sim.coupled import simulate  # noqa: E402
 
 
-def _cpu_name() -> str:
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return "unknown CPU"
 
 
 def _tiny_model(arm, path: Path) -> Path:

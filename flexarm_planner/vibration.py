@@ -44,6 +44,7 @@ __all__ = [
     "theorem2_response",
     "reference_response",
     "n_steps",
+    "batch_arguments",
 ]
 
 
@@ -238,15 +239,22 @@ def objective_batch(arm: ArmParameters, knot_times: np.ndarray, coeffs: np.ndarr
     Returns:
         J, shape (B,).
     """
+    knot_times, coeffs, h, steps, J = batch_arguments(knot_times, coeffs, dt)
+    l, m, lg, k = arm.arrays()
+    _paper_kernel(knot_times, coeffs, knot_times[0], h, steps, l, m, lg, k, J,
+                  False, _EMPTY2, _EMPTY3, _EMPTY3, _EMPTY3, _EMPTY3)
+    return J
+
+
+def batch_arguments(knot_times: np.ndarray, coeffs: np.ndarray, dt: float
+                    ) -> tuple[np.ndarray, np.ndarray, float, int, np.ndarray]:
+    """Contiguous knot_times and coeffs (B, K, n, 6), the step h closest to dt that divides
+    the duration, the step count, and an empty J (B,), for the batched objective kernels."""
     coeffs = np.ascontiguousarray(coeffs, dtype=float)
     knot_times = np.ascontiguousarray(knot_times, dtype=float)
     duration = knot_times[-1] - knot_times[0]
     steps = n_steps(duration, dt)
-    J = np.empty(coeffs.shape[0])
-    l, m, lg, k = arm.arrays()
-    _paper_kernel(knot_times, coeffs, knot_times[0], duration / steps, steps, l, m, lg, k, J,
-                  False, _EMPTY2, _EMPTY3, _EMPTY3, _EMPTY3, _EMPTY3)
-    return J
+    return knot_times, coeffs, duration / steps, steps, np.empty(coeffs.shape[0])
 
 
 def paper_response(arm: ArmParameters, trajectory: Trajectory, dt: float = 1e-3,

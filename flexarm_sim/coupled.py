@@ -23,7 +23,7 @@ from numba import njit
 from flexarm_planner.arm import ArmParameters
 from flexarm_planner.dynamics import bias_forces, mass_matrix, rigid_kernel
 from flexarm_planner.trajectory import Trajectory, trajectory_state
-from flexarm_planner.vibration import VibrationResponse, n_steps
+from flexarm_planner.vibration import VibrationResponse, batch_arguments, n_steps
 
 __all__ = ["CoupledSimulator", "simulate", "simulate_reference", "coupled_energy"]
 
@@ -305,13 +305,10 @@ def coupled_objective_batch(arm: ArmParameters, knot_times: np.ndarray, coeffs: 
                             dt: float = 2e-3) -> np.ndarray:
     """J measured on the coupled model for a batch of trajectories (B, K, n, 6), shape (B,).
 
-    RK4 at ``dt`` (2 ms default: the motion barely excites the stiff 529 rad/s mode, and
-    J agrees with the 0.1 ms simulation to about 1e-3; see test_coupled)."""
-    coeffs = np.ascontiguousarray(coeffs, dtype=float)
-    knot_times = np.ascontiguousarray(knot_times, dtype=float)
-    duration = knot_times[-1] - knot_times[0]
-    steps = n_steps(duration, dt)
-    J = np.empty(coeffs.shape[0])
+    RK4 at ``dt`` (2 ms default: the motion barely excites the stiff 529 rad/s mode; J agrees
+    with the 0.1 ms simulation to about 4e-5 at 2 ms and 7e-4 at 4 ms, the PSO polish's
+    step; see test_coupled)."""
+    knot_times, coeffs, h, steps, J = batch_arguments(knot_times, coeffs, dt)
     l, m, lg, k = arm.arrays()
-    _coupled_objective_kernel(knot_times, coeffs, duration / steps, steps, l, m, lg, k, J)
+    _coupled_objective_kernel(knot_times, coeffs, h, steps, l, m, lg, k, J)
     return J
