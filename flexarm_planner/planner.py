@@ -10,13 +10,14 @@ precise message per failure (raised as :class:`PlanningRequestError`).
 Out-of-domain policy for ``bpnn``: a request outside the model's training
 domain is never answered with a silent extrapolation.  The planner falls back
 to a short PSO search seeded with the network's prediction (settings
-``fallback_pso``) and says so in ``warnings``.  Whatever the method, if the
-planned trajectory's predicted J is above the QC baseline's, the QC trajectory
-is returned instead, with a warning (the plan is never worse than QC under the
-model); a correction that makes it worse, or leaves the joint limits, is first scaled
-towards X0 (by 0.5, then 0.25), and only then replaced by QC, each time with a warning.
-For ``bpnn`` the network's correction and half of it are always both scored (one batched
-call with QC) and the better one is answered: a two-point line search, no warning.
+``fallback_pso``) and says so in ``warnings``.
+
+Whatever the method, the plan is never worse than QC under the model and never
+leaves the joint limits: a correction (via-points - X0) that fails either is
+scaled towards X0 (by 0.5, then 0.25) and only then replaced by the QC
+trajectory, each time with a warning.  For ``bpnn`` the network's correction
+and half of it are always both scored (one batched call with QC) and the better
+one is answered: a two-point line search, no warning.
 No ROS imports.
 """
 from __future__ import annotations
@@ -172,12 +173,16 @@ class Planner:
                                                         polish_iterations=20)
         self.dt = dt
 
-    def _objectives(self, start, goal, duration, via_sets: list[np.ndarray]) -> np.ndarray:
-        """J of QC (entry 0) and of each via-point set, one batched call."""
-
-        x0 = x0_via_points(start, goal, duration, via_sets[0].shape[0] if via_sets else 3)
-        times, coeffs = via_point_coefficients(start, goal, np.stack([x0] + via_sets), duration)
-        return objective_batch(self.arm, times, coeffs, self.dt)
+    def _score(self, start, goal, duration, x0: np.ndarray, via_sets: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray]:
+        """J (paper model) of QC (entry 0, via X0) and of each via-point set (C, N, n, 3), one
+        batched call; and whether each set stays inside the joint limits, (C,)."""
+        times, coeffs = via_point_coefficients(start, goal, np.concatenate([x0[None], via_sets]),
+                                               duration)
+        J = objective_batch(self.arm, times, coeffs, self.dt)
+        if len(via_sets) == 0:  # QC alone: nothing to check
+            return J, np.ones(0, dtype=bool)
+        return J, limit_violation(self.arm, coeffs[1:], duration) == 0.0
 
     def plan(self, start, goal, duration: float = 1.0, method: str = "bpnn", seed: int = 0,
              joint_names: Sequence[str] | None = None) -> PlanResult:
@@ -188,17 +193,18 @@ class Planner:
         names = list(self.arm.joint_names)
         warnings: list[str] = []
         used = method
+        n_via = self.model.n_via if method == "bpnn" and self.model is not None else self.pso.n_via
+        x0 = x0_via_points(start, goal, duration, n_via)
         if method == "qc":
-            traj = qc_trajectory(start, goal, duration, names)
-            J_qc = float(self._objectives(start, goal, duration, [])[0])
-            return PlanResult(traj, J_qc, J_qc, "qc", time.perf_counter() - t0, warnings)
+            J_qc = float(self._score(start, goal, duration, x0, x0[None][:0])[0][0])
+            return PlanResult(qc_trajectory(start, goal, duration, names), J_qc, J_qc, "qc",
+                              time.perf_counter() - t0, warnings)
         if method == "pso":
             via = pso_search(self.arm, start, goal, duration, self.pso, seed=seed).via_points
         else:  # bpnn
             if self.model is None:
                 raise PlanningRequestError("method 'bpnn' needs a trained model; none is loaded "
                                            "(train one with `flexarm train`)")
-            x0 = x0_via_points(start, goal, duration, self.model.n_via)
             via = self.model.via_points(start, goal, duration, x0)
             reasons = self.model.domain_violations(start, goal, duration)
             if reasons:
@@ -215,23 +221,20 @@ class Planner:
         if clipped.any():
             via[..., 0] = np.clip(via[..., 0], self.arm.lower, self.arm.upper)
             warnings.append("via-point positions clipped to the joint limits")
-        if method == "pso":
-            x0 = x0_via_points(start, goal, duration, via.shape[0])
-        # Candidates: the correction itself and half of it (a two-point line search towards
-        # X0: the network's correction overshoots on some requests; measured on the 20
-        # held-out goals it lifts the mean suppression from 65 % to 73 %), both scored in one
-        # batched call beside QC; a quarter of it only when neither is feasible and better.
-        first = (1.0, 0.5) if method == "bpnn" and used == "bpnn" else (1.0,)
-        for factors in (first, (0.5, 0.25)[len(first) - 1:]):
+        # Scale factors of the correction (via - X0), tried in rounds.  For the network, the
+        # correction and half of it are both scored in the first round (a two-point line search
+        # towards X0: the correction overshoots on some requests; on the 20 held-out goals it
+        # lifts the mean suppression from 65 % to 73 %).  A later round is a fallback, with a
+        # warning: the plan was worse than QC or left the joint limits.
+        rounds = ((1.0, 0.5), (0.25,)) if used == "bpnn" else ((1.0,), (0.5, 0.25))
+        for r, factors in enumerate(rounds):
             cands = np.stack([x0 + f * (via - x0) for f in factors])
-            times, coeffs = via_point_coefficients(start, goal, np.concatenate([x0[None], cands]),
-                                                   duration)
-            Js = objective_batch(self.arm, times, coeffs, self.dt)
+            Js, feasible = self._score(start, goal, duration, x0, cands)
             J_qc = float(Js[0])
-            ok = (limit_violation(self.arm, coeffs[1:], duration) == 0.0) & (Js[1:] <= J_qc)
+            ok = feasible & (Js[1:] <= J_qc)
             if ok.any():
                 i = int(np.argmin(np.where(ok, Js[1:], np.inf)))
-                if factors[i] != 1.0 and factors is not first:
+                if r > 0:
                     warnings.append(f"{used} plan was worse than the quintic or left the joint "
                                     f"limits: its via-point correction was scaled by "
                                     f"{factors[i]:g}")

@@ -20,7 +20,6 @@ No ROS imports.
 from __future__ import annotations
 
 import json
-import math
 from typing import Any, Mapping, Sequence
 
 import numpy as np
@@ -223,7 +222,3 @@ def rest_state(positions: Sequence[float]) -> np.ndarray:
     """(n, 3) state at rest at the given positions."""
     p = np.asarray(positions, dtype=float)
     return np.stack([p, np.zeros_like(p), np.zeros_like(p)], axis=-1)
-
-
-def _is_close(a: float, b: float) -> bool:
-    return math.isclose(a, b, rel_tol=1e-12, abs_tol=1e-12)

@@ -91,6 +91,8 @@ class VibrationResponse:
     end_effector_commanded: np.ndarray
     end_effector_actual: np.ndarray
     t_end: float
+    #: integral of V over the motion when the solver integrated it exactly (reference only)
+    integral_V: float | None = None
 
     @classmethod
     def from_states(cls, model: str, arm: ArmParameters, t, theta, omega, delta, delta_rate,
@@ -374,10 +376,13 @@ def reference_response(arm: ArmParameters, trajectory: Trajectory, dt: float = 1
     th, om, _ = trajectory.at_time(sol.t)
     resp = VibrationResponse.from_states("reference", arm, sol.t, th, om, sol.y[:n].T,
                                          sol.y[n:2 * n].T, t_end=tf)
-    resp.integral_V = float(sol.y[-1, -1])  # exact integral, for J without quadrature error
-    return resp
+    # the exact integral, for J without quadrature error
+    return dataclasses.replace(resp, integral_V=float(sol.y[-1, -1]))
 
 
 def exact_objective(resp: VibrationResponse) -> float:
     """J of a :func:`reference_response` using the integrated (not sampled) integral of V."""
+    if resp.integral_V is None:
+        raise ValueError("exact_objective needs a response with an integrated V "
+                         "(reference_response)")
     return float(resp.V_end + resp.integral_V / (resp.t_end - resp.t[0]))
