@@ -51,9 +51,8 @@ __all__ = ["EVAL_SEED", "TRAINING_SEED", "ALL_METHODS", "DEFAULT_METHODS", "PLAN
 EVAL_SEED = 2020
 #: Seed the trainer uses for its random goals (issue 5); refused here.
 TRAINING_SEED = 0
-#: Training set layout assumed for the disjointness check (spec: 7^3 grid + 300 random goals).
+#: Grid points per joint of the training plan (7^3 grid), for the disjointness check.
 TRAINING_GRID_POINTS = 7
-TRAINING_RANDOM_GOALS = 300
 GRID_TOLERANCE = 1e-3
 
 PLANNER_METHODS = ("qc", "pso", "bpnn")
@@ -117,22 +116,11 @@ def _training_grid(arm: ArmParameters, points: int) -> list[np.ndarray]:
 
 
 def training_goals(arm: ArmParameters) -> np.ndarray:
-    """Goal positions of the trainer's default sample plan (7^3 grid + 300 random, seed 0).
+    """Goal positions of the trainer's default sample plan (7^3 grid + 300 random, seed 0),
+    from :class:`flexarm_planner.trainer.database.SamplePlan` itself."""
+    from .trainer.database import SamplePlan
 
-    Taken from :class:`flexarm_planner.trainer.database.SamplePlan` when the trainer is
-    installed; otherwise rebuilt the same way (grid by ``linspace``, random goals by
-    ``default_rng([0, 1])``)."""
-    try:
-        from .trainer.database import SamplePlan
-
-        return np.stack([s.goal[:, 0] for s in SamplePlan(seed=TRAINING_SEED).samples(arm)])
-    except ImportError:  # pragma: no cover - trainer not present
-        axes = _training_grid(arm, TRAINING_GRID_POINTS)
-        mesh = np.meshgrid(*axes, indexing="ij")
-        grid = np.stack([m.ravel() for m in mesh], axis=-1)
-        rnd = np.random.default_rng([TRAINING_SEED, 1]).uniform(
-            arm.lower, arm.upper, size=(TRAINING_RANDOM_GOALS, arm.n))
-        return np.concatenate([grid, rnd])
+    return np.stack([s.goal[:, 0] for s in SamplePlan(seed=TRAINING_SEED).samples(arm)])
 
 
 def evaluation_goals(arm: ArmParameters, count: int, seed: int = EVAL_SEED) -> np.ndarray:
