@@ -40,6 +40,8 @@ _PSO_OPTIONS = [
     ("polish_objective", str, "what the polish minimises: paper, coupled or both"),
     ("paper_weight", float, "weight of the paper model's J in the 'both' polish objective"),
     ("coupled_dt", float, "RK4 step of the coupled objective, s"),
+    ("regularization", float, "Tikhonov pull of the polish towards X0 (box-normalised)"),
+    ("limit_penalty", float, "polish's weight of the squared joint-limit excursion, per rad^2"),
 ]
 
 

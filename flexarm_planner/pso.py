@@ -58,6 +58,12 @@ class PsoSettings:
             X0; the swarm's best is kept instead when its regularised cost is lower.
         coupled_dt: RK4 step of the coupled objective (4 ms: J within ~1e-3 of the 0.1 ms
             simulator, enough to steer the polish; reported J is always re-measured).
+        limit_penalty: weight (per rad^2, in units of the polish's normalised cost) of the
+            squared joint-limit excursion in the polish.  The swarm rejects infeasible
+            particles outright; a gradient method needs a continuous cost instead, or it
+            stalls at X0 whenever the goal lies on a joint limit (a third of the paper's
+            grid).  A polished point that still leaves the limits is pulled back towards X0
+            (bisection on the correction's scale) until it is feasible.
     """
 
     particles: int = 99
@@ -80,6 +86,7 @@ class PsoSettings:
     paper_weight: float = 0.6
     coupled_dt: float = 4e-3
     regularization: float = 0.03
+    limit_penalty: float = 1e4
 
     def __post_init__(self) -> None:
         if self.polish_objective not in ("paper", "coupled", "both"):
@@ -87,6 +94,8 @@ class PsoSettings:
                              f"{self.polish_objective!r}")
         if not (np.isfinite(self.regularization) and self.regularization >= 0):
             raise ValueError(f"PSO regularization must be >= 0, got {self.regularization}")
+        if not (np.isfinite(self.limit_penalty) and self.limit_penalty >= 0):
+            raise ValueError(f"PSO limit_penalty must be >= 0, got {self.limit_penalty}")
         if not 0.0 <= self.paper_weight <= 1.0:
             raise ValueError(f"PSO paper_weight must lie in [0, 1], got {self.paper_weight}")
         if int(self.polish_iterations) < 0:
@@ -176,10 +185,14 @@ def pso_search(arm: ArmParameters, start: np.ndarray, goal: np.ndarray, duration
     def coefficients(X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return via_point_coefficients(start, goal, X.reshape((-1,) + shape), duration)
 
-    def cost(X: np.ndarray) -> np.ndarray:
+    def objective_and_excursion(X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """J (paper model) and the joint-limit excursion (rad) of each row of X."""
         times, coeffs = coefficients(X)
-        J = objective_batch(arm, times, coeffs, settings.dt)
-        return np.where(limit_violation(arm, coeffs, duration) > 0.0, np.inf, J)
+        return objective_batch(arm, times, coeffs, settings.dt), limit_violation(arm, coeffs, duration)
+
+    def cost(X: np.ndarray) -> np.ndarray:
+        J, excursion = objective_and_excursion(X)
+        return np.where(excursion > 0.0, np.inf, J)
 
     # Initial swarm around X0; particle 0 is X0 itself (never worse than QC).
     X = x0f + settings.init_spread * (rng.uniform(lo, hi, size=(P, D)) - x0f)
@@ -234,17 +247,21 @@ def pso_search(arm: ArmParameters, start: np.ndarray, goal: np.ndarray, duration
         wp = {"paper": 1.0, "coupled": 0.0, "both": settings.paper_weight}[settings.polish_objective]
 
         def polish_cost(X: np.ndarray) -> np.ndarray:
-            f = cost(X) / J_qc if wp > 0 else np.zeros(X.shape[0])
+            J, excursion = objective_and_excursion(X)
+            f = wp * J / J_qc
             if wp < 1:
-                f = wp * f + (1.0 - wp) * coupled_cost(X) / Jc_qc
-            return f + settings.regularization * np.sum(((X - x0f) / width) ** 2, axis=-1)
+                f = f + (1.0 - wp) * coupled_cost(X) / Jc_qc
+            return (f + settings.limit_penalty * excursion**2
+                    + settings.regularization * np.sum(((X - x0f) / width) ** 2, axis=-1))
 
         # Polish from X0: the result then moves continuously with the request (a smooth
         # database for the BPNN); the swarm's best is kept if it is still better.
         f_x0, f_swarm = polish_cost(np.stack([x0f, gbest]))
-        x, f_best, n_eval = _polish(polish_cost, x0f, float(f_x0), lo, hi,
-                                    settings.polish_iterations)
-        evaluations += n_eval
+        x, _, n_eval = _polish(polish_cost, x0f, float(f_x0), lo, hi, settings.polish_iterations)
+        x, n_back = _feasible_towards(
+            lambda X: limit_violation(arm, coefficients(X)[1], duration), x0f, x)
+        f_best = float(polish_cost(x[None])[0])
+        evaluations += n_eval + n_back + 1
         if f_best < f_swarm:
             gbest = x
             gbest_f = float(cost(gbest[None])[0])
@@ -267,6 +284,23 @@ def limit_violation(arm: ArmParameters, coeffs: np.ndarray, duration: float,
     hi = arm.upper[:, None]
     over = np.maximum(pos - hi, lo - pos).max(axis=(-3, -1))              # (B, n)
     return np.maximum(over.max(axis=-1), 0.0)
+
+
+def _feasible_towards(excursion: Callable[[np.ndarray], np.ndarray], x0: np.ndarray,
+                      x: np.ndarray, steps: int = 20) -> tuple[np.ndarray, int]:
+    """x itself if it keeps the joint limits, else the point x0 + s (x - x0) with the largest
+    feasible s in [0, 1] (bisection, ``steps`` halvings; x0 is feasible), and the number
+    of trajectories checked."""
+    if excursion(x[None])[0] <= 0.0:
+        return x, 1
+    lo_s, hi_s = 0.0, 1.0
+    for _ in range(steps):
+        mid = 0.5 * (lo_s + hi_s)
+        if excursion((x0 + mid * (x - x0))[None])[0] <= 0.0:
+            lo_s = mid
+        else:
+            hi_s = mid
+    return x0 + lo_s * (x - x0), steps + 1
 
 
 def _polish(cost: Callable[[np.ndarray], np.ndarray], x: np.ndarray, fx: float, lo: np.ndarray,

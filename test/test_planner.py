@@ -68,6 +68,19 @@ def test_pso_keeps_via_points_and_trajectory_inside_joint_limits():
     assert np.all(np.abs(res.via_points[..., 0]) <= 0.75 * math.pi)
 
 
+def test_polish_works_for_a_goal_on_the_joint_limit():
+    """A goal on a joint limit: most corrections of the last via-points overshoot it, so a
+    polish that saw only J = inf there stalled at X0 (0 % suppression).  With the continuous
+    limit penalty and the pull-back the polish alone (a swarm of X0 only) suppresses most of
+    the vibration and its plan stays inside the limits."""
+    goal = rest_state([-0.75 * math.pi, -0.5 * math.pi, -0.75 * math.pi])
+    polish_only = PsoSettings(particles=1, iterations=1, polish_iterations=40)
+    res = pso_search(ARM, REST, goal, 1.0, polish_only, seed=0)
+    times, coeffs = via_point_coefficients(REST, goal, res.via_points[None], 1.0)
+    assert limit_violation(ARM, coeffs, 1.0)[0] == 0.0
+    assert res.suppression > 0.5
+
+
 def test_pso_early_stop_uses_fewer_iterations():
     res = pso_search(ARM, REST, GOAL, 1.0, PsoSettings(particles=10, iterations=80, patience=3,
                                                        tolerance=0.5, polish_iterations=0), seed=0)
@@ -76,7 +89,8 @@ def test_pso_early_stop_uses_fewer_iterations():
 
 @pytest.mark.parametrize("field,value,match", [
     ("particles", 0, "particles"), ("inertia", -1.0, "inertia"), ("dt", 0.0, "dt"),
-    ("polish_objective", "x", "polish_objective"), ("paper_weight", 2.0, "paper_weight")])
+    ("polish_objective", "x", "polish_objective"), ("paper_weight", 2.0, "paper_weight"),
+    ("limit_penalty", -1.0, "limit_penalty")])
 def test_bad_pso_settings_are_refused(field, value, match):
     with pytest.raises(ValueError, match=match):
         PsoSettings(**{field: value})
