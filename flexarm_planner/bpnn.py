@@ -24,6 +24,7 @@ import hashlib
 import json
 import time
 import zipfile
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any, Callable
 
@@ -67,28 +68,41 @@ def network_input(start: np.ndarray, goal: np.ndarray, duration: float, n_via: i
 
 @dataclasses.dataclass
 class MinMax:
-    """Min-max map of each feature to [-1, 1] (eq. 60-61, as the spec reads them)."""
+    """Min-max map of each feature to [-1, 1] (eq. 60-61, as the spec reads them).
+
+    Constant features (span below 1e-12) map to 0 and back to their value.  Both maps are
+    stored as one affine map each (they run on every online request)."""
 
     lo: np.ndarray
     hi: np.ndarray
+
+    def __post_init__(self) -> None:
+        self.lo = np.asarray(self.lo, dtype=float)
+        self.hi = np.asarray(self.hi, dtype=float)
+        span = self.hi - self.lo
+        varies = span > 1e-12
+        half = np.where(varies, 0.5 * span, 0.0)
+        self._fwd_gain = np.where(varies, 1.0 / np.where(varies, half, 1.0), 0.0)
+        self._fwd_offset = np.where(varies, -(self.lo + half) * self._fwd_gain, 0.0)
+        self._inv_gain = half
+        self._inv_offset = self.lo + half
+
+    @property
+    def half_span(self) -> np.ndarray:
+        """(hi - lo) / 2, 0 for constant features: d inverse / d z."""
+        return self._inv_gain
 
     @classmethod
     def fit(cls, x: np.ndarray) -> "MinMax":
         return cls(np.min(x, axis=0), np.max(x, axis=0))
 
-    @property
-    def _span(self) -> np.ndarray:
-        span = self.hi - self.lo
-        return np.where(span > 1e-12, span, 1.0)
-
     def forward(self, x: np.ndarray) -> np.ndarray:
-        z = 2.0 * (x - self.lo) / self._span - 1.0
-        return np.where(self.hi - self.lo > 1e-12, z, 0.0)  # constant features -> 0
+        """x -> 2 (x - lo) / (hi - lo) - 1."""
+        return x * self._fwd_gain + self._fwd_offset
 
     def inverse(self, z: np.ndarray) -> np.ndarray:
-        mid = np.where(self.hi - self.lo > 1e-12, (z + 1.0) * 0.5 * self._span + self.lo,
-                       self.lo)
-        return mid
+        """z -> (z + 1) (hi - lo) / 2 + lo."""
+        return z * self._inv_gain + self._inv_offset
 
 
 def dataset_hash(inputs: np.ndarray, targets: np.ndarray) -> str:
@@ -243,6 +257,13 @@ def domain_from_samples(starts: np.ndarray, goals: np.ndarray, durations: np.nda
             "duration_lower": float(np.min(durations)), "duration_upper": float(np.max(durations))}
 
 
+def validation_split(size: int, fraction: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Seeded split of ``size`` samples: (validation indices, training indices)."""
+    order = np.random.default_rng(seed).permutation(size)
+    n_val = int(round(fraction * size)) if size > 1 else 0
+    return order[:n_val], order[n_val:]
+
+
 def train_bpnn(arm: ArmParameters, starts: np.ndarray, goals: np.ndarray, durations: np.ndarray,
                via_points: np.ndarray, *, hidden: int = 256, epochs: int = 3000,
                batch_size: int = 64, learning_rate: float = 3e-3, weight_decay: float = 0.0,
@@ -277,10 +298,8 @@ def train_bpnn(arm: ArmParameters, starts: np.ndarray, goals: np.ndarray, durati
     X = in_norm.forward(inputs)
     Y = out_norm.forward(targets)
 
-    rng = np.random.default_rng(seed)
-    order = rng.permutation(S)
-    n_val = int(round(validation_fraction * S)) if S > 1 else 0
-    val_idx, train_idx = order[:n_val], order[n_val:]
+    val_idx, train_idx = validation_split(S, validation_fraction, seed)
+    n_val = val_idx.size
 
     torch.manual_seed(seed)
     gen = torch.Generator().manual_seed(seed)
@@ -339,6 +358,7 @@ def finetune_bpnn(model: BpnnModel, arm: ArmParameters, starts: np.ndarray, goal
                   durations: np.ndarray, *, steps: int = 60, batch_size: int = 64,
                   learning_rate: float = 3e-4, paper_weight: float = 0.6,
                   coupled_dt: float = 4e-3, seed: int = 0,
+                  validation: np.ndarray | None = None, workers: int = 1,
                   progress: Callable[[int, float], None] | None = None,
                   max_seconds: float | None = None) -> tuple[BpnnModel, list[float]]:
     """Fine-tune a trained network on the objective itself, not on the PSO targets.
@@ -349,8 +369,15 @@ def finetune_bpnn(model: BpnnModel, arm: ArmParameters, starts: np.ndarray, goal
     PSO polish's cost  C = w J/J_qc (paper) + (1 - w) J/J_qc (coupled)  with respect to
     the network's via-points by forward differences (one batched call per model), and
     back-propagates g . OU(weights) through the network (Adam).  Returns the model with
-    the weights of the step with the lowest mean C over all requests, and the C history
-    (entry 0: before fine-tuning).  The normalisation is unchanged.
+    the weights of the checkpoint (every 10 steps) with the lowest mean C over the
+    ``validation`` requests, and that C history (entry 0: before fine-tuning).  The
+    normalisation is unchanged.
+
+    Args:
+        validation: indices of requests held out of the mini-batches and used to choose the
+            checkpoint (None: all requests serve for both).
+        workers: threads computing the per-request gradients (the compiled objectives
+            release the GIL, so 2 threads on 2 cores take about half the time).
     """
     import torch
 
@@ -366,8 +393,7 @@ def finetune_bpnn(model: BpnnModel, arm: ArmParameters, starts: np.ndarray, goal
     inputs = np.stack([network_input(starts[i], goals[i], durations[i], N) for i in range(S)])
     X0 = inputs[:, 8 * n:].reshape(S, N, n, 3)
     scales = np.stack([motion_scale(starts[i], goals[i], durations[i], N) for i in range(S)])
-    span = np.where(model.output_norm.hi - model.output_norm.lo > 1e-12,
-                    0.5 * (model.output_norm.hi - model.output_norm.lo), 0.0)
+    span = model.output_norm.half_span
     Xin = torch.tensor(model.input_norm.forward(inputs))
 
     def cost(i: int, X: np.ndarray) -> np.ndarray:
@@ -396,42 +422,60 @@ def finetune_bpnn(model: BpnnModel, arm: ArmParameters, starts: np.ndarray, goal
         ad = model.output_norm.inverse(out).reshape(len(idx), N, n, 3)
         return X0[idx] + ad * scales[idx]
 
+    if validation is None:
+        val_idx = train_idx = np.arange(S)
+    else:
+        val_idx = np.unique(np.asarray(validation, dtype=int))
+        train_idx = np.setdiff1d(np.arange(S), val_idx)
+        if train_idx.size == 0 or val_idx.size == 0:
+            raise ValueError("fine-tuning needs requests both to train on and to validate on")
+    pool = ThreadPoolExecutor(max(1, int(workers))) if workers > 1 else None
+
+    def map_(f: Callable, items) -> list:
+        return list(pool.map(f, items)) if pool is not None else [f(x) for x in items]
+
     def mean_cost() -> float:
         with torch.no_grad():
-            out = net(Xin).numpy()
-        via = via_of(out, np.arange(S))
-        return float(np.mean([cost(i, np.stack([X0[i], via[i]]))[1] for i in range(S)]))
+            out = net(Xin[val_idx]).numpy()
+        via = via_of(out, val_idx)
+        return float(np.mean(map_(lambda b: cost(val_idx[b], np.stack([X0[val_idx[b]], via[b]]))[1],
+                                  range(len(val_idx)))))
 
-    history = [mean_cost()]
-    best = (history[0], [p.detach().clone() for p in net.parameters()])
     eps = 1e-7
     D = N * n * 3
-    for step in range(steps):
-        idx = rng.choice(S, size=min(batch_size, S), replace=False)
-        out = net(Xin[idx])
-        via = via_of(out.detach().numpy(), idx)
-        grads = np.zeros((len(idx), D))
-        for b, i in enumerate(idx):
-            width = np.abs(scales[i]).ravel()
-            h = eps * np.maximum(width, 1e-9)
-            P = np.concatenate([X0[i][None], via[b][None],
-                                (via[b].ravel() + np.diag(h)).reshape(D, N, n, 3)])
-            c = cost(i, P)
-            grads[b] = (c[2:] - c[1]) / h
-        # dC/d(out) = dC/dX * dX/d(out); dX/d(out) = span * scale (min-max inverse, motion scale)
-        g_out = grads * (span[None, :] * scales[idx].reshape(len(idx), -1))
-        opt.zero_grad()
-        (out * torch.tensor(g_out)).sum().div(len(idx)).backward()
-        opt.step()
-        if (step + 1) % 10 == 0 or step + 1 == steps:
-            c_all = mean_cost()
-            history.append(c_all)
-            if c_all < best[0]:
-                best = (c_all, [p.detach().clone() for p in net.parameters()])
-            if progress is not None:
-                progress(step + 1, c_all)
-        if max_seconds is not None and time.perf_counter() - t_start > max_seconds:
-            break
+
+    def gradient(i: int, v: np.ndarray) -> np.ndarray:
+        """dC/dX at the network's via-points v (N, n, 3) of request i, forward differences."""
+        h = eps * np.maximum(np.abs(scales[i]).ravel(), 1e-9)
+        P = np.concatenate([X0[i][None], v[None], (v.ravel() + np.diag(h)).reshape(D, N, n, 3)])
+        c = cost(i, P)
+        return (c[2:] - c[1]) / h
+
+    try:
+        history = [mean_cost()]
+        best = (history[0], [p.detach().clone() for p in net.parameters()])
+        for step in range(steps):
+            idx = rng.choice(train_idx, size=min(batch_size, train_idx.size), replace=False)
+            out = net(Xin[idx])
+            via = via_of(out.detach().numpy(), idx)
+            grads = np.stack(map_(lambda b: gradient(idx[b], via[b]), range(len(idx))))
+            # dC/d(out) = dC/dX * dX/d(out); dX/d(out) = span * scale (min-max inverse, motion scale)
+            g_out = grads * (span[None, :] * scales[idx].reshape(len(idx), -1))
+            opt.zero_grad()
+            (out * torch.tensor(g_out)).sum().div(len(idx)).backward()
+            opt.step()
+            if (step + 1) % 10 == 0 or step + 1 == steps:
+                c_all = mean_cost()
+                history.append(c_all)
+                if c_all < best[0]:
+                    best = (c_all, [p.detach().clone() for p in net.parameters()])
+                if progress is not None:
+                    progress(step + 1, c_all)
+            if max_seconds is not None and time.perf_counter() - t_start > max_seconds:
+                break
+    finally:
+        if pool is not None:
+            pool.shutdown()
     W1, b1, W2, b2 = (p.numpy().astype(np.float64) for p in best[1])
     tuned = dataclasses.replace(model, W1=np.ascontiguousarray(W1.T), b1=b1,
                                 W2=np.ascontiguousarray(W2.T), b2=b2,

@@ -11,6 +11,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import shlex
 import sys
 from pathlib import Path
@@ -113,9 +114,9 @@ def _add_fit_options(p: argparse.ArgumentParser) -> None:
                         "0: torch's default)")
     g.add_argument("--log-every", type=int, default=100, metavar="E",
                    help="print the losses every E epochs (default: 100; 0: never)")
-    g.add_argument("--finetune-steps", type=int, default=120, metavar="K",
+    g.add_argument("--finetune-steps", type=int, default=250, metavar="K",
                    help="after the MSE fit, K steps fine-tuning the network on the objective "
-                        "(paper + coupled J) of its own plans (default: 120; 0: the paper's "
+                        "(paper + coupled J) of its own plans (default: 250; 0: the paper's "
                         "MSE fit only)")
     g.add_argument("--extra-db", action="append", default=[], metavar="PATH",
                    help="another PSO database (same arm and PSO settings) whose samples are "
@@ -125,8 +126,11 @@ def _add_fit_options(p: argparse.ArgumentParser) -> None:
                         "the arm's symmetry makes exact (default: add them)")
     g.add_argument("--finetune-batch", type=int, default=32, metavar="B",
                    help="requests per fine-tuning step (default: 32)")
-    g.add_argument("--finetune-learning-rate", type=float, default=3e-5, metavar="LR",
-                   help="Adam step of the fine-tuning (default: 3e-5)")
+    g.add_argument("--finetune-learning-rate", type=float, default=1e-4, metavar="LR",
+                   help="Adam step of the fine-tuning (default: 1e-4)")
+    g.add_argument("--finetune-workers", type=int, default=os.cpu_count() or 1, metavar="W",
+                   help="threads evaluating the objective during the fine-tuning (default: "
+                        "the number of cores)")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -257,7 +261,8 @@ def _fit(args: argparse.Namespace, command: str) -> int:
                       report=report, threads=args.threads or None,
                       finetune_steps=args.finetune_steps, finetune_batch=args.finetune_batch,
                       finetune_learning_rate=args.finetune_learning_rate,
-                      mirror=not args.no_mirror, extra_dbs=args.extra_db)
+                      finetune_workers=args.finetune_workers, mirror=not args.no_mirror,
+                      extra_dbs=args.extra_db)
     for line in fs.lines():
         print(line, flush=True)
     if report is not None:

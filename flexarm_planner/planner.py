@@ -15,9 +15,9 @@ to a short PSO search seeded with the network's prediction (settings
 Whatever the method, the plan is never worse than QC under the model and never
 leaves the joint limits: a correction (via-points - X0) that fails either is
 scaled towards X0 (by 0.5, then 0.25) and only then replaced by the QC
-trajectory, each time with a warning.  For ``bpnn`` the network's correction
-and half of it are always both scored (one batched call with QC) and the better
-one is answered: a two-point line search, no warning.
+trajectory, each time with a warning.  For ``bpnn`` the network's correction,
+three quarters and half of it are always scored (one batched call with QC) and
+the best is answered: a three-point line search, no warning.
 No ROS imports.
 """
 from __future__ import annotations
@@ -125,7 +125,7 @@ def validate_request(arm: ArmParameters, start, goal, duration, method: str,
 
 @dataclasses.dataclass
 class PlanResult:
-    """A planned trajectory and its predicted vibration (paper model, 1 ms)."""
+    """A planned trajectory and its predicted vibration (paper model, at the planner's ``dt``)."""
 
     trajectory: Trajectory
     objective: float
@@ -156,12 +156,15 @@ class Planner:
         pso: settings of the ``pso`` method.
         fallback_pso: settings of the short PSO used for ``bpnn`` requests outside the
             model's domain (seeded with the network's output).
-        dt: objective resolution, s.
+        dt: step of the objective that scores QC and the candidates, s.  The default 2 ms
+            puts J within 1e-4 (relative) of its 1 ms value (the stepper is exact for the
+            linearised spring, second order in the torque) at half the cost: the scoring
+            is most of an online ``bpnn`` plan.
     """
 
     def __init__(self, arm: ArmParameters, model: BpnnModel | str | Path | None = None,
                  pso: PsoSettings | None = None, fallback_pso: PsoSettings | None = None,
-                 dt: float = 1e-3):
+                 dt: float = 2e-3):
         self.arm = arm
         if isinstance(model, (str, Path)):
             model = BpnnModel.load(model, arm)
@@ -222,11 +225,10 @@ class Planner:
             via[..., 0] = np.clip(via[..., 0], self.arm.lower, self.arm.upper)
             warnings.append("via-point positions clipped to the joint limits")
         # Scale factors of the correction (via - X0), tried in rounds.  For the network, the
-        # correction and half of it are both scored in the first round (a two-point line search
-        # towards X0: the correction overshoots on some requests; on the 20 held-out goals it
-        # lifts the mean suppression from 65 % to 73 %).  A later round is a fallback, with a
+        # correction, 3/4 and 1/2 of it are scored in the first round (a line search towards
+        # X0: the correction overshoots on some requests; docs/planning.md has the figures).  A later round is a fallback, with a
         # warning: the plan was worse than QC or left the joint limits.
-        rounds = ((1.0, 0.5), (0.25,)) if used == "bpnn" else ((1.0,), (0.5, 0.25))
+        rounds = ((1.0, 0.75, 0.5), (0.25,)) if used == "bpnn" else ((1.0,), (0.5, 0.25))
         for r, factors in enumerate(rounds):
             cands = np.stack([x0 + f * (via - x0) for f in factors])
             Js, feasible = self._score(start, goal, duration, x0, cands)

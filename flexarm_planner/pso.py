@@ -18,6 +18,7 @@ import time
 from typing import Callable
 
 import numpy as np
+from numba import njit
 
 from .arm import ArmParameters
 from .qc import via_point_coefficients, x0_via_points
@@ -275,15 +276,29 @@ def pso_search(arm: ArmParameters, start: np.ndarray, goal: np.ndarray, duration
 def limit_violation(arm: ArmParameters, coeffs: np.ndarray, duration: float,
                     samples: int = 16) -> np.ndarray:
     """Largest excursion beyond the joint limits (rad, 0 if none) of each trajectory
-    (B, K, n, 6), checked at ``samples`` points per segment, shape (B,)."""
-    K = coeffs.shape[-3]
-    tau = np.linspace(0.0, duration / K, samples)
-    powers = tau[:, None] ** np.arange(6)                                 # (S, 6)
-    pos = np.einsum("...knc,sc->...kns", coeffs, powers)                 # (B, K, n, S)
-    lo = arm.lower[:, None]
-    hi = arm.upper[:, None]
-    over = np.maximum(pos - hi, lo - pos).max(axis=(-3, -1))              # (B, n)
-    return np.maximum(over.max(axis=-1), 0.0)
+    (B, K, n, 6), checked at ``samples`` points per segment (both ends included, equally
+    spaced in each segment's duration / K), shape (B,)."""
+    coeffs = np.asarray(coeffs, dtype=float)
+    K, n = coeffs.shape[-3], coeffs.shape[-2]
+    flat = np.ascontiguousarray(coeffs.reshape((-1, K, n, 6)))
+    out = np.empty(flat.shape[0])
+    _excursion_kernel(flat, np.linspace(0.0, duration / K, samples), arm.lower, arm.upper, out)
+    return out.reshape(coeffs.shape[:-3])
+
+
+@njit(cache=True, nogil=True)
+def _excursion_kernel(coeffs, tau, lower, upper, out):
+    """out[b] = max(0, largest position excursion beyond [lower, upper] of trajectory b at
+    the local times tau of every segment); compiled: it runs on every swarm and request."""
+    for b in range(coeffs.shape[0]):
+        worst = 0.0
+        for k in range(coeffs.shape[1]):
+            for j in range(coeffs.shape[2]):
+                c = coeffs[b, k, j]
+                for t in tau:
+                    p = c[0] + t * (c[1] + t * (c[2] + t * (c[3] + t * (c[4] + t * c[5]))))
+                    worst = max(worst, p - upper[j], lower[j] - p)
+        out[b] = worst
 
 
 def _feasible_towards(excursion: Callable[[np.ndarray], np.ndarray], x0: np.ndarray,

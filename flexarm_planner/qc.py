@@ -12,7 +12,7 @@ from typing import Sequence
 
 import numpy as np
 
-from .trajectory import Trajectory, quintic_coefficients, via_point_times
+from .trajectory import Trajectory, quintic_coefficients, sample_states, via_point_times
 
 __all__ = ["qc_trajectory", "x0_via_points", "via_point_trajectory", "via_point_coefficients",
            "request_features"]
@@ -28,9 +28,12 @@ def qc_trajectory(start: np.ndarray, goal: np.ndarray, duration: float,
 def x0_via_points(start: np.ndarray, goal: np.ndarray, duration: float,
                   n_via: int = 3) -> np.ndarray:
     """X0 (eq. 51-52): the QC quintic's state at the via-point times, (N, n, 3)."""
-    qc = qc_trajectory(start, goal, duration)
-    t = via_point_times(0.0, duration, n_via)[1:-1]
-    p, v, a = qc.at_time(t)
+    # straight from the coefficients: this runs on every online request, and building a
+    # validated Trajectory costs more than the evaluation itself
+    times = np.array([0.0, float(duration)])
+    coeffs = quintic_coefficients(times, np.stack([np.asarray(start, float),
+                                                   np.asarray(goal, float)]))
+    p, v, a = sample_states(times, coeffs, via_point_times(0.0, duration, n_via)[1:-1])
     return np.stack([p, v, a], axis=-1)
 
 

@@ -29,6 +29,7 @@ __all__ = [
     "quintic_coefficients",
     "Trajectory",
     "via_point_times",
+    "sample_states",
     "segment_state",
     "trajectory_state",
 ]
@@ -44,18 +45,33 @@ def quintic_coefficients(knot_times: np.ndarray, knots: np.ndarray) -> np.ndarra
         (..., K, n, 6) coefficients c_0..c_5 in local time of each segment.
     """
     knots = np.asarray(knots, dtype=float)
-    h = np.diff(np.asarray(knot_times, dtype=float))[:, None]  # (K, 1), broadcast over joints
-    p0, v0, a0 = (knots[..., :-1, :, i] for i in range(3))
-    p1, v1, a1 = (knots[..., 1:, :, i] for i in range(3))
-    dp = p1 - p0
-    c = np.empty(knots.shape[:-3] + (knots.shape[-3] - 1, knots.shape[-2], 6))
-    c[..., 0] = p0
-    c[..., 1] = v0
-    c[..., 2] = 0.5 * a0
-    c[..., 3] = (20 * dp - (8 * v1 + 12 * v0) * h - (3 * a0 - a1) * h**2) / (2 * h**3)
-    c[..., 4] = (-30 * dp + (14 * v1 + 16 * v0) * h + (3 * a0 - 2 * a1) * h**2) / (2 * h**4)
-    c[..., 5] = (12 * dp - 6 * (v1 + v0) * h - (a0 - a1) * h**2) / (2 * h**5)
-    return c
+    h = np.diff(np.asarray(knot_times, dtype=float))                    # (K,)
+    lead = knots.shape[:-3]
+    K1, n = knots.shape[-3], knots.shape[-2]
+    flat = np.ascontiguousarray(knots.reshape((-1, K1, n, 3)))
+    out = np.empty((flat.shape[0], K1 - 1, n, 6))
+    _quintic_kernel(h, flat, out)  # compiled: this runs several times per online request
+    return out.reshape(lead + (K1 - 1, n, 6))
+
+
+@njit(cache=True, nogil=True)
+def _quintic_kernel(h, knots, out):
+    """out[b, k, j] = coefficients of the quintic from knots[b, k, j] to knots[b, k + 1, j]
+    over the time h[k] (eq. 49-50 solved in closed form)."""
+    for b in range(knots.shape[0]):
+        for k in range(h.shape[0]):
+            hk = h[k]
+            for j in range(knots.shape[2]):
+                p0, v0, a0 = knots[b, k, j, 0], knots[b, k, j, 1], knots[b, k, j, 2]
+                p1, v1, a1 = knots[b, k + 1, j, 0], knots[b, k + 1, j, 1], knots[b, k + 1, j, 2]
+                dp = p1 - p0
+                c = out[b, k, j]
+                c[0] = p0
+                c[1] = v0
+                c[2] = 0.5 * a0
+                c[3] = (20 * dp - (8 * v1 + 12 * v0) * hk - (3 * a0 - a1) * hk**2) / (2 * hk**3)
+                c[4] = (-30 * dp + (14 * v1 + 16 * v0) * hk + (3 * a0 - 2 * a1) * hk**2) / (2 * hk**4)
+                c[5] = (12 * dp - 6 * (v1 + v0) * hk - (a0 - a1) * hk**2) / (2 * hk**5)
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -105,6 +121,20 @@ def trajectory_state(knot_times, coeffs, t, pos, vel, acc):
 def _sample(knot_times, coeffs, times, pos, vel, acc):
     for i in range(times.shape[0]):
         trajectory_state(knot_times, coeffs, times[i], pos[i], vel[i], acc[i])
+
+
+def sample_states(knot_times: np.ndarray, coefficients: np.ndarray, t: float | np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Positions, velocities, accelerations, each ``np.shape(t) + (n,)``, of the piecewise
+    quintic with contiguous ``knot_times`` (K+1,) and ``coefficients`` (K, n, 6) at time(s) t
+    (outside the knots as :meth:`Trajectory.at_time`)."""
+    t_arr = np.asarray(t, dtype=float)
+    flat = np.ascontiguousarray(t_arr.reshape(-1))
+    n = coefficients.shape[1]
+    pos, vel, acc = (np.empty((flat.size, n)) for _ in range(3))
+    _sample(knot_times, coefficients, flat, pos, vel, acc)
+    shape = t_arr.shape + (n,)
+    return pos.reshape(shape), vel.reshape(shape), acc.reshape(shape)
 
 
 def via_point_times(t0: float, tf: float, n_via: int = 3) -> np.ndarray:
@@ -160,13 +190,7 @@ class Trajectory:
 
         Returns three arrays of shape ``np.shape(t) + (n,)``.  Outside [0, duration]
         the start state is held before, and the goal position at rest after."""
-        t_arr = np.asarray(t, dtype=float)
-        flat = np.ascontiguousarray(t_arr.reshape(-1))
-        n = self.n_joints
-        pos, vel, acc = (np.empty((flat.size, n)) for _ in range(3))
-        _sample(self.knot_times, self.coefficients, flat, pos, vel, acc)
-        shape = t_arr.shape + (n,)
-        return pos.reshape(shape), vel.reshape(shape), acc.reshape(shape)
+        return sample_states(self.knot_times, self.coefficients, t)
 
     # ------------------------------------------------------------------ JSON
     def to_dict(self) -> dict[str, Any]:

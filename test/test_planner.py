@@ -194,8 +194,11 @@ def test_wrong_joint_names_are_refused():
 
 
 def test_qc_plan_is_the_quintic_and_reports_its_J():
-    res = Planner(ARM).plan([0, 0, 0], [1.5, -1.0, 2.0], 1.0, "qc")
+    """At the paper's 1 ms the spec's J; at the planner's default 2 ms within 1e-4 of it."""
+    res = Planner(ARM, dt=1e-3).plan([0, 0, 0], [1.5, -1.0, 2.0], 1.0, "qc")
     assert res.objective == res.objective_qc == pytest.approx(17181.66, rel=1e-5)
+    fast = Planner(ARM).plan([0, 0, 0], [1.5, -1.0, 2.0], 1.0, "qc")
+    assert fast.objective == pytest.approx(17181.66, rel=1e-4)
     assert res.trajectory == qc_trajectory(REST, GOAL, 1.0, ARM.joint_names)
     d = res.to_dict()
     assert set(d) >= {"joint_names", "points", "objective", "objective_qc", "method",
@@ -212,7 +215,8 @@ def test_plan_accepts_full_states_with_velocity_and_acceleration():
     assert res.objective <= res.objective_qc
     # objective equals the J of the returned trajectory (no stale numbers)
     times, coeffs = res.trajectory.knot_times, res.trajectory.coefficients[None]
-    assert objective_batch(ARM, times, coeffs)[0] == pytest.approx(res.objective, rel=1e-9)
+    planner_dt = Planner(ARM).dt
+    assert objective_batch(ARM, times, coeffs, planner_dt)[0] == pytest.approx(res.objective, rel=1e-9)
 
 
 def test_bpnn_mirror_symmetry_the_mirror_plan_has_the_same_J():

@@ -104,6 +104,7 @@ def fit_database(db_path: str | Path, model_path: str | Path, *, arm=None, hidde
                  command: str | None = None, report: str | Path | None = None,
                  threads: int | None = 1, finetune_steps: int = 0,
                  finetune_batch: int = 32, finetune_learning_rate: float = 3e-5,
+                 finetune_workers: int = 1,
                  mirror: bool = True, extra_dbs: Sequence[str | Path] = (),
                  log: Callable[[str], None] | None = None) -> FitSummary:
     """Train the BPNN on the database at ``db_path`` and write ``model_path``.
@@ -116,7 +117,9 @@ def fit_database(db_path: str | Path, model_path: str | Path, *, arm=None, hidde
             on 2 cores 2 threads measured about 10x slower than 1; None: torch's default).
         finetune_steps: after the MSE fit, this many steps of
             :func:`flexarm_planner.bpnn.finetune_bpnn` (the network fine-tuned on the
-            objective of its own plans, on the database's requests); 0: none (the paper's fit).
+            objective of its own plans, on the database's requests; the checkpoint is chosen
+            on the validation requests); 0: none (the paper's fit).
+        finetune_workers: threads of the fine-tuning's objective evaluations.
         extra_dbs: more databases whose samples are added to the fit (same arm and the same
             PSO settings as ``db_path`` are required), e.g. a second plan of random goals.
         mirror: also train on the mirror image theta -> -theta of each sample
@@ -125,7 +128,7 @@ def fit_database(db_path: str | Path, model_path: str | Path, *, arm=None, hidde
         DatabaseError: missing/corrupt database, too few samples, or another arm.
     """
     from ..arm import ArmParameters
-    from ..bpnn import finetune_bpnn, mirror_augment, train_bpnn
+    from ..bpnn import finetune_bpnn, mirror_augment, train_bpnn, validation_split
 
     log = log or (lambda s: print(s, flush=True))
     data = load_database(db_path)
@@ -197,7 +200,10 @@ def fit_database(db_path: str | Path, model_path: str | Path, *, arm=None, hidde
                 steps=finetune_steps, batch_size=finetune_batch,
                 learning_rate=finetune_learning_rate,
                 paper_weight=float(pso.get("paper_weight", 0.6)),
-                coupled_dt=float(pso.get("coupled_dt", 4e-3)), seed=seed, progress=ft_progress)
+                coupled_dt=float(pso.get("coupled_dt", 4e-3)), seed=seed,
+                validation=validation_split(len(goals), validation_fraction, seed)[0]
+                if validation_fraction > 0 else None,
+                workers=finetune_workers, progress=ft_progress)
             history["finetune_cost"] = ft_hist
             log(f"fine-tune: mean normalised cost {ft_hist[0]:.4f} -> {min(ft_hist):.4f} in "
                 f"{time.perf_counter() - t_ft:.1f} s")
