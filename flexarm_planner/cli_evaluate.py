@@ -8,6 +8,7 @@ robustness study; writes a report folder (README.md, results.json, PNG figures).
 from __future__ import annotations
 
 import argparse
+import math
 import shlex
 import sys
 from pathlib import Path
@@ -108,13 +109,15 @@ def run(args: argparse.Namespace) -> int:
     info = write_report(result, args.out, sample_histories(result), command=command.strip())
     summ = result["summary"]
     print(f"{'method':<8} {'supp. paper':>12} {'supp. coupled':>14} {'resid. ampl.':>13} "
-          f"{'plan time':>10}")
+          f"{'plan time (first, mean)':>23} {'(repeated, median)':>18}")
     for m in result["config"]["methods"]:
         e = summ[m]
         print(f"{m:<8} {100 * e['paper']['mean_suppression']:>11.1f}% "
               f"{100 * e['coupled']['mean_suppression']:>13.1f}% "
               f"{1000 * e['coupled']['mean_residual_amplitude']:>10.1f} mm "
-              f"{e['planning_time']['mean']:>9.4f}s")
+              f"{e['planning_time']['mean']:>22.4f}s "
+              + (f"{rep:>17.4f}s" if math.isfinite(rep := e['planning_time_repeated']['median'])
+                 else f"{'-':>18}"))
     for note in result["notes"]:
         print(f"note: {note}")
     print(f"report: {info['readme']} ({len(info['figures'])} figures, results.json)")

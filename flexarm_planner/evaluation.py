@@ -156,6 +156,10 @@ def perturbations(factors: Sequence[float]) -> list[dict[str, Any]]:
 
 # ---------------------------------------------------------------------------- worker
 
+#: Plans faster than this (s) are timed again REPEAT_TIMING_CALLS times in a row.
+REPEAT_TIMING_BELOW = 0.05
+REPEAT_TIMING_CALLS = 5
+
 _WORKER: dict[str, Any] = {}
 
 
@@ -215,9 +219,18 @@ def _plan(method: str, goal: np.ndarray, index: int):
     except PlanningRequestError as exc:
         return None, {"feasible": False, "error": str(exc), "method_used": None,
                       "planning_time": float("nan"), "warnings": []}
-    return res.trajectory, {"feasible": True, "method_used": res.method,
-                            "planning_time": res.planning_time, "warnings": list(res.warnings),
-                            "predicted_J": res.objective, "predicted_J_qc": res.objective_qc}
+    info = {"feasible": True, "method_used": res.method, "planning_time": res.planning_time,
+            "warnings": list(res.warnings), "predicted_J": res.objective,
+            "predicted_J_qc": res.objective_qc}
+    if res.planning_time < REPEAT_TIMING_BELOW:
+        # The first call above follows the previous plan's simulation, with the caches full
+        # of its data; the same request planned again at once shows the planner's own speed
+        # (what benchmarks/bench_planner.py measures).  Both are reported.
+        times = [_WORKER["planner"].plan(start, goal, config.duration, method=method,
+                                         seed=config.seed + index).planning_time
+                 for _ in range(REPEAT_TIMING_CALLS)]
+        info["planning_time_repeated"] = float(np.median(times))
+    return res.trajectory, info
 
 
 def _evaluate_goal(index: int, goal: np.ndarray) -> dict[str, Any]:
@@ -293,6 +306,7 @@ def summarise(samples: list[dict[str, Any]], methods: Sequence[str],
             "fell_back_to_qc": sum(1 for i in ok if i["method_used"] == "qc" and m != "qc"),
             "warnings": sum(len(i["warnings"]) for i in ok),
             "planning_time": _stats([i["planning_time"] for i in ok]),
+            "planning_time_repeated": _stats([i.get("planning_time_repeated") for i in ok]),
         }
         for mod in MODELS:
             sup = _stats([i["suppression"][mod] for i in ok])

@@ -317,9 +317,18 @@ def _targets(result, methods) -> list[str]:
                             f"(measured {_pct(p)} under the paper model).")
     if "bpnn" in methods:
         t = summ["bpnn"]["planning_time"]["mean"]
-        ok = row("BPNN mean planning time < 1 ms", _time(t), t < BPNN_TIME_TARGET)
+        ok = row("BPNN mean planning time < 1 ms (first call, right after the previous "
+                 "plan's simulation)", _time(t), t < BPNN_TIME_TARGET)
         if not ok:
-            verdicts.append(f"BPNN planning takes {_time(t)} on average, not under 1 ms.")
+            verdicts.append(f"BPNN planning takes {_time(t)} on average as the first call after "
+                            "a simulation, not under 1 ms.")
+        tr = summ["bpnn"].get("planning_time_repeated", {}).get("median", float("nan"))
+        if math.isfinite(tr):
+            ok_r = row("BPNN median planning time < 1 ms (the same request planned again at "
+                       "once, as benchmarks/bench_planner.py)", _time(tr), tr < BPNN_TIME_TARGET)
+            if not ok_r:
+                verdicts.append(f"BPNN planning takes {_time(tr)} (median) even when repeated, "
+                                "not under 1 ms.")
     for peer in ("zvd", "zvd_mm", "zv_mm", "zv"):
         if peer not in methods:
             continue
@@ -380,8 +389,9 @@ def _markdown(result, methods, figures, skipped, command) -> str:
     L.append("")
     L.append("| method | mean supp. paper | median supp. paper | mean supp. coupled | "
              "median supp. coupled | peak ee defl. coupled (mm) | residual ampl. coupled (mm) | "
-             "residual ampl. paper (mm) | mean planning time | QC fallbacks | paper (supp. / time) |")
-    L.append("|---|---|---|---|---|---|---|---|---|---|---|")
+             "residual ampl. paper (mm) | mean planning time (first call) | median planning time "
+             "(repeated) | QC fallbacks | paper (supp. / time) |")
+    L.append("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for m in methods:
         e = summ[m]
         ref = PAPER.get(m)
@@ -393,12 +403,18 @@ def _markdown(result, methods, figures, skipped, command) -> str:
                  f"{_mm(e['coupled']['mean_peak_end_effector_deflection'])} | "
                  f"{_mm(e['coupled']['mean_residual_amplitude'])} | "
                  f"{_mm(e['paper']['mean_residual_amplitude'])} | "
-                 f"{_time(e['planning_time']['mean'])} | {e['fell_back_to_qc']} | "
+                 f"{_time(e['planning_time']['mean'])} | "
+                 f"{_time(e.get('planning_time_repeated', {}).get('median', float('nan')))} | "
+                 f"{e['fell_back_to_qc']} | "
                  + (f"{_pct(ref[0])} / {ref[1]:g} s |" if ref else "- |"))
     L.append("")
     L.append("Residual amplitude: largest end-effector deflection during the "
              f"{cfg['t_after']:g} s after the motion. Planning times are wall times on this "
-             "machine (Python), the paper's are MATLAB on a PC.")
+             "machine (Python), the paper's are MATLAB on a PC. The first call of each plan "
+             "comes right after the previous plan's simulation, with the CPU caches full of its "
+             "data (a numpy call that takes 1 us in a loop takes about 15 us there); the "
+             "repeated time is the median of the same request planned again 5 times at once "
+             "(plans under 50 ms only), the planner's own speed.")
     L.append("")
     L.append("## Targets")
     L.append("")

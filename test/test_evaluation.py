@@ -80,6 +80,12 @@ def test_evaluate_end_to_end(tmp_path, tiny_model, capsys):
                 assert isinstance(e[key], float), (m, mod, key)
         assert isinstance(res["summary"][m]["planning_time"]["mean"], float)
     assert res["summary"]["qc"]["paper"]["mean_suppression"] == 0.0
+    # fast plans are also timed repeated (the planner's own speed), slow PSO ones are not
+    for m in ("qc", "bpnn"):
+        rep = res["summary"][m]["planning_time_repeated"]
+        assert rep["count"] == 3 and 0.0 < rep["median"] < 0.05, (m, rep)
+    assert all("planning_time_repeated" not in s["methods"]["pso"] or
+               s["methods"]["pso"]["planning_time"] < 0.05 for s in res["samples"])
     # PSO starts from X0 (never worse than QC) under the model it optimises
     for s in res["samples"]:
         assert s["methods"]["pso"]["suppression"]["paper"] >= -1e-9
