@@ -157,7 +157,7 @@ class Planner:
         fallback_pso: settings of the short PSO used for ``bpnn`` requests outside the
             model's domain (seeded with the network's output).
         dt: step of the objective that scores QC and the candidates, s.  The default 2 ms
-            puts J within 1e-4 (relative) of its 1 ms value (the stepper is exact for the
+            puts J within about 1e-4 (relative) of its 1 ms value (the stepper is exact for the
             linearised spring, second order in the torque) at half the cost: the scoring
             is most of an online ``bpnn`` plan.
     """
@@ -226,8 +226,9 @@ class Planner:
             warnings.append("via-point positions clipped to the joint limits")
         # Scale factors of the correction (via - X0), tried in rounds.  For the network, the
         # correction, 3/4 and 1/2 of it are scored in the first round (a line search towards
-        # X0: the correction overshoots on some requests; docs/planning.md has the figures).  A later round is a fallback, with a
-        # warning: the plan was worse than QC or left the joint limits.
+        # X0: the correction overshoots on some requests; figures in docs/planning.md).  A
+        # later round is a fallback, with a warning: the plan was worse than QC or left the
+        # joint limits.
         rounds = ((1.0, 0.75, 0.5), (0.25,)) if used == "bpnn" else ((1.0,), (0.5, 0.25))
         for r, factors in enumerate(rounds):
             cands = np.stack([x0 + f * (via - x0) for f in factors])
