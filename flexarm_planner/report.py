@@ -66,6 +66,15 @@ def _mm(x: float | None) -> str:
     return "n/a" if x is None or not math.isfinite(x) else f"{1000 * x:.1f}"
 
 
+def _display_path(path: str) -> str:
+    """``path`` relative to the working directory when it lies below it (a committed report
+    should not name the machine's checkout), else as given."""
+    try:
+        return str(Path(path).resolve().relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return str(path)
+
+
 def _time(x: float | None) -> str:
     if x is None or not math.isfinite(x):
         return "n/a"
@@ -379,7 +388,8 @@ def _markdown(result, methods, figures, skipped, command) -> str:
              f"{cfg['duration']:g} s.")
     L.append(f"- PSO: {pso['particles']} particles x {pso['iterations']} iterations, "
              f"{pso['polish_iterations']} polish iterations; objective at {cfg['model_dt'] * 1e3:g} ms.")
-    L.append(f"- BPNN model: `{cfg['model']}`" if cfg.get("model") else "- BPNN model: none")
+    L.append(f"- BPNN model: `{_display_path(cfg['model'])}`" if cfg.get("model")
+             else "- BPNN model: none")
     L.append(f"- Measured under the paper model (1 ms) and the coupled simulator "
              f"({cfg['sim_dt']:g} s step), both continued {cfg['t_after']:g} s after the motion; "
              "J over the motion only. Suppression = 1 - J / J_QC on the same goal and model.")
