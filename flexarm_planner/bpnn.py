@@ -83,7 +83,7 @@ class MinMax:
         varies = span > 1e-12
         half = np.where(varies, 0.5 * span, 0.0)
         self._fwd_gain = np.where(varies, 1.0 / np.where(varies, half, 1.0), 0.0)
-        self._fwd_offset = np.where(varies, -(self.lo + half) * self._fwd_gain, 0.0)
+        self._fwd_offset = -(self.lo + half) * self._fwd_gain  # 0 where the gain is 0
         self._inv_gain = half
         self._inv_offset = self.lo + half
 

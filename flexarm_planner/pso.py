@@ -186,14 +186,10 @@ def pso_search(arm: ArmParameters, start: np.ndarray, goal: np.ndarray, duration
     def coefficients(X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return via_point_coefficients(start, goal, X.reshape((-1,) + shape), duration)
 
-    def objective_and_excursion(X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """J (paper model) and the joint-limit excursion (rad) of each row of X."""
-        times, coeffs = coefficients(X)
-        return objective_batch(arm, times, coeffs, settings.dt), limit_violation(arm, coeffs, duration)
-
     def cost(X: np.ndarray) -> np.ndarray:
-        J, excursion = objective_and_excursion(X)
-        return np.where(excursion > 0.0, np.inf, J)
+        times, coeffs = coefficients(X)
+        J = objective_batch(arm, times, coeffs, settings.dt)
+        return np.where(limit_violation(arm, coeffs, duration) > 0.0, np.inf, J)
 
     # Initial swarm around X0; particle 0 is X0 itself (never worse than QC).
     X = x0f + settings.init_spread * (rng.uniform(lo, hi, size=(P, D)) - x0f)
@@ -248,11 +244,13 @@ def pso_search(arm: ArmParameters, start: np.ndarray, goal: np.ndarray, duration
         wp = {"paper": 1.0, "coupled": 0.0, "both": settings.paper_weight}[settings.polish_objective]
 
         def polish_cost(X: np.ndarray) -> np.ndarray:
-            J, excursion = objective_and_excursion(X)
-            f = wp * J / J_qc
+            times, coeffs = coefficients(X)  # once for both models and the limit check
+            f = (wp * objective_batch(arm, times, coeffs, settings.dt) / J_qc if wp > 0
+                 else np.zeros(X.shape[0]))
             if wp < 1:
-                f = f + (1.0 - wp) * coupled_cost(X) / Jc_qc
-            return (f + settings.limit_penalty * excursion**2
+                f = f + (1.0 - wp) * coupled_objective_batch(arm, times, coeffs,
+                                                             settings.coupled_dt) / Jc_qc
+            return (f + settings.limit_penalty * limit_violation(arm, coeffs, duration) ** 2
                     + settings.regularization * np.sum(((X - x0f) / width) ** 2, axis=-1))
 
         # Polish from X0: the result then moves continuously with the request (a smooth

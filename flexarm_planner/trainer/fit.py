@@ -189,6 +189,9 @@ def fit_database(db_path: str | Path, model_path: str | Path, *, arm=None, hidde
             n_via=int(meta["n_via"]), progress=progress, max_seconds=max_seconds)
         if finetune_steps > 0:
             t_ft = time.perf_counter()
+            # the MSE fit's validation split (train_bpnn draws it the same way); none held
+            # out (a tiny database): the training requests choose the checkpoint, as there
+            val_idx = validation_split(len(goals), validation_fraction, seed)[0]
             pso = meta["pso"]
 
             def ft_progress(step: int, c: float) -> None:
@@ -201,8 +204,7 @@ def fit_database(db_path: str | Path, model_path: str | Path, *, arm=None, hidde
                 learning_rate=finetune_learning_rate,
                 paper_weight=float(pso.get("paper_weight", 0.6)),
                 coupled_dt=float(pso.get("coupled_dt", 4e-3)), seed=seed,
-                validation=validation_split(len(goals), validation_fraction, seed)[0]
-                if validation_fraction > 0 else None,
+                validation=val_idx if val_idx.size else None,
                 workers=finetune_workers, progress=ft_progress)
             history["finetune_cost"] = ft_hist
             log(f"fine-tune: mean normalised cost {ft_hist[0]:.4f} -> {min(ft_hist):.4f} in "
