@@ -220,6 +220,19 @@ def test_fit_writes_a_model_that_loads_and_plans(reference_db, tmp_path):
     assert np.isfinite(result.objective) and result.objective <= result.objective_qc * (1 + 1e-9)
 
 
+def test_finetune_without_held_out_requests_chooses_on_the_training_ones(reference_db, tmp_path):
+    """A split too small to hold out a request (0.01 of a dozen) fine-tunes all the same."""
+    from flexarm_planner.bpnn import BpnnModel
+    from flexarm_planner.trainer.fit import fit_database
+
+    fs = fit_database(reference_db, tmp_path / "ft.npz", epochs=2, hidden=8,
+                      validation_fraction=0.01, finetune_steps=2, finetune_batch=4,
+                      log=lambda _: None)
+    m = BpnnModel.load(fs.model_path, default_arm())
+    assert m.training["finetune_steps"] == 2
+    assert m.training["finetune_cost_after"] <= m.training["finetune_cost_before"]
+
+
 def test_fit_refuses_another_arm_and_cli_without_action(reference_db, tmp_path, capsys):
     from flexarm_planner.trainer.fit import fit_database
     import dataclasses
