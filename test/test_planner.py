@@ -127,6 +127,17 @@ def test_bpnn_beats_qc_on_goals_it_has_not_seen(small_model):
     assert history["train"][-1] < history["train"][0]
 
 
+def test_the_default_scoring_step_picks_the_plan_a_fine_step_picks(small_model):
+    """The planner scores its candidates at 4 ms (speed); at 0.1 ms it chooses the same one."""
+    path, _ = small_model
+    fast, fine = Planner(ARM, model=path), Planner(ARM, model=path, dt=1e-4)
+    rng = np.random.default_rng(5)
+    for g in rng.uniform([0.4, -1.1, 0.4], [1.4, -0.3, 1.4], size=(4, 3)):
+        a, b = fast.plan(REST, g, 1.0, "bpnn"), fine.plan(REST, g, 1.0, "bpnn")
+        assert a.trajectory == b.trajectory
+        assert a.objective == pytest.approx(b.objective, rel=3e-3)
+
+
 def test_bpnn_input_has_51_values_and_output_27():
     x = network_input(REST, GOAL, 1.0)
     assert x.shape == (51,)
@@ -194,11 +205,11 @@ def test_wrong_joint_names_are_refused():
 
 
 def test_qc_plan_is_the_quintic_and_reports_its_J():
-    """At the paper's 1 ms the spec's J; at the planner's default 2 ms within 1e-4 of it."""
+    """At the paper's 1 ms the spec's J; at the planner's default 4 ms within 0.3 % of it."""
     res = Planner(ARM, dt=1e-3).plan([0, 0, 0], [1.5, -1.0, 2.0], 1.0, "qc")
     assert res.objective == res.objective_qc == pytest.approx(17181.66, rel=1e-5)
     fast = Planner(ARM).plan([0, 0, 0], [1.5, -1.0, 2.0], 1.0, "qc")
-    assert fast.objective == pytest.approx(17181.66, rel=1e-4)
+    assert fast.objective == pytest.approx(17181.66, rel=3e-3)
     assert res.trajectory == qc_trajectory(REST, GOAL, 1.0, ARM.joint_names)
     d = res.to_dict()
     assert set(d) >= {"joint_names", "points", "objective", "objective_qc", "method",
