@@ -16,6 +16,7 @@ The parameters file is a ROS 2 parameters YAML (``config/arm.yaml``)::
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import json
 import math
@@ -142,28 +143,32 @@ class ArmParameters:
         """Number of links / joints."""
         return len(self.lengths)
 
-    @property
+    # The arrays below are computed once per (frozen) instance and read-only: they are read
+    # on every objective call and every online request.
+    @functools.cached_property
     def stiffness(self) -> np.ndarray:
         """k_i, N m/rad, shape (n,)."""
         if self.stiffness_override is not None:
-            return np.asarray(self.stiffness_override, dtype=float)
-        return STIFFNESS_FORMULAS[self.stiffness_formula](
-            self.youngs_modulus, np.asarray(self.area_moments), np.asarray(self.lengths))
+            return _read_only(self.stiffness_override)
+        return _read_only(STIFFNESS_FORMULAS[self.stiffness_formula](
+            self.youngs_modulus, np.asarray(self.area_moments), np.asarray(self.lengths)))
 
-    @property
+    @functools.cached_property
     def lower(self) -> np.ndarray:
-        return np.asarray(self.joint_lower_limits, dtype=float)
+        return _read_only(self.joint_lower_limits)
 
-    @property
+    @functools.cached_property
     def upper(self) -> np.ndarray:
-        return np.asarray(self.joint_upper_limits, dtype=float)
+        return _read_only(self.joint_upper_limits)
+
+    @functools.cached_property
+    def _kernel_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        return (_read_only(self.lengths), _read_only(self.masses), _read_only(self.centroids),
+                self.stiffness)
 
     def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(lengths, masses, centroids, stiffness) as contiguous float64 arrays for the kernels."""
-        return (np.ascontiguousarray(self.lengths, dtype=float),
-                np.ascontiguousarray(self.masses, dtype=float),
-                np.ascontiguousarray(self.centroids, dtype=float),
-                np.ascontiguousarray(self.stiffness, dtype=float))
+        return self._kernel_arrays
 
     def to_dict(self) -> dict[str, Any]:
         d = {
@@ -213,6 +218,12 @@ class ArmParameters:
         return dataclasses.replace(
             self, masses=tuple(masses),
             stiffness_override=tuple(float(k) * stiffness_factor for k in self.stiffness))
+
+
+def _read_only(values: Any) -> np.ndarray:
+    a = np.array(values, dtype=float)  # a copy, contiguous
+    a.setflags(write=False)
+    return a
 
 
 def _round(v: Any) -> Any:

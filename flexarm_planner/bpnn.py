@@ -11,10 +11,17 @@ training set's statistics (constant features map to 0), stored with the model.
 Training uses torch (mini-batch Adam on the MSE, eq. 62-67); online inference
 is numpy (two small matrix products: faster than torch for one request).
 
+Database exemplars (beyond the paper): the model file also keeps its training set as
+(request key, normalised target) pairs, float32.  Online, the corrections of the requests
+nearest to the new one are transferred to it (:meth:`BpnnModel.exemplar_via_points`) and
+scored beside the network's own (:class:`flexarm_planner.planner.Planner`): the network
+interpolates smoothly, the exemplars keep the database's sharp features (on 2 x 100
+held-out goals, +4 points of suppression with 2 neighbours; docs/planning.md).
+
 Model file: a ``.npz`` (zip with CRC, so truncation is detected) holding the
-weights, the normalisation and a JSON ``meta`` entry: format version, arm
-fingerprint, stiffness formula, n_via, training domain, dataset size and hash,
-training losses and the command that made it.
+weights, the normalisation, the exemplars (optional) and a JSON ``meta`` entry: format
+version, arm fingerprint, stiffness formula, n_via, training domain, dataset size and
+hash, training losses and the command that made it.
 No ROS imports.
 """
 from __future__ import annotations
@@ -29,6 +36,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
+from numba import njit
 
 from .arm import ArmParameters
 from .qc import request_features, x0_via_points
@@ -134,6 +142,42 @@ class BpnnModel:
     dataset: dict[str, Any]
     training: dict[str, Any] = dataclasses.field(default_factory=dict)
     format_version: int = FORMAT_VERSION
+    #: (E, K) normalised request features Q (eq. 46) of the training samples, only the K
+    #: features that vary in the training set (:meth:`exemplar_key_index`); None: no exemplars
+    exemplar_keys: np.ndarray | None = None
+    #: (E, O) their normalised targets ADN
+    exemplar_outputs: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        # the domain box as arrays once (the file stores lists): it is checked on every request
+        d = self.domain
+        self._domain_box = tuple(np.asarray(d[f"{w}_{b}"], dtype=float)
+                                 for w in ("start", "goal", "duration") for b in ("lower", "upper"))
+        if (self.exemplar_keys is None) != (self.exemplar_outputs is None):
+            raise ValueError("exemplar_keys and exemplar_outputs come together")
+        if self.exemplar_keys is not None:
+            self.exemplar_keys = np.ascontiguousarray(self.exemplar_keys, dtype=np.float32)
+            self.exemplar_outputs = np.ascontiguousarray(self.exemplar_outputs, dtype=np.float32)
+            E = self.exemplar_keys.shape[0]
+            K = self.exemplar_key_index.size
+            O = self.W2.shape[1]
+            if (self.exemplar_keys.shape != (E, K) or self.exemplar_outputs.shape != (E, O)
+                    or E == 0):
+                raise ValueError(f"exemplars: keys {self.exemplar_keys.shape} and outputs "
+                                 f"{self.exemplar_outputs.shape}, expected (E, {K}) and (E, {O})")
+            self._key_gain = self.input_norm._fwd_gain[self.exemplar_key_index]
+            self._key_offset = self.input_norm._fwd_offset[self.exemplar_key_index]
+
+    @property
+    def exemplar_key_index(self) -> np.ndarray:
+        """Indices into IN of the request features Q that vary over the training set: the
+        coordinates of the nearest-neighbour search (constant ones carry no distance)."""
+        q = 8 * self.n_joints
+        return np.nonzero(self.input_norm.half_span[:q] > 0)[0]
+
+    @property
+    def n_exemplars(self) -> int:
+        return 0 if self.exemplar_keys is None else int(self.exemplar_keys.shape[0])
 
     # ------------------------------------------------------------------ inference
     def predict_normalised(self, features: np.ndarray) -> np.ndarray:
@@ -145,23 +189,50 @@ class BpnnModel:
         return self.output_norm.inverse(self.predict_normalised(self.input_norm.forward(features)))
 
     def via_points(self, start: np.ndarray, goal: np.ndarray, duration: float,
-                   x0: np.ndarray | None = None) -> np.ndarray:
-        """OU = X0 + AD, (N, n, 3), for one request (Fig. 13); ``x0`` if already computed."""
+                   x0: np.ndarray | None = None, scale: np.ndarray | None = None) -> np.ndarray:
+        """OU = X0 + AD, (N, n, 3), for one request (Fig. 13); ``x0`` and ``scale``
+        (:func:`motion_scale`) if already computed."""
         if x0 is None:
             x0 = x0_via_points(start, goal, duration, self.n_via)
+        if scale is None:
+            scale = motion_scale(start, goal, duration, self.n_via)
         q = request_features(start, goal, duration)
         ad = self.predict_adjustment(np.concatenate([q.ravel(), x0.ravel()])).reshape(x0.shape)
-        return x0 + ad * motion_scale(start, goal, duration, self.n_via)
+        return x0 + ad * scale
+
+    def exemplar_via_points(self, start: np.ndarray, goal: np.ndarray, duration: float,
+                            x0: np.ndarray, k: int, scale: np.ndarray | None = None
+                            ) -> np.ndarray:
+        """The corrections of the ``k`` training requests nearest to this one, transferred to
+        it: X0 + AD_e * motion_scale, (k', N, n, 3) with k' = min(k, exemplars), nearest
+        first (Euclidean in the normalised request features; empty without exemplars).
+
+        AD / motion_scale is what the network learns (nearly invariant to the move's size),
+        so a neighbour's normalised correction is a candidate for this request too; the
+        planner scores it like the network's and keeps the better."""
+        if self.exemplar_keys is None or k <= 0:
+            return np.empty((0,) + x0.shape)
+        if scale is None:
+            scale = motion_scale(start, goal, duration, self.n_via)
+        q = request_features(start, goal, duration).ravel()[self.exemplar_key_index]
+        near = np.empty(min(int(k), self.n_exemplars), dtype=np.int64)
+        _nearest(self.exemplar_keys, q * self._key_gain + self._key_offset, near)
+        ad = self.output_norm.inverse(self.exemplar_outputs[near].astype(float))
+        return x0 + ad.reshape((near.size,) + x0.shape) * scale
 
     # ------------------------------------------------------------------ domain
     def domain_violations(self, start: np.ndarray, goal: np.ndarray, duration: float,
                           tolerance: float = 1e-6) -> list[str]:
         """Human-readable reasons why a request lies outside the training domain (empty: inside)."""
         d = self.domain
+        s_lo, s_hi, g_lo, g_hi, d_lo, d_hi = self._domain_box
+        start, goal = np.asarray(start, float), np.asarray(goal, float)
+        if (d_lo - tolerance <= duration <= d_hi + tolerance
+                and np.all(start >= s_lo - tolerance) and np.all(start <= s_hi + tolerance)
+                and np.all(goal >= g_lo - tolerance) and np.all(goal <= g_hi + tolerance)):
+            return []  # inside: the common case, checked without building messages
         out = []
-        for name, value in (("start", np.asarray(start, float)), ("goal", np.asarray(goal, float))):
-            lo = np.asarray(d[f"{name}_lower"])
-            hi = np.asarray(d[f"{name}_upper"])
+        for name, value, lo, hi in (("start", start, s_lo, s_hi), ("goal", goal, g_lo, g_hi)):
             bad = (value < lo - tolerance) | (value > hi + tolerance)
             for j, c in zip(*np.nonzero(bad)):
                 comp = ("position", "velocity", "acceleration")[c]
@@ -198,7 +269,10 @@ class BpnnModel:
             np.savez_compressed(fh, W1=self.W1, b1=self.b1, W2=self.W2, b2=self.b2,
                                 in_lo=self.input_norm.lo, in_hi=self.input_norm.hi,
                                 out_lo=self.output_norm.lo, out_hi=self.output_norm.hi,
-                                meta=np.array(json.dumps(self.meta())))
+                                meta=np.array(json.dumps(self.meta())),
+                                **({} if self.exemplar_keys is None else
+                                   {"exemplar_keys": self.exemplar_keys,
+                                    "exemplar_outputs": self.exemplar_outputs}))
         tmp.replace(path)  # atomic: a crash never leaves a half-written model
 
     @classmethod
@@ -211,6 +285,9 @@ class BpnnModel:
             with np.load(path, allow_pickle=False) as z:
                 arrays = {k: z[k] for k in ("W1", "b1", "W2", "b2", "in_lo", "in_hi", "out_lo",
                                             "out_hi", "meta")}
+                # optional (models made before them plan with the network alone)
+                arrays.update({k: z[k] for k in ("exemplar_keys", "exemplar_outputs")
+                               if k in z.files})
             meta = json.loads(str(arrays["meta"]))
         except (zipfile.BadZipFile, KeyError, ValueError, OSError, EOFError) as exc:
             raise ModelFileError(f"model file {path} is corrupt or not a flexarm model: {exc}") from None
@@ -222,20 +299,47 @@ class BpnnModel:
         W1, W2 = arrays["W1"], arrays["W2"]
         if W1.ndim != 2 or W2.ndim != 2 or W1.shape[1] != W2.shape[0]:
             raise ModelFileError(f"model file {path} has inconsistent weight shapes")
-        model = cls(W1=W1, b1=arrays["b1"], W2=W2, b2=arrays["b2"],
-                    input_norm=MinMax(arrays["in_lo"], arrays["in_hi"]),
-                    output_norm=MinMax(arrays["out_lo"], arrays["out_hi"]),
-                    arm_fingerprint=meta["arm_fingerprint"],
-                    stiffness_formula=meta["stiffness_formula"], n_joints=int(meta["n_joints"]),
-                    n_via=int(meta["n_via"]), domain=meta["domain"], dataset=meta["dataset"],
-                    training=meta.get("training", {}), format_version=meta["format_version"])
-        expected_in = (8 + 3 * model.n_via) * model.n_joints
-        if W1.shape[0] != expected_in or W2.shape[1] != 3 * model.n_via * model.n_joints:
+        n_joints, n_via = int(meta["n_joints"]), int(meta["n_via"])
+        expected_in = (8 + 3 * n_via) * n_joints
+        if W1.shape[0] != expected_in or W2.shape[1] != 3 * n_via * n_joints:
             raise ModelFileError(f"model file {path}: weight shapes {W1.shape}, {W2.shape} do not "
-                                 f"match a {model.n_joints}-joint arm with {model.n_via} via-points")
+                                 f"match a {n_joints}-joint arm with {n_via} via-points")
+        try:
+            model = cls(W1=W1, b1=arrays["b1"], W2=W2, b2=arrays["b2"],
+                        input_norm=MinMax(arrays["in_lo"], arrays["in_hi"]),
+                        output_norm=MinMax(arrays["out_lo"], arrays["out_hi"]),
+                        arm_fingerprint=meta["arm_fingerprint"],
+                        stiffness_formula=meta["stiffness_formula"], n_joints=n_joints,
+                        n_via=n_via, domain=meta["domain"], dataset=meta["dataset"],
+                        training=meta.get("training", {}), format_version=meta["format_version"],
+                        exemplar_keys=arrays.get("exemplar_keys"),
+                        exemplar_outputs=arrays.get("exemplar_outputs"))
+        except ValueError as exc:
+            raise ModelFileError(f"model file {path}: {exc}") from None
         if arm is not None:
             model.check_arm(arm)
         return model
+
+
+@njit(cache=True, nogil=True)
+def _nearest(keys, q, out):
+    """Indices of the len(out) rows of ``keys`` (E, K) nearest to ``q`` (K,) (Euclidean),
+    nearest first, the lower index first on ties; compiled: it runs on every request."""
+    k = out.shape[0]
+    best = np.full(k, np.inf)
+    for e in range(keys.shape[0]):
+        d = 0.0
+        for j in range(keys.shape[1]):
+            diff = keys[e, j] - q[j]
+            d += diff * diff
+        if d < best[k - 1]:
+            i = k - 1
+            while i > 0 and best[i - 1] > d:  # insertion into the sorted short list
+                best[i] = best[i - 1]
+                out[i] = out[i - 1]
+                i -= 1
+            best[i] = d
+            out[i] = e
 
 
 def _jsonable(x: Any) -> Any:
@@ -270,7 +374,8 @@ def train_bpnn(arm: ArmParameters, starts: np.ndarray, goals: np.ndarray, durati
                validation_fraction: float = 0.1, seed: int = 0, n_via: int = 3,
                domain: dict | None = None,
                progress: Callable[[int, float, float], None] | None = None,
-               max_seconds: float | None = None) -> tuple[BpnnModel, dict[str, list[float]]]:
+               max_seconds: float | None = None,
+               exemplars: bool = True) -> tuple[BpnnModel, dict[str, list[float]]]:
     """Train the BPNN on a PSO database (eq. 56-67).
 
     Args:
@@ -278,6 +383,8 @@ def train_bpnn(arm: ArmParameters, starts: np.ndarray, goals: np.ndarray, durati
             best PSO via-points.
         domain: training domain to record (default: bounding box of the requests).
         progress: called as progress(epoch, train_loss, val_loss) each epoch.
+        exemplars: also store the samples as the model's database exemplars (float32, about
+            0.1 KiB each).
     Returns:
         (model, history) with history['train'], history['val'] MSE per epoch in
         normalised units.  The weights of the epoch with the lowest validation loss are kept.
@@ -346,6 +453,10 @@ def train_bpnn(arm: ArmParameters, starts: np.ndarray, goals: np.ndarray, durati
         stiffness_formula=arm.stiffness_formula, n_joints=arm.n, n_via=n_via,
         domain=domain if domain is not None else domain_from_samples(starts, goals, durations),
         dataset={"size": int(S), "sha256": dataset_hash(inputs, targets)},
+        # every sample (validation included) as an exemplar: the planner's memory of the database
+        exemplar_keys=X[:, :8 * arm.n][:, np.nonzero(in_norm.half_span[:8 * arm.n] > 0)[0]]
+        if exemplars else None,
+        exemplar_outputs=Y if exemplars else None,
         training={"epochs_run": len(history["train"]), "best_val_loss": best[0],
                   "final_train_loss": history["train"][-1], "final_val_loss": history["val"][-1],
                   "validation_size": int(n_val), "hidden": hidden, "learning_rate": learning_rate,

@@ -4,7 +4,7 @@
     flexarm plan --local --goal 1.0 0.5 -1.0 --method qc
 
 ``--json`` prints one JSON object, PlanResult.to_dict() (trajectory joint_names/points plus
-objective, objective_qc, method, planning_time, warnings), the same keys both ways.
+objective, objective_qc, method, planning_time, warnings, candidate), the same keys both ways.
 Exit codes: 0 planned; 1 refused request (message on stderr), no planner, bad arm/model file;
 2 usage errors.
 """
@@ -130,8 +130,9 @@ def _print_summary(d: dict) -> None:
     J, Jq = d["objective"], d["objective_qc"]
     supp = 100.0 * (1.0 - J / Jq) if Jq > 0 else 0.0
     pts = d["points"]
-    print(f"method {d['method']}: predicted J {J:.6g} (qc {Jq:.6g}, suppression {supp:.1f} %), "
-          f"planned in {d['planning_time'] * 1e3:.1f} ms")
+    kept = f" [{d['candidate']}]" if d.get("candidate") else ""
+    print(f"method {d['method']}{kept}: predicted J {J:.6g} (qc {Jq:.6g}, suppression "
+          f"{supp:.1f} %), planned in {d['planning_time'] * 1e3:.1f} ms")
     print(f"{len(pts)} knots over {pts[-1]['time_from_start']:g} s, joints "
           f"{', '.join(d['joint_names'])}:")
     for p in pts:

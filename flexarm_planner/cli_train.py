@@ -121,6 +121,9 @@ def _add_fit_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--extra-db", action="append", default=[], metavar="PATH",
                    help="another PSO database (same arm and PSO settings) whose samples are "
                         "added to the fit; repeatable")
+    g.add_argument("--no-exemplars", action="store_true",
+                   help="do not store the training samples in the model as database exemplars "
+                        "(the planner then scores the network's correction alone)")
     g.add_argument("--no-mirror", action="store_true",
                    help="do not add the mirror image (theta -> -theta) of each sample, which "
                         "the arm's symmetry makes exact (default: add them)")
@@ -262,6 +265,7 @@ def _fit(args: argparse.Namespace, command: str) -> int:
                       finetune_steps=args.finetune_steps, finetune_batch=args.finetune_batch,
                       finetune_learning_rate=args.finetune_learning_rate,
                       finetune_workers=args.finetune_workers, mirror=not args.no_mirror,
+                      exemplars=not args.no_exemplars,
                       extra_dbs=args.extra_db)
     for line in fs.lines():
         print(line, flush=True)

@@ -219,7 +219,8 @@ def _plan(method: str, goal: np.ndarray, index: int):
     except PlanningRequestError as exc:
         return None, {"feasible": False, "error": str(exc), "method_used": None,
                       "planning_time": float("nan"), "warnings": []}
-    info = {"feasible": True, "method_used": res.method, "planning_time": res.planning_time,
+    info = {"feasible": True, "method_used": res.method, "candidate": res.candidate,
+            "planning_time": res.planning_time,
             "warnings": list(res.warnings), "predicted_J": res.objective,
             "predicted_J_qc": res.objective_qc}
     if res.planning_time < REPEAT_TIMING_BELOW:
@@ -307,6 +308,9 @@ def summarise(samples: list[dict[str, Any]], methods: Sequence[str],
             "warnings": sum(len(i["warnings"]) for i in ok),
             "planning_time": _stats([i["planning_time"] for i in ok]),
             "planning_time_repeated": _stats([i.get("planning_time_repeated") for i in ok]),
+            # which candidate each plan kept ("network", "network x0.75", "exemplar 1", ...)
+            "candidates": {c: sum(1 for i in ok if i.get("candidate") == c)
+                           for c in sorted({i.get("candidate", "") for i in ok})},
         }
         for mod in MODELS:
             sup = _stats([i["suppression"][mod] for i in ok])

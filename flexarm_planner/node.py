@@ -236,7 +236,8 @@ class PlannerNode(Node):
             if is_pso:
                 with self._lock:
                     self._pso_running -= 1
-        msg = (f"planned with {result.method} in {result.planning_time * 1e3:.1f} ms: predicted "
+        msg = (f"planned with {result.method} ({result.candidate}) in "
+               f"{result.planning_time * 1e3:.1f} ms: predicted "
                f"J {result.objective:.6g} (qc {result.objective_qc:.6g}, suppression "
                f"{100.0 * result.suppression:.1f} %)")
         result_to_response(result, response, msg)

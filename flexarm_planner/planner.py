@@ -31,7 +31,7 @@ from typing import Sequence
 import numpy as np
 
 from .arm import ArmParameters
-from .bpnn import BpnnModel
+from .bpnn import BpnnModel, motion_scale
 from .pso import PsoSettings, limit_violation, pso_search
 from .qc import qc_trajectory, via_point_coefficients, via_point_trajectory, x0_via_points
 from .trajectory import Trajectory
@@ -71,7 +71,9 @@ def as_state(value: Sequence[float] | np.ndarray, n: int, name: str) -> np.ndarr
     except (TypeError, ValueError):
         raise PlanningRequestError(f"{name}: expected numbers, got {value!r}") from None
     if a.shape == (n,):
-        a = np.stack([a, np.zeros(n), np.zeros(n)], axis=-1)
+        state = np.zeros((n, 3))
+        state[:, 0] = a
+        return state
     if a.shape != (n, 3):
         raise PlanningRequestError(
             f"{name}: expected {n} joint positions (or {n} x (position, velocity, acceleration)), "
@@ -98,6 +100,10 @@ def validate_request(arm: ArmParameters, start, goal, duration, method: str,
     s = as_state(start, n, "start")
     g = as_state(goal, n, "goal")
     for name, st in (("start", s), ("goal", g)):
+        pos = st[:, 0]
+        if (math.isfinite(float(st.sum())) and (pos >= arm.lower).all()
+                and (pos <= arm.upper).all()):
+            continue  # the common case in few calls; the checks below say what is wrong
         if not np.all(np.isfinite(st)):
             j, c = (int(x[0]) for x in np.nonzero(~np.isfinite(st)))
             comp = ("position", "velocity", "acceleration")[c]
@@ -133,6 +139,10 @@ class PlanResult:
     method: str
     planning_time: float
     warnings: list[str]
+    #: which candidate was kept: "qc", "pso", "network" (the BPNN's correction), each with a
+    #: scale if scaled down ("network x0.75"), or "exemplar k" (the k-th nearest database
+    #: request's correction, :meth:`BpnnModel.exemplar_via_points`)
+    candidate: str = ""
 
     @property
     def suppression(self) -> float:
@@ -142,7 +152,8 @@ class PlanResult:
         """The trajectory JSON plus objective, objective_qc, method, planning_time, warnings."""
         d = self.trajectory.to_dict()
         d.update(objective=self.objective, objective_qc=self.objective_qc, method=self.method,
-                 planning_time=self.planning_time, warnings=list(self.warnings))
+                 planning_time=self.planning_time, warnings=list(self.warnings),
+                 candidate=self.candidate)
         return d
 
 
@@ -156,6 +167,9 @@ class Planner:
         pso: settings of the ``pso`` method.
         fallback_pso: settings of the short PSO used for ``bpnn`` requests outside the
             model's domain (seeded with the network's output).
+        exemplars: ``bpnn`` requests inside the domain also score the corrections of this
+            many nearest database requests stored in the model (0: the network alone; a
+            model without exemplars: the network alone).
         dt: step of the objective that scores QC and the candidates, s.  The stepper is
             exact for the linearised spring and second order in the torque; at the default
             4 ms, J is within 0.3 % (median 0.07 %) of its 0.1 ms value on 100 random goals,
@@ -166,8 +180,11 @@ class Planner:
 
     def __init__(self, arm: ArmParameters, model: BpnnModel | str | Path | None = None,
                  pso: PsoSettings | None = None, fallback_pso: PsoSettings | None = None,
-                 dt: float = 4e-3):
+                 dt: float = 4e-3, exemplars: int = 2):
+        if int(exemplars) < 0:
+            raise ValueError(f"exemplars must be >= 0, got {exemplars}")
         self.arm = arm
+        self.exemplars = int(exemplars)
         if isinstance(model, (str, Path)):
             model = BpnnModel.load(model, arm)
         elif model is not None:
@@ -203,14 +220,16 @@ class Planner:
         if method == "qc":
             J_qc = float(self._score(start, goal, duration, x0, x0[None][:0])[0][0])
             return PlanResult(qc_trajectory(start, goal, duration, names), J_qc, J_qc, "qc",
-                              time.perf_counter() - t0, warnings)
+                              time.perf_counter() - t0, warnings, "qc")
+        extra = x0[None][:0]  # candidates beside the scaled correction, (E, N, n, 3)
         if method == "pso":
             via = pso_search(self.arm, start, goal, duration, self.pso, seed=seed).via_points
         else:  # bpnn
             if self.model is None:
                 raise PlanningRequestError("method 'bpnn' needs a trained model; none is loaded "
                                            "(train one with `flexarm train`)")
-            via = self.model.via_points(start, goal, duration, x0)
+            scale = motion_scale(start, goal, duration, n_via)
+            via = self.model.via_points(start, goal, duration, x0, scale)
             reasons = self.model.domain_violations(start, goal, duration)
             if reasons:
                 res = pso_search(self.arm, start, goal, duration, self.fallback_pso, seed=seed,
@@ -221,19 +240,27 @@ class Planner:
                                 + "): answered with a short PSO search seeded by the network "
                                 f"({self.fallback_pso.particles} particles x "
                                 f"{self.fallback_pso.iterations} iterations)")
+            else:
+                extra = self.model.exemplar_via_points(start, goal, duration, x0, self.exemplars,
+                                                       scale)
         via = via.copy()
         clipped = (via[..., 0] < self.arm.lower) | (via[..., 0] > self.arm.upper)
         if clipped.any():
             via[..., 0] = np.clip(via[..., 0], self.arm.lower, self.arm.upper)
             warnings.append("via-point positions clipped to the joint limits")
         # Scale factors of the correction (via - X0), tried in rounds.  For the network, the
-        # correction, 3/4 and 1/2 of it are scored in the first round (a line search towards
-        # X0: the correction overshoots on some requests; figures in docs/planning.md).  A
+        # correction, 3/4 and 1/2 of it and the database exemplars are scored in the first
+        # round (a line search towards X0: the correction overshoots on some requests; the
+        # exemplars keep features the network smooths away; figures in docs/planning.md).  A
         # later round is a fallback, with a warning: the plan was worse than QC or left the
         # joint limits.
         rounds = ((1.0, 0.75, 0.5), (0.25,)) if used == "bpnn" else ((1.0,), (0.5, 0.25))
+        source = "network" if used == "bpnn" else "pso"
         for r, factors in enumerate(rounds):
-            cands = np.stack([x0 + f * (via - x0) for f in factors])
+            cands = np.concatenate([np.stack([x0 + f * (via - x0) for f in factors]),
+                                    extra if r == 0 else extra[:0]])
+            labels = [source if f == 1.0 else f"{source} x{f:g}" for f in factors]
+            labels += [f"exemplar {k + 1}" for k in range(len(cands) - len(factors))]
             Js, feasible = self._score(start, goal, duration, x0, cands)
             J_qc = float(Js[0])
             ok = feasible & (Js[1:] <= J_qc)
@@ -245,8 +272,8 @@ class Planner:
                                     f"{factors[i]:g}")
                 traj = via_point_trajectory(start, goal, cands[i], duration, names)
                 return PlanResult(traj, float(Js[1 + i]), J_qc, used, time.perf_counter() - t0,
-                                  warnings)
+                                  warnings, labels[i])
         warnings.append(f"{used} plan was worse than the quintic (QC) or left the joint limits, "
                         "also with its correction scaled down: answered with the QC trajectory")
         return PlanResult(qc_trajectory(start, goal, duration, names), J_qc, J_qc, "qc",
-                          time.perf_counter() - t0, warnings)
+                          time.perf_counter() - t0, warnings, "qc")

@@ -425,6 +425,12 @@ def _markdown(result, methods, figures, skipped, command) -> str:
              "data (a numpy call that takes 1 us in a loop takes about 15 us there); the "
              "repeated time is the median of the same request planned again 5 times at once "
              "(plans under 50 ms only), the planner's own speed.")
+    if "bpnn" in methods and summ["bpnn"].get("candidates"):
+        L.append("")
+        L.append("BPNN plans by the candidate kept (the network's correction, scaled in the line "
+                 "search, or a database exemplar's, docs/planning.md): "
+                 + ", ".join(f"{c or 'unknown'} {k}" for c, k in summ["bpnn"]["candidates"].items())
+                 + ".")
     L.append("")
     L.append("## Targets")
     L.append("")

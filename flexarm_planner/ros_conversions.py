@@ -164,6 +164,7 @@ def result_to_response(result: PlanResult, response, message: str = ""):
     response.objective_qc = float(result.objective_qc)
     response.planning_time = float(result.planning_time)
     response.method = str(result.method)
+    response.candidate = str(result.candidate)
     response.warnings = [str(w) for w in result.warnings]
     return response
 
@@ -177,5 +178,5 @@ def response_to_dict(response) -> dict:
     d = trajectory_from_response(response).to_dict()
     d.update(objective=float(response.objective), objective_qc=float(response.objective_qc),
              method=str(response.method), planning_time=float(response.planning_time),
-             warnings=list(response.warnings))
+             warnings=list(response.warnings), candidate=str(response.candidate))
     return d

@@ -9,7 +9,7 @@ from conftest import ros_env, start_node
 from ros_helpers import GOAL, cli
 
 KEYS = {"joint_names", "points", "objective", "objective_qc", "method", "planning_time",
-        "warnings"}
+        "warnings", "candidate"}
 
 
 def _plan(*args, timeout=120):

@@ -11,7 +11,8 @@ from flexarm_planner.arm import default_arm
 from flexarm_planner.bpnn import BpnnModel, ModelFileError, network_input, train_bpnn
 from flexarm_planner.planner import Planner, PlanningRequestError, validate_request
 from flexarm_planner.pso import PsoSettings, limit_violation, pso_search
-from flexarm_planner.qc import qc_trajectory, via_point_coefficients, via_point_trajectory
+from flexarm_planner.qc import (qc_trajectory, via_point_coefficients, via_point_trajectory,
+                                x0_via_points)
 from flexarm_planner.trajectory import rest_state
 from flexarm_planner.vibration import objective_batch, paper_response
 
@@ -111,11 +112,11 @@ def small_model(tmp_path_factory):
                                 np.ones(len(goals)), via, epochs=400, seed=0)
     path = tmp_path_factory.mktemp("model") / "small.npz"
     model.save(path)
-    return path, history
+    return path, history, goals, via
 
 
 def test_bpnn_beats_qc_on_goals_it_has_not_seen(small_model):
-    path, history = small_model
+    path, history, *_ = small_model
     planner = Planner(ARM, model=path)
     rng = np.random.default_rng(99)
     sup = []
@@ -129,7 +130,7 @@ def test_bpnn_beats_qc_on_goals_it_has_not_seen(small_model):
 
 def test_the_default_scoring_step_picks_the_plan_a_fine_step_picks(small_model):
     """The planner scores its candidates at 4 ms (speed); at 0.1 ms it chooses the same one."""
-    path, _ = small_model
+    path, *_ = small_model
     fast, fine = Planner(ARM, model=path), Planner(ARM, model=path, dt=1e-4)
     rng = np.random.default_rng(5)
     for g in rng.uniform([0.4, -1.1, 0.4], [1.4, -0.3, 1.4], size=(4, 3)):
@@ -144,7 +145,7 @@ def test_bpnn_input_has_51_values_and_output_27():
 
 
 def test_model_file_round_trip_and_corrupt_or_foreign_files(small_model, tmp_path):
-    path, _ = small_model
+    path, *_ = small_model
     model = BpnnModel.load(path, ARM)
     x = network_input(REST, rest_state([1.0, -0.5, 1.0]), 1.0)
     model.save(tmp_path / "copy.npz")
@@ -163,8 +164,56 @@ def test_model_file_round_trip_and_corrupt_or_foreign_files(small_model, tmp_pat
         Planner(other, model=path)
 
 
+def test_the_exemplar_of_a_training_request_is_its_own_pso_correction(small_model):
+    path, _, goals, via = small_model
+    model = BpnnModel.load(path, ARM)
+    assert model.n_exemplars == len(goals)
+    for i in (0, 17, 35):
+        goal = rest_state(goals[i])
+        x0 = x0_via_points(REST, goal, 1.0)
+        ex = model.exemplar_via_points(REST, goal, 1.0, x0, k=3)
+        assert ex.shape == (3,) + x0.shape
+        # nearest first: the request itself (stored in float32)
+        np.testing.assert_allclose(ex[0], via[i], rtol=1e-5, atol=1e-5 * np.abs(via[i]).max())
+        assert not np.allclose(ex[1], via[i], rtol=1e-3)
+    assert model.exemplar_via_points(REST, rest_state(goals[0]), 1.0, x0, k=0).shape[0] == 0
+
+
+def test_exemplars_never_make_a_plan_worse_than_the_network_alone(small_model):
+    path, *_ = small_model
+    with_ex, alone = Planner(ARM, model=path), Planner(ARM, model=path, exemplars=0)
+    rng = np.random.default_rng(3)
+    chosen = set()
+    for g in rng.uniform([0.4, -1.1, 0.4], [1.4, -0.3, 1.4], size=(8, 3)):
+        a, b = with_ex.plan(REST, g, 1.0, "bpnn"), alone.plan(REST, g, 1.0, "bpnn")
+        assert a.objective <= b.objective  # the candidates are a superset
+        assert b.candidate.startswith("network") or b.candidate == "qc"
+        chosen.add(a.candidate.split()[0])
+    assert "exemplar" in chosen  # ...and on some requests they are the better one
+    with pytest.raises(ValueError, match="exemplars must be >= 0"):
+        Planner(ARM, model=path, exemplars=-1)
+
+
+def test_a_model_without_exemplars_plans_with_the_network_and_bad_ones_are_refused(small_model,
+                                                                                  tmp_path):
+    path, *_ = small_model
+    model = BpnnModel.load(path, ARM)
+    bare = dataclasses.replace(model, exemplar_keys=None, exemplar_outputs=None)
+    bare.save(tmp_path / "bare.npz")
+    loaded = BpnnModel.load(tmp_path / "bare.npz", ARM)
+    assert loaded.n_exemplars == 0
+    res = Planner(ARM, model=loaded).plan(REST, [1.0, -0.5, 1.0], 1.0, "bpnn")
+    assert res.candidate.startswith("network") or res.candidate == "qc"
+    with np.load(path) as z:
+        arrays = {k: z[k] for k in z.files}
+    arrays["exemplar_outputs"] = arrays["exemplar_outputs"][:, :5]
+    np.savez(tmp_path / "bad.npz", **arrays)
+    with pytest.raises(ModelFileError, match="exemplars: keys"):
+        BpnnModel.load(tmp_path / "bad.npz")
+
+
 def test_out_of_domain_bpnn_request_falls_back_to_seeded_pso_and_says_so(small_model):
-    path, _ = small_model
+    path, *_ = small_model
     planner = Planner(ARM, model=path, fallback_pso=PsoSettings(particles=8, iterations=3,
                                                                 polish_iterations=3))
     res = planner.plan(REST, [-2.0, 1.0, -2.0], 1.0, "bpnn")

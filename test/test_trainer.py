@@ -214,6 +214,12 @@ def test_fit_writes_a_model_that_loads_and_plans(reference_db, tmp_path):
     assert csv[0] == "epoch,train_loss,val_loss" and len(csv) == 31
     assert (tmp_path / "tiny_loss.png").stat().st_size > 1000
     assert "mean" in (tmp_path / "tiny_training.md").read_text()
+    # the database and its mirror images travel in the model as exemplars
+    assert m.n_exemplars == m.training["exemplars"] == 6 + m.training["mirror_samples"]
+    assert "database exemplars stored in the model" in (tmp_path / "tiny_training.md").read_text()
+    rc = cli.main(["train", "fit", "--db", str(reference_db), "--model", str(tmp_path / "bare.npz"),
+                   "--epochs", "2", "--hidden", "8", "--log-every", "0", "--no-exemplars"])
+    assert rc == 0 and BpnnModel.load(tmp_path / "bare.npz", arm).n_exemplars == 0
     goals = load_database(reference_db)["goals"][:, :, 0]
     goal = goals.mean(axis=0)  # inside the training domain
     result = Planner(arm, model=model).plan(np.zeros(3), goal, 1.0, method="bpnn")

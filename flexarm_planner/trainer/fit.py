@@ -105,7 +105,8 @@ def fit_database(db_path: str | Path, model_path: str | Path, *, arm=None, hidde
                  threads: int | None = 1, finetune_steps: int = 0,
                  finetune_batch: int = 32, finetune_learning_rate: float = 3e-5,
                  finetune_workers: int = 1,
-                 mirror: bool = True, extra_dbs: Sequence[str | Path] = (),
+                 mirror: bool = True, exemplars: bool = True,
+                 extra_dbs: Sequence[str | Path] = (),
                  log: Callable[[str], None] | None = None) -> FitSummary:
     """Train the BPNN on the database at ``db_path`` and write ``model_path``.
 
@@ -122,6 +123,8 @@ def fit_database(db_path: str | Path, model_path: str | Path, *, arm=None, hidde
         finetune_workers: threads of the fine-tuning's objective evaluations.
         extra_dbs: more databases whose samples are added to the fit (same arm and the same
             PSO settings as ``db_path`` are required), e.g. a second plan of random goals.
+        exemplars: store the (augmented) samples in the model as database exemplars,
+            the planner's nearest-neighbour candidates (:meth:`BpnnModel.exemplar_via_points`).
         mirror: also train on the mirror image theta -> -theta of each sample
             (:func:`flexarm_planner.bpnn.mirror_augment`; exact by symmetry).
     Raises:
@@ -186,7 +189,8 @@ def fit_database(db_path: str | Path, model_path: str | Path, *, arm=None, hidde
             arm, starts, goals, durations, via,
             hidden=hidden, epochs=epochs, batch_size=batch_size, learning_rate=learning_rate,
             weight_decay=weight_decay, validation_fraction=validation_fraction, seed=seed,
-            n_via=int(meta["n_via"]), progress=progress, max_seconds=max_seconds)
+            n_via=int(meta["n_via"]), progress=progress, max_seconds=max_seconds,
+            exemplars=exemplars)
         if finetune_steps > 0:
             t_ft = time.perf_counter()
             # the MSE fit's validation split (train_bpnn draws it the same way); none held
@@ -224,7 +228,8 @@ def fit_database(db_path: str | Path, model_path: str | Path, *, arm=None, hidde
         "mirror_samples": int(len(goals) - n_db),
         "extra_databases": [str(p) for p in extra_dbs], "extra_samples": int(n_db - S),
         "weight_decay": weight_decay, "validation_fraction": validation_fraction,
-        "max_seconds": max_seconds, "torch_threads": threads, "loss_csv": csv_path.name,
+        "max_seconds": max_seconds, "torch_threads": threads, "exemplars": model.n_exemplars,
+        "loss_csv": csv_path.name,
         "loss_png": png_path.name,
         "database": {"path": str(db_path), "samples": S, "samples_planned": planned,
                      "plan": meta["plan"], "pso": meta["pso"], "pso_hash": meta["pso_hash"],
@@ -300,10 +305,13 @@ def write_report(path: str | Path, fs: FitSummary, data: dict[str, Any],
            f"(theta -> -theta, exact by the arm's symmetry)"] if training.get("mirror_samples")
           else []),
         *([f"- fine-tuned on the objective of its own plans: {training['finetune_steps']} steps, "
-           f"mean normalised cost (0.6 J/J_qc paper + 0.4 J/J_qc coupled) over the training "
-           f"requests {training['finetune_cost_before']:.4f} -> "
+           f"mean normalised cost (0.6 J/J_qc paper + 0.4 J/J_qc coupled) over the held-out "
+           f"validation requests {training['finetune_cost_before']:.4f} -> "
            f"{training['finetune_cost_after']:.4f} in {training['finetune_seconds']:.1f} s"]
           if training.get("finetune_steps") else []),
+        *([f"- database exemplars stored in the model: {training['exemplars']} (float32; the "
+           f"planner also scores the corrections of the nearest ones)"]
+          if training.get("exemplars") else []),
         f"- loss curve: `{Path(fs.csv_path).name}`"
         + (f", `{Path(fs.png_path).name}`" if fs.png_path else ""),
         f"- model file: `{Path(fs.model_path).name}`, "
