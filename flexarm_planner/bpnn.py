@@ -60,11 +60,11 @@ def motion_scale(start: np.ndarray, goal: np.ndarray, duration: float, n_via: in
     the optimal adjustment is too; dividing it by s makes the network's targets O(1) for
     small and large moves alike (the paper feeds AD to the min-max normalisation directly,
     which leaves small moves with a relatively huge error)."""
-    s = max(float(np.max(np.abs(np.asarray(goal, float)[:, 0] - np.asarray(start, float)[:, 0]))),
-            min_scale)
-    n = np.asarray(start).shape[0]
-    per = s * np.array([1.0, 1.0 / duration, 1.0 / duration**2])
-    return np.broadcast_to(per, (n_via, n, 3))
+    start, goal = np.asarray(start, float), np.asarray(goal, float)
+    s = max(float(np.abs(goal[:, 0] - start[:, 0]).max()), min_scale)
+    out = np.empty((n_via, start.shape[0], 3))  # filled in place: it runs on every request
+    out[...] = (s, s * (1.0 / duration), s * (1.0 / duration**2))  # as s [1, 1/T, 1/T^2]
+    return out
 
 
 def network_input(start: np.ndarray, goal: np.ndarray, duration: float, n_via: int = 3) -> np.ndarray:

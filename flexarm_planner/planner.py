@@ -16,26 +16,28 @@ Whatever the method, the plan is never worse than QC under the model and never
 leaves the joint limits: a correction (via-points - X0) that fails either is
 scaled towards X0 (by 0.5, then 0.25) and only then replaced by the QC
 trajectory, each time with a warning.  For ``bpnn`` the network's correction,
-three quarters and half of it are always scored (one batched call with QC) and
-the best is answered: a three-point line search, no warning.
+three quarters and half of it and the corrections of the nearest database exemplars
+are always scored (one compiled call with QC) and the best is answered, no warning.
 No ROS imports.
 """
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import time
 from pathlib import Path
 from typing import Sequence
 
 import numpy as np
+from numba import njit
 
 from .arm import ArmParameters
 from .bpnn import BpnnModel, motion_scale
-from .pso import PsoSettings, limit_violation, pso_search
-from .qc import qc_trajectory, via_point_coefficients, via_point_trajectory, x0_via_points
-from .trajectory import Trajectory
-from .vibration import objective_batch
+from .pso import LIMIT_CHECK_SAMPLES, PsoSettings, _excursion_kernel, pso_search
+from .qc import qc_trajectory, via_point_trajectory, x0_via_points
+from .trajectory import Trajectory, _quintic_kernel, via_point_times
+from .vibration import _EMPTY2, _EMPTY3, _paper_kernel, n_steps
 
 __all__ = ["METHODS", "PlanningRequestError", "PlanResult", "Planner", "validate_request",
            "as_state", "default_model_path"]
@@ -79,6 +81,44 @@ def as_state(value: Sequence[float] | np.ndarray, n: int, name: str) -> np.ndarr
             f"{name}: expected {n} joint positions (or {n} x (position, velocity, acceleration)), "
             f"got shape {a.shape}")
     return a
+
+
+@functools.lru_cache(maxsize=64)
+def _duration_constants(duration: float, n_via: int, dt: float
+                        ) -> tuple[np.ndarray, float, int, np.ndarray]:
+    """Knot times (N+2,), objective step h and step count, and the joint-limit check's local
+    sample times (LIMIT_CHECK_SAMPLES,) of a plan of ``duration`` s: the same values as
+    ``via_point_times``, ``batch_arguments`` and ``limit_violation`` use."""
+    times = np.ascontiguousarray(via_point_times(0.0, duration, n_via))
+    steps = n_steps(times[-1] - times[0], dt)
+    tau = np.linspace(0.0, duration / (n_via + 1), LIMIT_CHECK_SAMPLES)
+    for a in (times, tau):
+        a.setflags(write=False)
+    return times, (times[-1] - times[0]) / steps, steps, tau
+
+
+@njit(cache=True, nogil=True)
+def _score_kernel(start, goal, x0, via_sets, times, h, steps, l, m, lg, k, tau, lower, upper,
+                  J, excursion, empty2, empty3):
+    """J (C+1,) of X0 and of the C via-point sets (C, N, n, 3) between start and goal (n, 3),
+    and the joint-limit excursion (C,) of each set: knots, quintic coefficients (eq. 49-50),
+    the paper's model (eq. 53) and the limit check in one compiled call."""
+    C, N, n = via_sets.shape[0], x0.shape[0], x0.shape[1]
+    knots = np.empty((C + 1, N + 2, n, 3))
+    for b in range(C + 1):
+        knots[b, 0] = start
+        knots[b, N + 1] = goal
+        for v in range(N):
+            knots[b, v + 1] = x0[v] if b == 0 else via_sets[b - 1, v]
+    seg = np.empty(N + 1)
+    for s in range(N + 1):
+        seg[s] = times[s + 1] - times[s]
+    coeffs = np.empty((C + 1, N + 1, n, 6))
+    _quintic_kernel(seg, knots, coeffs)
+    _paper_kernel(times, coeffs, times[0], h, steps, l, m, lg, k, J, False,
+                  empty2, empty3, empty3, empty3, empty3)
+    if C > 0:
+        _excursion_kernel(coeffs[1:], tau, lower, upper, excursion)
 
 
 def validate_request(arm: ArmParameters, start, goal, duration, method: str,
@@ -197,14 +237,20 @@ class Planner:
 
     def _score(self, start, goal, duration, x0: np.ndarray, via_sets: np.ndarray
                ) -> tuple[np.ndarray, np.ndarray]:
-        """J (paper model) of QC (entry 0, via X0) and of each via-point set (C, N, n, 3), one
-        batched call; and whether each set stays inside the joint limits, (C,)."""
-        times, coeffs = via_point_coefficients(start, goal, np.concatenate([x0[None], via_sets]),
-                                               duration)
-        J = objective_batch(self.arm, times, coeffs, self.dt)
-        if len(via_sets) == 0:  # QC alone: nothing to check
-            return J, np.ones(0, dtype=bool)
-        return J, limit_violation(self.arm, coeffs[1:], duration) == 0.0
+        """J (paper model) of QC (entry 0, via X0) and of each via-point set (C, N, n, 3); and
+        whether each set stays inside the joint limits, (C,).
+
+        One compiled call (:func:`_score_kernel`) doing what ``via_point_coefficients``,
+        ``objective_batch`` and ``limit_violation`` do, bit for bit: an online plan is a
+        handful of such small steps, and right after other work (a simulation) every
+        separate numpy call costs several times its warm time."""
+        times, h, steps, tau = _duration_constants(float(duration), x0.shape[0], self.dt)
+        J = np.empty(len(via_sets) + 1)
+        excursion = np.empty(len(via_sets))
+        _score_kernel(start, goal, x0, np.ascontiguousarray(via_sets, dtype=float), times, h,
+                      steps, *self.arm.arrays(), tau, self.arm.lower, self.arm.upper, J,
+                      excursion, _EMPTY2, _EMPTY3)
+        return J, excursion == 0.0
 
     def plan(self, start, goal, duration: float = 1.0, method: str = "bpnn", seed: int = 0,
              joint_names: Sequence[str] | None = None) -> PlanResult:

@@ -271,8 +271,12 @@ def pso_search(arm: ArmParameters, start: np.ndarray, goal: np.ndarray, duration
                      objective_coupled=Jc, objective_coupled_qc=Jc_qc)
 
 
+#: Points per segment at which :func:`limit_violation` checks the joint limits.
+LIMIT_CHECK_SAMPLES = 16
+
+
 def limit_violation(arm: ArmParameters, coeffs: np.ndarray, duration: float,
-                    samples: int = 16) -> np.ndarray:
+                    samples: int = LIMIT_CHECK_SAMPLES) -> np.ndarray:
     """Largest excursion beyond the joint limits (rad, 0 if none) of each trajectory
     (B, K, n, 6), checked at ``samples`` points per segment (both ends included, equally
     spaced in each segment's duration / K), shape (B,)."""

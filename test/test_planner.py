@@ -139,6 +139,24 @@ def test_the_default_scoring_step_picks_the_plan_a_fine_step_picks(small_model):
         assert a.objective == pytest.approx(b.objective, rel=3e-3)
 
 
+def test_the_planners_compiled_scoring_matches_the_objective_and_limit_check_bit_for_bit():
+    rng = np.random.default_rng(8)
+    planner = Planner(ARM)
+    checked = []
+    for T, goal in ((1.0, rest_state([1.5, -1.0, 2.0])), (0.7, rest_state([2.3, 0.1, -2.3]))):
+        x0 = x0_via_points(REST, goal, T)
+        cands = x0 + rng.normal(scale=0.4, size=(6,) + x0.shape)  # some leave the limits
+        J, feasible = planner._score(REST, goal, T, x0, cands)
+        times, coeffs = via_point_coefficients(REST, goal, np.concatenate([x0[None], cands]), T)
+        assert np.array_equal(J, objective_batch(ARM, times, coeffs, planner.dt))
+        expected = limit_violation(ARM, coeffs[1:], T) == 0.0
+        assert np.array_equal(feasible, expected)
+        checked += list(expected)
+    assert any(checked) and not all(checked)  # both kinds were compared
+    J, feasible = planner._score(REST, goal, T, x0, x0[None][:0])  # QC alone
+    assert J.shape == (1,) and feasible.shape == (0,)
+
+
 def test_bpnn_input_has_51_values_and_output_27():
     x = network_input(REST, GOAL, 1.0)
     assert x.shape == (51,)

@@ -48,6 +48,15 @@ def test_quintic_derivatives_are_consistent():
     np.testing.assert_allclose((vp - vm) / (2 * h), a, rtol=1e-6, atol=1e-7)
 
 
+def test_x0_is_the_quintics_state_at_the_via_point_times_bit_for_bit():
+    """X0 (eq. 51-52), compiled, equals Trajectory.at_time of the QC quintic exactly."""
+    rng = np.random.default_rng(4)
+    for n_via, T in ((3, 1.0), (5, 2.3), (1, 0.4)):
+        start, goal = rng.normal(size=(3, 3)), rng.normal(size=(3, 3))
+        p, v, a = qc_trajectory(start, goal, T).at_time(via_point_times(0.0, T, n_via)[1:-1])
+        assert np.array_equal(x0_via_points(start, goal, T, n_via), np.stack([p, v, a], axis=-1))
+
+
 def test_via_point_knots_join_c2():
     rng = np.random.default_rng(0)
     x0 = x0_via_points(START, GOAL, 1.0)
