@@ -5,6 +5,7 @@
     model_file: ""            # trained BPNN model (.npz); "" = shipped models/default.npz
                               # (bpnn disabled with a warning while it does not exist); "none" = no model
     default_method: bpnn      # qc | pso | bpnn, used when a request's method is empty
+    bpnn_exemplars: 2         # nearest database exemplars a bpnn plan also scores (0 = network alone)
     pso:
       particles: 99
       iterations: 80

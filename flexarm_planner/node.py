@@ -122,7 +122,8 @@ class PlannerNode(Node):
         else:
             model = model_file
         try:
-            self.planner = Planner(self.arm, model=model, pso=pso)
+            self.planner = Planner(self.arm, model=model, pso=pso,
+                                   exemplars=int(p("bpnn_exemplars").value))
         except ModelFileError as exc:
             self.get_logger().error(f"cannot use model {model}: {exc}")
             raise PlannerStartError(f"cannot use model {model}: {exc}") from None
@@ -144,7 +145,10 @@ class PlannerNode(Node):
         self.get_logger().info(
             f"planner ready: service {self.resolve_service_name('plan_trajectory')}, arm {self.arm.fingerprint()} "
             f"({self.arm.n} joints {list(self.arm.joint_names)}), model "
-            f"{model if model else 'none'}, default method {self.default_method}, "
+            f"{model if model else 'none'} "
+            f"({self.planner.model.n_exemplars if self.planner.model else 0} exemplars, "
+            f"{self.planner.exemplars} scored per bpnn plan), default method "
+            f"{self.default_method}, "
             f"pso {pso.particles} particles x {pso.iterations} iterations "
             f"(+{pso.polish_iterations} polish)")
 
@@ -167,6 +171,9 @@ class PlannerNode(Node):
             type=str_t, read_only=True,
             description="method used when a request's method is empty: " + " | ".join(METHODS),
             additional_constraints="one of " + ", ".join(METHODS)))
+        d("bpnn_exemplars", 2, _int_desc(
+            "database exemplars (nearest training requests stored in the model) whose "
+            "corrections a bpnn plan also scores; 0 = the network alone", 0, 64, True))
         d("pso.particles", dp.particles, _int_desc("PSO swarm size (paper: 99)", 1, 10000, True))
         d("pso.iterations", dp.iterations, _int_desc("PSO iterations (paper: 80)", 1, 100000, True))
         d("pso.inertia", dp.inertia, _float_desc("PSO inertia weight w (eq. 55)", 0.0, 2.0, True))

@@ -70,6 +70,7 @@ def test_round_trip_matches_core(planner, core, method, seed):
     assert resp.objective == expected.objective
     assert resp.objective_qc == expected.objective_qc
     assert list(resp.warnings) == expected.warnings
+    assert resp.candidate == expected.candidate and resp.candidate
     if method != "qc":
         assert len(got.knot_times) == 5
 
@@ -155,6 +156,33 @@ def test_no_model_starts_with_bpnn_disabled(tmp_path):
             client.wait_for_system(30, sim=False)
             resp = client.plan(_req(method="bpnn"))
             assert not resp.success and "needs a trained model" in resp.message
+        finally:
+            client.close()
+    finally:
+        node.stop()
+
+
+def test_bpnn_exemplars_parameter_reaches_the_planner(tiny_model):
+    """-p bpnn_exemplars:=0: the node plans with the network alone, as the core does."""
+    from flexarm_planner.arm import default_arm
+    from flexarm_planner.planner import Planner
+
+    node = start_node(*cli("planner", "--model", str(tiny_model), "--ros-args", "-r",
+                           "__ns:=/flexarm_noex", "-p", "bpnn_exemplars:=0"),
+                      ready="planner ready", timeout=60)
+    try:
+        assert "0 scored per bpnn plan" in node.output
+        from flexarm_planner.ros_client import SystemClient
+
+        client = SystemClient(namespace="/flexarm_noex", name="test_noex_client")
+        try:
+            client.wait_for_system(30, sim=False)
+            resp = client.plan(_req(method="bpnn"))
+            expected = Planner(default_arm(), model=tiny_model, exemplars=0).plan(
+                [0.0, 0.0, 0.0], GOAL, 1.0, "bpnn")
+            assert resp.success and resp.candidate == expected.candidate
+            assert not resp.candidate.startswith("exemplar")
+            assert resp.objective == expected.objective
         finally:
             client.close()
     finally:
