@@ -35,7 +35,7 @@ from numba import njit
 from .arm import ArmParameters
 from .bpnn import BpnnModel, motion_scale
 from .pso import LIMIT_CHECK_SAMPLES, PsoSettings, _excursion_kernel, pso_search
-from .qc import qc_trajectory, via_point_trajectory, x0_via_points
+from .qc import qc_trajectory, x0_via_points
 from .trajectory import Trajectory, _quintic_kernel, via_point_times
 from .vibration import _EMPTY2, _EMPTY3, _paper_kernel, n_steps
 
@@ -99,12 +99,12 @@ def _duration_constants(duration: float, n_via: int, dt: float
 
 @njit(cache=True, nogil=True)
 def _score_kernel(start, goal, x0, via_sets, times, h, steps, l, m, lg, k, tau, lower, upper,
-                  J, excursion, empty2, empty3):
+                  J, excursion, knots, coeffs, empty2, empty3):
     """J (C+1,) of X0 and of the C via-point sets (C, N, n, 3) between start and goal (n, 3),
-    and the joint-limit excursion (C,) of each set: knots, quintic coefficients (eq. 49-50),
-    the paper's model (eq. 53) and the limit check in one compiled call."""
-    C, N, n = via_sets.shape[0], x0.shape[0], x0.shape[1]
-    knots = np.empty((C + 1, N + 2, n, 3))
+    and the joint-limit excursion (C,) of each set: knots (C+1, N+2, n, 3), quintic
+    coefficients (C+1, N+1, n, 6; eq. 49-50), the paper's model (eq. 53) and the limit check
+    in one compiled call."""
+    C, N = via_sets.shape[0], x0.shape[0]
     for b in range(C + 1):
         knots[b, 0] = start
         knots[b, N + 1] = goal
@@ -112,8 +112,7 @@ def _score_kernel(start, goal, x0, via_sets, times, h, steps, l, m, lg, k, tau, 
             knots[b, v + 1] = x0[v] if b == 0 else via_sets[b - 1, v]
     seg = np.empty(N + 1)
     for s in range(N + 1):
-        seg[s] = times[s + 1] - times[s]
-    coeffs = np.empty((C + 1, N + 1, n, 6))
+        seg[s] = times[s + 1] - times[s]  # np.diff(times), as Trajectory computes it
     _quintic_kernel(seg, knots, coeffs)
     _paper_kernel(times, coeffs, times[0], h, steps, l, m, lg, k, J, False,
                   empty2, empty3, empty3, empty3, empty3)
@@ -236,21 +235,23 @@ class Planner:
         self.dt = dt
 
     def _score(self, start, goal, duration, x0: np.ndarray, via_sets: np.ndarray
-               ) -> tuple[np.ndarray, np.ndarray]:
-        """J (paper model) of QC (entry 0, via X0) and of each via-point set (C, N, n, 3); and
-        whether each set stays inside the joint limits, (C,).
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """J (paper model) of QC (entry 0, via X0) and of each via-point set (C, N, n, 3);
+        whether each set stays inside the joint limits, (C,); and the knots (C+1, N+2, n, 3)
+        and quintic coefficients (C+1, N+1, n, 6) of the C+1 trajectories.
 
         One compiled call (:func:`_score_kernel`) doing what ``via_point_coefficients``,
         ``objective_batch`` and ``limit_violation`` do, bit for bit: an online plan is a
         handful of such small steps, and right after other work (a simulation) every
         separate numpy call costs several times its warm time."""
         times, h, steps, tau = _duration_constants(float(duration), x0.shape[0], self.dt)
-        J = np.empty(len(via_sets) + 1)
-        excursion = np.empty(len(via_sets))
+        C, (N, n) = len(via_sets), x0.shape[:2]
+        J, excursion = np.empty(C + 1), np.empty(C)
+        knots, coeffs = np.empty((C + 1, N + 2, n, 3)), np.empty((C + 1, N + 1, n, 6))
         _score_kernel(start, goal, x0, np.ascontiguousarray(via_sets, dtype=float), times, h,
                       steps, *self.arm.arrays(), tau, self.arm.lower, self.arm.upper, J,
-                      excursion, _EMPTY2, _EMPTY3)
-        return J, excursion == 0.0
+                      excursion, knots, coeffs, _EMPTY2, _EMPTY3)
+        return J, excursion == 0.0, knots, coeffs
 
     def plan(self, start, goal, duration: float = 1.0, method: str = "bpnn", seed: int = 0,
              joint_names: Sequence[str] | None = None) -> PlanResult:
@@ -307,7 +308,7 @@ class Planner:
                                     extra if r == 0 else extra[:0]])
             labels = [source if f == 1.0 else f"{source} x{f:g}" for f in factors]
             labels += [f"exemplar {k + 1}" for k in range(len(cands) - len(factors))]
-            Js, feasible = self._score(start, goal, duration, x0, cands)
+            Js, feasible, knots, coeffs = self._score(start, goal, duration, x0, cands)
             J_qc = float(Js[0])
             ok = feasible & (Js[1:] <= J_qc)
             if ok.any():
@@ -316,7 +317,10 @@ class Planner:
                     warnings.append(f"{used} plan was worse than the quintic or left the joint "
                                     f"limits: its via-point correction was scaled by "
                                     f"{factors[i]:g}")
-                traj = via_point_trajectory(start, goal, cands[i], duration, names)
+                # the scored trajectory itself (what via_point_trajectory would build, tested)
+                traj = Trajectory.from_coefficients(
+                    _duration_constants(float(duration), x0.shape[0], self.dt)[0],
+                    knots[1 + i], coeffs[1 + i], names)
                 return PlanResult(traj, float(Js[1 + i]), J_qc, used, time.perf_counter() - t0,
                                   warnings, labels[i])
         warnings.append(f"{used} plan was worse than the quintic (QC) or left the joint limits, "

@@ -171,6 +171,25 @@ class Trajectory:
             raise ValueError(f"{len(self.joint_names)} joint names for {n} joints")
         self.coefficients = np.ascontiguousarray(quintic_coefficients(self.knot_times, self.knots))
 
+    @classmethod
+    def from_coefficients(cls, knot_times: np.ndarray, knots: np.ndarray,
+                          coefficients: np.ndarray,
+                          joint_names: Sequence[str] | None = None) -> "Trajectory":
+        """A trajectory whose ``coefficients`` (K, n, 6) the caller has already computed with
+        :func:`quintic_coefficients` from these finite ``knot_times`` and ``knots``: the
+        planner's scoring has them, and re-validating costs more than the rest of a plan's
+        tail.  Nothing is checked but the joint-name count."""
+        self = cls.__new__(cls)
+        self.knot_times = np.ascontiguousarray(knot_times, dtype=float)
+        self.knots = np.ascontiguousarray(knots, dtype=float)
+        self.coefficients = np.ascontiguousarray(coefficients, dtype=float)
+        n = self.knots.shape[1]
+        self.joint_names = list(joint_names) if joint_names is not None else [
+            f"joint{i + 1}" for i in range(n)]
+        if len(self.joint_names) != n:
+            raise ValueError(f"{len(self.joint_names)} joint names for {n} joints")
+        return self
+
     @property
     def n_joints(self) -> int:
         return self.knots.shape[1]

@@ -13,7 +13,7 @@ from flexarm_planner.planner import Planner, PlanningRequestError, validate_requ
 from flexarm_planner.pso import PsoSettings, limit_violation, pso_search
 from flexarm_planner.qc import (qc_trajectory, via_point_coefficients, via_point_trajectory,
                                 x0_via_points)
-from flexarm_planner.trajectory import rest_state
+from flexarm_planner.trajectory import Trajectory, rest_state
 from flexarm_planner.vibration import objective_batch, paper_response
 
 ARM = default_arm()
@@ -146,14 +146,18 @@ def test_the_planners_compiled_scoring_matches_the_objective_and_limit_check_bit
     for T, goal in ((1.0, rest_state([1.5, -1.0, 2.0])), (0.7, rest_state([2.3, 0.1, -2.3]))):
         x0 = x0_via_points(REST, goal, T)
         cands = x0 + rng.normal(scale=0.4, size=(6,) + x0.shape)  # some leave the limits
-        J, feasible = planner._score(REST, goal, T, x0, cands)
+        J, feasible, knots, coeffs_scored = planner._score(REST, goal, T, x0, cands)
         times, coeffs = via_point_coefficients(REST, goal, np.concatenate([x0[None], cands]), T)
         assert np.array_equal(J, objective_batch(ARM, times, coeffs, planner.dt))
+        assert np.array_equal(coeffs_scored, coeffs)
+        built = via_point_trajectory(REST, goal, cands[2], T)
+        trusted = Trajectory.from_coefficients(times, knots[3], coeffs_scored[3])
+        assert built == trusted and np.array_equal(built.coefficients, trusted.coefficients)
         expected = limit_violation(ARM, coeffs[1:], T) == 0.0
         assert np.array_equal(feasible, expected)
         checked += list(expected)
     assert any(checked) and not all(checked)  # both kinds were compared
-    J, feasible = planner._score(REST, goal, T, x0, x0[None][:0])  # QC alone
+    J, feasible, *_ = planner._score(REST, goal, T, x0, x0[None][:0])  # QC alone
     assert J.shape == (1,) and feasible.shape == (0,)
 
 
