@@ -188,7 +188,8 @@ class PlanResult:
         return 1.0 - self.objective / self.objective_qc if self.objective_qc > 0 else 0.0
 
     def to_dict(self) -> dict:
-        """The trajectory JSON plus objective, objective_qc, method, planning_time, warnings."""
+        """The trajectory JSON plus objective, objective_qc, method, planning_time, warnings,
+        candidate."""
         d = self.trajectory.to_dict()
         d.update(objective=self.objective, objective_qc=self.objective_qc, method=self.method,
                  planning_time=self.planning_time, warnings=list(self.warnings),
