@@ -113,6 +113,12 @@ class MinMax:
         return z * self._inv_gain + self._inv_offset
 
 
+def exemplar_key_index(input_norm: MinMax, n_joints: int) -> np.ndarray:
+    """Indices into IN of the request features Q (the first 8 n) that vary over the training
+    set: the coordinates of the exemplar search (constant ones carry no distance)."""
+    return np.nonzero(input_norm.half_span[:8 * n_joints] > 0)[0]
+
+
 def dataset_hash(inputs: np.ndarray, targets: np.ndarray) -> str:
     h = hashlib.sha256()
     h.update(np.ascontiguousarray(inputs, dtype=np.float64).tobytes())
@@ -143,7 +149,7 @@ class BpnnModel:
     training: dict[str, Any] = dataclasses.field(default_factory=dict)
     format_version: int = FORMAT_VERSION
     #: (E, K) normalised request features Q (eq. 46) of the training samples, only the K
-    #: features that vary in the training set (:meth:`exemplar_key_index`); None: no exemplars
+    #: features that vary in the training set (:func:`exemplar_key_index`); None: no exemplars
     exemplar_keys: np.ndarray | None = None
     #: (E, O) their normalised targets ADN
     exemplar_outputs: np.ndarray | None = None
@@ -152,28 +158,22 @@ class BpnnModel:
         # the domain box as arrays once (the file stores lists): it is checked on every request
         d = self.domain
         self._domain_box = tuple(np.asarray(d[f"{w}_{b}"], dtype=float)
-                                 for w in ("start", "goal", "duration") for b in ("lower", "upper"))
+                                 for w in ("start", "goal") for b in ("lower", "upper"))
         if (self.exemplar_keys is None) != (self.exemplar_outputs is None):
             raise ValueError("exemplar_keys and exemplar_outputs come together")
+        self._key_index = exemplar_key_index(self.input_norm, self.n_joints)
         if self.exemplar_keys is not None:
             self.exemplar_keys = np.ascontiguousarray(self.exemplar_keys, dtype=np.float32)
             self.exemplar_outputs = np.ascontiguousarray(self.exemplar_outputs, dtype=np.float32)
             E = self.exemplar_keys.shape[0]
-            K = self.exemplar_key_index.size
+            K = self._key_index.size
             O = self.W2.shape[1]
             if (self.exemplar_keys.shape != (E, K) or self.exemplar_outputs.shape != (E, O)
                     or E == 0):
                 raise ValueError(f"exemplars: keys {self.exemplar_keys.shape} and outputs "
                                  f"{self.exemplar_outputs.shape}, expected (E, {K}) and (E, {O})")
-            self._key_gain = self.input_norm._fwd_gain[self.exemplar_key_index]
-            self._key_offset = self.input_norm._fwd_offset[self.exemplar_key_index]
-
-    @property
-    def exemplar_key_index(self) -> np.ndarray:
-        """Indices into IN of the request features Q that vary over the training set: the
-        coordinates of the nearest-neighbour search (constant ones carry no distance)."""
-        q = 8 * self.n_joints
-        return np.nonzero(self.input_norm.half_span[:q] > 0)[0]
+            self._key_gain = self.input_norm._fwd_gain[self._key_index]
+            self._key_offset = self.input_norm._fwd_offset[self._key_index]
 
     @property
     def n_exemplars(self) -> int:
@@ -214,7 +214,7 @@ class BpnnModel:
             return np.empty((0,) + x0.shape)
         if scale is None:
             scale = motion_scale(start, goal, duration, self.n_via)
-        q = request_features(start, goal, duration).ravel()[self.exemplar_key_index]
+        q = request_features(start, goal, duration).ravel()[self._key_index]
         near = np.empty(min(int(k), self.n_exemplars), dtype=np.int64)
         _nearest(self.exemplar_keys, q * self._key_gain + self._key_offset, near)
         ad = self.output_norm.inverse(self.exemplar_outputs[near].astype(float))
@@ -225,14 +225,10 @@ class BpnnModel:
                           tolerance: float = 1e-6) -> list[str]:
         """Human-readable reasons why a request lies outside the training domain (empty: inside)."""
         d = self.domain
-        s_lo, s_hi, g_lo, g_hi, d_lo, d_hi = self._domain_box
-        start, goal = np.asarray(start, float), np.asarray(goal, float)
-        if (d_lo - tolerance <= duration <= d_hi + tolerance
-                and np.all(start >= s_lo - tolerance) and np.all(start <= s_hi + tolerance)
-                and np.all(goal >= g_lo - tolerance) and np.all(goal <= g_hi + tolerance)):
-            return []  # inside: the common case, checked without building messages
+        s_lo, s_hi, g_lo, g_hi = self._domain_box
         out = []
-        for name, value, lo, hi in (("start", start, s_lo, s_hi), ("goal", goal, g_lo, g_hi)):
+        for name, value, lo, hi in (("start", np.asarray(start, float), s_lo, s_hi),
+                                    ("goal", np.asarray(goal, float), g_lo, g_hi)):
             bad = (value < lo - tolerance) | (value > hi + tolerance)
             for j, c in zip(*np.nonzero(bad)):
                 comp = ("position", "velocity", "acceleration")[c]
@@ -454,8 +450,7 @@ def train_bpnn(arm: ArmParameters, starts: np.ndarray, goals: np.ndarray, durati
         domain=domain if domain is not None else domain_from_samples(starts, goals, durations),
         dataset={"size": int(S), "sha256": dataset_hash(inputs, targets)},
         # every sample (validation included) as an exemplar: the planner's memory of the database
-        exemplar_keys=X[:, :8 * arm.n][:, np.nonzero(in_norm.half_span[:8 * arm.n] > 0)[0]]
-        if exemplars else None,
+        exemplar_keys=X[:, exemplar_key_index(in_norm, arm.n)] if exemplars else None,
         exemplar_outputs=Y if exemplars else None,
         training={"epochs_run": len(history["train"]), "best_val_loss": best[0],
                   "final_train_loss": history["train"][-1], "final_val_loss": history["val"][-1],

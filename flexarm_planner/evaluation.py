@@ -35,6 +35,7 @@ import dataclasses
 import math
 import os
 import time
+from collections import Counter
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
@@ -309,8 +310,7 @@ def summarise(samples: list[dict[str, Any]], methods: Sequence[str],
             "planning_time": _stats([i["planning_time"] for i in ok]),
             "planning_time_repeated": _stats([i.get("planning_time_repeated") for i in ok]),
             # which candidate each plan kept ("network", "network x0.75", "exemplar 1", ...)
-            "candidates": {c: sum(1 for i in ok if i.get("candidate") == c)
-                           for c in sorted({i.get("candidate", "") for i in ok})},
+            "candidates": dict(sorted(Counter(i.get("candidate", "") for i in ok).items())),
         }
         for mod in MODELS:
             sup = _stats([i["suppression"][mod] for i in ok])

@@ -139,10 +139,6 @@ def validate_request(arm: ArmParameters, start, goal, duration, method: str,
     s = as_state(start, n, "start")
     g = as_state(goal, n, "goal")
     for name, st in (("start", s), ("goal", g)):
-        pos = st[:, 0]
-        if (math.isfinite(float(st.sum())) and (pos >= arm.lower).all()
-                and (pos <= arm.upper).all()):
-            continue  # the common case in few calls; the checks below say what is wrong
         if not np.all(np.isfinite(st)):
             j, c = (int(x[0]) for x in np.nonzero(~np.isfinite(st)))
             comp = ("position", "velocity", "acceleration")[c]

@@ -142,6 +142,14 @@ def via_point_times(t0: float, tf: float, n_via: int = 3) -> np.ndarray:
     return t0 + (tf - t0) * np.arange(n_via + 2) / (n_via + 1)
 
 
+def _joint_names(joint_names: Sequence[str] | None, n: int) -> list[str]:
+    """The given names (n of them) or joint1..jointn."""
+    names = list(joint_names) if joint_names is not None else [f"joint{i + 1}" for i in range(n)]
+    if len(names) != n:
+        raise ValueError(f"{len(names)} joint names for {n} joints")
+    return names
+
+
 class Trajectory:
     """Piecewise-quintic joint trajectory (ruckig-like API: ``duration``, ``at_time``).
 
@@ -164,11 +172,7 @@ class Trajectory:
             raise ValueError("knot times must be strictly increasing")
         if not np.all(np.isfinite(self.knots)) or not np.all(np.isfinite(self.knot_times)):
             raise ValueError("knots and knot times must be finite")
-        n = self.knots.shape[1]
-        self.joint_names = list(joint_names) if joint_names is not None else [
-            f"joint{i + 1}" for i in range(n)]
-        if len(self.joint_names) != n:
-            raise ValueError(f"{len(self.joint_names)} joint names for {n} joints")
+        self.joint_names = _joint_names(joint_names, self.knots.shape[1])
         self.coefficients = np.ascontiguousarray(quintic_coefficients(self.knot_times, self.knots))
 
     @classmethod
@@ -183,11 +187,7 @@ class Trajectory:
         self.knot_times = np.ascontiguousarray(knot_times, dtype=float)
         self.knots = np.ascontiguousarray(knots, dtype=float)
         self.coefficients = np.ascontiguousarray(coefficients, dtype=float)
-        n = self.knots.shape[1]
-        self.joint_names = list(joint_names) if joint_names is not None else [
-            f"joint{i + 1}" for i in range(n)]
-        if len(self.joint_names) != n:
-            raise ValueError(f"{len(self.joint_names)} joint names for {n} joints")
+        self.joint_names = _joint_names(joint_names, self.knots.shape[1])
         return self
 
     @property
