@@ -2,6 +2,7 @@
 
 The node runs in its own process (``flexarm planner``); the client is in the pytest process.
 """
+import contextlib
 import math
 import threading
 import time
@@ -142,24 +143,31 @@ def test_model_for_another_arm_fails_start(tiny_model, tmp_path):
     assert "Traceback" not in node.output
 
 
-def test_no_model_starts_with_bpnn_disabled(tmp_path):
-    # its own namespace: the module's planner (with the shipped model) may still be serving
-    # /flexarm/plan_trajectory, and a client must not reach that one instead
-    node = start_node(*cli("planner", "--model", "none", "--ros-args", "-r",
-                           "__ns:=/flexarm_nomodel"), ready="planner ready", timeout=60)
-    try:
-        assert "method 'bpnn' is disabled" in node.output
-        from flexarm_planner.ros_client import SystemClient
+@contextlib.contextmanager
+def _planner_in(namespace: str, *args: str):
+    """A planner node of its own (``flexarm planner ARGS``) in ``namespace`` and a client of it:
+    the module's planner may still be serving /flexarm/plan_trajectory, and a client must not
+    reach that one instead.  Yields (node, client)."""
+    from flexarm_planner.ros_client import SystemClient
 
-        client = SystemClient(namespace="/flexarm_nomodel", name="test_nomodel_client")
+    node = start_node(*cli("planner", *args, "--ros-args", "-r", f"__ns:={namespace}"),
+                      ready="planner ready", timeout=60)
+    try:
+        client = SystemClient(namespace=namespace, name=f"test{namespace.replace('/', '_')}_client")
         try:
             client.wait_for_system(30, sim=False)
-            resp = client.plan(_req(method="bpnn"))
-            assert not resp.success and "needs a trained model" in resp.message
+            yield node, client
         finally:
             client.close()
     finally:
         node.stop()
+
+
+def test_no_model_starts_with_bpnn_disabled(tmp_path):
+    with _planner_in("/flexarm_nomodel", "--model", "none") as (node, client):
+        assert "method 'bpnn' is disabled" in node.output
+        resp = client.plan(_req(method="bpnn"))
+        assert not resp.success and "needs a trained model" in resp.message
 
 
 def test_bpnn_exemplars_parameter_reaches_the_planner(tiny_model):
@@ -167,23 +175,12 @@ def test_bpnn_exemplars_parameter_reaches_the_planner(tiny_model):
     from flexarm_planner.arm import default_arm
     from flexarm_planner.planner import Planner
 
-    node = start_node(*cli("planner", "--model", str(tiny_model), "--ros-args", "-r",
-                           "__ns:=/flexarm_noex", "-p", "bpnn_exemplars:=0"),
-                      ready="planner ready", timeout=60)
-    try:
+    with _planner_in("/flexarm_noex", "--model", str(tiny_model), "--ros-args", "-p",
+                     "bpnn_exemplars:=0") as (node, client):
         assert "0 scored per bpnn plan" in node.output
-        from flexarm_planner.ros_client import SystemClient
-
-        client = SystemClient(namespace="/flexarm_noex", name="test_noex_client")
-        try:
-            client.wait_for_system(30, sim=False)
-            resp = client.plan(_req(method="bpnn"))
-            expected = Planner(default_arm(), model=tiny_model, exemplars=0).plan(
-                [0.0, 0.0, 0.0], GOAL, 1.0, "bpnn")
-            assert resp.success and resp.candidate == expected.candidate
-            assert not resp.candidate.startswith("exemplar")
-            assert resp.objective == expected.objective
-        finally:
-            client.close()
-    finally:
-        node.stop()
+        resp = client.plan(_req(method="bpnn"))
+        expected = Planner(default_arm(), model=tiny_model, exemplars=0).plan(
+            [0.0, 0.0, 0.0], GOAL, 1.0, "bpnn")
+        assert resp.success and resp.candidate == expected.candidate
+        assert not resp.candidate.startswith("exemplar")
+        assert resp.objective == expected.objective
