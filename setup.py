@@ -33,8 +33,12 @@ setup(
     entry_points={
         "console_scripts": [
             "flexarm = flexarm_planner.cli:main",
-            "flexarm_planner_node = flexarm_planner.node:main",
+            "flexarm_planner_node = flexarm_planner.ros.planner_node:main",
             "flexarm_sim_node = flexarm_sim.node:main",
+        ],
+        # `flexarm sim`: the simulator package provides its subcommand (flexarm_planner.cli)
+        "flexarm.subcommands": [
+            "sim = flexarm_sim.cli",
         ],
     },
 )

@@ -31,12 +31,13 @@ import numpy as np  # noqa: E402
 
 import numba  # noqa: E402
 
-from flexarm_planner.arm import default_arm  # noqa: E402
-from flexarm_planner.pso import PsoSettings, pso_search  # noqa: E402
-from flexarm_planner.qc import qc_trajectory, via_point_coefficients, x0_via_points  # noqa: E402
-from flexarm_planner.trajectory import rest_state  # noqa: E402
-from flexarm_planner.vibration import objective_batch  # noqa: E402
-from flexarm_sim.coupled import CoupledSimulator, simulate  # noqa: E402
+from flexarm_planner.physics.arm import default_arm  # noqa: E402
+from flexarm_planner.planning.pso import PsoSettings, pso_search  # noqa: E402
+from flexarm_planner.planning.qc import qc_trajectory, via_point_coefficients, x0_via_points  # noqa: E402
+from flexarm_planner.physics.trajectory import rest_state  # noqa: E402
+from flexarm_planner.physics.vibration import objective_batch  # noqa: E402
+from flexarm_planner.physics.coupled import simulate  # noqa: E402
+from flexarm_sim.simulator import CoupledSimulator  # noqa: E402
 
 SIM_STEP = 1e-4
 
@@ -141,10 +142,10 @@ def main() -> int:
 
 def accuracy(arm, start, goal, x0) -> None:
     """Relative error of J of each solver against DOP853 (the figures in docs/physics.md)."""
-    from flexarm_planner.qc import via_point_trajectory
-    from flexarm_planner.vibration import (exact_objective, paper_response, reference_response,
+    from flexarm_planner.planning.qc import via_point_trajectory
+    from flexarm_planner.physics.vibration import (exact_objective, paper_response, reference_response,
                                            theorem2_response)
-    from flexarm_sim.coupled import simulate_reference
+    from flexarm_planner.physics.coupled import simulate_reference
 
     rng = np.random.default_rng(7)  # the via-point case of test/test_vibration.py
     via = via_point_trajectory(start, goal, x0 + rng.normal(scale=[0.05, 0.15, 1.0],

@@ -34,20 +34,21 @@ import numpy as np  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from flexarm_planner.arm import default_arm  # noqa: E402
-from flexarm_planner.evaluation import EVAL_SEED, evaluation_goals  # noqa: E402
-from flexarm_planner.planner import Planner, default_model_path  # noqa: E402
-from flexarm_planner.pso import PsoSettings, pso_search  # noqa: E402
-from flexarm_planner.qc import qc_trajectory, via_point_trajectory  # noqa: E402
-from flexarm_planner.trajectory import rest_state  # noqa: E402
-from flexarm_planner.vibration import paper_response  # noqa: E402
-from flexarm_sim.coupled import simulate  # noqa: E402
+from flexarm_planner.physics.arm import default_arm  # noqa: E402
+from flexarm_planner.evaluation.protocol import EVAL_SEED, evaluation_goals  # noqa: E402
+from flexarm_planner.planning.planner import Planner  # noqa: E402
+from flexarm_planner.resources import default_model_path  # noqa: E402
+from flexarm_planner.planning.pso import PsoSettings, pso_search  # noqa: E402
+from flexarm_planner.planning.qc import qc_trajectory, via_point_trajectory  # noqa: E402
+from flexarm_planner.physics.trajectory import rest_state  # noqa: E402
+from flexarm_planner.physics.vibration import paper_response  # noqa: E402
+from flexarm_planner.physics.coupled import simulate  # noqa: E402
 
 
 
 
 def _tiny_model(arm, path: Path) -> Path:
-    from flexarm_planner.bpnn import train_bpnn
+    from flexarm_planner.planning.bpnn import train_bpnn
 
     rng = np.random.default_rng(7)
     goals = rng.uniform(arm.lower, arm.upper, size=(12, arm.n))

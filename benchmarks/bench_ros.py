@@ -62,9 +62,9 @@ def _wait_ready(proc, log: Path, needle, timeout=90):
 
 def _tiny_model(path: Path) -> Path:
     sys.path.insert(0, str(REPO / "test"))
-    from flexarm_planner.arm import default_arm
-    from flexarm_planner.bpnn import train_bpnn
-    from flexarm_planner.pso import PsoSettings, pso_search
+    from flexarm_planner.physics.arm import default_arm
+    from flexarm_planner.planning.bpnn import train_bpnn
+    from flexarm_planner.planning.pso import PsoSettings, pso_search
 
     arm = default_arm()
     s, g, d, v = [], [], [], []
@@ -91,7 +91,7 @@ def bench_service(calls: int) -> bool:
     from std_srvs.srv import Trigger
 
     from flexarm_interfaces.srv import PlanTrajectory
-    from flexarm_planner.planner import default_model_path
+    from flexarm_planner.resources import default_model_path
 
     tmp = Path(tempfile.mkdtemp(prefix="flexarm_bench_"))
     model = default_model_path()
@@ -171,9 +171,9 @@ def bench_service(calls: int) -> bool:
 
 
 def bench_sim() -> bool:
-    from flexarm_planner.arm import default_arm
-    from flexarm_planner.planner import Planner
-    from flexarm_sim.coupled import CoupledSimulator
+    from flexarm_planner.physics.arm import default_arm
+    from flexarm_planner.planning.planner import Planner
+    from flexarm_sim.simulator import CoupledSimulator
 
     arm = default_arm()
     traj = Planner(arm).plan([0, 0, 0], [1.0, 0.5, -1.0], 1.0, "qc").trajectory

@@ -21,14 +21,15 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from flexarm_planner.arm import default_arm  # noqa: E402
-from flexarm_planner.bpnn import BpnnModel  # noqa: E402
-from flexarm_planner.evaluation import evaluation_goals  # noqa: E402
-from flexarm_planner.planner import default_model_path, validate_request  # noqa: E402
-from flexarm_planner.pso import limit_violation  # noqa: E402
-from flexarm_planner.qc import via_point_coefficients, x0_via_points  # noqa: E402
-from flexarm_planner.vibration import objective_batch  # noqa: E402
-from flexarm_sim.coupled import coupled_objective_batch  # noqa: E402
+from flexarm_planner.physics.arm import default_arm  # noqa: E402
+from flexarm_planner.planning.bpnn import BpnnModel  # noqa: E402
+from flexarm_planner.evaluation.protocol import evaluation_goals  # noqa: E402
+from flexarm_planner.planning.planner import validate_request  # noqa: E402
+from flexarm_planner.resources import default_model_path  # noqa: E402
+from flexarm_planner.planning.pso import limit_violation  # noqa: E402
+from flexarm_planner.planning.qc import via_point_coefficients, x0_via_points  # noqa: E402
+from flexarm_planner.physics.vibration import objective_batch  # noqa: E402
+from flexarm_planner.physics.coupled import coupled_objective_batch  # noqa: E402
 
 NET = [1, 2, 3]  # candidate indices: 0 is X0 (QC), 1-3 the network x 1, 0.75, 0.5, 4.. exemplars
 ROWS = {

@@ -13,8 +13,8 @@ Publishes at ``publish_rate``: ``joint_states`` (actual link angles phi and rate
 each motion plus ``settle_time``: ``motion_summary`` (flexarm_interfaces/MotionSummary) and a
 log line.  Service ``reset`` (std_srvs/Trigger): the arm at rest at initial_positions.
 
-Physics and metrics are the core's: :class:`flexarm_sim.coupled.CoupledSimulator` steps the
-model; the summary is :meth:`flexarm_planner.vibration.VibrationResponse.metrics` of the states
+Physics and metrics are the core's: :class:`flexarm_sim.simulator.CoupledSimulator` steps the
+model; the summary is :meth:`flexarm_planner.physics.vibration.VibrationResponse.metrics` of the states
 sampled every ``sample_period`` (1 ms) from the start of the motion to its end + settle_time.
 """
 from __future__ import annotations
@@ -37,13 +37,14 @@ from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import Marker, MarkerArray
 
 from flexarm_interfaces.msg import MotionSummary, VibrationState
-from flexarm_planner.arm import ArmParameterError
-from flexarm_planner.dynamics import forward_kinematics
-from flexarm_planner.node import default_arm_file, load_arm_parameter
-from flexarm_planner.ros_conversions import trajectory_from_msg
-from flexarm_planner.trajectory import Trajectory
-from flexarm_planner.vibration import VibrationResponse, residual_energy
-from flexarm_sim.coupled import CoupledSimulator
+from flexarm_planner.physics.arm import ArmParameterError
+from flexarm_planner.physics.dynamics import forward_kinematics
+from flexarm_planner.resources import default_arm_file
+from flexarm_planner.ros.params import load_arm_parameter
+from flexarm_planner.ros.conversions import trajectory_from_msg
+from flexarm_planner.physics.trajectory import Trajectory
+from flexarm_planner.physics.vibration import VibrationResponse, residual_energy
+from flexarm_sim.simulator import CoupledSimulator
 
 __all__ = ["SimulatorNode", "SimulatorStartError", "MotionRecorder", "main"]
 

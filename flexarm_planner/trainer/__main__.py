@@ -1,10 +1,11 @@
-"""``python -m flexarm_planner.trainer ARGS`` == ``flexarm train ARGS``."""
+"""``python -m flexarm_planner.trainer ARGS`` == ``flexarm train ARGS`` (an entry point: it sits on
+top of the command line like the ``flexarm`` script)."""
 import sys
+
+from flexarm_planner.cli import main as cli_main
 
 
 def main() -> int:
-    from flexarm_planner.cli import main as cli_main
-
     return cli_main(["train", *sys.argv[1:]])
 
 

@@ -228,8 +228,8 @@ def run_sample(task: dict[str, Any], arm: dict[str, Any], pso: dict[str, Any]) -
         task: :meth:`Sample.task`; arm: ``ArmParameters.to_dict()``; pso: ``PsoSettings.to_dict()``.
     """
     _limit_threads()
-    from ..arm import ArmParameters
-    from ..pso import PsoSettings, pso_search
+    from flexarm_planner.physics.arm import ArmParameters
+    from flexarm_planner.planning.pso import PsoSettings, pso_search
 
     arm_p = ArmParameters.from_dict(arm)
     settings = PsoSettings(**pso)
@@ -627,7 +627,7 @@ def build_database(path: str | Path, arm, plan: SamplePlan | None = None, pso=No
     Raises:
         DatabaseError (corrupt file, other settings), ValueError (invalid plan).
     """
-    from ..pso import PsoSettings
+    from flexarm_planner.planning.pso import PsoSettings
 
     log = log or (lambda s: print(s, file=sys.stderr, flush=True))
     plan = (plan or SamplePlan()).resolved(arm)

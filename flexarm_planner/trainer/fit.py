@@ -1,6 +1,6 @@
 """Fit the BPNN on a PSO database and write the model, its loss curve and a training report.
 
-Uses :func:`flexarm_planner.bpnn.train_bpnn` (validation split, seeded; the weights of
+Uses :func:`flexarm_planner.planning.bpnn.train_bpnn` (validation split, seeded; the weights of
 the epoch with the lowest validation loss are kept).  Next to the model
 ``X.npz`` it writes ``X_loss.csv`` (epoch, train_loss, val_loss in normalised units)
 and ``X_loss.png``; the model file's ``training`` entry records the command line, the
@@ -20,7 +20,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from .database import DatabaseError, DatabaseMismatchError, load_database
+from flexarm_planner.trainer.database import DatabaseError, DatabaseMismatchError, load_database
 
 __all__ = ["FitSummary", "fit_database", "loss_paths", "write_report"]
 
@@ -117,7 +117,7 @@ def fit_database(db_path: str | Path, model_path: str | Path, *, arm=None, hidde
         threads: torch intra-op threads during the fit (default 1: the network is tiny, and
             on 2 cores 2 threads measured about 10x slower than 1; None: torch's default).
         finetune_steps: after the MSE fit, this many steps of
-            :func:`flexarm_planner.bpnn.finetune_bpnn` (the network fine-tuned on the
+            :func:`flexarm_planner.planning.bpnn.finetune_bpnn` (the network fine-tuned on the
             objective of its own plans, on the database's requests; the checkpoint is chosen
             on the validation requests); 0: none (the paper's fit).
         finetune_workers: threads of the fine-tuning's objective evaluations.
@@ -126,12 +126,12 @@ def fit_database(db_path: str | Path, model_path: str | Path, *, arm=None, hidde
         exemplars: store the (augmented) samples in the model as database exemplars,
             the planner's nearest-neighbour candidates (:meth:`BpnnModel.exemplar_via_points`).
         mirror: also train on the mirror image theta -> -theta of each sample
-            (:func:`flexarm_planner.bpnn.mirror_augment`; exact by symmetry).
+            (:func:`flexarm_planner.planning.bpnn.mirror_augment`; exact by symmetry).
     Raises:
         DatabaseError: missing/corrupt database, too few samples, or another arm.
     """
-    from ..arm import ArmParameters
-    from ..bpnn import finetune_bpnn, mirror_augment, train_bpnn, validation_split
+    from flexarm_planner.physics.arm import ArmParameters
+    from flexarm_planner.planning.bpnn import finetune_bpnn, mirror_augment, train_bpnn, validation_split
 
     log = log or (lambda s: print(s, flush=True))
     data = load_database(db_path)

@@ -1,0 +1,173 @@
+"""``flexarm plan``: plan one motion, in process (``--local``) or via the planner service.
+
+    flexarm plan --goal 1.0 0.5 -1.0 --duration 1 --method pso --json
+    flexarm plan --local --goal 1.0 0.5 -1.0 --method qc
+
+``--json`` prints one JSON object, PlanResult.to_dict() (trajectory joint_names/points plus
+objective, objective_qc, method, planning_time, warnings, candidate), the same keys both ways.
+Exit codes: 0 planned; 1 refused request (message on stderr), no planner, bad arm/model file;
+2 usage errors.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+
+SERVICE = "/flexarm/plan_trajectory"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--goal", type=float, nargs="+", required=True, metavar="G",
+                        help="goal joint angles [rad], one per joint (arm at rest there)")
+    parser.add_argument("--start", type=float, nargs="+", metavar="S",
+                        help="start joint angles [rad] (default: all zero), at rest")
+    parser.add_argument("--duration", type=float, default=1.0, metavar="T",
+                        help="motion duration [s] (default 1.0)")
+    parser.add_argument("--method", choices=("qc", "pso", "bpnn"),
+                        help="planning method (default: the planner's default_method; "
+                             "--local: bpnn if a model is available, else qc)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of pso (0 = default)")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument("--local", action="store_true",
+                        help="plan in this process with the core planner (no ROS)")
+    parser.add_argument("--execute", action="store_true",
+                        help="have the planner publish the plan to the simulator (service only)")
+    parser.add_argument("--arm", metavar="FILE", help="--local: arm parameters YAML")
+    parser.add_argument("--model", metavar="FILE", help="--local: BPNN model file")
+    parser.add_argument("--service", default=SERVICE, help=f"service name (default {SERVICE})")
+    parser.add_argument("--timeout", type=float, default=10.0, metavar="S",
+                        help="seconds to wait for the planner service (default 10)")
+
+
+def _fail(msg: str, code: int = 1) -> int:
+    print(f"flexarm plan: {msg}", file=sys.stderr)
+    return code
+
+
+def _plan_local(args: argparse.Namespace) -> dict:
+    from flexarm_planner.physics.arm import default_arm, load_arm
+    from flexarm_planner.planning.planner import Planner
+    from flexarm_planner.resources import default_model_path
+
+    arm = load_arm(args.arm) if args.arm else default_arm()
+    model = args.model
+    if model is None and default_model_path().is_file():
+        model = str(default_model_path())
+    planner = Planner(arm, model=model)
+    method = args.method or ("bpnn" if planner.model is not None else "qc")
+    if args.method is None and planner.model is None:
+        print("flexarm plan: no model available, planning with qc", file=sys.stderr)
+    start = args.start if args.start is not None else [0.0] * arm.n
+    return planner.plan(start, args.goal, args.duration, method, seed=args.seed).to_dict()
+
+
+class ServiceError(Exception):
+    pass
+
+
+def call_service(request, service: str = SERVICE, timeout: float = 10.0,
+                 response_timeout: float = 600.0):
+    """Call PlanTrajectory once from a short-lived node; return the response."""
+    import rclpy
+    from rclpy.context import Context
+
+    from flexarm_interfaces.srv import PlanTrajectory
+
+    ctx = Context()
+    rclpy.init(context=ctx)
+    node = None
+    try:
+        node = rclpy.create_node(f"flexarm_plan_{os.getpid()}", context=ctx)
+        cli = node.create_client(PlanTrajectory, service)
+        if not cli.wait_for_service(timeout_sec=timeout):
+            raise ServiceError(f"no planner serves {service} (waited {timeout:g} s); start one "
+                               "with `flexarm planner` or `flexarm up`, or plan with --local")
+        fut = cli.call_async(request)
+        from rclpy.executors import SingleThreadedExecutor
+
+        ex = SingleThreadedExecutor(context=ctx)
+        ex.add_node(node)
+        ex.spin_until_future_complete(fut, timeout_sec=response_timeout)
+        if not fut.done():
+            raise ServiceError(f"no response from {service} within {response_timeout:g} s")
+        return fut.result()
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+
+
+def _plan_service(args: argparse.Namespace) -> dict:
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    from flexarm_interfaces.srv import PlanTrajectory
+    from flexarm_planner.ros.conversions import response_to_dict
+
+    req = PlanTrajectory.Request()
+    n = len(args.goal)
+    req.start.positions = [float(x) for x in (args.start if args.start is not None else [0.0] * n)]
+    req.goal.positions = [float(x) for x in args.goal]
+    req.duration = float(args.duration)
+    req.method = args.method or ""
+    if not 0 <= args.seed < 2**32:
+        raise ServiceError(f"--seed must be in [0, 2^32), got {args.seed}")
+    req.seed = int(args.seed)
+    req.execute = bool(args.execute)
+    resp = call_service(req, args.service, args.timeout)
+    if not resp.success:
+        raise _Refused(resp.message)
+    d = response_to_dict(resp)
+    d["message"] = resp.message
+    return d
+
+
+class _Refused(Exception):
+    pass
+
+
+def _print_summary(d: dict) -> None:
+    J, Jq = d["objective"], d["objective_qc"]
+    supp = 100.0 * (1.0 - J / Jq) if Jq > 0 else 0.0
+    pts = d["points"]
+    kept = f" [{d['candidate']}]" if d.get("candidate") else ""
+    print(f"method {d['method']}{kept}: predicted J {J:.6g} (qc {Jq:.6g}, suppression "
+          f"{supp:.1f} %), planned in {d['planning_time'] * 1e3:.1f} ms")
+    print(f"{len(pts)} knots over {pts[-1]['time_from_start']:g} s, joints "
+          f"{', '.join(d['joint_names'])}:")
+    for p in pts:
+        pos = " ".join(f"{x:+.4f}" for x in p["positions"])
+        vel = " ".join(f"{x:+.4f}" for x in p["velocities"])
+        print(f"  t={p['time_from_start']:.4f}  pos [{pos}]  vel [{vel}]")
+    for w in d["warnings"]:
+        print(f"warning: {w}")
+    if d.get("message"):
+        print(d["message"])
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.local and args.execute:
+        return _fail("--execute needs the planner service (drop --local)", 2)
+    t0 = time.perf_counter()
+    try:
+        if args.local:
+            from flexarm_planner.physics.arm import ArmParameterError
+            from flexarm_planner.planning.bpnn import ModelFileError
+            from flexarm_planner.planning.planner import PlanningRequestError
+
+            try:
+                d = _plan_local(args)
+            except (PlanningRequestError, ArmParameterError, ModelFileError) as exc:
+                return _fail(str(exc))
+        else:
+            d = _plan_service(args)
+    except (ServiceError, _Refused) as exc:
+        return _fail(str(exc))
+    if args.json:
+        d.pop("message", None)
+        print(json.dumps(d))
+    else:
+        _print_summary(d)
+        print(f"(total {1e3 * (time.perf_counter() - t0):.0f} ms)", file=sys.stderr)
+    return 0

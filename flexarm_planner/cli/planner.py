@@ -1,0 +1,30 @@
+"""``flexarm planner``: run the planner node (service /flexarm/plan_trajectory)."""
+from __future__ import annotations
+
+import argparse
+
+from flexarm_planner.ros.params import ros_arguments
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--arm", metavar="FILE", help="arm parameters YAML (parameter arm_file)")
+    parser.add_argument("--model", metavar="FILE",
+                        help="BPNN model file (parameter model_file; 'none' disables bpnn)")
+    parser.add_argument("--method", choices=("qc", "pso", "bpnn"),
+                        help="default method (parameter default_method)")
+    parser.add_argument("--pso-particles", type=int, metavar="N", help="parameter pso.particles")
+    parser.add_argument("--pso-iterations", type=int, metavar="N", help="parameter pso.iterations")
+    parser.add_argument("--pso-polish", type=int, metavar="N",
+                        help="parameter pso.polish_iterations")
+    parser.add_argument("--ros-args", dest="ros_args", nargs=argparse.REMAINDER, default=[],
+                        help="further ROS arguments after --ros-args (e.g. -p name:=value, -r "
+                             "__ns:=/other)")
+
+
+def run(args: argparse.Namespace) -> int:
+    from flexarm_planner.ros.planner_node import main
+
+    return main(["flexarm_planner_node"] + ros_arguments(args, {
+        "arm": "arm_file", "model": "model_file", "method": "default_method",
+        "pso_particles": "pso.particles", "pso_iterations": "pso.iterations",
+        "pso_polish": "pso.polish_iterations"}))

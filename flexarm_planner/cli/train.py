@@ -1,0 +1,306 @@
+"""``flexarm train``: the offline trainer (PSO database, BPNN fit, export).
+
+    flexarm train database --db models/pso_database.sqlite [--workers N | --scheduler ADDR]
+    flexarm train fit      --db models/pso_database.sqlite --model models/default.npz
+    flexarm train all      (database, then fit)
+    flexarm train export   --db models/pso_database.sqlite --out pso_database.npz
+
+``python -m flexarm_planner.trainer ...`` is the same command.  Heavy imports
+(numba, torch, dask, matplotlib) happen inside :func:`run`.  See docs/training.md.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import shlex
+import sys
+from pathlib import Path
+
+DEFAULT_DB = "models/pso_database.sqlite"
+DEFAULT_MODEL = "models/default.npz"
+DEFAULT_REPORT = "models/default_training.md"
+
+# PSO options: (option name, PsoSettings field, type, help).  Defaults come from PsoSettings.
+_PSO_OPTIONS = [
+    ("particles", int, "swarm size (paper: 99)"),
+    ("iterations", int, "PSO iterations (paper: 80)"),
+    ("inertia", float, "inertia w (paper: 0.7298)"),
+    ("cognitive", float, "cognitive factor c1 (paper: 1.49618)"),
+    ("social", float, "social factor c2 (paper: 1.49618)"),
+    ("velocity_clamp", float, "v_max as a fraction of the box width"),
+    ("init_spread", float, "initial spread as a fraction of the box half-width"),
+    ("theta_span", float, "search box half-width of via angles (x displacement)"),
+    ("omega_span", float, "search box half-width of via velocities (x displacement / T)"),
+    ("alpha_span", float, "search box half-width of via accelerations (x displacement / T^2)"),
+    ("min_scale", float, "smallest displacement scale of the box, rad"),
+    ("n_via", int, "via-points per joint (N = 3)"),
+    ("dt", float, "objective resolution, s"),
+    ("patience", int, "stop after this many iterations without improvement"),
+    ("tolerance", float, "relative improvement counted by --patience"),
+    ("polish_iterations", int, "L-BFGS-B polish iterations after the swarm (0: plain PSO)"),
+    ("polish_objective", str, "what the polish minimises: paper, coupled or both"),
+    ("paper_weight", float, "weight of the paper model's J in the 'both' polish objective"),
+    ("coupled_dt", float, "RK4 step of the coupled objective, s"),
+    ("regularization", float, "Tikhonov pull of the polish towards X0 (box-normalised)"),
+    ("limit_penalty", float, "polish's weight of the squared joint-limit excursion, per rad^2"),
+]
+
+
+def _add_db(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--db", default=DEFAULT_DB, metavar="PATH",
+                   help=f"SQLite PSO database (default: {DEFAULT_DB})")
+
+
+def _add_arm(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--arm", metavar="YAML", default=None,
+                   help="arm parameters file (default: the paper's arm, = config/arm.yaml)")
+
+
+def _add_database_options(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("sample plan (stored in the database; a rerun must match)")
+    g.add_argument("--grid", type=int, default=7, metavar="G",
+                   help="grid goals per joint, G^n in all (default: 7, the paper's 7^3; 0: none)")
+    g.add_argument("--random", type=int, default=300, metavar="R",
+                   help="uniform random goals after the grid (default: 300)")
+    g.add_argument("--goal-lower", type=float, nargs="+", metavar="RAD",
+                   help="goal box lower corner, 1 or n values (default: joint lower limits)")
+    g.add_argument("--goal-upper", type=float, nargs="+", metavar="RAD",
+                   help="goal box upper corner (default: joint upper limits)")
+    g.add_argument("--duration", type=float, nargs="+", default=[1.0], metavar="S",
+                   help="motion duration, or MIN MAX for a uniform range (default: 1)")
+    g.add_argument("--start-lower", type=float, nargs="+", metavar="RAD",
+                   help="start position range lower corner (default: 0)")
+    g.add_argument("--start-upper", type=float, nargs="+", metavar="RAD",
+                   help="start position range upper corner (default: = --start-lower)")
+    g.add_argument("--seed", type=int, default=0,
+                   help="seed of the random goals/starts/durations and of every PSO (default: 0)")
+    g = p.add_argument_group("PSO settings (default: the paper's; stored in the database)")
+    for name, typ, help_ in _PSO_OPTIONS:
+        g.add_argument("--" + name.replace("_", "-"), dest="pso_" + name, type=typ, default=None,
+                       metavar={int: "N", float: "X"}.get(typ, "S"), help=help_)
+    g.add_argument("--pso", action="append", default=[], metavar="FIELD=VALUE",
+                   help="any other PsoSettings field (VALUE parsed as JSON, else a string); "
+                        "repeatable")
+    g = p.add_argument_group("execution (not part of the database identity)")
+    g.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="local worker processes (default: os.cpu_count(); 1: in this process)")
+    g.add_argument("--scheduler", metavar="ADDRESS", default=None,
+                   help="run the searches on this Dask distributed scheduler "
+                        "(e.g. tcp://10.0.0.5:8786) instead of local processes")
+    g.add_argument("--limit", type=int, default=None, metavar="K",
+                   help="only the first K samples of the plan (partial run, resumable)")
+
+
+def _add_fit_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--model", default=DEFAULT_MODEL, metavar="OUT",
+                   help=f"model file to write (default: {DEFAULT_MODEL}); the loss curve goes "
+                        f"next to it as OUT_loss.csv / OUT_loss.png")
+    p.add_argument("--report", default=None, metavar="MD",
+                   help="training report (default: OUT_training.md next to the model, "
+                        f"i.e. {DEFAULT_REPORT} for the default model; 'none': no report)")
+    g = p.add_argument_group("fit")
+    g.add_argument("--hidden", type=int, default=256, help="hidden tanh units (default: 256)")
+    g.add_argument("--epochs", type=int, default=1000, help="epochs (default: 1000)")
+    g.add_argument("--batch-size", type=int, default=64, help="mini-batch size (default: 64)")
+    g.add_argument("--learning-rate", type=float, default=3e-3, help="Adam step (default: 3e-3)")
+    g.add_argument("--weight-decay", type=float, default=0.0, help="Adam weight decay (default: 0)")
+    g.add_argument("--validation", type=float, default=0.1, metavar="FRACTION",
+                   help="validation fraction (default: 0.1)")
+    g.add_argument("--fit-seed", type=int, default=0, help="seed of the split and weights (default: 0)")
+    g.add_argument("--max-seconds", type=float, default=None,
+                   help="stop the fit after this many seconds (best weights so far are kept)")
+    g.add_argument("--threads", type=int, default=1, metavar="T",
+                   help="torch threads for the fit (default: 1, fastest for this small network; "
+                        "0: torch's default)")
+    g.add_argument("--log-every", type=int, default=100, metavar="E",
+                   help="print the losses every E epochs (default: 100; 0: never)")
+    g.add_argument("--finetune-steps", type=int, default=250, metavar="K",
+                   help="after the MSE fit, K steps fine-tuning the network on the objective "
+                        "(paper + coupled J) of its own plans (default: 250; 0: the paper's "
+                        "MSE fit only)")
+    g.add_argument("--extra-db", action="append", default=[], metavar="PATH",
+                   help="another PSO database (same arm and PSO settings) whose samples are "
+                        "added to the fit; repeatable")
+    g.add_argument("--no-exemplars", action="store_true",
+                   help="do not store the training samples in the model as database exemplars "
+                        "(the planner then scores the network's correction alone)")
+    g.add_argument("--no-mirror", action="store_true",
+                   help="do not add the mirror image (theta -> -theta) of each sample, which "
+                        "the arm's symmetry makes exact (default: add them)")
+    g.add_argument("--finetune-batch", type=int, default=32, metavar="B",
+                   help="requests per fine-tuning step (default: 32)")
+    g.add_argument("--finetune-learning-rate", type=float, default=1e-4, metavar="LR",
+                   help="Adam step of the fine-tuning (default: 1e-4)")
+    g.add_argument("--finetune-workers", type=int, default=os.cpu_count() or 1, metavar="W",
+                   help="threads evaluating the objective during the fine-tuning (default: "
+                        "the number of cores)")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    sub = parser.add_subparsers(dest="action", metavar="ACTION")
+    p = sub.add_parser("database", help="run the PSO searches into the database (resumable)",
+                       description="Run one PSO search per sample of the plan and store each "
+                                   "finished sample in the SQLite database. Killing it at any "
+                                   "moment and rerunning the same command resumes.")
+    _add_db(p)
+    _add_arm(p)
+    _add_database_options(p)
+    p = sub.add_parser("fit", help="train the BPNN on a database and write the model",
+                       description="Train the BPNN on a PSO database; write the model file, "
+                                   "the loss curve (CSV, PNG) and a training report.")
+    _add_db(p)
+    _add_arm(p)
+    _add_fit_options(p)
+    p = sub.add_parser("all", help="database, then fit",
+                       description="Build (or resume) the PSO database, then fit the model.")
+    _add_db(p)
+    _add_arm(p)
+    _add_database_options(p)
+    _add_fit_options(p)
+    p = sub.add_parser("export", help="export a database to .npz",
+                       description="Write every stored sample as arrays into a .npz file.")
+    _add_db(p)
+    p.add_argument("--out", required=True, metavar="X.npz", help="output .npz file")
+    for action in ("database", "fit", "all", "export"):
+        sub.choices[action].add_argument("--no-progress", action="store_true",
+                                         default=argparse.SUPPRESS, help="no progress bar")
+
+
+def command_line() -> str:
+    """The command line of this process, as the user would retype it."""
+    argv = list(sys.argv)
+    prog = Path(argv[0]).name if argv else ""
+    if prog == "__main__.py" and "trainer" in argv[0]:
+        return "python -m flexarm_planner.trainer " + shlex.join(argv[1:])
+    if prog in ("flexarm", "cli.py", "__main__.py") or (len(argv) > 1 and argv[1] == "train"):
+        return "flexarm " + shlex.join(argv[1:])
+    return shlex.join(argv)
+
+
+def _pso_settings(args: argparse.Namespace):
+    import dataclasses
+
+    from flexarm_planner.planning.pso import PsoSettings
+
+    import json
+
+    fields = {f.name for f in dataclasses.fields(PsoSettings)}
+    kw = {}
+    for item in getattr(args, "pso", []) or []:
+        name, sep, value = item.partition("=")
+        name = name.strip().replace("-", "_")
+        if not sep or name not in fields:
+            raise ValueError(f"--pso {item!r}: expected FIELD=VALUE with FIELD one of "
+                             f"{sorted(fields)}")
+        try:
+            kw[name] = json.loads(value)
+        except json.JSONDecodeError:
+            kw[name] = value
+    for name, _t, _h in _PSO_OPTIONS:
+        v = getattr(args, "pso_" + name)
+        if v is None:
+            continue
+        if name not in fields:
+            raise ValueError(f"--{name.replace('_', '-')}: this flexarm's PsoSettings has no "
+                             f"field {name!r}")
+        kw[name] = v
+    return PsoSettings(**kw)
+
+
+def _plan(args: argparse.Namespace):
+    from flexarm_planner.trainer.database import SamplePlan
+
+    d = list(args.duration)
+    if len(d) not in (1, 2):
+        raise ValueError("--duration takes 1 value or MIN MAX")
+    return SamplePlan(grid_points=args.grid, random_goals=args.random,
+                      goal_lower=tuple(args.goal_lower) if args.goal_lower else None,
+                      goal_upper=tuple(args.goal_upper) if args.goal_upper else None,
+                      duration_min=d[0], duration_max=d[-1],
+                      start_lower=tuple(args.start_lower) if args.start_lower else None,
+                      start_upper=tuple(args.start_upper) if args.start_upper else None,
+                      seed=args.seed)
+
+
+def _arm(args: argparse.Namespace):
+    from flexarm_planner.physics.arm import default_arm, load_arm
+
+    return load_arm(args.arm) if args.arm else default_arm()
+
+
+def _err(msg: str) -> None:
+    print(f"flexarm train: error: {msg}", file=sys.stderr, flush=True)
+
+
+def _database(args: argparse.Namespace, command: str) -> int:
+    from flexarm_planner.trainer.database import build_database
+
+    summary = build_database(args.db, _arm(args), _plan(args), _pso_settings(args),
+                             workers=args.workers, scheduler=args.scheduler, limit=args.limit,
+                             progress=not args.no_progress, command=command)
+    for line in summary.lines():
+        print(line, flush=True)
+    if summary.failed:
+        _err(f"{summary.failed} sample(s) failed (see above); rerun to retry them")
+        return 1
+    return 0
+
+
+def _fit(args: argparse.Namespace, command: str) -> int:
+    from flexarm_planner.trainer.fit import fit_database
+
+    report = args.report
+    if report is None:
+        m = Path(args.model)
+        report = m.with_name((m.name[:-4] if m.name.endswith(".npz") else m.name) + "_training.md")
+    elif report.lower() == "none":
+        report = None
+    fs = fit_database(args.db, args.model, arm=_arm(args) if args.arm else None,
+                      hidden=args.hidden, epochs=args.epochs, batch_size=args.batch_size,
+                      learning_rate=args.learning_rate, weight_decay=args.weight_decay,
+                      validation_fraction=args.validation, seed=args.fit_seed,
+                      max_seconds=args.max_seconds, log_every=args.log_every, command=command,
+                      report=report, threads=args.threads or None,
+                      finetune_steps=args.finetune_steps, finetune_batch=args.finetune_batch,
+                      finetune_learning_rate=args.finetune_learning_rate,
+                      finetune_workers=args.finetune_workers, mirror=not args.no_mirror,
+                      exemplars=not args.no_exemplars,
+                      extra_dbs=args.extra_db)
+    for line in fs.lines():
+        print(line, flush=True)
+    if report is not None:
+        print(f"training report: {report}", flush=True)
+    return 0
+
+
+def run(args: argparse.Namespace) -> int:
+    from flexarm_planner.physics.arm import ArmParameterError
+    from flexarm_planner.planning.bpnn import ModelFileError
+    from flexarm_planner.trainer.database import DatabaseError, export_npz
+
+    action = getattr(args, "action", None)
+    if action is None:
+        _err("choose an action: database, fit, all or export (flexarm train --help)")
+        return 2
+    command = getattr(args, "command_line", None) or command_line()
+    try:
+        if action == "database":
+            return _database(args, command)
+        if action == "fit":
+            return _fit(args, command)
+        if action == "all":
+            rc = _database(args, command)
+            return rc if rc else _fit(args, command)
+        if action == "export":
+            count = export_npz(args.db, args.out)
+            print(f"exported {count} samples from {args.db} to {args.out}", flush=True)
+            return 0
+    except (DatabaseError, ModelFileError, ArmParameterError) as exc:
+        _err(str(exc))
+        return 1
+    except ValueError as exc:
+        _err(str(exc))
+        return 2
+    _err(f"unknown action {action!r}")
+    return 2

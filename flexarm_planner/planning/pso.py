@@ -1,0 +1,353 @@
+"""Offline PSO search for the via-points that minimise J (paper Sec. III.B, eq. 55).
+
+The search vector X is the (N, n, 3) via-point array (theta, omega, alpha per
+via-point and joint) flattened, D = 3 n N (27 for the paper's arm).  The whole
+swarm is evaluated in one batched call of :func:`objective_batch`.
+
+Search box (per dimension, centred on X0 = the QC state at the via times):
+with s_i = max(|theta_if - theta_i0|, ``min_scale``) the joint's displacement
+and T the duration, half-widths are ``theta_span`` s_i, ``omega_span`` s_i / T
+and ``alpha_span`` s_i / T^2; via-point angles are also kept inside the joint
+limits.  X0 itself is particle 0, so the result is never worse than QC.
+No ROS imports.
+"""
+from __future__ import annotations
+
+import dataclasses
+import time
+from typing import Callable
+
+import numpy as np
+from numba import njit
+
+from flexarm_planner.physics.arm import ArmParameters
+from flexarm_planner.physics.coupled import coupled_objective_batch
+from flexarm_planner.planning.qc import via_point_coefficients, x0_via_points
+from flexarm_planner.physics.vibration import objective_batch
+
+__all__ = ["PsoSettings", "PsoResult", "pso_search", "search_box"]
+
+
+@dataclasses.dataclass(frozen=True)
+class PsoSettings:
+    """PSO settings; defaults are the paper's (Sec. IV.B) plus our search box.
+
+    Attributes:
+        particles, iterations: swarm size and iteration count (paper: 99 x 80).
+        inertia, cognitive, social: w, c1, c2 of eq. 55 (paper: 0.7298, 1.49618, 1.49618).
+        velocity_clamp: v_max per dimension as a fraction of the box width.
+        init_spread: initial particles uniform in X0 +- init_spread * half-width.
+        theta_span, omega_span, alpha_span, min_scale: the search box (module docstring).
+        n_via: via-points per joint (N = 3).
+        dt: objective resolution, s (1 ms).
+        patience: stop early after this many iterations without a relative improvement of
+            ``tolerance`` in the best J (None: run all iterations).
+        polish_iterations: after the swarm, at most this many L-BFGS-B iterations (box
+            constrained, forward-difference gradient evaluated as one batch) from the best
+            particle; 0 gives the paper's plain PSO.  The swarm finds the basin, the polish
+            its bottom: on random goals it adds about 5 points of suppression.
+        polish_objective: what the polish minimises: ``paper`` (J of the paper's decoupled
+            model, as the swarm), ``coupled`` (J measured on the coupled model, the
+            simulator's ground truth) or ``both`` (default): paper_weight * J/J_qc (paper) +
+            (1 - paper_weight) * J/J_qc (coupled).  The paper's model drops the inertial
+            coupling between joints; a plan optimal for it alone can vibrate more than QC on
+            the real arm, so the default keeps both low.
+        regularization: lambda of the polish's Tikhonov term lambda * sum(((X - X0) / width)^2)
+            (box-normalised).  J is flat along some via-point directions (equal J for
+            quite different X), which would make the database a noisy function of the
+            request; the small pull towards X0 makes the optimum unique and smooth in the
+            request, so the BPNN can learn it, at almost no cost in J.  The polish starts from
+            X0; the swarm's best is kept instead when its regularised cost is lower.
+        coupled_dt: RK4 step of the coupled objective (4 ms: J within ~1e-3 of the 0.1 ms
+            simulator, enough to steer the polish; reported J is always re-measured).
+        limit_penalty: weight (per rad^2, in units of the polish's normalised cost) of the
+            squared joint-limit excursion in the polish.  The swarm rejects infeasible
+            particles outright; a gradient method needs a continuous cost instead, or it
+            stalls at X0 whenever the goal lies on a joint limit (a third of the paper's
+            grid).  A polished point that still leaves the limits is pulled back towards X0
+            (bisection on the correction's scale) until it is feasible.
+    """
+
+    particles: int = 99
+    iterations: int = 80
+    inertia: float = 0.7298
+    cognitive: float = 1.49618
+    social: float = 1.49618
+    velocity_clamp: float = 0.2
+    init_spread: float = 0.5
+    theta_span: float = 0.5
+    omega_span: float = 2.5
+    alpha_span: float = 10.0
+    min_scale: float = 0.1
+    n_via: int = 3
+    dt: float = 1e-3
+    patience: int | None = None
+    tolerance: float = 1e-4
+    polish_iterations: int = 100
+    polish_objective: str = "both"
+    paper_weight: float = 0.6
+    coupled_dt: float = 4e-3
+    regularization: float = 0.03
+    limit_penalty: float = 1e4
+
+    def __post_init__(self) -> None:
+        if self.polish_objective not in ("paper", "coupled", "both"):
+            raise ValueError(f"PSO polish_objective must be paper, coupled or both, got "
+                             f"{self.polish_objective!r}")
+        if not (np.isfinite(self.regularization) and self.regularization >= 0):
+            raise ValueError(f"PSO regularization must be >= 0, got {self.regularization}")
+        if not (np.isfinite(self.limit_penalty) and self.limit_penalty >= 0):
+            raise ValueError(f"PSO limit_penalty must be >= 0, got {self.limit_penalty}")
+        if not 0.0 <= self.paper_weight <= 1.0:
+            raise ValueError(f"PSO paper_weight must lie in [0, 1], got {self.paper_weight}")
+        if int(self.polish_iterations) < 0:
+            raise ValueError(f"PSO polish_iterations must be >= 0, got {self.polish_iterations}")
+        for name in ("particles", "iterations", "n_via"):
+            if int(getattr(self, name)) < 1:
+                raise ValueError(f"PSO {name} must be at least 1, got {getattr(self, name)}")
+        for name in ("velocity_clamp", "init_spread", "theta_span", "omega_span", "alpha_span",
+                     "min_scale", "dt"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v > 0):
+                raise ValueError(f"PSO {name} must be positive, got {v}")
+        for name in ("inertia", "cognitive", "social"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v >= 0):
+                raise ValueError(f"PSO {name} must be non-negative, got {v}")
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+@dataclasses.dataclass
+class PsoResult:
+    """Outcome of one search.
+
+    via_points (N, n, 3); x0 (N, n, 3); objective = best J; objective_qc = J of X0
+    (QC); objective_swarm = best J of the swarm before the polish; history
+    (iterations + 1,) best swarm J after each iteration (entry 0: initial swarm)."""
+
+    via_points: np.ndarray
+    x0: np.ndarray
+    objective: float
+    objective_qc: float
+    history: np.ndarray
+    evaluations: int
+    wall_time: float
+    objective_swarm: float = float("nan")
+    objective_coupled: float = float("nan")
+    objective_coupled_qc: float = float("nan")
+
+    @property
+    def suppression(self) -> float:
+        """1 - J_pso / J_qc (Sec. IV.D)."""
+        return 1.0 - self.objective / self.objective_qc if self.objective_qc > 0 else 0.0
+
+
+def search_box(arm: ArmParameters, start: np.ndarray, goal: np.ndarray, duration: float,
+               settings: PsoSettings) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """X0 and the box (lower, upper), each (N, n, 3)."""
+    x0 = x0_via_points(start, goal, duration, settings.n_via)
+    scale = np.maximum(np.abs(np.asarray(goal, float)[:, 0] - np.asarray(start, float)[:, 0]),
+                       settings.min_scale)                                       # (n,)
+    half = np.stack([settings.theta_span * scale,
+                     settings.omega_span * scale / duration,
+                     settings.alpha_span * scale / duration**2], axis=-1)        # (n, 3)
+    lower = x0 - half
+    upper = x0 + half
+    lower[..., 0] = np.maximum(lower[..., 0], arm.lower)
+    upper[..., 0] = np.minimum(upper[..., 0], arm.upper)
+    return x0, lower, upper
+
+
+def pso_search(arm: ArmParameters, start: np.ndarray, goal: np.ndarray, duration: float,
+               settings: PsoSettings | None = None, seed: int | np.random.Generator | None = 0,
+               initial: np.ndarray | None = None,
+               progress: Callable[[int, float], None] | None = None) -> PsoResult:
+    """Search the via-points minimising J between ``start`` and ``goal`` (n, 3) states.
+
+    Args:
+        seed: seed or Generator; the same seed gives the same result.
+        initial: optional extra particle (N, n, 3), e.g. a network's prediction, kept
+            in the swarm beside X0.
+        progress: called as progress(iteration, best_J) after each iteration.
+    """
+    settings = settings or PsoSettings()
+    t_start = time.perf_counter()
+    rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+    start = np.asarray(start, float)
+    goal = np.asarray(goal, float)
+    x0, lower, upper = search_box(arm, start, goal, duration, settings)
+    shape = x0.shape
+    lo, hi, x0f = lower.ravel(), upper.ravel(), x0.ravel()
+    width = hi - lo
+    P, D = settings.particles, x0f.size
+    vmax = settings.velocity_clamp * width
+
+    def coefficients(X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return via_point_coefficients(start, goal, X.reshape((-1,) + shape), duration)
+
+    def cost(X: np.ndarray) -> np.ndarray:
+        times, coeffs = coefficients(X)
+        J = objective_batch(arm, times, coeffs, settings.dt)
+        return np.where(limit_violation(arm, coeffs, duration) > 0.0, np.inf, J)
+
+    # Initial swarm around X0; particle 0 is X0 itself (never worse than QC).
+    X = x0f + settings.init_spread * (rng.uniform(lo, hi, size=(P, D)) - x0f)
+    X[0] = x0f
+    if initial is not None and P > 1:
+        X[1] = np.clip(np.asarray(initial, float).ravel(), lo, hi)
+    X = np.clip(X, lo, hi)
+    Vel = rng.uniform(-vmax, vmax, size=(P, D)) * 0.1
+    f = cost(X)
+    evaluations = P
+    J_qc = float(f[0])
+    pbest, pbest_f = X.copy(), f.copy()
+    g = int(np.argmin(f))
+    gbest, gbest_f = X[g].copy(), float(f[g])
+    history = [gbest_f]
+    stall = 0
+    for it in range(settings.iterations):
+        r1 = rng.random((P, D))
+        r2 = rng.random((P, D))
+        # eq. 55: v <- w v + c1 r1 (pbest - x) + c2 r2 (gbest - x); x <- x + v
+        Vel = (settings.inertia * Vel + settings.cognitive * r1 * (pbest - X)
+               + settings.social * r2 * (gbest - X))
+        np.clip(Vel, -vmax, vmax, out=Vel)
+        X = X + Vel
+        out = (X < lo) | (X > hi)
+        Vel[out] = 0.0  # absorbing walls: stop at the box edge
+        np.clip(X, lo, hi, out=X)
+        f = cost(X)
+        evaluations += P
+        better = f < pbest_f
+        pbest[better] = X[better]
+        pbest_f[better] = f[better]
+        g = int(np.argmin(pbest_f))
+        improved = pbest_f[g] < gbest_f * (1.0 - settings.tolerance)
+        if pbest_f[g] < gbest_f:
+            gbest, gbest_f = pbest[g].copy(), float(pbest_f[g])
+        history.append(gbest_f)
+        if progress is not None:
+            progress(it + 1, gbest_f)
+        stall = 0 if improved else stall + 1
+        if settings.patience is not None and stall >= settings.patience:
+            break
+    swarm_f = gbest_f
+
+    def coupled_cost(X: np.ndarray) -> np.ndarray:
+        times, coeffs = coefficients(X)
+        return coupled_objective_batch(arm, times, coeffs, settings.coupled_dt)
+
+    Jc_qc = float(coupled_cost(x0f[None])[0])
+    if settings.polish_iterations > 0 and J_qc > 0 and Jc_qc > 0:  # J_qc = 0: no motion
+        wp = {"paper": 1.0, "coupled": 0.0, "both": settings.paper_weight}[settings.polish_objective]
+
+        def polish_cost(X: np.ndarray) -> np.ndarray:
+            times, coeffs = coefficients(X)  # once for both models and the limit check
+            f = (wp * objective_batch(arm, times, coeffs, settings.dt) / J_qc if wp > 0
+                 else np.zeros(X.shape[0]))
+            if wp < 1:
+                f = f + (1.0 - wp) * coupled_objective_batch(arm, times, coeffs,
+                                                             settings.coupled_dt) / Jc_qc
+            return (f + settings.limit_penalty * limit_violation(arm, coeffs, duration) ** 2
+                    + settings.regularization * np.sum(((X - x0f) / width) ** 2, axis=-1))
+
+        # Polish from X0: the result then moves continuously with the request (a smooth
+        # database for the BPNN); the swarm's best is kept if it is still better.
+        f_x0, f_swarm = polish_cost(np.stack([x0f, gbest]))
+        x, _, n_eval = _polish(polish_cost, x0f, float(f_x0), lo, hi, settings.polish_iterations)
+        x, n_back = _feasible_towards(
+            lambda X: limit_violation(arm, coefficients(X)[1], duration), x0f, x)
+        f_best = float(polish_cost(x[None])[0])
+        evaluations += n_eval + n_back + 1
+        if f_best < f_swarm:
+            gbest = x
+            gbest_f = float(cost(gbest[None])[0])
+    Jc = float(coupled_cost(gbest[None])[0])
+    return PsoResult(via_points=gbest.reshape(shape), x0=x0, objective=gbest_f, objective_qc=J_qc,
+                     history=np.asarray(history), evaluations=evaluations,
+                     wall_time=time.perf_counter() - t_start, objective_swarm=swarm_f,
+                     objective_coupled=Jc, objective_coupled_qc=Jc_qc)
+
+
+#: Points per segment at which :func:`limit_violation` checks the joint limits.
+LIMIT_CHECK_SAMPLES = 16
+
+
+def limit_violation(arm: ArmParameters, coeffs: np.ndarray, duration: float,
+                    samples: int = LIMIT_CHECK_SAMPLES) -> np.ndarray:
+    """Largest excursion beyond the joint limits (rad, 0 if none) of each trajectory
+    (B, K, n, 6), checked at ``samples`` points per segment (both ends included, equally
+    spaced in each segment's duration / K), shape (B,)."""
+    coeffs = np.asarray(coeffs, dtype=float)
+    K, n = coeffs.shape[-3], coeffs.shape[-2]
+    flat = np.ascontiguousarray(coeffs.reshape((-1, K, n, 6)))
+    out = np.empty(flat.shape[0])
+    _excursion_kernel(flat, np.linspace(0.0, duration / K, samples), arm.lower, arm.upper, out)
+    return out.reshape(coeffs.shape[:-3])
+
+
+@njit(cache=True, nogil=True)
+def _excursion_kernel(coeffs, tau, lower, upper, out):
+    """out[b] = max(0, largest position excursion beyond [lower, upper] of trajectory b at
+    the local times tau of every segment); compiled: it runs on every swarm and request."""
+    for b in range(coeffs.shape[0]):
+        worst = 0.0
+        for k in range(coeffs.shape[1]):
+            for j in range(coeffs.shape[2]):
+                c = coeffs[b, k, j]
+                for t in tau:
+                    p = c[0] + t * (c[1] + t * (c[2] + t * (c[3] + t * (c[4] + t * c[5]))))
+                    worst = max(worst, p - upper[j], lower[j] - p)
+        out[b] = worst
+
+
+def _feasible_towards(excursion: Callable[[np.ndarray], np.ndarray], x0: np.ndarray,
+                      x: np.ndarray, steps: int = 20) -> tuple[np.ndarray, int]:
+    """x itself if it keeps the joint limits, else the point x0 + s (x - x0) with the largest
+    feasible s in [0, 1] (bisection, ``steps`` halvings; x0 is feasible), and the number
+    of trajectories checked."""
+    if excursion(x[None])[0] <= 0.0:
+        return x, 1
+    lo_s, hi_s = 0.0, 1.0
+    for _ in range(steps):
+        mid = 0.5 * (lo_s + hi_s)
+        if excursion((x0 + mid * (x - x0))[None])[0] <= 0.0:
+            lo_s = mid
+        else:
+            hi_s = mid
+    return x0 + lo_s * (x - x0), steps + 1
+
+
+def _polish(cost: Callable[[np.ndarray], np.ndarray], x: np.ndarray, fx: float, lo: np.ndarray,
+            hi: np.ndarray, iterations: int) -> tuple[np.ndarray, float, int]:
+    """Box-constrained L-BFGS-B from x in box-normalised coordinates z = (x - lo) / width.
+
+    The forward-difference gradient costs one batched call of D + 1 trajectories."""
+    from scipy.optimize import minimize
+
+    width = hi - lo
+    D = x.size
+    eps = 1e-7
+    scale = fx if fx > 0 else 1.0  # J of order 1 for the line search
+    count = [0]
+    best = [fx, x.copy()]
+
+    def fun(z: np.ndarray) -> tuple[float, np.ndarray]:
+        xc = lo + z * width
+        # step inwards at the upper wall so every probe stays inside the box
+        h = np.where(z + eps <= 1.0, eps, -eps)
+        P = np.vstack([xc, xc + np.diag(h * width)])
+        f = cost(P)
+        # infeasible probes (joint limits) get a large finite cost so the gradient stays finite
+        f = np.where(np.isfinite(f), f, 1e3 * max(abs(fx), 1.0))
+        count[0] += D + 1
+        if f[0] < best[0]:
+            best[0], best[1] = float(f[0]), xc.copy()
+        return float(f[0]) / scale, (f[1:] - f[0]) / h / scale
+
+    z0 = np.clip((x - lo) / width, 0.0, 1.0)
+    minimize(fun, z0, jac=True, method="L-BFGS-B", bounds=[(0.0, 1.0)] * D,
+             options={"maxiter": iterations, "ftol": 1e-10, "gtol": 1e-9})
+    return best[1], best[0], count[0]

@@ -1,0 +1,39 @@
+"""Where the project's data files are: the source tree when running from a checkout, else the
+installed share directory of the ``flexarm`` package (``share/flexarm`` of a colcon install).
+
+No ROS imports at module level: ``ament_index_python`` is asked only when the source tree does
+not hold the file (it is part of any ROS install, and of this project's environment).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+__all__ = ["PACKAGE", "SOURCE_ROOT", "share_file", "default_arm_file", "default_model_path"]
+
+PACKAGE = "flexarm"
+#: the repository root when the package runs from a checkout (editable install)
+SOURCE_ROOT = Path(__file__).resolve().parent.parent
+
+
+def share_file(relative: str) -> Path:
+    """``relative`` (e.g. ``"config/arm.yaml"``) in the source tree if it exists there, else in
+    the installed share of the ``flexarm`` package; the source-tree path when neither exists."""
+    here = SOURCE_ROOT / relative
+    if here.is_file():
+        return here
+    try:
+        from ament_index_python.packages import get_package_share_directory  # type: ignore
+        return Path(get_package_share_directory(PACKAGE)) / relative
+    except Exception:  # noqa: BLE001 - no ament index outside a ROS install
+        return here
+
+
+def default_arm_file() -> str:
+    """config/arm.yaml of the source tree or the installed share; "" if neither exists."""
+    p = share_file("config/arm.yaml")
+    return str(p) if p.is_file() else ""
+
+
+def default_model_path() -> Path:
+    """The shipped model: ``models/default.npz`` in the source tree or the installed share."""
+    return share_file("models/default.npz")

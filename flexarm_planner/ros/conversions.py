@@ -1,0 +1,182 @@
+"""Conversions between ROS 2 messages and the pure core (Trajectory, (n, 3) states, PlanResult).
+
+Imports only message packages (no rclpy node machinery), so it is cheap and unit-testable.
+Conventions (docs/interfaces.md):
+- a ``trajectory_msgs/JointTrajectoryPoint`` state: ``positions`` (n), ``velocities`` and
+  ``accelerations`` either empty (= zero) or n long; ``time_from_start`` ignored for states;
+- a ``trajectory_msgs/JointTrajectory`` mirrors :meth:`Trajectory.to_dict`: one point per knot.
+Errors in a request raise :class:`flexarm_planner.planning.planner.PlanningRequestError` with a message
+that names the field; errors in a trajectory message raise ``ValueError``.
+"""
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+import numpy as np
+
+from flexarm_planner.planning.planner import PlanningRequestError, PlanResult
+from flexarm_planner.physics.trajectory import Trajectory
+
+__all__ = ["duration_to_msg", "duration_from_msg", "trajectory_to_msg", "trajectory_from_msg",
+           "point_to_state", "request_to_plan_args", "result_to_response", "response_to_dict",
+           "trajectory_from_response"]
+
+
+# ---------------------------------------------------------------------------- durations
+
+def duration_to_msg(seconds: float):
+    """float seconds -> builtin_interfaces/Duration (nanosecond resolution, rounded)."""
+    from builtin_interfaces.msg import Duration
+
+    ns = int(round(float(seconds) * 1e9))
+    return Duration(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def duration_from_msg(d) -> float:
+    return float(d.sec) + 1e-9 * float(d.nanosec)
+
+
+# ---------------------------------------------------------------------------- trajectories
+
+def trajectory_to_msg(traj: Trajectory, stamp=None):
+    """Core Trajectory -> trajectory_msgs/JointTrajectory (positions, velocities, accelerations
+    and time_from_start per knot)."""
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+    msg = JointTrajectory()
+    if stamp is not None:
+        msg.header.stamp = stamp
+    msg.joint_names = list(traj.joint_names)
+    points = []
+    for t, knot in zip(traj.knot_times, traj.knots):
+        p = JointTrajectoryPoint()
+        p.positions = knot[:, 0].tolist()
+        p.velocities = knot[:, 1].tolist()
+        p.accelerations = knot[:, 2].tolist()
+        p.time_from_start = duration_to_msg(t)
+        points.append(p)
+    msg.points = points
+    return msg
+
+
+def _component(values, n: int, what: str, required: bool) -> np.ndarray:
+    a = np.asarray(list(values), dtype=float)
+    if a.size == 0 and not required:
+        return np.zeros(n)
+    if a.shape != (n,):
+        raise ValueError(f"{what}: expected {n} values (one per joint)"
+                         + ("" if required else " or none (= zero)") + f", got {a.size}")
+    return a
+
+
+def trajectory_from_msg(msg, expected_names: Sequence[str] | None = None) -> Trajectory:
+    """trajectory_msgs/JointTrajectory -> core Trajectory.
+
+    With ``expected_names`` the message's joints must be the same set; they are reordered to
+    ``expected_names`` (as a joint_trajectory_controller does).  Empty velocities/accelerations
+    mean zero.  Raises ValueError with a precise message."""
+    names = list(msg.joint_names)
+    n = len(names)
+    if n == 0:
+        raise ValueError("trajectory has no joint_names")
+    if len(set(names)) != n:
+        raise ValueError(f"trajectory joint_names are not unique: {names}")
+    order = list(range(n))
+    out_names = names
+    if expected_names is not None:
+        expected = list(expected_names)
+        if len(expected) != n:
+            raise ValueError(f"trajectory has {n} joints {names}, expected {len(expected)} "
+                             f"{expected}")
+        if set(expected) != set(names):
+            unknown = [j for j in names if j not in expected]
+            raise ValueError(f"trajectory joint_names {names}: unknown joint(s) {unknown}, "
+                             f"expected {expected}")
+        order = [names.index(j) for j in expected]
+        out_names = expected
+    if len(msg.points) < 2:
+        raise ValueError(f"trajectory needs at least 2 points (start and goal), got "
+                         f"{len(msg.points)}")
+    times, knots = [], []
+    for i, p in enumerate(msg.points):
+        pos = _component(p.positions, n, f"point {i} positions", True)
+        vel = _component(p.velocities, n, f"point {i} velocities", False)
+        acc = _component(p.accelerations, n, f"point {i} accelerations", False)
+        knot = np.stack([pos, vel, acc], axis=-1)[order]
+        if not np.all(np.isfinite(knot)):
+            raise ValueError(f"point {i} has a non-finite value")
+        times.append(duration_from_msg(p.time_from_start))
+        knots.append(knot)
+    if not all(b > a for a, b in zip(times, times[1:])):
+        raise ValueError(f"trajectory time_from_start must be strictly increasing, got {times}")
+    return Trajectory(times, np.array(knots), out_names)
+
+
+# ---------------------------------------------------------------------------- requests
+
+def point_to_state(point, n: int, name: str) -> np.ndarray:
+    """A JointTrajectoryPoint state -> (n, 3) (theta, omega, alpha); empty velocities or
+    accelerations mean zero.  Wrong lengths raise PlanningRequestError naming the field."""
+    out = np.zeros((n, 3))
+    for c, (field, required) in enumerate((("positions", True), ("velocities", False),
+                                           ("accelerations", False))):
+        values = list(getattr(point, field))
+        if not values and not required:
+            continue
+        if len(values) != n:
+            raise PlanningRequestError(
+                f"{name}.{field}: expected {n} values (one per joint)"
+                + ("" if required else " or none (= zero)") + f", got {len(values)}")
+        out[:, c] = values
+    return out
+
+
+def request_to_plan_args(request, n: int, default_method: str) -> dict:
+    """PlanTrajectory.Request -> keyword arguments of Planner.plan (start, goal, duration,
+    method, seed, joint_names).  Joint names are checked first (joint count errors are reported
+    against them), then the point lengths; the rest is left to the core's validate_request."""
+    names = list(request.joint_names)
+    if names and len(names) != n:
+        raise PlanningRequestError(f"joint_names: expected {n} joints, got {len(names)} {names}")
+    method = (request.method or default_method).strip()
+    duration = float(request.duration)
+    if not math.isfinite(duration):
+        raise PlanningRequestError(f"duration must be a finite number of seconds, got {duration}")
+    return {
+        "start": point_to_state(request.start, n, "start"),
+        "goal": point_to_state(request.goal, n, "goal"),
+        "duration": duration,
+        "method": method,
+        "seed": int(request.seed),
+        "joint_names": names or None,
+    }
+
+
+# ---------------------------------------------------------------------------- responses
+
+def result_to_response(result: PlanResult, response, message: str = ""):
+    """Fill a PlanTrajectory.Response from a core PlanResult (success = True)."""
+    response.success = True
+    response.message = message
+    response.trajectory = trajectory_to_msg(result.trajectory)
+    response.objective = float(result.objective)
+    response.objective_qc = float(result.objective_qc)
+    response.planning_time = float(result.planning_time)
+    response.method = str(result.method)
+    response.candidate = str(result.candidate)
+    response.warnings = [str(w) for w in result.warnings]
+    return response
+
+
+def trajectory_from_response(response) -> Trajectory:
+    return trajectory_from_msg(response.trajectory)
+
+
+def response_to_dict(response) -> dict:
+    """A successful PlanTrajectory.Response -> the same JSON document as PlanResult.to_dict()."""
+    d = trajectory_from_response(response).to_dict()
+    d.update(objective=float(response.objective), objective_qc=float(response.objective_qc),
+             method=str(response.method), planning_time=float(response.planning_time),
+             warnings=list(response.warnings), candidate=str(response.candidate))
+    return d

@@ -1,0 +1,263 @@
+"""The planner ROS 2 node: serves flexarm_interfaces/srv/PlanTrajectory.
+
+    flexarm planner                     # or: flexarm_planner_node, ros2 run flexarm flexarm_planner_node
+
+Node ``planner`` in namespace ``/flexarm`` (default); service ``plan_trajectory``
+(-> ``/flexarm/plan_trajectory``); with ``execute`` the plan is published on ``joint_trajectory``
+(trajectory_msgs/JointTrajectory, -> ``/flexarm/joint_trajectory``) for the simulator.
+
+All planning is done by the pure core (:class:`flexarm_planner.planning.planner.Planner`); this module
+only declares parameters, converts messages and schedules requests.
+
+Concurrency: the service sits in a ReentrantCallbackGroup served by a MultiThreadedExecutor,
+so a long ``pso`` request never blocks quick ``qc``/``bpnn`` requests from other clients. At
+most ``max_concurrent_pso`` PSO searches run at once; a PSO request beyond that is refused at
+once (success = false, "busy") so that executor threads stay free for quick requests.
+"""
+from __future__ import annotations
+
+import math
+import threading
+from pathlib import Path
+from typing import Optional
+
+import rclpy
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                ParameterType)
+from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from trajectory_msgs.msg import JointTrajectory
+
+from flexarm_interfaces.srv import PlanTrajectory
+
+from flexarm_planner.physics.arm import ArmParameterError
+from flexarm_planner.planning.bpnn import ModelFileError
+from flexarm_planner.planning.planner import METHODS, Planner, PlanningRequestError
+from flexarm_planner.planning.pso import PsoSettings
+from flexarm_planner.resources import default_arm_file, default_model_path
+from flexarm_planner.ros.conversions import request_to_plan_args, result_to_response, trajectory_to_msg
+from flexarm_planner.ros.params import load_arm_parameter
+
+__all__ = ["PlannerNode", "PlannerStartError", "main"]
+
+NODE_NAME = "planner"
+NAMESPACE = "flexarm"
+
+
+class PlannerStartError(RuntimeError):
+    """The node cannot start (bad arm file, model for another arm, bad parameter)."""
+
+
+def _float_desc(text: str, lo: float, hi: float, read_only: bool = False) -> ParameterDescriptor:
+    return ParameterDescriptor(description=text, read_only=read_only,
+                               floating_point_range=[FloatingPointRange(from_value=lo, to_value=hi)])
+
+
+def _int_desc(text: str, lo: int, hi: int, read_only: bool = False) -> ParameterDescriptor:
+    return ParameterDescriptor(description=text, read_only=read_only,
+                               integer_range=[IntegerRange(from_value=lo, to_value=hi, step=1)])
+
+
+class PlannerNode(Node):
+    """Serves PlanTrajectory with the core Planner.  Raises PlannerStartError when the arm file
+    or the model cannot be used (the message says why)."""
+
+    def __init__(self, node_name: str = NODE_NAME, namespace: str = NAMESPACE, **kwargs):
+        super().__init__(node_name, namespace=namespace, **kwargs)
+        self._declare_parameters()
+        p = self.get_parameter
+        arm_file = p("arm_file").value
+        try:
+            self.arm = load_arm_parameter(arm_file, self._joint_names_parameter())
+        except ArmParameterError as exc:
+            self.get_logger().error(f"cannot load the arm: {exc}")
+            raise PlannerStartError(f"cannot load the arm: {exc}") from None
+        self.default_method = p("default_method").value
+        pso = PsoSettings(particles=p("pso.particles").value, iterations=p("pso.iterations").value,
+                          inertia=p("pso.inertia").value, cognitive=p("pso.cognitive").value,
+                          social=p("pso.social").value,
+                          polish_iterations=p("pso.polish_iterations").value)
+        model_file = p("model_file").value
+        model: Optional[str] = None
+        self.model_warning = ""
+        if model_file == "":
+            model_file = str(default_model_path())
+            if Path(model_file).is_file():
+                model = model_file
+            else:
+                self.model_warning = (f"no shipped model yet ({model_file} does not exist): "
+                                      "method 'bpnn' is disabled until one is trained "
+                                      "(`flexarm train`) or given with the model_file parameter")
+        elif model_file.lower() == "none":
+            self.model_warning = "model_file is 'none': method 'bpnn' is disabled"
+        else:
+            model = model_file
+        try:
+            self.planner = Planner(self.arm, model=model, pso=pso,
+                                   exemplars=int(p("bpnn_exemplars").value))
+        except ModelFileError as exc:
+            self.get_logger().error(f"cannot use model {model}: {exc}")
+            raise PlannerStartError(f"cannot use model {model}: {exc}") from None
+        if self.model_warning:
+            self.get_logger().warning(self.model_warning)
+            if self.default_method == "bpnn":
+                self.get_logger().warning("default_method 'bpnn' has no model: requests with an "
+                                          "empty method are planned with 'qc' instead")
+                self.default_method = "qc"
+        self.max_concurrent_pso = int(p("max_concurrent_pso").value)
+        self._pso_running = 0
+        self._lock = threading.Lock()
+        self._warm_up()
+
+        self._group = ReentrantCallbackGroup()
+        self.trajectory_pub = self.create_publisher(JointTrajectory, "joint_trajectory", 10)
+        self.service = self.create_service(PlanTrajectory, "plan_trajectory", self._on_plan,
+                                           callback_group=self._group)
+        self.get_logger().info(
+            f"planner ready: service {self.resolve_service_name('plan_trajectory')}, arm {self.arm.fingerprint()} "
+            f"({self.arm.n} joints {list(self.arm.joint_names)}), model "
+            f"{model if model else 'none'} "
+            f"({self.planner.model.n_exemplars if self.planner.model else 0} exemplars, "
+            f"{self.planner.exemplars} scored per bpnn plan), default method "
+            f"{self.default_method}, "
+            f"pso {pso.particles} particles x {pso.iterations} iterations "
+            f"(+{pso.polish_iterations} polish)")
+
+    # ------------------------------------------------------------------ parameters
+    def _declare_parameters(self) -> None:
+        d = self.declare_parameter
+        dp = PsoSettings()  # defaults of the core
+        str_t = ParameterType.PARAMETER_STRING
+        d("arm_file", default_arm_file(), ParameterDescriptor(
+            type=str_t, read_only=True,
+            description="arm parameters YAML (config/arm.yaml layout); empty = built-in paper arm"))
+        d("joint_names", Parameter.Type.STRING_ARRAY, ParameterDescriptor(
+            type=ParameterType.PARAMETER_STRING_ARRAY, read_only=True,
+            description="joint names of the arm's joints in order; empty = those of arm_file"))
+        d("model_file", "", ParameterDescriptor(
+            type=str_t, read_only=True,
+            description="trained BPNN model (.npz); empty = the shipped models/default.npz "
+                        "(bpnn disabled with a warning while it does not exist); 'none' = no model"))
+        d("default_method", "bpnn", ParameterDescriptor(
+            type=str_t, read_only=True,
+            description="method used when a request's method is empty: " + " | ".join(METHODS),
+            additional_constraints="one of " + ", ".join(METHODS)))
+        d("bpnn_exemplars", 2, _int_desc(
+            "database exemplars (nearest training requests stored in the model) whose "
+            "corrections a bpnn plan also scores; 0 = the network alone", 0, 64, True))
+        d("pso.particles", dp.particles, _int_desc("PSO swarm size (paper: 99)", 1, 10000, True))
+        d("pso.iterations", dp.iterations, _int_desc("PSO iterations (paper: 80)", 1, 100000, True))
+        d("pso.inertia", dp.inertia, _float_desc("PSO inertia weight w (eq. 55)", 0.0, 2.0, True))
+        d("pso.cognitive", dp.cognitive, _float_desc("PSO cognitive factor c1 (eq. 55)", 0.0, 5.0, True))
+        d("pso.social", dp.social, _float_desc("PSO social factor c2 (eq. 55)", 0.0, 5.0, True))
+        d("pso.polish_iterations", dp.polish_iterations, _int_desc(
+            "L-BFGS-B polish iterations after the swarm (0 = plain PSO)", 0, 10000, True))
+        d("max_concurrent_pso", 2, _int_desc(
+            "PSO searches run at once; more are refused as busy (quick requests stay served)",
+            1, 64, True))
+        d("executor_threads", 6, _int_desc(
+            "threads of the MultiThreadedExecutor (used by main())", 2, 64, True))
+        if self.get_parameter("default_method").value not in METHODS:
+            msg = (f"default_method {self.get_parameter('default_method').value!r} is unknown; "
+                   f"choose one of {', '.join(METHODS)}")
+            self.get_logger().error(msg)
+            raise PlannerStartError(msg)
+
+    def _joint_names_parameter(self) -> list[str]:
+        from rclpy.exceptions import ParameterUninitializedException
+
+        try:
+            return [str(x) for x in (self.get_parameter("joint_names").value or [])]
+        except ParameterUninitializedException:
+            return []
+
+    def _warm_up(self) -> None:
+        """Compile/load the numba kernels before the first request (cache=True makes it quick)."""
+        try:
+            z = [0.0] * self.arm.n
+            g = [0.1] * self.arm.n
+            self.planner.plan(z, g, 1.0, "qc")
+            if self.planner.model is not None:
+                self.planner.plan(z, g, 1.0, "bpnn")
+        except Exception as exc:  # noqa: BLE001 - warm-up is best effort
+            self.get_logger().warning(f"warm-up plan failed: {exc}")
+
+    # ------------------------------------------------------------------ service
+    def _on_plan(self, request, response):
+        """Never raises: any failure becomes success = false with a message (logged once)."""
+        try:
+            return self._plan(request, response)
+        except Exception as exc:  # noqa: BLE001 - the node keeps serving
+            response.success = False
+            response.message = f"internal planner error: {type(exc).__name__}: {exc}"
+            self.get_logger().error(response.message)
+            return response
+
+    def _plan(self, request, response):
+        try:
+            args = request_to_plan_args(request, self.arm.n, self.default_method)
+        except PlanningRequestError as exc:
+            return self._refuse(response, str(exc))
+        is_pso = args["method"] == "pso"
+        if is_pso:
+            with self._lock:
+                if self._pso_running >= self.max_concurrent_pso:
+                    return self._refuse(response, f"busy: {self._pso_running} PSO searches are "
+                                        "already running (max_concurrent_pso); retry later or "
+                                        "use bpnn/qc")
+                self._pso_running += 1
+        try:
+            result = self.planner.plan(**args)
+        except PlanningRequestError as exc:
+            return self._refuse(response, str(exc))
+        finally:
+            if is_pso:
+                with self._lock:
+                    self._pso_running -= 1
+        msg = (f"planned with {result.method} ({result.candidate}) in "
+               f"{result.planning_time * 1e3:.1f} ms: predicted "
+               f"J {result.objective:.6g} (qc {result.objective_qc:.6g}, suppression "
+               f"{100.0 * result.suppression:.1f} %)")
+        result_to_response(result, response, msg)
+        if request.execute:
+            traj_msg = trajectory_to_msg(result.trajectory, self.get_clock().now().to_msg())
+            self.trajectory_pub.publish(traj_msg)
+            response.message += f"; published on {self.trajectory_pub.topic_name} for execution"
+        self.get_logger().info(response.message)
+        return response
+
+    def _refuse(self, response, message: str):
+        response.success = False
+        response.message = message
+        self.get_logger().warning(f"refused request: {message}")
+        return response
+
+
+def main(args=None) -> int:
+    """Entry point of ``flexarm_planner_node`` and ``flexarm planner``."""
+    rc = 0
+    node = None
+    try:
+        rclpy.init(args=args)
+        node = PlannerNode()
+        executor = MultiThreadedExecutor(num_threads=int(node.get_parameter("executor_threads").value))
+        executor.add_node(node)
+        executor.spin()
+    except PlannerStartError as exc:
+        print(f"flexarm planner: {exc}", flush=True)
+        rc = 1
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return rc
+
+
+if __name__ == "__main__":
+    import sys
+
+    sys.exit(main())

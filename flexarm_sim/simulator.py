@@ -1,0 +1,81 @@
+"""The stateful real-time simulator of the coupled flexible arm (what the sim node steps).
+
+The equations and the compiled RK4 stepper are physics
+(:mod:`flexarm_planner.physics.coupled`); this module keeps the state of one running arm: the
+link angles and rates, the simulation time and the trajectory being executed.  No ROS imports.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from flexarm_planner.physics.arm import ArmParameters
+from flexarm_planner.physics.coupled import rk4_run
+from flexarm_planner.physics.trajectory import Trajectory
+
+__all__ = ["CoupledSimulator"]
+
+
+def _hold(positions: np.ndarray) -> Trajectory:
+    """A trajectory that holds ``positions`` at rest (used when nothing is commanded)."""
+    p = np.asarray(positions, dtype=float)
+    knot = np.stack([p, np.zeros_like(p), np.zeros_like(p)], axis=-1)
+    return Trajectory([0.0, 1.0], np.stack([knot, knot]))
+
+
+class CoupledSimulator:
+    """Stateful fixed-step simulator of the coupled model (what the sim node runs).
+
+    Time ``t`` is simulation time in seconds.  A trajectory is executed from
+    ``start_time`` on (its time_from_start is relative to that); a new one
+    replaces the running one at once, as a joint_trajectory_controller does.
+
+    Args:
+        arm: the simulated (true) arm.
+        dt: fixed RK4 step, s (0.1 ms default, a 10 kHz internal rate: the stiffest coupled
+            mode of the paper's arm is 529 rad/s, and at 1 ms RK4 loses 28 % of its
+            free-vibration energy in 2 s; at 0.1 ms the drift is about 4e-6).
+        initial_positions: (n,) commanded = actual at rest, rad.
+    """
+
+    def __init__(self, arm: ArmParameters, dt: float = 1e-4,
+                 initial_positions: np.ndarray | None = None):
+        if not dt > 0:
+            raise ValueError(f"step must be positive, got {dt}")
+        self.arm = arm
+        self.dt = float(dt)
+        p0 = np.zeros(arm.n) if initial_positions is None else np.asarray(initial_positions, float)
+        self.phi = p0.copy()
+        self.phi_rate = np.zeros(arm.n)
+        self.t = 0.0
+        self.trajectory = _hold(p0)
+        self.start_time = 0.0
+        self._arrays = arm.arrays()
+        self._empty1 = np.empty(0)
+        self._empty2 = np.empty((0, arm.n))
+
+    def set_trajectory(self, trajectory: Trajectory, start_time: float | None = None) -> None:
+        """Execute ``trajectory`` from ``start_time`` (default: now)."""
+        if trajectory.n_joints != self.arm.n:
+            raise ValueError(f"trajectory has {trajectory.n_joints} joints, the arm has {self.arm.n}")
+        self.trajectory = trajectory
+        self.start_time = self.t if start_time is None else float(start_time)
+
+    def commanded(self, t: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Commanded (theta, omega, alpha) at simulation time t (default now)."""
+        t = self.t if t is None else t
+        return self.trajectory.at_time(t - self.start_time)
+
+    @property
+    def motion_active(self) -> bool:
+        return self.t - self.start_time < self.trajectory.duration
+
+    def step(self, steps: int = 1) -> None:
+        """Advance by ``steps`` fixed steps."""
+        if steps <= 0:
+            return
+        l, m, lg, k = self._arrays
+        tr = self.trajectory
+        rk4_run(tr.knot_times, tr.coefficients, self.t - self.start_time, self.dt, int(steps),
+                 self.phi, self.phi_rate, l, m, lg, k,
+                 self._empty1, self._empty2, self._empty2, self._empty2, self._empty2, 0)
+        self.t += steps * self.dt

@@ -1,0 +1,330 @@
+"""The planners (issue 4): PSO, BPNN and the one Python API, read like the spec."""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from flexarm_planner.physics.arm import default_arm
+from flexarm_planner.planning.bpnn import BpnnModel, ModelFileError, network_input, train_bpnn
+from flexarm_planner.planning.planner import Planner, PlanningRequestError, validate_request
+from flexarm_planner.planning.pso import PsoSettings, limit_violation, pso_search
+from flexarm_planner.planning.qc import (qc_trajectory, via_point_coefficients, via_point_trajectory,
+                                x0_via_points)
+from flexarm_planner.physics.trajectory import Trajectory, rest_state
+from flexarm_planner.physics.vibration import objective_batch, paper_response
+
+ARM = default_arm()
+REST = rest_state([0.0, 0.0, 0.0])
+GOAL = rest_state([1.5, -1.0, 2.0])
+QUICK = PsoSettings(particles=20, iterations=10, polish_iterations=10)
+
+
+def test_pso_cuts_J_by_70_percent_on_a_fixed_goal():
+    """Paper settings (99 x 80) plus polish on the spec's goal: J at most 30 % of QC's."""
+    res = pso_search(ARM, REST, rest_state([-0.8, 1.36, -0.93]), 1.0, PsoSettings(), seed=0)
+    assert res.objective <= 0.30 * res.objective_qc
+    # The reported J is the J of the returned via-points under the paper's model.
+    traj = via_point_trajectory(REST, rest_state([-0.8, 1.36, -0.93]), res.via_points, 1.0)
+    assert paper_response(ARM, traj).J == pytest.approx(res.objective, rel=1e-9)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_pso_never_returns_J_above_QC(seed):
+    goal = rest_state(np.random.default_rng(seed).uniform(-2.0, 2.0, 3))
+    res = pso_search(ARM, REST, goal, 1.0, PsoSettings(particles=5, iterations=2,
+                                                       polish_iterations=0), seed=seed)
+    J_qc = paper_response(ARM, qc_trajectory(REST, goal, 1.0)).J
+    assert res.objective_qc == pytest.approx(J_qc, rel=1e-9)
+    assert res.objective <= res.objective_qc
+    assert np.all(np.diff(res.history) <= 0.0)  # the best J never gets worse
+
+
+def test_pso_same_seed_same_result_other_seed_differs():
+    a = pso_search(ARM, REST, GOAL, 1.0, QUICK, seed=7)
+    b = pso_search(ARM, REST, GOAL, 1.0, QUICK, seed=7)
+    assert np.array_equal(a.via_points, b.via_points) and a.objective == b.objective
+    swarm_only = dataclasses.replace(QUICK, polish_iterations=0)
+    c = pso_search(ARM, REST, GOAL, 1.0, swarm_only, seed=7)
+    d = pso_search(ARM, REST, GOAL, 1.0, swarm_only, seed=8)
+    assert not np.array_equal(c.via_points, d.via_points)  # the seed drives the swarm
+
+
+def test_polish_lowers_J_below_the_swarm_and_is_seed_independent():
+    """The polish starts from X0, so unless the swarm beats it the result is the same for
+    every seed: a database that is a smooth function of the request."""
+    a = pso_search(ARM, REST, GOAL, 1.0, QUICK, seed=7)
+    c = pso_search(ARM, REST, GOAL, 1.0, QUICK, seed=8)
+    assert a.objective < a.objective_swarm
+    assert np.allclose(a.via_points, c.via_points)
+
+
+def test_pso_keeps_via_points_and_trajectory_inside_joint_limits():
+    goal = rest_state([2.3, -2.3, 2.3])  # close to the 3/4 pi limits
+    res = pso_search(ARM, REST, goal, 1.0, QUICK, seed=0)
+    times, coeffs = via_point_coefficients(REST, goal, res.via_points[None], 1.0)
+    assert limit_violation(ARM, coeffs, 1.0)[0] == 0.0
+    assert np.all(np.abs(res.via_points[..., 0]) <= 0.75 * math.pi)
+
+
+def test_polish_works_for_a_goal_on_the_joint_limit():
+    """A goal on a joint limit: most corrections of the last via-points overshoot it, so a
+    polish that saw only J = inf there stalled at X0 (0 % suppression).  With the continuous
+    limit penalty and the pull-back the polish alone (a swarm of X0 only) suppresses most of
+    the vibration and its plan stays inside the limits."""
+    goal = rest_state([-0.75 * math.pi, -0.5 * math.pi, -0.75 * math.pi])
+    polish_only = PsoSettings(particles=1, iterations=1, polish_iterations=40)
+    res = pso_search(ARM, REST, goal, 1.0, polish_only, seed=0)
+    times, coeffs = via_point_coefficients(REST, goal, res.via_points[None], 1.0)
+    assert limit_violation(ARM, coeffs, 1.0)[0] == 0.0
+    assert res.suppression > 0.5
+
+
+def test_pso_early_stop_uses_fewer_iterations():
+    res = pso_search(ARM, REST, GOAL, 1.0, PsoSettings(particles=10, iterations=80, patience=3,
+                                                       tolerance=0.5, polish_iterations=0), seed=0)
+    assert len(res.history) < 81
+
+
+@pytest.mark.parametrize("field,value,match", [
+    ("particles", 0, "particles"), ("inertia", -1.0, "inertia"), ("dt", 0.0, "dt"),
+    ("polish_objective", "x", "polish_objective"), ("paper_weight", 2.0, "paper_weight"),
+    ("limit_penalty", -1.0, "limit_penalty")])
+def test_bad_pso_settings_are_refused(field, value, match):
+    with pytest.raises(ValueError, match=match):
+        PsoSettings(**{field: value})
+
+
+# --------------------------------------------------------------------------- BPNN
+
+@pytest.fixture(scope="module")
+def small_model(tmp_path_factory):
+    """A BPNN trained on a few dozen short PSO searches in a small goal box."""
+    rng = np.random.default_rng(11)
+    goals = rng.uniform([0.3, -1.2, 0.3], [1.5, -0.2, 1.5], size=(36, 3))
+    settings = PsoSettings(particles=24, iterations=15, polish_iterations=25)
+    via = np.stack([pso_search(ARM, REST, rest_state(g), 1.0, settings, seed=i).via_points
+                    for i, g in enumerate(goals)])
+    starts = np.broadcast_to(REST, (len(goals), 3, 3))
+    model, history = train_bpnn(ARM, starts, np.stack([rest_state(g) for g in goals]),
+                                np.ones(len(goals)), via, epochs=400, seed=0)
+    path = tmp_path_factory.mktemp("model") / "small.npz"
+    model.save(path)
+    return path, history, goals, via
+
+
+def test_bpnn_beats_qc_on_goals_it_has_not_seen(small_model):
+    path, history, *_ = small_model
+    planner = Planner(ARM, model=path)
+    rng = np.random.default_rng(99)
+    sup = []
+    for g in rng.uniform([0.4, -1.1, 0.4], [1.4, -0.3, 1.4], size=(6, 3)):
+        res = planner.plan(REST, g, 1.0, "bpnn")
+        assert res.method == "bpnn" and not res.warnings
+        sup.append(res.suppression)
+    assert np.mean(sup) > 0.3
+    assert history["train"][-1] < history["train"][0]
+
+
+def test_the_default_scoring_step_picks_the_plan_a_fine_step_picks(small_model):
+    """The planner scores its candidates at 4 ms (speed); at 0.1 ms it chooses the same one."""
+    path, *_ = small_model
+    fast, fine = Planner(ARM, model=path), Planner(ARM, model=path, dt=1e-4)
+    rng = np.random.default_rng(5)
+    for g in rng.uniform([0.4, -1.1, 0.4], [1.4, -0.3, 1.4], size=(4, 3)):
+        a, b = fast.plan(REST, g, 1.0, "bpnn"), fine.plan(REST, g, 1.0, "bpnn")
+        assert a.trajectory == b.trajectory
+        assert a.objective == pytest.approx(b.objective, rel=3e-3)
+
+
+def test_the_planners_compiled_scoring_matches_the_objective_and_limit_check_bit_for_bit():
+    rng = np.random.default_rng(8)
+    planner = Planner(ARM)
+    checked = []
+    for T, goal in ((1.0, rest_state([1.5, -1.0, 2.0])), (0.7, rest_state([2.3, 0.1, -2.3]))):
+        x0 = x0_via_points(REST, goal, T)
+        cands = x0 + rng.normal(scale=0.4, size=(6,) + x0.shape)  # some leave the limits
+        J, feasible, knots, coeffs_scored = planner._score(REST, goal, T, x0, cands)
+        times, coeffs = via_point_coefficients(REST, goal, np.concatenate([x0[None], cands]), T)
+        assert np.array_equal(J, objective_batch(ARM, times, coeffs, planner.dt))
+        assert np.array_equal(coeffs_scored, coeffs)
+        built = via_point_trajectory(REST, goal, cands[2], T)
+        trusted = Trajectory.from_coefficients(times, knots[3], coeffs_scored[3])
+        assert built == trusted and np.array_equal(built.coefficients, trusted.coefficients)
+        expected = limit_violation(ARM, coeffs[1:], T) == 0.0
+        assert np.array_equal(feasible, expected)
+        checked += list(expected)
+    assert any(checked) and not all(checked)  # both kinds were compared
+    J, feasible, *_ = planner._score(REST, goal, T, x0, x0[None][:0])  # QC alone
+    assert J.shape == (1,) and feasible.shape == (0,)
+
+
+def test_bpnn_input_has_51_values_and_output_27():
+    x = network_input(REST, GOAL, 1.0)
+    assert x.shape == (51,)
+
+
+def test_model_file_round_trip_and_corrupt_or_foreign_files(small_model, tmp_path):
+    path, *_ = small_model
+    model = BpnnModel.load(path, ARM)
+    x = network_input(REST, rest_state([1.0, -0.5, 1.0]), 1.0)
+    model.save(tmp_path / "copy.npz")
+    assert np.array_equal(BpnnModel.load(tmp_path / "copy.npz").predict_adjustment(x),
+                          model.predict_adjustment(x))
+    truncated = tmp_path / "truncated.npz"
+    truncated.write_bytes(path.read_bytes()[:200])
+    with pytest.raises(ModelFileError, match="corrupt"):
+        BpnnModel.load(truncated)
+    with pytest.raises(ModelFileError, match="not found"):
+        BpnnModel.load(tmp_path / "missing.npz")
+    other = ARM.scaled(payload_factor=1.5)
+    with pytest.raises(ModelFileError, match="trained for arm"):
+        BpnnModel.load(path, other)
+    with pytest.raises(ModelFileError, match="trained for arm"):
+        Planner(other, model=path)
+
+
+def test_the_exemplar_of_a_training_request_is_its_own_pso_correction(small_model):
+    path, _, goals, via = small_model
+    model = BpnnModel.load(path, ARM)
+    assert model.n_exemplars == len(goals)
+    for i in (0, 17, 35):
+        goal = rest_state(goals[i])
+        x0 = x0_via_points(REST, goal, 1.0)
+        ex = model.exemplar_via_points(REST, goal, 1.0, x0, k=3)
+        assert ex.shape == (3,) + x0.shape
+        # nearest first: the request itself (stored in float32)
+        np.testing.assert_allclose(ex[0], via[i], rtol=1e-5, atol=1e-5 * np.abs(via[i]).max())
+        assert not np.allclose(ex[1], via[i], rtol=1e-3)
+    assert model.exemplar_via_points(REST, rest_state(goals[0]), 1.0, x0, k=0).shape[0] == 0
+
+
+def test_exemplars_never_make_a_plan_worse_than_the_network_alone(small_model):
+    path, *_ = small_model
+    with_ex, alone = Planner(ARM, model=path), Planner(ARM, model=path, exemplars=0)
+    rng = np.random.default_rng(3)
+    chosen = set()
+    for g in rng.uniform([0.4, -1.1, 0.4], [1.4, -0.3, 1.4], size=(8, 3)):
+        a, b = with_ex.plan(REST, g, 1.0, "bpnn"), alone.plan(REST, g, 1.0, "bpnn")
+        assert a.objective <= b.objective  # the candidates are a superset
+        assert b.candidate.startswith("network") or b.candidate == "qc"
+        chosen.add(a.candidate.split()[0])
+    assert "exemplar" in chosen  # ...and on some requests they are the better one
+    with pytest.raises(ValueError, match="exemplars must be >= 0"):
+        Planner(ARM, model=path, exemplars=-1)
+
+
+def test_a_model_without_exemplars_plans_with_the_network_and_bad_ones_are_refused(small_model,
+                                                                                  tmp_path):
+    path, *_ = small_model
+    model = BpnnModel.load(path, ARM)
+    bare = dataclasses.replace(model, exemplar_keys=None, exemplar_outputs=None)
+    bare.save(tmp_path / "bare.npz")
+    loaded = BpnnModel.load(tmp_path / "bare.npz", ARM)
+    assert loaded.n_exemplars == 0
+    res = Planner(ARM, model=loaded).plan(REST, [1.0, -0.5, 1.0], 1.0, "bpnn")
+    assert res.candidate.startswith("network") or res.candidate == "qc"
+    with np.load(path) as z:
+        arrays = {k: z[k] for k in z.files}
+    arrays["exemplar_outputs"] = arrays["exemplar_outputs"][:, :5]
+    np.savez(tmp_path / "bad.npz", **arrays)
+    with pytest.raises(ModelFileError, match="exemplars: keys"):
+        BpnnModel.load(tmp_path / "bad.npz")
+
+
+def test_out_of_domain_bpnn_request_falls_back_to_seeded_pso_and_says_so(small_model):
+    path, *_ = small_model
+    planner = Planner(ARM, model=path, fallback_pso=PsoSettings(particles=8, iterations=3,
+                                                                polish_iterations=3))
+    res = planner.plan(REST, [-2.0, 1.0, -2.0], 1.0, "bpnn")
+    assert res.method == "bpnn+pso"
+    assert any("outside the model's training domain" in w and "goal position of joint 1" in w
+               for w in res.warnings)
+    assert res.objective <= res.objective_qc
+
+
+def test_bpnn_without_model_is_refused():
+    with pytest.raises(PlanningRequestError, match="needs a trained model"):
+        Planner(ARM).plan(REST, GOAL, 1.0, "bpnn")
+
+
+# --------------------------------------------------------------------------- the API
+
+@pytest.mark.parametrize("start,goal,duration,method,match", [
+    ([0, 0], [1, 1, 1], 1.0, "qc", "start: expected 3 joint positions"),
+    ([0, 0, 0], [1, 1, 1, 1], 1.0, "qc", "goal: expected 3 joint positions"),
+    ([0, 0, 0], [1, float("nan"), 1], 1.0, "qc", "goal position of joint 2 .* not a finite"),
+    ([0, 0, 0], [1, 1, 2.5], 1.0, "qc", r"goal position of joint 3 .* outside the joint limits"),
+    ([-3.0, 0, 0], [1, 1, 1], 1.0, "qc", "start position of joint 1 .* outside the joint limits"),
+    ([0, 0, 0], [1, 1, 1], 0.0, "qc", "duration must be positive"),
+    ([0, 0, 0], [1, 1, 1], -1.0, "qc", "duration must be positive"),
+    ([0, 0, 0], [1, 1, 1], float("inf"), "qc", "duration must be a finite"),
+    ([0, 0, 0], [1, 1, 1], 1.0, "magic", "method 'magic' is unknown"),
+])
+def test_malformed_requests_get_precise_messages(start, goal, duration, method, match):
+    with pytest.raises(PlanningRequestError, match=match):
+        validate_request(ARM, start, goal, duration, method)
+    with pytest.raises(PlanningRequestError, match=match):
+        Planner(ARM).plan(start, goal, duration, method)
+
+
+def test_wrong_joint_names_are_refused():
+    with pytest.raises(PlanningRequestError, match="joint_names"):
+        validate_request(ARM, [0, 0, 0], [1, 1, 1], 1.0, "qc", ["a", "b", "c"])
+
+
+def test_qc_plan_is_the_quintic_and_reports_its_J():
+    """At the paper's 1 ms the spec's J; at the planner's default 4 ms within 0.3 % of it."""
+    res = Planner(ARM, dt=1e-3).plan([0, 0, 0], [1.5, -1.0, 2.0], 1.0, "qc")
+    assert res.objective == res.objective_qc == pytest.approx(17181.66, rel=1e-5)
+    fast = Planner(ARM).plan([0, 0, 0], [1.5, -1.0, 2.0], 1.0, "qc")
+    assert fast.objective == pytest.approx(17181.66, rel=3e-3)
+    assert res.trajectory == qc_trajectory(REST, GOAL, 1.0, ARM.joint_names)
+    d = res.to_dict()
+    assert set(d) >= {"joint_names", "points", "objective", "objective_qc", "method",
+                      "planning_time", "warnings"}
+
+
+def test_plan_accepts_full_states_with_velocity_and_acceleration():
+    start = np.array([[0.0, 0.5, 0.0], [0.2, 0.0, 1.0], [0.0, 0.0, 0.0]])
+    res = Planner(ARM, pso=QUICK).plan(start, [1.0, 1.0, 1.0], 1.5, "pso", seed=1)
+    pos, vel, acc = res.trajectory.at_time(0.0)
+    assert np.allclose(pos, start[:, 0]) and np.allclose(vel, start[:, 1])
+    assert np.allclose(acc, start[:, 2])
+    assert res.trajectory.duration == 1.5
+    assert res.objective <= res.objective_qc
+    # objective equals the J of the returned trajectory (no stale numbers)
+    times, coeffs = res.trajectory.knot_times, res.trajectory.coefficients[None]
+    planner_dt = Planner(ARM).dt
+    assert objective_batch(ARM, times, coeffs, planner_dt)[0] == pytest.approx(res.objective, rel=1e-9)
+
+
+def test_bpnn_mirror_symmetry_the_mirror_plan_has_the_same_J():
+    """theta -> -theta maps a plan to one with the same J under both models (no gravity)."""
+    from flexarm_planner.planning.bpnn import mirror_augment
+    from flexarm_planner.physics.coupled import coupled_objective_batch
+
+    goal = rest_state([1.1, -0.4, 0.9])
+    via = pso_search(ARM, REST, goal, 1.0, QUICK, seed=0).via_points
+    times, c = via_point_coefficients(REST, goal, via[None], 1.0)
+    _, cm = via_point_coefficients(-REST, -goal, -via[None], 1.0)
+    assert objective_batch(ARM, times, cm)[0] == pytest.approx(objective_batch(ARM, times, c)[0],
+                                                                rel=1e-12)
+    assert coupled_objective_batch(ARM, times, cm)[0] == pytest.approx(
+        coupled_objective_batch(ARM, times, c)[0], rel=1e-12)
+    # augmentation: a mirrored copy per new request, none for a request already present,
+    # none that would leave the joint limits
+    goals = np.stack([goal, -goal, rest_state([2.3, 0.0, 0.0])])
+    vias = np.stack([via, -via, np.zeros((3, 3, 3))])
+    vias[2, ..., 0] = 2.3
+    starts = np.zeros_like(goals)
+    starts[2, 0, 0] = -2.35  # its mirror start (2.35) is inside, the mirror goal too: added
+    s, g, d, v = mirror_augment(ARM, starts, goals, np.ones(3), vias)
+    assert len(g) == 4 and np.allclose(g[3], -goals[2]) and np.allclose(v[3], -vias[2])
+    starts[2, 0, 0] = 2.35
+    goals[2, 0, 0] = -2.356194490192345 - 0.0  # at the limit: mirror stays inside
+    vias[2, 0, 0, 0] = -2.4  # a via-point beyond the limit: its mirror is left out
+    s, g, d, v = mirror_augment(ARM, starts, goals, np.ones(3), vias)
+    assert len(g) == 3

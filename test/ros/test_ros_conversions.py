@@ -1,0 +1,141 @@
+"""Message conversions (flexarm_planner.ros.conversions): pure unit tests, no nodes."""
+import math
+
+import numpy as np
+import pytest
+
+pytest.importorskip("trajectory_msgs.msg")
+
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
+
+from flexarm_interfaces.srv import PlanTrajectory  # noqa: E402
+from flexarm_planner.physics.arm import default_arm  # noqa: E402
+from flexarm_planner.planning.planner import Planner, PlanningRequestError  # noqa: E402
+from flexarm_planner.ros.conversions import (duration_from_msg, duration_to_msg,  # noqa: E402
+                                             point_to_state, request_to_plan_args,
+                                             response_to_dict, result_to_response,
+                                             trajectory_from_msg, trajectory_to_msg)
+from flexarm_planner.physics.trajectory import Trajectory  # noqa: E402
+
+NAMES = ["joint1", "joint2", "joint3"]
+
+
+def _traj():
+    rng = np.random.default_rng(0)
+    knots = rng.normal(size=(5, 3, 3))
+    return Trajectory([0.0, 0.25, 0.5, 0.75, 1.0], knots, NAMES)
+
+
+def test_duration_round_trip():
+    for s in (0.0, 0.25, 1.0, 2.5, 1e-9, 12.345678901):
+        d = duration_to_msg(s)
+        assert 0 <= d.nanosec < 1_000_000_000
+        assert duration_from_msg(d) == pytest.approx(s, abs=1e-9)
+
+
+def test_trajectory_round_trip_exact():
+    t = _traj()
+    msg = trajectory_to_msg(t)
+    assert list(msg.joint_names) == NAMES
+    assert len(msg.points) == 5
+    assert list(msg.points[2].velocities) == t.knots[2, :, 1].tolist()
+    back = trajectory_from_msg(msg)
+    assert back == t  # knot times are exact in nanoseconds here, knots exact float64
+
+
+def test_trajectory_reordered_to_expected_names():
+    t = _traj()
+    msg = trajectory_to_msg(t)
+    perm = [2, 0, 1]
+    msg.joint_names = [NAMES[i] for i in perm]
+    for p, k in zip(msg.points, t.knots):
+        p.positions = k[perm, 0].tolist()
+        p.velocities = k[perm, 1].tolist()
+        p.accelerations = k[perm, 2].tolist()
+    back = trajectory_from_msg(msg, NAMES)
+    assert back.joint_names == NAMES
+    np.testing.assert_array_equal(back.knots, t.knots)
+
+
+def test_trajectory_empty_velocities_mean_zero():
+    msg = JointTrajectory(joint_names=NAMES)
+    msg.points = [JointTrajectoryPoint(positions=[0.0] * 3, time_from_start=duration_to_msg(0)),
+                  JointTrajectoryPoint(positions=[1.0, 2.0, 3.0],
+                                       time_from_start=duration_to_msg(1.0))]
+    t = trajectory_from_msg(msg)
+    assert np.all(t.knots[:, :, 1:] == 0.0)
+    assert t.knots[1, :, 0].tolist() == [1.0, 2.0, 3.0]
+
+
+@pytest.mark.parametrize("mutate, needle", [
+    (lambda m: setattr(m, "joint_names", ["joint1", "joint2"]), "expected 3"),
+    (lambda m: setattr(m, "joint_names", ["joint1", "joint2", "elbow"]), "unknown joint(s) ['elbow']"),
+    (lambda m: setattr(m.points[1], "positions", [0.0, 1.0]), "point 1 positions: expected 3"),
+    (lambda m: setattr(m.points[1], "velocities", [0.0]), "point 1 velocities: expected 3"),
+    (lambda m: setattr(m.points[1], "positions", [0.0, math.nan, 1.0]), "non-finite"),
+    (lambda m: setattr(m.points[2], "time_from_start", duration_to_msg(0.1)), "strictly increasing"),
+    (lambda m: setattr(m, "points", m.points[:1]), "at least 2 points"),
+])
+def test_trajectory_from_msg_errors(mutate, needle):
+    msg = trajectory_to_msg(_traj())
+    mutate(msg)
+    with pytest.raises(ValueError) as e:
+        trajectory_from_msg(msg, NAMES)
+    assert needle in str(e.value)
+
+
+def test_point_to_state():
+    p = JointTrajectoryPoint(positions=[1.0, 2.0, 3.0])
+    s = point_to_state(p, 3, "start")
+    assert s.shape == (3, 3) and s[:, 0].tolist() == [1.0, 2.0, 3.0] and not s[:, 1:].any()
+    p.velocities = [0.1, 0.2, 0.3]
+    p.accelerations = [1.0, 1.0, 1.0]
+    s = point_to_state(p, 3, "goal")
+    assert s[:, 1].tolist() == [0.1, 0.2, 0.3] and s[:, 2].tolist() == [1.0] * 3
+
+
+@pytest.mark.parametrize("field, values, needle", [
+    ("positions", [1.0, 2.0], "start.positions: expected 3 values (one per joint), got 2"),
+    ("positions", [], "start.positions: expected 3 values (one per joint), got 0"),
+    ("velocities", [1.0], "start.velocities: expected 3 values (one per joint) or none (= zero), got 1"),
+    ("accelerations", [1.0] * 4, "start.accelerations: expected 3 values"),
+])
+def test_point_to_state_wrong_lengths(field, values, needle):
+    p = JointTrajectoryPoint(positions=[0.0, 0.0, 0.0])
+    setattr(p, field, values)
+    with pytest.raises(PlanningRequestError) as e:
+        point_to_state(p, 3, "start")
+    assert needle in str(e.value)
+
+
+def _request(**kw):
+    r = PlanTrajectory.Request()
+    r.start.positions = [0.0, 0.0, 0.0]
+    r.goal.positions = [1.0, 0.5, -1.0]
+    r.duration = 1.0
+    for k, v in kw.items():
+        setattr(r, k, v)
+    return r
+
+
+def test_request_to_plan_args_defaults():
+    a = request_to_plan_args(_request(), 3, "bpnn")
+    assert a["method"] == "bpnn" and a["seed"] == 0 and a["joint_names"] is None
+    assert a["duration"] == 1.0
+    assert a["goal"][:, 0].tolist() == [1.0, 0.5, -1.0]
+    a = request_to_plan_args(_request(method="pso", seed=7, joint_names=NAMES), 3, "bpnn")
+    assert a["method"] == "pso" and a["seed"] == 7 and a["joint_names"] == NAMES
+
+
+def test_request_wrong_joint_count():
+    with pytest.raises(PlanningRequestError, match="joint_names: expected 3 joints, got 2"):
+        request_to_plan_args(_request(joint_names=["joint1", "joint2"]), 3, "qc")
+
+
+def test_result_response_dict_matches_core_to_dict():
+    arm = default_arm()
+    res = Planner(arm).plan([0, 0, 0], [1.0, 0.5, -1.0], 1.0, "qc")
+    resp = result_to_response(res, PlanTrajectory.Response(), "ok")
+    assert resp.success and resp.method == "qc" and resp.objective == res.objective
+    d = response_to_dict(resp)
+    assert d == res.to_dict()

@@ -1,0 +1,54 @@
+"""Plans recorded before the package restructuring (issue 12), and the requests that make them.
+
+``python test/golden_plans.py`` rewrites ``test/data/golden_plans.json``; the test
+``test_golden_plans.py`` replans every request and compares ``PlanResult.to_dict()`` (minus the
+planning time) with the recorded values exactly: a pure move must not change one bit of a plan.
+"""
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+GOLDEN = Path(__file__).resolve().parents[1] / "data" / "golden_plans.json"
+
+#: (method, start, goal, duration, seed): paper-domain goals, a goal on a joint limit, a move
+#: from a non-zero start (bpnn outside its domain: the seeded short PSO), a zero motion.
+REQUESTS = [
+    ("qc", [0.0, 0.0, 0.0], [1.0, 0.5, -1.0], 1.0, 0),
+    ("qc", [0.3, -0.2, 0.1], [1.2, 0.9, -1.4], 1.2, 0),
+    ("bpnn", [0.0, 0.0, 0.0], [1.0, 0.5, -1.0], 1.0, 0),
+    ("bpnn", [0.0, 0.0, 0.0], [-0.7, 1.3, 0.4], 1.0, 0),
+    ("bpnn", [0.0, 0.0, 0.0], [2.356194490192345, -0.5, 1.0], 1.0, 0),
+    ("bpnn", [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], 1.0, 0),
+    ("bpnn", [0.3, -0.2, 0.1], [1.2, 0.9, -1.4], 1.2, 3),
+    ("pso", [0.0, 0.0, 0.0], [1.0, 0.5, -1.0], 1.0, 5),
+]
+
+#: small searches so that the test stays quick (the code path is the default's)
+PSO = dict(particles=12, iterations=6, polish_iterations=4)
+FALLBACK = dict(particles=8, iterations=4, polish_iterations=3)
+
+
+def plan_all(planner) -> list[dict]:
+    out = []
+    for method, start, goal, duration, seed in REQUESTS:
+        d = planner.plan(start, goal, duration=duration, method=method, seed=seed).to_dict()
+        d.pop("planning_time")
+        out.append(d)
+    return out
+
+
+if __name__ == "__main__":
+    sys.path.insert(0, str(ROOT))
+    from flexarm_planner.physics.arm import load_arm
+    from flexarm_planner.planning.planner import Planner
+    from flexarm_planner.planning.pso import PsoSettings
+
+    arm = load_arm(ROOT / "config" / "arm.yaml")
+    planner = Planner(arm, model=ROOT / "models" / "default.npz", pso=PsoSettings(**PSO),
+                      fallback_pso=PsoSettings(**FALLBACK))
+    GOLDEN.parent.mkdir(exist_ok=True)
+    GOLDEN.write_text(json.dumps(plan_all(planner), indent=1) + "\n")
+    print(f"wrote {GOLDEN}")
