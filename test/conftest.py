@@ -95,15 +95,20 @@ def ros_environ() -> Dict[str, str]:
 
 
 class NodeProcess:
-    """A Python child process (usually a ROS node) whose output is collected in a thread."""
+    """A child process (usually a ROS node) whose output is collected in a thread.
+
+    ``args`` go to this interpreter (``python args...``); with ``interpreter=None`` they are
+    the whole command line (e.g. an installed node executable run through its shebang).
+    """
 
     def __init__(self, args: Sequence[str], env: Optional[Dict[str, str]] = None,
-                 cwd: Optional[os.PathLike] = None):
+                 cwd: Optional[os.PathLike] = None, interpreter: Optional[str] = sys.executable):
         self.args = list(args)
         self.lines: List[str] = []
         self._cond = threading.Condition()
+        command = [interpreter, *self.args] if interpreter else self.args
         self.proc = subprocess.Popen(
-            [sys.executable, *self.args], env=env or ros_env(), cwd=str(cwd or REPO),
+            command, env=env or ros_env(), cwd=str(cwd or REPO),
             stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
             text=True, bufsize=1)
         self._reader = threading.Thread(target=self._read, daemon=True)

@@ -5,6 +5,8 @@ Recipe (shared/ros2-from-pypi.md): the ROS 2 wheels' exported CMake targets name
 wheel builder's Python and numpy include folders, which do not exist here; rewrite them to
 this interpreter's before configuring, then cmake configure/build/install into sys.prefix.
 Run with the venv's python:  .venv/bin/python tools/build_interfaces.py
+With --patch-only it only rewrites the include paths (idempotent): what a colcon workspace
+built against this venv's ROS wheels needs (test/test_colcon_workspace.py, README).
 """
 import glob
 import os
@@ -41,12 +43,19 @@ def patch_exports(prefix):
     return changed
 
 
-def main():
+def main(argv=None):
+    argv = sys.argv[1:] if argv is None else argv
+    unknown = [a for a in argv if a != "--patch-only"]
+    if unknown:
+        sys.stderr.write(f"usage: build_interfaces.py [--patch-only]; unknown arguments {unknown}\n")
+        return 2
     prefix = sys.prefix
     t0 = time.time()
     n = patch_exports(prefix)
     if n:
         print(f"[build_interfaces] rewrote include paths in {n} Export.cmake files", flush=True)
+    if "--patch-only" in argv:
+        return 0
     os.makedirs(BUILD, exist_ok=True)
     env = dict(os.environ)
     # Build tools (rosidl generators) are run through this venv's python.

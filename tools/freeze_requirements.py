@@ -19,6 +19,8 @@ HEADER = """\
 # Regenerate with: .venv/bin/python tools/freeze_requirements.py
 # torch==2.13.0 is the CPU build on this machine's disk (/opt/wheels); do not unpin it
 # (a newer or unpinned torch pulls a multi-GB CUDA build).
+# colcon-common-extensions (and what it pulls in: colcon-*, pytest-cov/-repeat/-rerunfailures,
+# setuptools<80 from colcon-core) runs the README's workspace build in test/test_colcon_workspace.py.
 """
 
 
