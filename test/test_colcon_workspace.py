@@ -40,11 +40,14 @@ PREFIX = Path(sys.prefix)  # the venv: the ROS 2 wheels, the role of /opt/ros/ja
 PY_SITE = f"lib/python{sys.version_info[0]}.{sys.version_info[1]}/site-packages"
 README_SECTION = "## Using it from a full ROS 2 install"
 NODE_EXECUTABLES = ("flexarm_planner_node", "flexarm_sim_node")
-#: Variables a sourced ROS environment sets; the test's own values are dropped first.
+#: Variables a sourced ROS environment sets, and the wheels' bootstrapper guard (set in this
+#: process, it would stop a child from adding the wheels' libraries): dropped from the
+#: test's own environment first, as a fresh shell would not have them.
 ROS_VARIABLES = ("AMENT_PREFIX_PATH", "CMAKE_PREFIX_PATH", "COLCON_PREFIX_PATH", "PYTHONPATH",
                  "LD_LIBRARY_PATH", "ROS_DISTRO", "ROS_VERSION", "ROS_PYTHON_VERSION",
-                 "PKG_CONFIG_PATH", "VIRTUAL_ENV")
+                 "PKG_CONFIG_PATH", "VIRTUAL_ENV", "_ROS_WHEELS_BOOTSTRAP_COMPLETE")
 GOAL = [1.0, 0.5, -1.0]
+COLCON_HOME = REPO / "build" / "colcon_home_empty"
 
 
 # --------------------------------------------------------------------------- the README
@@ -87,12 +90,15 @@ def underlay_env() -> Dict[str, str]:
     PATH starts with the venv's bin (its python runs colcon, CMake's FindPython3 and the
     rosidl generators), AMENT_PREFIX_PATH and CMAKE_PREFIX_PATH are the venv prefix. No
     PYTHONPATH / LD_LIBRARY_PATH: the venv's interpreter has its site-packages, and the
-    wheels' bootstrapper adds their libraries. DDS stays on loopback in this run's domain.
+    wheels' bootstrapper (a .pth file) re-executes each new interpreter once with their
+    libraries added to LD_LIBRARY_PATH. DDS stays on loopback in this run's domain.
     """
-    env = {k: v for k, v in ros_env().items() if k not in ROS_VARIABLES}
+    env = {k: v for k, v in ros_env().items()
+           if k not in ROS_VARIABLES and not k.startswith("COLCON_")}
     env["PATH"] = f"{PREFIX / 'bin'}{os.pathsep}{env.get('PATH', '/usr/bin:/bin')}"
     env["AMENT_PREFIX_PATH"] = str(PREFIX)
     env["CMAKE_PREFIX_PATH"] = str(PREFIX)
+    env["COLCON_HOME"] = str(COLCON_HOME)  # no user defaults.yaml / mixins change the build
     return env
 
 
@@ -118,6 +124,10 @@ def workspace(tmp_path_factory):
     src = ws / "src"
     src.mkdir(parents=True)
     subprocess.run(["git", "clone", "--quiet", str(REPO), str(src / "flexarm")], check=True)
+    head = [subprocess.run(["git", "-C", str(d), "rev-parse", "HEAD"], capture_output=True,
+                           text=True, check=True).stdout for d in (REPO, src / "flexarm")]
+    assert head[0] == head[1], head
+    COLCON_HOME.mkdir(parents=True, exist_ok=True)
     # The wheels' exported CMake targets name the wheel builder's include folders (make venv
     # rewrites them already; idempotent).
     subprocess.run([sys.executable, str(REPO / "tools" / "build_interfaces.py"), "--patch-only"],
@@ -146,7 +156,7 @@ def test_readme_build_command_builds_both_packages(workspace):
     iface = install / "flexarm_interfaces" / PY_SITE / "flexarm_interfaces"
     for module in ("srv/_plan_trajectory.py", "msg/_vibration_state.py", "msg/_motion_summary.py"):
         assert (iface / module).is_file(), f"{iface / module} missing"
-    assert list(iface.glob("flexarm_interfaces_s__rosidl_typesupport_c.*.so"))
+    assert list(iface.glob("flexarm_interfaces_s__rosidl_typesupport_*.so")), sorted(os.listdir(iface))
     share = install / "flexarm" / "share" / "flexarm"
     assert (share / "package.xml").read_text() == (REPO / "package.xml").read_text()
     for folder in ("config", "launch", "models"):
@@ -194,17 +204,22 @@ def test_setup_bash_puts_the_install_first(workspace):
     # checkout this test runs in (which the venv also has, editable).
     python = (install / "flexarm" / "lib" / "flexarm" / NODE_EXECUTABLES[0]).read_text() \
         .splitlines()[0].removeprefix("#!").strip()
-    probe = ("import flexarm_planner, flexarm_sim, flexarm_interfaces.srv as s;"
+    # Loading the type support maps the interfaces' typesupport extension into the process.
+    probe = ("import flexarm_planner, flexarm_sim, rclpy, flexarm_interfaces.srv as s;"
+             "from rclpy.type_support import check_for_type_support;"
              "from ament_index_python.packages import get_package_share_directory as g;"
-             "print(flexarm_planner.__file__, flexarm_sim.__file__, s.__file__, g('flexarm'));"
-             "s.PlanTrajectory.Request()")
+             "check_for_type_support(s.PlanTrajectory);"
+             "ext = sorted({l.split()[-1] for l in open('/proc/self/maps')"
+             "              if 'flexarm_interfaces_s__rosidl_typesupport_c' in l});"
+             "print(flexarm_planner.__file__, flexarm_sim.__file__, s.__file__, g('flexarm'), *ext)")
     out = subprocess.run([python, "-c", probe], env=env, cwd=ws, capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
-    planner, sim, srv, share = out.stdout.split()
+    planner, sim, srv, share, *ext = out.stdout.split()
     assert planner.startswith(str(install / "flexarm" / PY_SITE)), planner
     assert sim.startswith(str(install / "flexarm" / PY_SITE)), sim
     assert srv.startswith(str(install / "flexarm_interfaces" / PY_SITE)), srv
     assert share == str(install / "flexarm" / "share" / "flexarm")
+    assert ext and all(e.startswith(str(install / "flexarm_interfaces" / PY_SITE)) for e in ext), ext
 
 
 # --------------------------------------------------------------------------- the launch file
@@ -271,19 +286,22 @@ def launch_nodes(path: Path, share_of: Callable[[str], str]) -> List[dict]:
 
 
 def node_command(install: Path, node: dict, tmp: Path) -> List[str]:
-    """The command line launch_ros runs for a Node action (Jazzy's launch_ros.actions.Node).
+    """The command line launch_ros runs for a Node action (launch_ros.actions.Node, Jazzy).
 
     The executable from ``<prefix of package>/lib/<package>``; ``--ros-args``, the node name
     and namespace as ``-r __node:=`` / ``-r __ns:=``, then each ``parameters`` entry in order:
-    a file as ``--params-file``, a dict written to a temporary parameters file first.
+    a file as ``--params-file``, a dict written to a temporary parameters file first, keyed
+    by the node's full name (as ``Node._create_params_file_from_dict`` does for a node whose
+    name and namespace are given).
     """
     exe = install / node["package"] / "lib" / node["package"] / node["executable"]
-    cmd = [str(exe), "--ros-args", "-r", f"__node:={node['name']}",
-           "-r", f"__ns:=/{node['namespace'].strip('/')}"]
+    namespace = "/" + node["namespace"].strip("/")
+    cmd = [str(exe), "--ros-args", "-r", f"__node:={node['name']}", "-r", f"__ns:={namespace}"]
     for i, entry in enumerate(node.get("parameters", [])):
         if isinstance(entry, dict):
-            path = tmp / f"{node['name']}_params_{i}.yaml"
-            path.write_text(yaml.safe_dump({"/**": {"ros__parameters": entry}}))
+            path = tmp / f"launch_params_{node['name']}_{i}.yaml"
+            path.write_text(yaml.safe_dump(
+                {f"{namespace}/{node['name']}": {"ros__parameters": entry}}))
             entry = str(path)
         cmd += ["--params-file", entry]
     return cmd
@@ -291,9 +309,25 @@ def node_command(install: Path, node: dict, tmp: Path) -> List[str]:
 
 @pytest.fixture(scope="module")
 def launched(workspace):
+    """The installed launch file's Node actions by executable, as resolved in the sourced env."""
+    from ament_index_python.packages import get_package_share_directory
+
     install = workspace["install"]
+    ament_path = sourced_env(workspace["ws"], readme_line("source")[-1])["AMENT_PREFIX_PATH"]
+
+    def share_of(package: str) -> str:  # the real lookup, on the sourced AMENT_PREFIX_PATH
+        saved = os.environ.get("AMENT_PREFIX_PATH")
+        os.environ["AMENT_PREFIX_PATH"] = ament_path
+        try:
+            return get_package_share_directory(package)
+        finally:
+            if saved is None:
+                os.environ.pop("AMENT_PREFIX_PATH", None)
+            else:
+                os.environ["AMENT_PREFIX_PATH"] = saved
+
     nodes = launch_nodes(install / "flexarm" / "share" / "flexarm" / "launch" / "flexarm.launch.py",
-                         lambda pkg: str(install / pkg / "share" / pkg))
+                         share_of)
     return {n["executable"]: n for n in nodes}
 
 
@@ -316,31 +350,41 @@ def test_launch_file_refers_to_the_installed_nodes_and_parameter_files(workspace
 
 
 # --------------------------------------------------------------------------- a plan over DDS
-def plan_over_dds(service: str, timeout: float = 60.0):
-    """One qc PlanTrajectory request from a client in this process; the response."""
+def ask_planner(node_name: str, parameters: List[str], timeout: float = 60.0):
+    """From a client in this process: the node's ``parameters`` (GetParameters) and one qc plan
+    (PlanTrajectory ``<namespace>/plan_trajectory``); (parameter values, plan response)."""
     import rclpy
+    from rcl_interfaces.srv import GetParameters
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
 
     from flexarm_interfaces.srv import PlanTrajectory
 
+    namespace = node_name.rsplit("/", 1)[0]
     ctx = Context()
     rclpy.init(context=ctx)
     try:
         node = rclpy.create_node("colcon_workspace_client", context=ctx)
-        client = node.create_client(PlanTrajectory, service)
-        assert client.wait_for_service(timeout_sec=timeout), f"no {service} within {timeout} s"
+        executor = SingleThreadedExecutor(context=ctx)
+        executor.add_node(node)
+
+        def call(srv_type, name, request):
+            client = node.create_client(srv_type, name)
+            assert client.wait_for_service(timeout_sec=timeout), f"no {name} within {timeout} s"
+            future = client.call_async(request)
+            executor.spin_until_future_complete(future, timeout_sec=timeout)
+            assert future.done(), f"no answer from {name} within {timeout} s"
+            return future.result()
+
+        got = call(GetParameters, f"{node_name}/get_parameters",
+                   GetParameters.Request(names=parameters))
+        values = dict(zip(parameters, (v.string_value for v in got.values)))
         req = PlanTrajectory.Request()
         req.start.positions = [0.0, 0.0, 0.0]
         req.goal.positions = list(GOAL)
         req.duration = 1.0
         req.method = "qc"
-        future = client.call_async(req)
-        executor = SingleThreadedExecutor(context=ctx)
-        executor.add_node(node)
-        executor.spin_until_future_complete(future, timeout_sec=timeout)
-        assert future.done(), f"no answer from {service} within {timeout} s"
-        return future.result()
+        return values, call(PlanTrajectory, f"{namespace}/plan_trajectory", req)
     finally:
         rclpy.shutdown(context=ctx)
 
@@ -357,9 +401,13 @@ def test_installed_planner_node_plans_over_dds(workspace, launched, tmp_path):
         share = install / "flexarm" / "share" / "flexarm"
         assert f"model {share / 'models' / 'default.npz'}" in ready, ready
         assert "/flexarm/plan_trajectory" in ready, ready
-        resp = plan_over_dds("/flexarm/plan_trajectory")
+        params, resp = ask_planner("/flexarm/planner", ["arm_file"])
     finally:
         node.stop()
+    # The node runs on the installed arm file the launch file passes (also its installed
+    # default: these parameter values equal the node's defaults, so this shows the files load,
+    # not which one set the value).
+    assert params == {"arm_file": str(share / "config" / "arm.yaml")}, params
     assert resp.success, resp.message
     assert resp.method == "qc" and resp.candidate == "qc"
     traj = resp.trajectory
