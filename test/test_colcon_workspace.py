@@ -25,7 +25,6 @@ import re
 import shlex
 import subprocess
 import sys
-import time
 from pathlib import Path
 from typing import Callable, Dict, List
 
@@ -136,12 +135,10 @@ def workspace(tmp_path_factory):
     colcon = PREFIX / "bin" / "colcon"
     assert colcon.is_file(), f"{colcon} missing: colcon-common-extensions is pinned in " \
                              "requirements.txt, run `make venv`"
-    t0 = time.monotonic()
     result = subprocess.run(build, cwd=ws, env=underlay_env(), capture_output=True, text=True)
-    seconds = time.monotonic() - t0
     assert result.returncode == 0, (f"{shlex.join(build)} failed ({result.returncode}):\n"
                                     f"{result.stdout[-4000:]}\n{result.stderr[-4000:]}")
-    return {"ws": ws, "install": ws / "install", "output": result.stdout, "seconds": seconds}
+    return {"ws": ws, "install": ws / "install", "output": result.stdout}
 
 
 def test_readme_build_command_builds_both_packages(workspace):
