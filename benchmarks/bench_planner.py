@@ -109,7 +109,7 @@ def main() -> int:
     t_all = time.perf_counter()
     for i, g in enumerate(goals):
         res = planner.plan(np.zeros(3), g, 1.0, "pso", seed=EVAL_SEED + i)
-        fallbacks += res.method != "pso"
+        fallbacks += res.fallback
         q = qc_trajectory(rest_state(np.zeros(3)), rest_state(g), 1.0)
         jq_p, jq_c = paper_response(arm, q).J, simulate(arm, q, dt=1e-4, record_every=10).J
         sp.append(1 - paper_response(arm, res.trajectory).J / jq_p)

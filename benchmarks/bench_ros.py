@@ -137,7 +137,7 @@ def bench_service(calls: int) -> bool:
         for _ in range(20):  # warm-up of both
             once(trig, Trigger.Request())
             _, r = once(plan, req())
-        assert r.success and r.method.startswith("bpnn"), (r.message, r.method, list(r.warnings))
+        assert r.success and r.method == "bpnn", (r.message, r.method, list(r.warnings))
         t_trig, t_plan, t_inside = [], [], []
         for _ in range(calls):  # interleaved: same conditions for both
             t_trig.append(once(trig, Trigger.Request())[0])

@@ -24,10 +24,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from flexarm_planner.physics.arm import default_arm  # noqa: E402
 from flexarm_planner.planning.bpnn import BpnnModel  # noqa: E402
 from flexarm_planner.evaluation.protocol import evaluation_goals  # noqa: E402
-from flexarm_planner.planning.planner import validate_request  # noqa: E402
+from flexarm_planner.planning.request import validate_request  # noqa: E402
 from flexarm_planner.resources import default_model_path  # noqa: E402
 from flexarm_planner.planning.pso import limit_violation  # noqa: E402
-from flexarm_planner.planning.qc import via_point_coefficients, x0_via_points  # noqa: E402
+from flexarm_planner.planning.qc import via_point_coefficients  # noqa: E402
 from flexarm_planner.physics.vibration import objective_batch  # noqa: E402
 from flexarm_planner.physics.coupled import coupled_objective_batch  # noqa: E402
 
@@ -55,11 +55,11 @@ def main() -> int:
         return 1
     result = {name: [] for name in ROWS}
     for g in evaluation_goals(arm, args.goals, args.seed):
-        start, goal, T = validate_request(arm, np.zeros(arm.n), g, 1.0, "bpnn")
-        x0 = x0_via_points(start, goal, T, model.n_via)
-        via = model.via_points(start, goal, T, x0)
+        req = validate_request(arm, np.zeros(arm.n), g, 1.0, "bpnn", n_via=model.n_via)
+        start, goal, T, x0 = req.start, req.goal, req.duration, req.x0
+        via = model.predict_via_points(req.features, x0, req.scale)
         cands = np.concatenate([x0[None], [x0 + f * (via - x0) for f in (1.0, 0.75, 0.5)],
-                                model.exemplar_via_points(start, goal, T, x0, 4)])
+                                model.nearest_via_points(req.features, x0, req.scale, 4)])
         times, coeffs = via_point_coefficients(start, goal, cands, T)
         Jp = objective_batch(arm, times, coeffs, 4e-3)
         Jc = coupled_objective_batch(arm, times, coeffs, 4e-3)

@@ -37,6 +37,7 @@ from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import Marker, MarkerArray
 
 from flexarm_interfaces.msg import MotionSummary, VibrationState
+from flexarm_planner.errors import ConfigurationError
 from flexarm_planner.physics.arm import ArmParameterError
 from flexarm_planner.physics.dynamics import forward_kinematics
 from flexarm_planner.resources import default_arm_file
@@ -52,7 +53,7 @@ NODE_NAME = "sim"
 NAMESPACE = "flexarm"
 
 
-class SimulatorStartError(RuntimeError):
+class SimulatorStartError(ConfigurationError, RuntimeError):
     pass
 
 

@@ -4,9 +4,9 @@
     flexarm plan --local --goal 1.0 0.5 -1.0 --method qc
 
 ``--json`` prints one JSON object, PlanResult.to_dict() (trajectory joint_names/points plus
-objective, objective_qc, method, planning_time, warnings, candidate), the same keys both ways.
-Exit codes: 0 planned; 1 refused request (message on stderr), no planner, bad arm/model file;
-2 usage errors.
+objective, objective_qc, method, planning_time, warnings, candidate, fallback), the same keys
+both ways.  Exit status: one per outcome class (:data:`EXIT_STATUS`, printed by ``--help``);
+the message is on stderr.
 """
 from __future__ import annotations
 
@@ -16,10 +16,36 @@ import os
 import sys
 import time
 
+from flexarm_planner.errors import ErrorCode, FlexarmError, UnavailableError, error_code
+
 SERVICE = "/flexarm/plan_trajectory"
+
+#: exit status of ``flexarm plan`` per outcome class (2 is argparse's usage error)
+EXIT_STATUS = {
+    ErrorCode.SUCCESS: 0,
+    ErrorCode.INVALID_REQUEST: 3,
+    ErrorCode.NO_MODEL: 4,
+    ErrorCode.BUSY: 5,
+    ErrorCode.INTERNAL_ERROR: 6,
+    ErrorCode.CONFIGURATION_ERROR: 7,
+    ErrorCode.UNAVAILABLE: 8,
+}
+USAGE_ERROR = 2
+
+EXIT_HELP = """exit status:
+  0  planned
+  2  usage error
+  3  invalid request (INVALID_REQUEST: method, joint count or names, states, duration)
+  4  method bpnn but the planner has no model (NO_MODEL)
+  5  planner busy with max_concurrent_pso searches (BUSY); retry later or use qc/bpnn
+  6  internal planner error (INTERNAL_ERROR)
+  7  --local: the arm or model file cannot be used (CONFIGURATION_ERROR)
+  8  no planner serves the service, or no answer in time (UNAVAILABLE)"""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.epilog = EXIT_HELP
+    parser.formatter_class = argparse.RawDescriptionHelpFormatter
     parser.add_argument("--goal", type=float, nargs="+", required=True, metavar="G",
                         help="goal joint angles [rad], one per joint (arm at rest there)")
     parser.add_argument("--start", type=float, nargs="+", metavar="S",
@@ -42,12 +68,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="seconds to wait for the planner service (default 10)")
 
 
-def _fail(msg: str, code: int = 1) -> int:
+def _fail(msg: str, status: int) -> int:
     print(f"flexarm plan: {msg}", file=sys.stderr)
-    return code
+    return status
 
 
 def _plan_local(args: argparse.Namespace) -> dict:
+    # imported here, not at the top: numpy and the compiled kernels load only when planning
+    # in process (``flexarm plan --help`` and the service path stay light)
     from flexarm_planner.physics.arm import default_arm, load_arm
     from flexarm_planner.planning.planner import Planner
     from flexarm_planner.resources import default_model_path
@@ -64,15 +92,17 @@ def _plan_local(args: argparse.Namespace) -> dict:
     return planner.plan(start, args.goal, args.duration, method, seed=args.seed).to_dict()
 
 
-class ServiceError(Exception):
-    pass
+class ServiceError(UnavailableError):
+    """No planner serves the service, or none answered in time."""
 
 
 def call_service(request, service: str = SERVICE, timeout: float = 10.0,
                  response_timeout: float = 600.0):
     """Call PlanTrajectory once from a short-lived node; return the response."""
+    # rclpy is imported only on the service path: --local never loads ROS (tested)
     import rclpy
     from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
 
     from flexarm_interfaces.srv import PlanTrajectory
 
@@ -86,8 +116,6 @@ def call_service(request, service: str = SERVICE, timeout: float = 10.0,
             raise ServiceError(f"no planner serves {service} (waited {timeout:g} s); start one "
                                "with `flexarm planner` or `flexarm up`, or plan with --local")
         fut = cli.call_async(request)
-        from rclpy.executors import SingleThreadedExecutor
-
         ex = SingleThreadedExecutor(context=ctx)
         ex.add_node(node)
         ex.spin_until_future_complete(fut, timeout_sec=response_timeout)
@@ -102,6 +130,7 @@ def call_service(request, service: str = SERVICE, timeout: float = 10.0,
 
 def _plan_service(args: argparse.Namespace) -> dict:
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    # ROS message packages: imported only on the service path (see call_service)
     from flexarm_interfaces.srv import PlanTrajectory
     from flexarm_planner.ros.conversions import response_to_dict
 
@@ -112,19 +141,27 @@ def _plan_service(args: argparse.Namespace) -> dict:
     req.duration = float(args.duration)
     req.method = args.method or ""
     if not 0 <= args.seed < 2**32:
-        raise ServiceError(f"--seed must be in [0, 2^32), got {args.seed}")
+        raise PlanRefused(ErrorCode.INVALID_REQUEST, f"--seed must be in [0, 2^32), got {args.seed}")
     req.seed = int(args.seed)
     req.execute = bool(args.execute)
     resp = call_service(req, args.service, args.timeout)
     if not resp.success:
-        raise _Refused(resp.message)
+        try:
+            code = ErrorCode(resp.error_code)
+        except ValueError:  # a code this client does not know (a newer planner)
+            code = ErrorCode.INTERNAL_ERROR
+        raise PlanRefused(code, resp.message)
     d = response_to_dict(resp)
     d["message"] = resp.message
     return d
 
 
-class _Refused(Exception):
-    pass
+class PlanRefused(FlexarmError):
+    """The planner service answered success = false; ``code`` is its error_code."""
+
+    def __init__(self, code: ErrorCode, message: str):
+        super().__init__(message)
+        self.code = code
 
 
 def _print_summary(d: dict) -> None:
@@ -148,22 +185,12 @@ def _print_summary(d: dict) -> None:
 
 def run(args: argparse.Namespace) -> int:
     if args.local and args.execute:
-        return _fail("--execute needs the planner service (drop --local)", 2)
+        return _fail("--execute needs the planner service (drop --local)", USAGE_ERROR)
     t0 = time.perf_counter()
     try:
-        if args.local:
-            from flexarm_planner.physics.arm import ArmParameterError
-            from flexarm_planner.planning.bpnn import ModelFileError
-            from flexarm_planner.planning.planner import PlanningRequestError
-
-            try:
-                d = _plan_local(args)
-            except (PlanningRequestError, ArmParameterError, ModelFileError) as exc:
-                return _fail(str(exc))
-        else:
-            d = _plan_service(args)
-    except (ServiceError, _Refused) as exc:
-        return _fail(str(exc))
+        d = _plan_local(args) if args.local else _plan_service(args)
+    except FlexarmError as exc:  # request, model, arm file, service: each its own status
+        return _fail(str(exc), EXIT_STATUS[error_code(exc)])
     if args.json:
         d.pop("message", None)
         print(json.dumps(d))

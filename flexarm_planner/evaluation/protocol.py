@@ -45,7 +45,8 @@ from flexarm_planner.physics.arm import ArmParameters, default_arm
 from flexarm_planner.physics.coupled import simulate
 from flexarm_planner.physics.trajectory import Trajectory, rest_state
 from flexarm_planner.physics.vibration import paper_response
-from flexarm_planner.planning.planner import Planner, PlanningRequestError
+from flexarm_planner.errors import PlanningRequestError
+from flexarm_planner.planning.planner import Planner
 from flexarm_planner.planning.pso import PsoSettings
 from flexarm_planner.planning.qc import qc_trajectory
 from flexarm_planner.planning.shapers import ShaperTooLongError, shaped_quintic
@@ -217,7 +218,8 @@ def _plan(method: str, goal: np.ndarray, index: int):
     except PlanningRequestError as exc:
         return None, {"feasible": False, "error": str(exc), "method_used": None,
                       "planning_time": float("nan"), "warnings": []}
-    info = {"feasible": True, "method_used": res.method, "candidate": res.candidate,
+    info = {"feasible": True, "method_used": res.method, "candidate": str(res.candidate),
+            "fallback": res.fallback,
             "planning_time": res.planning_time,
             "warnings": list(res.warnings), "predicted_J": res.objective,
             "predicted_J_qc": res.objective_qc}
@@ -299,7 +301,7 @@ def summarise(samples: list[dict[str, Any]], methods: Sequence[str],
             "feasible": len(ok), "infeasible": len(samples) - len(ok),
             "errors": sorted({s["methods"][m].get("error", "") for s in samples
                               if not s["methods"][m]["feasible"]}),
-            "fell_back_to_qc": sum(1 for i in ok if i["method_used"] == "qc" and m != "qc"),
+            "fell_back_to_qc": sum(1 for i in ok if i.get("candidate") == "qc" and m != "qc"),
             "warnings": sum(len(i["warnings"]) for i in ok),
             "planning_time": _stats([i["planning_time"] for i in ok]),
             "planning_time_repeated": _stats([i.get("planning_time_repeated") for i in ok]),

@@ -25,6 +25,8 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
+from flexarm_planner.errors import ConfigurationError
+
 __all__ = [
     "ArmParameterError",
     "ArmParameters",
@@ -35,7 +37,7 @@ __all__ = [
 ]
 
 
-class ArmParameterError(ValueError):
+class ArmParameterError(ConfigurationError):
     """Raised for an invalid arm parameter; the message names the field."""
 
 

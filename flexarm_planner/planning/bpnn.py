@@ -13,7 +13,7 @@ is numpy (two small matrix products: faster than torch for one request).
 
 Database exemplars (beyond the paper): the model file also keeps its training set as
 (request key, normalised target) pairs, float32.  Online, the corrections of the requests
-nearest to the new one are transferred to it (:meth:`BpnnModel.exemplar_via_points`) and
+nearest to the new one are transferred to it (:meth:`BpnnModel.nearest_via_points`) and
 scored beside the network's own (:class:`flexarm_planner.planning.planner.Planner`): the network
 interpolates smoothly, the exemplars keep the database's sharp features (on 2 x 100
 held-out goals, +4 points of suppression with 2 neighbours; docs/planning.md).
@@ -38,11 +38,13 @@ from typing import Any, Callable
 import numpy as np
 from numba import njit
 
+from flexarm_planner.errors import ConfigurationError
 from flexarm_planner.physics.arm import ArmParameters
 from flexarm_planner.physics.coupled import coupled_objective_batch
 from flexarm_planner.physics.vibration import objective_batch
 from flexarm_planner.planning.pso import limit_violation
-from flexarm_planner.planning.qc import request_features, via_point_coefficients, x0_via_points
+from flexarm_planner.planning.qc import (motion_scale, request_features, via_point_coefficients,
+                                         x0_via_points)
 
 __all__ = ["FORMAT_VERSION", "ModelFileError", "BpnnModel", "network_input", "train_bpnn",
            "dataset_hash", "MinMax"]
@@ -50,24 +52,8 @@ __all__ = ["FORMAT_VERSION", "ModelFileError", "BpnnModel", "network_input", "tr
 FORMAT_VERSION = 2  # 2: targets divided by motion_scale
 
 
-class ModelFileError(ValueError):
+class ModelFileError(ConfigurationError):
     """A model file that is missing, corrupt, of another format version, or for another arm."""
-
-
-def motion_scale(start: np.ndarray, goal: np.ndarray, duration: float, n_via: int = 3,
-                 min_scale: float = 0.1) -> np.ndarray:
-    """Scale of the via-point adjustment, (N, n, 3): s [1, 1/T, 1/T^2] per component with
-    s = max(max_j |theta_jf - theta_j0|, min_scale) rad.
-
-    Under the vibration model the deflection is nearly linear in the size of the motion, so
-    the optimal adjustment is too; dividing it by s makes the network's targets O(1) for
-    small and large moves alike (the paper feeds AD to the min-max normalisation directly,
-    which leaves small moves with a relatively huge error)."""
-    start, goal = np.asarray(start, float), np.asarray(goal, float)
-    s = max(float(np.abs(goal[:, 0] - start[:, 0]).max()), min_scale)
-    out = np.empty((n_via, start.shape[0], 3))  # filled in place: it runs on every request
-    out[...] = (s, s * (1.0 / duration), s * (1.0 / duration**2))  # as s [1, 1/T, 1/T^2]
-    return out
 
 
 def network_input(start: np.ndarray, goal: np.ndarray, duration: float, n_via: int = 3) -> np.ndarray:
@@ -191,37 +177,44 @@ class BpnnModel:
         """AD / motion_scale for raw inputs IN (..., I) -> (..., O)."""
         return self.output_norm.inverse(self.predict_normalised(self.input_norm.forward(features)))
 
-    def via_points(self, start: np.ndarray, goal: np.ndarray, duration: float,
-                   x0: np.ndarray | None = None, scale: np.ndarray | None = None) -> np.ndarray:
-        """OU = X0 + AD, (N, n, 3), for one request (Fig. 13); ``x0`` and ``scale``
-        (:func:`motion_scale`) if already computed."""
-        if x0 is None:
-            x0 = x0_via_points(start, goal, duration, self.n_via)
-        if scale is None:
-            scale = motion_scale(start, goal, duration, self.n_via)
-        q = request_features(start, goal, duration)
-        ad = self.predict_adjustment(np.concatenate([q.ravel(), x0.ravel()])).reshape(x0.shape)
-        return x0 + ad * scale
+    def predict_via_points(self, features: np.ndarray, x0: np.ndarray,
+                           scale: np.ndarray) -> np.ndarray:
+        """OU = X0 + AD * scale, (N, n, 3), for one request (Fig. 13): its features Q (n, 8),
+        X0 (N, n, 3) and motion scale (N, n, 3) (as :class:`PlanRequest` holds them)."""
+        ad = self.predict_adjustment(np.concatenate([features.ravel(), x0.ravel()]))
+        return x0 + ad.reshape(x0.shape) * scale
 
-    def exemplar_via_points(self, start: np.ndarray, goal: np.ndarray, duration: float,
-                            x0: np.ndarray, k: int, scale: np.ndarray | None = None
-                            ) -> np.ndarray:
+    def via_points(self, start: np.ndarray, goal: np.ndarray, duration: float) -> np.ndarray:
+        """OU (N, n, 3) for the (n, 3) states ``start``, ``goal`` and ``duration`` s
+        (:meth:`predict_via_points` with the derived values computed here)."""
+        x0 = x0_via_points(start, goal, duration, self.n_via)
+        return self.predict_via_points(request_features(start, goal, duration), x0,
+                                       motion_scale(start, goal, duration, self.n_via))
+
+    def nearest_via_points(self, features: np.ndarray, x0: np.ndarray, scale: np.ndarray,
+                           k: int) -> np.ndarray:
         """The corrections of the ``k`` training requests nearest to this one, transferred to
-        it: X0 + AD_e * motion_scale, (k', N, n, 3) with k' = min(k, exemplars), nearest
-        first (Euclidean in the normalised request features; empty without exemplars).
+        it: X0 + AD_e * scale, (k', N, n, 3) with k' = min(k, exemplars), nearest first
+        (Euclidean in the normalised request features Q (n, 8); empty without exemplars).
 
         AD / motion_scale is what the network learns (nearly invariant to the move's size),
         so a neighbour's normalised correction is a candidate for this request too; the
         planner scores it like the network's and keeps the better."""
         if self.exemplar_keys is None or k <= 0:
             return np.empty((0,) + x0.shape)
-        if scale is None:
-            scale = motion_scale(start, goal, duration, self.n_via)
-        q = request_features(start, goal, duration).ravel()[self._key_index]
+        q = features.ravel()[self._key_index]
         near = np.empty(min(int(k), self.n_exemplars), dtype=np.int64)
         _nearest(self.exemplar_keys, q * self._key_gain + self._key_offset, near)
         ad = self.output_norm.inverse(self.exemplar_outputs[near].astype(float))
         return x0 + ad.reshape((near.size,) + x0.shape) * scale
+
+    def exemplar_via_points(self, start: np.ndarray, goal: np.ndarray, duration: float,
+                            k: int) -> np.ndarray:
+        """:meth:`nearest_via_points` for the (n, 3) states ``start``, ``goal`` and
+        ``duration`` s, the derived values computed here: (k', N, n, 3)."""
+        return self.nearest_via_points(request_features(start, goal, duration),
+                                       x0_via_points(start, goal, duration, self.n_via),
+                                       motion_scale(start, goal, duration, self.n_via), k)
 
     # ------------------------------------------------------------------ domain
     def domain_violations(self, start: np.ndarray, goal: np.ndarray, duration: float,

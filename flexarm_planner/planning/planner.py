@@ -3,28 +3,29 @@
     planner = Planner(arm, model="models/default.npz")
     result = planner.plan(start, goal, duration=1.0, method="bpnn")
     result.trajectory.at_time(0.5); result.objective; result.objective_qc; result.warnings
+    result.candidate  # Candidate: which candidate was kept (str: "network x0.75")
+    result.fallback   # True when a fallback answered (each has a warning)
 
-Requests are checked by :func:`validate_request`, a pure function with one
-precise message per failure (raised as :class:`PlanningRequestError`).
+A plan is one checked request (:class:`PlanRequest`, :func:`validate_request`;
+:meth:`Planner.request` picks the via-point count), candidate generation per method
+(``pso``: the search; ``bpnn``: the network's correction and the nearest database exemplars,
+or, outside the model's training domain, a short PSO search seeded with the network's output,
+settings ``fallback_pso``) and one selection step (:meth:`Planner.plan_request`).
 
-Out-of-domain policy for ``bpnn``: a request outside the model's training
-domain is never answered with a silent extrapolation.  The planner falls back
-to a short PSO search seeded with the network's prediction (settings
-``fallback_pso``) and says so in ``warnings``.
-
-Whatever the method, the plan is never worse than QC under the model and never
-leaves the joint limits: a correction (via-points - X0) that fails either is
-scaled towards X0 (by 0.5, then 0.25) and only then replaced by the QC
-trajectory, each time with a warning.  For ``bpnn`` the network's correction,
-three quarters and half of it and the corrections of the nearest database exemplars
-are always scored (one compiled call with QC) and the best is answered, no warning.
+Selection: the plan is never worse than QC under the paper's model and never leaves the joint
+limits.  The candidates of the first round are scored in one compiled call together with QC
+and the best feasible one no worse than QC is kept; for the network these are its correction
+(via-points - X0), three quarters and half of it and the exemplars, for PSO its result.  If
+none qualifies, the correction is scaled towards X0 (``bpnn``: by 0.25; ``pso``: by 0.5, then
+0.25) and only then replaced by the QC trajectory, each time with a warning and
+``fallback = True``.
 No ROS imports.
 """
 from __future__ import annotations
 
 import dataclasses
+import enum
 import functools
-import math
 import time
 from pathlib import Path
 from typing import Sequence
@@ -32,42 +33,144 @@ from typing import Sequence
 import numpy as np
 from numba import njit
 
+from flexarm_planner.errors import NoModelError
 from flexarm_planner.physics.arm import ArmParameters
-from flexarm_planner.planning.bpnn import BpnnModel, motion_scale
-from flexarm_planner.planning.pso import LIMIT_CHECK_SAMPLES, PsoSettings, _excursion_kernel, pso_search
-from flexarm_planner.planning.qc import qc_trajectory, x0_via_points
 from flexarm_planner.physics.trajectory import Trajectory, _quintic_kernel, via_point_times
 from flexarm_planner.physics.vibration import _EMPTY2, _EMPTY3, _paper_kernel, n_steps
+from flexarm_planner.planning.bpnn import BpnnModel
+from flexarm_planner.planning.pso import LIMIT_CHECK_SAMPLES, PsoSettings, _excursion_kernel, pso_search
+from flexarm_planner.planning.qc import qc_trajectory
+from flexarm_planner.planning.request import PlanRequest, validate_request
 
-__all__ = ["METHODS", "PlanningRequestError", "PlanResult", "Planner", "validate_request",
-           "as_state"]
-
-METHODS = ("qc", "pso", "bpnn")
-
-#: Shortest and longest motion the planner accepts, s.
-MIN_DURATION = 0.05
-MAX_DURATION = 60.0
+__all__ = ["CandidateSource", "Candidate", "PlanResult", "Planner"]
 
 
-class PlanningRequestError(ValueError):
-    """A request the planner refuses; the message says what is wrong."""
+class CandidateSource(str, enum.Enum):
+    """Where the kept via-points come from."""
+
+    #: the plain quintic (method ``qc``, or the last fallback of the others)
+    QC = "qc"
+    #: a PSO search (method ``pso``, or ``bpnn`` outside the model's domain)
+    PSO = "pso"
+    #: the BPNN's correction
+    NETWORK = "network"
+    #: the correction of a nearest database request stored in the model
+    EXEMPLAR = "exemplar"
 
 
-def as_state(value: Sequence[float] | np.ndarray, n: int, name: str) -> np.ndarray:
-    """(n,) positions (at rest) or (n, 3) (theta, omega, alpha) -> (n, 3) float array."""
-    try:
-        a = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise PlanningRequestError(f"{name}: expected numbers, got {value!r}") from None
-    if a.shape == (n,):
-        state = np.zeros((n, 3))
-        state[:, 0] = a
-        return state
-    if a.shape != (n, 3):
-        raise PlanningRequestError(
-            f"{name}: expected {n} joint positions (or {n} x (position, velocity, acceleration)), "
-            f"got shape {a.shape}")
-    return a
+@dataclasses.dataclass(frozen=True)
+class Candidate:
+    """The candidate a plan kept.
+
+    Attributes:
+        source: where it comes from.
+        scale: factor of its correction (via-points - X0) that was kept, in (0, 1]; 1 for
+            QC and the exemplars.
+        exemplar: for ``EXEMPLAR``, its rank among the nearest database requests (1 = the
+            nearest); None otherwise.
+
+    ``str()`` is the service's ``candidate`` string: ``qc``, ``pso``, ``network``, a scaled
+    one ``network x0.75``, ``exemplar 1``; :meth:`parse` reads it back."""
+
+    source: CandidateSource
+    scale: float = 1.0
+    exemplar: int | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "source", CandidateSource(self.source))
+        if (self.source is CandidateSource.EXEMPLAR) != (self.exemplar is not None):
+            raise ValueError("exemplar rank is given for, and only for, source 'exemplar'")
+        if self.exemplar is not None and self.exemplar < 1:
+            raise ValueError(f"exemplar rank counts from 1, got {self.exemplar}")
+        if not 0.0 < self.scale <= 1.0 or (self.scale != 1.0 and self.source in (
+                CandidateSource.QC, CandidateSource.EXEMPLAR)):
+            raise ValueError(f"scale {self.scale!r} is not valid for source {self.source.value}")
+
+    def __str__(self) -> str:
+        if self.source is CandidateSource.EXEMPLAR:
+            return f"exemplar {self.exemplar}"
+        if self.scale == 1.0:
+            return self.source.value
+        return f"{self.source.value} x{self.scale:g}"
+
+    @classmethod
+    def parse(cls, text: str) -> "Candidate":
+        """The inverse of ``str()``; raises ValueError for any other text."""
+        source, _, rest = text.partition(" ")
+        try:
+            if source == CandidateSource.EXEMPLAR.value:
+                return cls(CandidateSource.EXEMPLAR, exemplar=int(rest))
+            if rest:
+                if not rest.startswith("x"):
+                    raise ValueError(rest)
+                return cls(CandidateSource(source), scale=float(rest[1:]))
+            return cls(CandidateSource(source))
+        except ValueError:
+            raise ValueError(f"not a candidate: {text!r}") from None
+
+
+QC_CANDIDATE = Candidate(CandidateSource.QC)
+
+#: Factors of the correction scored per round, by source: the first round is the normal
+#: answer (for the network a line search towards X0: the correction overshoots on some
+#: requests; figures in docs/planning.md), a later one a fallback with a warning.
+ROUNDS = {CandidateSource.NETWORK: ((1.0, 0.75, 0.5), (0.25,)),
+          CandidateSource.PSO: ((1.0,), (0.5, 0.25))}
+
+
+@dataclasses.dataclass
+class PlanResult:
+    """A planned trajectory and its predicted vibration (paper model, at the planner's ``dt``).
+
+    Attributes:
+        trajectory: the plan.
+        objective: J (eq. 53) of the plan; objective_qc: J of the QC quintic.
+        method: the request's method (one of qc, pso, bpnn), whatever answered it.
+        planning_time: wall-clock time of candidate generation and selection, s.
+        warnings: non-fatal issues, one sentence each (every fallback has one).
+        candidate: which candidate was kept.
+        fallback: True when the answer is not the method's own first-round result: ``bpnn``
+            outside the model's domain (a seeded PSO answered), a correction scaled down
+            after failing, or the QC trajectory replacing a plan worse than QC.
+    """
+
+    trajectory: Trajectory
+    objective: float
+    objective_qc: float
+    method: str
+    planning_time: float
+    warnings: list[str]
+    candidate: Candidate = QC_CANDIDATE
+    fallback: bool = False
+
+    @property
+    def suppression(self) -> float:
+        return 1.0 - self.objective / self.objective_qc if self.objective_qc > 0 else 0.0
+
+    def to_dict(self) -> dict:
+        """The trajectory JSON plus objective, objective_qc, method, planning_time, warnings,
+        candidate (its string) and fallback."""
+        d = self.trajectory.to_dict()
+        d.update(objective=self.objective, objective_qc=self.objective_qc, method=self.method,
+                 planning_time=self.planning_time, warnings=list(self.warnings),
+                 candidate=str(self.candidate), fallback=bool(self.fallback))
+        return d
+
+
+@dataclasses.dataclass(frozen=True)
+class Proposal:
+    """What a method's candidate generation hands to the selection step.
+
+    via: the proposed via-points (N, n, 3); source: PSO or NETWORK (picks :data:`ROUNDS`);
+    exemplars: further candidates of the first round (E, N, n, 3); fallback: the generation
+    itself was a fallback; warnings: its warnings; label: what the warnings call the plan."""
+
+    via: np.ndarray
+    source: CandidateSource
+    exemplars: np.ndarray
+    fallback: bool
+    warnings: tuple[str, ...]
+    label: str
 
 
 @functools.lru_cache(maxsize=64)
@@ -105,79 +208,6 @@ def _score_kernel(start, goal, x0, via_sets, times, h, steps, l, m, lg, k, tau, 
                   empty2, empty3, empty3, empty3, empty3)
     if C > 0:
         _excursion_kernel(coeffs[1:], tau, lower, upper, excursion)
-
-
-def validate_request(arm: ArmParameters, start, goal, duration, method: str,
-                     joint_names: Sequence[str] | None = None) -> tuple[np.ndarray, np.ndarray, float]:
-    """Check a planning request; return (start (n, 3), goal (n, 3), duration).
-
-    Raises PlanningRequestError with one precise message per failure."""
-    n = arm.n
-    if method not in METHODS:
-        raise PlanningRequestError(f"method {method!r} is unknown; choose one of {', '.join(METHODS)}")
-    if joint_names is not None and len(joint_names) > 0:
-        names = list(joint_names)
-        if len(names) != n:
-            raise PlanningRequestError(f"joint_names: expected {n} joints {list(arm.joint_names)}, "
-                                       f"got {len(names)} {names}")
-        if names != list(arm.joint_names):
-            raise PlanningRequestError(f"joint_names: expected {list(arm.joint_names)} in this "
-                                       f"order, got {names}")
-    s = as_state(start, n, "start")
-    g = as_state(goal, n, "goal")
-    for name, st in (("start", s), ("goal", g)):
-        if not np.all(np.isfinite(st)):
-            j, c = (int(x[0]) for x in np.nonzero(~np.isfinite(st)))
-            comp = ("position", "velocity", "acceleration")[c]
-            raise PlanningRequestError(f"{name} {comp} of joint {j + 1} ({arm.joint_names[j]}) is "
-                                       f"not a finite number: {st[j, c]}")
-        out = (st[:, 0] < arm.lower) | (st[:, 0] > arm.upper)
-        if out.any():
-            j = int(np.argmax(out))
-            raise PlanningRequestError(
-                f"{name} position of joint {j + 1} ({arm.joint_names[j]}) = {st[j, 0]:.6g} rad is "
-                f"outside the joint limits [{arm.lower[j]:.6g}, {arm.upper[j]:.6g}]")
-    try:
-        T = float(duration)
-    except (TypeError, ValueError):
-        raise PlanningRequestError(f"duration: expected a number of seconds, got {duration!r}") from None
-    if not math.isfinite(T):
-        raise PlanningRequestError(f"duration must be a finite number of seconds, got {duration}")
-    if T <= 0:
-        raise PlanningRequestError(f"duration must be positive, got {T:g} s")
-    if not MIN_DURATION <= T <= MAX_DURATION:
-        raise PlanningRequestError(f"duration {T:g} s is outside [{MIN_DURATION:g}, "
-                                   f"{MAX_DURATION:g}] s")
-    return s, g, T
-
-
-@dataclasses.dataclass
-class PlanResult:
-    """A planned trajectory and its predicted vibration (paper model, at the planner's ``dt``)."""
-
-    trajectory: Trajectory
-    objective: float
-    objective_qc: float
-    method: str
-    planning_time: float
-    warnings: list[str]
-    #: which candidate was kept: "qc", "pso", "network" (the BPNN's correction), each with a
-    #: scale if scaled down ("network x0.75"), or "exemplar k" (the k-th nearest database
-    #: request's correction, :meth:`BpnnModel.exemplar_via_points`)
-    candidate: str = ""
-
-    @property
-    def suppression(self) -> float:
-        return 1.0 - self.objective / self.objective_qc if self.objective_qc > 0 else 0.0
-
-    def to_dict(self) -> dict:
-        """The trajectory JSON plus objective, objective_qc, method, planning_time, warnings,
-        candidate."""
-        d = self.trajectory.to_dict()
-        d.update(objective=self.objective, objective_qc=self.objective_qc, method=self.method,
-                 planning_time=self.planning_time, warnings=list(self.warnings),
-                 candidate=self.candidate)
-        return d
 
 
 class Planner:
@@ -218,7 +248,7 @@ class Planner:
                                                         polish_iterations=20)
         self.dt = dt
 
-    def _score(self, start, goal, duration, x0: np.ndarray, via_sets: np.ndarray
+    def _score(self, req: PlanRequest, via_sets: np.ndarray
                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """J (paper model) of QC (entry 0, via X0) and of each via-point set (C, N, n, 3);
         whether each set stays inside the joint limits, (C,); and the knots (C+1, N+2, n, 3)
@@ -228,86 +258,106 @@ class Planner:
         ``objective_batch`` and ``limit_violation`` do, bit for bit: an online plan is a
         handful of such small steps, and right after other work (a simulation) every
         separate numpy call costs several times its warm time."""
-        times, h, steps, tau = _duration_constants(float(duration), x0.shape[0], self.dt)
+        x0 = req.x0
+        times, h, steps, tau = _duration_constants(req.duration, x0.shape[0], self.dt)
         C, (N, n) = len(via_sets), x0.shape[:2]
         J, excursion = np.empty(C + 1), np.empty(C)
         knots, coeffs = np.empty((C + 1, N + 2, n, 3)), np.empty((C + 1, N + 1, n, 6))
-        _score_kernel(start, goal, x0, np.ascontiguousarray(via_sets, dtype=float), times, h,
+        _score_kernel(req.start, req.goal, x0, np.ascontiguousarray(via_sets, dtype=float), times, h,
                       steps, *self.arm.arrays(), tau, self.arm.lower, self.arm.upper, J,
                       excursion, knots, coeffs, _EMPTY2, _EMPTY3)
         return J, excursion == 0.0, knots, coeffs
 
+    def request(self, start, goal, duration: float = 1.0, method: str = "bpnn", seed: int = 0,
+                joint_names: Sequence[str] | None = None) -> PlanRequest:
+        """The checked request (:func:`validate_request`) with the via-point count this
+        planner uses for ``method``.  Raises PlanningRequestError, or NoModelError (a
+        PlanningRequestError with its own code) for ``bpnn`` without a model."""
+        n_via = self.model.n_via if method == "bpnn" and self.model is not None else self.pso.n_via
+        req = validate_request(self.arm, start, goal, duration, method, joint_names, seed=seed,
+                               n_via=n_via)
+        if req.method == "bpnn" and self.model is None:
+            raise NoModelError("method 'bpnn' needs a trained model; none is loaded "
+                               "(train one with `flexarm train`)")
+        return req
+
     def plan(self, start, goal, duration: float = 1.0, method: str = "bpnn", seed: int = 0,
              joint_names: Sequence[str] | None = None) -> PlanResult:
-        """Plan from ``start`` to ``goal``: (n,) positions at rest or (n, 3) states."""
+        """Plan from ``start`` to ``goal``: (n,) positions at rest or (n, 3) states;
+        ``duration`` s.  :meth:`request` then :meth:`plan_request`; raises as they do."""
         t0 = time.perf_counter()
-        start, goal, duration = validate_request(self.arm, start, goal, duration, method,
-                                                 joint_names)
-        names = list(self.arm.joint_names)
-        warnings: list[str] = []
-        used = method
-        n_via = self.model.n_via if method == "bpnn" and self.model is not None else self.pso.n_via
-        x0 = x0_via_points(start, goal, duration, n_via)
-        if method == "qc":
-            J_qc = float(self._score(start, goal, duration, x0, x0[None][:0])[0][0])
-            return PlanResult(qc_trajectory(start, goal, duration, names), J_qc, J_qc, "qc",
-                              time.perf_counter() - t0, warnings, "qc")
-        extra = x0[None][:0]  # candidates beside the scaled correction, (E, N, n, 3)
-        if method == "pso":
-            via = pso_search(self.arm, start, goal, duration, self.pso, seed=seed).via_points
-        else:  # bpnn
-            if self.model is None:
-                raise PlanningRequestError("method 'bpnn' needs a trained model; none is loaded "
-                                           "(train one with `flexarm train`)")
-            scale = motion_scale(start, goal, duration, n_via)
-            via = self.model.via_points(start, goal, duration, x0, scale)
-            reasons = self.model.domain_violations(start, goal, duration)
-            if reasons:
-                res = pso_search(self.arm, start, goal, duration, self.fallback_pso, seed=seed,
-                                 initial=via)
-                via = res.via_points
-                used = "bpnn+pso"
-                warnings.append("request outside the model's training domain (" + "; ".join(reasons)
-                                + "): answered with a short PSO search seeded by the network "
-                                f"({self.fallback_pso.particles} particles x "
-                                f"{self.fallback_pso.iterations} iterations)")
-            else:
-                extra = self.model.exemplar_via_points(start, goal, duration, x0, self.exemplars,
-                                                       scale)
-        via = via.copy()
+        return self._plan(self.request(start, goal, duration, method, seed, joint_names), t0)
+
+    def plan_request(self, req: PlanRequest) -> PlanResult:
+        """Plan a request made by :meth:`request` (of this planner: its via-point count)."""
+        return self._plan(req, time.perf_counter())
+
+    def _plan(self, req: PlanRequest, t0: float) -> PlanResult:
+        if req.method == "qc":
+            J_qc = float(self._score(req, req.x0[None][:0])[0][0])
+            return PlanResult(qc_trajectory(req.start, req.goal, req.duration, req.joint_names),
+                              J_qc, J_qc, "qc", time.perf_counter() - t0, [], QC_CANDIDATE)
+        proposal = self._pso_candidates(req) if req.method == "pso" else self._bpnn_candidates(req)
+        return self._select(req, proposal, t0)
+
+    # ------------------------------------------------------------------ candidates per method
+    def _pso_candidates(self, req: PlanRequest) -> Proposal:
+        via = pso_search(self.arm, req.start, req.goal, req.duration, self.pso,
+                         seed=req.seed).via_points
+        return Proposal(via, CandidateSource.PSO, req.x0[None][:0], False, (), "pso")
+
+    def _bpnn_candidates(self, req: PlanRequest) -> Proposal:
+        via = self.model.predict_via_points(req.features, req.x0, req.scale)
+        reasons = self.model.domain_violations(req.start, req.goal, req.duration)
+        if reasons:
+            res = pso_search(self.arm, req.start, req.goal, req.duration, self.fallback_pso,
+                             seed=req.seed, initial=via)
+            warning = ("request outside the model's training domain (" + "; ".join(reasons)
+                       + "): answered with a short PSO search seeded by the network "
+                       f"({self.fallback_pso.particles} particles x "
+                       f"{self.fallback_pso.iterations} iterations)")
+            return Proposal(res.via_points, CandidateSource.PSO, req.x0[None][:0], True,
+                            (warning,), "bpnn (PSO fallback)")
+        exemplars = self.model.nearest_via_points(req.features, req.x0, req.scale, self.exemplars)
+        return Proposal(via, CandidateSource.NETWORK, exemplars, False, (), "bpnn")
+
+    # ------------------------------------------------------------------ selection
+    def _select(self, req: PlanRequest, proposal: Proposal, t0: float) -> PlanResult:
+        """Keep the best feasible candidate no worse than QC, round by round (:data:`ROUNDS`);
+        the QC trajectory if none qualifies."""
+        warnings = list(proposal.warnings)
+        x0 = req.x0
+        via = proposal.via.copy()
         clipped = (via[..., 0] < self.arm.lower) | (via[..., 0] > self.arm.upper)
         if clipped.any():
             via[..., 0] = np.clip(via[..., 0], self.arm.lower, self.arm.upper)
             warnings.append("via-point positions clipped to the joint limits")
-        # Scale factors of the correction (via - X0), tried in rounds.  For the network, the
-        # correction, 3/4 and 1/2 of it and the database exemplars are scored in the first
-        # round (a line search towards X0: the correction overshoots on some requests; the
-        # exemplars keep features the network smooths away; figures in docs/planning.md).  A
-        # later round is a fallback, with a warning: the plan was worse than QC or left the
-        # joint limits.
-        rounds = ((1.0, 0.75, 0.5), (0.25,)) if used == "bpnn" else ((1.0,), (0.5, 0.25))
-        source = "network" if used == "bpnn" else "pso"
-        for r, factors in enumerate(rounds):
+        extra = proposal.exemplars
+        for r, factors in enumerate(ROUNDS[proposal.source]):
             cands = np.concatenate([np.stack([x0 + f * (via - x0) for f in factors]),
                                     extra if r == 0 else extra[:0]])
-            labels = [source if f == 1.0 else f"{source} x{f:g}" for f in factors]
-            labels += [f"exemplar {k + 1}" for k in range(len(cands) - len(factors))]
-            Js, feasible, knots, coeffs = self._score(start, goal, duration, x0, cands)
+            labels = [Candidate(proposal.source, scale=f) for f in factors]
+            labels += [Candidate(CandidateSource.EXEMPLAR, exemplar=k + 1)
+                       for k in range(len(cands) - len(factors))]
+            Js, feasible, knots, coeffs = self._score(req, cands)
             J_qc = float(Js[0])
             ok = feasible & (Js[1:] <= J_qc)
             if ok.any():
                 i = int(np.argmin(np.where(ok, Js[1:], np.inf)))
                 if r > 0:
-                    warnings.append(f"{used} plan was worse than the quintic or left the joint "
-                                    f"limits: its via-point correction was scaled by "
+                    warnings.append(f"{proposal.label} plan was worse than the quintic or left "
+                                    f"the joint limits: its via-point correction was scaled by "
                                     f"{factors[i]:g}")
                 # the scored trajectory itself (what via_point_trajectory would build, tested)
                 traj = Trajectory.from_coefficients(
-                    _duration_constants(float(duration), x0.shape[0], self.dt)[0],
-                    knots[1 + i], coeffs[1 + i], names)
-                return PlanResult(traj, float(Js[1 + i]), J_qc, used, time.perf_counter() - t0,
-                                  warnings, labels[i])
-        warnings.append(f"{used} plan was worse than the quintic (QC) or left the joint limits, "
-                        "also with its correction scaled down: answered with the QC trajectory")
-        return PlanResult(qc_trajectory(start, goal, duration, names), J_qc, J_qc, "qc",
-                          time.perf_counter() - t0, warnings, "qc")
+                    _duration_constants(req.duration, x0.shape[0], self.dt)[0],
+                    knots[1 + i], coeffs[1 + i], req.joint_names)
+                return PlanResult(traj, float(Js[1 + i]), J_qc, req.method,
+                                  time.perf_counter() - t0, warnings, labels[i],
+                                  fallback=proposal.fallback or r > 0)
+        warnings.append(f"{proposal.label} plan was worse than the quintic (QC) or left the joint "
+                        "limits, also with its correction scaled down: answered with the QC "
+                        "trajectory")
+        return PlanResult(qc_trajectory(req.start, req.goal, req.duration, req.joint_names),
+                          J_qc, J_qc, req.method, time.perf_counter() - t0, warnings,
+                          QC_CANDIDATE, fallback=True)

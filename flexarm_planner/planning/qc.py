@@ -17,7 +17,7 @@ from flexarm_planner.physics.trajectory import (Trajectory, _quintic_kernel, qui
                          via_point_times)
 
 __all__ = ["qc_trajectory", "x0_via_points", "via_point_trajectory", "via_point_coefficients",
-           "request_features"]
+           "request_features", "motion_scale"]
 
 
 def qc_trajectory(start: np.ndarray, goal: np.ndarray, duration: float,
@@ -89,3 +89,19 @@ def request_features(start: np.ndarray, goal: np.ndarray, duration: float) -> np
     n = start.shape[0]
     return np.concatenate([start, np.zeros((n, 1)), goal, np.full((n, 1), float(duration))],
                           axis=1)
+
+
+def motion_scale(start: np.ndarray, goal: np.ndarray, duration: float, n_via: int = 3,
+                 min_scale: float = 0.1) -> np.ndarray:
+    """Scale of the via-point adjustment, (N, n, 3): s [1, 1/T, 1/T^2] per component with
+    s = max(max_j |theta_jf - theta_j0|, min_scale) rad.
+
+    Under the vibration model the deflection is nearly linear in the size of the motion, so
+    the optimal adjustment is too; dividing it by s makes the network's targets O(1) for
+    small and large moves alike (the paper feeds AD to the min-max normalisation directly,
+    which leaves small moves with a relatively huge error)."""
+    start, goal = np.asarray(start, float), np.asarray(goal, float)
+    s = max(float(np.abs(goal[:, 0] - start[:, 0]).max()), min_scale)
+    out = np.empty((n_via, start.shape[0], 3))  # filled in place: it runs on every request
+    out[...] = (s, s * (1.0 / duration), s * (1.0 / duration**2))  # as s [1, 1/T, 1/T^2]
+    return out

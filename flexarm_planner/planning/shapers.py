@@ -34,6 +34,7 @@ from typing import Sequence
 
 import numpy as np
 
+from flexarm_planner.errors import PlanningRequestError
 from flexarm_planner.physics.arm import ArmParameters
 from flexarm_planner.physics.dynamics import mass_matrix
 from flexarm_planner.planning.qc import qc_trajectory
@@ -43,7 +44,7 @@ __all__ = ["Shaper", "zv_shaper", "zvd_shaper", "make_shaper", "SHAPERS",
            "first_mode_frequencies", "shaped_quintic", "convolve", "DESIGNS", "shaped_knots", "ShaperTooLongError"]
 
 
-class ShaperTooLongError(ValueError):
+class ShaperTooLongError(PlanningRequestError):
     """The shaper of some joint is at least as long as the requested motion."""
 
 

@@ -5,21 +5,24 @@ Conventions (docs/interfaces.md):
 - a ``trajectory_msgs/JointTrajectoryPoint`` state: ``positions`` (n), ``velocities`` and
   ``accelerations`` either empty (= zero) or n long; ``time_from_start`` ignored for states;
 - a ``trajectory_msgs/JointTrajectory`` mirrors :meth:`Trajectory.to_dict`: one point per knot.
-Errors in a request raise :class:`flexarm_planner.planning.planner.PlanningRequestError` with a message
-that names the field; errors in a trajectory message raise ``ValueError``.
+A request is only converted here; :func:`flexarm_planner.planning.request.validate_request`
+checks it.  A state that cannot be converted raises
+:class:`flexarm_planner.errors.PlanningRequestError` naming the field; errors in a trajectory
+message raise ``ValueError``.
 """
 from __future__ import annotations
 
-import math
 from typing import Sequence
 
 import numpy as np
 
-from flexarm_planner.planning.planner import PlanningRequestError, PlanResult
+from flexarm_planner.errors import ErrorCode, PlanningRequestError
 from flexarm_planner.physics.trajectory import Trajectory
+from flexarm_planner.planning.planner import PlanResult
 
 __all__ = ["duration_to_msg", "duration_from_msg", "trajectory_to_msg", "trajectory_from_msg",
-           "point_to_state", "request_to_plan_args", "result_to_response", "response_to_dict",
+           "point_to_state", "request_to_plan_args", "result_to_response", "error_to_response",
+           "response_to_dict",
            "trajectory_from_response"]
 
 
@@ -115,57 +118,65 @@ def trajectory_from_msg(msg, expected_names: Sequence[str] | None = None) -> Tra
 
 # ---------------------------------------------------------------------------- requests
 
-def point_to_state(point, n: int, name: str) -> np.ndarray:
-    """A JointTrajectoryPoint state -> (n, 3) (theta, omega, alpha); empty velocities or
-    accelerations mean zero.  Wrong lengths raise PlanningRequestError naming the field."""
-    out = np.zeros((n, 3))
-    for c, (field, required) in enumerate((("positions", True), ("velocities", False),
-                                           ("accelerations", False))):
+def point_to_state(point, name: str) -> np.ndarray:
+    """A JointTrajectoryPoint state -> (m, 3) (theta, omega, alpha), m = len(positions);
+    empty velocities or accelerations mean zero.  Only converts: whether m is the arm's joint
+    count is checked by ``validate_request``.  Raises PlanningRequestError naming the field
+    when velocities or accelerations are neither empty nor m long (no state to convert)."""
+    positions = list(point.positions)
+    m = len(positions)
+    out = np.zeros((m, 3))
+    out[:, 0] = positions
+    for c, field in ((1, "velocities"), (2, "accelerations")):
         values = list(getattr(point, field))
-        if not values and not required:
+        if not values:
             continue
-        if len(values) != n:
-            raise PlanningRequestError(
-                f"{name}.{field}: expected {n} values (one per joint)"
-                + ("" if required else " or none (= zero)") + f", got {len(values)}")
+        if len(values) != m:
+            raise PlanningRequestError(f"{name}.{field}: expected {m} values (one per position) "
+                                       f"or none (= zero), got {len(values)}")
         out[:, c] = values
     return out
 
 
-def request_to_plan_args(request, n: int, default_method: str) -> dict:
-    """PlanTrajectory.Request -> keyword arguments of Planner.plan (start, goal, duration,
-    method, seed, joint_names).  Joint names are checked first (joint count errors are reported
-    against them), then the point lengths; the rest is left to the core's validate_request."""
-    names = list(request.joint_names)
-    if names and len(names) != n:
-        raise PlanningRequestError(f"joint_names: expected {n} joints, got {len(names)} {names}")
-    method = (request.method or default_method).strip()
-    duration = float(request.duration)
-    if not math.isfinite(duration):
-        raise PlanningRequestError(f"duration must be a finite number of seconds, got {duration}")
+def request_to_plan_args(request, default_method: str) -> dict:
+    """PlanTrajectory.Request -> keyword arguments of :meth:`Planner.request` (start, goal,
+    duration, method, seed, joint_names).  Converts only (an empty method becomes
+    ``default_method``, empty joint names None); :func:`validate_request` checks the rest."""
     return {
-        "start": point_to_state(request.start, n, "start"),
-        "goal": point_to_state(request.goal, n, "goal"),
-        "duration": duration,
-        "method": method,
+        "start": point_to_state(request.start, "start"),
+        "goal": point_to_state(request.goal, "goal"),
+        "duration": float(request.duration),
+        "method": (request.method or default_method).strip(),
         "seed": int(request.seed),
-        "joint_names": names or None,
+        "joint_names": list(request.joint_names) or None,
     }
 
 
 # ---------------------------------------------------------------------------- responses
 
 def result_to_response(result: PlanResult, response, message: str = ""):
-    """Fill a PlanTrajectory.Response from a core PlanResult (success = True)."""
+    """Fill a PlanTrajectory.Response from a core PlanResult (success, error_code SUCCESS)."""
     response.success = True
+    response.error_code = int(ErrorCode.SUCCESS)
     response.message = message
     response.trajectory = trajectory_to_msg(result.trajectory)
     response.objective = float(result.objective)
     response.objective_qc = float(result.objective_qc)
     response.planning_time = float(result.planning_time)
     response.method = str(result.method)
+    response.fallback = bool(result.fallback)
     response.candidate = str(result.candidate)
     response.warnings = [str(w) for w in result.warnings]
+    return response
+
+
+def error_to_response(code: ErrorCode, message: str, response):
+    """Fill a PlanTrajectory.Response for a request that was not planned (success false)."""
+    if code == ErrorCode.SUCCESS:
+        raise ValueError("error_to_response needs a failure code, got SUCCESS")
+    response.success = False
+    response.error_code = int(code)
+    response.message = message
     return response
 
 
@@ -178,5 +189,6 @@ def response_to_dict(response) -> dict:
     d = trajectory_from_response(response).to_dict()
     d.update(objective=float(response.objective), objective_qc=float(response.objective_qc),
              method=str(response.method), planning_time=float(response.planning_time),
-             warnings=list(response.warnings), candidate=str(response.candidate))
+             warnings=list(response.warnings), candidate=str(response.candidate),
+             fallback=bool(response.fallback))
     return d

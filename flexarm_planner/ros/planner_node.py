@@ -12,7 +12,10 @@ only declares parameters, converts messages and schedules requests.
 Concurrency: the service sits in a ReentrantCallbackGroup served by a MultiThreadedExecutor,
 so a long ``pso`` request never blocks quick ``qc``/``bpnn`` requests from other clients. At
 most ``max_concurrent_pso`` PSO searches run at once; a PSO request beyond that is refused at
-once (success = false, "busy") so that executor threads stay free for quick requests.
+once (success = false, error_code BUSY) so that executor threads stay free for quick requests.
+
+Every answer carries an ``error_code`` (:class:`flexarm_planner.errors.ErrorCode`): SUCCESS,
+INVALID_REQUEST, NO_MODEL, BUSY or INTERNAL_ERROR.
 """
 from __future__ import annotations
 
@@ -32,12 +35,16 @@ from trajectory_msgs.msg import JointTrajectory
 
 from flexarm_interfaces.srv import PlanTrajectory
 
+from flexarm_planner.errors import (BusyError, ConfigurationError, ErrorCode, FlexarmError,
+                                    error_code)
 from flexarm_planner.physics.arm import ArmParameterError
 from flexarm_planner.planning.bpnn import ModelFileError
-from flexarm_planner.planning.planner import METHODS, Planner, PlanningRequestError
+from flexarm_planner.planning.planner import Planner
 from flexarm_planner.planning.pso import PsoSettings
+from flexarm_planner.planning.request import METHODS
 from flexarm_planner.resources import default_arm_file, default_model_path
-from flexarm_planner.ros.conversions import request_to_plan_args, result_to_response, trajectory_to_msg
+from flexarm_planner.ros.conversions import (error_to_response, request_to_plan_args,
+                                             result_to_response, trajectory_to_msg)
 from flexarm_planner.ros.params import load_arm_parameter
 
 __all__ = ["PlannerNode", "PlannerStartError", "main"]
@@ -46,7 +53,7 @@ NODE_NAME = "planner"
 NAMESPACE = "flexarm"
 
 
-class PlannerStartError(RuntimeError):
+class PlannerStartError(ConfigurationError, RuntimeError):
     """The node cannot start (bad arm file, model for another arm, bad parameter)."""
 
 
@@ -186,37 +193,35 @@ class PlannerNode(Node):
 
     # ------------------------------------------------------------------ service
     def _on_plan(self, request, response):
-        """Never raises: any failure becomes success = false with a message (logged once)."""
+        """Never raises: every answer carries an error_code; a refusal or failure is
+        success = false with a message (logged once)."""
         try:
             return self._plan(request, response)
+        except FlexarmError as exc:
+            return self._refuse(response, exc)
         except Exception as exc:  # noqa: BLE001 - the node keeps serving
-            response.success = False
-            response.message = f"internal planner error: {type(exc).__name__}: {exc}"
+            error_to_response(ErrorCode.INTERNAL_ERROR,
+                              f"internal planner error: {type(exc).__name__}: {exc}", response)
             self.get_logger().error(response.message)
             return response
 
     def _plan(self, request, response):
-        try:
-            args = request_to_plan_args(request, self.arm.n, self.default_method)
-        except PlanningRequestError as exc:
-            return self._refuse(response, str(exc))
-        is_pso = args["method"] == "pso"
+        req = self.planner.request(**request_to_plan_args(request, self.default_method))
+        is_pso = req.method == "pso"
         if is_pso:
             with self._lock:
                 if self._pso_running >= self.max_concurrent_pso:
-                    return self._refuse(response, f"busy: {self._pso_running} PSO searches are "
-                                        "already running (max_concurrent_pso); retry later or "
-                                        "use bpnn/qc")
+                    raise BusyError(f"busy: {self._pso_running} PSO searches are already running "
+                                    "(max_concurrent_pso); retry later or use bpnn/qc")
                 self._pso_running += 1
         try:
-            result = self.planner.plan(**args)
-        except PlanningRequestError as exc:
-            return self._refuse(response, str(exc))
+            result = self.planner.plan_request(req)
         finally:
             if is_pso:
                 with self._lock:
                     self._pso_running -= 1
-        msg = (f"planned with {result.method} ({result.candidate}) in "
+        kept = f"{result.candidate}, fallback" if result.fallback else str(result.candidate)
+        msg = (f"planned with {result.method} ({kept}) in "
                f"{result.planning_time * 1e3:.1f} ms: predicted "
                f"J {result.objective:.6g} (qc {result.objective_qc:.6g}, suppression "
                f"{100.0 * result.suppression:.1f} %)")
@@ -228,10 +233,9 @@ class PlannerNode(Node):
         self.get_logger().info(response.message)
         return response
 
-    def _refuse(self, response, message: str):
-        response.success = False
-        response.message = message
-        self.get_logger().warning(f"refused request: {message}")
+    def _refuse(self, response, exc: FlexarmError):
+        error_to_response(error_code(exc), str(exc), response)
+        self.get_logger().warning(f"refused request: {response.message}")
         return response
 
 

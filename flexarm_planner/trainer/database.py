@@ -50,6 +50,8 @@ from typing import Any, Callable, Iterable, Iterator, Sequence
 
 import numpy as np
 
+from flexarm_planner.errors import ConfigurationError
+
 __all__ = ["FORMAT", "FORMAT_VERSION", "SLEEP_ENV", "DatabaseError", "DatabaseCorruptError",
            "DatabaseMismatchError", "SamplePlan", "Sample", "BuildSummary", "pso_hash",
            "sample_seed", "run_sample", "open_database", "build_database", "load_database",
@@ -68,7 +70,7 @@ _THREAD_VARS = ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS",
                 "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS")
 
 
-class DatabaseError(RuntimeError):
+class DatabaseError(ConfigurationError, RuntimeError):
     """A PSO database that cannot be used (missing, corrupt, another format or settings)."""
 
 

@@ -9,7 +9,7 @@ from conftest import ros_env, start_node
 from support.ros_helpers import GOAL, cli
 
 KEYS = {"joint_names", "points", "objective", "objective_qc", "method", "planning_time",
-        "warnings", "candidate"}
+        "warnings", "candidate", "fallback"}
 
 
 def _plan(*args, timeout=120):
@@ -37,22 +37,44 @@ def test_local_does_not_import_rclpy():
     assert "RCLPY False 0" in r.stderr, r.stderr
 
 
-@pytest.mark.parametrize("args, message", [
-    (["--goal", "1.0", "0.5", "3.0"], "goal position of joint 3 (joint3) = 3 rad is outside"),
-    (["--goal", "1.0", "0.5"], "goal: expected 3 joint positions"),
-    (["--goal", "1.0", "0.5", "-1.0", "--duration", "0"], "duration must be positive"),
+@pytest.mark.parametrize("args, status, message", [
+    (["--method", "qc", "--goal", "1.0", "0.5", "3.0"], 3,
+     "goal position of joint 3 (joint3) = 3 rad is outside"),
+    (["--method", "qc", "--goal", "1.0", "0.5"], 3, "goal: expected 3 joints, got 2"),
+    (["--method", "qc", "--goal", "1.0", "0.5", "-1.0", "--duration", "0"], 3,
+     "duration must be positive"),
+    (["--method", "qc", "--goal", "1.0", "0.5", "-1.0", "--seed", "-1"], 3,
+     "seed must be a non-negative integer"),
+    (["--method", "bpnn", "--model", "none.npz", "--goal", "1.0", "0.5", "-1.0"], 7,
+     "model file not found: none.npz"),
+    (["--method", "qc", "--arm", "no_arm.yaml", "--goal", "1.0", "0.5", "-1.0"], 7, "no_arm.yaml"),
 ])
-def test_local_bad_request_exits_1_with_message(args, message):
-    r = _plan("--local", "--method", "qc", *args)
-    assert r.returncode == 1
+def test_local_refusal_exits_with_the_status_of_its_class(args, status, message):
+    r = _plan("--local", *args)
+    assert r.returncode == status, r.stderr
     assert message in r.stderr
     assert r.stdout == ""
     assert "Traceback" not in r.stderr
 
 
+def test_exit_statuses_are_distinct_and_documented():
+    from flexarm_planner.cli.plan import EXIT_HELP, EXIT_STATUS, USAGE_ERROR
+    from flexarm_planner.errors import ErrorCode
+
+    assert set(EXIT_STATUS) == set(ErrorCode) and EXIT_STATUS[ErrorCode.SUCCESS] == 0
+    statuses = list(EXIT_STATUS.values()) + [USAGE_ERROR]
+    assert len(set(statuses)) == len(statuses)
+    r = _plan("--help")
+    assert r.returncode == 0
+    for code, status in EXIT_STATUS.items():
+        line = next(l for l in EXIT_HELP.splitlines() if l.strip().startswith(f"{status} "))
+        assert code is ErrorCode.SUCCESS or code.name in line, line
+        assert line.strip() in r.stdout
+
+
 def test_no_planner_is_a_clear_error():
     r = _plan("--timeout", "1", "--goal", *map(str, GOAL), "--service", "/nobody/plan_trajectory")
-    assert r.returncode == 1
+    assert r.returncode == 8
     assert "no planner serves /nobody/plan_trajectory" in r.stderr
 
 
@@ -69,6 +91,8 @@ def test_service_json_same_keys_and_plan_as_local():
         assert d["points"] == local["points"]
         assert d["objective"] == local["objective"]
         bad = _plan("--method", "qc", "--goal", "1.0", "0.5", "3.0")
-        assert bad.returncode == 1 and "outside the joint limits" in bad.stderr
+        assert bad.returncode == 3 and "outside the joint limits" in bad.stderr
+        no_model = _plan("--method", "bpnn", "--goal", *map(str, GOAL))
+        assert no_model.returncode == 4 and "needs a trained model" in no_model.stderr
     finally:
         node.stop()

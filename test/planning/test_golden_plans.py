@@ -1,7 +1,10 @@
 """Plans are bit-identical to those recorded before the package restructuring (issue 12).
 
-The recorded file comes from ``test/golden_plans.py`` run on the commit before the move; every
-float of every knot, J and J_qc, the method, the kept candidate and the warnings must match.
+The recorded file comes from ``test/support/golden_plans.py`` run on the commit before the
+move; every float of every knot, J and J_qc, the method, the kept candidate, the fallback flag
+and the warnings must match.  One edit since, no number touched: the structured outcome
+(issue 12) reports the request's method ("bpnn", not "bpnn+pso" or "qc" when a bpnn request
+fell back) and a ``fallback`` key (true for the two fallbacks and the scaled-down correction).
 """
 import json
 

@@ -9,7 +9,9 @@ import pytest
 
 from flexarm_planner.physics.arm import default_arm
 from flexarm_planner.planning.bpnn import BpnnModel, ModelFileError, network_input, train_bpnn
-from flexarm_planner.planning.planner import Planner, PlanningRequestError, validate_request
+from flexarm_planner.errors import ErrorCode, NoModelError, PlanningRequestError, error_code
+from flexarm_planner.planning.planner import Candidate, CandidateSource, Planner
+from flexarm_planner.planning.request import PlanRequest, validate_request
 from flexarm_planner.planning.pso import PsoSettings, limit_violation, pso_search
 from flexarm_planner.planning.qc import (qc_trajectory, via_point_coefficients, via_point_trajectory,
                                 x0_via_points)
@@ -144,9 +146,10 @@ def test_the_planners_compiled_scoring_matches_the_objective_and_limit_check_bit
     planner = Planner(ARM)
     checked = []
     for T, goal in ((1.0, rest_state([1.5, -1.0, 2.0])), (0.7, rest_state([2.3, 0.1, -2.3]))):
-        x0 = x0_via_points(REST, goal, T)
+        req = planner.request(REST, goal, T, "pso")
+        x0 = req.x0
         cands = x0 + rng.normal(scale=0.4, size=(6,) + x0.shape)  # some leave the limits
-        J, feasible, knots, coeffs_scored = planner._score(REST, goal, T, x0, cands)
+        J, feasible, knots, coeffs_scored = planner._score(req, cands)
         times, coeffs = via_point_coefficients(REST, goal, np.concatenate([x0[None], cands]), T)
         assert np.array_equal(J, objective_batch(ARM, times, coeffs, planner.dt))
         assert np.array_equal(coeffs_scored, coeffs)
@@ -157,7 +160,7 @@ def test_the_planners_compiled_scoring_matches_the_objective_and_limit_check_bit
         assert np.array_equal(feasible, expected)
         checked += list(expected)
     assert any(checked) and not all(checked)  # both kinds were compared
-    J, feasible, *_ = planner._score(REST, goal, T, x0, x0[None][:0])  # QC alone
+    J, feasible, *_ = planner._score(req, x0[None][:0])  # QC alone
     assert J.shape == (1,) and feasible.shape == (0,)
 
 
@@ -193,12 +196,12 @@ def test_the_exemplar_of_a_training_request_is_its_own_pso_correction(small_mode
     for i in (0, 17, 35):
         goal = rest_state(goals[i])
         x0 = x0_via_points(REST, goal, 1.0)
-        ex = model.exemplar_via_points(REST, goal, 1.0, x0, k=3)
+        ex = model.exemplar_via_points(REST, goal, 1.0, k=3)
         assert ex.shape == (3,) + x0.shape
         # nearest first: the request itself (stored in float32)
         np.testing.assert_allclose(ex[0], via[i], rtol=1e-5, atol=1e-5 * np.abs(via[i]).max())
         assert not np.allclose(ex[1], via[i], rtol=1e-3)
-    assert model.exemplar_via_points(REST, rest_state(goals[0]), 1.0, x0, k=0).shape[0] == 0
+    assert model.exemplar_via_points(REST, rest_state(goals[0]), 1.0, k=0).shape[0] == 0
 
 
 def test_exemplars_never_make_a_plan_worse_than_the_network_alone(small_model):
@@ -209,9 +212,9 @@ def test_exemplars_never_make_a_plan_worse_than_the_network_alone(small_model):
     for g in rng.uniform([0.4, -1.1, 0.4], [1.4, -0.3, 1.4], size=(8, 3)):
         a, b = with_ex.plan(REST, g, 1.0, "bpnn"), alone.plan(REST, g, 1.0, "bpnn")
         assert a.objective <= b.objective  # the candidates are a superset
-        assert b.candidate.startswith("network") or b.candidate == "qc"
-        chosen.add(a.candidate.split()[0])
-    assert "exemplar" in chosen  # ...and on some requests they are the better one
+        assert b.candidate.source in (CandidateSource.NETWORK, CandidateSource.QC)
+        chosen.add(a.candidate.source)
+    assert CandidateSource.EXEMPLAR in chosen  # ...and on some requests they are the better one
     with pytest.raises(ValueError, match="exemplars must be >= 0"):
         Planner(ARM, model=path, exemplars=-1)
 
@@ -225,7 +228,7 @@ def test_a_model_without_exemplars_plans_with_the_network_and_bad_ones_are_refus
     loaded = BpnnModel.load(tmp_path / "bare.npz", ARM)
     assert loaded.n_exemplars == 0
     res = Planner(ARM, model=loaded).plan(REST, [1.0, -0.5, 1.0], 1.0, "bpnn")
-    assert res.candidate.startswith("network") or res.candidate == "qc"
+    assert res.candidate.source in (CandidateSource.NETWORK, CandidateSource.QC)
     with np.load(path) as z:
         arrays = {k: z[k] for k in z.files}
     arrays["exemplar_outputs"] = arrays["exemplar_outputs"][:, :5]
@@ -239,22 +242,30 @@ def test_out_of_domain_bpnn_request_falls_back_to_seeded_pso_and_says_so(small_m
     planner = Planner(ARM, model=path, fallback_pso=PsoSettings(particles=8, iterations=3,
                                                                 polish_iterations=3))
     res = planner.plan(REST, [-2.0, 1.0, -2.0], 1.0, "bpnn")
-    assert res.method == "bpnn+pso"
+    assert res.method == "bpnn" and res.fallback
+    assert res.candidate.source is CandidateSource.PSO
     assert any("outside the model's training domain" in w and "goal position of joint 1" in w
                for w in res.warnings)
     assert res.objective <= res.objective_qc
 
 
 def test_bpnn_without_model_is_refused():
-    with pytest.raises(PlanningRequestError, match="needs a trained model"):
+    with pytest.raises(NoModelError, match="needs a trained model") as e:
         Planner(ARM).plan(REST, GOAL, 1.0, "bpnn")
+    assert error_code(e.value) is ErrorCode.NO_MODEL
+    # a request that is also malformed is refused for that first
+    with pytest.raises(PlanningRequestError, match="duration must be positive") as e:
+        Planner(ARM).plan(REST, GOAL, 0.0, "bpnn")
+    assert error_code(e.value) is ErrorCode.INVALID_REQUEST
 
 
 # --------------------------------------------------------------------------- the API
 
 @pytest.mark.parametrize("start,goal,duration,method,match", [
-    ([0, 0], [1, 1, 1], 1.0, "qc", "start: expected 3 joint positions"),
-    ([0, 0, 0], [1, 1, 1, 1], 1.0, "qc", "goal: expected 3 joint positions"),
+    ([0, 0], [1, 1, 1], 1.0, "qc", "start: expected 3 joints, got 2"),
+    ([0, 0, 0], [1, 1, 1, 1], 1.0, "qc", "goal: expected 3 joints, got 4"),
+    ([0, 0, 0], [[1, 1], [1, 1], [1, 1]], 1.0, "qc", r"goal: expected 3 joint positions .* shape \(3, 2\)"),
+    ([0, 0, 0], ["a", 1, 1], 1.0, "qc", "goal: expected numbers"),
     ([0, 0, 0], [1, float("nan"), 1], 1.0, "qc", "goal position of joint 2 .* not a finite"),
     ([0, 0, 0], [1, 1, 2.5], 1.0, "qc", r"goal position of joint 3 .* outside the joint limits"),
     ([-3.0, 0, 0], [1, 1, 1], 1.0, "qc", "start position of joint 1 .* outside the joint limits"),
@@ -328,3 +339,101 @@ def test_bpnn_mirror_symmetry_the_mirror_plan_has_the_same_J():
     vias[2, 0, 0, 0] = -2.4  # a via-point beyond the limit: its mirror is left out
     s, g, d, v = mirror_augment(ARM, starts, goals, np.ones(3), vias)
     assert len(g) == 3
+
+
+# --------------------------------------------------------------------------- request and outcome
+
+def test_validate_request_returns_the_frozen_request_with_its_derived_values():
+    from flexarm_planner.planning.qc import motion_scale, request_features, x0_via_points
+
+    req = validate_request(ARM, [0, 0, 0], [1.0, 0.5, -1.0], 1.2, "pso", seed=4, n_via=3)
+    assert isinstance(req, PlanRequest)
+    assert req.start.shape == req.goal.shape == (3, 3) and req.goal[:, 0].tolist() == [1.0, 0.5, -1.0]
+    assert req.duration == 1.2 and req.method == "pso" and req.seed == 4 and req.n_via == 3
+    assert req.joint_names == tuple(ARM.joint_names)
+    np.testing.assert_array_equal(req.x0, x0_via_points(req.start, req.goal, 1.2, 3))
+    np.testing.assert_array_equal(req.scale, motion_scale(req.start, req.goal, 1.2, 3))
+    np.testing.assert_array_equal(req.features, request_features(req.start, req.goal, 1.2))
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        req.duration = 2.0
+    for a in (req.start, req.goal, req.x0, req.scale, req.features):
+        with pytest.raises(ValueError, match="read-only"):
+            a[0] = 0.0
+
+
+def test_validate_request_does_not_alias_the_callers_array():
+    goal = np.zeros((3, 3))
+    goal[:, 0] = [1.0, 0.5, -1.0]
+    req = validate_request(ARM, REST, goal, 1.0, "qc")
+    goal[0, 0] = 2.0
+    assert req.goal[0, 0] == 1.0 and goal.flags.writeable
+
+
+@pytest.mark.parametrize("seed", [-1, 1.5, "3", True])
+def test_bad_seed_is_refused(seed):
+    with pytest.raises(PlanningRequestError, match="seed must be a non-negative integer"):
+        validate_request(ARM, REST, GOAL, 1.0, "pso", seed=seed)
+
+
+def test_planner_request_uses_the_models_via_point_count(small_model):
+    path, *_ = small_model
+    planner = Planner(ARM, model=path)
+    assert planner.request(REST, GOAL, 1.0, "bpnn").n_via == planner.model.n_via
+    assert planner.request(REST, GOAL, 1.0, "qc").n_via == planner.pso.n_via
+    req = planner.request(REST, GOAL, 1.0, "qc")
+    a, b = planner.plan_request(req), planner.plan(REST, GOAL, 1.0, "qc")
+    assert a.trajectory == b.trajectory and a.objective == b.objective
+
+
+@pytest.mark.parametrize("candidate, text", [
+    (Candidate(CandidateSource.QC), "qc"),
+    (Candidate(CandidateSource.PSO), "pso"),
+    (Candidate(CandidateSource.PSO, scale=0.5), "pso x0.5"),
+    (Candidate(CandidateSource.NETWORK), "network"),
+    (Candidate(CandidateSource.NETWORK, scale=0.75), "network x0.75"),
+    (Candidate(CandidateSource.NETWORK, scale=0.25), "network x0.25"),
+    (Candidate(CandidateSource.EXEMPLAR, exemplar=1), "exemplar 1"),
+    (Candidate(CandidateSource.EXEMPLAR, exemplar=12), "exemplar 12"),
+])
+def test_candidate_strings_are_the_services_and_parse_back(candidate, text):
+    assert str(candidate) == text
+    assert Candidate.parse(text) == candidate
+
+
+@pytest.mark.parametrize("kw, match", [
+    (dict(source=CandidateSource.EXEMPLAR), "exemplar rank"),
+    (dict(source=CandidateSource.NETWORK, exemplar=1), "exemplar rank"),
+    (dict(source=CandidateSource.EXEMPLAR, exemplar=0), "counts from 1"),
+    (dict(source=CandidateSource.QC, scale=0.5), "not valid for source qc"),
+    (dict(source=CandidateSource.NETWORK, scale=1.5), "not valid for source network"),
+    (dict(source="magic"), "magic"),
+])
+def test_impossible_candidates_are_refused(kw, match):
+    with pytest.raises(ValueError, match=match):
+        Candidate(**kw)
+
+
+@pytest.mark.parametrize("text", ["", "network x", "network 0.5", "exemplar", "exemplar one",
+                                  "rrt", "qc x0.5"])
+def test_candidate_parse_refuses_other_text(text):
+    with pytest.raises(ValueError, match="not a candidate"):
+        Candidate.parse(text)
+
+
+def test_fallback_is_set_exactly_when_a_fallback_answered(small_model):
+    """In the domain the first round answers (no fallback, no warning); outside it the seeded
+    PSO (fallback, its warning); qc never falls back; the method is always the request's."""
+    path, _, goals, _ = small_model
+    planner = Planner(ARM, model=path, fallback_pso=PsoSettings(particles=6, iterations=3,
+                                                                polish_iterations=2))
+    inside = planner.plan(REST, goals[3], 1.0, "bpnn")
+    assert inside.method == "bpnn"
+    assert inside.fallback == bool(inside.warnings)
+    if not inside.fallback:
+        assert inside.candidate.source in (CandidateSource.NETWORK, CandidateSource.EXEMPLAR)
+    outside = planner.plan(REST, [-2.0, 1.0, -2.0], 1.0, "bpnn")
+    assert outside.method == "bpnn" and outside.fallback
+    assert outside.candidate.source in (CandidateSource.PSO, CandidateSource.QC)
+    assert outside.to_dict()["fallback"] is True and outside.to_dict()["method"] == "bpnn"
+    qc = planner.plan(REST, GOAL, 1.0, "qc")
+    assert (qc.method, qc.fallback, qc.candidate) == ("qc", False, Candidate(CandidateSource.QC))

@@ -10,9 +10,11 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E
 
 from flexarm_interfaces.srv import PlanTrajectory  # noqa: E402
 from flexarm_planner.physics.arm import default_arm  # noqa: E402
-from flexarm_planner.planning.planner import Planner, PlanningRequestError  # noqa: E402
+from flexarm_planner.errors import ErrorCode, PlanningRequestError  # noqa: E402
+from flexarm_planner.planning.planner import Planner  # noqa: E402
 from flexarm_planner.ros.conversions import (duration_from_msg, duration_to_msg,  # noqa: E402
-                                             point_to_state, request_to_plan_args,
+                                             error_to_response, point_to_state,
+                                             request_to_plan_args,
                                              response_to_dict, result_to_response,
                                              trajectory_from_msg, trajectory_to_msg)
 from flexarm_planner.physics.trajectory import Trajectory  # noqa: E402
@@ -86,26 +88,31 @@ def test_trajectory_from_msg_errors(mutate, needle):
 
 def test_point_to_state():
     p = JointTrajectoryPoint(positions=[1.0, 2.0, 3.0])
-    s = point_to_state(p, 3, "start")
+    s = point_to_state(p, "start")
     assert s.shape == (3, 3) and s[:, 0].tolist() == [1.0, 2.0, 3.0] and not s[:, 1:].any()
     p.velocities = [0.1, 0.2, 0.3]
     p.accelerations = [1.0, 1.0, 1.0]
-    s = point_to_state(p, 3, "goal")
+    s = point_to_state(p, "goal")
     assert s[:, 1].tolist() == [0.1, 0.2, 0.3] and s[:, 2].tolist() == [1.0] * 3
 
 
 @pytest.mark.parametrize("field, values, needle", [
-    ("positions", [1.0, 2.0], "start.positions: expected 3 values (one per joint), got 2"),
-    ("positions", [], "start.positions: expected 3 values (one per joint), got 0"),
-    ("velocities", [1.0], "start.velocities: expected 3 values (one per joint) or none (= zero), got 1"),
+    ("velocities", [1.0], "start.velocities: expected 3 values (one per position) or none (= zero), got 1"),
     ("accelerations", [1.0] * 4, "start.accelerations: expected 3 values"),
 ])
-def test_point_to_state_wrong_lengths(field, values, needle):
+def test_point_to_state_velocities_and_accelerations_follow_the_positions(field, values, needle):
     p = JointTrajectoryPoint(positions=[0.0, 0.0, 0.0])
     setattr(p, field, values)
     with pytest.raises(PlanningRequestError) as e:
-        point_to_state(p, 3, "start")
+        point_to_state(p, "start")
     assert needle in str(e.value)
+
+
+def test_point_to_state_only_converts():
+    """The joint count is the core's check (one wording, validate_request), not the conversion's."""
+    p = JointTrajectoryPoint(positions=[1.0, 2.0], velocities=[0.5, 0.25])
+    np.testing.assert_array_equal(point_to_state(p, "goal"), [[1.0, 0.5, 0.0], [2.0, 0.25, 0.0]])
+    assert point_to_state(JointTrajectoryPoint(), "goal").shape == (0, 3)
 
 
 def _request(**kw):
@@ -119,17 +126,38 @@ def _request(**kw):
 
 
 def test_request_to_plan_args_defaults():
-    a = request_to_plan_args(_request(), 3, "bpnn")
+    a = request_to_plan_args(_request(), "bpnn")
     assert a["method"] == "bpnn" and a["seed"] == 0 and a["joint_names"] is None
     assert a["duration"] == 1.0
     assert a["goal"][:, 0].tolist() == [1.0, 0.5, -1.0]
-    a = request_to_plan_args(_request(method="pso", seed=7, joint_names=NAMES), 3, "bpnn")
+    a = request_to_plan_args(_request(method="pso", seed=7, joint_names=NAMES), "bpnn")
     assert a["method"] == "pso" and a["seed"] == 7 and a["joint_names"] == NAMES
 
 
-def test_request_wrong_joint_count():
-    with pytest.raises(PlanningRequestError, match="joint_names: expected 3 joints, got 2"):
-        request_to_plan_args(_request(joint_names=["joint1", "joint2"]), 3, "qc")
+@pytest.mark.parametrize("kw, match", [
+    (dict(joint_names=["joint1", "joint2"]), r"joint_names: expected 3 joints \['joint1', "),
+    (dict(goal=JointTrajectoryPoint(positions=[1.0, 0.5])), "goal: expected 3 joints, got 2"),
+    (dict(duration=math.nan), "duration must be a finite number of seconds, got nan"),
+])
+def test_converted_requests_are_checked_by_the_core_alone(kw, match):
+    args = request_to_plan_args(_request(**kw), "qc")  # converts without complaint
+    with pytest.raises(PlanningRequestError, match=match):
+        Planner(default_arm()).request(**args)
+
+
+def test_every_error_code_is_a_service_constant_of_the_same_value():
+    """The srv's constants are ErrorCode's (those a node answers; the others are client-side)."""
+    R = PlanTrajectory.Response
+    answered = {"SUCCESS", "INVALID_REQUEST", "NO_MODEL", "BUSY", "INTERNAL_ERROR"}
+    for code in ErrorCode:
+        if code.name in answered:
+            assert getattr(R, code.name) == code.value
+        else:
+            assert not hasattr(R, code.name)
+    resp = error_to_response(ErrorCode.BUSY, "busy", R())
+    assert (resp.success, resp.error_code, resp.message) == (False, R.BUSY, "busy")
+    with pytest.raises(ValueError, match="failure code"):
+        error_to_response(ErrorCode.SUCCESS, "", R())
 
 
 def test_result_response_dict_matches_core_to_dict():
@@ -137,5 +165,6 @@ def test_result_response_dict_matches_core_to_dict():
     res = Planner(arm).plan([0, 0, 0], [1.0, 0.5, -1.0], 1.0, "qc")
     resp = result_to_response(res, PlanTrajectory.Response(), "ok")
     assert resp.success and resp.method == "qc" and resp.objective == res.objective
+    assert resp.error_code == PlanTrajectory.Response.SUCCESS and resp.fallback is False
     d = response_to_dict(resp)
     assert d == res.to_dict()

@@ -71,16 +71,18 @@ def test_round_trip_matches_core(planner, core, method, seed):
     assert resp.objective == expected.objective
     assert resp.objective_qc == expected.objective_qc
     assert list(resp.warnings) == expected.warnings
-    assert resp.candidate == expected.candidate and resp.candidate
+    assert resp.candidate == str(expected.candidate) and resp.candidate
+    assert resp.fallback == expected.fallback
+    assert resp.error_code == resp.SUCCESS
     if method != "qc":
         assert len(got.knot_times) == 5
 
 
 BAD = [
     ("wrong joint count (positions)", dict(start=[0.0, 0.0, 0.0], goal=[1.0, 0.5]),
-     "goal.positions: expected 3 values (one per joint), got 2"),
+     "goal: expected 3 joints, got 2"),
     ("wrong joint count (names)", dict(joint_names=["joint1", "joint2"]),
-     "joint_names: expected 3 joints, got 2"),
+     "joint_names: expected 3 joints ['joint1', 'joint2', 'joint3'], got 2"),
     ("wrong joint names", dict(joint_names=["shoulder", "elbow", "wrist"]),
      "joint_names: expected ['joint1', 'joint2', 'joint3'] in this order"),
     ("NaN", dict(goal=[1.0, math.nan, -1.0]),
@@ -98,9 +100,11 @@ def test_bad_request_then_good(planner, label, kw, message):
     node, client = planner
     resp = client.plan(_req(method=kw.pop("method", "qc"), **kw))
     assert resp.success is False
+    assert resp.error_code == resp.INVALID_REQUEST
     assert message in resp.message
     good = client.plan(_req(method="qc"))
     assert good.success, good.message
+    assert good.error_code == good.SUCCESS
     time.sleep(0.2)
     assert node.output.count(f"refused request: {resp.message}") == 1, node.output[-2000:]
 
@@ -126,6 +130,32 @@ def test_pso_in_flight_does_not_block_quick_requests(planner):
     # the quick ones were answered within ~0.5 s of being sent, not after the search
     assert done["bpnn"][0] < 1.0 + 0.3, done
     assert done["pso"][0] > done["bpnn"][0] + 0.2, done
+
+
+def test_pso_beyond_max_concurrent_pso_is_answered_busy(planner):
+    """Two searches in flight (max_concurrent_pso = 2): a third PSO request is refused at once
+    with BUSY, and a qc request is still planned."""
+    _, client = planner
+    answers = []
+    slow = [threading.Thread(target=lambda s=s: answers.append(client.plan(_req(method="pso",
+                                                                                  seed=s))))
+            for s in (21, 22)]
+    for t in slow:
+        t.start()
+    busy = None
+    while busy is None and any(t.is_alive() for t in slow):
+        resp = client.plan(_req(method="pso", seed=23))
+        if not resp.success:
+            busy = resp
+        else:
+            answers.append(resp)
+    quick = client.plan(_req(method="qc"))
+    for t in slow:
+        t.join(60)
+    assert busy is not None, "no request was refused while two searches ran"
+    assert busy.error_code == busy.BUSY and busy.message.startswith("busy: 2 PSO searches")
+    assert quick.success and quick.error_code == quick.SUCCESS
+    assert all(a.success and a.error_code == a.SUCCESS for a in answers)
 
 
 def test_model_for_another_arm_fails_start(tiny_model, tmp_path):
@@ -168,6 +198,7 @@ def test_no_model_starts_with_bpnn_disabled(tmp_path):
         assert "method 'bpnn' is disabled" in node.output
         resp = client.plan(_req(method="bpnn"))
         assert not resp.success and "needs a trained model" in resp.message
+        assert resp.error_code == resp.NO_MODEL
 
 
 def test_bpnn_exemplars_parameter_reaches_the_planner(tiny_model):
@@ -181,6 +212,6 @@ def test_bpnn_exemplars_parameter_reaches_the_planner(tiny_model):
         resp = client.plan(_req(method="bpnn"))
         expected = Planner(default_arm(), model=tiny_model, exemplars=0).plan(
             [0.0, 0.0, 0.0], GOAL, 1.0, "bpnn")
-        assert resp.success and resp.candidate == expected.candidate
+        assert resp.success and resp.candidate == str(expected.candidate)
         assert not resp.candidate.startswith("exemplar")
         assert resp.objective == expected.objective

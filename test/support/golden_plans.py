@@ -1,6 +1,6 @@
 """Plans recorded before the package restructuring (issue 12), and the requests that make them.
 
-``python test/golden_plans.py`` rewrites ``test/data/golden_plans.json``; the test
+``python test/support/golden_plans.py`` rewrites ``test/data/golden_plans.json``; the test
 ``test_golden_plans.py`` replans every request and compares ``PlanResult.to_dict()`` (minus the
 planning time) with the recorded values exactly: a pure move must not change one bit of a plan.
 """

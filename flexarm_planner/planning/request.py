@@ -1,0 +1,143 @@
+"""One planning request, checked once: :func:`validate_request` -> :class:`PlanRequest`.
+
+Everything downstream (the planner's candidate generation and selection, the ROS node, the
+CLI) takes the frozen :class:`PlanRequest`; nothing re-checks it, and the values derived from
+it (X0, the motion scale, the features Q) are computed here once.
+
+A state is an (n, 3) array of (theta [rad], omega [rad/s], alpha [rad/s^2]) per joint; a
+plain (n,) array of positions means the arm at rest there.
+No ROS imports.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Sequence
+
+import numpy as np
+
+from flexarm_planner.errors import PlanningRequestError
+from flexarm_planner.physics.arm import ArmParameters
+from flexarm_planner.planning.qc import motion_scale, request_features, x0_via_points
+
+__all__ = ["METHODS", "MIN_DURATION", "MAX_DURATION", "PlanRequest", "PlanningRequestError",
+           "as_state", "validate_request"]
+
+#: The planning methods a request may name.
+METHODS = ("qc", "pso", "bpnn")
+
+#: Shortest and longest motion the planner accepts, s.
+MIN_DURATION = 0.05
+MAX_DURATION = 60.0
+
+_COMPONENTS = ("position", "velocity", "acceleration")
+
+
+def as_state(value: Sequence[float] | np.ndarray, n: int, name: str) -> np.ndarray:
+    """(n,) positions (at rest) or (n, 3) (theta, omega, alpha) -> a new (n, 3) float array.
+
+    Raises PlanningRequestError naming ``name`` for non-numbers or another shape."""
+    try:
+        a = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise PlanningRequestError(f"{name}: expected numbers, got {value!r}") from None
+    if a.shape == (n,):
+        state = np.zeros((n, 3))
+        state[:, 0] = a
+        return state
+    if a.shape == (n, 3):
+        return a.copy()
+    if a.ndim == 1 or (a.ndim == 2 and a.shape[1] == 3):
+        raise PlanningRequestError(f"{name}: expected {n} joints, got {a.shape[0]}")
+    raise PlanningRequestError(
+        f"{name}: expected {n} joint positions (or {n} x (position, velocity, acceleration)), "
+        f"got shape {a.shape}")
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class PlanRequest:
+    """A checked request and the values derived from it (arrays read-only).
+
+    Attributes:
+        start, goal: (n, 3) states, finite, positions inside the joint limits.
+        duration: T, s, in [MIN_DURATION, MAX_DURATION].
+        method: one of :data:`METHODS`.
+        joint_names: the arm's joint names, in the order of the state rows.
+        seed: seed of the stochastic methods (>= 0).
+        x0: X0 (eq. 51-52), the QC quintic's states at the N via-point times, (N, n, 3).
+        scale: the motion scale of the via-point correction (N, n, 3)
+            (:func:`flexarm_planner.planning.qc.motion_scale`).
+        features: Q (eq. 46), (n, 8).
+    """
+
+    start: np.ndarray
+    goal: np.ndarray
+    duration: float
+    method: str
+    joint_names: tuple[str, ...]
+    seed: int
+    x0: np.ndarray
+    scale: np.ndarray
+    features: np.ndarray
+
+    @property
+    def n_via(self) -> int:
+        """N, the via-points per joint of X0."""
+        return int(self.x0.shape[0])
+
+
+def validate_request(arm: ArmParameters, start, goal, duration, method: str,
+                     joint_names: Sequence[str] | None = None, *, seed: int = 0,
+                     n_via: int = 3) -> PlanRequest:
+    """Check a planning request for ``arm``; return it as a :class:`PlanRequest` with X0,
+    the motion scale and Q for ``n_via`` via-points.
+
+    ``start``/``goal``: (n,) positions at rest or (n, 3) states; ``duration`` s; empty or
+    None ``joint_names`` mean the arm's order.  Checked in this order: method, joint names,
+    start, goal, duration, seed.  Raises PlanningRequestError with one precise message per
+    failure."""
+    n = arm.n
+    if method not in METHODS:
+        raise PlanningRequestError(f"method {method!r} is unknown; choose one of {', '.join(METHODS)}")
+    if joint_names is not None and len(joint_names) > 0:
+        names = list(joint_names)
+        if len(names) != n:
+            raise PlanningRequestError(f"joint_names: expected {n} joints {list(arm.joint_names)}, "
+                                       f"got {len(names)} {names}")
+        if names != list(arm.joint_names):
+            raise PlanningRequestError(f"joint_names: expected {list(arm.joint_names)} in this "
+                                       f"order, got {names}")
+    s = as_state(start, n, "start")
+    g = as_state(goal, n, "goal")
+    for name, st in (("start", s), ("goal", g)):
+        if not np.all(np.isfinite(st)):
+            j, c = (int(x[0]) for x in np.nonzero(~np.isfinite(st)))
+            raise PlanningRequestError(f"{name} {_COMPONENTS[c]} of joint {j + 1} "
+                                       f"({arm.joint_names[j]}) is not a finite number: {st[j, c]}")
+        out = (st[:, 0] < arm.lower) | (st[:, 0] > arm.upper)
+        if out.any():
+            j = int(np.argmax(out))
+            raise PlanningRequestError(
+                f"{name} position of joint {j + 1} ({arm.joint_names[j]}) = {st[j, 0]:.6g} rad is "
+                f"outside the joint limits [{arm.lower[j]:.6g}, {arm.upper[j]:.6g}]")
+    try:
+        T = float(duration)
+    except (TypeError, ValueError):
+        raise PlanningRequestError(f"duration: expected a number of seconds, got {duration!r}") from None
+    if not math.isfinite(T):
+        raise PlanningRequestError(f"duration must be a finite number of seconds, got {duration}")
+    if T <= 0:
+        raise PlanningRequestError(f"duration must be positive, got {T:g} s")
+    if not MIN_DURATION <= T <= MAX_DURATION:
+        raise PlanningRequestError(f"duration {T:g} s is outside [{MIN_DURATION:g}, "
+                                   f"{MAX_DURATION:g}] s")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise PlanningRequestError(f"seed must be a non-negative integer, got {seed!r}")
+    x0 = x0_via_points(s, g, T, n_via)
+    scale = motion_scale(s, g, T, n_via)
+    features = request_features(s, g, T)
+    for a in (s, g, x0, scale, features):
+        a.setflags(write=False)
+    return PlanRequest(start=s, goal=g, duration=T, method=method,
+                       joint_names=tuple(arm.joint_names), seed=int(seed), x0=x0, scale=scale,
+                       features=features)
