@@ -26,7 +26,7 @@ from flexarm_planner.planning.bpnn import BpnnModel  # noqa: E402
 from flexarm_planner.evaluation.protocol import evaluation_goals  # noqa: E402
 from flexarm_planner.planning.request import validate_request  # noqa: E402
 from flexarm_planner.resources import default_model_path  # noqa: E402
-from flexarm_planner.planning.pso import limit_violation  # noqa: E402
+from flexarm_planner.physics.trajectory import limit_violation  # noqa: E402
 from flexarm_planner.planning.qc import via_point_coefficients  # noqa: E402
 from flexarm_planner.physics.vibration import objective_batch  # noqa: E402
 from flexarm_planner.physics.coupled import coupled_objective_batch  # noqa: E402

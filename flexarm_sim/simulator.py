@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from flexarm_planner.physics.arm import ArmParameters
-from flexarm_planner.physics.coupled import rk4_run
+from flexarm_planner.physics.kernels import rk4_advance
 from flexarm_planner.physics.trajectory import Trajectory
 
 __all__ = ["CoupledSimulator"]
@@ -50,8 +50,6 @@ class CoupledSimulator:
         self.trajectory = _hold(p0)
         self.start_time = 0.0
         self._arrays = arm.arrays()
-        self._empty1 = np.empty(0)
-        self._empty2 = np.empty((0, arm.n))
 
     def set_trajectory(self, trajectory: Trajectory, start_time: float | None = None) -> None:
         """Execute ``trajectory`` from ``start_time`` (default: now)."""
@@ -73,9 +71,7 @@ class CoupledSimulator:
         """Advance by ``steps`` fixed steps."""
         if steps <= 0:
             return
-        l, m, lg, k = self._arrays
         tr = self.trajectory
-        rk4_run(tr.knot_times, tr.coefficients, self.t - self.start_time, self.dt, int(steps),
-                 self.phi, self.phi_rate, l, m, lg, k,
-                 self._empty1, self._empty2, self._empty2, self._empty2, self._empty2, 0)
+        rk4_advance(tr.knot_times, tr.coefficients, self.t - self.start_time, self.dt,
+                    int(steps), self.phi, self.phi_rate, self._arrays)
         self.t += steps * self.dt

@@ -21,13 +21,14 @@ import hashlib
 import json
 import math
 from pathlib import Path
-from typing import Any, Callable, Mapping, Sequence
+from typing import Any, Callable, Mapping, NamedTuple, Sequence
 
 import numpy as np
 
 from flexarm_planner.errors import ConfigurationError
 
 __all__ = [
+    "ArmArrays",
     "ArmParameterError",
     "ArmParameters",
     "STIFFNESS_FORMULAS",
@@ -39,6 +40,23 @@ __all__ = [
 
 class ArmParameterError(ConfigurationError):
     """Raised for an invalid arm parameter; the message names the field."""
+
+
+class ArmArrays(NamedTuple):
+    """The arm as the compiled kernels take it (:mod:`flexarm_planner.physics.kernels`): one
+    argument, read-only contiguous float64 arrays, each (n,)."""
+
+    #: link lengths l_i, m
+    l: np.ndarray
+    #: link masses m_i, kg
+    m: np.ndarray
+    #: joint-to-centroid distances l_ig, m
+    lg: np.ndarray
+    #: joint stiffnesses k_i, N m/rad
+    k: np.ndarray
+    #: joint limits, rad
+    lower: np.ndarray
+    upper: np.ndarray
 
 
 def _cantilever(E: float, I: np.ndarray, l: np.ndarray) -> np.ndarray:
@@ -164,12 +182,13 @@ class ArmParameters:
         return _read_only(self.joint_upper_limits)
 
     @functools.cached_property
-    def _kernel_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        return (_read_only(self.lengths), _read_only(self.masses), _read_only(self.centroids),
-                self.stiffness)
+    def _kernel_arrays(self) -> ArmArrays:
+        return ArmArrays(_read_only(self.lengths), _read_only(self.masses),
+                         _read_only(self.centroids), self.stiffness, self.lower, self.upper)
 
-    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """(lengths, masses, centroids, stiffness) as contiguous float64 arrays for the kernels."""
+    def arrays(self) -> ArmArrays:
+        """The arm's arrays for the compiled kernels (lengths, masses, centroids, stiffness,
+        joint limits), computed once."""
         return self._kernel_arrays
 
     def to_dict(self) -> dict[str, Any]:

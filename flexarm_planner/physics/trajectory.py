@@ -9,6 +9,9 @@ Shapes: ``knot_times`` (K+1,), ``knots`` (..., K+1, n, 3) with the last axis
 (theta, omega, alpha), quintic coefficients (..., K, n, 6) in local time
 tau = t - t_k, p(tau) = sum_j c_j tau^j.
 
+The joint-limit check of a trajectory (:func:`limit_violation`) samples every segment at
+:data:`LIMIT_CHECK_SAMPLES` points.
+
 The JSON document mirrors ``trajectory_msgs/JointTrajectory``::
 
     {"joint_names": [...],
@@ -23,15 +26,19 @@ import json
 from typing import Any, Mapping, Sequence
 
 import numpy as np
-from numba import njit
+
+from flexarm_planner.physics.arm import ArmParameters
+from flexarm_planner.physics.kernels import excursion_kernel, quintic_kernel, sample_kernel
 
 __all__ = [
     "quintic_coefficients",
     "Trajectory",
     "via_point_times",
     "sample_states",
-    "segment_state",
-    "trajectory_state",
+    "rest_state",
+    "LIMIT_CHECK_SAMPLES",
+    "limit_check_times",
+    "limit_violation",
 ]
 
 
@@ -50,77 +57,8 @@ def quintic_coefficients(knot_times: np.ndarray, knots: np.ndarray) -> np.ndarra
     K1, n = knots.shape[-3], knots.shape[-2]
     flat = np.ascontiguousarray(knots.reshape((-1, K1, n, 3)))
     out = np.empty((flat.shape[0], K1 - 1, n, 6))
-    _quintic_kernel(h, flat, out)  # compiled: this runs several times per online request
+    quintic_kernel(h, flat, out)  # compiled: this runs several times per online request
     return out.reshape(lead + (K1 - 1, n, 6))
-
-
-@njit(cache=True, nogil=True)
-def _quintic_kernel(h, knots, out):
-    """out[b, k, j] = coefficients of the quintic from knots[b, k, j] to knots[b, k + 1, j]
-    over the time h[k] (eq. 49-50 solved in closed form)."""
-    for b in range(knots.shape[0]):
-        for k in range(h.shape[0]):
-            hk = h[k]
-            for j in range(knots.shape[2]):
-                p0, v0, a0 = knots[b, k, j, 0], knots[b, k, j, 1], knots[b, k, j, 2]
-                p1, v1, a1 = knots[b, k + 1, j, 0], knots[b, k + 1, j, 1], knots[b, k + 1, j, 2]
-                dp = p1 - p0
-                c = out[b, k, j]
-                c[0] = p0
-                c[1] = v0
-                c[2] = 0.5 * a0
-                c[3] = (20 * dp - (8 * v1 + 12 * v0) * hk - (3 * a0 - a1) * hk**2) / (2 * hk**3)
-                c[4] = (-30 * dp + (14 * v1 + 16 * v0) * hk + (3 * a0 - 2 * a1) * hk**2) / (2 * hk**4)
-                c[5] = (12 * dp - 6 * (v1 + v0) * hk - (a0 - a1) * hk**2) / (2 * hk**5)
-
-
-@njit(cache=True, nogil=True, inline="always")
-def segment_state(c, tau):
-    """Position, velocity, acceleration of one quintic with coefficients c (6,) at local time tau."""
-    p = c[0] + tau * (c[1] + tau * (c[2] + tau * (c[3] + tau * (c[4] + tau * c[5]))))
-    v = c[1] + tau * (2 * c[2] + tau * (3 * c[3] + tau * (4 * c[4] + tau * 5 * c[5])))
-    a = 2 * c[2] + tau * (6 * c[3] + tau * (12 * c[4] + tau * 20 * c[5]))
-    return p, v, a
-
-
-@njit(cache=True, nogil=True)
-def trajectory_state(knot_times, coeffs, t, pos, vel, acc):
-    """Commanded state at time t, written into pos, vel, acc (n,).
-
-    coeffs (K, n, 6).  Before the first knot the start state is held; after the
-    last knot the final position is held at rest (the motion is over)."""
-    K = coeffs.shape[0]
-    n = coeffs.shape[1]
-    if t <= knot_times[0]:
-        for j in range(n):
-            p, v, a = segment_state(coeffs[0, j], 0.0)
-            pos[j] = p
-            vel[j] = v
-            acc[j] = a
-        return
-    if t >= knot_times[K]:
-        h = knot_times[K] - knot_times[K - 1]
-        for j in range(n):
-            p, v, a = segment_state(coeffs[K - 1, j], h)
-            pos[j] = p
-            vel[j] = 0.0
-            acc[j] = 0.0
-        return
-    s = 0
-    while s < K - 1 and t >= knot_times[s + 1]:
-        s += 1
-    tau = t - knot_times[s]
-    for j in range(n):
-        p, v, a = segment_state(coeffs[s, j], tau)
-        pos[j] = p
-        vel[j] = v
-        acc[j] = a
-
-
-@njit(cache=True, nogil=True)
-def _sample(knot_times, coeffs, times, pos, vel, acc):
-    for i in range(times.shape[0]):
-        trajectory_state(knot_times, coeffs, times[i], pos[i], vel[i], acc[i])
 
 
 def sample_states(knot_times: np.ndarray, coefficients: np.ndarray, t: float | np.ndarray
@@ -132,9 +70,33 @@ def sample_states(knot_times: np.ndarray, coefficients: np.ndarray, t: float | n
     flat = np.ascontiguousarray(t_arr.reshape(-1))
     n = coefficients.shape[1]
     pos, vel, acc = (np.empty((flat.size, n)) for _ in range(3))
-    _sample(knot_times, coefficients, flat, pos, vel, acc)
+    sample_kernel(knot_times, coefficients, flat, pos, vel, acc)
     shape = t_arr.shape + (n,)
     return pos.reshape(shape), vel.reshape(shape), acc.reshape(shape)
+
+
+#: Points per segment at which :func:`limit_violation` checks the joint limits.
+LIMIT_CHECK_SAMPLES = 16
+
+
+def limit_check_times(duration: float, n_segments: int,
+                      samples: int = LIMIT_CHECK_SAMPLES) -> np.ndarray:
+    """The local times (samples,), s, at which each of the ``n_segments`` equal segments of a
+    ``duration`` s trajectory is checked: both ends included, equally spaced."""
+    return np.linspace(0.0, duration / n_segments, samples)
+
+
+def limit_violation(arm: ArmParameters, coeffs: np.ndarray, duration: float,
+                    samples: int = LIMIT_CHECK_SAMPLES) -> np.ndarray:
+    """Largest excursion beyond the joint limits, rad (0 if none), of each trajectory
+    (..., K, n, 6) of K equal segments over ``duration`` s, checked at ``samples`` points per
+    segment (:func:`limit_check_times`); shape (...)."""
+    coeffs = np.asarray(coeffs, dtype=float)
+    K, n = coeffs.shape[-3], coeffs.shape[-2]
+    flat = np.ascontiguousarray(coeffs.reshape((-1, K, n, 6)))
+    out = np.empty(flat.shape[0])
+    excursion_kernel(flat, limit_check_times(duration, K, samples), arm.arrays(), out)
+    return out.reshape(coeffs.shape[:-3])
 
 
 def via_point_times(t0: float, tf: float, n_via: int = 3) -> np.ndarray:

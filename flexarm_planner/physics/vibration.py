@@ -9,7 +9,9 @@ with delta = phi - theta and delta(t0) = delta'(t0) = 0.  Three solvers:
 * :func:`objective_batch` / :func:`paper_response`: the fast stepper.  Exact
   solution of each step with the mass frozen at the step's mean of the end
   values and the forcing linear over the step; one compiled loop over a whole
-  swarm (used by PSO, the trainer and the planner).
+  swarm (used by PSO, the trainer and the planner; kernels
+  :func:`~flexarm_planner.physics.kernels.paper_objective_kernel` and
+  :func:`~flexarm_planner.physics.kernels.paper_record_kernel`).
 * :func:`theorem2_response`: the paper's Theorem 2 (eq. 29-42): mass frozen at
   the step start, forcing replaced by a degree-5 polynomial over the step
   (interpolating fit), closed-form particular solution.
@@ -26,14 +28,13 @@ No ROS imports.
 from __future__ import annotations
 
 import dataclasses
-import math
 
 import numpy as np
-from numba import njit
 
 from flexarm_planner.physics.arm import ArmParameters
-from flexarm_planner.physics.dynamics import end_effector, inverse_dynamics, mass_matrix, rigid_kernel
-from flexarm_planner.physics.trajectory import Trajectory, trajectory_state
+from flexarm_planner.physics.dynamics import end_effector, inverse_dynamics, mass_matrix
+from flexarm_planner.physics.kernels import paper_objective_kernel, paper_record_kernel
+from flexarm_planner.physics.trajectory import Trajectory
 
 __all__ = [
     "VibrationResponse",
@@ -149,87 +150,6 @@ class VibrationResponse:
 
 # ---------------------------------------------------------------------------- fast stepper
 
-@njit(cache=True, nogil=True, inline="always")
-def _exact_step(d, v, mass, k, f0, f1, h):
-    """Exact solution over one step of mass d'' + k d = -f, f linear from f0 to f1."""
-    w = math.sqrt(k / mass)
-    slope = (f1 - f0) / h
-    u0 = d + f0 / k
-    du0 = v + slope / k
-    c = math.cos(w * h)
-    s = math.sin(w * h)
-    d_new = u0 * c + du0 / w * s - f1 / k
-    v_new = -u0 * w * s + du0 * c - slope / k
-    return d_new, v_new
-
-
-@njit(cache=True, nogil=True)
-def _paper_kernel(knot_times, coeffs, t0, h, steps, l, m, lg, k, J, record,
-                  hist_t, hist_theta, hist_omega, hist_d, hist_v):
-    """Step the paper's model for B trajectories; coeffs (B, K, n, 6).
-
-    J (B,) receives the objective over the first ``steps_motion`` = steps steps
-    (the whole motion).  When ``record`` the histories of trajectory 0..B-1
-    are written (hist_* with S+1 rows)."""
-    B = coeffs.shape[0]
-    n = coeffs.shape[2]
-    pos = np.empty(n)
-    vel = np.empty(n)
-    acc = np.empty(n)
-    M = np.empty((n, n))
-    tau = np.empty(n)
-    Mprev = np.empty(n)
-    fprev = np.empty(n)
-    d = np.empty(n)
-    v = np.empty(n)
-    work = np.empty((6, n))
-    T = steps * h
-    for b in range(B):
-        trajectory_state(knot_times, coeffs[b], t0, pos, vel, acc)
-        rigid_kernel(pos, vel, acc, l, m, lg, M, tau, work)
-        V = 0.0
-        for i in range(n):
-            d[i] = 0.0
-            v[i] = 0.0
-            Mprev[i] = M[i, i]
-            fprev[i] = tau[i]
-        if record:
-            hist_t[b, 0] = t0
-            for i in range(n):
-                hist_theta[b, 0, i] = pos[i]
-                hist_omega[b, 0, i] = vel[i]
-                hist_d[b, 0, i] = 0.0
-                hist_v[b, 0, i] = 0.0
-        integral = 0.0
-        for s in range(steps):
-            t = t0 + (s + 1) * h
-            trajectory_state(knot_times, coeffs[b], t, pos, vel, acc)
-            rigid_kernel(pos, vel, acc, l, m, lg, M, tau, work)
-            Vnew = 0.0
-            for i in range(n):
-                mass = 0.5 * (Mprev[i] + M[i, i])  # midpoint freeze: second order in h
-                dn, vn = _exact_step(d[i], v[i], mass, k[i], fprev[i], tau[i], h)
-                d[i] = dn
-                v[i] = vn
-                Mprev[i] = M[i, i]
-                fprev[i] = tau[i]
-                Vnew += 0.5 * k[i] * dn * dn + 0.5 * M[i, i] * vn * vn
-            integral += 0.5 * h * (V + Vnew)
-            V = Vnew
-            if record:
-                hist_t[b, s + 1] = t
-                for i in range(n):
-                    hist_theta[b, s + 1, i] = pos[i]
-                    hist_omega[b, s + 1, i] = vel[i]
-                    hist_d[b, s + 1, i] = d[i]
-                    hist_v[b, s + 1, i] = v[i]
-        J[b] = V + integral / T
-
-
-_EMPTY3 = np.empty((1, 1, 1))
-_EMPTY2 = np.empty((1, 1))
-
-
 def objective_batch(arm: ArmParameters, knot_times: np.ndarray, coeffs: np.ndarray,
                     dt: float = 1e-3) -> np.ndarray:
     """J of the paper's model for a batch of trajectories sharing ``knot_times``.
@@ -242,9 +162,7 @@ def objective_batch(arm: ArmParameters, knot_times: np.ndarray, coeffs: np.ndarr
         J, shape (B,).
     """
     knot_times, coeffs, h, steps, J = batch_arguments(knot_times, coeffs, dt)
-    l, m, lg, k = arm.arrays()
-    _paper_kernel(knot_times, coeffs, knot_times[0], h, steps, l, m, lg, k, J,
-                  False, _EMPTY2, _EMPTY3, _EMPTY3, _EMPTY3, _EMPTY3)
+    paper_objective_kernel(knot_times, coeffs, knot_times[0], h, steps, arm.arrays(), J)
     return J
 
 
@@ -270,15 +188,12 @@ def paper_response(arm: ArmParameters, trajectory: Trajectory, dt: float = 1e-3,
     h = duration / steps
     total = steps + int(round(t_after / h))
     knot_times = trajectory.knot_times
-    coeffs = trajectory.coefficients[None]
     n = trajectory.n_joints
-    J = np.empty(1)
-    ht = np.empty((1, total + 1))
-    hth, hom, hd, hv = (np.empty((1, total + 1, n)) for _ in range(4))
-    l, m, lg, k = arm.arrays()
-    _paper_kernel(knot_times, coeffs, knot_times[0], h, total, l, m, lg, k, J, True,
-                  ht, hth, hom, hd, hv)
-    return VibrationResponse.from_states("paper", arm, ht[0], hth[0], hom[0], hd[0], hv[0],
+    ht = np.empty(total + 1)
+    hth, hom, hd, hv = (np.empty((total + 1, n)) for _ in range(4))
+    paper_record_kernel(knot_times, trajectory.coefficients, knot_times[0], h, total,
+                        arm.arrays(), ht, hth, hom, hd, hv)
+    return VibrationResponse.from_states("paper", arm, ht, hth, hom, hd, hv,
                                          t_end=knot_times[-1])
 
 

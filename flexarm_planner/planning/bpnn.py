@@ -41,8 +41,8 @@ from numba import njit
 from flexarm_planner.errors import ConfigurationError
 from flexarm_planner.physics.arm import ArmParameters
 from flexarm_planner.physics.coupled import coupled_objective_batch
+from flexarm_planner.physics.trajectory import limit_violation
 from flexarm_planner.physics.vibration import objective_batch
-from flexarm_planner.planning.pso import limit_violation
 from flexarm_planner.planning.qc import (motion_scale, request_features, via_point_coefficients,
                                          x0_via_points)
 

@@ -31,14 +31,14 @@ from pathlib import Path
 from typing import Sequence
 
 import numpy as np
-from numba import njit
 
 from flexarm_planner.errors import NoModelError
 from flexarm_planner.physics.arm import ArmParameters
-from flexarm_planner.physics.trajectory import Trajectory, _quintic_kernel, via_point_times
-from flexarm_planner.physics.vibration import _EMPTY2, _EMPTY3, _paper_kernel, n_steps
+from flexarm_planner.physics.kernels import score_kernel
+from flexarm_planner.physics.trajectory import Trajectory, limit_check_times, via_point_times
+from flexarm_planner.physics.vibration import n_steps
 from flexarm_planner.planning.bpnn import BpnnModel
-from flexarm_planner.planning.pso import LIMIT_CHECK_SAMPLES, PsoSettings, _excursion_kernel, pso_search
+from flexarm_planner.planning.pso import PsoSettings, pso_search
 from flexarm_planner.planning.qc import qc_trajectory
 from flexarm_planner.planning.request import PlanRequest, validate_request
 
@@ -181,33 +181,10 @@ def _duration_constants(duration: float, n_via: int, dt: float
     ``via_point_times``, ``batch_arguments`` and ``limit_violation`` use."""
     times = np.ascontiguousarray(via_point_times(0.0, duration, n_via))
     steps = n_steps(times[-1] - times[0], dt)
-    tau = np.linspace(0.0, duration / (n_via + 1), LIMIT_CHECK_SAMPLES)
+    tau = limit_check_times(duration, n_via + 1)
     for a in (times, tau):
         a.setflags(write=False)
     return times, (times[-1] - times[0]) / steps, steps, tau
-
-
-@njit(cache=True, nogil=True)
-def _score_kernel(start, goal, x0, via_sets, times, h, steps, l, m, lg, k, tau, lower, upper,
-                  J, excursion, knots, coeffs, empty2, empty3):
-    """J (C+1,) of X0 and of the C via-point sets (C, N, n, 3) between start and goal (n, 3),
-    and the joint-limit excursion (C,) of each set: knots (C+1, N+2, n, 3), quintic
-    coefficients (C+1, N+1, n, 6; eq. 49-50), the paper's model (eq. 53) and the limit check
-    in one compiled call."""
-    C, N = via_sets.shape[0], x0.shape[0]
-    for b in range(C + 1):
-        knots[b, 0] = start
-        knots[b, N + 1] = goal
-        for v in range(N):
-            knots[b, v + 1] = x0[v] if b == 0 else via_sets[b - 1, v]
-    seg = np.empty(N + 1)
-    for s in range(N + 1):
-        seg[s] = times[s + 1] - times[s]  # np.diff(times), as Trajectory computes it
-    _quintic_kernel(seg, knots, coeffs)
-    _paper_kernel(times, coeffs, times[0], h, steps, l, m, lg, k, J, False,
-                  empty2, empty3, empty3, empty3, empty3)
-    if C > 0:
-        _excursion_kernel(coeffs[1:], tau, lower, upper, excursion)
 
 
 class Planner:
@@ -254,7 +231,7 @@ class Planner:
         whether each set stays inside the joint limits, (C,); and the knots (C+1, N+2, n, 3)
         and quintic coefficients (C+1, N+1, n, 6) of the C+1 trajectories.
 
-        One compiled call (:func:`_score_kernel`) doing what ``via_point_coefficients``,
+        One compiled call (:func:`~flexarm_planner.physics.kernels.score_kernel`) doing what ``via_point_coefficients``,
         ``objective_batch`` and ``limit_violation`` do, bit for bit: an online plan is a
         handful of such small steps, and right after other work (a simulation) every
         separate numpy call costs several times its warm time."""
@@ -263,9 +240,8 @@ class Planner:
         C, (N, n) = len(via_sets), x0.shape[:2]
         J, excursion = np.empty(C + 1), np.empty(C)
         knots, coeffs = np.empty((C + 1, N + 2, n, 3)), np.empty((C + 1, N + 1, n, 6))
-        _score_kernel(req.start, req.goal, x0, np.ascontiguousarray(via_sets, dtype=float), times, h,
-                      steps, *self.arm.arrays(), tau, self.arm.lower, self.arm.upper, J,
-                      excursion, knots, coeffs, _EMPTY2, _EMPTY3)
+        score_kernel(req.start, req.goal, x0, np.ascontiguousarray(via_sets, dtype=float), times,
+                     h, steps, tau, self.arm.arrays(), J, excursion, knots, coeffs)
         return J, excursion == 0.0, knots, coeffs
 
     def request(self, start, goal, duration: float = 1.0, method: str = "bpnn", seed: int = 0,

@@ -18,12 +18,12 @@ import time
 from typing import Callable
 
 import numpy as np
-from numba import njit
 
 from flexarm_planner.physics.arm import ArmParameters
 from flexarm_planner.physics.coupled import coupled_objective_batch
-from flexarm_planner.planning.qc import via_point_coefficients, x0_via_points
+from flexarm_planner.physics.trajectory import limit_violation
 from flexarm_planner.physics.vibration import objective_batch
+from flexarm_planner.planning.qc import via_point_coefficients, x0_via_points
 
 __all__ = ["PsoSettings", "PsoResult", "pso_search", "search_box"]
 
@@ -269,38 +269,6 @@ def pso_search(arm: ArmParameters, start: np.ndarray, goal: np.ndarray, duration
                      history=np.asarray(history), evaluations=evaluations,
                      wall_time=time.perf_counter() - t_start, objective_swarm=swarm_f,
                      objective_coupled=Jc, objective_coupled_qc=Jc_qc)
-
-
-#: Points per segment at which :func:`limit_violation` checks the joint limits.
-LIMIT_CHECK_SAMPLES = 16
-
-
-def limit_violation(arm: ArmParameters, coeffs: np.ndarray, duration: float,
-                    samples: int = LIMIT_CHECK_SAMPLES) -> np.ndarray:
-    """Largest excursion beyond the joint limits (rad, 0 if none) of each trajectory
-    (B, K, n, 6), checked at ``samples`` points per segment (both ends included, equally
-    spaced in each segment's duration / K), shape (B,)."""
-    coeffs = np.asarray(coeffs, dtype=float)
-    K, n = coeffs.shape[-3], coeffs.shape[-2]
-    flat = np.ascontiguousarray(coeffs.reshape((-1, K, n, 6)))
-    out = np.empty(flat.shape[0])
-    _excursion_kernel(flat, np.linspace(0.0, duration / K, samples), arm.lower, arm.upper, out)
-    return out.reshape(coeffs.shape[:-3])
-
-
-@njit(cache=True, nogil=True)
-def _excursion_kernel(coeffs, tau, lower, upper, out):
-    """out[b] = max(0, largest position excursion beyond [lower, upper] of trajectory b at
-    the local times tau of every segment); compiled: it runs on every swarm and request."""
-    for b in range(coeffs.shape[0]):
-        worst = 0.0
-        for k in range(coeffs.shape[1]):
-            for j in range(coeffs.shape[2]):
-                c = coeffs[b, k, j]
-                for t in tau:
-                    p = c[0] + t * (c[1] + t * (c[2] + t * (c[3] + t * (c[4] + t * c[5]))))
-                    worst = max(worst, p - upper[j], lower[j] - p)
-        out[b] = worst
 
 
 def _feasible_towards(excursion: Callable[[np.ndarray], np.ndarray], x0: np.ndarray,

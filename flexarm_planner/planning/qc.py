@@ -11,10 +11,9 @@ from __future__ import annotations
 from typing import Sequence
 
 import numpy as np
-from numba import njit
 
-from flexarm_planner.physics.trajectory import (Trajectory, _quintic_kernel, quintic_coefficients, segment_state,
-                         via_point_times)
+from flexarm_planner.physics.kernels import x0_kernel
+from flexarm_planner.physics.trajectory import Trajectory, quintic_coefficients, via_point_times
 
 __all__ = ["qc_trajectory", "x0_via_points", "via_point_trajectory", "via_point_coefficients",
            "request_features", "motion_scale"]
@@ -34,27 +33,8 @@ def x0_via_points(start: np.ndarray, goal: np.ndarray, duration: float,
     # via_point_times would give, bit for bit, without building a validated Trajectory)
     start = np.ascontiguousarray(start, dtype=float)
     out = np.empty((int(n_via),) + start.shape)
-    _x0_kernel(start, np.ascontiguousarray(goal, dtype=float), float(duration), out)
+    x0_kernel(start, np.ascontiguousarray(goal, dtype=float), float(duration), out)
     return out
-
-
-@njit(cache=True, nogil=True)
-def _x0_kernel(start, goal, duration, out):
-    N, n = out.shape[0], out.shape[1]
-    knots = np.empty((1, 2, n, 3))
-    knots[0, 0] = start
-    knots[0, 1] = goal
-    h = np.empty(1)
-    h[0] = duration
-    c = np.empty((1, 1, n, 6))
-    _quintic_kernel(h, knots, c)
-    for v in range(N):
-        tau = duration * (v + 1) / (N + 1)  # via_point_times, in the same order of operations
-        for j in range(n):
-            p, vel, acc = segment_state(c[0, 0, j], tau)
-            out[v, j, 0] = p
-            out[v, j, 1] = vel
-            out[v, j, 2] = acc
 
 
 def _knots(start, goal, via_points) -> np.ndarray:

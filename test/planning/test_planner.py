@@ -12,10 +12,10 @@ from flexarm_planner.planning.bpnn import BpnnModel, ModelFileError, network_inp
 from flexarm_planner.errors import ErrorCode, NoModelError, PlanningRequestError, error_code
 from flexarm_planner.planning.planner import Candidate, CandidateSource, Planner
 from flexarm_planner.planning.request import PlanRequest, validate_request
-from flexarm_planner.planning.pso import PsoSettings, limit_violation, pso_search
+from flexarm_planner.planning.pso import PsoSettings, pso_search
 from flexarm_planner.planning.qc import (qc_trajectory, via_point_coefficients, via_point_trajectory,
                                 x0_via_points)
-from flexarm_planner.physics.trajectory import Trajectory, rest_state
+from flexarm_planner.physics.trajectory import Trajectory, limit_violation, rest_state
 from flexarm_planner.physics.vibration import objective_batch, paper_response
 
 ARM = default_arm()

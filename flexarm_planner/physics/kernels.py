@@ -1,0 +1,517 @@
+"""The compiled kernels of the physics and the planner's scoring, in one place.
+
+Every loop that runs per time step, per swarm particle or per online request is here, compiled
+with numba (``cache=True``: compiled once per machine, then loaded; ``nogil``: callable from
+threads in parallel).  The numpy-facing API around them lives in :mod:`.trajectory`,
+:mod:`.dynamics`, :mod:`.vibration` and :mod:`.coupled`; this module is public inside the
+package, and its signatures are the contract:
+
+* arrays are float64 and C-contiguous; outputs are written in place into arrays the caller
+  allocates (the shapes are in each docstring); nothing is returned unless stated;
+* the arm is one :class:`ArmArrays` (``ArmParameters.arrays()``), a NamedTuple that numba
+  passes as one argument;
+* shapes: n joints, K segments (K + 1 knots), B trajectories, S steps; quintic coefficients
+  (..., K, n, 6) in local time tau = t - t_k, p(tau) = sum_j c_j tau^j (paper eq. 49-50);
+  states (theta, omega, alpha) in rad, rad/s, rad/s^2; times in s.
+
+No ROS imports; imports nothing of the project but :class:`ArmArrays`.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from flexarm_planner.physics.arm import ArmArrays
+
+__all__ = [
+    "quintic_kernel", "segment_state", "trajectory_state", "sample_kernel", "x0_kernel",
+    "excursion_kernel",
+    "rigid_kernel", "rigid_batch_kernel", "joint_positions_kernel", "positions_batch_kernel",
+    "exact_step", "paper_objective_kernel", "paper_record_kernel",
+    "coupled_acceleration", "rk4_step", "rk4_advance", "rk4_record", "coupled_objective_kernel",
+    "score_kernel",
+]
+
+
+# ---------------------------------------------------------------------------- quintics
+
+@njit(cache=True, nogil=True)
+def quintic_kernel(h, knots, out):
+    """Quintics joining consecutive knots (eq. 49-50 solved in closed form).
+
+    h (K,) segment durations; knots (B, K+1, n, 3); out (B, K, n, 6): out[b, k, j] are the
+    coefficients of the quintic from knots[b, k, j] to knots[b, k + 1, j] over h[k]."""
+    for b in range(knots.shape[0]):
+        for k in range(h.shape[0]):
+            hk = h[k]
+            for j in range(knots.shape[2]):
+                p0, v0, a0 = knots[b, k, j, 0], knots[b, k, j, 1], knots[b, k, j, 2]
+                p1, v1, a1 = knots[b, k + 1, j, 0], knots[b, k + 1, j, 1], knots[b, k + 1, j, 2]
+                dp = p1 - p0
+                c = out[b, k, j]
+                c[0] = p0
+                c[1] = v0
+                c[2] = 0.5 * a0
+                c[3] = (20 * dp - (8 * v1 + 12 * v0) * hk - (3 * a0 - a1) * hk**2) / (2 * hk**3)
+                c[4] = (-30 * dp + (14 * v1 + 16 * v0) * hk + (3 * a0 - 2 * a1) * hk**2) / (2 * hk**4)
+                c[5] = (12 * dp - 6 * (v1 + v0) * hk - (a0 - a1) * hk**2) / (2 * hk**5)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def segment_state(c, tau):
+    """(position, velocity, acceleration) of one quintic c (6,) at local time tau."""
+    p = c[0] + tau * (c[1] + tau * (c[2] + tau * (c[3] + tau * (c[4] + tau * c[5]))))
+    v = c[1] + tau * (2 * c[2] + tau * (3 * c[3] + tau * (4 * c[4] + tau * 5 * c[5])))
+    a = 2 * c[2] + tau * (6 * c[3] + tau * (12 * c[4] + tau * 20 * c[5]))
+    return p, v, a
+
+
+@njit(cache=True, nogil=True)
+def trajectory_state(knot_times, coeffs, t, pos, vel, acc):
+    """Commanded state at time t of the piecewise quintic knot_times (K+1,), coeffs (K, n, 6),
+    written into pos, vel, acc (n,).  Before the first knot the start state is held; after
+    the last the final position at rest (the motion is over)."""
+    K = coeffs.shape[0]
+    n = coeffs.shape[1]
+    if t <= knot_times[0]:
+        for j in range(n):
+            p, v, a = segment_state(coeffs[0, j], 0.0)
+            pos[j] = p
+            vel[j] = v
+            acc[j] = a
+        return
+    if t >= knot_times[K]:
+        h = knot_times[K] - knot_times[K - 1]
+        for j in range(n):
+            p, v, a = segment_state(coeffs[K - 1, j], h)
+            pos[j] = p
+            vel[j] = 0.0
+            acc[j] = 0.0
+        return
+    s = 0
+    while s < K - 1 and t >= knot_times[s + 1]:
+        s += 1
+    tau = t - knot_times[s]
+    for j in range(n):
+        p, v, a = segment_state(coeffs[s, j], tau)
+        pos[j] = p
+        vel[j] = v
+        acc[j] = a
+
+
+@njit(cache=True, nogil=True)
+def sample_kernel(knot_times, coeffs, times, pos, vel, acc):
+    """:func:`trajectory_state` at each of the times (S,): rows of pos, vel, acc (S, n)."""
+    for i in range(times.shape[0]):
+        trajectory_state(knot_times, coeffs, times[i], pos[i], vel[i], acc[i])
+
+
+@njit(cache=True, nogil=True)
+def x0_kernel(start, goal, duration, out):
+    """X0 (eq. 51-52): the state of the quintic from start to goal (n, 3) over ``duration``
+    at the N via-point times duration * (v + 1) / (N + 1), into out (N, n, 3)."""
+    N, n = out.shape[0], out.shape[1]
+    knots = np.empty((1, 2, n, 3))
+    knots[0, 0] = start
+    knots[0, 1] = goal
+    h = np.empty(1)
+    h[0] = duration
+    c = np.empty((1, 1, n, 6))
+    quintic_kernel(h, knots, c)
+    for v in range(N):
+        tau = duration * (v + 1) / (N + 1)  # via_point_times, in the same order of operations
+        for j in range(n):
+            p, vel, acc = segment_state(c[0, 0, j], tau)
+            out[v, j, 0] = p
+            out[v, j, 1] = vel
+            out[v, j, 2] = acc
+
+
+@njit(cache=True, nogil=True)
+def excursion_kernel(coeffs, tau, arm, out):
+    """Joint-limit check: out[b] (B,) = max(0, largest position excursion, rad, beyond
+    [arm.lower, arm.upper] of trajectory b (coeffs (B, K, n, 6)) at the local times tau (S,)
+    of every segment)."""
+    lower, upper = arm.lower, arm.upper
+    for b in range(coeffs.shape[0]):
+        worst = 0.0
+        for k in range(coeffs.shape[1]):
+            for j in range(coeffs.shape[2]):
+                c = coeffs[b, k, j]
+                for t in tau:
+                    p = c[0] + t * (c[1] + t * (c[2] + t * (c[3] + t * (c[4] + t * c[5]))))
+                    worst = max(worst, p - upper[j], lower[j] - p)
+        out[b] = worst
+
+
+# ---------------------------------------------------------------------------- rigid dynamics
+
+@njit(cache=True, nogil=True)
+def rigid_kernel(theta, omega, alpha, arm, M, tau, work):
+    """One configuration of the rigid chain (see :mod:`.dynamics` for the equations): writes
+    the mass matrix M (n, n) and the inverse dynamics tau = M(theta) alpha + c(theta, omega)
+    (n,), N m.  With alpha = 0, tau is the velocity-product term c.  ``work`` is (6, n)
+    scratch (callers in hot loops allocate it once)."""
+    l, m, lg = arm.l, arm.m, arm.lg
+    n = theta.shape[0]
+    ox = work[0]  # joint origins O_i
+    oy = work[1]
+    rx = work[2]  # centroids r_i
+    ry = work[3]
+    ax = work[4]  # centroid accelerations r_i''
+    ay = work[5]
+    a = 0.0
+    ad = 0.0
+    add = 0.0
+    px = 0.0
+    py = 0.0
+    pax = 0.0  # acceleration of the current joint origin
+    pay = 0.0
+    for i in range(n):
+        a += theta[i]
+        ad += omega[i]
+        add += alpha[i]
+        c = np.cos(a)
+        s = np.sin(a)
+        ox[i] = px
+        oy[i] = py
+        rx[i] = px + lg[i] * c
+        ry[i] = py + lg[i] * s
+        # d2/dt2 of L e(a) = L (a'' e_perp - a'^2 e), e_perp = (-s, c)
+        gx = -add * s - ad * ad * c
+        gy = add * c - ad * ad * s
+        ax[i] = pax + lg[i] * gx
+        ay[i] = pay + lg[i] * gy
+        px += l[i] * c
+        py += l[i] * s
+        pax += l[i] * gx
+        pay += l[i] * gy
+    for i in range(n):
+        t = 0.0
+        for j in range(i, n):
+            t += m[j] * ((rx[j] - ox[i]) * ay[j] - (ry[j] - oy[i]) * ax[j])
+        tau[i] = t
+        for j in range(i, n):
+            s2 = 0.0
+            for k in range(j, n):  # k >= max(i, j) = j
+                s2 += m[k] * ((rx[k] - ox[i]) * (rx[k] - ox[j]) + (ry[k] - oy[i]) * (ry[k] - oy[j]))
+            M[i, j] = s2
+            M[j, i] = s2
+
+
+@njit(cache=True, nogil=True)
+def rigid_batch_kernel(theta, omega, alpha, arm, M, tau):
+    """:func:`rigid_kernel` for B configurations: theta, omega, alpha, tau (B, n), M (B, n, n)."""
+    work = np.empty((6, theta.shape[1]))
+    for b in range(theta.shape[0]):
+        rigid_kernel(theta[b], omega[b], alpha[b], arm, M[b], tau[b], work)
+
+
+@njit(cache=True, nogil=True)
+def joint_positions_kernel(theta, arm, joints, centroids):
+    """Joint origins O_1..O_n and the tip into joints (n+1, 2), the link centroids into
+    centroids (n, 2), m, for the relative joint angles theta (n,)."""
+    l, lg = arm.l, arm.lg
+    n = theta.shape[0]
+    a = 0.0
+    px = 0.0
+    py = 0.0
+    for i in range(n):
+        a += theta[i]
+        c = np.cos(a)
+        s = np.sin(a)
+        joints[i, 0] = px
+        joints[i, 1] = py
+        centroids[i, 0] = px + lg[i] * c
+        centroids[i, 1] = py + lg[i] * s
+        px += l[i] * c
+        py += l[i] * s
+    joints[n, 0] = px
+    joints[n, 1] = py
+
+
+@njit(cache=True, nogil=True)
+def positions_batch_kernel(theta, arm, joints, centroids):
+    """:func:`joint_positions_kernel` for B configurations: theta (B, n), joints
+    (B, n+1, 2), centroids (B, n, 2)."""
+    for b in range(theta.shape[0]):
+        joint_positions_kernel(theta[b], arm, joints[b], centroids[b])
+
+
+# ---------------------------------------------------------------------------- paper's model
+
+@njit(cache=True, nogil=True, inline="always")
+def exact_step(d, v, mass, k, f0, f1, h):
+    """Exact solution over one step h of mass d'' + k d = -f with f linear from f0 to f1:
+    (d, d') at the end from (d, v) at the start."""
+    w = math.sqrt(k / mass)
+    slope = (f1 - f0) / h
+    u0 = d + f0 / k
+    du0 = v + slope / k
+    c = math.cos(w * h)
+    s = math.sin(w * h)
+    d_new = u0 * c + du0 / w * s - f1 / k
+    v_new = -u0 * w * s + du0 * c - slope / k
+    return d_new, v_new
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _paper_begin(knot_times, coeffs, t0, arm, pos, vel, acc, M, tau, work, Mprev, fprev, d, v):
+    """Rest deflection (delta = delta' = 0) at t0; the mass and forcing of the first step."""
+    trajectory_state(knot_times, coeffs, t0, pos, vel, acc)
+    rigid_kernel(pos, vel, acc, arm, M, tau, work)
+    for i in range(pos.shape[0]):
+        d[i] = 0.0
+        v[i] = 0.0
+        Mprev[i] = M[i, i]
+        fprev[i] = tau[i]
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _paper_advance(knot_times, coeffs, t, h, arm, pos, vel, acc, M, tau, work, Mprev, fprev,
+                   d, v):
+    """One step of the paper's model (Theorem 1) ending at t: (d, v) in place; returns V(t)
+    (eq. 43-45).  Mass frozen at the mean of the step's end values (second order in h),
+    forcing linear over the step."""
+    k = arm.k
+    trajectory_state(knot_times, coeffs, t, pos, vel, acc)
+    rigid_kernel(pos, vel, acc, arm, M, tau, work)
+    Vnew = 0.0
+    for i in range(pos.shape[0]):
+        mass = 0.5 * (Mprev[i] + M[i, i])  # midpoint freeze: second order in h
+        dn, vn = exact_step(d[i], v[i], mass, k[i], fprev[i], tau[i], h)
+        d[i] = dn
+        v[i] = vn
+        Mprev[i] = M[i, i]
+        fprev[i] = tau[i]
+        Vnew += 0.5 * k[i] * dn * dn + 0.5 * M[i, i] * vn * vn
+    return Vnew
+
+
+@njit(cache=True, nogil=True)
+def paper_objective_kernel(knot_times, coeffs, t0, h, steps, arm, J):
+    """J (eq. 53) of the paper's model into J (B,) for the B trajectories coeffs (B, K, n, 6)
+    over ``steps`` steps of h from t0 (trapezoid rule on V)."""
+    n = coeffs.shape[2]
+    pos, vel, acc = np.empty(n), np.empty(n), np.empty(n)
+    M = np.empty((n, n))
+    tau, Mprev, fprev, d, v = np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    work = np.empty((6, n))
+    T = steps * h
+    for b in range(coeffs.shape[0]):
+        cb = coeffs[b]
+        _paper_begin(knot_times, cb, t0, arm, pos, vel, acc, M, tau, work, Mprev, fprev, d, v)
+        V = 0.0
+        integral = 0.0
+        for s in range(steps):
+            Vnew = _paper_advance(knot_times, cb, t0 + (s + 1) * h, h, arm, pos, vel, acc, M,
+                                  tau, work, Mprev, fprev, d, v)
+            integral += 0.5 * h * (V + Vnew)
+            V = Vnew
+        J[b] = V + integral / T
+
+
+@njit(cache=True, nogil=True)
+def paper_record_kernel(knot_times, coeffs, t0, h, steps, arm, hist_t, hist_theta, hist_omega,
+                        hist_d, hist_v):
+    """The paper's model along one trajectory coeffs (K, n, 6) for ``steps`` steps of h from
+    t0, recording every step: hist_t (S+1,), commanded theta and omega, deflection delta and
+    its rate, each (S+1, n), S = steps."""
+    n = coeffs.shape[1]
+    pos, vel, acc = np.empty(n), np.empty(n), np.empty(n)
+    M = np.empty((n, n))
+    tau, Mprev, fprev, d, v = np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    work = np.empty((6, n))
+    _paper_begin(knot_times, coeffs, t0, arm, pos, vel, acc, M, tau, work, Mprev, fprev, d, v)
+    hist_t[0] = t0
+    for i in range(n):
+        hist_theta[0, i] = pos[i]
+        hist_omega[0, i] = vel[i]
+        hist_d[0, i] = 0.0
+        hist_v[0, i] = 0.0
+    for s in range(steps):
+        t = t0 + (s + 1) * h
+        _paper_advance(knot_times, coeffs, t, h, arm, pos, vel, acc, M, tau, work, Mprev, fprev,
+                       d, v)
+        hist_t[s + 1] = t
+        for i in range(n):
+            hist_theta[s + 1, i] = pos[i]
+            hist_omega[s + 1, i] = vel[i]
+            hist_d[s + 1, i] = d[i]
+            hist_v[s + 1, i] = v[i]
+
+
+# ---------------------------------------------------------------------------- coupled model
+
+@njit(cache=True, nogil=True)
+def coupled_acceleration(phi, phid, theta, arm, M, c, zeros, work, out):
+    """phi'' = M(phi)^-1 (-c(phi, phi') - K (phi - theta)) into out (n,), Cholesky solve (M is
+    SPD).  Scratch: M (n, n), c (n,), work (6, n); zeros (n,) all zero."""
+    k = arm.k
+    n = phi.shape[0]
+    rigid_kernel(phi, phid, zeros, arm, M, c, work)
+    for i in range(n):
+        out[i] = -c[i] - k[i] * (phi[i] - theta[i])
+    # In-place Cholesky M = L L^T (lower triangle of M overwritten).
+    for j in range(n):
+        s = M[j, j]
+        for p in range(j):
+            s -= M[j, p] * M[j, p]
+        M[j, j] = np.sqrt(s)
+        for i in range(j + 1, n):
+            s = M[i, j]
+            for p in range(j):
+                s -= M[i, p] * M[j, p]
+            M[i, j] = s / M[j, j]
+    for i in range(n):
+        s = out[i]
+        for p in range(i):
+            s -= M[i, p] * out[p]
+        out[i] = s / M[i, i]
+    for i in range(n - 1, -1, -1):
+        s = out[i]
+        for p in range(i + 1, n):
+            s -= M[p, i] * out[p]
+        out[i] = s / M[i, i]
+
+
+@njit(cache=True, nogil=True)
+def rk4_step(knot_times, coeffs, t, h, phi, phid, arm, M, c, zeros, work, pos, vel, acc, kv, kp,
+             yp, yv):
+    """One classical RK4 step of the coupled model from t to t + h, (phi, phid) (n,) in place,
+    along the commanded trajectory knot_times (K+1,), coeffs (K, n, 6).
+
+    Scratch: M (n, n), c, zeros, pos, vel, acc, yp, yv (n,), work (6, n), kv and kp (4, n).
+    On return pos, vel, acc hold the commanded state at t + h."""
+    n = phi.shape[0]
+    trajectory_state(knot_times, coeffs, t, pos, vel, acc)
+    for i in range(n):
+        kp[0, i] = phid[i]
+    coupled_acceleration(phi, phid, pos, arm, M, c, zeros, work, kv[0])
+    trajectory_state(knot_times, coeffs, t + 0.5 * h, pos, vel, acc)
+    for stage in range(1, 4):
+        a = 0.5 * h if stage < 3 else h
+        if stage == 3:
+            trajectory_state(knot_times, coeffs, t + h, pos, vel, acc)
+        for i in range(n):
+            yp[i] = phi[i] + a * kp[stage - 1, i]
+            yv[i] = phid[i] + a * kv[stage - 1, i]
+            kp[stage, i] = yv[i]
+        coupled_acceleration(yp, yv, pos, arm, M, c, zeros, work, kv[stage])
+    for i in range(n):
+        phi[i] += h / 6.0 * (kp[0, i] + 2.0 * kp[1, i] + 2.0 * kp[2, i] + kp[3, i])
+        phid[i] += h / 6.0 * (kv[0, i] + 2.0 * kv[1, i] + 2.0 * kv[2, i] + kv[3, i])
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _rk4_scratch(n):
+    return (np.empty((n, n)), np.empty(n), np.zeros(n), np.empty((6, n)), np.empty(n),
+            np.empty(n), np.empty(n), np.empty((4, n)), np.empty((4, n)), np.empty(n),
+            np.empty(n))
+
+
+@njit(cache=True, nogil=True)
+def rk4_advance(knot_times, coeffs, t0, h, steps, phi, phid, arm):
+    """Advance (phi, phid) (n,) in place by ``steps`` RK4 steps of h from t0 along
+    knot_times (K+1,), coeffs (K, n, 6); records nothing (the real-time simulator)."""
+    M, c, zeros, work, pos, vel, acc, kv, kp, yp, yv = _rk4_scratch(phi.shape[0])
+    for s in range(steps):
+        rk4_step(knot_times, coeffs, t0 + s * h, h, phi, phid, arm, M, c, zeros, work, pos, vel,
+                 acc, kv, kp, yp, yv)
+
+
+@njit(cache=True, nogil=True)
+def rk4_record(knot_times, coeffs, t0, h, steps, phi, phid, arm, out_t, out_theta, out_omega,
+               out_phi, out_phid, record_every):
+    """:func:`rk4_advance`, writing the state at t0 and every ``record_every`` (>= 1) steps:
+    out_t (R,), commanded theta and omega, actual phi and phi' (R, n), at most R rows.
+    Returns the number of rows written."""
+    n = phi.shape[0]
+    M, c, zeros, work, pos, vel, acc, kv, kp, yp, yv = _rk4_scratch(n)
+    rows = out_t.shape[0]
+    r = 0
+    if rows > 0:
+        trajectory_state(knot_times, coeffs, t0, pos, vel, acc)
+        out_t[0] = t0
+        for i in range(n):
+            out_theta[0, i] = pos[i]
+            out_omega[0, i] = vel[i]
+            out_phi[0, i] = phi[i]
+            out_phid[0, i] = phid[i]
+        r = 1
+    for s in range(steps):
+        t = t0 + s * h
+        rk4_step(knot_times, coeffs, t, h, phi, phid, arm, M, c, zeros, work, pos, vel, acc, kv,
+                 kp, yp, yv)
+        if (s + 1) % record_every == 0 and r < rows:
+            out_t[r] = t + h
+            for i in range(n):
+                out_theta[r, i] = pos[i]
+                out_omega[r, i] = vel[i]
+                out_phi[r, i] = phi[i]
+                out_phid[r, i] = phid[i]
+            r += 1
+    return r
+
+
+@njit(cache=True, nogil=True)
+def coupled_objective_kernel(knot_times, coeffs, h, steps, arm, J):
+    """J of the coupled model (the paper's V formula, eq. 43-45, and J, eq. 53, with M_ii of
+    the commanded configuration) into J (B,) for the B trajectories coeffs (B, K, n, 6), RK4
+    with step h for ``steps`` steps from delta = 0 at knot_times[0]."""
+    k = arm.k
+    n = coeffs.shape[2]
+    M, c, zeros, work, pos, vel, acc, kv, kp, yp, yv = _rk4_scratch(n)
+    Mc = np.empty((n, n))
+    phi = np.empty(n)
+    phid = np.empty(n)
+    t0 = knot_times[0]
+    T = steps * h
+    for b in range(coeffs.shape[0]):
+        cb = coeffs[b]
+        trajectory_state(knot_times, cb, t0, pos, vel, acc)
+        for i in range(n):
+            phi[i] = pos[i]
+            phid[i] = vel[i]
+        V = 0.0
+        integral = 0.0
+        for s in range(steps):
+            rk4_step(knot_times, cb, t0 + s * h, h, phi, phid, arm, M, c, zeros, work, pos, vel,
+                     acc, kv, kp, yp, yv)
+            # V at t + h with M_ii of the commanded configuration (same formula as the paper's)
+            rigid_kernel(pos, vel, acc, arm, Mc, c, work)
+            Vnew = 0.0
+            for i in range(n):
+                d = phi[i] - pos[i]
+                dv = phid[i] - vel[i]
+                Vnew += 0.5 * k[i] * d * d + 0.5 * Mc[i, i] * dv * dv
+            integral += 0.5 * h * (V + Vnew)
+            V = Vnew
+        J[b] = V + integral / T
+
+
+# ---------------------------------------------------------------------------- planner scoring
+
+@njit(cache=True, nogil=True)
+def score_kernel(start, goal, x0, via_sets, times, h, steps, tau, arm, J, excursion, knots,
+                 coeffs):
+    """The online planner's scoring in one call: J (C+1,) (eq. 53, paper's model, ``steps``
+    steps of h) of X0 (entry 0) and of the C via-point sets via_sets (C, N, n, 3) between start
+    and goal (n, 3); the joint-limit excursion (C,) of each set at the local times tau; and
+    their knots (C+1, N+2, n, 3) and quintic coefficients (C+1, N+1, n, 6; eq. 49-50) over
+    the knot times ``times`` (N+2,)."""
+    C, N = via_sets.shape[0], x0.shape[0]
+    for b in range(C + 1):
+        knots[b, 0] = start
+        knots[b, N + 1] = goal
+        for v in range(N):
+            knots[b, v + 1] = x0[v] if b == 0 else via_sets[b - 1, v]
+    seg = np.empty(N + 1)
+    for s in range(N + 1):
+        seg[s] = times[s + 1] - times[s]  # np.diff(times), as Trajectory computes it
+    quintic_kernel(seg, knots, coeffs)
+    paper_objective_kernel(times, coeffs, times[0], h, steps, arm, J)
+    if C > 0:
+        excursion_kernel(coeffs[1:], tau, arm, excursion)

@@ -1,0 +1,59 @@
+"""The compiled kernels (flexarm_planner.physics.kernels): one arm argument, separate
+recording kernels that step exactly as the non-recording ones."""
+import numpy as np
+import pytest
+
+from flexarm_planner.physics import kernels
+from flexarm_planner.physics.arm import ArmArrays, default_arm
+from flexarm_planner.physics.trajectory import rest_state
+from flexarm_planner.physics.vibration import n_steps
+from flexarm_planner.planning.qc import qc_trajectory
+
+ARM = default_arm()
+TRAJ = qc_trajectory(rest_state([0.0, 0.0, 0.0]), rest_state([1.0, 0.5, -1.0]), 1.0)
+
+
+def test_the_arm_is_one_named_read_only_argument():
+    a = ARM.arrays()
+    assert isinstance(a, ArmArrays) and a is ARM.arrays()  # computed once
+    assert a.l.tolist() == list(ARM.lengths) and a.k is ARM.stiffness
+    assert a.lower is ARM.lower and a.upper is ARM.upper
+    for x in a:
+        assert x.dtype == float and x.flags.c_contiguous and not x.flags.writeable
+
+
+def test_paper_record_kernel_steps_as_the_objective_kernel():
+    """Its last deflection state gives the objective kernel's final V bit for bit."""
+    h, steps = 1e-3, n_steps(TRAJ.duration, 1e-3)
+    n = ARM.n
+    ht = np.empty(steps + 1)
+    th, om, d, v = (np.empty((steps + 1, n)) for _ in range(4))
+    kernels.paper_record_kernel(TRAJ.knot_times, TRAJ.coefficients, 0.0, h, steps, ARM.arrays(),
+                                ht, th, om, d, v)
+    np.testing.assert_array_equal(ht, 0.0 + np.arange(steps + 1) * h)
+    # one step more than 0 steps: J of a 1-step objective is V(h) + V(h)/2 (trapezoid from V=0)
+    J1 = np.empty(1)
+    kernels.paper_objective_kernel(TRAJ.knot_times, TRAJ.coefficients[None], 0.0, h, 1,
+                                   ARM.arrays(), J1)
+    M = np.empty((n, n))
+    tau, work = np.empty(n), np.empty((6, n))
+    kernels.rigid_kernel(th[1], om[1], np.zeros(n), ARM.arrays(), M, tau, work)
+    V1 = 0.5 * np.sum(ARM.stiffness * d[1] ** 2) + 0.5 * np.sum(np.diag(M) * v[1] ** 2)
+    assert J1[0] == pytest.approx(V1 + 0.5 * h * V1 / h, rel=1e-12)
+    assert d[0].tolist() == v[0].tolist() == [0.0] * n and np.abs(d[-1]).max() > 0
+
+
+def test_rk4_advance_and_rk4_record_reach_the_same_state_bit_for_bit():
+    h, steps = 1e-4, 2000
+    a_phi, a_rate = np.zeros(ARM.n), np.zeros(ARM.n)
+    kernels.rk4_advance(TRAJ.knot_times, TRAJ.coefficients, 0.0, h, steps, a_phi, a_rate,
+                        ARM.arrays())
+    b_phi, b_rate = np.zeros(ARM.n), np.zeros(ARM.n)
+    rows = steps // 100 + 1
+    out_t = np.empty(rows)
+    out = [np.empty((rows, ARM.n)) for _ in range(4)]
+    r = kernels.rk4_record(TRAJ.knot_times, TRAJ.coefficients, 0.0, h, steps, b_phi, b_rate,
+                           ARM.arrays(), out_t, *out, 100)
+    assert r == rows
+    assert a_phi.tolist() == b_phi.tolist() and a_rate.tolist() == b_rate.tolist()
+    assert out[2][-1].tolist() == b_phi.tolist()  # the last row is the final state
