@@ -11,13 +11,12 @@ from __future__ import annotations
 from typing import Sequence
 
 import numpy as np
-from numba import njit
 
-from flexarm_planner.physics.trajectory import (Trajectory, _quintic_kernel, quintic_coefficients, segment_state,
-                         via_point_times)
+from flexarm_planner.physics.kernels import x0_kernel
+from flexarm_planner.physics.trajectory import Trajectory, quintic_coefficients, via_point_times
 
 __all__ = ["qc_trajectory", "x0_via_points", "via_point_trajectory", "via_point_coefficients",
-           "request_features"]
+           "request_features", "motion_scale"]
 
 
 def qc_trajectory(start: np.ndarray, goal: np.ndarray, duration: float,
@@ -34,27 +33,8 @@ def x0_via_points(start: np.ndarray, goal: np.ndarray, duration: float,
     # via_point_times would give, bit for bit, without building a validated Trajectory)
     start = np.ascontiguousarray(start, dtype=float)
     out = np.empty((int(n_via),) + start.shape)
-    _x0_kernel(start, np.ascontiguousarray(goal, dtype=float), float(duration), out)
+    x0_kernel(start, np.ascontiguousarray(goal, dtype=float), float(duration), out)
     return out
-
-
-@njit(cache=True, nogil=True)
-def _x0_kernel(start, goal, duration, out):
-    N, n = out.shape[0], out.shape[1]
-    knots = np.empty((1, 2, n, 3))
-    knots[0, 0] = start
-    knots[0, 1] = goal
-    h = np.empty(1)
-    h[0] = duration
-    c = np.empty((1, 1, n, 6))
-    _quintic_kernel(h, knots, c)
-    for v in range(N):
-        tau = duration * (v + 1) / (N + 1)  # via_point_times, in the same order of operations
-        for j in range(n):
-            p, vel, acc = segment_state(c[0, 0, j], tau)
-            out[v, j, 0] = p
-            out[v, j, 1] = vel
-            out[v, j, 2] = acc
 
 
 def _knots(start, goal, via_points) -> np.ndarray:
@@ -89,3 +69,19 @@ def request_features(start: np.ndarray, goal: np.ndarray, duration: float) -> np
     n = start.shape[0]
     return np.concatenate([start, np.zeros((n, 1)), goal, np.full((n, 1), float(duration))],
                           axis=1)
+
+
+def motion_scale(start: np.ndarray, goal: np.ndarray, duration: float, n_via: int = 3,
+                 min_scale: float = 0.1) -> np.ndarray:
+    """Scale of the via-point adjustment, (N, n, 3): s [1, 1/T, 1/T^2] per component with
+    s = max(max_j |theta_jf - theta_j0|, min_scale) rad.
+
+    Under the vibration model the deflection is nearly linear in the size of the motion, so
+    the optimal adjustment is too; dividing it by s makes the network's targets O(1) for
+    small and large moves alike (the paper feeds AD to the min-max normalisation directly,
+    which leaves small moves with a relatively huge error)."""
+    start, goal = np.asarray(start, float), np.asarray(goal, float)
+    s = max(float(np.abs(goal[:, 0] - start[:, 0]).max()), min_scale)
+    out = np.empty((n_via, start.shape[0], 3))  # filled in place: it runs on every request
+    out[...] = (s, s * (1.0 / duration), s * (1.0 / duration**2))  # as s [1, 1/T, 1/T^2]
+    return out
