@@ -1,7 +1,7 @@
 """``flexarm train``: the offline trainer (PSO database, BPNN fit, export).
 
     flexarm train database --db models/pso_database.sqlite [--workers N | --scheduler ADDR]
-    flexarm train fit      --db models/pso_database.sqlite --model models/default.npz
+    flexarm train fit      --db models/pso_database.npz --model models/default.npz
     flexarm train all      (database, then fit)
     flexarm train export   --db models/pso_database.sqlite --out pso_database.npz
 
@@ -17,6 +17,8 @@ import sys
 from pathlib import Path
 
 DEFAULT_DB = "models/pso_database.sqlite"
+#: what ``fit`` reads by default: the committed export of the shipped database
+DEFAULT_FIT_DB = "models/pso_database.npz"
 DEFAULT_MODEL = "models/default.npz"
 DEFAULT_REPORT = "models/default_training.md"
 
@@ -46,9 +48,10 @@ _PSO_OPTIONS = [
 ]
 
 
-def _add_db(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--db", default=DEFAULT_DB, metavar="PATH",
-                   help=f"SQLite PSO database (default: {DEFAULT_DB})")
+def _add_db(p: argparse.ArgumentParser, default: str = DEFAULT_DB) -> None:
+    p.add_argument("--db", default=default, metavar="PATH",
+                   help=f"PSO database: SQLite, or for fit also its .npz export "
+                        f"(default: {default})")
 
 
 def _add_arm(p: argparse.ArgumentParser) -> None:
@@ -147,9 +150,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     _add_arm(p)
     _add_database_options(p)
     p = sub.add_parser("fit", help="train the BPNN on a database and write the model",
-                       description="Train the BPNN on a PSO database; write the model file, "
-                                   "the loss curve (CSV, PNG) and a training report.")
-    _add_db(p)
+                       description="Train the BPNN on a PSO database (SQLite or its .npz "
+                                   "export; default the committed export of the shipped "
+                                   "database); write the model file, the loss curve (CSV, PNG) "
+                                   "and a training report.")
+    _add_db(p, DEFAULT_FIT_DB)
     _add_arm(p)
     _add_fit_options(p)
     p = sub.add_parser("all", help="database, then fit",

@@ -45,7 +45,8 @@ from flexarm_planner.planning.pso import limit_violation
 from flexarm_planner.planning.qc import request_features, via_point_coefficients, x0_via_points
 
 __all__ = ["FORMAT_VERSION", "ModelFileError", "BpnnModel", "network_input", "train_bpnn",
-           "dataset_hash", "MinMax"]
+           "dataset_hash", "MinMax", "mirror_groups", "validation_split", "mirror_augment",
+           "finetune_bpnn"]
 
 FORMAT_VERSION = 2  # 2: targets divided by motion_scale
 
@@ -114,6 +115,10 @@ class MinMax:
     def inverse(self, z: np.ndarray) -> np.ndarray:
         """z -> (z + 1) (hi - lo) / 2 + lo."""
         return z * self._inv_gain + self._inv_offset
+
+    def forward_subset(self, x: np.ndarray, index: np.ndarray) -> np.ndarray:
+        """:meth:`forward` of the features ``index`` only: x (..., len(index))."""
+        return x * self._fwd_gain[index] + self._fwd_offset[index]
 
 
 def exemplar_key_index(input_norm: MinMax, n_joints: int) -> np.ndarray:
@@ -202,6 +207,13 @@ class BpnnModel:
         q = request_features(start, goal, duration)
         ad = self.predict_adjustment(np.concatenate([q.ravel(), x0.ravel()])).reshape(x0.shape)
         return x0 + ad * scale
+
+    def request_key(self, start: np.ndarray, goal: np.ndarray, duration: float) -> np.ndarray:
+        """The request's coordinates in the exemplar search, (K,): its normalised request
+        features Q (eq. 46, 60), only those that vary in the training set, as
+        :attr:`exemplar_keys` stores the training requests."""
+        q = request_features(start, goal, duration).ravel()[self._key_index]
+        return self.input_norm.forward_subset(q, self._key_index)
 
     def exemplar_via_points(self, start: np.ndarray, goal: np.ndarray, duration: float,
                             x0: np.ndarray, k: int, scale: np.ndarray | None = None
@@ -360,11 +372,58 @@ def domain_from_samples(starts: np.ndarray, goals: np.ndarray, durations: np.nda
             "duration_lower": float(np.min(durations)), "duration_upper": float(np.max(durations))}
 
 
-def validation_split(size: int, fraction: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
-    """Seeded split of ``size`` samples: (validation indices, training indices)."""
-    order = np.random.default_rng(seed).permutation(size)
+def _request_key(start: np.ndarray, goal: np.ndarray, duration: float) -> bytes:
+    # + 0.0 folds -0.0 into 0.0, so a mirrored zero matches
+    return (np.round(np.concatenate([np.ravel(start), np.ravel(goal), [duration]]), 9)
+            + 0.0).tobytes()
+
+
+def mirror_groups(starts: np.ndarray, goals: np.ndarray, durations: np.ndarray) -> np.ndarray:
+    """Group label (S,) int of each request: a request, its mirror image theta -> -theta and
+    any repeat of either share one label (the one exact symmetry the fit uses,
+    :func:`mirror_augment`; the symmetric 7^3 grid holds such pairs itself).
+
+    Requests are compared rounded to 1e-9.  Labels are 0, 1, ... in order of first
+    appearance."""
+    starts, goals = np.asarray(starts, float), np.asarray(goals, float)
+    durations = np.asarray(durations, float)
+    label: dict[bytes, int] = {}
+    out = np.empty(len(goals), dtype=np.int64)
+    count = 0
+    for i in range(len(goals)):
+        k = _request_key(starts[i], goals[i], durations[i])
+        km = _request_key(-starts[i], -goals[i], durations[i])
+        g = label.get(k, label.get(km))
+        if g is None:
+            g, count = count, count + 1
+        label[k] = label[km] = g
+        out[i] = g
+    return out
+
+
+def validation_split(size: int, fraction: float, seed: int,
+                     groups: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Seeded split of ``size`` samples: (validation indices, training indices), sorted.
+
+    With ``groups`` ((size,) labels, e.g. :func:`mirror_groups`) whole groups are drawn: a
+    seeded permutation of the groups, taken until the validation part holds at least
+    ``round(fraction * size)`` samples, so that no validation sample has a member of its
+    group (its mirror twin) in the training part.  Without, each sample is its own group."""
     n_val = int(round(fraction * size)) if size > 1 else 0
-    return order[:n_val], order[n_val:]
+    if groups is None:
+        order = np.random.default_rng(seed).permutation(size)
+        return np.sort(order[:n_val]), np.sort(order[n_val:])
+    groups = np.asarray(groups)
+    if groups.shape != (size,):
+        raise ValueError(f"groups has shape {groups.shape}, expected ({size},)")
+    labels = np.unique(groups)
+    order = np.random.default_rng(seed).permutation(labels.size)
+    counts = np.array([np.count_nonzero(groups == g) for g in labels[order]])
+    taken = int(np.searchsorted(np.cumsum(counts), n_val)) + 1 if n_val else 0
+    if taken >= labels.size and labels.size > 1:
+        taken = labels.size - 1  # leave at least one group to train on
+    val = np.isin(groups, labels[order[:taken]])
+    return np.nonzero(val)[0], np.nonzero(~val)[0]
 
 
 def train_bpnn(arm: ArmParameters, starts: np.ndarray, goals: np.ndarray, durations: np.ndarray,
@@ -374,7 +433,8 @@ def train_bpnn(arm: ArmParameters, starts: np.ndarray, goals: np.ndarray, durati
                domain: dict | None = None,
                progress: Callable[[int, float, float], None] | None = None,
                max_seconds: float | None = None,
-               exemplars: bool = True) -> tuple[BpnnModel, dict[str, list[float]]]:
+               exemplars: bool = True,
+               groups: np.ndarray | None = None) -> tuple[BpnnModel, dict[str, list[float]]]:
     """Train the BPNN on a PSO database (eq. 56-67).
 
     Args:
@@ -384,6 +444,9 @@ def train_bpnn(arm: ArmParameters, starts: np.ndarray, goals: np.ndarray, durati
         progress: called as progress(epoch, train_loss, val_loss) each epoch.
         exemplars: also store the samples as the model's database exemplars (float32, about
             0.1 KiB each).
+        groups: (S,) labels of samples that must fall on the same side of the validation
+            split (:func:`validation_split`); default :func:`mirror_groups` of the requests,
+            so that a mirror twin is never on the other side.
     Returns:
         (model, history) with history['train'], history['val'] MSE per epoch in
         normalised units.  The weights of the epoch with the lowest validation loss are kept.
@@ -404,7 +467,9 @@ def train_bpnn(arm: ArmParameters, starts: np.ndarray, goals: np.ndarray, durati
     X = in_norm.forward(inputs)
     Y = out_norm.forward(targets)
 
-    val_idx, train_idx = validation_split(S, validation_fraction, seed)
+    if groups is None:
+        groups = mirror_groups(starts, goals, durations)
+    val_idx, train_idx = validation_split(S, validation_fraction, seed, groups)
     n_val = val_idx.size
 
     torch.manual_seed(seed)
@@ -457,7 +522,8 @@ def train_bpnn(arm: ArmParameters, starts: np.ndarray, goals: np.ndarray, durati
         exemplar_outputs=Y if exemplars else None,
         training={"epochs_run": len(history["train"]), "best_val_loss": best[0],
                   "final_train_loss": history["train"][-1], "final_val_loss": history["val"][-1],
-                  "validation_size": int(n_val), "hidden": hidden, "learning_rate": learning_rate,
+                  "validation_size": int(n_val), "validation_split": "by mirror group",
+                  "hidden": hidden, "learning_rate": learning_rate,
                   "batch_size": batch_size, "seed": seed,
                   "wall_time": time.perf_counter() - t_start})
     return model, history
@@ -610,14 +676,10 @@ def mirror_augment(arm: ArmParameters, starts: np.ndarray, goals: np.ndarray,
         axes = tuple(range(1, pos.ndim))
         inside &= np.all((pos >= arm.lower) & (pos <= arm.upper), axis=axes)
 
-    def key(s: np.ndarray, g: np.ndarray, d: float) -> bytes:
-        # + 0.0 folds -0.0 into 0.0, so a mirrored zero matches
-        return (np.round(np.concatenate([s.ravel(), g.ravel(), [d]]), 9) + 0.0).tobytes()
-
-    seen = {key(s, g, d) for s, g, d in zip(starts, goals, durations)}
+    seen = {_request_key(s, g, d) for s, g, d in zip(starts, goals, durations)}
     new = []
     for i in np.nonzero(inside)[0]:
-        k = key(ms[i], mg[i], durations[i])
+        k = _request_key(ms[i], mg[i], durations[i])
         if k not in seen:
             seen.add(k)
             new.append(i)

@@ -53,7 +53,7 @@ import numpy as np
 __all__ = ["FORMAT", "FORMAT_VERSION", "SLEEP_ENV", "DatabaseError", "DatabaseCorruptError",
            "DatabaseMismatchError", "SamplePlan", "Sample", "BuildSummary", "pso_hash",
            "sample_seed", "run_sample", "open_database", "build_database", "load_database",
-           "export_npz", "database_summary"]
+           "export_npz", "load_export", "database_summary"]
 
 FORMAT = "flexarm-pso-database"
 FORMAT_VERSION = 1
@@ -722,14 +722,56 @@ def database_summary(conn: sqlite3.Connection) -> dict[str, Any]:
             "coupled_samples": int(coupled[1])}
 
 
+#: arrays an exported database (:func:`export_npz`) must hold to be read back
+_EXPORT_KEYS = ("index", "starts", "goals", "durations", "x0", "via_points", "j_qc", "j_pso",
+                "j_swarm", "wall_time", "cpu_time", "j_coupled_qc", "j_coupled", "evaluations",
+                "pso_seed", "worker", "meta")
+
+
+def load_export(path: str | Path) -> dict[str, Any]:
+    """An exported database (``.npz`` written by :func:`export_npz`, e.g. the committed
+    ``models/pso_database.npz``) as :func:`load_database` returns it.
+
+    Raises DatabaseError (file missing), DatabaseCorruptError (not a readable export or an
+    array missing), DatabaseMismatchError (another format, or samples of other PSO settings
+    than the ones recorded)."""
+    import zipfile
+
+    path = Path(path)
+    if not path.is_file():
+        raise DatabaseError(f"database export {path} not found")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            missing = [k for k in _EXPORT_KEYS if k not in z.files]
+            if missing:
+                raise DatabaseCorruptError(f"{path} is not a flexarm database export: no "
+                                           f"{', '.join(missing)}")
+            data = {k: z[k] for k in _EXPORT_KEYS}
+        extra = json.loads(str(data.pop("meta")))
+    except (zipfile.BadZipFile, ValueError, OSError, EOFError) as exc:
+        raise DatabaseCorruptError(f"{path} is corrupt or not an .npz export ({exc})") from None
+    meta = extra.get("meta", {})
+    if meta.get("format") != FORMAT or meta.get("format_version") != FORMAT_VERSION:
+        raise DatabaseMismatchError(f"{path} holds format {meta.get('format')!r} version "
+                                    f"{meta.get('format_version')!r}, this flexarm reads "
+                                    f"{FORMAT!r} version {FORMAT_VERSION}")
+    data["worker"] = data["worker"].astype(str)
+    data.update(meta=meta, runs=extra.get("runs", []), summary=extra.get("summary", {}))
+    return data
+
+
 def load_database(path: str | Path) -> dict[str, Any]:
     """All stored samples as arrays (index order) plus ``meta``, ``runs`` and ``summary``.
 
+    ``path`` is the SQLite database, or its export (a name ending in ``.npz``, read by
+    :func:`load_export`).
     Keys: index (S,), starts (S, n, 3), goals (S, n, 3), durations (S,), x0 (S, N, n, 3),
     via_points (S, N, n, 3), j_qc, j_pso, j_swarm, wall_time (S,), evaluations (S,),
     pso_seed (S,), worker (S,) str; meta (dict); runs (list of dicts); summary (dict).
     """
     path = Path(path)
+    if path.suffix == ".npz":
+        return load_export(path)
     conn, meta = open_database(path)
     try:
         n, N = int(meta["n_joints"]), int(meta["n_via"])

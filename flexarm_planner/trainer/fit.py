@@ -20,6 +20,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
+from flexarm_planner.provenance import file_sha256, git_commit
 from flexarm_planner.trainer.database import DatabaseError, DatabaseMismatchError, load_database
 
 __all__ = ["FitSummary", "fit_database", "loss_paths", "write_report"]
@@ -131,7 +132,8 @@ def fit_database(db_path: str | Path, model_path: str | Path, *, arm=None, hidde
         DatabaseError: missing/corrupt database, too few samples, or another arm.
     """
     from flexarm_planner.physics.arm import ArmParameters
-    from flexarm_planner.planning.bpnn import finetune_bpnn, mirror_augment, train_bpnn, validation_split
+    from flexarm_planner.planning.bpnn import (finetune_bpnn, mirror_augment, mirror_groups,
+                                               train_bpnn, validation_split)
 
     log = log or (lambda s: print(s, flush=True))
     data = load_database(db_path)
@@ -185,17 +187,20 @@ def fit_database(db_path: str | Path, model_path: str | Path, *, arm=None, hidde
             starts, goals, durations, via = mirror_augment(arm, starts, goals, durations, via)
             log(f"mirror images: {len(goals) - n_db} samples added to the {n_db} of the "
                 f"database(s) ({len(goals)} in all)")
+        # a request and its mirror image (added above, or a twin of the symmetric grid) fall
+        # on the same side of the validation split, so the validation requests are held out
+        groups = mirror_groups(starts, goals, durations)
         model, history = train_bpnn(
             arm, starts, goals, durations, via,
             hidden=hidden, epochs=epochs, batch_size=batch_size, learning_rate=learning_rate,
             weight_decay=weight_decay, validation_fraction=validation_fraction, seed=seed,
             n_via=int(meta["n_via"]), progress=progress, max_seconds=max_seconds,
-            exemplars=exemplars)
+            exemplars=exemplars, groups=groups)
         if finetune_steps > 0:
             t_ft = time.perf_counter()
             # the MSE fit's validation split (train_bpnn draws it the same way); none held
             # out (a tiny database): the training requests choose the checkpoint, as there
-            val_idx = validation_split(len(goals), validation_fraction, seed)[0]
+            val_idx = validation_split(len(goals), validation_fraction, seed, groups)[0]
             pso = meta["pso"]
 
             def ft_progress(step: int, c: float) -> None:
@@ -222,7 +227,7 @@ def fit_database(db_path: str | Path, model_path: str | Path, *, arm=None, hidde
     csv_path, png_path = loss_paths(model_path)
     summary = data["summary"]
     model.training.update({
-        "command": command,
+        "command": command, "git_commit": git_commit(),
         "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
         "fit_wall_time": wall, "epochs": epochs, "best_epoch": best_epoch,
         "mirror_samples": int(len(goals) - n_db),
@@ -272,6 +277,7 @@ def write_report(path: str | Path, fs: FitSummary, data: dict[str, Any],
         "Database:", "",
         *([f"    {c}" for c in db["commands"]] or ["    (not recorded)"]), "",
         "Fit:", "", f"    {training.get('command') or '(not recorded)'}", "",
+        f"Code: git commit `{training.get('git_commit', 'unknown')}`.", "",
         "## PSO database", "",
         f"- file: `{db['path']}`, {fs.samples} of {db['samples_planned']} planned samples",
         f"- plan: {json.dumps(meta['plan'], sort_keys=True)}",
@@ -294,7 +300,8 @@ def write_report(path: str | Path, fs: FitSummary, data: dict[str, Any],
         "## Fit", "",
         f"- {fs.epochs_run} epochs in {fs.wall_time:.1f} s (hidden {training['hidden']}, batch "
         f"{training['batch_size']}, learning rate {training['learning_rate']}, seed "
-        f"{training['seed']}, validation {training['validation_size']} samples)",
+        f"{training['seed']}, validation {training['validation_size']} samples drawn by mirror "
+        f"pair: no validation request has its mirror image in the training split)",
         f"- final loss (normalised MSE): train {fs.final_train_loss:.3e}, validation "
         f"{fs.final_val_loss:.3e}",
         f"- best validation loss {fs.best_val_loss:.3e} at epoch {fs.best_epoch} (weights kept)",
@@ -315,7 +322,8 @@ def write_report(path: str | Path, fs: FitSummary, data: dict[str, Any],
         f"- loss curve: `{Path(fs.csv_path).name}`"
         + (f", `{Path(fs.png_path).name}`" if fs.png_path else ""),
         f"- model file: `{Path(fs.model_path).name}`, "
-        f"{Path(fs.model_path).stat().st_size / 1024:.0f} KiB", "",
+        f"{Path(fs.model_path).stat().st_size / 1024:.0f} KiB, sha256 "
+        f"`{file_sha256(fs.model_path)}`", "",
     ]
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
