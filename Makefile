@@ -3,10 +3,12 @@ SHELL := /bin/bash
 VENV ?= .venv
 PY := $(VENV)/bin/python
 
-# Every process started from here keeps DDS on loopback, in its own domain.
+# Every process started from here keeps DDS on loopback, in its own domain: the ROS_DOMAIN_ID
+# set in the environment, else one drawn at random for this make run in 1..101 (the test
+# suite uses it too, and its nodes live in a namespace of their own per run).
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 ifeq ($(origin ROS_DOMAIN_ID),undefined)
-ROS_DOMAIN_ID := $(shell echo $$(( $$$$ % 101 + 1 )))
+ROS_DOMAIN_ID := $(shell echo $$(( (RANDOM * 32768 + RANDOM) % 101 + 1 )))
 endif
 export ROS_DOMAIN_ID
 export VENV

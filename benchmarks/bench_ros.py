@@ -7,6 +7,7 @@
 2. Simulator real-time headroom at the node's step (1e-4 s, 10 kHz) and at 1 kHz: simulated
    seconds per CPU second on one core (target >= 3x), stepping in publish-timer chunks (10 ms)
    with the node's 1 ms sampling of the running motion.
+3. The simulator node's joint_states rate (50 Hz configured) as received, target within 10 %.
 
     .venv/bin/python benchmarks/bench_ros.py [--calls 300]
 """
@@ -203,6 +204,52 @@ def bench_sim() -> bool:
     return ok
 
 
+def bench_publish_rate(rate: float = 50.0, seconds: float = 3.0) -> bool:
+    """The simulator node's joint_states rate over ``seconds`` of wall time against its
+    configured ``publish_rate`` (target within 10 %; moved here from the test suite, where a
+    loaded machine made the wall-clock window flaky)."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from sensor_msgs.msg import JointState
+
+    tmp = Path(tempfile.mkdtemp(prefix="flexarm_bench_rate_"))
+    log = tmp / "sim.log"
+    ns = f"/bench_rate_{os.getpid()}"
+    with open(log, "w") as fh:
+        proc = subprocess.Popen([sys.executable, "-m", "flexarm_planner.cli", "sim", "--rate",
+                                 str(rate), "--ros-args", "-r", f"__ns:={ns}"],
+                                env=dict(os.environ, PYTHONUNBUFFERED="1"), text=True,
+                                stdout=fh, stderr=subprocess.STDOUT)
+    try:
+        _wait_ready(proc, log, "simulator ready")
+        if not rclpy.ok():
+            rclpy.init()
+        node = rclpy.create_node("bench_rate_client")
+        ex = SingleThreadedExecutor()
+        ex.add_node(node)
+        times: list[float] = []
+        node.create_subscription(JointState, f"{ns}/joint_states",
+                                 lambda _m: times.append(time.monotonic()), 100)
+        deadline = time.monotonic() + 30
+        while len(times) < 10 and time.monotonic() < deadline:  # past the start-up
+            ex.spin_once(timeout_sec=0.1)
+        n0 = len(times)
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            ex.spin_once(timeout_sec=0.05)
+        got = times[n0:]
+        measured = (len(got) - 1) / (got[-1] - got[0]) if len(got) > 1 else 0.0
+        ok = abs(measured - rate) <= 0.1 * rate
+        print(f"simulator joint_states: {measured:.1f} Hz received over {seconds:g} s, configured "
+              f"{rate:g} Hz, ratio {measured / rate:.3f} (target within 10 %: "
+              f"{'PASS' if ok else 'FAIL'})")
+        node.destroy_node()
+        return ok
+    finally:
+        proc.terminate()
+        proc.wait(10)
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--calls", type=int, default=300)
@@ -210,7 +257,8 @@ def main() -> int:
     print(f"ROS_DOMAIN_ID={os.environ['ROS_DOMAIN_ID']}, loopback only, {os.cpu_count()} CPUs")
     ok_sim = bench_sim()
     ok_srv = bench_service(args.calls)
-    print("all targets met" if ok_sim and ok_srv else "some targets missed")
+    ok_rate = bench_publish_rate()
+    print("all targets met" if ok_sim and ok_srv and ok_rate else "some targets missed")
     return 0
 
 

@@ -1,11 +1,15 @@
 """Shared test setup: DDS isolation for every test run, helpers to start ROS nodes.
 
 Every test run gets ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST (no DDS traffic off loopback) and
-its own ROS_DOMAIN_ID, written into os.environ so that every subprocess inherits them.
+a ROS_DOMAIN_ID (the one set, else its own), written into os.environ so that every subprocess
+inherits them; the nodes it starts live in a namespace of their own (RUN_NAMESPACE).
+
+With CI set, a required dependency that does not import fails the run instead of skipping.
 """
 from __future__ import annotations
 
 import os
+import secrets
 import subprocess
 import sys
 import threading
@@ -21,14 +25,26 @@ IN_CI = bool(os.environ.get("CI"))
 
 
 def _pick_domain_id() -> int:
-    """Domain id for this run: FLEXARM_TEST_DOMAIN_ID if set, else from the pid, in 1..101."""
-    forced = os.environ.get("FLEXARM_TEST_DOMAIN_ID")
-    if forced:
-        return int(forced)
-    return 1 + os.getpid() % 101  # 1..101, never 0 (the default domain)
+    """Domain id for this run: FLEXARM_TEST_DOMAIN_ID if set, else ROS_DOMAIN_ID if set (the
+    Makefile exports one per `make` run), else drawn at random for this run in 1..101 (never
+    0, the default domain; 101 keeps Fast DDS's ports below 65535 with many participants)."""
+    for name in ("FLEXARM_TEST_DOMAIN_ID", "ROS_DOMAIN_ID"):
+        value = os.environ.get(name, "").strip()
+        if value:
+            try:
+                domain = int(value)
+            except ValueError:
+                raise pytest.UsageError(f"{name}={value!r} is not an integer domain id") from None
+            if not 0 <= domain <= 232:
+                raise pytest.UsageError(f"{name}={domain} is outside the ROS domain ids 0..232")
+            return domain
+    return 1 + secrets.randbelow(101)
 
 
 DOMAIN_ID = _pick_domain_id()
+#: Namespace of the nodes this run starts: unique per run, so that two runs that meet in one
+#: domain (the same ROS_DOMAIN_ID, or two random draws alike) never call each other's services.
+RUN_NAMESPACE = f"/flexarm_test_{os.getpid()}_{secrets.token_hex(3)}"
 _ROS_ENV = {
     "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
     "ROS_DOMAIN_ID": str(DOMAIN_ID),
@@ -59,11 +75,32 @@ def _rclpy_available() -> Optional[str]:
 _RCLPY_ERROR = _rclpy_available()
 
 
+#: Modules every test needs (requirements.txt and the interfaces `make venv` builds); with CI
+#: set, one that does not import fails the run before any test.
+REQUIRED_MODULES = ("rclpy", "trajectory_msgs.msg", "sensor_msgs.msg", "std_srvs.srv",
+                    "visualization_msgs.msg", "flexarm_interfaces.srv", "flexarm_interfaces.msg",
+                    "distributed", "torch", "numba", "scipy", "matplotlib", "yaml")
+
+
+def _missing_modules() -> list[str]:
+    import importlib
+
+    missing = []
+    for name in REQUIRED_MODULES:
+        try:
+            importlib.import_module(name)
+        except Exception as e:  # ImportError or a broken native library
+            missing.append(f"{name} ({type(e).__name__}: {e})")
+    return missing
+
+
 def pytest_configure(config):
-    if _RCLPY_ERROR and IN_CI:
-        raise pytest.UsageError(
-            f"CI is set but rclpy does not import ({_RCLPY_ERROR}); ROS tests must not be skipped "
-            "in CI. Run `make venv` (tools/setup_env.sh) to build the environment.")
+    if IN_CI:
+        missing = _missing_modules()
+        if missing:
+            raise pytest.UsageError(
+                "CI is set but required modules do not import: " + "; ".join(missing)
+                + ". No test may be skipped in CI. Run `make venv` (tools/setup_env.sh).")
 
 
 def pytest_collection_modifyitems(config, items):

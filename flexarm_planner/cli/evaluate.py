@@ -1,7 +1,8 @@
 """``flexarm evaluate``: the paper's comparison (Sec. IV.D) plus input-shaping peers and a
 robustness study; writes a report folder (README.md, results.json, PNG figures).
 
-    flexarm evaluate [--goals 20] [--seed 2020] [--model PATH] [--methods qc,pso,bpnn,zv,zvd,zv_mm]
+    flexarm evaluate [--set final|development] [--goals 20] [--seed S] [--model PATH]
+                     [--methods qc,pso,bpnn,zv,zvd,zv_mm]
                      [--pso-particles 99 --pso-iterations 80 --pso-polish 100] [--out report/]
                      [--robustness | --no-robustness] [--factors -0.2 -0.1 0.1 0.2] [--workers 2]
 """
@@ -9,7 +10,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import shlex
 import sys
 from pathlib import Path
 
@@ -26,11 +26,20 @@ def _methods(text: str) -> tuple[str, ...]:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from flexarm_planner.evaluation.protocol import DEFAULT_FACTORS, DEFAULT_METHODS, EVAL_SEED
+    from flexarm_planner.evaluation.protocol import (DEFAULT_FACTORS, DEFAULT_METHODS,
+                                                     DEVELOPMENT_SEEDS, FINAL_SEED, TRAINING_SEEDS)
 
+    parser.add_argument("--set", dest="goal_set", choices=("final", "development"), default=None,
+                        help="which goal set (docs/evaluation.md): final = seed "
+                             f"{FINAL_SEED}, never used for a decision; development = any "
+                             "other seed, for decisions (default: final without --seed, "
+                             "development with it)")
     parser.add_argument("--goals", type=int, default=20, help="number of random goals (default 20)")
-    parser.add_argument("--seed", type=int, default=EVAL_SEED,
-                        help=f"seed of the goals (default {EVAL_SEED}; 0 is the trainer's and refused)")
+    parser.add_argument("--seed", type=int, default=None,
+                        help=f"seed of the goals (default: the final set's, {FINAL_SEED}); "
+                             f"development seeds used so far: "
+                             f"{', '.join(map(str, DEVELOPMENT_SEEDS))}; the trainer's "
+                             f"{', '.join(map(str, TRAINING_SEEDS))} are refused")
     parser.add_argument("--duration", type=float, default=1.0, help="motion duration, s (default 1)")
     parser.add_argument("--model", default=None,
                         help="BPNN model file (default models/default.npz; bpnn is skipped with a "
@@ -60,7 +69,9 @@ def run(args: argparse.Namespace) -> int:
 
     from flexarm_planner.physics.arm import ArmParameterError, default_arm, load_arm
     from flexarm_planner.planning.bpnn import BpnnModel, ModelFileError
-    from flexarm_planner.evaluation.protocol import EvaluationConfig, run_evaluation, sample_histories
+    from flexarm_planner.evaluation.protocol import (FINAL_SEED, EvaluationConfig, run_evaluation,
+                                                     sample_histories)
+    from flexarm_planner.provenance import command_line
     from flexarm_planner.resources import default_model_path
     from flexarm_planner.planning.pso import PsoSettings
     from flexarm_planner.evaluation.report import write_report
@@ -93,20 +104,34 @@ def run(args: argparse.Namespace) -> int:
                                 ("polish_iterations", args.pso_polish)) if v is not None}
     try:
         pso = dataclasses.replace(PsoSettings(), **pso_kw)
-        config = EvaluationConfig(goals=args.goals, seed=args.seed, duration=args.duration,
+        goal_set = args.goal_set or ("final" if args.seed is None else "development")
+        seed = FINAL_SEED if args.seed is None and goal_set == "final" else args.seed
+        if seed is None:
+            return err("a development set needs --seed (the development seeds are listed in "
+                       "docs/evaluation.md)")
+        config = EvaluationConfig(goals=args.goals, seed=seed, goal_set=goal_set,
+                                  duration=args.duration,
                                   methods=methods, model=model, pso=pso,
                                   robustness=args.robustness, factors=args.factors,
                                   workers=args.workers, sample=args.sample - 1, arm=arm)
     except ValueError as exc:
         return err(str(exc))
+    command = command_line("evaluate")
     try:
         result = run_evaluation(config, progress=not args.no_progress,
-                                log=lambda s: print(s, file=sys.stderr))
-    except ValueError as exc:
+                                log=lambda s: print(s, file=sys.stderr), command=command)
+    except (ValueError, ModelFileError) as exc:
         return err(str(exc))
-    command = "flexarm evaluate " + " ".join(shlex.quote(a) for a in sys.argv[2:]) \
-        if len(sys.argv) > 1 and sys.argv[1] == "evaluate" else "flexarm evaluate"
-    info = write_report(result, args.out, sample_histories(result), command=command.strip())
+    held = result["held_out"]
+    print(f"goal set: {config.goal_set}, seed {config.seed}, {config.goals} goals; held out: "
+          f"minimum distance of a goal or its mirror to the trainer's sample plan "
+          f"{held['sample_plan']['min_distance']:.4g} rad ({held['sample_plan']['requests']} "
+          "goals)" + (f", to the model's stored training requests "
+                      f"{held['model']['min_distance']:.4g} (normalised; "
+                      f"{held['model']['requests']} requests)" if held["model"] else
+                      ", the model stores no training requests" if model else "")
+          + f"; tolerance {held['tolerance']:g}")
+    info = write_report(result, args.out, sample_histories(result), command=command)
     summ = result["summary"]
     print(f"{'method':<8} {'supp. paper':>12} {'supp. coupled':>14} {'resid. ampl.':>13} "
           f"{'plan time (first, mean)':>23} {'(repeated, median)':>18}")

@@ -6,12 +6,16 @@
 
 Protocol (spec "The paper's results to beat"):
 
-* Goals: ``goals`` random goals, uniform in the joint-limit box, drawn with
-  ``numpy.random.default_rng(seed)``, default seed :data:`EVAL_SEED` = 2020.  The trainer
-  (issue 5, spec "BPNN") uses the 7^3 grid over the joint-limit box plus random goals drawn
-  with seed :data:`TRAINING_SEED` = 0; the evaluation refuses seed 0 and asserts that no goal
-  lies within ``GRID_TOLERANCE`` rad (max-norm) of a grid point or of a goal of the trainer's
-  default sample plan (:func:`training_goals`, :func:`evaluation_goals`).
+* Goals (docs/evaluation.md): ``goals`` random goals, uniform in the joint-limit box, drawn
+  with ``numpy.random.default_rng(seed)``.  Two kinds of set: a *development* set (any seed
+  but the trainer's; every decision about the planner, the model or the training is made on
+  one: :data:`DEVELOPMENT_SEEDS` records those used) and the *final* set, seed
+  :data:`FINAL_SEED`, drawn once and never used for a decision.  The final set refuses every
+  other seed.  Before any plan :func:`held_out_check` measures the distance of every goal and
+  of its mirror image to the trainer's default sample plan (7^3 grid + 300 random goals, seed
+  0) and to the model's own stored training requests (its exemplars: the database, any extra
+  database and the mirror images), and raises :class:`HeldOutError` if one lies within
+  :data:`HELD_OUT_TOLERANCE`; the measured minimum distances go into the result.
 * Every motion: from rest at 0 to rest at the goal in ``duration`` = 1 s.
 * Methods: ``qc``, ``pso``, ``bpnn`` (the :class:`~flexarm_planner.planning.planner.Planner`), and the
   input-shaping peers ``zv``, ``zvd`` (the QC quintic shaped per joint, see
@@ -45,22 +49,45 @@ from flexarm_planner.physics.arm import ArmParameters, default_arm
 from flexarm_planner.physics.coupled import simulate
 from flexarm_planner.physics.trajectory import Trajectory, rest_state
 from flexarm_planner.physics.vibration import paper_response
+from flexarm_planner.planning.bpnn import BpnnModel
 from flexarm_planner.planning.planner import Planner, PlanningRequestError
 from flexarm_planner.planning.pso import PsoSettings
 from flexarm_planner.planning.qc import qc_trajectory
 from flexarm_planner.planning.shapers import ShaperTooLongError, shaped_quintic
+from flexarm_planner.provenance import file_sha256, git_commit
 
-__all__ = ["EVAL_SEED", "TRAINING_SEED", "ALL_METHODS", "DEFAULT_METHODS", "PLANNER_METHODS",
-           "SHAPED_METHODS", "EvaluationConfig", "evaluation_goals", "training_goals", "perturbations",
-           "run_evaluation", "sample_histories", "summarise"]
+__all__ = ["FINAL_SEED", "DEVELOPMENT_SEEDS", "DEVELOPMENT_SEED", "TRAINING_SEEDS", "GOAL_SETS",
+           "HELD_OUT_TOLERANCE", "HeldOutError", "ALL_METHODS", "DEFAULT_METHODS",
+           "PLANNER_METHODS", "SHAPED_METHODS", "EvaluationConfig", "evaluation_goals",
+           "training_goals", "held_out_check", "perturbations", "run_evaluation",
+           "sample_histories", "summarise"]
 
-#: Seed of the evaluation goals (disjoint from the trainer's).
-EVAL_SEED = 2020
-#: Seed the trainer uses for its random goals (issue 5); refused here.
+#: The final set's seed: drawn once on 2026-12-15 with
+#: ``python3 -c "import secrets; print(secrets.randbelow(2**31))"`` (docs/evaluation.md) and
+#: never used for a decision.  Once anything is decided after looking at its figures, it
+#: moves to DEVELOPMENT_SEEDS and a new one is drawn the same way.
+FINAL_SEED = 1210421149
+#: Seeds whose goals took part in decisions (development sets; refused as "final"):
+#: 7 and 11 chose the exemplar count and rejected the variants of docs/planning.md; 2020, the
+#: earlier report's set, judged the mirror images and the line search.
+DEVELOPMENT_SEEDS = (7, 11, 2020)
+#: The development set the benchmarks use.
+DEVELOPMENT_SEED = 2020
+#: Seeds of the trainer's random goals (the shipped database: 0; extra databases tried: 1).
+TRAINING_SEEDS = (0, 1)
+#: Seed the trainer's default sample plan uses (issue 5).
 TRAINING_SEED = 0
-#: Grid points per joint of the training plan (7^3 grid), for the disjointness check.
-TRAINING_GRID_POINTS = 7
-GRID_TOLERANCE = 1e-3
+GOAL_SETS = ("final", "development")
+#: Smallest admitted distance of an evaluation goal (or its mirror) to a training request:
+#: max-norm in rad to the sample plan's goals, Euclidean in the model's normalised request
+#: features to its stored training requests (float32, so exact repeats sit below 1e-5).
+HELD_OUT_TOLERANCE = 1e-4
+
+
+class HeldOutError(ValueError):
+    """The evaluation goals are not held out: a training seed, a development seed asked for as
+    the final set, or a goal (or its mirror) at a training request."""
+
 
 PLANNER_METHODS = ("qc", "pso", "bpnn")
 #: shaped methods: (shaper kind, design)
@@ -77,7 +104,8 @@ class EvaluationConfig:
     """Settings of one evaluation run (see the module docstring)."""
 
     goals: int = 20
-    seed: int = EVAL_SEED
+    seed: int = FINAL_SEED
+    goal_set: str = "final"           # "final" (seed FINAL_SEED only) or "development"
     duration: float = 1.0
     methods: tuple[str, ...] = DEFAULT_METHODS
     model: str | None = None          # BPNN model file; None: bpnn is skipped
@@ -98,6 +126,7 @@ class EvaluationConfig:
             raise ValueError(f"unknown method(s) {unknown}; choose from {', '.join(ALL_METHODS)}")
         if self.goals < 1:
             raise ValueError(f"goals must be at least 1, got {self.goals}")
+        check_seed(self.seed, self.goal_set)
         if not 0 <= self.sample < self.goals:
             raise ValueError(f"sample index {self.sample} is not one of the {self.goals} goals")
         if self.workers < 1:
@@ -118,36 +147,74 @@ class EvaluationConfig:
 
 # ---------------------------------------------------------------------------- goals
 
-def _training_grid(arm: ArmParameters, points: int) -> list[np.ndarray]:
-    return [np.linspace(lo, hi, points) for lo, hi in zip(arm.lower, arm.upper)]
+def check_seed(seed: int, goal_set: str) -> None:
+    """Raise HeldOutError unless ``seed`` may draw a ``goal_set`` ("final" or "development")."""
+    if goal_set not in GOAL_SETS:
+        raise ValueError(f"goal set {goal_set!r}: choose final or development")
+    if seed in TRAINING_SEEDS:
+        raise HeldOutError(f"seed {seed} is a trainer's seed (training seeds "
+                           f"{', '.join(map(str, TRAINING_SEEDS))}): evaluation goals must be "
+                           "held out")
+    if goal_set == "final" and seed != FINAL_SEED:
+        why = (f"seed {seed} took part in decisions (development seeds "
+               f"{', '.join(map(str, DEVELOPMENT_SEEDS))})" if seed in DEVELOPMENT_SEEDS
+               else f"seed {seed} is not the recorded final seed")
+        raise HeldOutError(f"{why}: the final set is seed {FINAL_SEED} (docs/evaluation.md); "
+                           f"evaluate seed {seed} as a development set")
 
 
 def training_goals(arm: ArmParameters) -> np.ndarray:
-    """Goal positions of the trainer's default sample plan (7^3 grid + 300 random, seed 0),
-    from :class:`flexarm_planner.trainer.database.SamplePlan` itself."""
+    """Goal positions (S, n) of the trainer's default sample plan (7^3 grid + 300 random,
+    seed 0), from :class:`flexarm_planner.trainer.database.SamplePlan` itself."""
     from flexarm_planner.trainer.database import SamplePlan
 
     return np.stack([s.goal[:, 0] for s in SamplePlan(seed=TRAINING_SEED).samples(arm)])
 
 
-def evaluation_goals(arm: ArmParameters, count: int, seed: int = EVAL_SEED) -> np.ndarray:
-    """``count`` goals (count, n), uniform in the joint-limit box, disjoint from the training set.
+def evaluation_goals(arm: ArmParameters, count: int, seed: int) -> np.ndarray:
+    """``count`` goals (count, n), uniform in the joint-limit box, ``default_rng(seed)``
+    (the trainer draws with ``default_rng([seed, 1])``).  Raises HeldOutError for a training
+    seed; whether the goals are held out is :func:`held_out_check`'s business."""
+    check_seed(seed, "development")
+    return np.random.default_rng(seed).uniform(arm.lower, arm.upper, size=(count, arm.n))
 
-    Drawn with ``default_rng(seed)`` (the trainer draws with ``default_rng([seed, 1])``).
-    Raises ValueError for the training seed; AssertionError if a goal falls within
-    GRID_TOLERANCE (max-norm) of a training grid point or of a training goal."""
-    if seed == TRAINING_SEED:
-        raise ValueError(f"seed {seed} is the trainer's seed: evaluation goals must be held out")
-    goals = np.random.default_rng(seed).uniform(arm.lower, arm.upper, size=(count, arm.n))
-    grid = _training_grid(arm, TRAINING_GRID_POINTS)
-    # a goal is on the grid only if every coordinate is near a grid value
-    near = np.stack([np.min(np.abs(goals[:, j, None] - grid[j][None, :]), axis=1)
-                     for j in range(arm.n)], axis=1)
-    assert np.all(near.max(axis=1) > GRID_TOLERANCE), "an evaluation goal coincides with a grid point"
+
+def held_out_check(arm: ArmParameters, goals: np.ndarray, model: Any = None,
+                   duration: float = 1.0,
+                   tolerance: float = HELD_OUT_TOLERANCE) -> dict[str, Any]:
+    """Distances of the goals (count, n) and of their mirror images -goal to the training
+    requests; raises HeldOutError if one lies within ``tolerance``.
+
+    Against the trainer's default sample plan (:func:`training_goals`, max-norm in rad) and,
+    for a :class:`~flexarm_planner.planning.bpnn.BpnnModel` with exemplars, its own stored
+    training requests (Euclidean in its normalised request features, as its exemplar search
+    measures; every motion from rest at 0 in ``duration``).  Returns {"sample_plan":
+    {"requests", "min_distance", "units"}, "model": {...} or None, "tolerance"}."""
+    goals = np.asarray(goals, dtype=float)
+    both = np.concatenate([goals, -goals])  # a goal's mirror is as close to the mirrored set
     train = training_goals(arm)
-    d = np.max(np.abs(goals[:, None, :] - train[None, :, :]), axis=-1)
-    assert np.all(d > GRID_TOLERANCE), "an evaluation goal coincides with a training goal"
-    return goals
+    d_plan = float(np.max(np.abs(both[:, None, :] - train[None, :, :]), axis=-1).min())
+    out: dict[str, Any] = {"tolerance": tolerance,
+                           "sample_plan": {"requests": int(len(train)), "min_distance": d_plan,
+                                           "units": "rad, max-norm over the joints"},
+                           "model": None}
+    if d_plan <= tolerance:
+        raise HeldOutError(f"an evaluation goal (or its mirror) lies {d_plan:.3g} rad from a goal "
+                           f"of the trainer's sample plan (tolerance {tolerance:g}): not held out")
+    if model is not None and model.n_exemplars:
+        zero = rest_state(np.zeros(arm.n))
+        keys = np.stack([model.request_key(zero, rest_state(g), duration) for g in both])
+        ex = model.exemplar_keys.astype(float)
+        d2 = (np.sum(keys**2, axis=1)[:, None] + np.sum(ex**2, axis=1)[None, :]
+              - 2.0 * keys @ ex.T)
+        d_model = float(np.sqrt(max(float(d2.min()), 0.0)))
+        out["model"] = {"requests": model.n_exemplars, "min_distance": d_model,
+                        "units": "Euclidean in the model's normalised request features"}
+        if d_model <= tolerance:
+            raise HeldOutError(f"an evaluation goal (or its mirror) lies {d_model:.3g} (normalised)"
+                               f" from one of the model's {model.n_exemplars} stored training "
+                               f"requests (tolerance {tolerance:g}): not held out")
+    return out
 
 
 def perturbations(factors: Sequence[float]) -> list[dict[str, Any]]:
@@ -342,9 +409,14 @@ def summarise(samples: list[dict[str, Any]], methods: Sequence[str],
 # ---------------------------------------------------------------------------- driver
 
 def run_evaluation(config: EvaluationConfig, progress: bool = True,
-                   log: Callable[[str], None] | None = None) -> dict[str, Any]:
-    """Run the evaluation; returns a JSON-able dict (config, goals, samples, summary,
-    robustness, notes).  ``progress`` shows a tqdm bar over the goals."""
+                   log: Callable[[str], None] | None = None,
+                   command: str | None = None) -> dict[str, Any]:
+    """Run the evaluation; returns a JSON-able dict (config, goals, held_out, provenance,
+    samples, summary, robustness, notes).  ``progress`` shows a tqdm bar over the goals;
+    ``command`` is recorded in ``provenance`` (with the git commit and the model's sha256).
+
+    Raises HeldOutError (a ValueError) when the goals are not held out (:func:`check_seed`,
+    :func:`held_out_check`), ModelFileError for an unreadable model."""
     log = log or (lambda s: None)
     notes: list[str] = []
     methods = list(config.methods)
@@ -354,7 +426,12 @@ def run_evaluation(config: EvaluationConfig, progress: bool = True,
                      "the shipped model is models/default.npz)")
     if methods != list(config.methods):
         config = dataclasses.replace(config, methods=tuple(methods))
+    check_seed(config.seed, config.goal_set)
     goals = evaluation_goals(config.arm, config.goals, config.seed)
+    model = BpnnModel.load(config.model, config.arm) if config.model else None
+    held_out = held_out_check(config.arm, goals, model, config.duration)
+    provenance = {"git_commit": git_commit(), "command": command,
+                  "model_sha256": file_sha256(config.model) if config.model else None}
     cases = perturbations(config.factors) if config.robustness else []
     t0 = time.perf_counter()
     jobs = [(i, g) for i, g in enumerate(goals)]
@@ -397,8 +474,9 @@ def run_evaluation(config: EvaluationConfig, progress: bool = True,
                          "warnings; these count as 0 % suppression under the paper model)")
     wall = time.perf_counter() - t0
     log(f"evaluated {len(samples)} goals x {len(config.methods)} methods in {wall:.1f} s")
-    return {"format": "flexarm-evaluation", "version": 1, "config": config.to_dict(),
-            "goals": goals.tolist(), "cases": cases, "samples": samples, "summary": summary,
+    return {"format": "flexarm-evaluation", "version": 2, "config": config.to_dict(),
+            "goals": goals.tolist(), "held_out": held_out, "provenance": provenance,
+            "cases": cases, "samples": samples, "summary": summary,
             "robustness": robustness, "notes": notes, "wall_time": wall,
             "created": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
 

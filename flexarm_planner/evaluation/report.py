@@ -23,6 +23,9 @@ from typing import Any
 
 import numpy as np
 
+from flexarm_planner.evaluation.protocol import (REPEAT_TIMING_BELOW, REPEAT_TIMING_CALLS,
+                                                 sample_histories)
+
 __all__ = ["write_report", "loss_csv_path", "PAPER", "TARGETS", "figure_names"]
 
 #: The paper's results (Sec. IV.D, Fig. 31): mean suppression vs QC, mean run time (MATLAB).
@@ -376,6 +379,48 @@ def _targets(result, methods) -> list[str]:
     return lines
 
 
+def _goal_set_lines(result) -> list[str]:
+    """The goal set, its seed and the measured held-out distances (docs/evaluation.md)."""
+    cfg, held = result["config"], result.get("held_out") or {}
+    n = len(result["samples"])
+    kind = cfg.get("goal_set", "development")
+    what = ("the final set, drawn once and never used for a decision" if kind == "final"
+            else "a development set: goals that may have taken part in decisions")
+    lines = [f"- Goal set: **{kind}** ({what}; docs/evaluation.md): {n} goals, uniform in the "
+             f"joint-limit box, seed {cfg['seed']}, each from rest at 0 to rest in "
+             f"{cfg['duration']:g} s."]
+    plan, model = held.get("sample_plan"), held.get("model")
+    if plan:
+        lines.append(f"- Held out, measured: the nearest goal or mirror image lies "
+                     f"{plan['min_distance']:.3g} rad (max-norm) from the {plan['requests']} goals "
+                     "of the trainer's sample plan"
+                     + (f", and {model['min_distance']:.3g} (normalised request features) from "
+                        f"the model's {model['requests']} stored training requests" if model
+                        else (", the model stores no training requests" if cfg.get("model")
+                              else ""))
+                     + f"; tolerance {held['tolerance']:g}.")
+    return lines
+
+
+def _shaper_lengths(result, methods) -> list[str]:
+    """'ZVD 0.61-0.74 s' for each shaper method: the range over the goals of joint 1's shaper
+    length (its first mode at the goal's midpoint configuration, as the method designs it)."""
+    from flexarm_planner.physics.arm import ArmParameters
+    from flexarm_planner.planning.shapers import first_mode_frequencies, make_shaper
+
+    kinds = [k for k in ("zv", "zvd") if any(m.split("_")[0] == k for m in methods)]
+    if not kinds:
+        return []
+    arm = ArmParameters.from_dict(result["config"]["arm"])
+    w = np.array([first_mode_frequencies(arm, 0.5 * np.asarray(s["goal"]))[0]
+                  for s in result["samples"]])
+    out = []
+    for k in kinds:
+        lengths = [make_shaper(k, float(x)).length for x in w]
+        out.append(f"{k.upper()} {min(lengths):.3g}-{max(lengths):.3g} s")
+    return out
+
+
 def _markdown(result, methods, figures, skipped, command) -> str:
     cfg, summ, rob = result["config"], result["summary"], result["robustness"]
     n = len(result["samples"])
@@ -383,13 +428,13 @@ def _markdown(result, methods, figures, skipped, command) -> str:
     L = [f"# flexarm evaluation report", ""]
     L.append(f"Generated {result['created']} by `{command}`.")
     L.append("")
-    L.append(f"- {n} goals, uniform in the joint-limit box, seed {cfg['seed']} (held out from the "
-             "trainer's seed 0 and its 7^3 grid, checked), each from rest at 0 to rest in "
-             f"{cfg['duration']:g} s.")
+    L += _goal_set_lines(result)
     L.append(f"- PSO: {pso['particles']} particles x {pso['iterations']} iterations, "
              f"{pso['polish_iterations']} polish iterations; objective at {cfg['model_dt'] * 1e3:g} ms.")
-    L.append(f"- BPNN model: `{_display_path(cfg['model'])}`" if cfg.get("model")
-             else "- BPNN model: none")
+    prov = result.get("provenance", {})
+    L.append(f"- BPNN model: `{_display_path(cfg['model'])}`, sha256 `{prov.get('model_sha256')}`"
+             if cfg.get("model") else "- BPNN model: none")
+    L.append(f"- Code: git commit `{prov.get('git_commit', 'unknown')}`.")
     L.append(f"- Measured under the paper model (1 ms) and the coupled simulator "
              f"({cfg['sim_dt']:g} s step), both continued {cfg['t_after']:g} s after the motion; "
              "J over the motion only. Suppression = 1 - J / J_QC on the same goal and model.")
@@ -422,9 +467,9 @@ def _markdown(result, methods, figures, skipped, command) -> str:
              f"{cfg['t_after']:g} s after the motion. Planning times are wall times on this "
              "machine (Python), the paper's are MATLAB on a PC. The first call of each plan "
              "comes right after the previous plan's simulation, with the CPU caches full of its "
-             "data (a numpy call that takes 1 us in a loop takes about 15 us there); the "
-             "repeated time is the median of the same request planned again 5 times at once "
-             "(plans under 50 ms only), the planner's own speed.")
+             "data; the repeated time is the median of the same request planned again "
+             f"{REPEAT_TIMING_CALLS} times at once (plans under "
+             f"{REPEAT_TIMING_BELOW * 1e3:g} ms only), the planner's own speed.")
     if "bpnn" in methods and summ["bpnn"].get("candidates"):
         L.append("")
         L.append("BPNN plans by the candidate kept (the network's correction, scaled in the line "
@@ -483,14 +528,14 @@ def _markdown(result, methods, figures, skipped, command) -> str:
     L.append("## Notes")
     L.append("")
     notes = list(result.get("notes", []))
-    notes.append("Input shapers: `zv`/`zvd` shape each joint's quintic with the shaper of that "
-                 "joint's decoupled first mode sqrt(k_j / M_jj) at the midpoint configuration "
-                 "and compress the quintic so the motion still ends at T; `zv_mm`/`zvd_mm` shape "
-                 "every joint with the convolution of all joints' shapers (multimode). The torque "
-                 "on joint 1 contains the accelerations of all joints, so per-joint shaping leaves "
-                 "joint 1's mode excited by joints 2..n; and a 1 s motion leaves little room for "
-                 "the shaper's delay (ZVD for joint 1 lasts about 0.7 s), so the compressed "
-                 "quintic is fast and the vibration during the motion (part of J) grows.")
+    shaper_lengths = _shaper_lengths(result, methods)
+    if shaper_lengths:
+        notes.append("Input shapers: `zv`/`zvd` shape each joint's quintic with the shaper of "
+                     "that joint's decoupled first mode sqrt(k_j / M_jj) at the midpoint "
+                     "configuration and compress the quintic so the motion still ends at T; "
+                     "`zv_mm`/`zvd_mm` shape every joint with the convolution of all joints' "
+                     "shapers (multimode). Length of joint 1's shaper over these goals: "
+                     + "; ".join(shaper_lengths) + f" (the motion lasts {cfg['duration']:g} s).")
     L += [f"- {x}" for x in notes]
     L.append("")
     L.append("All numbers are in `results.json`.")
@@ -507,8 +552,6 @@ def write_report(result: dict[str, Any], out: str | Path, histories: dict[str, A
     plt = _plt()
     methods = list(result["config"]["methods"])
     if histories is None:
-        from flexarm_planner.evaluation.protocol import sample_histories
-
         histories = sample_histories(result)
     figures: list[tuple[str, str]] = []
     skipped: list[str] = []

@@ -92,6 +92,12 @@ class SystemClient:
                                            max(0.1, deadline - time.monotonic())):
                     raise TimeoutError("the simulator publishes no joint_states")
 
+    def wait_for_joint_states(self, count: int, timeout: float) -> bool:
+        """Block until ``count`` more joint_states have arrived; False after ``timeout`` s."""
+        with self._cond:
+            n = len(self.joint_state_times)
+            return self._cond.wait_for(lambda: len(self.joint_state_times) >= n + count, timeout)
+
     def _call(self, client, request, timeout: float):
         ev = threading.Event()
         fut = client.call_async(request)

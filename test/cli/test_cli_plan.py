@@ -5,7 +5,7 @@ import sys
 
 import pytest
 
-from conftest import ros_env, start_node
+from conftest import RUN_NAMESPACE, ros_env, start_node
 from support.ros_helpers import GOAL, cli
 
 KEYS = {"joint_names", "points", "objective", "objective_qc", "method", "planning_time",
@@ -58,9 +58,11 @@ def test_no_planner_is_a_clear_error():
 
 @pytest.mark.ros
 def test_service_json_same_keys_and_plan_as_local():
-    node = start_node(*cli("planner", "--model", "none"), ready="planner ready", timeout=60)
+    node = start_node(*cli("planner", "--model", "none", "--ros-args", "-r",
+                           f"__ns:={RUN_NAMESPACE}"), ready="planner ready", timeout=60)
+    service = ("--service", f"{RUN_NAMESPACE}/plan_trajectory")
     try:
-        r = _plan("--json", "--method", "qc", "--goal", *map(str, GOAL))
+        r = _plan("--json", "--method", "qc", "--goal", *map(str, GOAL), *service)
         assert r.returncode == 0, r.stderr
         d = json.loads(r.stdout)
         local = json.loads(_plan("--local", "--json", "--method", "qc", "--goal",
@@ -68,7 +70,7 @@ def test_service_json_same_keys_and_plan_as_local():
         assert set(d) == set(local) == KEYS
         assert d["points"] == local["points"]
         assert d["objective"] == local["objective"]
-        bad = _plan("--method", "qc", "--goal", "1.0", "0.5", "3.0")
+        bad = _plan("--method", "qc", "--goal", "1.0", "0.5", "3.0", *service)
         assert bad.returncode == 1 and "outside the joint limits" in bad.stderr
     finally:
         node.stop()

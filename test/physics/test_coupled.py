@@ -142,13 +142,9 @@ def test_other_arm_sizes_coupled(n):
 
 
 def test_coupled_objective_batch_matches_simulate():
-    """Batched J on the coupled model (if the core provides it): one RK4 implementation, so at
+    """Batched J on the coupled model: one RK4 implementation, so at
     the simulator step it equals simulate(...).J, and at its 2 ms default it is within 1e-3."""
-    import flexarm_planner.physics.coupled as coupled
-
-    batch = getattr(coupled, "coupled_objective_batch", None)
-    if batch is None:
-        pytest.skip("flexarm_planner.physics.coupled.coupled_objective_batch not present")
+    from flexarm_planner.physics.coupled import coupled_objective_batch as batch
     from flexarm_planner.planning.qc import via_point_coefficients
 
     arm = default_arm()

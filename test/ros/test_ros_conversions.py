@@ -4,8 +4,6 @@ import math
 import numpy as np
 import pytest
 
-pytest.importorskip("trajectory_msgs.msg")
-
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
 
 from flexarm_interfaces.srv import PlanTrajectory  # noqa: E402

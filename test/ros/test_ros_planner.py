@@ -10,7 +10,7 @@ import time
 import numpy as np
 import pytest
 
-from conftest import NodeProcess, start_node
+from conftest import RUN_NAMESPACE, NodeProcess, start_node
 from support.ros_helpers import GOAL, cli, make_tiny_model
 
 pytestmark = pytest.mark.ros
@@ -28,11 +28,12 @@ def planner(tiny_model):
     node = start_node(*cli("planner", "--model", str(tiny_model),
                            "--pso-particles", str(PSO["particles"]),
                            "--pso-iterations", str(PSO["iterations"]),
-                           "--pso-polish", str(PSO["polish_iterations"])),
+                           "--pso-polish", str(PSO["polish_iterations"]),
+                           "--ros-args", "-r", f"__ns:={RUN_NAMESPACE}"),
                       ready="planner ready", timeout=60)
     from flexarm_planner.ros.client import SystemClient
 
-    client = SystemClient(name="test_planner_client")
+    client = SystemClient(namespace=RUN_NAMESPACE, name="test_planner_client")
     client.wait_for_system(30, sim=False)
     yield node, client
     client.close()
@@ -101,31 +102,43 @@ def test_bad_request_then_good(planner, label, kw, message):
     assert message in resp.message
     good = client.plan(_req(method="qc"))
     assert good.success, good.message
-    time.sleep(0.2)
+    node.wait_for_line(f"refused request: {resp.message}", timeout=10)
     assert node.output.count(f"refused request: {resp.message}") == 1, node.output[-2000:]
 
 
 def test_pso_in_flight_does_not_block_quick_requests(planner):
+    """While PSO searches are being served, qc and bpnn requests are answered.  Proved by
+    events, not wall-clock windows: the node refuses a third PSO request as "busy" only while
+    its max_concurrent_pso (2) searches run, so qc and bpnn answered between two such
+    refusals were answered during the searches.  (The timing is benchmarks/bench_ros.py's.)"""
     _, client = planner
-    done = {}
-    t0 = time.monotonic()
 
-    def call(name, req):
-        resp = client.plan(req)
-        done[name] = (time.monotonic() - t0, resp.success, resp.method)
+    def busy() -> bool:
+        resp = client.plan(_req(method="pso", seed=99))
+        return not resp.success and resp.message.startswith("busy")
 
-    slow = threading.Thread(target=call, args=("pso", _req(method="pso", seed=11)))
-    slow.start()
-    time.sleep(0.3)  # the PSO search is running now
-    for m in ("qc", "bpnn"):
-        call(m, _req(method=m))
-    slow.join(60)
-    assert set(done) == {"pso", "qc", "bpnn"}
-    assert all(ok for _, ok, _ in done.values()), done
-    assert done["qc"][0] < done["pso"][0] and done["bpnn"][0] < done["pso"][0], done
-    # the quick ones were answered within ~0.5 s of being sent, not after the search
-    assert done["bpnn"][0] < 1.0 + 0.3, done
-    assert done["pso"][0] > done["bpnn"][0] + 0.2, done
+    for attempt in range(5):
+        answers = []
+        searches = [threading.Thread(target=lambda s=s: answers.append(
+            client.plan(_req(method="pso", seed=s)))) for s in (11, 12)]
+        for t in searches:
+            t.start()
+        # a probe that is not refused ran a search of its own (and finished it), so "busy"
+        # means that the two searches of the threads are running now
+        before = False
+        while not before and any(t.is_alive() for t in searches):
+            before = busy()
+        quick = [client.plan(_req(method=m)) for m in ("qc", "bpnn")] if before else []
+        after = before and busy()
+        for t in searches:
+            t.join(120)
+        assert not any(t.is_alive() for t in searches)
+        assert all(r.success or r.message.startswith("busy") for r in answers), answers
+        if after:
+            assert [(r.success, r.method) for r in quick] == [(True, "qc"), (True, "bpnn")], \
+                [r.message for r in quick]
+            return  # both quick answers came while both searches were running
+    pytest.fail("the searches never stayed busy around the quick requests in 5 attempts")
 
 
 def test_model_for_another_arm_fails_start(tiny_model, tmp_path):
@@ -146,7 +159,7 @@ def test_model_for_another_arm_fails_start(tiny_model, tmp_path):
 @contextlib.contextmanager
 def _planner_in(namespace: str, *args: str):
     """A planner node of its own (``flexarm planner ARGS``) in ``namespace`` and a client of it:
-    the module's planner may still be serving /flexarm/plan_trajectory, and a client must not
+    the module's planner may still be serving RUN_NAMESPACE/plan_trajectory, and a client must not
     reach that one instead.  Yields (node, client)."""
     from flexarm_planner.ros.client import SystemClient
 
@@ -164,7 +177,7 @@ def _planner_in(namespace: str, *args: str):
 
 
 def test_no_model_starts_with_bpnn_disabled(tmp_path):
-    with _planner_in("/flexarm_nomodel", "--model", "none") as (node, client):
+    with _planner_in(RUN_NAMESPACE + "_nomodel", "--model", "none") as (node, client):
         assert "method 'bpnn' is disabled" in node.output
         resp = client.plan(_req(method="bpnn"))
         assert not resp.success and "needs a trained model" in resp.message
@@ -175,7 +188,7 @@ def test_bpnn_exemplars_parameter_reaches_the_planner(tiny_model):
     from flexarm_planner.physics.arm import default_arm
     from flexarm_planner.planning.planner import Planner
 
-    with _planner_in("/flexarm_noex", "--model", str(tiny_model), "--ros-args", "-p",
+    with _planner_in(RUN_NAMESPACE + "_noex", "--model", str(tiny_model), "--ros-args", "-p",
                      "bpnn_exemplars:=0") as (node, client):
         assert "0 scored per bpnn plan" in node.output
         resp = client.plan(_req(method="bpnn"))

@@ -10,6 +10,7 @@ import sys
 import time
 from pathlib import Path
 
+import distributed
 import numpy as np
 import pytest
 
@@ -174,7 +175,6 @@ def test_settings_mismatch_is_refused(reference_db, tmp_path):
 
 
 def test_dask_local_cluster_gives_the_same_samples(reference_db, tmp_path):
-    distributed = pytest.importorskip("distributed")
     db = tmp_path / "dask.sqlite"
     with distributed.LocalCluster(n_workers=2, processes=True, threads_per_worker=1,
                                   dashboard_address=None) as cluster:
@@ -184,7 +184,8 @@ def test_dask_local_cluster_gives_the_same_samples(reference_db, tmp_path):
     assert "dask" in s.backend
     data = load_database(db)
     _same_values(data, load_database(reference_db))
-    assert len(set(data["worker"])) >= 1
+    # every sample was computed in one of the cluster's worker processes, not in this one
+    assert all(w and not w.endswith(f":{os.getpid()}") for w in data["worker"]), data["worker"]
 
 
 def test_export_npz(reference_db, tmp_path):
