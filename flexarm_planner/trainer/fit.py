@@ -136,6 +136,7 @@ def fit_database(db_path: str | Path, model_path: str | Path, *, arm=None, hidde
                                                train_bpnn, validation_split)
 
     log = log or (lambda s: print(s, flush=True))
+    commit = git_commit()  # the code as the fit starts
     data = load_database(db_path)
     meta = data["meta"]
     db_arm = ArmParameters.from_dict(meta["arm"])
@@ -227,7 +228,7 @@ def fit_database(db_path: str | Path, model_path: str | Path, *, arm=None, hidde
     csv_path, png_path = loss_paths(model_path)
     summary = data["summary"]
     model.training.update({
-        "command": command, "git_commit": git_commit(),
+        "command": command, "git_commit": commit,
         "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
         "fit_wall_time": wall, "epochs": epochs, "best_epoch": best_epoch,
         "mirror_samples": int(len(goals) - n_db),
