@@ -9,7 +9,6 @@ from __future__ import annotations
 import hashlib
 import shlex
 import subprocess
-import sys
 from pathlib import Path
 
 from flexarm_planner.resources import SOURCE_ROOT
@@ -43,10 +42,6 @@ def file_sha256(path: str | Path) -> str:
     return h.hexdigest()
 
 
-def command_line(subcommand: str) -> str:
-    """``flexarm <subcommand> <args>`` as this process was started (arguments quoted), for a
-    ``flexarm`` process; else the raw argv, quoted."""
-    argv = list(sys.argv)
-    if len(argv) > 1 and argv[1] == subcommand:
-        return " ".join(["flexarm", subcommand] + [shlex.quote(a) for a in argv[2:]])
-    return shlex.join(argv)
+def command_line(argv: list[str]) -> str:
+    """``flexarm <argv>``, arguments quoted as a shell would need them."""
+    return shlex.join(["flexarm", *argv])

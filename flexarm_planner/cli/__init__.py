@@ -155,6 +155,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     try:
         parser = build_parser(_selected(argv))
         args = parser.parse_args(argv)
+        args.argv = argv  # the command line as given, for the records (provenance)
         handler = getattr(args, "_handler", None)
         if handler is None:
             parser.print_help(sys.stderr)

@@ -116,7 +116,7 @@ def run(args: argparse.Namespace) -> int:
                                   workers=args.workers, sample=args.sample - 1, arm=arm)
     except ValueError as exc:
         return err(str(exc))
-    command = command_line("evaluate")
+    command = command_line(getattr(args, "argv", None) or sys.argv[1:])
     try:
         result = run_evaluation(config, progress=not args.no_progress,
                                 log=lambda s: print(s, file=sys.stderr), command=command)

@@ -59,7 +59,8 @@ from flexarm_planner.provenance import file_sha256, git_commit
 __all__ = ["FINAL_SEED", "DEVELOPMENT_SEEDS", "DEVELOPMENT_SEED", "TRAINING_SEEDS", "GOAL_SETS",
            "HELD_OUT_TOLERANCE", "HeldOutError", "ALL_METHODS", "DEFAULT_METHODS",
            "PLANNER_METHODS", "SHAPED_METHODS", "EvaluationConfig", "evaluation_goals",
-           "training_goals", "held_out_check", "perturbations", "run_evaluation",
+           "training_goals", "held_out_check", "check_seed", "perturbations", "run_evaluation",
+           "evaluate_goals",
            "sample_histories", "summarise"]
 
 #: The final set's seed: drawn once on 2026-12-15 with
@@ -134,6 +135,15 @@ class EvaluationConfig:
         self.factors = tuple(float(f) for f in self.factors)
         if any(f <= -1.0 for f in self.factors):
             raise ValueError("robustness factors must be above -100 %")
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "EvaluationConfig":
+        """The config recorded in a result (``result["config"]``, :meth:`to_dict`)."""
+        names = {f.name for f in dataclasses.fields(cls)}
+        kw = {k: v for k, v in d.items() if k in names}
+        kw.update(pso=PsoSettings(**d["pso"]), arm=ArmParameters.from_dict(d["arm"]),
+                  methods=tuple(d["methods"]), factors=tuple(d["factors"]))
+        return cls(**kw)
 
     def to_dict(self) -> dict[str, Any]:
         d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
@@ -327,6 +337,15 @@ def _evaluate_goal(index: int, goal: np.ndarray) -> dict[str, Any]:
 
 def _evaluate_star(args):
     return _evaluate_goal(*args)
+
+
+def evaluate_goals(config: EvaluationConfig, indices: Sequence[int]) -> list[dict[str, Any]]:
+    """The per-goal records (as ``run_evaluation``'s ``samples``) of the goals ``indices`` of
+    the config's goal set, in this process: to recompute part of a report.  Runs the same
+    worker code as :func:`run_evaluation` (suppression fields are added by :func:`summarise`)."""
+    goals = evaluation_goals(config.arm, config.goals, config.seed)
+    _init_worker(config)
+    return [_evaluate_goal(int(i), goals[int(i)]) for i in indices]
 
 
 # ---------------------------------------------------------------------------- summary

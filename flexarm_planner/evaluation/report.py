@@ -26,7 +26,7 @@ import numpy as np
 from flexarm_planner.evaluation.protocol import (REPEAT_TIMING_BELOW, REPEAT_TIMING_CALLS,
                                                  sample_histories)
 
-__all__ = ["write_report", "loss_csv_path", "PAPER", "TARGETS", "figure_names"]
+__all__ = ["write_report", "loss_csv_path", "PAPER", "TARGETS", "figure_names", "targets_table"]
 
 #: The paper's results (Sec. IV.D, Fig. 31): mean suppression vs QC, mean run time (MATLAB).
 PAPER = {"qc": (0.0, 4.6), "pso": (0.77, 24480.0), "bpnn": (0.584, 7.4)}
@@ -298,7 +298,10 @@ def _fig_robustness(plt, result, methods, path):
 
 # ---------------------------------------------------------------------------- markdown
 
-def _targets(result, methods) -> list[str]:
+def targets_table(result, methods) -> list[str]:
+    """Markdown lines: one row per requirement (issue 7 targets, the paper's figures, the
+    shapers) with the measured value and "met" / "**NOT MET**" / "n/a" (not evaluated, or a
+    peer without a finite figure), then the list of misses.  A NaN figure is never "met"."""
     summ = result["summary"]
     lines = ["| requirement (issue 7) | measured | status |", "|---|---|---|"]
     verdicts = []
@@ -479,7 +482,7 @@ def _markdown(result, methods, figures, skipped, command) -> str:
     L.append("")
     L.append("## Targets")
     L.append("")
-    L += _targets(result, methods)
+    L += targets_table(result, methods)
     L.append("")
     if rob:
         L.append("## Robustness (coupled simulator, perturbed arm)")

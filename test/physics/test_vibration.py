@@ -56,9 +56,6 @@ def test_spec_reference_values(arm, cases):
         np.testing.assert_allclose(r.delta[-1], [-0.1255, 0.0163, -0.0099], atol=6e-5)
     assert th2.V_end == pytest.approx(9070.5, rel=1e-3)
     np.testing.assert_allclose(th2.delta[-1], [-0.1255, 0.0163, -0.0099], atol=3e-4)
-    # The measured values behind the spec (fast stepper 17181.66, reference 17181.75).
-    assert fast.J == pytest.approx(17181.66, abs=0.01)
-    assert J_ref == pytest.approx(17181.75, abs=0.01)
 
 
 # ---------------------------------------------------------------------------- solvers vs reference

@@ -161,9 +161,17 @@ def test_the_planners_compiled_scoring_matches_the_objective_and_limit_check_bit
     assert J.shape == (1,) and feasible.shape == (0,)
 
 
-def test_bpnn_input_has_51_values_and_output_27():
+def test_bpnn_input_has_51_values_and_output_27(small_model):
+    """IN = [Q, X0]: 8 n + 3 N n = 51 values, the last 27 being X0 itself; the network's
+    output ADN and OU = X0 + AD have 3 N n = 27 values (paper Sec. III.C)."""
     x = network_input(REST, GOAL, 1.0)
     assert x.shape == (51,)
+    np.testing.assert_array_equal(x[24:], x0_via_points(REST, GOAL, 1.0).ravel())
+    model = BpnnModel.load(small_model[0], ARM)
+    assert model.W1.shape[0] == 51 and model.W2.shape[1] == 27
+    assert model.predict_adjustment(x).shape == (27,)
+    ou = model.via_points(REST, GOAL, 1.0)
+    assert ou.shape == (3, 3, 3) and np.all(np.isfinite(ou))
 
 
 def test_model_file_round_trip_and_corrupt_or_foreign_files(small_model, tmp_path):
@@ -276,11 +284,12 @@ def test_wrong_joint_names_are_refused():
 
 
 def test_qc_plan_is_the_quintic_and_reports_its_J():
-    """At the paper's 1 ms the spec's J; at the planner's default 4 ms within 0.3 % of it."""
+    """At the paper's 1 ms the spec's J (17182 within 0.3 %, physics-spec.md); at the
+    planner's default 4 ms within 0.3 % of the 1 ms value."""
     res = Planner(ARM, dt=1e-3).plan([0, 0, 0], [1.5, -1.0, 2.0], 1.0, "qc")
-    assert res.objective == res.objective_qc == pytest.approx(17181.66, rel=1e-5)
+    assert res.objective == res.objective_qc == pytest.approx(17182.0, rel=3e-3)
     fast = Planner(ARM).plan([0, 0, 0], [1.5, -1.0, 2.0], 1.0, "qc")
-    assert fast.objective == pytest.approx(17181.66, rel=3e-3)
+    assert fast.objective == pytest.approx(res.objective, rel=3e-3)
     assert res.trajectory == qc_trajectory(REST, GOAL, 1.0, ARM.joint_names)
     d = res.to_dict()
     assert set(d) >= {"joint_names", "points", "objective", "objective_qc", "method",

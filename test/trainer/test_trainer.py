@@ -2,6 +2,7 @@
 mismatch, Dask LocalCluster == local run, export, and fit -> a model that loads and plans."""
 from __future__ import annotations
 
+import math
 import os
 import signal
 import sqlite3
@@ -236,8 +237,74 @@ def test_finetune_without_held_out_requests_chooses_on_the_training_ones(referen
                       validation_fraction=0.01, finetune_steps=2, finetune_batch=4,
                       log=lambda _: None)
     m = BpnnModel.load(fs.model_path, default_arm())
-    assert m.training["finetune_steps"] == 2
-    assert m.training["finetune_cost_after"] <= m.training["finetune_cost_before"]
+    assert m.training["finetune_steps"] == 2 and m.training["validation_size"] == 0
+    assert math.isfinite(m.training["finetune_cost_before"])
+    assert math.isfinite(m.training["finetune_cost_after"])
+
+
+def test_validation_split_holds_out_mirror_twins():
+    """Drawn by mirror group after augmenting: no validation request has its mirror image
+    (added, or the symmetric grid's own twin) in the training split; about the fraction."""
+    from flexarm_planner.planning.bpnn import mirror_augment, mirror_groups, validation_split
+
+    arm = default_arm()
+    plan = SamplePlan(grid_points=3, random_goals=20, seed=5)  # 27 grid goals (symmetric) + 20
+    samples = plan.samples(arm)
+    starts = np.stack([s.start for s in samples])
+    goals = np.stack([s.goal for s in samples])
+    durations = np.array([s.duration for s in samples])
+    via = np.zeros((len(samples), 3, 3, 3))
+    s, g, d, v = mirror_augment(arm, starts, goals, durations, via)
+    assert len(g) == 47 + 20  # the grid is its own mirror image
+    groups = mirror_groups(s, g, d)
+    assert groups.max() + 1 == 14 + 20  # 13 grid pairs + the centre, 20 random pairs
+    for seed in range(5):
+        val, train = validation_split(len(g), 0.2, seed, groups)
+        assert np.array_equal(np.sort(np.concatenate([val, train])), np.arange(len(g)))
+        assert 13 <= val.size <= 15
+        key = lambda i: np.round(g[i, :, 0], 9).tobytes()  # noqa: E731
+        train_goals = {key(i) for i in train}
+        for i in val:
+            mirror = np.round(-g[i, :, 0], 9) + 0.0
+            assert mirror.tobytes() not in train_goals and key(i) not in train_goals
+    # without groups a plain permutation: mirror twins end up on both sides
+    val, train = validation_split(len(g), 0.2, 0)
+    assert np.intersect1d(groups[val], groups[train]).size > 0
+
+
+def test_finetuning_lowers_the_cost_where_it_can(reference_db):
+    """A network fitted for only 3 epochs plans far from the optimum; fine-tuning on the
+    objective lowers the mean cost of its plans, recomputed here from the plans themselves."""
+    from flexarm_planner.physics.coupled import coupled_objective_batch
+    from flexarm_planner.physics.vibration import objective_batch
+    from flexarm_planner.planning.bpnn import finetune_bpnn, train_bpnn
+    from flexarm_planner.planning.pso import limit_violation
+    from flexarm_planner.planning.qc import via_point_coefficients, x0_via_points
+
+    arm = default_arm()
+    data = load_database(reference_db)
+    s, g, d, v = data["starts"], data["goals"], data["durations"], data["via_points"]
+    model, _ = train_bpnn(arm, s, g, d, v, hidden=16, epochs=3, validation_fraction=0.0,
+                          exemplars=False)
+
+    def cost(m) -> float:
+        out = []
+        for i in range(len(g)):
+            X = np.stack([x0_via_points(s[i], g[i], d[i]), m.via_points(s[i], g[i], d[i])])
+            times, coeffs = via_point_coefficients(s[i], g[i], X, d[i])
+            Jp = objective_batch(arm, times, coeffs)
+            Jc = coupled_objective_batch(arm, times, coeffs, 4e-3)
+            # the fine-tuning's cost: paper weight 0.6, plus 20 per rad beyond the limits
+            out.append(0.6 * Jp[1] / Jp[0] + 0.4 * Jc[1] / Jc[0]
+                       + 20.0 * limit_violation(arm, coeffs[1:], d[i])[0])
+        return float(np.mean(out))
+
+    tuned, history = finetune_bpnn(model, arm, s, g, d, steps=30, batch_size=6,
+                                   learning_rate=3e-3, seed=0)
+    before, after = cost(model), cost(tuned)
+    assert history[0] == pytest.approx(before, rel=1e-9)
+    assert tuned.training["finetune_cost_after"] == pytest.approx(after, rel=1e-9)
+    assert after < 0.9 * before, (before, after, history)
 
 
 def test_fit_refuses_another_arm_and_cli_without_action(reference_db, tmp_path, capsys):
