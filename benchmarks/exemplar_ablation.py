@@ -3,10 +3,10 @@
     PYTHONPATH=. .venv/bin/python benchmarks/exemplar_ablation.py [--seed 7] [--goals 100]
         [--model models/default.npz]
 
-For each held-out goal (``evaluation_goals``; never use the report's seed 2020 to decide) the
+For each goal of a development set (``evaluation_goals``; never the final set, docs/evaluation.md) the
 same candidates the planner builds are scored in one batch: the network's correction at
 scale 1, 0.75 and 0.5 and the corrections of the k nearest database exemplars
-(``BpnnModel.exemplar_via_points``).  Each row keeps the best feasible candidate of its set
+(``BpnnModel.nearest_via_points``).  Each row keeps the best feasible candidate of its set
 that is below QC (as ``Planner.plan`` does) and reports the mean suppression of J vs QC
 under the paper's model and the coupled model, both at 4 ms (the planner's scoring step;
 ``flexarm evaluate`` re-measures at 1 ms and 0.1 ms).

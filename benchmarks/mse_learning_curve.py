@@ -5,7 +5,7 @@ table, asserts nothing.
         [--extra-db MORE.sqlite ...]
 
 The targets are the fit's (AD / motion_scale, min-max to [-1, 1]; database plus mirror
-images).  A fixed 10 % of the samples is held out; an exact interpolant (scipy
+images).  A fixed 10 % of the samples is held out, drawn by mirror group as the fit's split; an exact interpolant (scipy
 ``RBFInterpolator``, linear kernel, on the goal angles) is fitted to nested subsets of the
 rest.  It passes through every training sample, so its validation error measures how much
 the targets vary between neighbouring goals, a floor no smooth regressor fitted to the same
@@ -27,7 +27,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from flexarm_planner.physics.arm import ArmParameters  # noqa: E402
-from flexarm_planner.planning.bpnn import MinMax, mirror_augment  # noqa: E402
+from flexarm_planner.planning.bpnn import (MinMax, mirror_augment, mirror_groups,  # noqa: E402
+                                           validation_split)
 from flexarm_planner.planning.qc import motion_scale  # noqa: E402
 from flexarm_planner.planning.qc import x0_via_points  # noqa: E402
 from flexarm_planner.trainer.database import load_database  # noqa: E402
@@ -64,8 +65,10 @@ def main() -> int:
                          / motion_scale(s[i], g[i], T[i], v.shape[1])).ravel() for i in range(S)])
     Y = MinMax.fit(targets).forward(targets)
     X = g[:, :, 0]
-    order = np.random.default_rng(0).permutation(S)
-    val, pool = order[:S // 10], order[S // 10:]
+    # held out by mirror group, as the fit draws its split (a mirror twin is never on the
+    # other side); the rest in a seeded order for the nested subsets
+    val, pool = validation_split(S, 0.1, 0, mirror_groups(s, g, T))
+    pool = np.random.default_rng(0).permutation(pool)
     from scipy.interpolate import RBFInterpolator
 
     sizes = [n for n in (125, 250, 500, 1000, 2000, 4000) if n < len(pool)] + [len(pool)]
