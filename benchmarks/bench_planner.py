@@ -6,7 +6,7 @@ Pinned to one core with one thread; compiled kernels are warmed up first.
   1. One PSO search, paper settings (99 particles x 80 iterations) at 1 ms, with the planner's
      default L-BFGS-B polish (60 iterations) and without (the paper's plain PSO): median of 5.
      Target: <= 3 s.
-  2. Mean suppression of J vs QC over the evaluation goals (20, seed 2020) with ``pso`` through
+  2. Mean suppression of J vs QC over the development goals (20, seed 2020) with ``pso`` through
      the Planner (which answers QC when a plan leaves the joint limits), under the paper model
      and in the coupled simulator (1e-4 s); also the raw search result before that check.
      Target: >= 80 % under the paper model.

@@ -15,8 +15,8 @@ Database exemplars (beyond the paper): the model file also keeps its training se
 (request key, normalised target) pairs, float32.  Online, the corrections of the requests
 nearest to the new one are transferred to it (:meth:`BpnnModel.nearest_via_points`) and
 scored beside the network's own (:class:`flexarm_planner.planning.planner.Planner`): the network
-interpolates smoothly, the exemplars keep the database's sharp features (on 2 x 100
-held-out goals, +4 points of suppression with 2 neighbours; docs/planning.md).
+interpolates smoothly, the exemplars keep the database's sharp features (on two development
+sets of 100 goals, benchmarks/exemplar_ablation.py; docs/planning.md).
 
 Model file: a ``.npz`` (zip with CRC, so truncation is detected) holding the
 weights, the normalisation, the exemplars (optional) and a JSON ``meta`` entry: format
