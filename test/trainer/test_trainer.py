@@ -278,7 +278,7 @@ def test_finetuning_lowers_the_cost_where_it_can(reference_db):
     from flexarm_planner.physics.coupled import coupled_objective_batch
     from flexarm_planner.physics.vibration import objective_batch
     from flexarm_planner.planning.bpnn import finetune_bpnn, train_bpnn
-    from flexarm_planner.planning.pso import limit_violation
+    from flexarm_planner.physics.trajectory import limit_violation
     from flexarm_planner.planning.qc import via_point_coefficients, x0_via_points
 
     arm = default_arm()
