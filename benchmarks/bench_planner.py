@@ -6,7 +6,7 @@ Pinned to one core with one thread; compiled kernels are warmed up first.
   1. One PSO search, paper settings (99 particles x 80 iterations) at 1 ms, with the planner's
      default L-BFGS-B polish (60 iterations) and without (the paper's plain PSO): median of 5.
      Target: <= 3 s.
-  2. Mean suppression of J vs QC over the evaluation goals (20, seed 2020) with ``pso`` through
+  2. Mean suppression of J vs QC over the development goals (20, seed 2020) with ``pso`` through
      the Planner (which answers QC when a plan leaves the joint limits), under the paper model
      and in the coupled simulator (1e-4 s); also the raw search result before that check.
      Target: >= 80 % under the paper model.
@@ -35,7 +35,7 @@ import numpy as np  # noqa: E402
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from flexarm_planner.physics.arm import default_arm  # noqa: E402
-from flexarm_planner.evaluation.protocol import EVAL_SEED, evaluation_goals  # noqa: E402
+from flexarm_planner.evaluation.protocol import DEVELOPMENT_SEED, evaluation_goals  # noqa: E402
 from flexarm_planner.planning.planner import Planner  # noqa: E402
 from flexarm_planner.resources import default_model_path  # noqa: E402
 from flexarm_planner.planning.pso import PsoSettings, pso_search  # noqa: E402
@@ -104,17 +104,17 @@ def main() -> int:
 
     # 2. PSO suppression over the evaluation goals
     planner = Planner(arm)
-    goals = evaluation_goals(arm, n_goals, EVAL_SEED)
+    goals = evaluation_goals(arm, n_goals, DEVELOPMENT_SEED)
     sp, sc, raw, fallbacks = [], [], [], 0
     t_all = time.perf_counter()
     for i, g in enumerate(goals):
-        res = planner.plan(np.zeros(3), g, 1.0, "pso", seed=EVAL_SEED + i)
+        res = planner.plan(np.zeros(3), g, 1.0, "pso", seed=DEVELOPMENT_SEED + i)
         fallbacks += res.fallback
         q = qc_trajectory(rest_state(np.zeros(3)), rest_state(g), 1.0)
         jq_p, jq_c = paper_response(arm, q).J, simulate(arm, q, dt=1e-4, record_every=10).J
         sp.append(1 - paper_response(arm, res.trajectory).J / jq_p)
         sc.append(1 - simulate(arm, res.trajectory, dt=1e-4, record_every=10).J / jq_c)
-        r = pso_search(arm, rest_state(np.zeros(3)), rest_state(g), 1.0, seed=EVAL_SEED + i)
+        r = pso_search(arm, rest_state(np.zeros(3)), rest_state(g), 1.0, seed=DEVELOPMENT_SEED + i)
         raw.append(r.suppression)
     t_all = time.perf_counter() - t_all
     rows += [
