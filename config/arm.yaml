@@ -13,3 +13,9 @@
       stiffness_formula: cantilever_3EI_over_l   # k_i = 3 E I_i / l_i
       joint_lower_limits: [-2.356194490192345, -2.356194490192345, -2.356194490192345]
       joint_upper_limits: [2.356194490192345, 2.356194490192345, 2.356194490192345]
+      # Motor limits (the paper gives none): 1.25 x the peaks of the 643 database plans (PSO and
+      # QC, 1 s from rest at 0), rounded up; `python tools/derive_limits.py` computes them
+      # (docs/physics.md, "Motor limits"). .inf = no limit. Every plan is checked against them.
+      velocity_limits: [14.0, 12.0, 13.0]                 # rad/s
+      acceleration_limits: [130.0, 110.0, 140.0]          # rad/s^2
+      torque_limits: [140000.0, 63000.0, 47000.0]         # N m, rigid inverse dynamics M q'' + c

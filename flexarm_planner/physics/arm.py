@@ -28,6 +28,10 @@ import numpy as np
 __all__ = [
     "ArmParameterError",
     "ArmParameters",
+    "MOTION_LIMIT_FIELDS",
+    "PAPER_ACCELERATION_LIMITS",
+    "PAPER_TORQUE_LIMITS",
+    "PAPER_VELOCITY_LIMITS",
     "STIFFNESS_FORMULAS",
     "load_arm",
     "save_arm",
@@ -57,6 +61,16 @@ STIFFNESS_FORMULAS: dict[str, Callable[[float, np.ndarray, np.ndarray], np.ndarr
 
 _LIMIT = 0.75 * math.pi
 
+#: Motor limits of the paper's arm (the paper gives none): the peaks over the 643 PSO plans and
+#: their quintics (1 s motions from rest at 0, models/pso_database.npz) times 1.25, rounded up;
+#: ``tools/derive_limits.py`` computes them (docs/physics.md, "Motor limits").
+PAPER_VELOCITY_LIMITS = (14.0, 12.0, 13.0)               # rad/s
+PAPER_ACCELERATION_LIMITS = (130.0, 110.0, 140.0)        # rad/s^2
+PAPER_TORQUE_LIMITS = (140000.0, 63000.0, 47000.0)       # N m
+
+#: The three motor-limit fields, in the row order of ``ArmParameters.motion_limits``.
+MOTION_LIMIT_FIELDS = ("velocity_limits", "acceleration_limits", "torque_limits")
+
 
 @dataclasses.dataclass(frozen=True)
 class ArmParameters:
@@ -74,6 +88,14 @@ class ArmParameters:
         stiffness_formula: key of :data:`STIFFNESS_FORMULAS`.
         joint_lower_limits, joint_upper_limits: rad.
         joint_names: names used in ROS messages.
+        velocity_limits: top joint speed |theta_i'|, rad/s (+inf: none).
+        acceleration_limits: top joint acceleration |theta_i''|, rad/s^2 (+inf: none).
+        torque_limits: top joint torque |tau_i| of the rigid inverse dynamics
+            tau = M theta'' + c (eq. 15-27), N m (+inf: none).  The three motor limits
+            constrain plans (:mod:`flexarm_planner.physics.limits`), not the physics: they
+            are not part of :meth:`fingerprint`.  None (or an arm file without them): no
+            limit, +inf on every joint; :func:`default_arm` and ``config/arm.yaml`` carry the
+            paper arm's derived defaults (``PAPER_*_LIMITS``).
         stiffness_override: optional explicit k_i (N m/rad), replaces the formula when given.
     """
 
@@ -87,11 +109,18 @@ class ArmParameters:
     joint_upper_limits: tuple[float, ...] = (_LIMIT, _LIMIT, _LIMIT)
     joint_names: tuple[str, ...] = ("joint1", "joint2", "joint3")
     stiffness_override: tuple[float, ...] | None = None
+    velocity_limits: tuple[float, ...] | None = None
+    acceleration_limits: tuple[float, ...] | None = None
+    torque_limits: tuple[float, ...] | None = None
 
     def __post_init__(self) -> None:
         for name in ("lengths", "masses", "centroids", "area_moments",
                      "joint_lower_limits", "joint_upper_limits"):
             object.__setattr__(self, name, _float_tuple(name, getattr(self, name)))
+        for name in MOTION_LIMIT_FIELDS:  # None: no limit on any joint
+            value = getattr(self, name)
+            value = (math.inf,) * len(self.lengths) if value is None else value
+            object.__setattr__(self, name, _float_tuple(name, value, allow_inf=True))
         if self.stiffness_override is not None:
             object.__setattr__(self, "stiffness_override",
                                _float_tuple("stiffness_override", self.stiffness_override))
@@ -104,7 +133,7 @@ class ArmParameters:
         if n < 1:
             raise ArmParameterError("lengths: the arm needs at least one link")
         fields = ["masses", "centroids", "area_moments", "joint_lower_limits",
-                  "joint_upper_limits", "joint_names"]
+                  "joint_upper_limits", "joint_names", *MOTION_LIMIT_FIELDS]
         if self.stiffness_override is not None:
             fields.append("stiffness_override")
         for name in fields:
@@ -134,6 +163,11 @@ class ArmParameters:
             if not lo < hi:
                 raise ArmParameterError(
                     f"joint_lower_limits[{i}] = {lo} must be below joint_upper_limits[{i}] = {hi}")
+        for name, unit in zip(MOTION_LIMIT_FIELDS, ("rad/s", "rad/s^2", "N m")):
+            for i, v in enumerate(getattr(self, name)):
+                if not v > 0.0:
+                    raise ArmParameterError(f"{name}[{i}] = {v}: must be positive ({unit}; "
+                                            f".inf for no limit)")
         if len(set(self.joint_names)) != n:
             raise ArmParameterError(f"joint_names: names must be unique, got {list(self.joint_names)}")
 
@@ -162,6 +196,12 @@ class ArmParameters:
         return _read_only(self.joint_upper_limits)
 
     @functools.cached_property
+    def motion_limits(self) -> np.ndarray:
+        """(3, n) read-only: velocity (rad/s), acceleration (rad/s^2) and torque (N m) limits
+        per joint, rows in the order of :data:`MOTION_LIMIT_FIELDS` (+inf: none)."""
+        return _read_only([getattr(self, name) for name in MOTION_LIMIT_FIELDS])
+
+    @functools.cached_property
     def _kernel_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         return (_read_only(self.lengths), _read_only(self.masses), _read_only(self.centroids),
                 self.stiffness)
@@ -182,6 +222,8 @@ class ArmParameters:
             "joint_lower_limits": list(self.joint_lower_limits),
             "joint_upper_limits": list(self.joint_upper_limits),
         }
+        for name in MOTION_LIMIT_FIELDS:
+            d[name] = list(getattr(self, name))
         if self.stiffness_override is not None:
             d["stiffness_override"] = list(self.stiffness_override)
         return d
@@ -201,11 +243,13 @@ class ArmParameters:
     def fingerprint(self) -> str:
         """Stable SHA-256 (16 hex chars) of the physical parameters.
 
-        Joint names are excluded (renaming joints does not change the physics);
-        values are rounded to 12 significant digits so YAML round trips are stable.
+        Joint names and the motor limits are excluded (renaming joints or changing a motor
+        limit does not change the physics, so a trained model stays valid); values are
+        rounded to 12 significant digits so YAML round trips are stable.
         """
         d = self.to_dict()
-        d.pop("joint_names")
+        for name in ("joint_names", *MOTION_LIMIT_FIELDS):
+            d.pop(name)
         d["stiffness"] = [float(f"{k:.12g}") for k in self.stiffness]
         canon = json.dumps({k: _round(v) for k, v in sorted(d.items())}, sort_keys=True)
         return hashlib.sha256(canon.encode()).hexdigest()[:16]
@@ -234,28 +278,34 @@ def _round(v: Any) -> Any:
     return v
 
 
-def _float_scalar(name: str, v: Any) -> float:
+def _float_scalar(name: str, v: Any, allow_inf: bool = False) -> float:
     try:
         f = float(v)
     except (TypeError, ValueError):
         raise ArmParameterError(f"{name}: expected a number, got {v!r}") from None
+    if allow_inf and math.isinf(f):  # -inf is refused by the positivity check
+        return f
     if not math.isfinite(f):
         raise ArmParameterError(f"{name}: must be finite, got {v!r}")
     return f
 
 
-def _float_tuple(name: str, values: Sequence[Any]) -> tuple[float, ...]:
+def _float_tuple(name: str, values: Sequence[Any], allow_inf: bool = False
+                 ) -> tuple[float, ...]:
     if isinstance(values, (str, bytes)) or not hasattr(values, "__len__"):
         raise ArmParameterError(f"{name}: expected a list of numbers, got {values!r}")
     out = []
     for i, v in enumerate(values):
-        out.append(_float_scalar(f"{name}[{i}]", v))
+        out.append(_float_scalar(f"{name}[{i}]", v, allow_inf))
     return tuple(out)
 
 
 def default_arm() -> ArmParameters:
-    """The paper's 3-link arm (eq. 68)."""
-    return ArmParameters()
+    """The paper's 3-link arm (eq. 68) with the derived motor limits ``PAPER_*_LIMITS``
+    (the same values as ``config/arm.yaml``)."""
+    return ArmParameters(velocity_limits=PAPER_VELOCITY_LIMITS,
+                         acceleration_limits=PAPER_ACCELERATION_LIMITS,
+                         torque_limits=PAPER_TORQUE_LIMITS)
 
 
 def load_arm(path: str | Path) -> ArmParameters:
