@@ -7,12 +7,15 @@ find_package(builtin_interfaces REQUIRED)
 find_package(std_msgs REQUIRED)
 find_package(geometry_msgs REQUIRED)
 find_package(trajectory_msgs REQUIRED)
+find_package(action_msgs REQUIRED)
 
 rosidl_generate_interfaces(${PROJECT_NAME}
   "srv/PlanTrajectory.srv"
   "msg/VibrationState.msg"
   "msg/MotionSummary.msg"
-  DEPENDENCIES builtin_interfaces std_msgs geometry_msgs trajectory_msgs
+  "msg/JointTolerance.msg"
+  "action/FollowJointTrajectory.action"
+  DEPENDENCIES builtin_interfaces std_msgs geometry_msgs trajectory_msgs action_msgs
 )
 
 ament_export_dependencies(rosidl_default_runtime)
