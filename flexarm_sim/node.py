@@ -44,6 +44,7 @@ from flexarm_planner.ros.params import load_arm_parameter
 from flexarm_planner.ros.conversions import trajectory_from_msg
 from flexarm_planner.physics.trajectory import Trajectory
 from flexarm_planner.physics.vibration import VibrationResponse, residual_energy
+from flexarm_sim.action import FollowJointTrajectoryServer
 from flexarm_sim.simulator import CoupledSimulator
 
 __all__ = ["SimulatorNode", "SimulatorStartError", "MotionRecorder", "main"]
@@ -156,6 +157,8 @@ class SimulatorNode(Node):
                                             self._on_trajectory, 10)
         self.init_positions = init
         self.reset_service = self.create_service(Trigger, "reset", self._on_reset)
+        self.last_vibration: Optional[VibrationState] = None
+        self.action = FollowJointTrajectoryServer(self)
         self._t0_wall = time.monotonic()
         self._t0_stamp = self.get_clock().now().nanoseconds
         self._steps_done = 0
@@ -165,7 +168,7 @@ class SimulatorNode(Node):
             f"simulator ready: arm {self.arm.fingerprint()} ({self.arm.n} joints {self.names}), "
             f"step {self.dt:g} s ({1.0 / self.dt:.0f} Hz internal), publishing at {self.rate:g} Hz "
             f"on {self.resolve_topic_name('joint_states')}, trajectories on "
-            f"{self.resolve_topic_name('joint_trajectory')}")
+            f"{self.resolve_topic_name('joint_trajectory')} and action {self.action.name}")
 
     def _optional(self, name: str):
         from rclpy.exceptions import ParameterUninitializedException
@@ -194,18 +197,34 @@ class SimulatorNode(Node):
         if jump > 1e-3:
             self.get_logger().warning(f"trajectory starts {jump:.3g} rad away from the current "
                                       "commanded position: the command jumps")
+        self.execute_trajectory(traj, "a trajectory on the joint_trajectory topic")
+
+    def execute_trajectory(self, traj: Trajectory, source: str) -> MotionRecorder:
+        """Execute ``traj`` (the arm's joints, from the current command) now, replacing the
+        running motion (whose summary says it was interrupted by ``source``); returns the
+        recorder that measures it."""
         if self.recorder is not None:
-            self._finish_motion(interrupted=True)
+            self._finish_motion(interrupted=source)
         self.sim.set_trajectory(traj)
         self.motions += 1
         self.recorder = MotionRecorder(self.sim, self.sample_every, traj.duration, self.settle_time)
-        self.get_logger().info(f"executing trajectory {self.motions}: {len(traj.knot_times)} "
-                               f"knots, {traj.duration:.3f} s")
+        self.get_logger().info(f"executing trajectory {self.motions} ({source}): "
+                               f"{len(traj.knot_times)} knots, {traj.duration:.3f} s")
+        return self.recorder
+
+    def interrupt_motion(self) -> Optional[MotionSummary]:
+        """End the measured motion now (its summary is published and returned; None if
+        nothing is being measured); the command keeps running until replaced."""
+        if self.recorder is None:
+            return None
+        return self._finish_motion(interrupted="the follow_joint_trajectory action")
 
     def _on_reset(self, _request, response):
         """std_srvs/Trigger ``reset``: the arm at rest at initial_positions (no vibration),
         nothing commanded; a motion being measured is dropped without a summary.  (The coupled
-        model is undamped: without a reset, a motion's residual vibration lasts forever.)"""
+        model is undamped: without a reset, a motion's residual vibration lasts forever.)
+        A running follow_joint_trajectory goal is aborted."""
+        self.action.on_reset()
         self.recorder = None
         p = self.init_positions
         knot = np.stack([p, np.zeros_like(p), np.zeros_like(p)], axis=-1)
@@ -278,8 +297,13 @@ class SimulatorNode(Node):
             self._advance(behind)
             self._steps_done += behind
         self._publish()
+        self.action.tick()
 
     # ------------------------------------------------------------------ output
+    def stamp(self) -> Time:
+        """The stamp of the current simulation time."""
+        return self._stamp()
+
     def _stamp(self) -> Time:
         ns = self._t0_stamp + int(round(self.sim.t * 1e9))
         return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
@@ -309,6 +333,7 @@ class SimulatorNode(Node):
         v.end_effector_actual = Point(x=float(pts_act[-1, 0]), y=float(pts_act[-1, 1]))
         v.end_effector_deflection = float(np.linalg.norm(pts_act[-1] - pts_cmd[-1]))
         self.pub_vib.publish(v)
+        self.last_vibration = v
         self.pub_markers.publish(self._markers(stamp, pts_cmd, pts_act))
 
     def _markers(self, stamp, pts_cmd, pts_act) -> MarkerArray:
@@ -329,10 +354,15 @@ class SimulatorNode(Node):
             out.markers.append(m)
         return out
 
-    def _finish_motion(self, interrupted: bool = False) -> None:
+    def _finish_motion(self, interrupted: Optional[str] = None) -> Optional[MotionSummary]:
+        """Publish (and return) the summary of the measured motion; ``interrupted`` says what
+        replaced it (None: it ran to its end).  The action learns of it either way."""
         rec, self.recorder = self.recorder, None
-        if rec is None or len(rec.t) < 2:
-            return
+        if rec is None:
+            return None
+        if len(rec.t) < 2:
+            self.action.on_motion_end(rec, None, interrupted)
+            return None
         resp = rec.response()
         m = resp.metrics()
         s = MotionSummary()
@@ -344,12 +374,14 @@ class SimulatorNode(Node):
         s.residual_amplitude = float(m["residual_amplitude"])
         s.residual_energy_final = float(resp.V[-1])
         self.pub_summary.publish(s)
-        how = "interrupted by a new trajectory" if interrupted else "finished"
+        how = f"interrupted by {interrupted}" if interrupted else "finished"
         self.get_logger().info(
             f"motion {self.motions} {how}: measured J {s.objective:.6g}, peak end-effector "
             f"deflection {s.peak_end_effector_deflection:.4g} m, residual amplitude "
             f"{s.residual_amplitude:.4g} m after {resp.t[-1] - rec.duration:.2f} s settle, "
             f"final V {s.residual_energy_final:.4g} J")
+        self.action.on_motion_end(rec, s, interrupted)
+        return s
 
 
 def main(args=None) -> int:

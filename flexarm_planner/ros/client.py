@@ -1,5 +1,6 @@
 """A client of the running flexarm system (planner + simulator), used by the demo, the tests and
-the benchmark: plan, execute, reset the simulator, wait for motion summaries, record vibration.
+the benchmark: plan, execute on the simulator's ``follow_joint_trajectory`` action, reset the
+simulator, wait for motion summaries, record vibration.
 
 The client node spins in a background thread with its own rclpy Context.
 """
@@ -10,15 +11,74 @@ import time
 from typing import Optional
 
 import rclpy
+from rclpy.action import ActionClient
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 
-from flexarm_interfaces.msg import MotionSummary, VibrationState
+from flexarm_interfaces.action import FollowJointTrajectory
+from flexarm_interfaces.msg import JointTolerance, MotionSummary, VibrationState
 from flexarm_interfaces.srv import PlanTrajectory
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-__all__ = ["SystemClient", "plan_request"]
+__all__ = ["SystemClient", "plan_request", "follow_goal", "GoalRejected", "Execution"]
+
+
+class GoalRejected(RuntimeError):
+    """The simulator refused a follow_joint_trajectory goal at acceptance (its log says why)."""
+
+
+def follow_goal(trajectory, path_tolerance=None, goal_tolerance=None,
+                goal_time_tolerance: float = 0.0) -> FollowJointTrajectory.Goal:
+    """A FollowJointTrajectory goal: ``trajectory`` a trajectory_msgs/JointTrajectory;
+    tolerances as {joint name: position tolerance [rad]} or {name: (position, velocity)}."""
+    from flexarm_planner.ros.conversions import duration_to_msg
+
+    def tolerances(spec):
+        out = []
+        for name, value in (spec or {}).items():
+            pos, vel = (value, 0.0) if not isinstance(value, (tuple, list)) else value
+            out.append(JointTolerance(name=name, position=float(pos), velocity=float(vel)))
+        return out
+
+    goal = FollowJointTrajectory.Goal()
+    goal.trajectory = trajectory
+    goal.path_tolerance = tolerances(path_tolerance)
+    goal.goal_tolerance = tolerances(goal_tolerance)
+    goal.goal_time_tolerance = duration_to_msg(goal_time_tolerance)
+    return goal
+
+
+class Execution:
+    """A goal accepted by the simulator: ``feedback`` collects its feedback messages,
+    :meth:`result` waits for its result (FollowJointTrajectory.Result) and ``status``
+    (action_msgs/GoalStatus code), :meth:`cancel` asks the simulator to stop."""
+
+    def __init__(self, handle, feedback: list):
+        self.handle = handle
+        self.feedback = feedback
+        self._done = threading.Event()
+        self._result = None
+        handle.get_result_async().add_done_callback(self._on_result)
+
+    def _on_result(self, fut) -> None:
+        self._result = fut.result()
+        self._done.set()
+
+    def result(self, timeout: float):
+        if not self._done.wait(timeout):
+            raise TimeoutError(f"no follow_joint_trajectory result within {timeout:g} s")
+        return self._result.result
+
+    @property
+    def status(self) -> int:
+        return self._result.status if self._result is not None else 0
+
+    def cancel(self, timeout: float = 10.0) -> None:
+        ev = threading.Event()
+        self.handle.cancel_goal_async().add_done_callback(lambda _f: ev.set())
+        if not ev.wait(timeout):
+            raise TimeoutError(f"no cancel response within {timeout:g} s")
 
 
 def plan_request(goal, start=None, duration=1.0, method="", seed=0, execute=False,
@@ -43,6 +103,8 @@ class SystemClient:
         ns = namespace.rstrip("/")
         self.plan_client = self.node.create_client(PlanTrajectory, f"{ns}/plan_trajectory")
         self.reset_client = self.node.create_client(Trigger, f"{ns}/reset")
+        self.follow_client = ActionClient(self.node, FollowJointTrajectory,
+                                          f"{ns}/follow_joint_trajectory")
         self._cond = threading.Condition()
         self.summaries: list[MotionSummary] = []
         self.vibration: list[VibrationState] = []
@@ -86,6 +148,9 @@ class SystemClient:
             if not self.reset_client.wait_for_service(
                     timeout_sec=max(0.1, deadline - time.monotonic())):
                 raise TimeoutError(f"no simulator within {timeout:g} s")
+            if not self.follow_client.wait_for_server(
+                    timeout_sec=max(0.1, deadline - time.monotonic())):
+                raise TimeoutError(f"no follow_joint_trajectory action within {timeout:g} s")
             with self._cond:
                 n = len(self.joint_state_times)
                 if not self._cond.wait_for(lambda: len(self.joint_state_times) > n + 2,
@@ -107,6 +172,22 @@ class SystemClient:
     def reset(self, timeout: float = 10.0):
         return self._call(self.reset_client, Trigger.Request(), timeout)
 
+    def follow(self, goal: FollowJointTrajectory.Goal, timeout: float = 10.0) -> Execution:
+        """Send a follow_joint_trajectory goal; the accepted goal's :class:`Execution`.
+        Raises GoalRejected if the simulator refuses it."""
+        feedback: list = []
+        ev = threading.Event()
+        fut = self.follow_client.send_goal_async(goal, feedback_callback=lambda m: feedback.append(
+            m.feedback))
+        fut.add_done_callback(lambda _f: ev.set())
+        if not ev.wait(timeout):
+            raise TimeoutError(f"no goal response from follow_joint_trajectory within {timeout:g} s")
+        handle = fut.result()
+        if not handle.accepted:
+            raise GoalRejected("the simulator rejected the follow_joint_trajectory goal "
+                               "(its log gives the reason)")
+        return Execution(handle, feedback)
+
     def wait_summary(self, after: int, timeout: float) -> MotionSummary:
         """The first motion summary with index >= ``after`` (len(self.summaries) before)."""
         with self._cond:
@@ -115,26 +196,29 @@ class SystemClient:
             return self.summaries[after]
 
     def execute_and_measure(self, request, settle_timeout: float = 30.0):
-        """Reset the simulator, plan with execute=True, wait for the motion's summary.
-        Returns (response, summary, vibration messages recorded during the motion)."""
+        """Reset the simulator, plan (without the planner's execute), execute the plan as a
+        follow_joint_trajectory goal and wait for its result.
+        Returns (response, summary, vibration messages recorded during the motion); the
+        summary is the result's.  Raises RuntimeError if planning or execution fails."""
         self.reset()
         time.sleep(0.05)
-        with self._cond:
-            n = len(self.summaries)
-            self.vibration = []
-        request.execute = True
-        self.record_vibration = True
+        request.execute = False
         resp = self.plan(request)
-        with self._cond:  # the motion starts when the plan is published, just before this reply
-            self.vibration = self.vibration[-1:]
         if not resp.success:
-            self.record_vibration = False
             raise RuntimeError(f"planning failed: {resp.message}")
-        summary = self.wait_summary(n, request.duration + settle_timeout)
-        self.record_vibration = False
+        with self._cond:
+            self.vibration = []
+        self.record_vibration = True
+        try:
+            execution = self.follow(follow_goal(resp.trajectory))
+            result = execution.result(request.duration + settle_timeout)
+        finally:
+            self.record_vibration = False
+        if result.error_code != FollowJointTrajectory.Result.SUCCESSFUL:
+            raise RuntimeError(f"execution failed ({result.error_code}): {result.error_string}")
         with self._cond:
             vib = list(self.vibration)
-        return resp, summary, vib
+        return resp, result.summary, vib
 
     def close(self) -> None:
         try:
