@@ -7,3 +7,11 @@
     settle_time: 1.0          # s simulated after each motion before motion_summary
     sample_period: 0.001      # s, sampling of the measured J and deflections
     frame_id: world
+    # follow_joint_trajectory action (docs/interfaces.md): defaults of goals that give 0
+    action:
+      path_position_tolerance: 0.0   # rad, |phi - theta| during the motion (0 = none)
+      path_velocity_tolerance: 0.0   # rad/s (0 = none)
+      goal_position_tolerance: 0.0   # rad, |phi - final| at the end (0 = none)
+      goal_velocity_tolerance: 0.0   # rad/s (0 = none)
+      goal_time_tolerance: 0.0       # s after the end (0 = at the end; capped at settle_time)
+      stop_time: 0.3                 # s, smooth stop on cancel / path abort

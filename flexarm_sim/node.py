@@ -7,6 +7,9 @@ Subscribes ``joint_trajectory`` (trajectory_msgs/JointTrajectory): like a
 joint_trajectory_controller, a new trajectory replaces the running one at once (its
 time_from_start counts from its arrival; a first point after 0 is reached from the current
 commanded state); joints may come in any order but must be the arm's joints.
+Action ``follow_joint_trajectory`` (flexarm_interfaces/FollowJointTrajectory, control_msgs'
+semantics; :mod:`flexarm_sim.action`): goals checked at acceptance against the joint and motor
+limits, feedback, tolerances, preemption, smooth stop on cancel; the topic stays for streams.
 Publishes at ``publish_rate``: ``joint_states`` (actual link angles phi and rates),
 ``commanded_joint_states`` (theta, omega), ``vibration`` (flexarm_interfaces/VibrationState),
 ``markers`` (visualization_msgs/MarkerArray: commanded and actual arm as LINE_STRIPs); after
