@@ -8,7 +8,9 @@ Search box (per dimension, centred on X0 = the QC state at the via times):
 with s_i = max(|theta_if - theta_i0|, ``min_scale``) the joint's displacement
 and T the duration, half-widths are ``theta_span`` s_i, ``omega_span`` s_i / T
 and ``alpha_span`` s_i / T^2; via-point angles are also kept inside the joint
-limits.  X0 itself is particle 0, so the result is never worse than QC.
+limits.  X0 itself is particle 0, so the result is never worse than QC.  A particle that leaves
+the joint limits or the arm's motor limits (velocity, acceleration, torque:
+:mod:`flexarm_planner.physics.limits`) is infeasible (J = inf); the polish penalises both.
 No ROS imports.
 """
 from __future__ import annotations
@@ -22,6 +24,7 @@ from numba import njit
 
 from flexarm_planner.physics.arm import ArmParameters
 from flexarm_planner.physics.coupled import coupled_objective_batch
+from flexarm_planner.physics.limits import limit_ratio
 from flexarm_planner.planning.qc import via_point_coefficients, x0_via_points
 from flexarm_planner.physics.vibration import objective_batch
 
@@ -61,7 +64,8 @@ class PsoSettings:
         coupled_dt: RK4 step of the coupled objective (4 ms: J within ~1e-3 of the 0.1 ms
             simulator, enough to steer the polish; reported J is always re-measured).
         limit_penalty: weight (per rad^2, in units of the polish's normalised cost) of the
-            squared joint-limit excursion in the polish.  The swarm rejects infeasible
+            squared joint-limit excursion, or of the squared motor-limit excess (largest
+            peak / limit - 1), in the polish.  The swarm rejects infeasible
             particles outright; a gradient method needs a continuous cost instead, or it
             stalls at X0 whenever the goal lies on a joint limit (a third of the paper's
             grid).  A polished point that still leaves the limits is pulled back towards X0
@@ -190,7 +194,13 @@ def pso_search(arm: ArmParameters, start: np.ndarray, goal: np.ndarray, duration
     def cost(X: np.ndarray) -> np.ndarray:
         times, coeffs = coefficients(X)
         J = objective_batch(arm, times, coeffs, settings.dt)
-        return np.where(limit_violation(arm, coeffs, duration) > 0.0, np.inf, J)
+        return np.where(infeasibility(times, coeffs) > 0.0, np.inf, J)
+
+    def infeasibility(times: np.ndarray, coeffs: np.ndarray) -> np.ndarray:
+        """> 0 where a trajectory leaves the joint limits (rad beyond) or the motor limits
+        (peak / limit - 1), 0 where it keeps both."""
+        return np.maximum(limit_violation(arm, coeffs, duration),
+                          np.maximum(limit_ratio(arm, times, coeffs) - 1.0, 0.0))
 
     # Initial swarm around X0; particle 0 is X0 itself (never worse than QC).
     X = x0f + settings.init_spread * (rng.uniform(lo, hi, size=(P, D)) - x0f)
@@ -201,7 +211,9 @@ def pso_search(arm: ArmParameters, start: np.ndarray, goal: np.ndarray, duration
     Vel = rng.uniform(-vmax, vmax, size=(P, D)) * 0.1
     f = cost(X)
     evaluations = P
-    J_qc = float(f[0])
+    # J of the quintic itself, also when it breaks the motor limits (then every particle may)
+    J_qc = float(f[0]) if np.isfinite(f[0]) else float(
+        objective_batch(arm, *coefficients(x0f[None]), settings.dt)[0])
     pbest, pbest_f = X.copy(), f.copy()
     g = int(np.argmin(f))
     gbest, gbest_f = X[g].copy(), float(f[g])
@@ -250,15 +262,14 @@ def pso_search(arm: ArmParameters, start: np.ndarray, goal: np.ndarray, duration
             if wp < 1:
                 f = f + (1.0 - wp) * coupled_objective_batch(arm, times, coeffs,
                                                              settings.coupled_dt) / Jc_qc
-            return (f + settings.limit_penalty * limit_violation(arm, coeffs, duration) ** 2
+            return (f + settings.limit_penalty * infeasibility(times, coeffs) ** 2
                     + settings.regularization * np.sum(((X - x0f) / width) ** 2, axis=-1))
 
         # Polish from X0: the result then moves continuously with the request (a smooth
         # database for the BPNN); the swarm's best is kept if it is still better.
         f_x0, f_swarm = polish_cost(np.stack([x0f, gbest]))
         x, _, n_eval = _polish(polish_cost, x0f, float(f_x0), lo, hi, settings.polish_iterations)
-        x, n_back = _feasible_towards(
-            lambda X: limit_violation(arm, coefficients(X)[1], duration), x0f, x)
+        x, n_back = _feasible_towards(lambda X: infeasibility(*coefficients(X)), x0f, x)
         f_best = float(polish_cost(x[None])[0])
         evaluations += n_eval + n_back + 1
         if f_best < f_swarm:
