@@ -12,7 +12,8 @@ from __future__ import annotations
 
 import enum
 
-__all__ = ["ErrorCode", "FlexarmError", "PlanningRequestError", "NoModelError", "BusyError",
+__all__ = ["ErrorCode", "FlexarmError", "PlanningRequestError", "NoModelError",
+           "MotorLimitError", "BusyError",
            "ConfigurationError", "UnavailableError", "error_code"]
 
 
@@ -54,6 +55,16 @@ class NoModelError(PlanningRequestError):
     refuses, with its own code)."""
 
     code = ErrorCode.NO_MODEL
+
+
+class MotorLimitError(PlanningRequestError):
+    """A request whose motion cannot keep the arm's motor limits (velocity, acceleration,
+    torque) in the requested duration; ``shortest_duration`` (s) is the shortest duration at
+    which the quintic of the same move keeps them (inf: none)."""
+
+    def __init__(self, message: str, shortest_duration: float):
+        super().__init__(message)
+        self.shortest_duration = float(shortest_duration)
 
 
 class BusyError(FlexarmError):

@@ -13,7 +13,11 @@ or, outside the model's training domain, a short PSO search seeded with the netw
 settings ``fallback_pso``) and one selection step (:meth:`Planner.plan_request`).
 
 Selection: the plan is never worse than QC under the paper's model and never leaves the joint
-limits.  The candidates of the first round are scored in one compiled call together with QC
+limits or the arm's motor limits (velocity, acceleration, torque on the dense check of
+:mod:`flexarm_planner.physics.limits`).  A request whose QC quintic breaks the motor limits is
+refused before any candidate is made (:class:`MotorLimitError`, with the shortest duration at
+which the quintic keeps them): the search is anchored at X0 and a via-point plan moves harder
+than its quintic (database medians of the peak acceleration: 2-3 x).  The candidates of the first round are scored in one compiled call together with QC
 and the best feasible one no worse than QC is kept; for the network these are its correction
 (via-points - X0), three quarters and half of it and the exemplars, for PSO its result.  If
 none qualifies, the correction is scaled towards X0 (``bpnn``: by 0.25; ``pso``: by 0.5, then
@@ -33,8 +37,9 @@ from typing import Sequence
 import numpy as np
 from numba import njit
 
-from flexarm_planner.errors import NoModelError
+from flexarm_planner.errors import MotorLimitError, NoModelError
 from flexarm_planner.physics.arm import ArmParameters
+from flexarm_planner.physics.limits import check_trajectory, limit_ratio, shortest_feasible_duration
 from flexarm_planner.physics.trajectory import Trajectory, _quintic_kernel, via_point_times
 from flexarm_planner.physics.vibration import _EMPTY2, _EMPTY3, _paper_kernel, n_steps
 from flexarm_planner.planning.bpnn import BpnnModel
@@ -293,12 +298,26 @@ class Planner:
         return self._plan(req, time.perf_counter())
 
     def _plan(self, req: PlanRequest, t0: float) -> PlanResult:
+        self._check_qc_limits(req)
         if req.method == "qc":
             J_qc = float(self._score(req, req.x0[None][:0])[0][0])
             return PlanResult(qc_trajectory(req.start, req.goal, req.duration, req.joint_names),
                               J_qc, J_qc, "qc", time.perf_counter() - t0, [], QC_CANDIDATE)
         proposal = self._pso_candidates(req) if req.method == "pso" else self._bpnn_candidates(req)
         return self._select(req, proposal, t0)
+
+    def _check_qc_limits(self, req: PlanRequest) -> None:
+        """Raise MotorLimitError unless the QC quintic of ``req`` keeps the motor limits."""
+        qc = qc_trajectory(req.start, req.goal, req.duration, req.joint_names)
+        violation = check_trajectory(self.arm, qc)
+        if violation is None:
+            return
+        T = shortest_feasible_duration(self.arm, req.start, req.goal)
+        shortest = (f"the shortest feasible duration is {T:.3f} s" if np.isfinite(T) else
+                    "no duration up to 60 s keeps them")
+        raise MotorLimitError(f"a motion of {req.duration:g} s from start to goal cannot keep the "
+                              f"arm's motor limits: its quintic's {violation.message}; "
+                              f"{shortest}", T)
 
     # ------------------------------------------------------------------ candidates per method
     def _pso_candidates(self, req: PlanRequest) -> Proposal:
@@ -341,13 +360,15 @@ class Planner:
                        for k in range(len(cands) - len(factors))]
             Js, feasible, knots, coeffs = self._score(req, cands)
             J_qc = float(Js[0])
+            times = _duration_constants(req.duration, x0.shape[0], self.dt)[0]
+            feasible = feasible & (limit_ratio(self.arm, times, coeffs[1:]) <= 1.0)
             ok = feasible & (Js[1:] <= J_qc)
             if ok.any():
                 i = int(np.argmin(np.where(ok, Js[1:], np.inf)))
                 if r > 0:
                     warnings.append(f"{proposal.label} plan was worse than the quintic or left "
-                                    f"the joint limits: its via-point correction was scaled by "
-                                    f"{factors[i]:g}")
+                                    f"the joint or motor limits: its via-point correction was "
+                                    f"scaled by {factors[i]:g}")
                 # the scored trajectory itself (what via_point_trajectory would build, tested)
                 traj = Trajectory.from_coefficients(
                     _duration_constants(req.duration, x0.shape[0], self.dt)[0],
@@ -356,8 +377,8 @@ class Planner:
                                   time.perf_counter() - t0, warnings, labels[i],
                                   fallback=proposal.fallback or r > 0)
         warnings.append(f"{proposal.label} plan was worse than the quintic (QC) or left the joint "
-                        "limits, also with its correction scaled down: answered with the QC "
-                        "trajectory")
+                        "or motor limits, also with its correction scaled down: answered with the "
+                        "QC trajectory")
         return PlanResult(qc_trajectory(req.start, req.goal, req.duration, req.joint_names),
                           J_qc, J_qc, req.method, time.perf_counter() - t0, warnings,
                           QC_CANDIDATE, fallback=True)
