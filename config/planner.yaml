@@ -15,3 +15,4 @@
       polish_iterations: 100
     max_concurrent_pso: 2     # more simultaneous PSO requests are refused as "busy"
     executor_threads: 6
+    execute_timeout: 5.0      # s, an execute request waits this long for the simulator action to accept

@@ -13,7 +13,7 @@ from __future__ import annotations
 import enum
 
 __all__ = ["ErrorCode", "FlexarmError", "PlanningRequestError", "NoModelError",
-           "MotorLimitError", "BusyError",
+           "MotorLimitError", "ExecutionError", "BusyError",
            "ConfigurationError", "UnavailableError", "error_code"]
 
 
@@ -36,6 +36,9 @@ class ErrorCode(enum.IntEnum):
     #: no planner serves the service, or it did not answer in time (client side only: a
     #: node never answers it)
     UNAVAILABLE = 6
+    #: planned, but ``execute`` failed: no simulator serves follow_joint_trajectory, or it
+    #: rejected the plan (the response still carries the plan)
+    EXECUTION_FAILED = 7
 
 
 class FlexarmError(Exception):
@@ -65,6 +68,12 @@ class MotorLimitError(PlanningRequestError):
     def __init__(self, message: str, shortest_duration: float):
         super().__init__(message)
         self.shortest_duration = float(shortest_duration)
+
+
+class ExecutionError(FlexarmError):
+    """A plan that could not be handed to the simulator's follow_joint_trajectory action."""
+
+    code = ErrorCode.EXECUTION_FAILED
 
 
 class BusyError(FlexarmError):

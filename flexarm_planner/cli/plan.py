@@ -29,6 +29,7 @@ EXIT_STATUS = {
     ErrorCode.INTERNAL_ERROR: 6,
     ErrorCode.CONFIGURATION_ERROR: 7,
     ErrorCode.UNAVAILABLE: 8,
+    ErrorCode.EXECUTION_FAILED: 9,
 }
 USAGE_ERROR = 2
 
@@ -40,7 +41,9 @@ EXIT_HELP = """exit status:
   5  planner busy with max_concurrent_pso searches (BUSY); retry later or use qc/bpnn
   6  internal planner error (INTERNAL_ERROR)
   7  --local: the arm or model file cannot be used (CONFIGURATION_ERROR)
-  8  no planner serves the service, or no answer in time (UNAVAILABLE)"""
+  8  no planner serves the service, or no answer in time (UNAVAILABLE)
+  9  --execute: planned, but the simulator's follow_joint_trajectory action is not there
+     or rejected the plan (EXECUTION_FAILED)"""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

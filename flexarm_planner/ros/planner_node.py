@@ -3,8 +3,10 @@
     flexarm planner                     # or: flexarm_planner_node, ros2 run flexarm flexarm_planner_node
 
 Node ``planner`` in namespace ``/flexarm`` (default); service ``plan_trajectory``
-(-> ``/flexarm/plan_trajectory``); with ``execute`` the plan is published on ``joint_trajectory``
-(trajectory_msgs/JointTrajectory, -> ``/flexarm/joint_trajectory``) for the simulator.
+(-> ``/flexarm/plan_trajectory``); with ``execute`` the plan is sent as a goal to the
+simulator's ``follow_joint_trajectory`` action (-> ``/flexarm/follow_joint_trajectory``); the
+response comes once the goal is accepted (EXECUTION_FAILED if no server answers within
+``execute_timeout`` or it rejects the goal), the goal's result is logged.
 
 All planning is done by the pure core (:class:`flexarm_planner.planning.planner.Planner`); this module
 only declares parameters, converts messages and schedules requests.
@@ -31,11 +33,12 @@ from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from trajectory_msgs.msg import JointTrajectory
+from rclpy.action import ActionClient
 
+from flexarm_interfaces.action import FollowJointTrajectory
 from flexarm_interfaces.srv import PlanTrajectory
 
-from flexarm_planner.errors import (BusyError, ConfigurationError, ErrorCode, FlexarmError,
+from flexarm_planner.errors import (BusyError, ExecutionError, ConfigurationError, ErrorCode, FlexarmError,
                                     error_code)
 from flexarm_planner.physics.arm import ArmParameterError
 from flexarm_planner.planning.bpnn import ModelFileError
@@ -119,7 +122,9 @@ class PlannerNode(Node):
         self._warm_up()
 
         self._group = ReentrantCallbackGroup()
-        self.trajectory_pub = self.create_publisher(JointTrajectory, "joint_trajectory", 10)
+        self.execute_timeout = float(p("execute_timeout").value)
+        self.follow_client = ActionClient(self, FollowJointTrajectory, "follow_joint_trajectory",
+                                          callback_group=self._group)
         self.service = self.create_service(PlanTrajectory, "plan_trajectory", self._on_plan,
                                            callback_group=self._group)
         self.get_logger().info(
@@ -164,6 +169,9 @@ class PlannerNode(Node):
         d("max_concurrent_pso", 2, _int_desc(
             "PSO searches run at once; more are refused as busy (quick requests stay served)",
             1, 64, True))
+        d("execute_timeout", 5.0, _float_desc(
+            "how long an execute request waits for the simulator's follow_joint_trajectory "
+            "action to be there and to accept the goal [s]", 0.1, 60.0, True))
         d("executor_threads", 6, _int_desc(
             "threads of the MultiThreadedExecutor (used by main())", 2, 64, True))
         if self.get_parameter("default_method").value not in METHODS:
@@ -227,11 +235,45 @@ class PlannerNode(Node):
                f"{100.0 * result.suppression:.1f} %)")
         result_to_response(result, response, msg)
         if request.execute:
-            traj_msg = trajectory_to_msg(result.trajectory, self.get_clock().now().to_msg())
-            self.trajectory_pub.publish(traj_msg)
-            response.message += f"; published on {self.trajectory_pub.topic_name} for execution"
+            response.message += "; " + self._execute(result.trajectory, response.message)
         self.get_logger().info(response.message)
         return response
+
+    def _execute(self, trajectory, planned: str) -> str:
+        """Send ``trajectory`` to the simulator's follow_joint_trajectory action and wait for
+        its acceptance; the goal's result is logged when it comes.  Raises ExecutionError."""
+        name = self.resolve_topic_name("follow_joint_trajectory")
+        if not self.follow_client.wait_for_server(timeout_sec=self.execute_timeout):
+            raise ExecutionError(f"{planned}; not executed: no simulator serves {name} "
+                                 f"(waited {self.execute_timeout:g} s)")
+        goal = FollowJointTrajectory.Goal()
+        goal.trajectory = trajectory_to_msg(trajectory)  # zero stamp: start now
+        done = threading.Event()
+        future = self.follow_client.send_goal_async(goal)
+        future.add_done_callback(lambda _f: done.set())
+        if not done.wait(self.execute_timeout):
+            raise ExecutionError(f"{planned}; not executed: {name} did not answer the goal "
+                                 f"within {self.execute_timeout:g} s")
+        handle = future.result()
+        if not handle.accepted:
+            raise ExecutionError(f"{planned}; not executed: the simulator rejected the goal "
+                                 f"on {name} (its log says why: the simulator's arm, joint "
+                                 "or motor limits may differ from the planner's)")
+        handle.get_result_async().add_done_callback(self._log_execution)
+        return f"executing on {name} (goal accepted)"
+
+    def _log_execution(self, future) -> None:
+        r = future.result().result
+        code = FollowJointTrajectory.Result
+        names = {getattr(code, k): k for k in (
+            "SUCCESSFUL", "INVALID_GOAL", "INVALID_JOINTS", "OLD_HEADER_TIMESTAMP",
+            "PATH_TOLERANCE_VIOLATED", "GOAL_TOLERANCE_VIOLATED")}
+        text = (f"execution finished: {names.get(r.error_code, r.error_code)} "
+                f"{r.error_string}; measured J {r.summary.objective:.6g}")
+        if r.error_code == code.SUCCESSFUL:
+            self.get_logger().info(text)
+        else:
+            self.get_logger().warning(text)
 
     def _refuse(self, response, exc: FlexarmError):
         error_to_response(error_code(exc), str(exc), response)

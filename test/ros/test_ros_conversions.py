@@ -148,7 +148,8 @@ def test_converted_requests_are_checked_by_the_core_alone(kw, match):
 def test_every_error_code_is_a_service_constant_of_the_same_value():
     """The srv's constants are ErrorCode's (those a node answers; the others are client-side)."""
     R = PlanTrajectory.Response
-    answered = {"SUCCESS", "INVALID_REQUEST", "NO_MODEL", "BUSY", "INTERNAL_ERROR"}
+    answered = {"SUCCESS", "INVALID_REQUEST", "NO_MODEL", "BUSY", "INTERNAL_ERROR",
+                "EXECUTION_FAILED"}
     for code in ErrorCode:
         if code.name in answered:
             assert getattr(R, code.name) == code.value

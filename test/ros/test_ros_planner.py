@@ -215,3 +215,26 @@ def test_bpnn_exemplars_parameter_reaches_the_planner(tiny_model):
         assert resp.success and resp.candidate == str(expected.candidate)
         assert not resp.candidate.startswith("exemplar")
         assert resp.objective == expected.objective
+
+
+def test_execute_without_a_simulator_fails_and_keeps_the_plan():
+    """execute sends the plan to the simulator's follow_joint_trajectory action: with none
+    there the answer is EXECUTION_FAILED, with the plan."""
+    with _planner_in("/flexarm_nosim", "--model", "none", "--ros-args", "-p",
+                     "execute_timeout:=0.5") as (node, client):
+        req = _req(method="qc")
+        req.execute = True
+        resp = client.plan(req)
+        assert not resp.success and resp.error_code == resp.EXECUTION_FAILED
+        assert resp.message.startswith("planned with qc")
+        assert "not executed: no simulator serves /flexarm_nosim/follow_joint_trajectory" in \
+            resp.message
+        assert len(resp.trajectory.points) == 2
+
+
+def test_a_request_beyond_the_motor_limits_is_refused_with_the_shortest_duration(planner):
+    _, client = planner
+    resp = client.plan(_req(method="qc", goal=[2.0, -2.0, 2.0], duration=0.2))
+    assert not resp.success and resp.error_code == resp.INVALID_REQUEST
+    assert "cannot keep the arm's motor limits" in resp.message
+    assert "the shortest feasible duration is" in resp.message

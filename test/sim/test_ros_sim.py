@@ -91,3 +91,21 @@ def test_bad_trajectory_is_ignored(system):
         sim.wait_for_line("ignored trajectory", timeout=10)
     finally:
         client.node.destroy_publisher(pub)
+
+
+def test_planner_execute_runs_the_plan_through_the_action(system):
+    """PlanTrajectory with execute: the planner sends the plan to /flexarm/follow_joint_trajectory
+    and answers once the goal is accepted; the motion runs and its result is logged."""
+    from flexarm_planner.ros.client import plan_request
+
+    sim, planner, client = system
+    client.reset()
+    time.sleep(0.05)
+    n = len(client.summaries)
+    resp = client.plan(plan_request(GOAL, method="bpnn", execute=True))
+    assert resp.success and resp.error_code == resp.SUCCESS, resp.message
+    assert "executing on /flexarm/follow_joint_trajectory (goal accepted)" in resp.message
+    summary = client.wait_summary(n, 30)
+    assert summary.duration == pytest.approx(1.0) and summary.objective > 0
+    line = planner.wait_for_line("execution finished: SUCCESSFUL", timeout=10)
+    assert f"measured J {summary.objective:.6g}" in line
