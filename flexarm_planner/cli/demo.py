@@ -2,7 +2,9 @@
 
 Starts the simulator and the planner (child processes, DDS on loopback, own domain id), plans
 one goal with ``qc`` and with ``bpnn`` (``pso`` while no shipped model exists, and it says so),
-executes each on the simulator from rest, prints the measured J, peak end-effector deflection,
+executes each on the simulator from rest (a goal of its ``follow_joint_trajectory`` action, whose
+result carries the motion summary: ``SystemClient.execute_and_measure``), prints the measured J,
+peak end-effector deflection,
 residual amplitude and the suppression against qc, and saves a plot.
 """
 from __future__ import annotations
