@@ -23,7 +23,6 @@ the fields and semantics of control_msgs/FollowJointTrajectory): the ROS glue ar
 from __future__ import annotations
 
 import dataclasses
-import math
 from typing import Any, Optional
 
 import numpy as np

@@ -42,8 +42,7 @@ EXIT_HELP = """exit status:
   6  internal planner error (INTERNAL_ERROR)
   7  --local: the arm or model file cannot be used (CONFIGURATION_ERROR)
   8  no planner serves the service, or no answer in time (UNAVAILABLE)
-  9  --execute: planned, but the simulator's follow_joint_trajectory action is not there
-     or rejected the plan (EXECUTION_FAILED)"""
+  9  --execute: planned, but no simulator action accepted the plan (EXECUTION_FAILED)"""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
