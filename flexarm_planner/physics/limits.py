@@ -4,7 +4,7 @@ A real joint has a top speed, a top acceleration and a top torque; a plan that a
 cannot be executed as planned.  The limits are fields of :class:`ArmParameters`
 (``velocity_limits`` rad/s, ``acceleration_limits`` rad/s^2, ``torque_limits`` N m; +inf = no
 limit).  The torque is the rigid inverse dynamics tau = M(theta) theta'' + c(theta, theta')
-(:func:`flexarm_planner.physics.dynamics.rigid_kernel`, paper eq. 15-27): what the motor must
+(:func:`flexarm_planner.physics.kernels.rigid_kernel`, paper eq. 15-27): what the motor must
 deliver to make the (rigid) arm follow the commanded motion.
 
 The check samples every quintic segment at ``samples`` equally spaced local times, both ends
@@ -24,10 +24,9 @@ import dataclasses
 import math
 
 import numpy as np
-from numba import njit
 
 from flexarm_planner.physics.arm import ArmParameters
-from flexarm_planner.physics.dynamics import rigid_kernel
+from flexarm_planner.physics.kernels import motion_peaks_kernel
 from flexarm_planner.physics.trajectory import Trajectory, quintic_coefficients
 
 __all__ = [
@@ -47,42 +46,6 @@ LIMIT_SAMPLES = 33
 #: Rows of :func:`motion_peaks` and of ``ArmParameters.motion_limits``.
 QUANTITIES = ("velocity", "acceleration", "torque")
 UNITS = ("rad/s", "rad/s^2", "N m")
-
-
-@njit(cache=True, nogil=True)
-def _peaks_kernel(knot_times, coeffs, samples, l, m, lg, peaks, peak_times):
-    """peaks[b, q, j] = max |quantity q of joint j| of trajectory b over its dense samples,
-    peak_times[b, q, j] its time from start.  coeffs (B, K, n, 6); q = velocity,
-    acceleration, rigid inverse-dynamics torque."""
-    B, K, n = coeffs.shape[0], coeffs.shape[1], coeffs.shape[2]
-    theta = np.empty(n)
-    omega = np.empty(n)
-    alpha = np.empty(n)
-    tau = np.empty(n)
-    M = np.empty((n, n))
-    work = np.empty((6, n))
-    for b in range(B):
-        for q in range(3):
-            for j in range(n):
-                peaks[b, q, j] = 0.0
-                peak_times[b, q, j] = 0.0
-        for k in range(K):
-            h = knot_times[k + 1] - knot_times[k]
-            for s in range(samples):
-                t = h * s / (samples - 1)
-                for j in range(n):
-                    c = coeffs[b, k, j]
-                    theta[j] = c[0] + t * (c[1] + t * (c[2] + t * (c[3] + t * (c[4] + t * c[5]))))
-                    omega[j] = c[1] + t * (2 * c[2] + t * (3 * c[3] + t * (4 * c[4] + t * 5 * c[5])))
-                    alpha[j] = 2 * c[2] + t * (6 * c[3] + t * (12 * c[4] + t * 20 * c[5]))
-                rigid_kernel(theta, omega, alpha, l, m, lg, M, tau, work)
-                when = knot_times[k] - knot_times[0] + t
-                for j in range(n):
-                    for q in range(3):
-                        v = abs(omega[j]) if q == 0 else (abs(alpha[j]) if q == 1 else abs(tau[j]))
-                        if v > peaks[b, q, j]:
-                            peaks[b, q, j] = v
-                            peak_times[b, q, j] = when
 
 
 def motion_peaks(arm: ArmParameters, knot_times: np.ndarray, coefficients: np.ndarray,
@@ -108,8 +71,7 @@ def motion_peaks(arm: ArmParameters, knot_times: np.ndarray, coefficients: np.nd
     flat = np.ascontiguousarray(c.reshape((-1, K, n, 6)))
     peaks = np.empty((flat.shape[0], 3, n))
     times = np.empty((flat.shape[0], 3, n))
-    l, m, lg, _ = arm.arrays()
-    _peaks_kernel(kt, flat, int(samples), l, m, lg, peaks, times)
+    motion_peaks_kernel(kt, flat, int(samples), arm.arrays(), peaks, times)
     lead = c.shape[:-3]
     return peaks.reshape(lead + (3, n)), times.reshape(lead + (3, n))
 
