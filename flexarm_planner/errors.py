@@ -12,7 +12,8 @@ from __future__ import annotations
 
 import enum
 
-__all__ = ["ErrorCode", "FlexarmError", "PlanningRequestError", "NoModelError", "BusyError",
+__all__ = ["ErrorCode", "FlexarmError", "PlanningRequestError", "NoModelError",
+           "MotorLimitError", "ExecutionError", "BusyError",
            "ConfigurationError", "UnavailableError", "error_code"]
 
 
@@ -35,6 +36,9 @@ class ErrorCode(enum.IntEnum):
     #: no planner serves the service, or it did not answer in time (client side only: a
     #: node never answers it)
     UNAVAILABLE = 6
+    #: planned, but ``execute`` failed: no simulator serves follow_joint_trajectory, or it
+    #: rejected the plan (the response still carries the plan)
+    EXECUTION_FAILED = 7
 
 
 class FlexarmError(Exception):
@@ -54,6 +58,22 @@ class NoModelError(PlanningRequestError):
     refuses, with its own code)."""
 
     code = ErrorCode.NO_MODEL
+
+
+class MotorLimitError(PlanningRequestError):
+    """A request whose motion cannot keep the arm's motor limits (velocity, acceleration,
+    torque) in the requested duration; ``shortest_duration`` (s) is the shortest duration at
+    which the quintic of the same move keeps them (inf: none)."""
+
+    def __init__(self, message: str, shortest_duration: float):
+        super().__init__(message)
+        self.shortest_duration = float(shortest_duration)
+
+
+class ExecutionError(FlexarmError):
+    """A plan that could not be handed to the simulator's follow_joint_trajectory action."""
+
+    code = ErrorCode.EXECUTION_FAILED
 
 
 class BusyError(FlexarmError):

@@ -31,7 +31,7 @@ __all__ = [
     "rigid_kernel", "rigid_batch_kernel", "joint_positions_kernel", "positions_batch_kernel",
     "exact_step", "paper_objective_kernel", "paper_record_kernel",
     "coupled_acceleration", "rk4_step", "rk4_advance", "rk4_record", "coupled_objective_kernel",
-    "score_kernel",
+    "score_kernel", "motion_peaks_kernel",
 ]
 
 
@@ -515,3 +515,40 @@ def score_kernel(start, goal, x0, via_sets, times, h, steps, tau, arm, J, excurs
     paper_objective_kernel(times, coeffs, times[0], h, steps, arm, J)
     if C > 0:
         excursion_kernel(coeffs[1:], tau, arm, excursion)
+
+
+# ---------------------------------------------------------------------------- motor limits
+
+@njit(cache=True, nogil=True)
+def motion_peaks_kernel(knot_times, coeffs, samples, arm, peaks, peak_times):
+    """Motor-limit check (:mod:`.limits`): peaks[b, q, j] (B, 3, n) = max |quantity q of joint
+    j| of trajectory b (coeffs (B, K, n, 6) over knot_times (K+1,)) at ``samples`` equally
+    spaced local times of every segment, both ends included; q = velocity (rad/s),
+    acceleration (rad/s^2), rigid inverse-dynamics torque (:func:`rigid_kernel`, N m);
+    peak_times (B, 3, n) the time from the first knot of each peak, s."""
+    B, K, n = coeffs.shape[0], coeffs.shape[1], coeffs.shape[2]
+    theta = np.empty(n)
+    omega = np.empty(n)
+    alpha = np.empty(n)
+    tau = np.empty(n)
+    M = np.empty((n, n))
+    work = np.empty((6, n))
+    for b in range(B):
+        for q in range(3):
+            for j in range(n):
+                peaks[b, q, j] = 0.0
+                peak_times[b, q, j] = 0.0
+        for k in range(K):
+            h = knot_times[k + 1] - knot_times[k]
+            for s in range(samples):
+                t = h * s / (samples - 1)
+                for j in range(n):
+                    theta[j], omega[j], alpha[j] = segment_state(coeffs[b, k, j], t)
+                rigid_kernel(theta, omega, alpha, arm, M, tau, work)
+                when = knot_times[k] - knot_times[0] + t
+                for j in range(n):
+                    for q in range(3):
+                        v = abs(omega[j]) if q == 0 else (abs(alpha[j]) if q == 1 else abs(tau[j]))
+                        if v > peaks[b, q, j]:
+                            peaks[b, q, j] = v
+                            peak_times[b, q, j] = when
