@@ -11,13 +11,17 @@ endif
 export ROS_DOMAIN_ID
 export VENV
 
-.PHONY: venv test demo bench clean-venv
+.PHONY: venv test test-quick demo bench clean-venv
 
 venv:
 	@tools/setup_env.sh
 
 test: venv
 	$(PY) -m pytest -q
+
+# The quick lane: no ROS nodes or DDS, no test marked slow (pytest.ini). `make test` runs all.
+test-quick: venv
+	$(PY) -m pytest -q -m "not ros and not slow"
 
 demo: venv
 	$(VENV)/bin/flexarm demo

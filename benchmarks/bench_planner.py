@@ -4,7 +4,8 @@
 
 Pinned to one core with one thread; compiled kernels are warmed up first.
   1. One PSO search, paper settings (99 particles x 80 iterations) at 1 ms, with the planner's
-     default L-BFGS-B polish (60 iterations) and without (the paper's plain PSO): median of 5.
+     default L-BFGS-B polish (``PsoSettings().polish_iterations``, printed) and without (the
+     paper's plain PSO): median of 5.
      Target: <= 3 s.
   2. Mean suppression of J vs QC over the evaluation goals (20, seed 2020) with ``pso`` through
      the Planner (which answers QC when a plan leaves the joint limits), under the paper model

@@ -22,6 +22,7 @@ def share_file(relative: str) -> Path:
     if here.is_file():
         return here
     try:
+        # optional: present in a ROS install (and the venv's wheels), absent in a bare checkout
         from ament_index_python.packages import get_package_share_directory  # type: ignore
         return Path(get_package_share_directory(PACKAGE)) / relative
     except Exception:  # noqa: BLE001 - no ament index outside a ROS install

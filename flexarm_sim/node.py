@@ -19,6 +19,7 @@ sampled every ``sample_period`` (1 ms) from the start of the motion to its end +
 """
 from __future__ import annotations
 
+import sys
 import time
 from typing import Optional
 
@@ -27,13 +28,14 @@ import rclpy
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Point
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, ParameterType
+from rclpy.exceptions import ParameterUninitializedException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from std_msgs.msg import ColorRGBA
-from trajectory_msgs.msg import JointTrajectory
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from visualization_msgs.msg import Marker, MarkerArray
 
 from flexarm_interfaces.msg import MotionSummary, VibrationState
@@ -45,7 +47,7 @@ from flexarm_planner.ros.params import load_arm_parameter
 from flexarm_planner.ros.conversions import trajectory_from_msg
 from flexarm_planner.physics.trajectory import Trajectory
 from flexarm_planner.physics.vibration import VibrationResponse, residual_energy
-from flexarm_sim.simulator import CoupledSimulator
+from flexarm_sim.simulator import CoupledSimulator, hold_trajectory
 
 __all__ = ["SimulatorNode", "SimulatorStartError", "MotionRecorder", "main"]
 
@@ -169,8 +171,6 @@ class SimulatorNode(Node):
             f"{self.resolve_topic_name('joint_trajectory')}")
 
     def _optional(self, name: str):
-        from rclpy.exceptions import ParameterUninitializedException
-
         try:
             return self.get_parameter(name).value
         except ParameterUninitializedException:
@@ -209,8 +209,7 @@ class SimulatorNode(Node):
         model is undamped: without a reset, a motion's residual vibration lasts forever.)"""
         self.recorder = None
         p = self.init_positions
-        knot = np.stack([p, np.zeros_like(p), np.zeros_like(p)], axis=-1)
-        self.sim.set_trajectory(Trajectory([0.0, 1.0], np.stack([knot, knot]), self.names))
+        self.sim.set_trajectory(hold_trajectory(p, self.names))
         self.sim.phi[:] = p
         self.sim.phi_rate[:] = 0.0
         response.success = True
@@ -225,8 +224,6 @@ class SimulatorNode(Node):
                           np.concatenate([first, traj.knots]), traj.joint_names)
 
     def _prepend_current(self, msg: JointTrajectory) -> JointTrajectory:
-        from trajectory_msgs.msg import JointTrajectoryPoint
-
         out = JointTrajectory()
         out.header = msg.header
         out.joint_names = list(self.names)
@@ -373,6 +370,4 @@ def main(args=None) -> int:
 
 
 if __name__ == "__main__":
-    import sys
-
     sys.exit(main())

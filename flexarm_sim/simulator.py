@@ -10,16 +10,16 @@ import numpy as np
 
 from flexarm_planner.physics.arm import ArmParameters
 from flexarm_planner.physics.kernels import rk4_advance
-from flexarm_planner.physics.trajectory import Trajectory
+from flexarm_planner.physics.trajectory import Trajectory, rest_state
 
-__all__ = ["CoupledSimulator"]
+__all__ = ["CoupledSimulator", "hold_trajectory"]
 
 
-def _hold(positions: np.ndarray) -> Trajectory:
-    """A trajectory that holds ``positions`` at rest (used when nothing is commanded)."""
-    p = np.asarray(positions, dtype=float)
-    knot = np.stack([p, np.zeros_like(p), np.zeros_like(p)], axis=-1)
-    return Trajectory([0.0, 1.0], np.stack([knot, knot]))
+def hold_trajectory(positions: np.ndarray, joint_names=None) -> Trajectory:
+    """A trajectory that holds ``positions`` (n,) rad at rest (what is commanded when nothing
+    is: at start and after a reset)."""
+    knot = rest_state(positions)
+    return Trajectory([0.0, 1.0], np.stack([knot, knot]), joint_names)
 
 
 class CoupledSimulator:
@@ -31,9 +31,8 @@ class CoupledSimulator:
 
     Args:
         arm: the simulated (true) arm.
-        dt: fixed RK4 step, s (0.1 ms default, a 10 kHz internal rate: the stiffest coupled
-            mode of the paper's arm is 529 rad/s, and at 1 ms RK4 loses 28 % of its
-            free-vibration energy in 2 s; at 0.1 ms the drift is about 4e-6).
+        dt: fixed RK4 step, s, > 0 (0.1 ms default, a 10 kHz internal rate; why, and the
+            energy drift at 1 ms and 0.1 ms: docs/physics.md).
         initial_positions: (n,) commanded = actual at rest, rad.
     """
 
@@ -47,7 +46,7 @@ class CoupledSimulator:
         self.phi = p0.copy()
         self.phi_rate = np.zeros(arm.n)
         self.t = 0.0
-        self.trajectory = _hold(p0)
+        self.trajectory = hold_trajectory(p0)
         self.start_time = 0.0
         self._arrays = arm.arrays()
 

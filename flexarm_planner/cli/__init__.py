@@ -4,8 +4,8 @@ Adding a subcommand implementation
 ----------------------------------
 Each subcommand lives in its own module, named in ``SUBCOMMANDS`` below
 (``flexarm_planner/cli/plan.py`` for ``flexarm plan`` and so on; ``entry-point:NAME`` for a module
-another package registers in the ``flexarm.subcommands`` entry-point group, as ``flexarm_sim``
-does for ``flexarm sim``). The module defines::
+another package registers in the ``flexarm.subcommands`` entry-point group, as the simulator
+package does for ``flexarm sim``: this package never imports it). The module defines::
 
     def add_arguments(parser: argparse.ArgumentParser) -> None: ...   # optional
     def run(args: argparse.Namespace) -> int: ...                      # required
@@ -87,7 +87,7 @@ ENTRY_POINT_GROUP = "flexarm.subcommands"
 
 def _plugin_module(name: str) -> Optional[str]:
     """The module registered for subcommand ``name`` in the entry-point group, or None."""
-    from importlib.metadata import entry_points
+    from importlib.metadata import entry_points  # only when a plugin subcommand is chosen
 
     for ep in entry_points(group=ENTRY_POINT_GROUP):
         if ep.name == name:

@@ -9,9 +9,14 @@ from __future__ import annotations
 
 import argparse
 import os
+import subprocess
 import sys
 import time
 from pathlib import Path
+
+# The heavy modules (numpy and the compiled kernels, rclpy, torch, matplotlib) are imported
+# inside the functions that use them, so that `flexarm --help` and the other subcommands
+# never load them (cli/__init__.py; tested by test_cli).  None of these imports avoids a cycle.
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -87,7 +92,6 @@ def run(args: argparse.Namespace) -> int:
     logs = [open(out / "sim.log", "w"), open(out / "planner.log", "w")]
     env = node_env()
     base = [sys.executable, "-m", "flexarm_planner.cli"]
-    import subprocess
 
     procs = [subprocess.Popen(base + ["sim"], env=env, stdout=logs[0], stderr=subprocess.STDOUT,
                               stdin=subprocess.DEVNULL, start_new_session=True),

@@ -8,10 +8,15 @@ robustness study; writes a report folder (README.md, results.json, PNG figures).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import shlex
 import sys
 from pathlib import Path
+
+# The heavy modules (numpy and the compiled kernels, rclpy, torch, matplotlib) are imported
+# inside the functions that use them, so that `flexarm --help` and the other subcommands
+# never load them (cli/__init__.py; tested by test_cli).  None of these imports avoids a cycle.
 
 
 def _methods(text: str) -> tuple[str, ...]:
@@ -56,7 +61,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    import dataclasses
 
     from flexarm_planner.physics.arm import ArmParameterError, default_arm, load_arm
     from flexarm_planner.planning.bpnn import BpnnModel, ModelFileError

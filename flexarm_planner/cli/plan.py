@@ -165,12 +165,16 @@ class PlanRefused(FlexarmError):
 
 
 def _print_summary(d: dict) -> None:
+    # numpy-backed: imported when printing a plan, so `flexarm plan --help` stays light
+    from flexarm_planner.physics.cost import format_suppression, suppression
+
     J, Jq = d["objective"], d["objective_qc"]
-    supp = 100.0 * (1.0 - J / Jq) if Jq > 0 else 0.0
+    supp = suppression(J, Jq)
     pts = d["points"]
-    kept = f" [{d['candidate']}]" if d.get("candidate") else ""
+    kept = f" [{d['candidate']}{', fallback' if d.get('fallback') else ''}]" if d.get(
+        "candidate") else ""
     print(f"method {d['method']}{kept}: predicted J {J:.6g} (qc {Jq:.6g}, suppression "
-          f"{supp:.1f} %), planned in {d['planning_time'] * 1e3:.1f} ms")
+          f"{format_suppression(supp)}), planned in {d['planning_time'] * 1e3:.1f} ms")
     print(f"{len(pts)} knots over {pts[-1]['time_from_start']:g} s, joints "
           f"{', '.join(d['joint_names'])}:")
     for p in pts:

@@ -3,6 +3,10 @@ from __future__ import annotations
 
 import argparse
 
+# The heavy modules (rclpy and the node) are imported
+# inside the functions that use them, so that `flexarm --help` and the other subcommands
+# never load them (cli/__init__.py; tested by test_cli).  None of these imports avoids a cycle.
+
 from flexarm_planner.ros.params import ros_arguments
 
 

@@ -11,10 +11,16 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import json
 import os
 import shlex
 import sys
 from pathlib import Path
+
+# The heavy modules (numpy and the compiled kernels, rclpy, torch, matplotlib) are imported
+# inside the functions that use them, so that `flexarm --help` and the other subcommands
+# never load them (cli/__init__.py; tested by test_cli).  None of these imports avoids a cycle.
 
 DEFAULT_DB = "models/pso_database.sqlite"
 DEFAULT_MODEL = "models/default.npz"
@@ -179,11 +185,7 @@ def command_line() -> str:
 
 
 def _pso_settings(args: argparse.Namespace):
-    import dataclasses
-
     from flexarm_planner.planning.pso import PsoSettings
-
-    import json
 
     fields = {f.name for f in dataclasses.fields(PsoSettings)}
     kw = {}

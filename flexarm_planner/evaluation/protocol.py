@@ -42,6 +42,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from flexarm_planner.physics.arm import ArmParameters, default_arm
+from flexarm_planner.physics.cost import suppression
 from flexarm_planner.physics.coupled import simulate
 from flexarm_planner.physics.trajectory import Trajectory, rest_state
 from flexarm_planner.physics.vibration import paper_response
@@ -50,6 +51,7 @@ from flexarm_planner.planning.planner import Planner
 from flexarm_planner.planning.pso import PsoSettings
 from flexarm_planner.planning.qc import qc_trajectory
 from flexarm_planner.planning.shapers import ShaperTooLongError, shaped_quintic
+from flexarm_planner.trainer.database import SamplePlan
 
 __all__ = ["EVAL_SEED", "TRAINING_SEED", "ALL_METHODS", "DEFAULT_METHODS", "PLANNER_METHODS",
            "SHAPED_METHODS", "EvaluationConfig", "evaluation_goals", "training_goals", "perturbations",
@@ -126,8 +128,6 @@ def _training_grid(arm: ArmParameters, points: int) -> list[np.ndarray]:
 def training_goals(arm: ArmParameters) -> np.ndarray:
     """Goal positions of the trainer's default sample plan (7^3 grid + 300 random, seed 0),
     from :class:`flexarm_planner.trainer.database.SamplePlan` itself."""
-    from flexarm_planner.trainer.database import SamplePlan
-
     return np.stack([s.goal[:, 0] for s in SamplePlan(seed=TRAINING_SEED).samples(arm)])
 
 
@@ -275,10 +275,6 @@ def _stats(values: Sequence[float]) -> dict[str, float]:
             "max": float(v.max()), "count": int(v.size)}
 
 
-def _suppression(J: float, J_qc: float) -> float:
-    return 1.0 - J / J_qc if J_qc > 0 else 0.0
-
-
 def summarise(samples: list[dict[str, Any]], methods: Sequence[str],
               cases: Sequence[dict[str, Any]]) -> tuple[dict, dict]:
     """Per-method summary and robustness summary; also writes per-sample suppression in place."""
@@ -289,11 +285,11 @@ def summarise(samples: list[dict[str, Any]], methods: Sequence[str],
             info = s["methods"][m]
             if not info["feasible"]:
                 continue
-            info["suppression"] = {mod: _suppression(info[mod]["J"], qc[mod]["J"])
+            info["suppression"] = {mod: suppression(info[mod]["J"], qc[mod]["J"])
                                    for mod in MODELS}
             info["robustness_suppression"] = {
-                name: {"paper": _suppression(r["paper_J"], qc["robustness"][name]["paper_J"]),
-                       "coupled": _suppression(r["coupled_J"], qc["robustness"][name]["coupled_J"])}
+                name: {"paper": suppression(r["paper_J"], qc["robustness"][name]["paper_J"]),
+                       "coupled": suppression(r["coupled_J"], qc["robustness"][name]["coupled_J"])}
                 for name, r in info["robustness"].items()}
     for m in methods:
         ok = [s["methods"][m] for s in samples if s["methods"][m]["feasible"]]
@@ -362,7 +358,7 @@ def run_evaluation(config: EvaluationConfig, progress: bool = True,
     jobs = [(i, g) for i, g in enumerate(goals)]
     bar = None
     if progress:
-        from tqdm import tqdm
+        from tqdm import tqdm  # the progress bar only: not loaded for a quiet run
 
         bar = tqdm(total=len(jobs), desc="evaluate", unit="goal")
     samples: list[dict[str, Any]] = []
@@ -374,7 +370,7 @@ def run_evaluation(config: EvaluationConfig, progress: bool = True,
             if bar is not None:
                 bar.update()
     else:
-        import multiprocessing as mp
+        import multiprocessing as mp  # worker processes only (--workers > 1)
         from concurrent.futures import ProcessPoolExecutor
 
         ctx = mp.get_context("spawn")

@@ -23,6 +23,9 @@ from typing import Any
 
 import numpy as np
 
+from flexarm_planner.evaluation.protocol import sample_histories
+from flexarm_planner.serialization import jsonable
+
 __all__ = ["write_report", "loss_csv_path", "PAPER", "TARGETS", "figure_names"]
 
 #: The paper's results (Sec. IV.D, Fig. 31): mean suppression vs QC, mean run time (MATLAB).
@@ -81,24 +84,10 @@ def _time(x: float | None) -> str:
     return f"{x * 1e3:.3g} ms" if x < 1.0 else f"{x:.3g} s"
 
 
-def _jsonable(x: Any) -> Any:
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return _jsonable(x.tolist())
-    if isinstance(x, np.generic):
-        return _jsonable(x.item())
-    if isinstance(x, float) and not math.isfinite(x):
-        return None  # strict JSON
-    return x
-
-
 # ---------------------------------------------------------------------------- figures
 
 def _plt():
-    import matplotlib
+    import matplotlib  # heavy (about 0.5 s), and only the figures need it
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -507,8 +496,6 @@ def write_report(result: dict[str, Any], out: str | Path, histories: dict[str, A
     plt = _plt()
     methods = list(result["config"]["methods"])
     if histories is None:
-        from flexarm_planner.evaluation.protocol import sample_histories
-
         histories = sample_histories(result)
     figures: list[tuple[str, str]] = []
     skipped: list[str] = []
@@ -538,7 +525,7 @@ def write_report(result: dict[str, Any], out: str | Path, histories: dict[str, A
     else:
         skipped.append("robustness plot: robustness study not run (--no-robustness)")
     result = dict(result, figures=[f for f, _ in figures], skipped_figures=skipped)
-    (out / "results.json").write_text(json.dumps(_jsonable(result), indent=1))
+    (out / "results.json").write_text(json.dumps(jsonable(result, strict=True), indent=1))
     (out / "README.md").write_text(_markdown(result, methods, figures, skipped, command))
     return {"figures": [f for f, _ in figures], "skipped": skipped,
             "readme": out / "README.md", "json": out / "results.json"}

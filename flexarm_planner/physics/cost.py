@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["suppression", "blended_cost", "POLISH_LIMIT_POWER", "FINETUNE_LIMIT_WEIGHT",
+__all__ = ["suppression", "format_suppression", "blended_cost", "POLISH_LIMIT_POWER", "FINETUNE_LIMIT_WEIGHT",
            "FINETUNE_LIMIT_POWER"]
 
 #: The PSO polish (L-BFGS-B) penalises the squared excursion: the cost stays continuously
@@ -37,6 +37,11 @@ def suppression(J, J_qc):
     with np.errstate(divide="ignore", invalid="ignore"):
         out = np.where(J_qc > 0, 1.0 - J / np.where(J_qc > 0, J_qc, 1.0), np.nan)
     return float(out) if out.ndim == 0 else out
+
+
+def format_suppression(s: float) -> str:
+    """A suppression as a percentage with one decimal ("62.5 %"), "n/a" where undefined."""
+    return f"{100.0 * s:.1f} %" if np.isfinite(s) else "n/a"
 
 
 def blended_cost(paper_weight: float, J: np.ndarray | None, J_qc: float,

@@ -94,9 +94,8 @@ def coupled_objective_batch(arm: ArmParameters, knot_times: np.ndarray, coeffs: 
                             dt: float = 2e-3) -> np.ndarray:
     """J measured on the coupled model for a batch of trajectories (B, K, n, 6), shape (B,).
 
-    RK4 at ``dt`` (2 ms default: the motion barely excites the stiff 529 rad/s mode; J agrees
-    with the 0.1 ms simulation to about 4e-5 at 2 ms and 7e-4 at 4 ms, the PSO polish's
-    step; see test_coupled)."""
+    Same V and J as the paper's model (eq. 43-45, 53); RK4 at ``dt`` s (2 ms default; its
+    agreement with the 0.1 ms simulation at 2 and 4 ms: docs/physics.md)."""
     knot_times, coeffs, h, steps, J = batch_arguments(knot_times, coeffs, dt)
     coupled_objective_kernel(knot_times, coeffs, h, steps, arm.arrays(), J)
     return J

@@ -15,8 +15,8 @@ Database exemplars (beyond the paper): the model file also keeps its training se
 (request key, normalised target) pairs, float32.  Online, the corrections of the requests
 nearest to the new one are transferred to it (:meth:`BpnnModel.nearest_via_points`) and
 scored beside the network's own (:class:`flexarm_planner.planning.planner.Planner`): the network
-interpolates smoothly, the exemplars keep the database's sharp features (on 2 x 100
-held-out goals, +4 points of suppression with 2 neighbours; docs/planning.md).
+interpolates smoothly, the exemplars keep the database's sharp features (what that gains:
+docs/planning.md).
 
 Model file: a ``.npz`` (zip with CRC, so truncation is detected) holding the
 weights, the normalisation, the exemplars (optional) and a JSON ``meta`` entry: format
@@ -40,11 +40,14 @@ from numba import njit
 
 from flexarm_planner.errors import ConfigurationError
 from flexarm_planner.physics.arm import ArmParameters
+from flexarm_planner.physics.cost import (FINETUNE_LIMIT_POWER, FINETUNE_LIMIT_WEIGHT,
+                                          blended_cost)
 from flexarm_planner.physics.coupled import coupled_objective_batch
 from flexarm_planner.physics.trajectory import limit_violation
 from flexarm_planner.physics.vibration import objective_batch
 from flexarm_planner.planning.qc import (motion_scale, request_features, via_point_coefficients,
                                          x0_via_points)
+from flexarm_planner.serialization import jsonable
 
 __all__ = ["FORMAT_VERSION", "ModelFileError", "BpnnModel", "network_input", "train_bpnn",
            "dataset_hash", "MinMax"]
@@ -251,8 +254,8 @@ class BpnnModel:
                 "arm_fingerprint": self.arm_fingerprint,
                 "stiffness_formula": self.stiffness_formula, "n_joints": self.n_joints,
                 "n_via": self.n_via, "hidden": int(self.W1.shape[1]),
-                "domain": _jsonable(self.domain), "dataset": _jsonable(self.dataset),
-                "training": _jsonable(self.training)}
+                "domain": jsonable(self.domain), "dataset": jsonable(self.dataset),
+                "training": jsonable(self.training)}
 
     def save(self, path: str | Path) -> None:
         path = Path(path)
@@ -332,18 +335,6 @@ def _nearest(keys, q, out):
                 i -= 1
             best[i] = d
             out[i] = e
-
-
-def _jsonable(x: Any) -> Any:
-    if isinstance(x, dict):
-        return {k: _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return x.tolist()
-    if isinstance(x, np.generic):
-        return x.item()
-    return x
 
 
 def domain_from_samples(starts: np.ndarray, goals: np.ndarray, durations: np.ndarray) -> dict:
@@ -468,7 +459,8 @@ def finetune_bpnn(model: BpnnModel, arm: ArmParameters, starts: np.ndarray, goal
     Beyond the paper.  The PSO optimum is flat along some via-point directions, so the
     MSE fit averages neighbours' optima; what matters online is the J of the network's
     own plan.  Each step takes a mini-batch of requests, computes the gradient of the
-    PSO polish's cost  C = w J/J_qc (paper) + (1 - w) J/J_qc (coupled)  with respect to
+    PSO polish's blended cost  C = w J/J_qc (paper) + (1 - w) J/J_qc (coupled) + a linear
+    joint-limit penalty (:func:`flexarm_planner.physics.cost.blended_cost`)  with respect to
     the network's via-points by forward differences (one batched call per model), and
     back-propagates g . OU(weights) through the network (Adam).  Returns the model with
     the weights of the checkpoint (every 10 steps) with the lowest mean C over the
@@ -479,7 +471,7 @@ def finetune_bpnn(model: BpnnModel, arm: ArmParameters, starts: np.ndarray, goal
         validation: indices of requests held out of the mini-batches and used to choose the
             checkpoint (None: all requests serve for both).
         workers: threads computing the per-request gradients (the compiled objectives
-            release the GIL, so 2 threads on 2 cores take about half the time).
+            release the GIL; timings in docs/training.md).
     """
     import torch  # heavy: imported by training only, never by online inference
 
@@ -499,9 +491,9 @@ def finetune_bpnn(model: BpnnModel, arm: ArmParameters, starts: np.ndarray, goal
         Jc = coupled_objective_batch(arm, times, coeffs, coupled_dt)
         if Jp[0] <= 1e-9 or Jc[0] <= 1e-9:  # no motion, nothing to suppress
             return np.ones(X.shape[0])
-        c = paper_weight * Jp / Jp[0] + (1 - paper_weight) * Jc / Jc[0]
-        # continuous penalty (per rad beyond the joint limits) so the gradient points back inside
-        return c + 20.0 * limit_violation(arm, coeffs, durations[i])
+        return blended_cost(paper_weight, Jp, Jp[0], Jc, Jc[0],
+                            limit_violation(arm, coeffs, durations[i]), FINETUNE_LIMIT_WEIGHT,
+                            FINETUNE_LIMIT_POWER)
 
     net = torch.nn.Sequential(torch.nn.Linear(model.W1.shape[0], model.W1.shape[1]),
                               torch.nn.Tanh(),

@@ -34,6 +34,7 @@ import numpy as np
 
 from flexarm_planner.errors import NoModelError
 from flexarm_planner.physics.arm import ArmParameters
+from flexarm_planner.physics.cost import suppression
 from flexarm_planner.physics.kernels import score_kernel
 from flexarm_planner.physics.trajectory import Trajectory, limit_check_times, via_point_times
 from flexarm_planner.physics.vibration import n_steps
@@ -145,7 +146,8 @@ class PlanResult:
 
     @property
     def suppression(self) -> float:
-        return 1.0 - self.objective / self.objective_qc if self.objective_qc > 0 else 0.0
+        """1 - J / J_qc (:func:`flexarm_planner.physics.cost.suppression`; NaN without motion)."""
+        return suppression(self.objective, self.objective_qc)
 
     def to_dict(self) -> dict:
         """The trajectory JSON plus objective, objective_qc, method, planning_time, warnings,
@@ -200,12 +202,12 @@ class Planner:
         exemplars: ``bpnn`` requests inside the domain also score the corrections of this
             many nearest database requests stored in the model (0: the network alone; a
             model without exemplars: the network alone).
-        dt: step of the objective that scores QC and the candidates, s.  The stepper is
-            exact for the linearised spring and second order in the torque; at the default
-            4 ms, J is within 0.3 % (median 0.07 %) of its 0.1 ms value on 100 random goals,
-            and the line search picks the same candidate as at 0.1 ms on every one of them,
-            at a quarter of the 1 ms cost: the scoring is most of an online ``bpnn`` plan.
-            The returned ``objective`` is this J.
+        dt: step of the objective (eq. 53, paper's model) that scores QC and the
+            candidates, s; the returned ``objective`` is this J (default 4 ms: its accuracy
+            against 0.1 ms and its cost are in docs/planning.md).
+
+    Raises ValueError for ``exemplars`` < 0 and ModelFileError for a model that cannot be
+    used (missing, corrupt, or for another arm).
     """
 
     def __init__(self, arm: ArmParameters, model: BpnnModel | str | Path | None = None,

@@ -20,6 +20,7 @@ from typing import Callable
 import numpy as np
 
 from flexarm_planner.physics.arm import ArmParameters
+from flexarm_planner.physics.cost import POLISH_LIMIT_POWER, blended_cost, suppression
 from flexarm_planner.physics.coupled import coupled_objective_batch
 from flexarm_planner.physics.trajectory import limit_violation
 from flexarm_planner.physics.vibration import objective_batch
@@ -30,7 +31,9 @@ __all__ = ["PsoSettings", "PsoResult", "pso_search", "search_box"]
 
 @dataclasses.dataclass(frozen=True)
 class PsoSettings:
-    """PSO settings; defaults are the paper's (Sec. IV.B) plus our search box.
+    """PSO settings; defaults are the paper's (Sec. IV.B) plus our search box and the four
+    additions of docs/planning.md (polish, coupled objective, regularisation, limit penalty:
+    why, and what each measurably changes, is there).
 
     Attributes:
         particles, iterations: swarm size and iteration count (paper: 99 x 80).
@@ -44,28 +47,24 @@ class PsoSettings:
             ``tolerance`` in the best J (None: run all iterations).
         polish_iterations: after the swarm, at most this many L-BFGS-B iterations (box
             constrained, forward-difference gradient evaluated as one batch) from the best
-            particle; 0 gives the paper's plain PSO.  The swarm finds the basin, the polish
-            its bottom: on random goals it adds about 5 points of suppression.
+            particle; 0 gives the paper's plain PSO.
         polish_objective: what the polish minimises: ``paper`` (J of the paper's decoupled
             model, as the swarm), ``coupled`` (J measured on the coupled model, the
-            simulator's ground truth) or ``both`` (default): paper_weight * J/J_qc (paper) +
-            (1 - paper_weight) * J/J_qc (coupled).  The paper's model drops the inertial
-            coupling between joints; a plan optimal for it alone can vibrate more than QC on
-            the real arm, so the default keeps both low.
+            simulator's ground truth) or ``both`` (default): the blended cost
+            paper_weight * J/J_qc (paper) + (1 - paper_weight) * J/J_qc (coupled)
+            (:func:`flexarm_planner.physics.cost.blended_cost`).
+        paper_weight: w of the blended cost, in [0, 1].
         regularization: lambda of the polish's Tikhonov term lambda * sum(((X - X0) / width)^2)
-            (box-normalised).  J is flat along some via-point directions (equal J for
-            quite different X), which would make the database a noisy function of the
-            request; the small pull towards X0 makes the optimum unique and smooth in the
-            request, so the BPNN can learn it, at almost no cost in J.  The polish starts from
-            X0; the swarm's best is kept instead when its regularised cost is lower.
-        coupled_dt: RK4 step of the coupled objective (4 ms: J within ~1e-3 of the 0.1 ms
-            simulator, enough to steer the polish; reported J is always re-measured).
+            (box-normalised), >= 0.  The polish starts from X0; the swarm's best is kept
+            instead when its regularised cost is lower.
+        coupled_dt: RK4 step of the coupled objective in the polish, s (the reported J is
+            re-measured at ``dt``).
         limit_penalty: weight (per rad^2, in units of the polish's normalised cost) of the
-            squared joint-limit excursion in the polish.  The swarm rejects infeasible
-            particles outright; a gradient method needs a continuous cost instead, or it
-            stalls at X0 whenever the goal lies on a joint limit (a third of the paper's
-            grid).  A polished point that still leaves the limits is pulled back towards X0
-            (bisection on the correction's scale) until it is feasible.
+            squared joint-limit excursion in the polish (``POLISH_LIMIT_POWER``).  A polished
+            point that still leaves the limits is pulled back towards X0 (bisection on the
+            correction's scale) until it is feasible.
+
+    Raises ValueError (naming the field) for a setting out of its range.
     """
 
     particles: int = 99
@@ -140,8 +139,8 @@ class PsoResult:
 
     @property
     def suppression(self) -> float:
-        """1 - J_pso / J_qc (Sec. IV.D)."""
-        return 1.0 - self.objective / self.objective_qc if self.objective_qc > 0 else 0.0
+        """1 - J_pso / J_qc (Sec. IV.D; :func:`flexarm_planner.physics.cost.suppression`)."""
+        return suppression(self.objective, self.objective_qc)
 
 
 def search_box(arm: ArmParameters, start: np.ndarray, goal: np.ndarray, duration: float,
@@ -245,13 +244,12 @@ def pso_search(arm: ArmParameters, start: np.ndarray, goal: np.ndarray, duration
 
         def polish_cost(X: np.ndarray) -> np.ndarray:
             times, coeffs = coefficients(X)  # once for both models and the limit check
-            f = (wp * objective_batch(arm, times, coeffs, settings.dt) / J_qc if wp > 0
-                 else np.zeros(X.shape[0]))
-            if wp < 1:
-                f = f + (1.0 - wp) * coupled_objective_batch(arm, times, coeffs,
-                                                             settings.coupled_dt) / Jc_qc
-            return (f + settings.limit_penalty * limit_violation(arm, coeffs, duration) ** 2
-                    + settings.regularization * np.sum(((X - x0f) / width) ** 2, axis=-1))
+            f = blended_cost(
+                wp, objective_batch(arm, times, coeffs, settings.dt) if wp > 0 else None, J_qc,
+                coupled_objective_batch(arm, times, coeffs, settings.coupled_dt) if wp < 1
+                else None, Jc_qc, limit_violation(arm, coeffs, duration),
+                settings.limit_penalty, POLISH_LIMIT_POWER)
+            return f + settings.regularization * np.sum(((X - x0f) / width) ** 2, axis=-1)
 
         # Polish from X0: the result then moves continuously with the request (a smooth
         # database for the BPNN); the swarm's best is kept if it is still better.

@@ -18,6 +18,7 @@ import numpy as np
 
 from flexarm_planner.errors import PlanningRequestError
 from flexarm_planner.physics.arm import ArmParameters
+from flexarm_planner.physics.trajectory import rest_state
 from flexarm_planner.planning.qc import motion_scale, request_features, x0_via_points
 
 __all__ = ["METHODS", "MIN_DURATION", "MAX_DURATION", "PlanRequest", "PlanningRequestError",
@@ -42,9 +43,7 @@ def as_state(value: Sequence[float] | np.ndarray, n: int, name: str) -> np.ndarr
     except (TypeError, ValueError):
         raise PlanningRequestError(f"{name}: expected numbers, got {value!r}") from None
     if a.shape == (n,):
-        state = np.zeros((n, 3))
-        state[:, 0] = a
-        return state
+        return rest_state(a)
     if a.shape == (n, 3):
         return a.copy()
     if a.ndim == 1 or (a.ndim == 2 and a.shape[1] == 3):

@@ -38,6 +38,7 @@ from flexarm_planner.errors import PlanningRequestError
 from flexarm_planner.physics.arm import ArmParameters
 from flexarm_planner.physics.dynamics import mass_matrix
 from flexarm_planner.planning.qc import qc_trajectory
+from flexarm_planner.planning.request import as_state
 from flexarm_planner.physics.trajectory import Trajectory
 
 __all__ = ["Shaper", "zv_shaper", "zvd_shaper", "make_shaper", "SHAPERS",
@@ -126,15 +127,12 @@ def first_mode_frequencies(arm: ArmParameters, theta: Sequence[float] | np.ndarr
 
 
 def _rest_positions(value, n: int, name: str) -> np.ndarray:
-    a = np.asarray(value, dtype=float)
-    if a.shape == (n, 3):
-        if np.any(a[:, 1:] != 0.0):
-            raise ValueError(f"{name}: shaped quintics are rest-to-rest; velocity and "
-                             "acceleration must be zero")
-        a = a[:, 0]
-    if a.shape != (n,):
-        raise ValueError(f"{name}: expected {n} joint positions, got shape {a.shape}")
-    return a
+    """The positions (n,) of a rest state given as :func:`as_state` reads it."""
+    state = as_state(value, n, name)
+    if np.any(state[:, 1:] != 0.0):
+        raise PlanningRequestError(f"{name}: shaped quintics are rest-to-rest; velocity and "
+                                   "acceleration must be zero")
+    return state[:, 0]
 
 
 def shaped_knots(start: np.ndarray, goal: np.ndarray, duration: float,

@@ -15,6 +15,8 @@ from __future__ import annotations
 from typing import Sequence
 
 import numpy as np
+from builtin_interfaces.msg import Duration
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from flexarm_planner.errors import ErrorCode, PlanningRequestError
 from flexarm_planner.physics.trajectory import Trajectory
@@ -30,8 +32,6 @@ __all__ = ["duration_to_msg", "duration_from_msg", "trajectory_to_msg", "traject
 
 def duration_to_msg(seconds: float):
     """float seconds -> builtin_interfaces/Duration (nanosecond resolution, rounded)."""
-    from builtin_interfaces.msg import Duration
-
     ns = int(round(float(seconds) * 1e9))
     return Duration(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
@@ -45,8 +45,6 @@ def duration_from_msg(d) -> float:
 def trajectory_to_msg(traj: Trajectory, stamp=None):
     """Core Trajectory -> trajectory_msgs/JointTrajectory (positions, velocities, accelerations
     and time_from_start per knot)."""
-    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
-
     msg = JointTrajectory()
     if stamp is not None:
         msg.header.stamp = stamp
@@ -63,22 +61,13 @@ def trajectory_to_msg(traj: Trajectory, stamp=None):
     return msg
 
 
-def _component(values, n: int, what: str, required: bool) -> np.ndarray:
-    a = np.asarray(list(values), dtype=float)
-    if a.size == 0 and not required:
-        return np.zeros(n)
-    if a.shape != (n,):
-        raise ValueError(f"{what}: expected {n} values (one per joint)"
-                         + ("" if required else " or none (= zero)") + f", got {a.size}")
-    return a
-
-
 def trajectory_from_msg(msg, expected_names: Sequence[str] | None = None) -> Trajectory:
     """trajectory_msgs/JointTrajectory -> core Trajectory.
 
     With ``expected_names`` the message's joints must be the same set; they are reordered to
-    ``expected_names`` (as a joint_trajectory_controller does).  Empty velocities/accelerations
-    mean zero.  Raises ValueError with a precise message."""
+    ``expected_names`` (as a joint_trajectory_controller does).  Each point is read by
+    :func:`point_to_state` (empty velocities/accelerations mean zero).  Raises ValueError with
+    a precise message."""
     names = list(msg.joint_names)
     n = len(names)
     if n == 0:
@@ -103,10 +92,7 @@ def trajectory_from_msg(msg, expected_names: Sequence[str] | None = None) -> Tra
                          f"{len(msg.points)}")
     times, knots = [], []
     for i, p in enumerate(msg.points):
-        pos = _component(p.positions, n, f"point {i} positions", True)
-        vel = _component(p.velocities, n, f"point {i} velocities", False)
-        acc = _component(p.accelerations, n, f"point {i} accelerations", False)
-        knot = np.stack([pos, vel, acc], axis=-1)[order]
+        knot = point_to_state(p, f"point {i}", n)[order]
         if not np.all(np.isfinite(knot)):
             raise ValueError(f"point {i} has a non-finite value")
         times.append(duration_from_msg(p.time_from_start))
@@ -118,13 +104,18 @@ def trajectory_from_msg(msg, expected_names: Sequence[str] | None = None) -> Tra
 
 # ---------------------------------------------------------------------------- requests
 
-def point_to_state(point, name: str) -> np.ndarray:
+def point_to_state(point, name: str, n: int | None = None) -> np.ndarray:
     """A JointTrajectoryPoint state -> (m, 3) (theta, omega, alpha), m = len(positions);
-    empty velocities or accelerations mean zero.  Only converts: whether m is the arm's joint
-    count is checked by ``validate_request``.  Raises PlanningRequestError naming the field
-    when velocities or accelerations are neither empty nor m long (no state to convert)."""
+    empty velocities or accelerations mean zero.  For a request only converts (n None:
+    whether m is the arm's joint count is checked by ``validate_request``); with ``n`` (a
+    trajectory message, which no later check sees) the positions must be n long.  Raises
+    PlanningRequestError (a ValueError) naming the field when velocities or accelerations
+    are neither empty nor m long (no state to convert), or the positions not n long."""
     positions = list(point.positions)
     m = len(positions)
+    if n is not None and m != n:
+        raise PlanningRequestError(f"{name}.positions: expected {n} values (one per joint), "
+                                   f"got {m}")
     out = np.zeros((m, 3))
     out[:, 0] = positions
     for c, field in ((1, "velocities"), (2, "accelerations")):

@@ -19,7 +19,7 @@ INVALID_REQUEST, NO_MODEL, BUSY or INTERNAL_ERROR.
 """
 from __future__ import annotations
 
-import math
+import sys
 import threading
 from pathlib import Path
 from typing import Optional
@@ -28,6 +28,7 @@ import rclpy
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 ParameterType)
 from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.exceptions import ParameterUninitializedException
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -38,6 +39,7 @@ from flexarm_interfaces.srv import PlanTrajectory
 from flexarm_planner.errors import (BusyError, ConfigurationError, ErrorCode, FlexarmError,
                                     error_code)
 from flexarm_planner.physics.arm import ArmParameterError
+from flexarm_planner.physics.cost import format_suppression
 from flexarm_planner.planning.bpnn import ModelFileError
 from flexarm_planner.planning.planner import Planner
 from flexarm_planner.planning.pso import PsoSettings
@@ -173,8 +175,6 @@ class PlannerNode(Node):
             raise PlannerStartError(msg)
 
     def _joint_names_parameter(self) -> list[str]:
-        from rclpy.exceptions import ParameterUninitializedException
-
         try:
             return [str(x) for x in (self.get_parameter("joint_names").value or [])]
         except ParameterUninitializedException:
@@ -224,7 +224,7 @@ class PlannerNode(Node):
         msg = (f"planned with {result.method} ({kept}) in "
                f"{result.planning_time * 1e3:.1f} ms: predicted "
                f"J {result.objective:.6g} (qc {result.objective_qc:.6g}, suppression "
-               f"{100.0 * result.suppression:.1f} %)")
+               f"{format_suppression(result.suppression)})")
         result_to_response(result, response, msg)
         if request.execute:
             traj_msg = trajectory_to_msg(result.trajectory, self.get_clock().now().to_msg())
@@ -262,6 +262,4 @@ def main(args=None) -> int:
 
 
 if __name__ == "__main__":
-    import sys
-
     sys.exit(main())

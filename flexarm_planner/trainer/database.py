@@ -51,6 +51,8 @@ from typing import Any, Callable, Iterable, Iterator, Sequence
 import numpy as np
 
 from flexarm_planner.errors import ConfigurationError
+from flexarm_planner.physics.cost import suppression
+from flexarm_planner.physics.trajectory import rest_state
 
 __all__ = ["FORMAT", "FORMAT_VERSION", "SLEEP_ENV", "DatabaseError", "DatabaseCorruptError",
            "DatabaseMismatchError", "SamplePlan", "Sample", "BuildSummary", "pso_hash",
@@ -183,11 +185,8 @@ class SamplePlan:
             durations = np.full(S, p.duration_min)
         out = []
         for i in range(S):
-            start = np.zeros((n, 3))
-            start[:, 0] = start_pos[i]
-            goal = np.zeros((n, 3))
-            goal[:, 0] = goal_pos[i]
-            out.append(Sample(i, start, goal, float(durations[i]), sample_seed(p.seed, i)))
+            out.append(Sample(i, rest_state(start_pos[i]), rest_state(goal_pos[i]),
+                              float(durations[i]), sample_seed(p.seed, i)))
         return out
 
 
@@ -680,9 +679,11 @@ def build_database(path: str | Path, arm, plan: SamplePlan | None = None, pso=No
                 new += _store(conn, row, run_id, t0)
                 walls.append(row["wall_time"])
                 cpus.append(row["cpu_time"])
-                supp.append(1.0 - row["j_pso"] / row["j_qc"] if row["j_qc"] > 0 else 0.0)
+                supp.append(suppression(row["j_pso"], row["j_qc"]))
                 bar.update(1)
-                bar.set_postfix_str(f"mean suppression {100 * np.mean(supp):.1f} %", refresh=False)
+                if np.isfinite(supp).any():
+                    bar.set_postfix_str(f"mean suppression {100 * np.nanmean(supp):.1f} %",
+                                        refresh=False)
             status = "failed" if failed else "finished"
         finally:
             bar.close()
@@ -708,20 +709,25 @@ def build_database(path: str | Path, arm, plan: SamplePlan | None = None, pso=No
 
 # ---------------------------------------------------------------------------- read side
 def database_summary(conn: sqlite3.Connection) -> dict[str, Any]:
-    """Counts, suppression statistics and recorded run time of an open database."""
-    row = conn.execute("SELECT COUNT(*), AVG(1.0 - j_pso / j_qc), MIN(1.0 - j_pso / j_qc), "
-                       "SUM(wall_time), SUM(cpu_time) FROM samples WHERE j_qc > 0").fetchone()
+    """Counts, suppression statistics (:func:`flexarm_planner.physics.cost.suppression`; the
+    means and minimum over the samples where it is defined) and recorded run time of an open
+    database."""
+    cols = conn.execute("SELECT j_pso, j_qc, j_coupled, j_coupled_qc FROM samples").fetchall()
+    times = conn.execute("SELECT SUM(wall_time), SUM(cpu_time) FROM samples").fetchone()
     runs = conn.execute("SELECT COALESCE(SUM(wall_time), 0), COUNT(*) FROM runs").fetchone()
-    total = conn.execute("SELECT COUNT(*) FROM samples").fetchone()[0]
-    coupled = conn.execute("SELECT AVG(1.0 - j_coupled / j_coupled_qc), COUNT(*) FROM samples "
-                           "WHERE j_coupled IS NOT NULL AND j_coupled_qc > 0").fetchone()
-    return {"samples": int(total), "mean_suppression": float(row[1]) if row[1] is not None else math.nan,
-            "min_suppression": float(row[2]) if row[2] is not None else math.nan,
-            "search_time": float(row[3] or 0.0), "search_cpu_time": float(row[4] or 0.0),
+    j = np.array(cols, dtype=float).reshape(-1, 4)  # NULL (not measured) -> nan
+    paper = suppression(j[:, 0], j[:, 1])
+    paper = paper[np.isfinite(paper)]
+    coupled = suppression(j[:, 2], j[:, 3])
+    coupled = coupled[np.isfinite(coupled)]
+    return {"samples": len(cols),
+            "mean_suppression": float(np.mean(paper)) if paper.size else math.nan,
+            "min_suppression": float(np.min(paper)) if paper.size else math.nan,
+            "search_time": float(times[0] or 0.0), "search_cpu_time": float(times[1] or 0.0),
             "run_wall_time": float(runs[0]),
             "runs": int(runs[1]),
-            "mean_suppression_coupled": float(coupled[0]) if coupled[1] else math.nan,
-            "coupled_samples": int(coupled[1])}
+            "mean_suppression_coupled": float(np.mean(coupled)) if coupled.size else math.nan,
+            "coupled_samples": int(coupled.size)}
 
 
 def load_database(path: str | Path) -> dict[str, Any]:

@@ -20,6 +20,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
+from flexarm_planner.physics.cost import suppression
 from flexarm_planner.trainer.database import DatabaseError, DatabaseMismatchError, load_database
 
 __all__ = ["FitSummary", "fit_database", "loss_paths", "write_report"]
@@ -48,12 +49,11 @@ class FitSummary:
                 f"loss curve: {self.csv_path}" + (f", {self.png_path}" if self.png_path else "")]
 
 
-def suppression(j: np.ndarray, j_qc: np.ndarray) -> np.ndarray:
-    """1 - J / J_qc per sample; samples without motion (J_qc = 0, goal = start) are left out."""
-    j = np.asarray(j, dtype=float)
-    j_qc = np.asarray(j_qc, dtype=float)
-    keep = np.isfinite(j) & np.isfinite(j_qc) & (j_qc > 0)
-    return 1.0 - j[keep] / j_qc[keep]
+def defined_suppression(j: np.ndarray, j_qc: np.ndarray) -> np.ndarray:
+    """The defined (finite) values of :func:`flexarm_planner.physics.cost.suppression` per
+    sample: samples without motion (J_qc = 0, goal = start) are left out."""
+    s = suppression(j, j_qc)
+    return s[np.isfinite(s)]
 
 
 def loss_paths(model_path: str | Path) -> tuple[Path, Path]:
@@ -114,8 +114,8 @@ def fit_database(db_path: str | Path, model_path: str | Path, *, arm=None, hidde
         arm: ArmParameters to check against the database's arm (default: the database's).
         log_every: print a loss line every this many epochs (0: none).
         report: also write a markdown training report there.
-        threads: torch intra-op threads during the fit (default 1: the network is tiny, and
-            on 2 cores 2 threads measured about 10x slower than 1; None: torch's default).
+        threads: torch intra-op threads during the fit (default 1: the network is tiny, see
+            docs/training.md; None: torch's default).
         finetune_steps: after the MSE fit, this many steps of
             :func:`flexarm_planner.planning.bpnn.finetune_bpnn` (the network fine-tuned on the
             objective of its own plans, on the database's requests; the checkpoint is chosen
@@ -145,7 +145,7 @@ def fit_database(db_path: str | Path, model_path: str | Path, *, arm=None, hidde
     S = int(data["index"].size)
     if S < 2:
         raise DatabaseError(f"{db_path} holds {S} sample(s); the fit needs at least 2")
-    supp = suppression(data["j_pso"], data["j_qc"])
+    supp = defined_suppression(data["j_pso"], data["j_qc"])
     planned = int(meta.get("samples_planned", S))
     if S < planned:
         log(f"note: {db_path} holds {S} of its {planned} planned samples (the database run is "
@@ -261,8 +261,8 @@ def write_report(path: str | Path, fs: FitSummary, data: dict[str, Any],
     """A small markdown training report (how the model was made, what it cost, its losses)."""
     meta = data["meta"]
     db = training["database"]
-    supp = suppression(data["j_pso"], data["j_qc"])
-    supp_c = suppression(data["j_coupled"], data["j_coupled_qc"])
+    supp = defined_suppression(data["j_pso"], data["j_qc"])
+    supp_c = defined_suppression(data["j_coupled"], data["j_coupled_qc"])
     runs = data["runs"]
     lines = [
         f"# Training report: `{Path(fs.model_path).name}`", "",

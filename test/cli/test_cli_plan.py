@@ -72,6 +72,7 @@ def test_exit_statuses_are_distinct_and_documented():
         assert line.strip() in r.stdout
 
 
+@pytest.mark.ros  # a client node waits on DDS for a service nobody serves
 def test_no_planner_is_a_clear_error():
     r = _plan("--timeout", "1", "--goal", *map(str, GOAL), "--service", "/nobody/plan_trajectory")
     assert r.returncode == 8

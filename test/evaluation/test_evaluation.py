@@ -57,6 +57,7 @@ def test_goals_are_held_out_and_seeded():
         evaluation_goals(arm, 5, seed=0)
 
 
+@pytest.mark.slow
 def test_evaluate_end_to_end(tmp_path, tiny_model, capsys):
     out = tmp_path / "report"
     rc = cli.main(["evaluate", "--goals", "3", "--pso-particles", "10", "--pso-iterations", "5",
@@ -99,6 +100,7 @@ def test_evaluate_end_to_end(tmp_path, tiny_model, capsys):
         assert f"({name})" in readme
 
 
+@pytest.mark.slow
 def test_evaluation_in_process_without_bpnn_or_robustness(tmp_path):
     from flexarm_planner.evaluation.report import write_report
 

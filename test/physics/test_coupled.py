@@ -37,6 +37,7 @@ def _free_vibration_drift(arm, theta0, delta0, dt, duration=2.0, chunk=0.01):
     return drift, E0
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("n", [2, 3, 4])
 @pytest.mark.parametrize("config", ["straight", "bent"])
 def test_free_vibration_conserves_energy(n, config):
@@ -48,6 +49,7 @@ def test_free_vibration_conserves_energy(n, config):
     assert drift < 1e-4, drift
 
 
+@pytest.mark.slow
 def test_free_vibration_at_the_simulators_default_step():
     """The issue asks for drift below 1e-4 over 2 s *at the simulator's step*.  The straight
     arm's highest coupled mode is ~529 rad/s, so the default step must be ~1e-4 s: at 1e-3 s
@@ -63,6 +65,7 @@ def test_free_vibration_at_the_simulators_default_step():
     assert drift < 1e-4, f"default step {default_dt} s: energy drift {drift:.3g} over 2 s"
 
 
+@pytest.mark.slow
 def test_rk4_against_dop853_and_spec_value():
     arm = default_arm()
     qc = qc_trajectory(rest_state([0, 0, 0]), rest_state([1.5, -1.0, 2.0]), 1.0)

@@ -17,6 +17,7 @@ from flexarm_planner.planning.qc import (qc_trajectory, via_point_coefficients, 
                                 x0_via_points)
 from flexarm_planner.physics.trajectory import Trajectory, limit_violation, rest_state
 from flexarm_planner.physics.vibration import objective_batch, paper_response
+from flexarm_planner.resources import default_model_path
 
 ARM = default_arm()
 REST = rest_state([0.0, 0.0, 0.0])
@@ -24,6 +25,7 @@ GOAL = rest_state([1.5, -1.0, 2.0])
 QUICK = PsoSettings(particles=20, iterations=10, polish_iterations=10)
 
 
+@pytest.mark.slow
 def test_pso_cuts_J_by_70_percent_on_a_fixed_goal():
     """Paper settings (99 x 80) plus polish on the spec's goal: J at most 30 % of QC's."""
     res = pso_search(ARM, REST, rest_state([-0.8, 1.36, -0.93]), 1.0, PsoSettings(), seed=0)
@@ -44,6 +46,7 @@ def test_pso_never_returns_J_above_QC(seed):
     assert np.all(np.diff(res.history) <= 0.0)  # the best J never gets worse
 
 
+@pytest.mark.slow
 def test_pso_same_seed_same_result_other_seed_differs():
     a = pso_search(ARM, REST, GOAL, 1.0, QUICK, seed=7)
     b = pso_search(ARM, REST, GOAL, 1.0, QUICK, seed=7)
@@ -54,6 +57,7 @@ def test_pso_same_seed_same_result_other_seed_differs():
     assert not np.array_equal(c.via_points, d.via_points)  # the seed drives the swarm
 
 
+@pytest.mark.slow
 def test_polish_lowers_J_below_the_swarm_and_is_seed_independent():
     """The polish starts from X0, so unless the swarm beats it the result is the same for
     every seed: a database that is a smooth function of the request."""
@@ -71,6 +75,7 @@ def test_pso_keeps_via_points_and_trajectory_inside_joint_limits():
     assert np.all(np.abs(res.via_points[..., 0]) <= 0.75 * math.pi)
 
 
+@pytest.mark.slow
 def test_polish_works_for_a_goal_on_the_joint_limit():
     """A goal on a joint limit: most corrections of the last via-points overshoot it, so a
     polish that saw only J = inf there stalled at X0 (0 % suppression).  With the continuous
@@ -117,6 +122,7 @@ def small_model(tmp_path_factory):
     return path, history, goals, via
 
 
+@pytest.mark.slow
 def test_bpnn_beats_qc_on_goals_it_has_not_seen(small_model):
     path, history, *_ = small_model
     planner = Planner(ARM, model=path)
@@ -130,6 +136,7 @@ def test_bpnn_beats_qc_on_goals_it_has_not_seen(small_model):
     assert history["train"][-1] < history["train"][0]
 
 
+@pytest.mark.slow
 def test_the_default_scoring_step_picks_the_plan_a_fine_step_picks(small_model):
     """The planner scores its candidates at 4 ms (speed); at 0.1 ms it chooses the same one."""
     path, *_ = small_model
@@ -169,6 +176,7 @@ def test_bpnn_input_has_51_values_and_output_27():
     assert x.shape == (51,)
 
 
+@pytest.mark.slow
 def test_model_file_round_trip_and_corrupt_or_foreign_files(small_model, tmp_path):
     path, *_ = small_model
     model = BpnnModel.load(path, ARM)
@@ -189,6 +197,7 @@ def test_model_file_round_trip_and_corrupt_or_foreign_files(small_model, tmp_pat
         Planner(other, model=path)
 
 
+@pytest.mark.slow
 def test_the_exemplar_of_a_training_request_is_its_own_pso_correction(small_model):
     path, _, goals, via = small_model
     model = BpnnModel.load(path, ARM)
@@ -204,6 +213,7 @@ def test_the_exemplar_of_a_training_request_is_its_own_pso_correction(small_mode
     assert model.exemplar_via_points(REST, rest_state(goals[0]), 1.0, k=0).shape[0] == 0
 
 
+@pytest.mark.slow
 def test_exemplars_never_make_a_plan_worse_than_the_network_alone(small_model):
     path, *_ = small_model
     with_ex, alone = Planner(ARM, model=path), Planner(ARM, model=path, exemplars=0)
@@ -219,6 +229,7 @@ def test_exemplars_never_make_a_plan_worse_than_the_network_alone(small_model):
         Planner(ARM, model=path, exemplars=-1)
 
 
+@pytest.mark.slow
 def test_a_model_without_exemplars_plans_with_the_network_and_bad_ones_are_refused(small_model,
                                                                                   tmp_path):
     path, *_ = small_model
@@ -237,6 +248,7 @@ def test_a_model_without_exemplars_plans_with_the_network_and_bad_ones_are_refus
         BpnnModel.load(tmp_path / "bad.npz")
 
 
+@pytest.mark.slow
 def test_out_of_domain_bpnn_request_falls_back_to_seeded_pso_and_says_so(small_model):
     path, *_ = small_model
     planner = Planner(ARM, model=path, fallback_pso=PsoSettings(particles=8, iterations=3,
@@ -298,6 +310,7 @@ def test_qc_plan_is_the_quintic_and_reports_its_J():
                       "planning_time", "warnings"}
 
 
+@pytest.mark.slow
 def test_plan_accepts_full_states_with_velocity_and_acceleration():
     start = np.array([[0.0, 0.5, 0.0], [0.2, 0.0, 1.0], [0.0, 0.0, 0.0]])
     res = Planner(ARM, pso=QUICK).plan(start, [1.0, 1.0, 1.0], 1.5, "pso", seed=1)
@@ -375,9 +388,8 @@ def test_bad_seed_is_refused(seed):
         validate_request(ARM, REST, GOAL, 1.0, "pso", seed=seed)
 
 
-def test_planner_request_uses_the_models_via_point_count(small_model):
-    path, *_ = small_model
-    planner = Planner(ARM, model=path)
+def test_planner_request_uses_the_models_via_point_count():
+    planner = Planner(ARM, model=default_model_path())
     assert planner.request(REST, GOAL, 1.0, "bpnn").n_via == planner.model.n_via
     assert planner.request(REST, GOAL, 1.0, "qc").n_via == planner.pso.n_via
     req = planner.request(REST, GOAL, 1.0, "qc")
@@ -420,20 +432,35 @@ def test_candidate_parse_refuses_other_text(text):
         Candidate.parse(text)
 
 
-def test_fallback_is_set_exactly_when_a_fallback_answered(small_model):
+def test_fallback_is_set_exactly_when_a_fallback_answered():
     """In the domain the first round answers (no fallback, no warning); outside it the seeded
     PSO (fallback, its warning); qc never falls back; the method is always the request's."""
-    path, _, goals, _ = small_model
-    planner = Planner(ARM, model=path, fallback_pso=PsoSettings(particles=6, iterations=3,
-                                                                polish_iterations=2))
-    inside = planner.plan(REST, goals[3], 1.0, "bpnn")
+    planner = Planner(ARM, model=default_model_path(),
+                      fallback_pso=PsoSettings(particles=6, iterations=3, polish_iterations=2))
+    inside = planner.plan(REST, [1.0, 0.5, -1.0], 1.0, "bpnn")
     assert inside.method == "bpnn"
     assert inside.fallback == bool(inside.warnings)
     if not inside.fallback:
         assert inside.candidate.source in (CandidateSource.NETWORK, CandidateSource.EXEMPLAR)
-    outside = planner.plan(REST, [-2.0, 1.0, -2.0], 1.0, "bpnn")
+    outside = planner.plan(REST, [1.0, 0.5, -1.0], 1.2, "bpnn")  # the model knows 1 s only
     assert outside.method == "bpnn" and outside.fallback
     assert outside.candidate.source in (CandidateSource.PSO, CandidateSource.QC)
     assert outside.to_dict()["fallback"] is True and outside.to_dict()["method"] == "bpnn"
     qc = planner.plan(REST, GOAL, 1.0, "qc")
     assert (qc.method, qc.fallback, qc.candidate) == ("qc", False, Candidate(CandidateSource.QC))
+
+
+def test_the_package_exports_the_public_api_without_loading_it_at_import():
+    import subprocess
+    import sys
+
+    import flexarm_planner
+    from flexarm_planner.planning.request import PlanRequest as Defined
+
+    assert flexarm_planner.PlanRequest is Defined and flexarm_planner.Planner is Planner
+    assert set(flexarm_planner.__all__) <= set(dir(flexarm_planner))
+    with pytest.raises(AttributeError, match="no attribute 'nothing'"):
+        flexarm_planner.nothing  # noqa: B018
+    code = "import sys, flexarm_planner; print('numba' in sys.modules, 'numpy' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.stdout.split() == ["False", "False"], out.stderr

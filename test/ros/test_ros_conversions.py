@@ -72,8 +72,8 @@ def test_trajectory_empty_velocities_mean_zero():
 @pytest.mark.parametrize("mutate, needle", [
     (lambda m: setattr(m, "joint_names", ["joint1", "joint2"]), "expected 3"),
     (lambda m: setattr(m, "joint_names", ["joint1", "joint2", "elbow"]), "unknown joint(s) ['elbow']"),
-    (lambda m: setattr(m.points[1], "positions", [0.0, 1.0]), "point 1 positions: expected 3"),
-    (lambda m: setattr(m.points[1], "velocities", [0.0]), "point 1 velocities: expected 3"),
+    (lambda m: setattr(m.points[1], "positions", [0.0, 1.0]), "point 1.positions: expected 3"),
+    (lambda m: setattr(m.points[1], "velocities", [0.0]), "point 1.velocities: expected 3"),
     (lambda m: setattr(m.points[1], "positions", [0.0, math.nan, 1.0]), "non-finite"),
     (lambda m: setattr(m.points[2], "time_from_start", duration_to_msg(0.1)), "strictly increasing"),
     (lambda m: setattr(m, "points", m.points[:1]), "at least 2 points"),

@@ -133,29 +133,31 @@ def test_pso_in_flight_does_not_block_quick_requests(planner):
 
 
 def test_pso_beyond_max_concurrent_pso_is_answered_busy(planner):
-    """Two searches in flight (max_concurrent_pso = 2): a third PSO request is refused at once
-    with BUSY, and a qc request is still planned."""
+    """Four PSO requests at once, two searches allowed (max_concurrent_pso = 2): those beyond
+    the two running are refused at once with BUSY, the others planned; a qc request sent
+    meanwhile is planned."""
     _, client = planner
     answers = []
-    slow = [threading.Thread(target=lambda s=s: answers.append(client.plan(_req(method="pso",
-                                                                                  seed=s))))
-            for s in (21, 22)]
-    for t in slow:
+    go = threading.Barrier(4)
+
+    def call(seed):
+        go.wait()
+        answers.append(client.plan(_req(method="pso", seed=seed)))
+
+    threads = [threading.Thread(target=call, args=(s,)) for s in (21, 22, 23, 24)]
+    for t in threads:
         t.start()
-    busy = None
-    while busy is None and any(t.is_alive() for t in slow):
-        resp = client.plan(_req(method="pso", seed=23))
-        if not resp.success:
-            busy = resp
-        else:
-            answers.append(resp)
     quick = client.plan(_req(method="qc"))
-    for t in slow:
-        t.join(60)
-    assert busy is not None, "no request was refused while two searches ran"
-    assert busy.error_code == busy.BUSY and busy.message.startswith("busy: 2 PSO searches")
+    for t in threads:
+        t.join(120)
+    assert len(answers) == 4
+    busy = [a for a in answers if not a.success]
+    assert busy, "no request was refused while the searches ran"
+    assert len(busy) <= 2  # at least two searches run
+    for a in busy:
+        assert a.error_code == a.BUSY and a.message.startswith("busy: 2 PSO searches"), a.message
+    assert all(a.error_code == a.SUCCESS for a in answers if a.success)
     assert quick.success and quick.error_code == quick.SUCCESS
-    assert all(a.success and a.error_code == a.SUCCESS for a in answers)
 
 
 def test_model_for_another_arm_fails_start(tiny_model, tmp_path):

@@ -74,6 +74,7 @@ def test_plan_is_deterministic_and_paper_sized():
         SamplePlan(goal_upper=(3.0, 1.0, 1.0)).resolved(arm)
 
 
+@pytest.mark.slow
 def test_rerun_skips_finished_samples(reference_db, tmp_path):
     db = tmp_path / "db.sqlite"
     build_database(db, default_arm(), TINY_PLAN, TINY_PSO, workers=1, progress=False, limit=2)
@@ -85,6 +86,7 @@ def test_rerun_skips_finished_samples(reference_db, tmp_path):
     _same_values(load_database(db), load_database(reference_db))
 
 
+@pytest.mark.slow
 def test_kill_9_midrun_then_resume(reference_db, tmp_path):
     db = tmp_path / "killed.sqlite"
     cmd = [sys.executable, "-m", "flexarm_planner.trainer", "--no-progress", "database",
@@ -135,6 +137,7 @@ def _alive(pid: int) -> bool:
         return True
 
 
+@pytest.mark.slow
 def test_truncated_or_garbage_file_is_detected(reference_db, tmp_path):
     data = reference_db.read_bytes()
     assert len(data) > 8192
@@ -157,6 +160,7 @@ def test_truncated_or_garbage_file_is_detected(reference_db, tmp_path):
     assert r.returncode == 1 and "corrupt" in r.stderr and "Traceback" not in r.stderr
 
 
+@pytest.mark.slow
 def test_settings_mismatch_is_refused(reference_db, tmp_path):
     db = tmp_path / "copy.sqlite"
     db.write_bytes(reference_db.read_bytes())
@@ -173,6 +177,7 @@ def test_settings_mismatch_is_refused(reference_db, tmp_path):
     assert _count(db) == 6
 
 
+@pytest.mark.slow
 def test_dask_local_cluster_gives_the_same_samples(reference_db, tmp_path):
     distributed = pytest.importorskip("distributed")
     db = tmp_path / "dask.sqlite"
@@ -187,6 +192,7 @@ def test_dask_local_cluster_gives_the_same_samples(reference_db, tmp_path):
     assert len(set(data["worker"])) >= 1
 
 
+@pytest.mark.slow
 def test_export_npz(reference_db, tmp_path):
     out = tmp_path / "db.npz"
     assert export_npz(reference_db, out) == 6
@@ -197,6 +203,7 @@ def test_export_npz(reference_db, tmp_path):
         assert "pso_hash" in str(z["meta"])
 
 
+@pytest.mark.slow
 def test_fit_writes_a_model_that_loads_and_plans(reference_db, tmp_path):
     from flexarm_planner.planning.bpnn import BpnnModel
     from flexarm_planner.planning.planner import Planner
@@ -226,6 +233,7 @@ def test_fit_writes_a_model_that_loads_and_plans(reference_db, tmp_path):
     assert np.isfinite(result.objective) and result.objective <= result.objective_qc * (1 + 1e-9)
 
 
+@pytest.mark.slow
 def test_finetune_without_held_out_requests_chooses_on_the_training_ones(reference_db, tmp_path):
     """A split too small to hold out a request (0.01 of a dozen) fine-tunes all the same."""
     from flexarm_planner.planning.bpnn import BpnnModel
@@ -239,6 +247,7 @@ def test_finetune_without_held_out_requests_chooses_on_the_training_ones(referen
     assert m.training["finetune_cost_after"] <= m.training["finetune_cost_before"]
 
 
+@pytest.mark.slow
 def test_fit_refuses_another_arm_and_cli_without_action(reference_db, tmp_path, capsys):
     from flexarm_planner.trainer.fit import fit_database
     import dataclasses
@@ -265,6 +274,7 @@ def test_cli_pso_options_reach_pso_settings():
         cli_train._pso_settings(bad)
 
 
+@pytest.mark.slow
 def test_fit_adds_extra_databases_of_the_same_settings_only(reference_db, tmp_path):
     from flexarm_planner.planning.bpnn import BpnnModel
 
