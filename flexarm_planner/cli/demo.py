@@ -70,7 +70,7 @@ def run(args: argparse.Namespace) -> int:
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"  # the demo never leaves loopback
     os.environ.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 101))
     os.environ.pop("ROS_STATIC_PEERS", None)
-    from flexarm_planner.cli.up import node_env, start_nodes, stop_nodes
+    from flexarm_planner.cli.up import node_env, stop_nodes
     from flexarm_planner.resources import default_model_path
 
     out = Path(args.output)

@@ -36,7 +36,6 @@ import math
 import os
 import time
 from collections import Counter
-from pathlib import Path
 from typing import Any, Callable, Sequence
 
 import numpy as np

@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Any, Callable, Mapping, NamedTuple, Sequence
 
 import numpy as np
+import yaml
 
 from flexarm_planner.errors import ConfigurationError
 
@@ -282,8 +283,6 @@ def default_arm() -> ArmParameters:
 def load_arm(path: str | Path) -> ArmParameters:
     """Load arm parameters from a ROS parameters YAML (``/**: ros__parameters: arm: {...}``)
     or a plain mapping with an ``arm`` key or the fields at top level."""
-    import yaml
-
     path = Path(path)
     try:
         data = yaml.safe_load(path.read_text())
@@ -305,7 +304,5 @@ def load_arm(path: str | Path) -> ArmParameters:
 
 def save_arm(arm: ArmParameters, path: str | Path) -> None:
     """Write ``arm`` as a ROS parameters YAML that :func:`load_arm` (and a ROS node) reads."""
-    import yaml
-
     Path(path).write_text(yaml.safe_dump({"/**": {"ros__parameters": {"arm": arm.to_dict()}}},
                                          sort_keys=False))

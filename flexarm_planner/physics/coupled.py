@@ -52,7 +52,7 @@ def simulate_reference(arm: ArmParameters, trajectory: Trajectory, dt: float = 1
                        t_after: float = 0.0, rtol: float = 1e-11,
                        atol: float = 1e-12) -> VibrationResponse:
     """Adaptive DOP853 integration of the coupled model (reference for the RK4 stepper)."""
-    from scipy.integrate import solve_ivp
+    from scipy.integrate import solve_ivp  # the reference solver only (checks, not planning)
 
     n = trajectory.n_joints
     k = arm.stiffness

@@ -267,7 +267,7 @@ def reference_response(arm: ArmParameters, trajectory: Trajectory, dt: float = 1
     """High-accuracy integration (scipy DOP853, dense output sampled every dt) of the
     paper's model, with the integral of V integrated as an extra state so J does not
     depend on the sampling."""
-    from scipy.integrate import solve_ivp
+    from scipy.integrate import solve_ivp  # the reference solver only (checks, not planning)
 
     n = trajectory.n_joints
     k = arm.stiffness

@@ -372,7 +372,7 @@ def train_bpnn(arm: ArmParameters, starts: np.ndarray, goals: np.ndarray, durati
         (model, history) with history['train'], history['val'] MSE per epoch in
         normalised units.  The weights of the epoch with the lowest validation loss are kept.
     """
-    import torch
+    import torch  # heavy (about 1 s): imported by training only, never by online inference
 
     t_start = time.perf_counter()
     starts = np.asarray(starts, float)

@@ -291,7 +291,7 @@ def _polish(cost: Callable[[np.ndarray], np.ndarray], x: np.ndarray, fx: float, 
     """Box-constrained L-BFGS-B from x in box-normalised coordinates z = (x - lo) / width.
 
     The forward-difference gradient costs one batched call of D + 1 trajectories."""
-    from scipy.optimize import minimize
+    from scipy.optimize import minimize  # the polish only: online planning never loads it
 
     width = hi - lo
     D = x.size

@@ -41,18 +41,22 @@ import hashlib
 import json
 import math
 import os
+import signal
 import socket
 import sqlite3
 import sys
+import threading
 import time
 from pathlib import Path
-from typing import Any, Callable, Iterable, Iterator, Sequence
+from typing import Any, Callable, Iterator, Sequence
 
 import numpy as np
 
 from flexarm_planner.errors import ConfigurationError
+from flexarm_planner.physics.arm import ArmParameters
 from flexarm_planner.physics.cost import suppression
 from flexarm_planner.physics.trajectory import rest_state
+from flexarm_planner.planning.pso import PsoSettings, pso_search
 
 __all__ = ["FORMAT", "FORMAT_VERSION", "SLEEP_ENV", "DatabaseError", "DatabaseCorruptError",
            "DatabaseMismatchError", "SamplePlan", "Sample", "BuildSummary", "pso_hash",
@@ -229,9 +233,6 @@ def run_sample(task: dict[str, Any], arm: dict[str, Any], pso: dict[str, Any]) -
         task: :meth:`Sample.task`; arm: ``ArmParameters.to_dict()``; pso: ``PsoSettings.to_dict()``.
     """
     _limit_threads()
-    from flexarm_planner.physics.arm import ArmParameters
-    from flexarm_planner.planning.pso import PsoSettings, pso_search
-
     arm_p = ArmParameters.from_dict(arm)
     settings = PsoSettings(**pso)
     start = np.asarray(task["start"], float)
@@ -266,13 +267,9 @@ def _opt_float(v: Any) -> float | None:
 
 def _init_worker() -> None:  # ProcessPoolExecutor initializer
     _limit_threads()
-    import signal
-
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
     # A pool worker blocks on its task queue forever when the parent dies by SIGKILL: watch
     # the parent and exit with it (the sample in flight is lost, as documented).
-    import threading
-
     parent = os.getppid()
 
     def watch() -> None:
@@ -541,7 +538,7 @@ class BuildSummary:
 
 def _dask_results(scheduler: str | Any, tasks: list[dict], arm: dict, pso: dict, tag: str
                   ) -> Iterator[tuple[dict, dict | None, BaseException | None]]:
-    from distributed import Client, as_completed
+    from distributed import Client, as_completed  # optional backend: only with --dask
 
     own = isinstance(scheduler, str)
     client = Client(scheduler) if own else scheduler
@@ -566,6 +563,7 @@ def _dask_results(scheduler: str | Any, tasks: list[dict], arm: dict, pso: dict,
 
 def _pool_results(workers: int, tasks: list[dict], arm: dict, pso: dict
                   ) -> Iterator[tuple[dict, dict | None, BaseException | None]]:
+    # the local backend's own names (as_completed is also distributed's, in _dask_results)
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
@@ -628,8 +626,6 @@ def build_database(path: str | Path, arm, plan: SamplePlan | None = None, pso=No
     Raises:
         DatabaseError (corrupt file, other settings), ValueError (invalid plan).
     """
-    from flexarm_planner.planning.pso import PsoSettings
-
     log = log or (lambda s: print(s, file=sys.stderr, flush=True))
     plan = (plan or SamplePlan()).resolved(arm)
     pso = pso or PsoSettings()
@@ -664,7 +660,7 @@ def build_database(path: str | Path, arm, plan: SamplePlan | None = None, pso=No
         run_id = cur.lastrowid
         new = failed = 0
         status = "interrupted"
-        from tqdm import tqdm
+        from tqdm import tqdm  # the progress bar only
 
         bar = tqdm(total=len(wanted), initial=skipped, unit="sample", file=sys.stderr,
                    disable=not progress, dynamic_ncols=True, smoothing=0.1,

@@ -13,14 +13,15 @@ import datetime as _dt
 import json
 import os
 import platform
-import sys
 import time
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
 import numpy as np
 
+from flexarm_planner.physics.arm import ArmParameters
 from flexarm_planner.physics.cost import suppression
+from flexarm_planner.planning.bpnn import finetune_bpnn, mirror_augment, train_bpnn, validation_split
 from flexarm_planner.trainer.database import DatabaseError, DatabaseMismatchError, load_database
 
 __all__ = ["FitSummary", "fit_database", "loss_paths", "write_report"]
@@ -74,7 +75,7 @@ def _write_csv(path: Path, history: dict[str, list[float]]) -> None:
 
 def _write_png(path: Path, history: dict[str, list[float]], title: str) -> bool:
     try:
-        import matplotlib
+        import matplotlib  # heavy, optional: the loss plot is a convenience
 
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
@@ -130,9 +131,6 @@ def fit_database(db_path: str | Path, model_path: str | Path, *, arm=None, hidde
     Raises:
         DatabaseError: missing/corrupt database, too few samples, or another arm.
     """
-    from flexarm_planner.physics.arm import ArmParameters
-    from flexarm_planner.planning.bpnn import finetune_bpnn, mirror_augment, train_bpnn, validation_split
-
     log = log or (lambda s: print(s, flush=True))
     data = load_database(db_path)
     meta = data["meta"]
@@ -160,7 +158,7 @@ def fit_database(db_path: str | Path, model_path: str | Path, *, arm=None, hidde
                 f"({now - t0:.1f} s)")
             last[0] = now
 
-    import torch
+    import torch  # heavy (about 1 s): loaded by the fit only, never by planning
 
     saved_threads = torch.get_num_threads()
     if threads is not None:
