@@ -154,7 +154,14 @@ def rigid_kernel(theta, omega, alpha, arm, M, tau, work):
     the mass matrix M (n, n) and the inverse dynamics tau = M(theta) alpha + c(theta, omega)
     (n,), N m.  With alpha = 0, tau is the velocity-product term c.  ``work`` is (6, n)
     scratch (callers in hot loops allocate it once)."""
-    l, m, lg = arm.l, arm.m, arm.lg
+    _rigid(theta, omega, alpha, arm.l, arm.m, arm.lg, M, tau, work)
+
+
+@njit(cache=True, nogil=True)
+def _rigid(theta, omega, alpha, l, m, lg, M, tau, work):
+    # rigid_kernel on the three arrays it reads.  The per-step loops below unpack ArmArrays
+    # once and call this: every read of a field of the tuple inside a loop costs a reference
+    # count increment and decrement, which doubled the time of the planner's scoring
     n = theta.shape[0]
     ox = work[0]  # joint origins O_i
     oy = work[1]
@@ -257,29 +264,24 @@ def exact_step(d, v, mass, k, f0, f1, h):
     return d_new, v_new
 
 
-@njit(cache=True, nogil=True, inline="always")
-def _paper_begin(knot_times, coeffs, t0, arm, pos, vel, acc, M, tau, work, Mprev, fprev, d, v):
-    """Rest deflection (delta = delta' = 0) at t0; the mass and forcing of the first step."""
-    trajectory_state(knot_times, coeffs, t0, pos, vel, acc)
-    rigid_kernel(pos, vel, acc, arm, M, tau, work)
-    for i in range(pos.shape[0]):
+@njit(cache=True, nogil=True)
+def _paper_start(M, tau, Mprev, fprev, d, v):
+    """The rest deflection (delta = delta' = 0) and the mass and forcing of the first step."""
+    for i in range(d.shape[0]):
         d[i] = 0.0
         v[i] = 0.0
         Mprev[i] = M[i, i]
         fprev[i] = tau[i]
 
 
-@njit(cache=True, nogil=True, inline="always")
-def _paper_advance(knot_times, coeffs, t, h, arm, pos, vel, acc, M, tau, work, Mprev, fprev,
-                   d, v):
-    """One step of the paper's model (Theorem 1) ending at t: (d, v) in place; returns V(t)
-    (eq. 43-45).  Mass frozen at the mean of the step's end values (second order in h),
-    forcing linear over the step."""
-    k = arm.k
-    trajectory_state(knot_times, coeffs, t, pos, vel, acc)
-    rigid_kernel(pos, vel, acc, arm, M, tau, work)
+@njit(cache=True, nogil=True)
+def _paper_step(h, k, M, tau, Mprev, fprev, d, v):
+    """One step h of the paper's model (Theorem 1) per joint, (d, v) in place, given the mass
+    matrix M and torque tau at the step's end and Mprev, fprev at its start (then updated):
+    the mass frozen at the mean of the two (second order in h), the forcing linear over the
+    step.  Returns V at the step's end (eq. 43-45)."""
     Vnew = 0.0
-    for i in range(pos.shape[0]):
+    for i in range(d.shape[0]):
         mass = 0.5 * (Mprev[i] + M[i, i])  # midpoint freeze: second order in h
         dn, vn = exact_step(d[i], v[i], mass, k[i], fprev[i], tau[i], h)
         d[i] = dn
@@ -294,20 +296,32 @@ def _paper_advance(knot_times, coeffs, t, h, arm, pos, vel, acc, M, tau, work, M
 def paper_objective_kernel(knot_times, coeffs, t0, h, steps, arm, J):
     """J (eq. 53) of the paper's model into J (B,) for the B trajectories coeffs (B, K, n, 6)
     over ``steps`` steps of h from t0 (trapezoid rule on V)."""
+    l, m, lg, k = arm.l, arm.m, arm.lg, arm.k
+    B = coeffs.shape[0]
     n = coeffs.shape[2]
-    pos, vel, acc = np.empty(n), np.empty(n), np.empty(n)
+    pos = np.empty(n)
+    vel = np.empty(n)
+    acc = np.empty(n)
     M = np.empty((n, n))
-    tau, Mprev, fprev, d, v = np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    tau = np.empty(n)
+    Mprev = np.empty(n)
+    fprev = np.empty(n)
+    d = np.empty(n)
+    v = np.empty(n)
     work = np.empty((6, n))
     T = steps * h
-    for b in range(coeffs.shape[0]):
-        cb = coeffs[b]
-        _paper_begin(knot_times, cb, t0, arm, pos, vel, acc, M, tau, work, Mprev, fprev, d, v)
+    for b in range(B):
+        trajectory_state(knot_times, coeffs[b], t0, pos, vel, acc)
+        _rigid(pos, vel, acc, l, m, lg, M, tau, work)
+        _paper_start(M, tau, Mprev, fprev, d, v)
         V = 0.0
         integral = 0.0
         for s in range(steps):
-            Vnew = _paper_advance(knot_times, cb, t0 + (s + 1) * h, h, arm, pos, vel, acc, M,
-                                  tau, work, Mprev, fprev, d, v)
+            # the per-step helpers are separate compiled calls, not inlined: numba's
+            # inline="always" made this loop twice as slow
+            trajectory_state(knot_times, coeffs[b], t0 + (s + 1) * h, pos, vel, acc)
+            _rigid(pos, vel, acc, l, m, lg, M, tau, work)
+            Vnew = _paper_step(h, k, M, tau, Mprev, fprev, d, v)
             integral += 0.5 * h * (V + Vnew)
             V = Vnew
         J[b] = V + integral / T
@@ -324,7 +338,10 @@ def paper_record_kernel(knot_times, coeffs, t0, h, steps, arm, hist_t, hist_thet
     M = np.empty((n, n))
     tau, Mprev, fprev, d, v = np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n)
     work = np.empty((6, n))
-    _paper_begin(knot_times, coeffs, t0, arm, pos, vel, acc, M, tau, work, Mprev, fprev, d, v)
+    l, m, lg, k = arm.l, arm.m, arm.lg, arm.k
+    trajectory_state(knot_times, coeffs, t0, pos, vel, acc)
+    _rigid(pos, vel, acc, l, m, lg, M, tau, work)
+    _paper_start(M, tau, Mprev, fprev, d, v)
     hist_t[0] = t0
     for i in range(n):
         hist_theta[0, i] = pos[i]
@@ -333,8 +350,9 @@ def paper_record_kernel(knot_times, coeffs, t0, h, steps, arm, hist_t, hist_thet
         hist_v[0, i] = 0.0
     for s in range(steps):
         t = t0 + (s + 1) * h
-        _paper_advance(knot_times, coeffs, t, h, arm, pos, vel, acc, M, tau, work, Mprev, fprev,
-                       d, v)
+        trajectory_state(knot_times, coeffs, t, pos, vel, acc)
+        _rigid(pos, vel, acc, l, m, lg, M, tau, work)
+        _paper_step(h, k, M, tau, Mprev, fprev, d, v)
         hist_t[s + 1] = t
         for i in range(n):
             hist_theta[s + 1, i] = pos[i]
@@ -349,9 +367,14 @@ def paper_record_kernel(knot_times, coeffs, t0, h, steps, arm, hist_t, hist_thet
 def coupled_acceleration(phi, phid, theta, arm, M, c, zeros, work, out):
     """phi'' = M(phi)^-1 (-c(phi, phi') - K (phi - theta)) into out (n,), Cholesky solve (M is
     SPD).  Scratch: M (n, n), c (n,), work (6, n); zeros (n,) all zero."""
-    k = arm.k
+    _coupled_acceleration(phi, phid, theta, arm.l, arm.m, arm.lg, arm.k, M, c, zeros, work, out)
+
+
+@njit(cache=True, nogil=True)
+def _coupled_acceleration(phi, phid, theta, l, m, lg, k, M, c, zeros, work, out):
+    # on the arrays: see _rigid
     n = phi.shape[0]
-    rigid_kernel(phi, phid, zeros, arm, M, c, work)
+    _rigid(phi, phid, zeros, l, m, lg, M, c, work)
     for i in range(n):
         out[i] = -c[i] - k[i] * (phi[i] - theta[i])
     # In-place Cholesky M = L L^T (lower triangle of M overwritten).
@@ -385,11 +408,19 @@ def rk4_step(knot_times, coeffs, t, h, phi, phid, arm, M, c, zeros, work, pos, v
 
     Scratch: M (n, n), c, zeros, pos, vel, acc, yp, yv (n,), work (6, n), kv and kp (4, n).
     On return pos, vel, acc hold the commanded state at t + h."""
+    _rk4_step(knot_times, coeffs, t, h, phi, phid, arm.l, arm.m, arm.lg, arm.k, M, c, zeros,
+              work, pos, vel, acc, kv, kp, yp, yv)
+
+
+@njit(cache=True, nogil=True)
+def _rk4_step(knot_times, coeffs, t, h, phi, phid, l, m, lg, k, M, c, zeros, work, pos, vel, acc,
+              kv, kp, yp, yv):
+    # on the arrays: see _rigid
     n = phi.shape[0]
     trajectory_state(knot_times, coeffs, t, pos, vel, acc)
     for i in range(n):
         kp[0, i] = phid[i]
-    coupled_acceleration(phi, phid, pos, arm, M, c, zeros, work, kv[0])
+    _coupled_acceleration(phi, phid, pos, l, m, lg, k, M, c, zeros, work, kv[0])
     trajectory_state(knot_times, coeffs, t + 0.5 * h, pos, vel, acc)
     for stage in range(1, 4):
         a = 0.5 * h if stage < 3 else h
@@ -399,7 +430,7 @@ def rk4_step(knot_times, coeffs, t, h, phi, phid, arm, M, c, zeros, work, pos, v
             yp[i] = phi[i] + a * kp[stage - 1, i]
             yv[i] = phid[i] + a * kv[stage - 1, i]
             kp[stage, i] = yv[i]
-        coupled_acceleration(yp, yv, pos, arm, M, c, zeros, work, kv[stage])
+        _coupled_acceleration(yp, yv, pos, l, m, lg, k, M, c, zeros, work, kv[stage])
     for i in range(n):
         phi[i] += h / 6.0 * (kp[0, i] + 2.0 * kp[1, i] + 2.0 * kp[2, i] + kp[3, i])
         phid[i] += h / 6.0 * (kv[0, i] + 2.0 * kv[1, i] + 2.0 * kv[2, i] + kv[3, i])
@@ -417,9 +448,10 @@ def rk4_advance(knot_times, coeffs, t0, h, steps, phi, phid, arm):
     """Advance (phi, phid) (n,) in place by ``steps`` RK4 steps of h from t0 along
     knot_times (K+1,), coeffs (K, n, 6); records nothing (the real-time simulator)."""
     M, c, zeros, work, pos, vel, acc, kv, kp, yp, yv = _rk4_scratch(phi.shape[0])
+    l, m, lg, k = arm.l, arm.m, arm.lg, arm.k
     for s in range(steps):
-        rk4_step(knot_times, coeffs, t0 + s * h, h, phi, phid, arm, M, c, zeros, work, pos, vel,
-                 acc, kv, kp, yp, yv)
+        _rk4_step(knot_times, coeffs, t0 + s * h, h, phi, phid, l, m, lg, k, M, c, zeros, work,
+                  pos, vel, acc, kv, kp, yp, yv)
 
 
 @njit(cache=True, nogil=True)
@@ -430,6 +462,7 @@ def rk4_record(knot_times, coeffs, t0, h, steps, phi, phid, arm, out_t, out_thet
     Returns the number of rows written."""
     n = phi.shape[0]
     M, c, zeros, work, pos, vel, acc, kv, kp, yp, yv = _rk4_scratch(n)
+    l, m, lg, k = arm.l, arm.m, arm.lg, arm.k
     rows = out_t.shape[0]
     r = 0
     if rows > 0:
@@ -443,8 +476,8 @@ def rk4_record(knot_times, coeffs, t0, h, steps, phi, phid, arm, out_t, out_thet
         r = 1
     for s in range(steps):
         t = t0 + s * h
-        rk4_step(knot_times, coeffs, t, h, phi, phid, arm, M, c, zeros, work, pos, vel, acc, kv,
-                 kp, yp, yv)
+        _rk4_step(knot_times, coeffs, t, h, phi, phid, l, m, lg, k, M, c, zeros, work, pos, vel,
+                  acc, kv, kp, yp, yv)
         if (s + 1) % record_every == 0 and r < rows:
             out_t[r] = t + h
             for i in range(n):
@@ -461,7 +494,7 @@ def coupled_objective_kernel(knot_times, coeffs, h, steps, arm, J):
     """J of the coupled model (the paper's V formula, eq. 43-45, and J, eq. 53, with M_ii of
     the commanded configuration) into J (B,) for the B trajectories coeffs (B, K, n, 6), RK4
     with step h for ``steps`` steps from delta = 0 at knot_times[0]."""
-    k = arm.k
+    l, m, lg, k = arm.l, arm.m, arm.lg, arm.k
     n = coeffs.shape[2]
     M, c, zeros, work, pos, vel, acc, kv, kp, yp, yv = _rk4_scratch(n)
     Mc = np.empty((n, n))
@@ -478,10 +511,10 @@ def coupled_objective_kernel(knot_times, coeffs, h, steps, arm, J):
         V = 0.0
         integral = 0.0
         for s in range(steps):
-            rk4_step(knot_times, cb, t0 + s * h, h, phi, phid, arm, M, c, zeros, work, pos, vel,
-                     acc, kv, kp, yp, yv)
+            _rk4_step(knot_times, cb, t0 + s * h, h, phi, phid, l, m, lg, k, M, c, zeros, work,
+                      pos, vel, acc, kv, kp, yp, yv)
             # V at t + h with M_ii of the commanded configuration (same formula as the paper's)
-            rigid_kernel(pos, vel, acc, arm, Mc, c, work)
+            _rigid(pos, vel, acc, l, m, lg, Mc, c, work)
             Vnew = 0.0
             for i in range(n):
                 d = phi[i] - pos[i]
