@@ -22,6 +22,7 @@ sampled every ``sample_period`` (1 ms) from the start of the motion to its end +
 """
 from __future__ import annotations
 
+import sys
 import time
 from typing import Optional
 
@@ -30,13 +31,14 @@ import rclpy
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Point
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, ParameterType
+from rclpy.exceptions import ParameterUninitializedException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from std_msgs.msg import ColorRGBA
-from trajectory_msgs.msg import JointTrajectory
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from visualization_msgs.msg import Marker, MarkerArray
 
 from flexarm_interfaces.msg import MotionSummary, VibrationState
@@ -49,7 +51,7 @@ from flexarm_planner.ros.conversions import trajectory_from_msg
 from flexarm_planner.physics.trajectory import Trajectory
 from flexarm_planner.physics.vibration import VibrationResponse, residual_energy
 from flexarm_sim.action import FollowJointTrajectoryServer
-from flexarm_sim.simulator import CoupledSimulator
+from flexarm_sim.simulator import CoupledSimulator, hold_trajectory
 
 __all__ = ["SimulatorNode", "SimulatorStartError", "MotionRecorder", "main"]
 
@@ -175,8 +177,6 @@ class SimulatorNode(Node):
             f"{self.resolve_topic_name('joint_trajectory')} and action {self.action.name}")
 
     def _optional(self, name: str):
-        from rclpy.exceptions import ParameterUninitializedException
-
         try:
             return self.get_parameter(name).value
         except ParameterUninitializedException:
@@ -231,8 +231,7 @@ class SimulatorNode(Node):
         self.action.on_reset()
         self.recorder = None
         p = self.init_positions
-        knot = np.stack([p, np.zeros_like(p), np.zeros_like(p)], axis=-1)
-        self.sim.set_trajectory(Trajectory([0.0, 1.0], np.stack([knot, knot]), self.names))
+        self.sim.set_trajectory(hold_trajectory(p, self.names))
         self.sim.phi[:] = p
         self.sim.phi_rate[:] = 0.0
         response.success = True
@@ -247,8 +246,6 @@ class SimulatorNode(Node):
                           np.concatenate([first, traj.knots]), traj.joint_names)
 
     def _prepend_current(self, msg: JointTrajectory) -> JointTrajectory:
-        from trajectory_msgs.msg import JointTrajectoryPoint
-
         out = JointTrajectory()
         out.header = msg.header
         out.joint_names = list(self.names)
@@ -408,6 +405,4 @@ def main(args=None) -> int:
 
 
 if __name__ == "__main__":
-    import sys
-
     sys.exit(main())

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["suppression", "blended_cost", "POLISH_LIMIT_POWER", "FINETUNE_LIMIT_WEIGHT",
+__all__ = ["suppression", "format_suppression", "blended_cost", "POLISH_LIMIT_POWER", "FINETUNE_LIMIT_WEIGHT",
            "FINETUNE_LIMIT_POWER"]
 
 #: The PSO polish (L-BFGS-B) penalises the squared excursion: the cost stays continuously
@@ -39,6 +39,11 @@ def suppression(J, J_qc):
     return float(out) if out.ndim == 0 else out
 
 
+def format_suppression(s: float) -> str:
+    """A suppression as a percentage with one decimal ("62.5 %"), "n/a" where undefined."""
+    return f"{100.0 * s:.1f} %" if np.isfinite(s) else "n/a"
+
+
 def blended_cost(paper_weight: float, J: np.ndarray | None, J_qc: float,
                  J_coupled: np.ndarray | None, J_coupled_qc: float, excursion: np.ndarray,
                  limit_weight: float, limit_power: int) -> np.ndarray:
@@ -49,7 +54,8 @@ def blended_cost(paper_weight: float, J: np.ndarray | None, J_qc: float,
             not when w = 1.
         J_qc, J_coupled_qc: the quintic's J under each model (> 0: the caller handles a
             request without motion).
-        excursion: (B,) largest joint-limit excursion, rad (``limit_violation``).
+        excursion: (B,) infeasibility: the largest joint-limit excursion, rad (``limit_violation``),
+            in the polish also the motor-limit excess (largest peak / limit - 1), whichever is larger.
         limit_weight, limit_power: the penalty, explicit at each call:
             (``PsoSettings.limit_penalty``, :data:`POLISH_LIMIT_POWER`) in the polish,
             (:data:`FINETUNE_LIMIT_WEIGHT`, :data:`FINETUNE_LIMIT_POWER`) in fine-tuning.

@@ -40,11 +40,14 @@ from numba import njit
 
 from flexarm_planner.errors import ConfigurationError
 from flexarm_planner.physics.arm import ArmParameters
+from flexarm_planner.physics.cost import (FINETUNE_LIMIT_POWER, FINETUNE_LIMIT_WEIGHT,
+                                          blended_cost)
 from flexarm_planner.physics.coupled import coupled_objective_batch
 from flexarm_planner.physics.trajectory import limit_violation
 from flexarm_planner.physics.vibration import objective_batch
 from flexarm_planner.planning.qc import (motion_scale, request_features, via_point_coefficients,
                                          x0_via_points)
+from flexarm_planner.serialization import jsonable
 
 __all__ = ["FORMAT_VERSION", "ModelFileError", "BpnnModel", "network_input", "train_bpnn",
            "dataset_hash", "MinMax", "mirror_groups", "validation_split", "mirror_augment",
@@ -263,8 +266,8 @@ class BpnnModel:
                 "arm_fingerprint": self.arm_fingerprint,
                 "stiffness_formula": self.stiffness_formula, "n_joints": self.n_joints,
                 "n_via": self.n_via, "hidden": int(self.W1.shape[1]),
-                "domain": _jsonable(self.domain), "dataset": _jsonable(self.dataset),
-                "training": _jsonable(self.training)}
+                "domain": jsonable(self.domain), "dataset": jsonable(self.dataset),
+                "training": jsonable(self.training)}
 
     def save(self, path: str | Path) -> None:
         path = Path(path)
@@ -344,18 +347,6 @@ def _nearest(keys, q, out):
                 i -= 1
             best[i] = d
             out[i] = e
-
-
-def _jsonable(x: Any) -> Any:
-    if isinstance(x, dict):
-        return {k: _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return x.tolist()
-    if isinstance(x, np.generic):
-        return x.item()
-    return x
 
 
 def domain_from_samples(starts: np.ndarray, goals: np.ndarray, durations: np.ndarray) -> dict:
@@ -444,7 +435,7 @@ def train_bpnn(arm: ArmParameters, starts: np.ndarray, goals: np.ndarray, durati
         (model, history) with history['train'], history['val'] MSE per epoch in
         normalised units.  The weights of the epoch with the lowest validation loss are kept.
     """
-    import torch
+    import torch  # heavy (about 1 s): imported by training only, never by online inference
 
     t_start = time.perf_counter()
     starts = np.asarray(starts, float)
@@ -534,7 +525,8 @@ def finetune_bpnn(model: BpnnModel, arm: ArmParameters, starts: np.ndarray, goal
     Beyond the paper.  The PSO optimum is flat along some via-point directions, so the
     MSE fit averages neighbours' optima; what matters online is the J of the network's
     own plan.  Each step takes a mini-batch of requests, computes the gradient of the
-    PSO polish's cost  C = w J/J_qc (paper) + (1 - w) J/J_qc (coupled)  with respect to
+    PSO polish's blended cost  C = w J/J_qc (paper) + (1 - w) J/J_qc (coupled) + a linear
+    joint-limit penalty (:func:`flexarm_planner.physics.cost.blended_cost`)  with respect to
     the network's via-points by forward differences (one batched call per model), and
     back-propagates g . OU(weights) through the network (Adam).  Returns the model with
     the weights of the checkpoint (every 10 steps) with the lowest mean C over the
@@ -545,7 +537,7 @@ def finetune_bpnn(model: BpnnModel, arm: ArmParameters, starts: np.ndarray, goal
         validation: indices of requests held out of the mini-batches and used to choose the
             checkpoint (None: all requests serve for both).
         workers: threads computing the per-request gradients (the compiled objectives
-            release the GIL, so 2 threads on 2 cores take about half the time).
+            release the GIL; timings in docs/training.md).
     """
     import torch  # heavy: imported by training only, never by online inference
 
@@ -565,9 +557,9 @@ def finetune_bpnn(model: BpnnModel, arm: ArmParameters, starts: np.ndarray, goal
         Jc = coupled_objective_batch(arm, times, coeffs, coupled_dt)
         if Jp[0] <= 1e-9 or Jc[0] <= 1e-9:  # no motion, nothing to suppress
             return np.ones(X.shape[0])
-        c = paper_weight * Jp / Jp[0] + (1 - paper_weight) * Jc / Jc[0]
-        # continuous penalty (per rad beyond the joint limits) so the gradient points back inside
-        return c + 20.0 * limit_violation(arm, coeffs, durations[i])
+        return blended_cost(paper_weight, Jp, Jp[0], Jc, Jc[0],
+                            limit_violation(arm, coeffs, durations[i]), FINETUNE_LIMIT_WEIGHT,
+                            FINETUNE_LIMIT_POWER)
 
     net = torch.nn.Sequential(torch.nn.Linear(model.W1.shape[0], model.W1.shape[1]),
                               torch.nn.Tanh(),

@@ -13,13 +13,16 @@ import datetime as _dt
 import json
 import os
 import platform
-import sys
 import time
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
 import numpy as np
 
+from flexarm_planner.physics.arm import ArmParameters
+from flexarm_planner.physics.cost import suppression
+from flexarm_planner.planning.bpnn import (finetune_bpnn, mirror_augment, mirror_groups, train_bpnn,
+                                           validation_split)
 from flexarm_planner.provenance import file_sha256, git_commit
 from flexarm_planner.trainer.database import DatabaseError, DatabaseMismatchError, load_database
 
@@ -49,12 +52,11 @@ class FitSummary:
                 f"loss curve: {self.csv_path}" + (f", {self.png_path}" if self.png_path else "")]
 
 
-def suppression(j: np.ndarray, j_qc: np.ndarray) -> np.ndarray:
-    """1 - J / J_qc per sample; samples without motion (J_qc = 0, goal = start) are left out."""
-    j = np.asarray(j, dtype=float)
-    j_qc = np.asarray(j_qc, dtype=float)
-    keep = np.isfinite(j) & np.isfinite(j_qc) & (j_qc > 0)
-    return 1.0 - j[keep] / j_qc[keep]
+def defined_suppression(j: np.ndarray, j_qc: np.ndarray) -> np.ndarray:
+    """The defined (finite) values of :func:`flexarm_planner.physics.cost.suppression` per
+    sample: samples without motion (J_qc = 0, goal = start) are left out."""
+    s = suppression(j, j_qc)
+    return s[np.isfinite(s)]
 
 
 def loss_paths(model_path: str | Path) -> tuple[Path, Path]:
@@ -75,7 +77,7 @@ def _write_csv(path: Path, history: dict[str, list[float]]) -> None:
 
 def _write_png(path: Path, history: dict[str, list[float]], title: str) -> bool:
     try:
-        import matplotlib
+        import matplotlib  # heavy, optional: the loss plot is a convenience
 
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
@@ -115,8 +117,8 @@ def fit_database(db_path: str | Path, model_path: str | Path, *, arm=None, hidde
         arm: ArmParameters to check against the database's arm (default: the database's).
         log_every: print a loss line every this many epochs (0: none).
         report: also write a markdown training report there.
-        threads: torch intra-op threads during the fit (default 1: the network is tiny, and
-            on 2 cores 2 threads measured about 10x slower than 1; None: torch's default).
+        threads: torch intra-op threads during the fit (default 1: the network is tiny, see
+            docs/training.md; None: torch's default).
         finetune_steps: after the MSE fit, this many steps of
             :func:`flexarm_planner.planning.bpnn.finetune_bpnn` (the network fine-tuned on the
             objective of its own plans, on the database's requests; the checkpoint is chosen
@@ -131,10 +133,6 @@ def fit_database(db_path: str | Path, model_path: str | Path, *, arm=None, hidde
     Raises:
         DatabaseError: missing/corrupt database, too few samples, or another arm.
     """
-    from flexarm_planner.physics.arm import ArmParameters
-    from flexarm_planner.planning.bpnn import (finetune_bpnn, mirror_augment, mirror_groups,
-                                               train_bpnn, validation_split)
-
     log = log or (lambda s: print(s, flush=True))
     commit = git_commit()  # the code as the fit starts
     data = load_database(db_path)
@@ -148,7 +146,7 @@ def fit_database(db_path: str | Path, model_path: str | Path, *, arm=None, hidde
     S = int(data["index"].size)
     if S < 2:
         raise DatabaseError(f"{db_path} holds {S} sample(s); the fit needs at least 2")
-    supp = suppression(data["j_pso"], data["j_qc"])
+    supp = defined_suppression(data["j_pso"], data["j_qc"])
     planned = int(meta.get("samples_planned", S))
     if S < planned:
         log(f"note: {db_path} holds {S} of its {planned} planned samples (the database run is "
@@ -163,7 +161,7 @@ def fit_database(db_path: str | Path, model_path: str | Path, *, arm=None, hidde
                 f"({now - t0:.1f} s)")
             last[0] = now
 
-    import torch
+    import torch  # heavy (about 1 s): loaded by the fit only, never by planning
 
     saved_threads = torch.get_num_threads()
     if threads is not None:
@@ -267,8 +265,8 @@ def write_report(path: str | Path, fs: FitSummary, data: dict[str, Any],
     """A small markdown training report (how the model was made, what it cost, its losses)."""
     meta = data["meta"]
     db = training["database"]
-    supp = suppression(data["j_pso"], data["j_qc"])
-    supp_c = suppression(data["j_coupled"], data["j_coupled_qc"])
+    supp = defined_suppression(data["j_pso"], data["j_qc"])
+    supp_c = defined_suppression(data["j_coupled"], data["j_coupled_qc"])
     runs = data["runs"]
     lines = [
         f"# Training report: `{Path(fs.model_path).name}`", "",

@@ -208,6 +208,7 @@ def test_targets_met_and_not_met():
     assert "- BPNN was not evaluated in this run." in lines
 
 
+@pytest.mark.slow
 def test_evaluate_end_to_end(tmp_path, tiny_model, capsys):
     out = tmp_path / "report"
     rc = cli.main(["evaluate", "--goals", "3", "--pso-particles", "10", "--pso-iterations", "5",
@@ -270,6 +271,7 @@ def test_evaluate_end_to_end(tmp_path, tiny_model, capsys):
         assert f"({name})" in readme
 
 
+@pytest.mark.slow
 def test_evaluation_in_process_without_bpnn_or_robustness(tmp_path):
     from flexarm_planner.evaluation.report import write_report
 

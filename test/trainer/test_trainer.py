@@ -76,6 +76,7 @@ def test_plan_is_deterministic_and_paper_sized():
         SamplePlan(goal_upper=(3.0, 1.0, 1.0)).resolved(arm)
 
 
+@pytest.mark.slow
 def test_rerun_skips_finished_samples(reference_db, tmp_path):
     db = tmp_path / "db.sqlite"
     build_database(db, default_arm(), TINY_PLAN, TINY_PSO, workers=1, progress=False, limit=2)
@@ -87,6 +88,7 @@ def test_rerun_skips_finished_samples(reference_db, tmp_path):
     _same_values(load_database(db), load_database(reference_db))
 
 
+@pytest.mark.slow
 def test_kill_9_midrun_then_resume(reference_db, tmp_path):
     db = tmp_path / "killed.sqlite"
     cmd = [sys.executable, "-m", "flexarm_planner.trainer", "--no-progress", "database",
@@ -137,6 +139,7 @@ def _alive(pid: int) -> bool:
         return True
 
 
+@pytest.mark.slow
 def test_truncated_or_garbage_file_is_detected(reference_db, tmp_path):
     data = reference_db.read_bytes()
     assert len(data) > 8192
@@ -159,6 +162,7 @@ def test_truncated_or_garbage_file_is_detected(reference_db, tmp_path):
     assert r.returncode == 1 and "corrupt" in r.stderr and "Traceback" not in r.stderr
 
 
+@pytest.mark.slow
 def test_settings_mismatch_is_refused(reference_db, tmp_path):
     db = tmp_path / "copy.sqlite"
     db.write_bytes(reference_db.read_bytes())
@@ -175,6 +179,7 @@ def test_settings_mismatch_is_refused(reference_db, tmp_path):
     assert _count(db) == 6
 
 
+@pytest.mark.slow
 def test_dask_local_cluster_gives_the_same_samples(reference_db, tmp_path):
     db = tmp_path / "dask.sqlite"
     with distributed.LocalCluster(n_workers=2, processes=True, threads_per_worker=1,
@@ -189,6 +194,7 @@ def test_dask_local_cluster_gives_the_same_samples(reference_db, tmp_path):
     assert all(w and not w.endswith(f":{os.getpid()}") for w in data["worker"]), data["worker"]
 
 
+@pytest.mark.slow
 def test_export_npz(reference_db, tmp_path):
     out = tmp_path / "db.npz"
     assert export_npz(reference_db, out) == 6
@@ -199,6 +205,7 @@ def test_export_npz(reference_db, tmp_path):
         assert "pso_hash" in str(z["meta"])
 
 
+@pytest.mark.slow
 def test_fit_writes_a_model_that_loads_and_plans(reference_db, tmp_path):
     from flexarm_planner.planning.bpnn import BpnnModel
     from flexarm_planner.planning.planner import Planner
@@ -228,6 +235,7 @@ def test_fit_writes_a_model_that_loads_and_plans(reference_db, tmp_path):
     assert np.isfinite(result.objective) and result.objective <= result.objective_qc * (1 + 1e-9)
 
 
+@pytest.mark.slow
 def test_finetune_without_held_out_requests_chooses_on_the_training_ones(reference_db, tmp_path):
     """A split too small to hold out a request (0.01 of a dozen) fine-tunes all the same."""
     from flexarm_planner.planning.bpnn import BpnnModel
@@ -307,6 +315,7 @@ def test_finetuning_lowers_the_cost_where_it_can(reference_db):
     assert after < 0.9 * before, (before, after, history)
 
 
+@pytest.mark.slow
 def test_fit_refuses_another_arm_and_cli_without_action(reference_db, tmp_path, capsys):
     from flexarm_planner.trainer.fit import fit_database
     import dataclasses
@@ -333,6 +342,7 @@ def test_cli_pso_options_reach_pso_settings():
         cli_train._pso_settings(bad)
 
 
+@pytest.mark.slow
 def test_fit_adds_extra_databases_of_the_same_settings_only(reference_db, tmp_path):
     from flexarm_planner.planning.bpnn import BpnnModel
 
