@@ -44,6 +44,7 @@ __all__ = [
     "theorem2_response",
     "reference_response",
     "n_steps",
+    "objective_step",
     "batch_arguments",
 ]
 
@@ -51,6 +52,23 @@ __all__ = [
 def n_steps(duration: float, dt: float) -> int:
     """Number of equal steps covering ``duration`` with a step close to ``dt``."""
     return max(1, int(round(duration / dt)))
+
+
+def objective_step(duration: float, dt: float, full_resolution_duration: float | None) -> float:
+    """The step at which a motion of ``duration`` s is scored: ``dt`` itself for a motion up to
+    ``full_resolution_duration`` s long (None: any length), else the step that divides the
+    motion into as many steps as a ``full_resolution_duration`` motion has at ``dt``
+    (``n_steps(full_resolution_duration, dt)`` steps per motion), so that scoring costs the
+    same for every longer motion.
+
+    The fast stepper integrates the spring exactly and interpolates only the (smooth,
+    motion-long) forcing, so a fixed number of steps per motion keeps the relative accuracy:
+    with 2000 steps per motion (1 ms up to 2 s) J is within 1.1e-4 of its 1 ms value on
+    swarm-like trajectories of 2.5-60 s motions, as close as 1 ms itself is to 0.5 ms at 1 s
+    (test_vibration.py::test_capped_resolution_matches_the_1ms_objective)."""
+    if full_resolution_duration is None or duration <= full_resolution_duration:
+        return dt
+    return duration / n_steps(full_resolution_duration, dt)
 
 
 # ---------------------------------------------------------------------------- energy

@@ -9,6 +9,12 @@ with s_i = max(|theta_if - theta_i0|, ``min_scale``) the joint's displacement
 and T the duration, half-widths are ``theta_span`` s_i, ``omega_span`` s_i / T
 and ``alpha_span`` s_i / T^2; via-point angles are also kept inside the joint
 limits.  X0 itself is particle 0, so the result is never worse than QC.
+
+Anytime search: with a ``deadline`` the swarm and the polish are evaluated in chunks of a few
+milliseconds (at the measured cost per trajectory) and a chunk is started only if it still
+ends, with the final evaluations, before the deadline; the best point found so far is then
+returned with ``deadline_reached``.  Chunked evaluation gives the same J bit for bit (every
+trajectory is scored on its own), so a search the deadline does not cut is the same search.
 No ROS imports.
 """
 from __future__ import annotations
@@ -23,7 +29,7 @@ from numba import njit
 from flexarm_planner.physics.arm import ArmParameters
 from flexarm_planner.physics.coupled import coupled_objective_batch
 from flexarm_planner.planning.qc import via_point_coefficients, x0_via_points
-from flexarm_planner.physics.vibration import objective_batch
+from flexarm_planner.physics.vibration import objective_batch, objective_step
 
 __all__ = ["PsoSettings", "PsoResult", "pso_search", "search_box"]
 
@@ -40,6 +46,14 @@ class PsoSettings:
         theta_span, omega_span, alpha_span, min_scale: the search box (module docstring).
         n_via: via-points per joint (N = 3).
         dt: objective resolution, s (1 ms).
+        resolution_duration: motions up to this long (s) are scored at ``dt``; a longer one
+            with the step count of one this long (2000 steps per motion at the defaults,
+            :func:`~flexarm_planner.physics.vibration.objective_step`), so the swarm costs the
+            same for any duration above it; J is then within 1.1e-4 of its 1 ms value
+            (tested).  None: ``dt`` at every duration (the swarm's cost grows with T).  The
+            coupled term of the polish keeps its ``coupled_dt`` at every duration: the coupled
+            model's stiff 529 rad/s mode bounds a stable RK4 step to about 5 ms, so the
+            polish still costs more for longer motions (a deadline bounds it).
         patience: stop early after this many iterations without a relative improvement of
             ``tolerance`` in the best J (None: run all iterations).
         polish_iterations: after the swarm, at most this many L-BFGS-B iterations (box
@@ -81,6 +95,7 @@ class PsoSettings:
     min_scale: float = 0.1
     n_via: int = 3
     dt: float = 1e-3
+    resolution_duration: float | None = 2.0
     patience: int | None = None
     tolerance: float = 1e-4
     polish_iterations: int = 100
@@ -105,6 +120,10 @@ class PsoSettings:
         for name in ("particles", "iterations", "n_via"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"PSO {name} must be at least 1, got {getattr(self, name)}")
+        if self.resolution_duration is not None and not (
+                np.isfinite(self.resolution_duration) and self.resolution_duration > 0):
+            raise ValueError(f"PSO resolution_duration must be positive or None, got "
+                             f"{self.resolution_duration}")
         for name in ("velocity_clamp", "init_spread", "theta_span", "omega_span", "alpha_span",
                      "min_scale", "dt"):
             v = getattr(self, name)
@@ -125,7 +144,11 @@ class PsoResult:
 
     via_points (N, n, 3); x0 (N, n, 3); objective = best J; objective_qc = J of X0
     (QC); objective_swarm = best J of the swarm before the polish; history
-    (iterations + 1,) best swarm J after each iteration (entry 0: initial swarm)."""
+    (iterations + 1,) best swarm J after each iteration (entry 0: initial swarm), shorter
+    when the deadline stopped the swarm; swarm_iterations = completed swarm iterations;
+    polish_completed = the polish ran to its own end (False: not run, or cut);
+    deadline_reached = the deadline stopped the search (the result is its best so far).
+    J values are at the search's resolution (``PsoSettings.resolution_duration``)."""
 
     via_points: np.ndarray
     x0: np.ndarray
@@ -137,6 +160,9 @@ class PsoResult:
     objective_swarm: float = float("nan")
     objective_coupled: float = float("nan")
     objective_coupled_qc: float = float("nan")
+    swarm_iterations: int = 0
+    polish_completed: bool = False
+    deadline_reached: bool = False
 
     @property
     def suppression(self) -> float:
@@ -163,7 +189,8 @@ def search_box(arm: ArmParameters, start: np.ndarray, goal: np.ndarray, duration
 def pso_search(arm: ArmParameters, start: np.ndarray, goal: np.ndarray, duration: float,
                settings: PsoSettings | None = None, seed: int | np.random.Generator | None = 0,
                initial: np.ndarray | None = None,
-               progress: Callable[[int, float], None] | None = None) -> PsoResult:
+               progress: Callable[[int, float], None] | None = None,
+               deadline: float | None = None) -> PsoResult:
     """Search the via-points minimising J between ``start`` and ``goal`` (n, 3) states.
 
     Args:
@@ -171,9 +198,17 @@ def pso_search(arm: ArmParameters, start: np.ndarray, goal: np.ndarray, duration
         initial: optional extra particle (N, n, 3), e.g. a network's prediction, kept
             in the swarm beside X0.
         progress: called as progress(iteration, best_J) after each iteration.
+        deadline: ``time.perf_counter()`` value by which the search returns (None: no limit).
+            Anytime: the swarm stops after its last chunk of evaluations that fits, the
+            polish likewise, and the best point so far is returned with
+            ``deadline_reached``.  The one evaluation that always runs is X0's (under both
+            models; the answer if nothing else fits): a deadline shorter than that is
+            overrun by it.  Without a cut the result is bit-identical to the one without
+            a deadline.
     """
     settings = settings or PsoSettings()
     t_start = time.perf_counter()
+    budget = _Budget(deadline)
     rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
     start = np.asarray(start, float)
     goal = np.asarray(goal, float)
@@ -183,14 +218,19 @@ def pso_search(arm: ArmParameters, start: np.ndarray, goal: np.ndarray, duration
     width = hi - lo
     P, D = settings.particles, x0f.size
     vmax = settings.velocity_clamp * width
+    dt = objective_step(duration, settings.dt, settings.resolution_duration)
 
     def coefficients(X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return via_point_coefficients(start, goal, X.reshape((-1,) + shape), duration)
 
     def cost(X: np.ndarray) -> np.ndarray:
         times, coeffs = coefficients(X)
-        J = objective_batch(arm, times, coeffs, settings.dt)
+        J = objective_batch(arm, times, coeffs, dt)
         return np.where(limit_violation(arm, coeffs, duration) > 0.0, np.inf, J)
+
+    def coupled_cost(X: np.ndarray) -> np.ndarray:
+        times, coeffs = coefficients(X)
+        return coupled_objective_batch(arm, times, coeffs, settings.coupled_dt)
 
     # Initial swarm around X0; particle 0 is X0 itself (never worse than QC).
     X = x0f + settings.init_spread * (rng.uniform(lo, hi, size=(P, D)) - x0f)
@@ -199,7 +239,16 @@ def pso_search(arm: ArmParameters, start: np.ndarray, goal: np.ndarray, duration
         X[1] = np.clip(np.asarray(initial, float).ravel(), lo, hi)
     X = np.clip(X, lo, hi)
     Vel = rng.uniform(-vmax, vmax, size=(P, D)) * 0.1
-    f = cost(X)
+    if deadline is None:
+        f, complete = cost(X), True
+        Jc_qc = float(coupled_cost(x0f[None])[0])
+    else:  # X0 first, under both models: the answer if nothing else fits, and the costs
+        f = np.full(P, np.inf)
+        f[:1] = budget.timed("paper", cost, X[:1])
+        Jc_qc = float(budget.timed("coupled", coupled_cost, x0f[None])[0])
+        # what always follows the search: the kept point re-scored under both models
+        budget.reserve = 2.0 * (budget.per["paper"] + budget.per["coupled"]) + _RESERVE
+        f[1:], complete = budget.evaluate("paper", cost, X[1:])
     evaluations = P
     J_qc = float(f[0])
     pbest, pbest_f = X.copy(), f.copy()
@@ -207,7 +256,8 @@ def pso_search(arm: ArmParameters, start: np.ndarray, goal: np.ndarray, duration
     gbest, gbest_f = X[g].copy(), float(f[g])
     history = [gbest_f]
     stall = 0
-    for it in range(settings.iterations):
+    swarm_iterations = 0
+    for it in range(settings.iterations if complete else 0):
         r1 = rng.random((P, D))
         r2 = rng.random((P, D))
         # eq. 55: v <- w v + c1 r1 (pbest - x) + c2 r2 (gbest - x); x <- x + v
@@ -218,7 +268,7 @@ def pso_search(arm: ArmParameters, start: np.ndarray, goal: np.ndarray, duration
         out = (X < lo) | (X > hi)
         Vel[out] = 0.0  # absorbing walls: stop at the box edge
         np.clip(X, lo, hi, out=X)
-        f = cost(X)
+        f, complete = budget.evaluate("paper", cost, X)  # unevaluated particles: inf
         evaluations += P
         better = f < pbest_f
         pbest[better] = X[better]
@@ -227,6 +277,9 @@ def pso_search(arm: ArmParameters, start: np.ndarray, goal: np.ndarray, duration
         improved = pbest_f[g] < gbest_f * (1.0 - settings.tolerance)
         if pbest_f[g] < gbest_f:
             gbest, gbest_f = pbest[g].copy(), float(pbest_f[g])
+        if not complete:
+            break
+        swarm_iterations += 1
         history.append(gbest_f)
         if progress is not None:
             progress(it + 1, gbest_f)
@@ -235,17 +288,13 @@ def pso_search(arm: ArmParameters, start: np.ndarray, goal: np.ndarray, duration
             break
     swarm_f = gbest_f
 
-    def coupled_cost(X: np.ndarray) -> np.ndarray:
-        times, coeffs = coefficients(X)
-        return coupled_objective_batch(arm, times, coeffs, settings.coupled_dt)
-
-    Jc_qc = float(coupled_cost(x0f[None])[0])
-    if settings.polish_iterations > 0 and J_qc > 0 and Jc_qc > 0:  # J_qc = 0: no motion
+    polish_completed = False
+    if complete and settings.polish_iterations > 0 and J_qc > 0 and Jc_qc > 0:  # J_qc = 0: no motion
         wp = {"paper": 1.0, "coupled": 0.0, "both": settings.paper_weight}[settings.polish_objective]
 
         def polish_cost(X: np.ndarray) -> np.ndarray:
             times, coeffs = coefficients(X)  # once for both models and the limit check
-            f = (wp * objective_batch(arm, times, coeffs, settings.dt) / J_qc if wp > 0
+            f = (wp * objective_batch(arm, times, coeffs, dt) / J_qc if wp > 0
                  else np.zeros(X.shape[0]))
             if wp < 1:
                 f = f + (1.0 - wp) * coupled_objective_batch(arm, times, coeffs,
@@ -253,22 +302,83 @@ def pso_search(arm: ArmParameters, start: np.ndarray, goal: np.ndarray, duration
             return (f + settings.limit_penalty * limit_violation(arm, coeffs, duration) ** 2
                     + settings.regularization * np.sum(((X - x0f) / width) ** 2, axis=-1))
 
+        def timed_polish_cost(X: np.ndarray) -> np.ndarray:
+            f, done = budget.evaluate("polish", polish_cost, X)
+            if not done:
+                raise _DeadlineReached
+            return f
+
         # Polish from X0: the result then moves continuously with the request (a smooth
         # database for the BPNN); the swarm's best is kept if it is still better.
-        f_x0, f_swarm = polish_cost(np.stack([x0f, gbest]))
-        x, _, n_eval = _polish(polish_cost, x0f, float(f_x0), lo, hi, settings.polish_iterations)
-        x, n_back = _feasible_towards(
-            lambda X: limit_violation(arm, coefficients(X)[1], duration), x0f, x)
-        f_best = float(polish_cost(x[None])[0])
-        evaluations += n_eval + n_back + 1
-        if f_best < f_swarm:
-            gbest = x
-            gbest_f = float(cost(gbest[None])[0])
+        f_pair, done = budget.evaluate("polish", polish_cost, np.stack([x0f, gbest]))
+        if done:
+            f_x0, f_swarm = f_pair
+            x, _, n_eval, polish_completed = _polish(timed_polish_cost, x0f, float(f_x0), lo, hi,
+                                                     settings.polish_iterations)
+            x, n_back = _feasible_towards(
+                lambda X: limit_violation(arm, coefficients(X)[1], duration), x0f, x)
+            f_best = float(polish_cost(x[None])[0])
+            evaluations += n_eval + n_back + 1
+            if f_best < f_swarm:
+                gbest = x
+                gbest_f = float(cost(gbest[None])[0])
     Jc = float(coupled_cost(gbest[None])[0])
     return PsoResult(via_points=gbest.reshape(shape), x0=x0, objective=gbest_f, objective_qc=J_qc,
                      history=np.asarray(history), evaluations=evaluations,
                      wall_time=time.perf_counter() - t_start, objective_swarm=swarm_f,
-                     objective_coupled=Jc, objective_coupled_qc=Jc_qc)
+                     objective_coupled=Jc, objective_coupled_qc=Jc_qc,
+                     swarm_iterations=swarm_iterations, polish_completed=polish_completed,
+                     deadline_reached=budget.reached)
+
+
+#: Seconds of each chunk of a deadline search's evaluations (the granularity of the cut).
+CHUNK_SECONDS = 4e-3
+#: Seconds kept free before the deadline beside the measured final evaluations (the
+#: feasibility bisection, the result's assembly).
+_RESERVE = 5e-4
+
+
+class _DeadlineReached(Exception):
+    """Raised inside the polish's cost when its next evaluation would pass the deadline."""
+
+
+class _Budget:
+    """The deadline of one search and the measured cost of one trajectory of each objective.
+
+    Without a deadline every evaluation is one call, as it always was."""
+
+    def __init__(self, deadline: float | None):
+        self.deadline = deadline
+        self.per: dict[str, float] = {}  # objective -> seconds per trajectory (last measured)
+        self.reserve = 0.0
+        self.reached = False
+
+    def timed(self, key: str, cost: Callable[[np.ndarray], np.ndarray],
+              X: np.ndarray) -> np.ndarray:
+        """cost(X), measuring its cost per trajectory (always runs)."""
+        t = time.perf_counter()
+        f = cost(X)
+        self.per[key] = (time.perf_counter() - t) / len(X)
+        return f
+
+    def evaluate(self, key: str, cost: Callable[[np.ndarray], np.ndarray],
+                 X: np.ndarray) -> tuple[np.ndarray, bool]:
+        """(cost of each row of X, complete): rows evaluated in chunks of about CHUNK_SECONDS,
+        each started only if it ends, with the reserve, before the deadline; rows left
+        unevaluated get inf."""
+        if self.deadline is None:
+            return cost(X), True
+        f = np.full(len(X), np.inf)
+        i = 0
+        while i < len(X):
+            per = self.per.get(key)
+            size = 1 if per is None else int(min(len(X) - i, max(1, CHUNK_SECONDS // per)))
+            if time.perf_counter() + size * (per or 0.0) + self.reserve > self.deadline:
+                self.reached = True
+                return f, False
+            f[i:i + size] = self.timed(key, cost, X[i:i + size])
+            i += size
+        return f, True
 
 
 #: Points per segment at which :func:`limit_violation` checks the joint limits.
@@ -321,10 +431,12 @@ def _feasible_towards(excursion: Callable[[np.ndarray], np.ndarray], x0: np.ndar
 
 
 def _polish(cost: Callable[[np.ndarray], np.ndarray], x: np.ndarray, fx: float, lo: np.ndarray,
-            hi: np.ndarray, iterations: int) -> tuple[np.ndarray, float, int]:
+            hi: np.ndarray, iterations: int) -> tuple[np.ndarray, float, int, bool]:
     """Box-constrained L-BFGS-B from x in box-normalised coordinates z = (x - lo) / width.
 
-    The forward-difference gradient costs one batched call of D + 1 trajectories."""
+    The forward-difference gradient costs one batched call of D + 1 trajectories.  Returns
+    the best point probed, its cost, the trajectories evaluated and whether the minimiser
+    ran to its end (False: ``cost`` raised _DeadlineReached; the best so far is returned)."""
     from scipy.optimize import minimize
 
     width = hi - lo
@@ -348,6 +460,9 @@ def _polish(cost: Callable[[np.ndarray], np.ndarray], x: np.ndarray, fx: float, 
         return float(f[0]) / scale, (f[1:] - f[0]) / h / scale
 
     z0 = np.clip((x - lo) / width, 0.0, 1.0)
-    minimize(fun, z0, jac=True, method="L-BFGS-B", bounds=[(0.0, 1.0)] * D,
-             options={"maxiter": iterations, "ftol": 1e-10, "gtol": 1e-9})
-    return best[1], best[0], count[0]
+    try:
+        minimize(fun, z0, jac=True, method="L-BFGS-B", bounds=[(0.0, 1.0)] * D,
+                 options={"maxiter": iterations, "ftol": 1e-10, "gtol": 1e-9})
+    except _DeadlineReached:
+        return best[1], best[0], count[0], False
+    return best[1], best[0], count[0], True

@@ -12,9 +12,11 @@ from flexarm_planner.physics.dynamics import end_effector, inverse_dynamics, mas
 from flexarm_planner.planning.qc import (qc_trajectory, via_point_coefficients, via_point_trajectory,
                                 x0_via_points)
 from flexarm_planner.physics.trajectory import rest_state
-from flexarm_planner.physics.vibration import (exact_objective, objective, objective_batch,
-                                       paper_response, reference_response, residual_energy,
-                                       theorem2_response)
+from flexarm_planner.physics.vibration import (exact_objective, n_steps, objective,
+                                               objective_batch, objective_step, paper_response,
+                                               reference_response, residual_energy,
+                                               theorem2_response)
+from flexarm_planner.planning.pso import PsoSettings, search_box
 
 from support.arms import ARMS, GOALS, L  # noqa: E402  (test/ is on sys.path)
 START3, GOAL3 = rest_state([0.0, 0.0, 0.0]), rest_state([1.5, -1.0, 2.0])  # the spec's QC move
@@ -217,3 +219,35 @@ def test_other_arm_sizes_run_through_every_solver(n):
     r = paper_response(arm, qc, t_after=0.5)
     V_after = r.V[r.t > 1.0 + 1e-12]
     assert np.ptp(V_after) / r.V_end < 1e-9
+
+
+# ---------------------------------------------------------------------------- resolution rule
+
+def test_objective_step_keeps_dt_up_to_the_full_resolution_duration_then_fixes_the_step_count():
+    assert objective_step(1.0, 1e-3, 2.0) == 1e-3          # 1 s motions: today's 1 ms exactly
+    assert objective_step(2.0, 1e-3, 2.0) == 1e-3
+    assert objective_step(60.0, 1e-3, None) == 1e-3         # no rule: dt at every duration
+    for T in (2.001, 2.5, 7.3, 60.0):
+        h = objective_step(T, 1e-3, 2.0)
+        assert n_steps(T, h) == 2000 and h == pytest.approx(T / 2000, rel=1e-15)
+
+
+def _swarm_like(arm, T, rng, count=8):
+    """Coefficients of X0 and of particles spread over half the PSO box, for a random goal."""
+    s, g = rest_state(np.zeros(arm.n)), rest_state(rng.uniform(arm.lower, arm.upper))
+    x0, lo, hi = search_box(arm, s, g, T, PsoSettings())
+    X = x0 + 0.5 * (rng.uniform(lo, hi, size=(count,) + x0.shape) - x0)
+    X[0] = x0
+    return via_point_coefficients(s, g, X, T)
+
+
+@pytest.mark.parametrize("T", [2.5, 10.0, 60.0])
+def test_capped_resolution_matches_the_1ms_objective(arm, T):
+    """2000 steps per motion (the PSO's default resolution_duration of 2 s): J within 2e-4 of
+    J at 1 ms (measured: 1.1e-4 at most), on QC and on swarm-like trajectories."""
+    rng = np.random.default_rng(int(T * 10))
+    for _ in range(3):
+        times, coeffs = _swarm_like(arm, T, rng)
+        J_1ms = objective_batch(arm, times, coeffs, 1e-3)
+        J = objective_batch(arm, times, coeffs, objective_step(T, 1e-3, 2.0))
+        np.testing.assert_allclose(J, J_1ms, rtol=2e-4)
