@@ -17,7 +17,14 @@ from flexarm_planner.physics.trajectory import (Trajectory, _quintic_kernel, qui
                          via_point_times)
 
 __all__ = ["qc_trajectory", "x0_via_points", "via_point_trajectory", "via_point_coefficients",
-           "request_features"]
+           "request_features", "NEGLIGIBLE_VIBRATION", "motion_energy", "relative_vibration"]
+
+#: J_qc / motion_energy at or below which QC's vibration counts as negligible and a request is
+#: answered with QC at once (no search): about the energy of a spring deflection of
+#: sqrt(2e-6) = 0.14 % of the joint displacement.  On the paper's arm no 1 s rest-to-rest
+#: motion comes close (smallest ratio 4e-6 over 200 random goals, median 1e-2) and most of
+#: 10 s and longer do (median 9e-8 at 10 s, 7e-11 at 60 s); docs/planning.md.
+NEGLIGIBLE_VIBRATION = 1e-6
 
 
 def qc_trajectory(start: np.ndarray, goal: np.ndarray, duration: float,
@@ -55,6 +62,27 @@ def _x0_kernel(start, goal, duration, out):
             out[v, j, 0] = p
             out[v, j, 1] = vel
             out[v, j, 2] = acc
+
+
+def motion_energy(stiffness: np.ndarray, start: np.ndarray, goal: np.ndarray,
+                  x0: np.ndarray) -> float:
+    """The spring energy of a deflection as large as the motion, J: 1/2 sum_i k_i s_i^2 with
+    s_i the largest excursion of joint i's QC position from its start, at the via times
+    (X0 (N, n, 3), eq. 51-52) and at the goal; ``stiffness`` k (n,) N m/rad, states (n, 3).
+    0 for a request that does not move the arm's positions."""
+    theta0 = np.asarray(start, float)[:, 0]
+    positions = np.concatenate([np.asarray(x0, float)[:, :, 0],
+                                np.asarray(goal, float)[None, :, 0]])
+    excursion = np.max(np.abs(positions - theta0), axis=0)
+    return float(0.5 * np.sum(np.asarray(stiffness, float) * excursion**2))
+
+
+def relative_vibration(objective_qc: float, energy: float) -> float:
+    """J_qc / motion_energy: 0 when QC does not vibrate at all (J_qc = 0), inf when it
+    vibrates without moving (energy 0, e.g. a start velocity brought back to the start)."""
+    if objective_qc <= 0.0:
+        return 0.0
+    return objective_qc / energy if energy > 0.0 else float("inf")
 
 
 def _knots(start, goal, via_points) -> np.ndarray:
