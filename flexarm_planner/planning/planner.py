@@ -19,6 +19,14 @@ and the best feasible one no worse than QC is kept; for the network these are it
 none qualifies, the correction is scaled towards X0 (``bpnn``: by 0.25; ``pso``: by 0.5, then
 0.25) and only then replaced by the QC trajectory, each time with a warning and
 ``fallback = True``.
+
+Bounded planning time (``allowed_planning_time``, s; None: no limit): the searches (``pso``,
+and ``bpnn``'s fallback) are anytime and stop in time for the selection to finish within it,
+answering their best so far with a warning and ``deadline_reached``.  Requests whose QC
+already has negligible vibration (J_qc at most ``negligible_vibration`` times the motion's
+spring energy, :func:`~flexarm_planner.planning.qc.motion_energy`; a motion that does not
+vibrate at all) are answered with QC at once, no search (``negligible_vibration`` on the
+result and a ``note``).
 No ROS imports.
 """
 from __future__ import annotations
@@ -36,13 +44,20 @@ from numba import njit
 from flexarm_planner.errors import NoModelError
 from flexarm_planner.physics.arm import ArmParameters
 from flexarm_planner.physics.trajectory import Trajectory, _quintic_kernel, via_point_times
-from flexarm_planner.physics.vibration import _EMPTY2, _EMPTY3, _paper_kernel, n_steps
+from flexarm_planner.physics.vibration import (_EMPTY2, _EMPTY3, _paper_kernel, n_steps,
+                                               objective_step)
 from flexarm_planner.planning.bpnn import BpnnModel
-from flexarm_planner.planning.pso import LIMIT_CHECK_SAMPLES, PsoSettings, _excursion_kernel, pso_search
-from flexarm_planner.planning.qc import qc_trajectory
+from flexarm_planner.planning.pso import (LIMIT_CHECK_SAMPLES, PsoResult, PsoSettings,
+                                         _excursion_kernel, pso_search)
+from flexarm_planner.planning.qc import (NEGLIGIBLE_VIBRATION, motion_energy, qc_trajectory,
+                                         relative_vibration)
 from flexarm_planner.planning.request import PlanRequest, validate_request
 
-__all__ = ["CandidateSource", "Candidate", "PlanResult", "Planner"]
+__all__ = ["CandidateSource", "Candidate", "PlanResult", "Planner", "SELECTION_RESERVE"]
+
+#: Seconds a search leaves of the allowed planning time for the selection step (scoring the
+#: result and QC, building the trajectory: well under 1 ms; docs/planning.md).
+SELECTION_RESERVE = 1e-3
 
 
 class CandidateSource(str, enum.Enum):
@@ -132,6 +147,12 @@ class PlanResult:
         fallback: True when the answer is not the method's own first-round result: ``bpnn``
             outside the model's domain (a seeded PSO answered), a correction scaled down
             after failing, or the QC trajectory replacing a plan worse than QC.
+        allowed_planning_time: the request's limit, s (None: none).
+        deadline_reached: the limit stopped a search before its end (its best so far was
+            kept; a warning says where it stopped).
+        negligible_vibration: QC's vibration was negligible, so QC answered at once and no
+            search ran (not a fallback; ``note`` says so).
+        note: an informational sentence about how the request was answered ("" if none).
     """
 
     trajectory: Trajectory
@@ -142,6 +163,10 @@ class PlanResult:
     warnings: list[str]
     candidate: Candidate = QC_CANDIDATE
     fallback: bool = False
+    allowed_planning_time: float | None = None
+    deadline_reached: bool = False
+    negligible_vibration: bool = False
+    note: str = ""
 
     @property
     def suppression(self) -> float:
@@ -149,11 +174,15 @@ class PlanResult:
 
     def to_dict(self) -> dict:
         """The trajectory JSON plus objective, objective_qc, method, planning_time, warnings,
-        candidate (its string) and fallback."""
+        candidate (its string), fallback, allowed_planning_time (null: no limit),
+        deadline_reached, negligible_vibration and note."""
         d = self.trajectory.to_dict()
         d.update(objective=self.objective, objective_qc=self.objective_qc, method=self.method,
                  planning_time=self.planning_time, warnings=list(self.warnings),
-                 candidate=str(self.candidate), fallback=bool(self.fallback))
+                 candidate=str(self.candidate), fallback=bool(self.fallback),
+                 allowed_planning_time=self.allowed_planning_time,
+                 deadline_reached=bool(self.deadline_reached),
+                 negligible_vibration=bool(self.negligible_vibration), note=self.note)
         return d
 
 
@@ -163,7 +192,8 @@ class Proposal:
 
     via: the proposed via-points (N, n, 3); source: PSO or NETWORK (picks :data:`ROUNDS`);
     exemplars: further candidates of the first round (E, N, n, 3); fallback: the generation
-    itself was a fallback; warnings: its warnings; label: what the warnings call the plan."""
+    itself was a fallback; warnings: its warnings; label: what the warnings call the plan;
+    deadline_reached: the allowed planning time stopped its search."""
 
     via: np.ndarray
     source: CandidateSource
@@ -171,6 +201,7 @@ class Proposal:
     fallback: bool
     warnings: tuple[str, ...]
     label: str
+    deadline_reached: bool = False
 
 
 @functools.lru_cache(maxsize=64)
@@ -229,13 +260,28 @@ class Planner:
             and the line search picks the same candidate as at 0.1 ms on every one of them,
             at a quarter of the 1 ms cost: the scoring is most of an online ``bpnn`` plan.
             The returned ``objective`` is this J.
+        resolution_duration: motions longer than this (s) are scored with the step count of
+            one this long (500 steps per motion at 4 ms and 2 s,
+            :func:`~flexarm_planner.physics.vibration.objective_step`), so that scoring costs
+            the same for every longer motion (J within 3e-3 of its 1 ms value up to 60 s,
+            tested); None: ``dt`` at every duration.  Plans of motions up to 2 s are unchanged.
+        negligible_vibration: J_qc / motion_energy at or below which a ``pso`` or ``bpnn``
+            request is answered with QC at once (:data:`~flexarm_planner.planning.qc.NEGLIGIBLE_VIBRATION`).
     """
 
     def __init__(self, arm: ArmParameters, model: BpnnModel | str | Path | None = None,
                  pso: PsoSettings | None = None, fallback_pso: PsoSettings | None = None,
-                 dt: float = 4e-3, exemplars: int = 2):
+                 dt: float = 4e-3, exemplars: int = 2, resolution_duration: float | None = 2.0,
+                 negligible_vibration: float = NEGLIGIBLE_VIBRATION):
         if int(exemplars) < 0:
             raise ValueError(f"exemplars must be >= 0, got {exemplars}")
+        if resolution_duration is not None and not resolution_duration > 0:
+            raise ValueError(f"resolution_duration must be positive or None, got "
+                             f"{resolution_duration}")
+        if not negligible_vibration >= 0:
+            raise ValueError(f"negligible_vibration must be >= 0, got {negligible_vibration}")
+        self.resolution_duration = resolution_duration
+        self.negligible_vibration = float(negligible_vibration)
         self.arm = arm
         self.exemplars = int(exemplars)
         if isinstance(model, (str, Path)):
@@ -259,7 +305,7 @@ class Planner:
         handful of such small steps, and right after other work (a simulation) every
         separate numpy call costs several times its warm time."""
         x0 = req.x0
-        times, h, steps, tau = _duration_constants(req.duration, x0.shape[0], self.dt)
+        times, h, steps, tau = _duration_constants(req.duration, x0.shape[0], self._dt(req))
         C, (N, n) = len(via_sets), x0.shape[:2]
         J, excursion = np.empty(C + 1), np.empty(C)
         knots, coeffs = np.empty((C + 1, N + 2, n, 3)), np.empty((C + 1, N + 1, n, 6))
@@ -268,56 +314,122 @@ class Planner:
                       excursion, knots, coeffs, _EMPTY2, _EMPTY3)
         return J, excursion == 0.0, knots, coeffs
 
+    def warm_up(self) -> None:
+        """Load (or compile) every kernel a plan uses: one tiny plan of each method and one
+        tiny PSO search, so that the first real request, and its allowed planning time,
+        does not pay for it (the first search otherwise spends about a second there)."""
+        z = np.zeros(self.arm.n)
+        g = np.full(self.arm.n, 0.1)
+        self.plan(z, g, 1.0, "qc")
+        pso_search(self.arm, np.zeros((self.arm.n, 3)), np.stack([g, 0 * g, 0 * g], axis=-1),
+                   1.0, dataclasses.replace(self.pso, particles=2, iterations=1,
+                                            polish_iterations=1),
+                   deadline=time.perf_counter() + 60.0)
+        if self.model is not None:
+            self.plan(z, g, 1.0, "bpnn")
+
+    def _dt(self, req: PlanRequest) -> float:
+        """The step at which this planner scores ``req``'s trajectories."""
+        return objective_step(req.duration, self.dt, self.resolution_duration)
+
     def request(self, start, goal, duration: float = 1.0, method: str = "bpnn", seed: int = 0,
-                joint_names: Sequence[str] | None = None) -> PlanRequest:
+                joint_names: Sequence[str] | None = None,
+                allowed_planning_time: float | None = None) -> PlanRequest:
         """The checked request (:func:`validate_request`) with the via-point count this
         planner uses for ``method``.  Raises PlanningRequestError, or NoModelError (a
         PlanningRequestError with its own code) for ``bpnn`` without a model."""
         n_via = self.model.n_via if method == "bpnn" and self.model is not None else self.pso.n_via
         req = validate_request(self.arm, start, goal, duration, method, joint_names, seed=seed,
-                               n_via=n_via)
+                               n_via=n_via, allowed_planning_time=allowed_planning_time)
         if req.method == "bpnn" and self.model is None:
             raise NoModelError("method 'bpnn' needs a trained model; none is loaded "
                                "(train one with `flexarm train`)")
         return req
 
     def plan(self, start, goal, duration: float = 1.0, method: str = "bpnn", seed: int = 0,
-             joint_names: Sequence[str] | None = None) -> PlanResult:
+             joint_names: Sequence[str] | None = None,
+             allowed_planning_time: float | None = None) -> PlanResult:
         """Plan from ``start`` to ``goal``: (n,) positions at rest or (n, 3) states;
-        ``duration`` s.  :meth:`request` then :meth:`plan_request`; raises as they do."""
+        ``duration`` s; ``allowed_planning_time`` s (None: no limit), counted from this call.
+        :meth:`request` then :meth:`plan_request`; raises as they do."""
         t0 = time.perf_counter()
-        return self._plan(self.request(start, goal, duration, method, seed, joint_names), t0)
+        return self._plan(self.request(start, goal, duration, method, seed, joint_names,
+                                       allowed_planning_time), t0)
 
     def plan_request(self, req: PlanRequest) -> PlanResult:
-        """Plan a request made by :meth:`request` (of this planner: its via-point count)."""
+        """Plan a request made by :meth:`request` (of this planner: its via-point count); its
+        allowed planning time counts from this call."""
         return self._plan(req, time.perf_counter())
 
     def _plan(self, req: PlanRequest, t0: float) -> PlanResult:
         if req.method == "qc":
             J_qc = float(self._score(req, req.x0[None][:0])[0][0])
-            return PlanResult(qc_trajectory(req.start, req.goal, req.duration, req.joint_names),
-                              J_qc, J_qc, "qc", time.perf_counter() - t0, [], QC_CANDIDATE)
-        proposal = self._pso_candidates(req) if req.method == "pso" else self._bpnn_candidates(req)
+            return self._qc_result(req, J_qc, t0, [])
+        deadline = (None if req.allowed_planning_time is None
+                    else t0 + req.allowed_planning_time - SELECTION_RESERVE)
+        # the domain check first: it decides whether a bpnn request starts a search
+        reasons = self.model.domain_violations(req.start, req.goal, req.duration) \
+            if req.method == "bpnn" else []
+        if req.method == "pso" or reasons:  # a search would start: not for a negligible QC
+            J_qc = float(self._score(req, req.x0[None][:0])[0][0])
+            if self._is_negligible(req, J_qc):
+                return self._negligible_result(req, J_qc, t0)
+        proposal = (self._pso_candidates(req, deadline) if req.method == "pso"
+                    else self._bpnn_candidates(req, reasons, deadline))
         return self._select(req, proposal, t0)
 
-    # ------------------------------------------------------------------ candidates per method
-    def _pso_candidates(self, req: PlanRequest) -> Proposal:
-        via = pso_search(self.arm, req.start, req.goal, req.duration, self.pso,
-                         seed=req.seed).via_points
-        return Proposal(via, CandidateSource.PSO, req.x0[None][:0], False, (), "pso")
+    # ------------------------------------------------------------------ negligible vibration
+    def _is_negligible(self, req: PlanRequest, J_qc: float) -> bool:
+        """QC's vibration is negligible: J_qc / motion_energy <= negligible_vibration."""
+        energy = motion_energy(self.arm.stiffness, req.start, req.goal, req.x0)
+        return relative_vibration(J_qc, energy) <= self.negligible_vibration
 
-    def _bpnn_candidates(self, req: PlanRequest) -> Proposal:
+    def _negligible_result(self, req: PlanRequest, J_qc: float, t0: float) -> PlanResult:
+        if J_qc <= 0.0:
+            note = ("the request does not make the arm vibrate (J_qc = 0): answered with the "
+                    "quintic (qc) at once, no search")
+        else:
+            ratio = relative_vibration(
+                J_qc, motion_energy(self.arm.stiffness, req.start, req.goal, req.x0))
+            note = (f"the quintic's vibration is negligible (J_qc = {J_qc:.3g}, {ratio:.2g} of "
+                    f"the motion's spring energy, at most {self.negligible_vibration:g}): "
+                    "answered with the quintic (qc) at once, no search")
+        return self._qc_result(req, J_qc, t0, [], negligible=True, note=note)
+
+    def _qc_result(self, req: PlanRequest, J_qc: float, t0: float, warnings: list[str], *,
+                   fallback: bool = False, negligible: bool = False, note: str = "",
+                   deadline_reached: bool = False) -> PlanResult:
+        return PlanResult(qc_trajectory(req.start, req.goal, req.duration, req.joint_names),
+                          J_qc, J_qc, req.method, time.perf_counter() - t0, warnings,
+                          QC_CANDIDATE, fallback=fallback,
+                          allowed_planning_time=req.allowed_planning_time,
+                          deadline_reached=deadline_reached, negligible_vibration=negligible,
+                          note=note)
+
+    # ------------------------------------------------------------------ candidates per method
+    def _pso_candidates(self, req: PlanRequest, deadline: float | None) -> Proposal:
+        res = pso_search(self.arm, req.start, req.goal, req.duration, self.pso, seed=req.seed,
+                         deadline=deadline)
+        warnings = (_cut_warning(res, self.pso, req, "PSO search"),) if res.deadline_reached else ()
+        return Proposal(res.via_points, CandidateSource.PSO, req.x0[None][:0], False, warnings,
+                        "pso", res.deadline_reached)
+
+    def _bpnn_candidates(self, req: PlanRequest, reasons: list[str],
+                         deadline: float | None) -> Proposal:
+        """The network's proposal; outside the model's domain (``reasons``, from
+        ``domain_violations``) the seeded short PSO's."""
         via = self.model.predict_via_points(req.features, req.x0, req.scale)
-        reasons = self.model.domain_violations(req.start, req.goal, req.duration)
         if reasons:
             res = pso_search(self.arm, req.start, req.goal, req.duration, self.fallback_pso,
-                             seed=req.seed, initial=via)
-            warning = ("request outside the model's training domain (" + "; ".join(reasons)
-                       + "): answered with a short PSO search seeded by the network "
-                       f"({self.fallback_pso.particles} particles x "
-                       f"{self.fallback_pso.iterations} iterations)")
+                             seed=req.seed, initial=via, deadline=deadline)
+            warnings = ("request outside the model's training domain (" + "; ".join(reasons)
+                        + "): answered with a short PSO search seeded by the network "
+                        f"({self.fallback_pso.particles} particles x "
+                        f"{self.fallback_pso.iterations} iterations)",)
+            if res.deadline_reached:
+                warnings += (_cut_warning(res, self.fallback_pso, req, "short PSO search"),)
             return Proposal(res.via_points, CandidateSource.PSO, req.x0[None][:0], True,
-                            (warning,), "bpnn (PSO fallback)")
+                            warnings, "bpnn (PSO fallback)", res.deadline_reached)
         exemplars = self.model.nearest_via_points(req.features, req.x0, req.scale, self.exemplars)
         return Proposal(via, CandidateSource.NETWORK, exemplars, False, (), "bpnn")
 
@@ -341,6 +453,9 @@ class Planner:
                        for k in range(len(cands) - len(factors))]
             Js, feasible, knots, coeffs = self._score(req, cands)
             J_qc = float(Js[0])
+            if (r == 0 and proposal.source is CandidateSource.NETWORK
+                    and self._is_negligible(req, J_qc)):  # (a search checked before it began)
+                return self._negligible_result(req, J_qc, t0)
             ok = feasible & (Js[1:] <= J_qc)
             if ok.any():
                 i = int(np.argmin(np.where(ok, Js[1:], np.inf)))
@@ -350,14 +465,28 @@ class Planner:
                                     f"{factors[i]:g}")
                 # the scored trajectory itself (what via_point_trajectory would build, tested)
                 traj = Trajectory.from_coefficients(
-                    _duration_constants(req.duration, x0.shape[0], self.dt)[0],
+                    _duration_constants(req.duration, x0.shape[0], self._dt(req))[0],
                     knots[1 + i], coeffs[1 + i], req.joint_names)
                 return PlanResult(traj, float(Js[1 + i]), J_qc, req.method,
                                   time.perf_counter() - t0, warnings, labels[i],
-                                  fallback=proposal.fallback or r > 0)
+                                  fallback=proposal.fallback or r > 0,
+                                  allowed_planning_time=req.allowed_planning_time,
+                                  deadline_reached=proposal.deadline_reached)
         warnings.append(f"{proposal.label} plan was worse than the quintic (QC) or left the joint "
                         "limits, also with its correction scaled down: answered with the QC "
                         "trajectory")
-        return PlanResult(qc_trajectory(req.start, req.goal, req.duration, req.joint_names),
-                          J_qc, J_qc, req.method, time.perf_counter() - t0, warnings,
-                          QC_CANDIDATE, fallback=True)
+        return self._qc_result(req, J_qc, t0, warnings, fallback=True,
+                               deadline_reached=proposal.deadline_reached)
+
+
+def _cut_warning(res: PsoResult, settings: PsoSettings, req: PlanRequest, search: str) -> str:
+    """The warning of a search the allowed planning time stopped (where, and what answered)."""
+    if res.cut_during == "polish":
+        where = f"during its polish, after all {res.swarm_iterations} swarm iterations"
+    elif res.swarm_iterations == 0:
+        where = "before its first swarm iteration (in its initial swarm)"
+    else:
+        where = (f"after {res.swarm_iterations} of {settings.iterations} swarm iterations, "
+                 "before the polish")
+    return (f"the allowed planning time of {req.allowed_planning_time:g} s ended the {search} "
+            f"{where}: answered with its best so far")

@@ -147,7 +147,9 @@ class PsoResult:
     (iterations + 1,) best swarm J after each iteration (entry 0: initial swarm), shorter
     when the deadline stopped the swarm; swarm_iterations = completed swarm iterations;
     polish_completed = the polish ran to its own end (False: not run, or cut);
-    deadline_reached = the deadline stopped the search (the result is its best so far).
+    deadline_reached = the deadline stopped the search (the result is its best so far);
+    cut_during = where it stopped it: "swarm" (the initial swarm or an iteration) or
+    "polish" ("" when it did not).
     J values are at the search's resolution (``PsoSettings.resolution_duration``)."""
 
     via_points: np.ndarray
@@ -163,6 +165,7 @@ class PsoResult:
     swarm_iterations: int = 0
     polish_completed: bool = False
     deadline_reached: bool = False
+    cut_during: str = ""
 
     @property
     def suppression(self) -> float:
@@ -289,6 +292,7 @@ def pso_search(arm: ArmParameters, start: np.ndarray, goal: np.ndarray, duration
     swarm_f = gbest_f
 
     polish_completed = False
+    cut_during = "" if complete else "swarm"
     if complete and settings.polish_iterations > 0 and J_qc > 0 and Jc_qc > 0:  # J_qc = 0: no motion
         wp = {"paper": 1.0, "coupled": 0.0, "both": settings.paper_weight}[settings.polish_objective]
 
@@ -322,13 +326,15 @@ def pso_search(arm: ArmParameters, start: np.ndarray, goal: np.ndarray, duration
             if f_best < f_swarm:
                 gbest = x
                 gbest_f = float(cost(gbest[None])[0])
+        if budget.reached:
+            cut_during = "polish"
     Jc = float(coupled_cost(gbest[None])[0])
     return PsoResult(via_points=gbest.reshape(shape), x0=x0, objective=gbest_f, objective_qc=J_qc,
                      history=np.asarray(history), evaluations=evaluations,
                      wall_time=time.perf_counter() - t_start, objective_swarm=swarm_f,
                      objective_coupled=Jc, objective_coupled_qc=Jc_qc,
                      swarm_iterations=swarm_iterations, polish_completed=polish_completed,
-                     deadline_reached=budget.reached)
+                     deadline_reached=budget.reached, cut_during=cut_during)
 
 
 #: Seconds of each chunk of a deadline search's evaluations (the granularity of the cut).

@@ -64,6 +64,9 @@ class PlanRequest:
         method: one of :data:`METHODS`.
         joint_names: the arm's joint names, in the order of the state rows.
         seed: seed of the stochastic methods (>= 0).
+        allowed_planning_time: the longest the plan may take, s (> 0, finite), counted from
+            the start of the planning; None: no limit.  Every method honours it: a search
+            stops at its deadline and answers its best so far (``PlanResult.deadline_reached``).
         x0: X0 (eq. 51-52), the QC quintic's states at the N via-point times, (N, n, 3).
         scale: the motion scale of the via-point correction (N, n, 3)
             (:func:`flexarm_planner.planning.qc.motion_scale`).
@@ -76,6 +79,7 @@ class PlanRequest:
     method: str
     joint_names: tuple[str, ...]
     seed: int
+    allowed_planning_time: float | None
     x0: np.ndarray
     scale: np.ndarray
     features: np.ndarray
@@ -88,13 +92,14 @@ class PlanRequest:
 
 def validate_request(arm: ArmParameters, start, goal, duration, method: str,
                      joint_names: Sequence[str] | None = None, *, seed: int = 0,
-                     n_via: int = 3) -> PlanRequest:
+                     n_via: int = 3, allowed_planning_time: float | None = None) -> PlanRequest:
     """Check a planning request for ``arm``; return it as a :class:`PlanRequest` with X0,
     the motion scale and Q for ``n_via`` via-points.
 
     ``start``/``goal``: (n,) positions at rest or (n, 3) states; ``duration`` s; empty or
-    None ``joint_names`` mean the arm's order.  Checked in this order: method, joint names,
-    start, goal, duration, seed.  Raises PlanningRequestError with one precise message per
+    None ``joint_names`` mean the arm's order; ``allowed_planning_time`` s or None (no limit).
+    Checked in this order: method, joint names, start, goal, duration, seed, allowed planning
+    time.  Raises PlanningRequestError with one precise message per
     failure."""
     n = arm.n
     if method not in METHODS:
@@ -133,11 +138,22 @@ def validate_request(arm: ArmParameters, start, goal, duration, method: str,
                                    f"{MAX_DURATION:g}] s")
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise PlanningRequestError(f"seed must be a non-negative integer, got {seed!r}")
+    allowed = None
+    if allowed_planning_time is not None:
+        try:
+            allowed = float(allowed_planning_time)
+        except (TypeError, ValueError):
+            raise PlanningRequestError(f"allowed_planning_time: expected a number of seconds, "
+                                       f"got {allowed_planning_time!r}") from None
+        if not (math.isfinite(allowed) and allowed > 0):
+            raise PlanningRequestError(f"allowed_planning_time must be a positive, finite number "
+                                       f"of seconds, got {allowed_planning_time!r}")
     x0 = x0_via_points(s, g, T, n_via)
     scale = motion_scale(s, g, T, n_via)
     features = request_features(s, g, T)
     for a in (s, g, x0, scale, features):
         a.setflags(write=False)
     return PlanRequest(start=s, goal=g, duration=T, method=method,
-                       joint_names=tuple(arm.joint_names), seed=int(seed), x0=x0, scale=scale,
+                       joint_names=tuple(arm.joint_names), seed=int(seed),
+                       allowed_planning_time=allowed, x0=x0, scale=scale,
                        features=features)
