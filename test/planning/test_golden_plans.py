@@ -5,8 +5,8 @@ move; every float of every knot, J and J_qc, the method, the kept candidate, the
 and the warnings must match.  One edit since, no number touched: the structured outcome
 (issue 12) reports the request's method ("bpnn", not "bpnn+pso" or "qc" when a bpnn request
 fell back) and a ``fallback`` key (true for the two fallbacks and the scaled-down correction).
-Issue 18, no number touched either: the keys allowed_planning_time (null), deadline_reached,
-negligible_vibration and note are added, and the zero motion (bpnn) is now answered with QC
+Issue 18, no number touched either: the keys allowed_planning_time (null), deadline_reached
+and negligible_vibration are added, and the zero motion (bpnn) is now answered with QC
 at once as a negligible request: no false "worse than the quintic" warning, fallback false
 (its trajectory, J and candidate unchanged).
 """
