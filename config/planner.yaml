@@ -13,5 +13,7 @@
       cognitive: 1.49618
       social: 1.49618
       polish_iterations: 100
+    default_allowed_planning_time: 30.0  # s, for requests with allowed_planning_time 0; a search
+                              # stops at it and answers its best so far (deadline_reached)
     max_concurrent_pso: 2     # more simultaneous PSO requests are refused as "busy"
     executor_threads: 6

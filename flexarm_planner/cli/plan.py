@@ -4,8 +4,11 @@
     flexarm plan --local --goal 1.0 0.5 -1.0 --method qc
 
 ``--json`` prints one JSON object, PlanResult.to_dict() (trajectory joint_names/points plus
-objective, objective_qc, method, planning_time, warnings, candidate, fallback), the same keys
-both ways.  Exit status: one per outcome class (:data:`EXIT_STATUS`, printed by ``--help``);
+objective, objective_qc, method, planning_time, warnings, candidate, fallback,
+allowed_planning_time, deadline_reached, negligible_vibration), the same keys both ways.
+``--allowed-planning-time S`` bounds the planning (a search answers its best so far at the
+deadline); 0 or absent: the node's ``default_allowed_planning_time`` (service), no limit
+(``--local``).  Exit status: one per outcome class (:data:`EXIT_STATUS`, printed by ``--help``);
 the message is on stderr.
 """
 from __future__ import annotations
@@ -56,6 +59,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="planning method (default: the planner's default_method; "
                              "--local: bpnn if a model is available, else qc)")
     parser.add_argument("--seed", type=int, default=0, help="seed of pso (0 = default)")
+    parser.add_argument("--allowed-planning-time", type=float, default=0.0, metavar="S",
+                        help="longest planning time [s]: a search stops at it and answers its "
+                             "best so far (0 = the planner node's default_allowed_planning_time; "
+                             "--local: no limit)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--local", action="store_true",
                         help="plan in this process with the core planner (no ROS)")
@@ -89,7 +96,13 @@ def _plan_local(args: argparse.Namespace) -> dict:
     if args.method is None and planner.model is None:
         print("flexarm plan: no model available, planning with qc", file=sys.stderr)
     start = args.start if args.start is not None else [0.0] * arm.n
-    return planner.plan(start, args.goal, args.duration, method, seed=args.seed).to_dict()
+    planner.warm_up([method])  # kernels loaded first: planning_time (and the allowance) is planning
+    result = planner.plan(start, args.goal, args.duration, method, seed=args.seed,
+                          allowed_planning_time=args.allowed_planning_time or None)
+    d = result.to_dict()
+    if result.note:
+        d["message"] = result.note
+    return d
 
 
 class ServiceError(UnavailableError):
@@ -144,6 +157,7 @@ def _plan_service(args: argparse.Namespace) -> dict:
         raise PlanRefused(ErrorCode.INVALID_REQUEST, f"--seed must be in [0, 2^32), got {args.seed}")
     req.seed = int(args.seed)
     req.execute = bool(args.execute)
+    req.allowed_planning_time = float(args.allowed_planning_time)
     resp = call_service(req, args.service, args.timeout)
     if not resp.success:
         try:

@@ -16,6 +16,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--pso-iterations", type=int, metavar="N", help="parameter pso.iterations")
     parser.add_argument("--pso-polish", type=int, metavar="N",
                         help="parameter pso.polish_iterations")
+    parser.add_argument("--default-allowed-planning-time", type=float, metavar="S",
+                        help="parameter default_allowed_planning_time [s] (requests with 0)")
     parser.add_argument("--ros-args", dest="ros_args", nargs=argparse.REMAINDER, default=[],
                         help="further ROS arguments after --ros-args (e.g. -p name:=value, -r "
                              "__ns:=/other)")
@@ -27,4 +29,5 @@ def run(args: argparse.Namespace) -> int:
     return main(["flexarm_planner_node"] + ros_arguments(args, {
         "arm": "arm_file", "model": "model_file", "method": "default_method",
         "pso_particles": "pso.particles", "pso_iterations": "pso.iterations",
-        "pso_polish": "pso.polish_iterations"}))
+        "pso_polish": "pso.polish_iterations",
+        "default_allowed_planning_time": "default_allowed_planning_time"}))

@@ -175,14 +175,15 @@ class PlanResult:
     def to_dict(self) -> dict:
         """The trajectory JSON plus objective, objective_qc, method, planning_time, warnings,
         candidate (its string), fallback, allowed_planning_time (null: no limit),
-        deadline_reached, negligible_vibration and note."""
+        deadline_reached and negligible_vibration (the service's fields; the note is in the
+        service's message)."""
         d = self.trajectory.to_dict()
         d.update(objective=self.objective, objective_qc=self.objective_qc, method=self.method,
                  planning_time=self.planning_time, warnings=list(self.warnings),
                  candidate=str(self.candidate), fallback=bool(self.fallback),
                  allowed_planning_time=self.allowed_planning_time,
                  deadline_reached=bool(self.deadline_reached),
-                 negligible_vibration=bool(self.negligible_vibration), note=self.note)
+                 negligible_vibration=bool(self.negligible_vibration))
         return d
 
 
@@ -314,18 +315,20 @@ class Planner:
                       excursion, knots, coeffs, _EMPTY2, _EMPTY3)
         return J, excursion == 0.0, knots, coeffs
 
-    def warm_up(self) -> None:
-        """Load (or compile) every kernel a plan uses: one tiny plan of each method and one
-        tiny PSO search, so that the first real request, and its allowed planning time,
-        does not pay for it (the first search otherwise spends about a second there)."""
+    def warm_up(self, methods: Sequence[str] = ("qc", "pso", "bpnn")) -> None:
+        """Load (or compile) the kernels that plans of ``methods`` use: a tiny plan of each
+        (a tiny PSO search for ``pso`` and ``bpnn``'s fallback; ``bpnn`` only with a model),
+        so that the first real request, and its allowed planning time, does not pay for it
+        (loading takes about a second in a fresh process)."""
         z = np.zeros(self.arm.n)
         g = np.full(self.arm.n, 0.1)
         self.plan(z, g, 1.0, "qc")
-        pso_search(self.arm, np.zeros((self.arm.n, 3)), np.stack([g, 0 * g, 0 * g], axis=-1),
-                   1.0, dataclasses.replace(self.pso, particles=2, iterations=1,
-                                            polish_iterations=1),
-                   deadline=time.perf_counter() + 60.0)
-        if self.model is not None:
+        if "pso" in methods or "bpnn" in methods:
+            pso_search(self.arm, np.zeros((self.arm.n, 3)), np.stack([g, 0 * g, 0 * g], axis=-1),
+                       1.0, dataclasses.replace(self.pso, particles=2, iterations=1,
+                                                polish_iterations=1),
+                       deadline=time.perf_counter() + 60.0)
+        if "bpnn" in methods and self.model is not None:
             self.plan(z, g, 1.0, "bpnn")
 
     def _dt(self, req: PlanRequest) -> float:

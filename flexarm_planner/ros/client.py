@@ -22,7 +22,9 @@ __all__ = ["SystemClient", "plan_request"]
 
 
 def plan_request(goal, start=None, duration=1.0, method="", seed=0, execute=False,
-                 joint_names=None) -> PlanTrajectory.Request:
+                 joint_names=None, allowed_planning_time=0.0) -> PlanTrajectory.Request:
+    """A PlanTrajectory request from rest at ``start`` (default zeros) to rest at ``goal``;
+    ``allowed_planning_time`` s, 0 = the node's default."""
     req = PlanTrajectory.Request()
     req.goal.positions = [float(x) for x in goal]
     req.start.positions = [float(x) for x in (start if start is not None else [0.0] * len(goal))]
@@ -30,6 +32,7 @@ def plan_request(goal, start=None, duration=1.0, method="", seed=0, execute=Fals
     req.method = method
     req.seed = int(seed)
     req.execute = bool(execute)
+    req.allowed_planning_time = float(allowed_planning_time)
     if joint_names:
         req.joint_names = list(joint_names)
     return req

@@ -138,11 +138,16 @@ def point_to_state(point, name: str) -> np.ndarray:
     return out
 
 
-def request_to_plan_args(request, default_method: str) -> dict:
+def request_to_plan_args(request, default_method: str,
+                         default_allowed_planning_time: float | None = None) -> dict:
     """PlanTrajectory.Request -> keyword arguments of :meth:`Planner.request` (start, goal,
-    duration, method, seed, joint_names).  Converts only (an empty method becomes
-    ``default_method``, empty joint names None); :func:`validate_request` checks the rest."""
+    duration, method, seed, joint_names, allowed_planning_time).  Converts only (an empty
+    method becomes ``default_method``, an allowed planning time of 0
+    ``default_allowed_planning_time``, empty joint names None); :func:`validate_request`
+    checks the rest (a negative or non-finite allowance is refused there)."""
+    allowed = float(request.allowed_planning_time)
     return {
+        "allowed_planning_time": default_allowed_planning_time if allowed == 0.0 else allowed,
         "start": point_to_state(request.start, "start"),
         "goal": point_to_state(request.goal, "goal"),
         "duration": float(request.duration),
@@ -167,6 +172,9 @@ def result_to_response(result: PlanResult, response, message: str = ""):
     response.fallback = bool(result.fallback)
     response.candidate = str(result.candidate)
     response.warnings = [str(w) for w in result.warnings]
+    response.allowed_planning_time = float(result.allowed_planning_time or 0.0)  # 0: no limit
+    response.deadline_reached = bool(result.deadline_reached)
+    response.negligible_vibration = bool(result.negligible_vibration)
     return response
 
 
@@ -190,5 +198,8 @@ def response_to_dict(response) -> dict:
     d.update(objective=float(response.objective), objective_qc=float(response.objective_qc),
              method=str(response.method), planning_time=float(response.planning_time),
              warnings=list(response.warnings), candidate=str(response.candidate),
-             fallback=bool(response.fallback))
+             fallback=bool(response.fallback),
+             allowed_planning_time=float(response.allowed_planning_time) or None,
+             deadline_reached=bool(response.deadline_reached),
+             negligible_vibration=bool(response.negligible_vibration))
     return d

@@ -16,6 +16,10 @@ once (success = false, error_code BUSY) so that executor threads stay free for q
 
 Every answer carries an ``error_code`` (:class:`flexarm_planner.errors.ErrorCode`): SUCCESS,
 INVALID_REQUEST, NO_MODEL, BUSY or INTERNAL_ERROR.
+
+Bounded planning time: a request's ``allowed_planning_time`` (0 = the parameter
+``default_allowed_planning_time``) bounds every method; the response reports
+``planning_time``, the ``allowed_planning_time`` that applied and ``deadline_reached``.
 """
 from __future__ import annotations
 
@@ -51,6 +55,9 @@ __all__ = ["PlannerNode", "PlannerStartError", "main"]
 
 NODE_NAME = "planner"
 NAMESPACE = "flexarm"
+#: default of the parameter default_allowed_planning_time, s: a default PSO of a 1 s motion
+#: (about 5 s on one core; more on a busy machine) runs to its end
+DEFAULT_ALLOWED_PLANNING_TIME = 30.0
 
 
 class PlannerStartError(ConfigurationError, RuntimeError):
@@ -114,6 +121,7 @@ class PlannerNode(Node):
                                           "empty method are planned with 'qc' instead")
                 self.default_method = "qc"
         self.max_concurrent_pso = int(p("max_concurrent_pso").value)
+        self.default_allowed_planning_time = float(p("default_allowed_planning_time").value)
         self._pso_running = 0
         self._lock = threading.Lock()
         self._warm_up()
@@ -130,7 +138,8 @@ class PlannerNode(Node):
             f"{self.planner.exemplars} scored per bpnn plan), default method "
             f"{self.default_method}, "
             f"pso {pso.particles} particles x {pso.iterations} iterations "
-            f"(+{pso.polish_iterations} polish)")
+            f"(+{pso.polish_iterations} polish), default allowed planning time "
+            f"{self.default_allowed_planning_time:g} s")
 
     # ------------------------------------------------------------------ parameters
     def _declare_parameters(self) -> None:
@@ -161,6 +170,9 @@ class PlannerNode(Node):
         d("pso.social", dp.social, _float_desc("PSO social factor c2 (eq. 55)", 0.0, 5.0, True))
         d("pso.polish_iterations", dp.polish_iterations, _int_desc(
             "L-BFGS-B polish iterations after the swarm (0 = plain PSO)", 0, 10000, True))
+        d("default_allowed_planning_time", DEFAULT_ALLOWED_PLANNING_TIME, _float_desc(
+            "allowed planning time [s] of a request whose allowed_planning_time is 0: a search "
+            "stops at it and answers its best so far", 0.001, 3600.0, True))
         d("max_concurrent_pso", 2, _int_desc(
             "PSO searches run at once; more are refused as busy (quick requests stay served)",
             1, 64, True))
@@ -181,13 +193,10 @@ class PlannerNode(Node):
             return []
 
     def _warm_up(self) -> None:
-        """Compile/load the numba kernels before the first request (cache=True makes it quick)."""
+        """Compile/load the numba kernels before the first request (cache=True makes it quick),
+        the PSO's too: the first search would otherwise spend its allowed time there."""
         try:
-            z = [0.0] * self.arm.n
-            g = [0.1] * self.arm.n
-            self.planner.plan(z, g, 1.0, "qc")
-            if self.planner.model is not None:
-                self.planner.plan(z, g, 1.0, "bpnn")
+            self.planner.warm_up()
         except Exception as exc:  # noqa: BLE001 - warm-up is best effort
             self.get_logger().warning(f"warm-up plan failed: {exc}")
 
@@ -206,7 +215,8 @@ class PlannerNode(Node):
             return response
 
     def _plan(self, request, response):
-        req = self.planner.request(**request_to_plan_args(request, self.default_method))
+        req = self.planner.request(**request_to_plan_args(request, self.default_method,
+                                                          self.default_allowed_planning_time))
         is_pso = req.method == "pso"
         if is_pso:
             with self._lock:
@@ -221,10 +231,17 @@ class PlannerNode(Node):
                 with self._lock:
                     self._pso_running -= 1
         kept = f"{result.candidate}, fallback" if result.fallback else str(result.candidate)
-        msg = (f"planned with {result.method} ({kept}) in "
-               f"{result.planning_time * 1e3:.1f} ms: predicted "
-               f"J {result.objective:.6g} (qc {result.objective_qc:.6g}, suppression "
-               f"{100.0 * result.suppression:.1f} %)")
+        if result.negligible_vibration:
+            msg = (f"{result.method} request answered in {result.planning_time * 1e3:.1f} ms: "
+                   f"{result.note}")
+        else:
+            msg = (f"planned with {result.method} ({kept}) in "
+                   f"{result.planning_time * 1e3:.1f} ms: predicted "
+                   f"J {result.objective:.6g} (qc {result.objective_qc:.6g}, suppression "
+                   f"{100.0 * result.suppression:.1f} %)")
+            if result.deadline_reached:
+                msg += (f"; the allowed planning time of {result.allowed_planning_time:g} s cut "
+                        "the search (see warnings)")
         result_to_response(result, response, msg)
         if request.execute:
             traj_msg = trajectory_to_msg(result.trajectory, self.get_clock().now().to_msg())

@@ -9,7 +9,8 @@ from conftest import ros_env, start_node
 from support.ros_helpers import GOAL, cli
 
 KEYS = {"joint_names", "points", "objective", "objective_qc", "method", "planning_time",
-        "warnings", "candidate", "fallback"}
+        "warnings", "candidate", "fallback", "allowed_planning_time", "deadline_reached",
+        "negligible_vibration"}
 
 
 def _plan(*args, timeout=120):
@@ -48,6 +49,8 @@ def test_local_does_not_import_rclpy():
     (["--method", "bpnn", "--model", "none.npz", "--goal", "1.0", "0.5", "-1.0"], 7,
      "model file not found: none.npz"),
     (["--method", "qc", "--arm", "no_arm.yaml", "--goal", "1.0", "0.5", "-1.0"], 7, "no_arm.yaml"),
+    (["--method", "pso", "--goal", "1.0", "0.5", "-1.0", "--allowed-planning-time", "-1"], 3,
+     "allowed_planning_time must be a positive, finite number of seconds, got -1.0"),
 ])
 def test_local_refusal_exits_with_the_status_of_its_class(args, status, message):
     r = _plan("--local", *args)
@@ -55,6 +58,23 @@ def test_local_refusal_exits_with_the_status_of_its_class(args, status, message)
     assert message in r.stderr
     assert r.stdout == ""
     assert "Traceback" not in r.stderr
+
+
+def test_local_allowed_planning_time_cuts_the_search():
+    r = _plan("--local", "--json", "--method", "pso", "--allowed-planning-time", "0.2", "--goal",
+              *map(str, GOAL))
+    assert r.returncode == 0, r.stderr
+    d = json.loads(r.stdout)
+    assert d["allowed_planning_time"] == 0.2 and d["deadline_reached"] is True
+    assert d["planning_time"] <= 0.2 + 0.05 and d["objective"] <= d["objective_qc"]
+    assert any("ended the PSO search" in w for w in d["warnings"])
+
+
+def test_local_negligible_request_says_so():
+    r = _plan("--local", "--method", "bpnn", "--duration", "60", "--goal", *map(str, GOAL))
+    assert r.returncode == 0, r.stderr
+    assert "warning" not in r.stdout
+    assert "the quintic's vibration is negligible" in r.stdout and "no search" in r.stdout
 
 
 def test_exit_statuses_are_distinct_and_documented():

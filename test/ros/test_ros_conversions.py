@@ -134,10 +134,21 @@ def test_request_to_plan_args_defaults():
     assert a["method"] == "pso" and a["seed"] == 7 and a["joint_names"] == NAMES
 
 
+def test_an_allowed_planning_time_of_zero_is_the_nodes_default():
+    assert request_to_plan_args(_request(), "qc", 30.0)["allowed_planning_time"] == 30.0
+    assert request_to_plan_args(_request(), "qc")["allowed_planning_time"] is None
+    a = request_to_plan_args(_request(allowed_planning_time=0.25), "qc", 30.0)
+    assert a["allowed_planning_time"] == 0.25
+
+
 @pytest.mark.parametrize("kw, match", [
     (dict(joint_names=["joint1", "joint2"]), r"joint_names: expected 3 joints \['joint1', "),
     (dict(goal=JointTrajectoryPoint(positions=[1.0, 0.5])), "goal: expected 3 joints, got 2"),
     (dict(duration=math.nan), "duration must be a finite number of seconds, got nan"),
+    (dict(allowed_planning_time=-0.5), "allowed_planning_time must be a positive, finite number "
+                                       "of seconds, got -0.5"),
+    (dict(allowed_planning_time=math.inf), "allowed_planning_time must be a positive, finite "
+                                           "number of seconds, got inf"),
 ])
 def test_converted_requests_are_checked_by_the_core_alone(kw, match):
     args = request_to_plan_args(_request(**kw), "qc")  # converts without complaint
@@ -168,3 +179,16 @@ def test_result_response_dict_matches_core_to_dict():
     assert resp.error_code == PlanTrajectory.Response.SUCCESS and resp.fallback is False
     d = response_to_dict(resp)
     assert d == res.to_dict()
+    assert d["allowed_planning_time"] is None and resp.allowed_planning_time == 0.0
+
+
+def test_the_response_reports_the_allowance_the_cut_and_a_negligible_request():
+    arm = default_arm()
+    cut = Planner(arm).plan([0, 0, 0], [1.0, 0.5, -1.0], 1.0, "pso", allowed_planning_time=0.05)
+    resp = result_to_response(cut, PlanTrajectory.Response(), "ok")
+    assert resp.allowed_planning_time == 0.05 and resp.deadline_reached
+    assert not resp.negligible_vibration and response_to_dict(resp) == cut.to_dict()
+    slow = Planner(arm).plan([0, 0, 0], [1.0, 0.5, -1.0], 60.0, "pso", allowed_planning_time=1.0)
+    resp = result_to_response(slow, PlanTrajectory.Response(), "ok")
+    assert resp.negligible_vibration and not resp.deadline_reached and resp.candidate == "qc"
+    assert response_to_dict(resp) == slow.to_dict()

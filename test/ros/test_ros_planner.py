@@ -92,6 +92,8 @@ BAD = [
     ("zero duration", dict(duration=0.0), "duration must be positive, got 0 s"),
     ("negative duration", dict(duration=-1.0), "duration must be positive, got -1 s"),
     ("unknown method", dict(method="rrt"), "method 'rrt' is unknown; choose one of qc, pso, bpnn"),
+    ("negative allowed planning time", dict(allowed_planning_time=-1.0),
+     "allowed_planning_time must be a positive, finite number of seconds, got -1.0"),
 ]
 
 
@@ -130,6 +132,40 @@ def test_pso_in_flight_does_not_block_quick_requests(planner):
     # the quick ones were answered within ~0.5 s of being sent, not after the search
     assert done["bpnn"][0] < 1.0 + 0.3, done
     assert done["pso"][0] > done["bpnn"][0] + 0.2, done
+
+
+def test_the_service_reports_a_search_cut_by_the_allowed_planning_time(planner):
+    """A pso request (1-2 s of search here) allowed 0.2 s: its best so far, in time, and the
+    response says the deadline cut it."""
+    _, client = planner
+    resp = client.plan(_req(method="pso", seed=3, allowed_planning_time=0.2))
+    assert resp.success and resp.error_code == resp.SUCCESS, resp.message
+    assert resp.deadline_reached and resp.allowed_planning_time == 0.2
+    assert resp.planning_time <= 0.2 + 0.05  # the planner's own clock; overhead as in the core
+    assert any("allowed planning time of 0.2 s ended the PSO search" in w for w in resp.warnings)
+    assert "the allowed planning time of 0.2 s cut the search" in resp.message
+    assert resp.objective <= resp.objective_qc and not resp.negligible_vibration
+
+
+def test_an_allowed_planning_time_of_zero_is_the_nodes_default(planner):
+    from flexarm_planner.ros.planner_node import DEFAULT_ALLOWED_PLANNING_TIME
+
+    _, client = planner
+    resp = client.plan(_req(method="qc"))
+    assert resp.success and resp.allowed_planning_time == DEFAULT_ALLOWED_PLANNING_TIME
+    assert not resp.deadline_reached
+
+
+@pytest.mark.parametrize("method", ["pso", "bpnn"])
+def test_a_60_s_request_is_answered_with_qc_at_once(planner, method):
+    _, client = planner
+    resp = client.plan(_req(method=method, duration=60.0))
+    assert resp.success and resp.error_code == resp.SUCCESS, resp.message
+    assert resp.negligible_vibration and resp.candidate == "qc" and not resp.fallback
+    assert resp.planning_time < 0.010 and list(resp.warnings) == []
+    assert resp.objective == resp.objective_qc
+    assert "the quintic's vibration is negligible" in resp.message
+    assert "no search" in resp.message
 
 
 def test_pso_beyond_max_concurrent_pso_is_answered_busy(planner):
