@@ -63,9 +63,11 @@ def objective_step(duration: float, dt: float, full_resolution_duration: float |
 
     The fast stepper integrates the spring exactly and interpolates only the (smooth,
     motion-long) forcing, so a fixed number of steps per motion keeps the relative accuracy:
-    with 2000 steps per motion (1 ms up to 2 s) J is within 1.1e-4 of its 1 ms value on
-    swarm-like trajectories of 2.5-60 s motions, as close as 1 ms itself is to 0.5 ms at 1 s
-    (test_vibration.py::test_capped_resolution_matches_the_1ms_objective)."""
+    with 2000 steps per motion (1 ms up to 2 s) J is within 1.3e-4 of its 1 ms value on
+    swarm-like trajectories of 2.5-60 s motions, about as close as 1 ms itself is to 0.5 ms
+    at 1 s (1.1e-4), and with 500 (the planner's 4 ms) within 2.1e-3
+    (benchmarks/bench_deadline.py part 5;
+    test_vibration.py::test_capped_resolution_matches_the_1ms_objective)."""
     if full_resolution_duration is None or duration <= full_resolution_duration:
         return dt
     return duration / n_steps(full_resolution_duration, dt)

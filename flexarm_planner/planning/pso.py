@@ -49,7 +49,7 @@ class PsoSettings:
         resolution_duration: motions up to this long (s) are scored at ``dt``; a longer one
             with the step count of one this long (2000 steps per motion at the defaults,
             :func:`~flexarm_planner.physics.vibration.objective_step`), so the swarm costs the
-            same for any duration above it; J is then within 1.1e-4 of its 1 ms value
+            same for any duration above it; J is then within 1.5e-4 of its 1 ms value
             (tested).  None: ``dt`` at every duration (the swarm's cost grows with T).  The
             coupled term of the polish keeps its ``coupled_dt`` at every duration: the coupled
             model's stiff 529 rad/s mode bounds a stable RK4 step to about 5 ms, so the

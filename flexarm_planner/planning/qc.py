@@ -17,13 +17,15 @@ from flexarm_planner.physics.trajectory import (Trajectory, _quintic_kernel, qui
                          via_point_times)
 
 __all__ = ["qc_trajectory", "x0_via_points", "via_point_trajectory", "via_point_coefficients",
-           "request_features", "motion_scale", "NEGLIGIBLE_VIBRATION", "motion_energy", "relative_vibration"]
+           "request_features", "motion_scale", "NEGLIGIBLE_VIBRATION", "motion_energy",
+           "relative_vibration"]
 
 #: J_qc / motion_energy at or below which QC's vibration counts as negligible and a request is
 #: answered with QC at once (no search): about the energy of a spring deflection of
 #: sqrt(2e-6) = 0.14 % of the joint displacement.  On the paper's arm no 1 s rest-to-rest
-#: motion comes close (smallest ratio 4e-6 over 200 random goals, median 1e-2) and most of
-#: 10 s and longer do (median 9e-8 at 10 s, 7e-11 at 60 s); docs/planning.md.
+#: motion comes close (over 200 random goals: smallest ratio 8.4e-5, median 1.5e-2), a third
+#: of 5 s motions and every one of 10 s and longer do (largest 5.4e-7 at 10 s)
+#: (benchmarks/bench_deadline.py part 6; docs/planning.md).
 NEGLIGIBLE_VIBRATION = 1e-6
 
 

@@ -244,7 +244,8 @@ def _swarm_like(arm, T, rng, count=8):
 @pytest.mark.parametrize("T", [2.5, 10.0, 60.0])
 def test_capped_resolution_matches_the_1ms_objective(arm, T):
     """2000 steps per motion (the PSO's default resolution_duration of 2 s): J within 2e-4 of
-    J at 1 ms (measured: 1.1e-4 at most), on QC and on swarm-like trajectories."""
+    J at 1 ms (measured: 1.3e-4 at most, bench_deadline.py part 5), on QC and on swarm-like
+    trajectories."""
     rng = np.random.default_rng(int(T * 10))
     for _ in range(3):
         times, coeffs = _swarm_like(arm, T, rng)
