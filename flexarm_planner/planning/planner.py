@@ -316,20 +316,31 @@ class Planner:
         return J, excursion == 0.0, knots, coeffs
 
     def warm_up(self, methods: Sequence[str] = ("qc", "pso", "bpnn")) -> None:
-        """Load (or compile) the kernels that plans of ``methods`` use: a tiny plan of each
-        (a tiny PSO search for ``pso`` and ``bpnn``'s fallback; ``bpnn`` only with a model),
-        so that the first real request, and its allowed planning time, does not pay for it
-        (loading takes about a second in a fresh process)."""
+        """Load (or compile) the kernels that plans of ``methods`` use, so that the first real
+        request, and its allowed planning time, does not pay for it (loading takes about a
+        second in a fresh process): the same paths planned once each by a copy of this planner
+        with a tiny search (2 particles, 1 iteration, 1 polish step), with and without an
+        allowance, a negligible request, and ``bpnn`` in and outside the model's domain.  (A
+        kernel is loaded per argument type: the request's arrays are read-only, so planning
+        through :meth:`plan` is what warms them.)"""
+        tiny = Planner(self.arm, model=self.model,
+                       pso=dataclasses.replace(self.pso, particles=2, iterations=1,
+                                               polish_iterations=1),
+                       fallback_pso=dataclasses.replace(self.fallback_pso, particles=2,
+                                                        iterations=1, polish_iterations=1),
+                       dt=self.dt, exemplars=self.exemplars,
+                       resolution_duration=self.resolution_duration,
+                       negligible_vibration=self.negligible_vibration)
         z = np.zeros(self.arm.n)
         g = np.full(self.arm.n, 0.1)
-        self.plan(z, g, 1.0, "qc")
-        if "pso" in methods or "bpnn" in methods:
-            pso_search(self.arm, np.zeros((self.arm.n, 3)), np.stack([g, 0 * g, 0 * g], axis=-1),
-                       1.0, dataclasses.replace(self.pso, particles=2, iterations=1,
-                                                polish_iterations=1),
-                       deadline=time.perf_counter() + 60.0)
-        if "bpnn" in methods and self.model is not None:
-            self.plan(z, g, 1.0, "bpnn")
+        tiny.plan(z, g, 1.0, "qc")
+        searched = [m for m in methods if m == "pso" or (m == "bpnn" and self.model is not None)]
+        for m in searched:
+            for allowed in (None, 60.0):
+                tiny.plan(z, g, 1.0, m, allowed_planning_time=allowed)
+            tiny.plan(z, z, 1.0, m)  # negligible: QC at once
+        if "bpnn" in searched:  # outside the domain of any model trained from rest at zero
+            tiny.plan(g, -g, 1.0, "bpnn", allowed_planning_time=60.0)
 
     def _dt(self, req: PlanRequest) -> float:
         """The step at which this planner scores ``req``'s trajectories."""

@@ -178,3 +178,35 @@ def test_the_planners_objective_of_a_long_motion_matches_the_1ms_objective(T):
     assert res.objective == pytest.approx(J_1ms, rel=3e-3)
     assert Planner(ARM, resolution_duration=None).plan(ZERO, GOAL, T, "qc").objective \
         == pytest.approx(J_1ms, rel=3e-3)
+
+
+# ---------------------------------------------------------------------------- warm-up
+
+def _loaded_kernels() -> dict:
+    """name -> number of compiled (or cache-loaded) signatures of every numba kernel."""
+    from numba.core.registry import CPUDispatcher
+
+    from flexarm_planner.physics import coupled, dynamics, trajectory, vibration
+    from flexarm_planner.planning import pso, qc
+
+    out = {}
+    for module in (coupled, dynamics, trajectory, vibration, planner_module, pso, qc):
+        for name, obj in vars(module).items():
+            if isinstance(obj, CPUDispatcher):
+                out[f"{obj.py_func.__module__}.{name}"] = len(obj.overloads)
+    return out
+
+
+def test_after_warm_up_no_plan_loads_a_kernel():
+    """The first request's allowed planning time is spent planning, not loading kernels (a
+    read-only request array is a signature of its own: the warm-up plans through plan())."""
+    p = Planner(ARM, model=default_model_path())
+    p.warm_up()
+    before = _loaded_kernels()
+    p.plan(ZERO, GOAL, 1.0, "pso", allowed_planning_time=0.05)
+    p.plan(ZERO, GOAL, 1.0, "pso", seed=1, allowed_planning_time=0.05)
+    p.plan(ZERO, GOAL, 1.0, "bpnn", allowed_planning_time=0.05)
+    p.plan([0.3, -0.2, 0.1], GOAL, 1.2, "bpnn", allowed_planning_time=0.05)
+    p.plan(ZERO, GOAL, 60.0, "pso")
+    p.plan(ZERO, GOAL, 1.0, "qc")
+    assert _loaded_kernels() == before

@@ -251,3 +251,27 @@ def test_bpnn_exemplars_parameter_reaches_the_planner(tiny_model):
         assert resp.success and resp.candidate == str(expected.candidate)
         assert not resp.candidate.startswith("exemplar")
         assert resp.objective == expected.objective
+
+
+def test_default_allowed_planning_time_parameter_applies_to_requests_with_zero():
+    """flexarm planner --default-allowed-planning-time 0.15 (the parameter of
+    config/planner.yaml): a pso request with allowed_planning_time 0 is cut at 0.15 s."""
+    with _planner_in("/flexarm_allowed", "--model", "none", "--pso-polish", "0",
+                     "--default-allowed-planning-time", "0.15") as (node, client):
+        assert "default allowed planning time 0.15 s" in node.output
+        resp = client.plan(_req(method="pso"))
+        assert resp.success and resp.allowed_planning_time == 0.15 and resp.deadline_reached
+        assert resp.planning_time <= 0.15 + 0.05
+        own = client.plan(_req(method="pso", allowed_planning_time=0.1))
+        assert own.success and own.allowed_planning_time == 0.1
+
+
+def test_the_shipped_config_declares_default_allowed_planning_time():
+    import yaml
+
+    from flexarm_planner.resources import share_file
+    from flexarm_planner.ros.planner_node import DEFAULT_ALLOWED_PLANNING_TIME
+
+    config = share_file("config/planner.yaml")
+    params = yaml.safe_load(config.read_text())["/**"]["ros__parameters"]
+    assert params["default_allowed_planning_time"] == DEFAULT_ALLOWED_PLANNING_TIME
