@@ -186,11 +186,11 @@ def _loaded_kernels() -> dict:
     """name -> number of compiled (or cache-loaded) signatures of every numba kernel."""
     from numba.core.registry import CPUDispatcher
 
-    from flexarm_planner.physics import coupled, dynamics, trajectory, vibration
+    from flexarm_planner.physics import coupled, dynamics, kernels, trajectory, vibration
     from flexarm_planner.planning import pso, qc
 
     out = {}
-    for module in (coupled, dynamics, trajectory, vibration, planner_module, pso, qc):
+    for module in (coupled, dynamics, kernels, trajectory, vibration, planner_module, pso, qc):
         for name, obj in vars(module).items():
             if isinstance(obj, CPUDispatcher):
                 out[f"{obj.py_func.__module__}.{name}"] = len(obj.overloads)
