@@ -53,10 +53,9 @@ def motion_energy(stiffness: np.ndarray, start: np.ndarray, goal: np.ndarray,
     (X0 (N, n, 3), eq. 51-52) and at the goal; ``stiffness`` k (n,) N m/rad, states (n, 3).
     0 for a request that does not move the arm's positions."""
     theta0 = np.asarray(start, float)[:, 0]
-    positions = np.concatenate([np.asarray(x0, float)[:, :, 0],
-                                np.asarray(goal, float)[None, :, 0]])
-    excursion = np.max(np.abs(positions - theta0), axis=0)
-    return float(0.5 * np.sum(np.asarray(stiffness, float) * excursion**2))
+    excursion = np.maximum(np.abs(np.asarray(goal, float)[:, 0] - theta0),
+                           np.abs(np.asarray(x0, float)[:, :, 0] - theta0).max(axis=0))
+    return 0.5 * float(np.dot(np.asarray(stiffness, float), excursion * excursion))
 
 
 def relative_vibration(objective_qc: float, energy: float) -> float:
