@@ -42,6 +42,7 @@ import numpy as np
 
 from flexarm_planner.errors import NoModelError
 from flexarm_planner.physics.arm import ArmParameters
+from flexarm_planner.physics.cost import suppression
 from flexarm_planner.physics.kernels import score_kernel
 from flexarm_planner.physics.trajectory import Trajectory, limit_check_times, via_point_times
 from flexarm_planner.physics.vibration import n_steps, objective_step
@@ -168,7 +169,8 @@ class PlanResult:
 
     @property
     def suppression(self) -> float:
-        return 1.0 - self.objective / self.objective_qc if self.objective_qc > 0 else 0.0
+        """1 - J / J_qc (:func:`flexarm_planner.physics.cost.suppression`; NaN without motion)."""
+        return suppression(self.objective, self.objective_qc)
 
     def to_dict(self) -> dict:
         """The trajectory JSON plus objective, objective_qc, method, planning_time, warnings,
@@ -230,19 +232,21 @@ class Planner:
         exemplars: ``bpnn`` requests inside the domain also score the corrections of this
             many nearest database requests stored in the model (0: the network alone; a
             model without exemplars: the network alone).
-        dt: step of the objective that scores QC and the candidates, s.  The stepper is
-            exact for the linearised spring and second order in the torque; at the default
-            4 ms, J is within 0.3 % (median 0.07 %) of its 0.1 ms value on 100 random goals,
-            and the line search picks the same candidate as at 0.1 ms on every one of them,
-            at a quarter of the 1 ms cost: the scoring is most of an online ``bpnn`` plan.
-            The returned ``objective`` is this J.
+        dt: step of the objective (eq. 53, paper's model) that scores QC and the
+            candidates, s; the returned ``objective`` is this J (default 4 ms: its accuracy
+            against 0.1 ms and its cost are in docs/planning.md).
         resolution_duration: motions longer than this (s) are scored with the step count of
             one this long (500 steps per motion at 4 ms and 2 s,
             :func:`~flexarm_planner.physics.vibration.objective_step`), so that scoring costs
             the same for every longer motion (J within 3e-3 of its 1 ms value up to 60 s,
             tested); None: ``dt`` at every duration.  Plans of motions up to 2 s are unchanged.
         negligible_vibration: J_qc / motion_energy at or below which a ``pso`` or ``bpnn``
-            request is answered with QC at once (:data:`~flexarm_planner.planning.qc.NEGLIGIBLE_VIBRATION`).
+            request is answered with QC at once
+            (:data:`~flexarm_planner.planning.qc.NEGLIGIBLE_VIBRATION`).
+
+    Raises ValueError for ``exemplars`` < 0, ``resolution_duration`` <= 0 or
+    ``negligible_vibration`` < 0, and ModelFileError for a model that cannot be used
+    (missing, corrupt, or for another arm).
     """
 
     def __init__(self, arm: ArmParameters, model: BpnnModel | str | Path | None = None,
