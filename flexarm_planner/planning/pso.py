@@ -409,7 +409,7 @@ def _polish(cost: Callable[[np.ndarray], np.ndarray], x: np.ndarray, fx: float, 
     The forward-difference gradient costs one batched call of D + 1 trajectories.  Returns
     the best point probed, its cost, the trajectories evaluated and whether the minimiser
     ran to its end (False: ``cost`` raised _DeadlineReached; the best so far is returned)."""
-    from scipy.optimize import minimize
+    from scipy.optimize import minimize  # the polish only: online planning never loads it
 
     width = hi - lo
     D = x.size
