@@ -16,7 +16,16 @@ from flexarm_planner.physics.kernels import x0_kernel
 from flexarm_planner.physics.trajectory import Trajectory, quintic_coefficients, via_point_times
 
 __all__ = ["qc_trajectory", "x0_via_points", "via_point_trajectory", "via_point_coefficients",
-           "request_features", "motion_scale"]
+           "request_features", "motion_scale", "NEGLIGIBLE_VIBRATION", "motion_energy",
+           "relative_vibration"]
+
+#: J_qc / motion_energy at or below which QC's vibration counts as negligible and a request is
+#: answered with QC at once (no search): about the energy of a spring deflection of
+#: sqrt(2e-6) = 0.14 % of the joint displacement.  On the paper's arm no 1 s rest-to-rest
+#: motion comes close (over 200 random goals: smallest ratio 8.4e-5, median 1.5e-2), a third
+#: of 5 s motions and every one of 10 s and longer do (largest 5.4e-7 at 10 s)
+#: (benchmarks/bench_deadline.py part 6; docs/planning.md).
+NEGLIGIBLE_VIBRATION = 1e-6
 
 
 def qc_trajectory(start: np.ndarray, goal: np.ndarray, duration: float,
@@ -35,6 +44,26 @@ def x0_via_points(start: np.ndarray, goal: np.ndarray, duration: float,
     out = np.empty((int(n_via),) + start.shape)
     x0_kernel(start, np.ascontiguousarray(goal, dtype=float), float(duration), out)
     return out
+
+
+def motion_energy(stiffness: np.ndarray, start: np.ndarray, goal: np.ndarray,
+                  x0: np.ndarray) -> float:
+    """The spring energy of a deflection as large as the motion, J: 1/2 sum_i k_i s_i^2 with
+    s_i the largest excursion of joint i's QC position from its start, at the via times
+    (X0 (N, n, 3), eq. 51-52) and at the goal; ``stiffness`` k (n,) N m/rad, states (n, 3).
+    0 for a request that does not move the arm's positions."""
+    theta0 = np.asarray(start, float)[:, 0]
+    excursion = np.maximum(np.abs(np.asarray(goal, float)[:, 0] - theta0),
+                           np.abs(np.asarray(x0, float)[:, :, 0] - theta0).max(axis=0))
+    return 0.5 * float(np.dot(np.asarray(stiffness, float), excursion * excursion))
+
+
+def relative_vibration(objective_qc: float, energy: float) -> float:
+    """J_qc / motion_energy: 0 when QC does not vibrate at all (J_qc = 0), inf when it
+    vibrates without moving (energy 0, e.g. a start velocity brought back to the start)."""
+    if objective_qc <= 0.0:
+        return 0.0
+    return objective_qc / energy if energy > 0.0 else float("inf")
 
 
 def _knots(start, goal, via_points) -> np.ndarray:
