@@ -9,7 +9,7 @@ import time
 import numpy as np
 import pytest
 
-from conftest import start_node
+from conftest import RUN_NAMESPACE, start_node
 from support.ros_helpers import GOAL, cli
 
 pytestmark = pytest.mark.ros
@@ -19,11 +19,12 @@ STATUS_SUCCEEDED, STATUS_CANCELED, STATUS_ABORTED = 4, 5, 6
 
 @pytest.fixture(scope="module")
 def system():
-    sim = start_node(*cli("sim", "--rate", "50", "--settle-time", "0.3"),
+    sim = start_node(*cli("sim", "--rate", "50", "--settle-time", "0.3", "--ros-args", "-r",
+                          f"__ns:={RUN_NAMESPACE}"),
                      ready="simulator ready", timeout=60)
     from flexarm_planner.ros.client import SystemClient
 
-    client = SystemClient(name="test_action_client")
+    client = SystemClient(namespace=RUN_NAMESPACE, name="test_action_client")
     client.wait_for_system(30, planner=False)
     yield sim, client
     client.close()
@@ -135,7 +136,7 @@ def _record_commanded(client):
             got.append((msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec,
                         np.array(msg.velocity)))
 
-    sub = client.node.create_subscription(JointState, "/flexarm/commanded_joint_states", on, 200)
+    sub = client.node.create_subscription(JointState, f"{RUN_NAMESPACE}/commanded_joint_states", on, 200)
     return got, sub
 
 

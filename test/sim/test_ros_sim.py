@@ -106,7 +106,7 @@ def test_planner_execute_runs_the_plan_through_the_action(system):
     n = len(client.summaries)
     resp = client.plan(plan_request(GOAL, method="bpnn", execute=True))
     assert resp.success and resp.error_code == resp.SUCCESS, resp.message
-    assert "executing on /flexarm/follow_joint_trajectory (goal accepted)" in resp.message
+    assert f"executing on {RUN_NAMESPACE}/follow_joint_trajectory (goal accepted)" in resp.message
     summary = client.wait_summary(n, 30)
     assert summary.duration == pytest.approx(1.0) and summary.objective > 0
     line = planner.wait_for_line("execution finished: SUCCESSFUL", timeout=10)
