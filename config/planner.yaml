@@ -14,4 +14,6 @@
       social: 1.49618
       polish_iterations: 100
     max_concurrent_pso: 2     # more simultaneous PSO requests are refused as "busy"
+    service_depth: 1000       # KEEP_LAST depth of the service (ROS default 10 loses responses
+                              # under concurrency: docs/robustness.md)
     executor_threads: 6

@@ -5,8 +5,13 @@
 
 ``--json`` prints one JSON object, PlanResult.to_dict() (trajectory joint_names/points plus
 objective, objective_qc, method, planning_time, warnings, candidate), the same keys both ways.
-Exit codes: 0 planned; 1 refused request (message on stderr), no planner, bad arm/model file;
-2 usage errors.
+Exit codes: 0 planned; 1 refused request (message on stderr), no planner, no response after
+the retries, bad arm/model file; 2 usage errors.
+
+Via the service, a request without a response within ``--response-timeout`` (default 10 s for
+qc/bpnn, 600 s for pso) is sent again up to ``--retries`` times (default 2; planning is
+idempotent), with one line on stderr per retry.  An ``--execute`` request is not retried unless
+``--retries`` is given: its plan may already be running on the simulator.
 """
 from __future__ import annotations
 
@@ -15,6 +20,7 @@ import json
 import os
 import sys
 import time
+from typing import Optional
 
 SERVICE = "/flexarm/plan_trajectory"
 
@@ -40,6 +46,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--service", default=SERVICE, help=f"service name (default {SERVICE})")
     parser.add_argument("--timeout", type=float, default=10.0, metavar="S",
                         help="seconds to wait for the planner service (default 10)")
+    parser.add_argument("--response-timeout", type=float, metavar="S",
+                        help="seconds one attempt waits for the response (default 10; pso 600)")
+    parser.add_argument("--retries", type=int, metavar="N",
+                        help="times a request without a response is sent again (default 2; "
+                             "0 with --execute)")
 
 
 def _fail(msg: str, code: int = 1) -> int:
@@ -69,31 +80,47 @@ class ServiceError(Exception):
 
 
 def call_service(request, service: str = SERVICE, timeout: float = 10.0,
-                 response_timeout: float = 600.0):
-    """Call PlanTrajectory once from a short-lived node; return the response."""
+                 response_timeout: Optional[float] = None, retries: Optional[int] = None):
+    """Call PlanTrajectory from a short-lived node; return the response.
+
+    Waits ``timeout`` s for the service; each attempt waits ``response_timeout`` s (default
+    attempt_timeout_for(method, 600)); an unanswered request is sent again up to ``retries``
+    times (default ros.client.DEFAULT_RETRIES), each retry reported on stderr.
+    Raises ServiceError."""
     import rclpy
     from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
 
     from flexarm_interfaces.srv import PlanTrajectory
+    from flexarm_planner.ros.client import DEFAULT_RETRIES, attempt_timeout_for, call_with_retries
+    from flexarm_planner.ros.qos import service_qos
 
+    if retries is None:
+        retries = DEFAULT_RETRIES
+    if response_timeout is None:
+        response_timeout = attempt_timeout_for(request.method, 600.0)
     ctx = Context()
     rclpy.init(context=ctx)
     node = None
     try:
         node = rclpy.create_node(f"flexarm_plan_{os.getpid()}", context=ctx)
-        cli = node.create_client(PlanTrajectory, service)
+        cli = node.create_client(PlanTrajectory, service, qos_profile=service_qos())
         if not cli.wait_for_service(timeout_sec=timeout):
             raise ServiceError(f"no planner serves {service} (waited {timeout:g} s); start one "
                                "with `flexarm planner` or `flexarm up`, or plan with --local")
-        fut = cli.call_async(request)
-        from rclpy.executors import SingleThreadedExecutor
-
         ex = SingleThreadedExecutor(context=ctx)
         ex.add_node(node)
-        ex.spin_until_future_complete(fut, timeout_sec=response_timeout)
-        if not fut.done():
-            raise ServiceError(f"no response from {service} within {response_timeout:g} s")
-        return fut.result()
+
+        def wait(fut, seconds):
+            ex.spin_until_future_complete(fut, timeout_sec=seconds)
+            return fut.done()
+
+        try:
+            return call_with_retries(cli, request, wait, response_timeout, retries,
+                                     lambda line: print(f"flexarm plan: {line}", file=sys.stderr,
+                                                        flush=True))
+        except TimeoutError as exc:
+            raise ServiceError(str(exc)) from None
     finally:
         if node is not None:
             node.destroy_node()
@@ -115,7 +142,10 @@ def _plan_service(args: argparse.Namespace) -> dict:
         raise ServiceError(f"--seed must be in [0, 2^32), got {args.seed}")
     req.seed = int(args.seed)
     req.execute = bool(args.execute)
-    resp = call_service(req, args.service, args.timeout)
+    retries = args.retries if args.retries is not None else (0 if args.execute else None)
+    if retries is not None and retries < 0:
+        raise ServiceError(f"--retries must be >= 0, got {retries}")
+    resp = call_service(req, args.service, args.timeout, args.response_timeout, retries)
     if not resp.success:
         raise _Refused(resp.message)
     d = response_to_dict(resp)

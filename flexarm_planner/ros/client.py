@@ -2,12 +2,17 @@
 the benchmark: plan, execute, reset the simulator, wait for motion summaries, record vibration.
 
 The client node spins in a background thread with its own rclpy Context.
+
+Lost responses: planning is idempotent, so a PlanTrajectory request that gets no response within
+its attempt timeout is sent again, a bounded number of times (:func:`call_with_retries`), and
+each retry is logged.  All clients use the service QoS of :mod:`flexarm_planner.ros.qos`
+(KEEP_LAST 1000, not the default 10, which loses responses under concurrency).
 """
 from __future__ import annotations
 
 import threading
 import time
-from typing import Optional
+from typing import Callable, Optional
 
 import rclpy
 from rclpy.context import Context
@@ -18,7 +23,47 @@ from flexarm_interfaces.srv import PlanTrajectory
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-__all__ = ["SystemClient", "plan_request"]
+from flexarm_planner.ros.qos import service_qos
+
+__all__ = ["SystemClient", "plan_request", "call_with_retries", "attempt_timeout_for",
+           "DEFAULT_RETRIES", "QUICK_ATTEMPT_TIMEOUT"]
+
+#: Retries of a PlanTrajectory request that timed out (so at most 1 + DEFAULT_RETRIES attempts).
+DEFAULT_RETRIES = 2
+#: Attempt timeout [s] of quick requests (qc, bpnn, empty method): they plan in milliseconds,
+#: so no response within this time means a lost request or response, or a planner that is down.
+QUICK_ATTEMPT_TIMEOUT = 10.0
+
+
+def attempt_timeout_for(method: str, total: float) -> float:
+    """Seconds one attempt waits: ``total`` for pso (a search may take minutes), else
+    min(total, QUICK_ATTEMPT_TIMEOUT)."""
+    if method.strip() == "pso":
+        return float(total)
+    return min(float(total), QUICK_ATTEMPT_TIMEOUT)
+
+
+def call_with_retries(client, request, wait: Callable[[object, float], bool],
+                      attempt_timeout: float, retries: int = DEFAULT_RETRIES,
+                      log: Optional[Callable[[str], None]] = None):
+    """Send ``request`` on ``client`` (an rclpy Client); return the response.
+
+    ``wait(future, seconds) -> bool`` waits for the future (spinning, or on an event set by a
+    spinning thread).  A request without a response within ``attempt_timeout`` is withdrawn
+    (``remove_pending_request``: a late answer is then dropped) and sent again, at most
+    ``retries`` times; ``log`` gets one line per retry.  Only for idempotent requests.
+    Raises TimeoutError after the last attempt."""
+    attempts = int(retries) + 1
+    for attempt in range(1, attempts + 1):
+        fut = client.call_async(request)
+        if wait(fut, attempt_timeout) and fut.done():
+            return fut.result()
+        client.remove_pending_request(fut)
+        if attempt < attempts and log is not None:
+            log(f"no response from {client.srv_name} within {attempt_timeout:g} s (attempt "
+                f"{attempt} of {attempts}); sending the request again (planning is idempotent)")
+    raise TimeoutError(f"no response from {client.srv_name} within {attempt_timeout:g} s "
+                       f"({attempts} attempt{'s' if attempts > 1 else ''})")
 
 
 def plan_request(goal, start=None, duration=1.0, method="", seed=0, execute=False,
@@ -36,12 +81,19 @@ def plan_request(goal, start=None, duration=1.0, method="", seed=0, execute=Fals
 
 
 class SystemClient:
-    def __init__(self, namespace: str = "/flexarm", name: str = "flexarm_client"):
+    """Client of the planner and the simulator.  ``retries``: how often a planning request
+    without a response is sent again (each retry logged as a warning of the client node)."""
+
+    def __init__(self, namespace: str = "/flexarm", name: str = "flexarm_client",
+                 retries: int = DEFAULT_RETRIES):
         self.ctx = Context()
         rclpy.init(context=self.ctx)
         self.node = rclpy.create_node(name, context=self.ctx)
+        self.retries = int(retries)
+        self.retried = 0  # retries made so far (for tests and benchmarks)
         ns = namespace.rstrip("/")
-        self.plan_client = self.node.create_client(PlanTrajectory, f"{ns}/plan_trajectory")
+        self.plan_client = self.node.create_client(PlanTrajectory, f"{ns}/plan_trajectory",
+                                                   qos_profile=service_qos())
         self.reset_client = self.node.create_client(Trigger, f"{ns}/reset")
         self._cond = threading.Condition()
         self.summaries: list[MotionSummary] = []
@@ -92,17 +144,27 @@ class SystemClient:
                                            max(0.1, deadline - time.monotonic())):
                     raise TimeoutError("the simulator publishes no joint_states")
 
-    def _call(self, client, request, timeout: float):
+    @staticmethod
+    def _wait(fut, timeout: float) -> bool:
         ev = threading.Event()
-        fut = client.call_async(request)
         fut.add_done_callback(lambda _f: ev.set())
-        if not ev.wait(timeout):
-            client.remove_pending_request(fut)
-            raise TimeoutError(f"no response from {client.srv_name} within {timeout:g} s")
-        return fut.result()
+        return ev.wait(timeout)
 
-    def plan(self, request, timeout: float = 300.0):
-        return self._call(self.plan_client, request, timeout)
+    def _call(self, client, request, timeout: float):
+        return call_with_retries(client, request, self._wait, timeout, retries=0)
+
+    def _log_retry(self, line: str) -> None:
+        self.retried += 1
+        self.node.get_logger().warning(line)
+
+    def plan(self, request, timeout: float = 300.0, retries: Optional[int] = None):
+        """The PlanTrajectory response.  Each attempt waits attempt_timeout_for(method,
+        timeout); a request without a response is sent again up to ``retries`` times (default
+        self.retries).  Raises TimeoutError when no attempt got a response."""
+        return call_with_retries(self.plan_client, request, self._wait,
+                                 attempt_timeout_for(request.method, timeout),
+                                 self.retries if retries is None else int(retries),
+                                 self._log_retry)
 
     def reset(self, timeout: float = 10.0):
         return self._call(self.reset_client, Trigger.Request(), timeout)
@@ -116,15 +178,27 @@ class SystemClient:
 
     def execute_and_measure(self, request, settle_timeout: float = 30.0):
         """Reset the simulator, plan with execute=True, wait for the motion's summary.
-        Returns (response, summary, vibration messages recorded during the motion)."""
-        self.reset()
-        time.sleep(0.05)
-        with self._cond:
-            n = len(self.summaries)
-            self.vibration = []
+        Returns (response, summary, vibration messages recorded during the motion).
+
+        A lost response is retried (self.retries times) from a fresh reset: the reset drops
+        the motion the lost attempt may have started, so the summary is the retried one's."""
         request.execute = True
-        self.record_vibration = True
-        resp = self.plan(request)
+        for attempt in range(self.retries + 1):
+            self.reset()
+            time.sleep(0.05)
+            with self._cond:
+                n = len(self.summaries)
+                self.vibration = []
+            self.record_vibration = True
+            try:
+                resp = self.plan(request, retries=0)
+                break
+            except TimeoutError as exc:
+                self.record_vibration = False
+                if attempt == self.retries:
+                    raise
+                self._log_retry(f"{exc} (attempt {attempt + 1} of {self.retries + 1}); resetting "
+                                "the simulator and sending the request again")
         with self._cond:  # the motion starts when the plan is published, just before this reply
             self.vibration = self.vibration[-1:]
         if not resp.success:

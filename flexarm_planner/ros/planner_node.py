@@ -13,6 +13,10 @@ Concurrency: the service sits in a ReentrantCallbackGroup served by a MultiThrea
 so a long ``pso`` request never blocks quick ``qc``/``bpnn`` requests from other clients. At
 most ``max_concurrent_pso`` PSO searches run at once; a PSO request beyond that is refused at
 once (success = false, "busy") so that executor threads stay free for quick requests.
+
+QoS: the service uses :func:`flexarm_planner.ros.qos.service_qos` with depth ``service_depth``
+(default 1000) instead of the default services profile (KEEP_LAST 10), which loses responses
+when many clients call at once (see flexarm_planner/ros/qos.py and docs/robustness.md).
 """
 from __future__ import annotations
 
@@ -39,6 +43,7 @@ from flexarm_planner.planning.pso import PsoSettings
 from flexarm_planner.resources import default_arm_file, default_model_path
 from flexarm_planner.ros.conversions import request_to_plan_args, result_to_response, trajectory_to_msg
 from flexarm_planner.ros.params import load_arm_parameter
+from flexarm_planner.ros.qos import SERVICE_DEPTH, service_qos
 
 __all__ = ["PlannerNode", "PlannerStartError", "main"]
 
@@ -113,7 +118,9 @@ class PlannerNode(Node):
 
         self._group = ReentrantCallbackGroup()
         self.trajectory_pub = self.create_publisher(JointTrajectory, "joint_trajectory", 10)
+        self.service_depth = int(p("service_depth").value)
         self.service = self.create_service(PlanTrajectory, "plan_trajectory", self._on_plan,
+                                           qos_profile=service_qos(self.service_depth),
                                            callback_group=self._group)
         self.get_logger().info(
             f"planner ready: service {self.resolve_service_name('plan_trajectory')}, arm {self.arm.fingerprint()} "
@@ -123,7 +130,7 @@ class PlannerNode(Node):
             f"{self.planner.exemplars} scored per bpnn plan), default method "
             f"{self.default_method}, "
             f"pso {pso.particles} particles x {pso.iterations} iterations "
-            f"(+{pso.polish_iterations} polish)")
+            f"(+{pso.polish_iterations} polish), service history depth {self.service_depth}")
 
     # ------------------------------------------------------------------ parameters
     def _declare_parameters(self) -> None:
@@ -157,6 +164,9 @@ class PlannerNode(Node):
         d("max_concurrent_pso", 2, _int_desc(
             "PSO searches run at once; more are refused as busy (quick requests stay served)",
             1, 64, True))
+        d("service_depth", SERVICE_DEPTH, _int_desc(
+            "history depth (KEEP_LAST) of the service's request reader and response writer; "
+            "the ROS default 10 loses responses when many clients call at once", 1, 100000, True))
         d("executor_threads", 6, _int_desc(
             "threads of the MultiThreadedExecutor (used by main())", 2, 64, True))
         if self.get_parameter("default_method").value not in METHODS:
