@@ -7,6 +7,13 @@ Subscribes ``joint_trajectory`` (trajectory_msgs/JointTrajectory): like a
 joint_trajectory_controller, a new trajectory replaces the running one at once (its
 time_from_start counts from its arrival; a first point after 0 is reached from the current
 commanded state); joints may come in any order but must be the arm's joints.
+A bad trajectory is ignored with one error log and the running motion goes on: non-finite
+values, time_from_start not strictly increasing or negative, missing, unknown or repeated
+joint names, fewer than 2 points, more than ``max_trajectory_points`` points (counted in the
+serialized message, before it is deserialized), a duration over MAX_TRAJECTORY_DURATION,
+positions outside the joint limits or speeds/accelerations over the bounds of
+:mod:`flexarm_planner.physics.bounds` (checked at the knots and at 8 points inside each
+segment).
 Publishes at ``publish_rate``: ``joint_states`` (actual link angles phi and rates),
 ``commanded_joint_states`` (theta, omega), ``vibration`` (flexarm_interfaces/VibrationState),
 ``markers`` (visualization_msgs/MarkerArray: commanded and actual arm as LINE_STRIPs); after
@@ -19,6 +26,8 @@ sampled every ``sample_period`` (1 ms) from the start of the motion to its end +
 """
 from __future__ import annotations
 
+import gc
+import struct
 import time
 from typing import Optional
 
@@ -26,10 +35,12 @@ import numpy as np
 import rclpy
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Point
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, ParameterType
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                ParameterType)
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from std_msgs.msg import ColorRGBA
@@ -38,18 +49,73 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from flexarm_interfaces.msg import MotionSummary, VibrationState
 from flexarm_planner.physics.arm import ArmParameterError
+from flexarm_planner.physics.bounds import MAX_TRAJECTORY_DURATION, state_bound_violation
 from flexarm_planner.physics.dynamics import forward_kinematics
 from flexarm_planner.resources import default_arm_file
 from flexarm_planner.ros.params import load_arm_parameter
 from flexarm_planner.ros.conversions import trajectory_from_msg
-from flexarm_planner.physics.trajectory import Trajectory
+from flexarm_planner.physics.trajectory import Trajectory, sample_states
 from flexarm_planner.physics.vibration import VibrationResponse, residual_energy
 from flexarm_sim.simulator import CoupledSimulator
 
-__all__ = ["SimulatorNode", "SimulatorStartError", "MotionRecorder", "main"]
+__all__ = ["SimulatorNode", "SimulatorStartError", "MotionRecorder", "main",
+           "serialized_point_count", "check_trajectory"]
 
 NODE_NAME = "sim"
 NAMESPACE = "flexarm"
+#: interior samples per segment at which positions, speeds and accelerations are checked
+CHECK_SAMPLES = 8
+#: slack on the joint limits [rad] for the interior samples (a quintic through knots on
+#: the limit may pass it by rounding)
+LIMIT_TOLERANCE = 1e-6
+
+
+def serialized_point_count(data: bytes) -> Optional[int]:
+    """The number of points of a CDR-serialized trajectory_msgs/JointTrajectory, read from
+    its header without deserializing it (None if the bytes do not parse that far)."""
+    try:
+        little = data[1] == 1  # encapsulation: 0x0001 CDR_LE, 0x0000 CDR_BE
+        fmt = "<I" if little else ">I"
+        off = 4 + 8  # encapsulation header, header.stamp (sec, nanosec)
+
+        def align(o):  # 4-byte alignment, relative to the payload after the encapsulation
+            return 4 + ((o - 4 + 3) & ~3)
+
+        (ln,) = struct.unpack_from(fmt, data, off)  # header.frame_id
+        off = align(off + 4 + ln)
+        (count,) = struct.unpack_from(fmt, data, off)  # joint_names
+        off += 4
+        for _ in range(count):
+            (ln,) = struct.unpack_from(fmt, data, off)
+            off = align(off + 4 + ln)
+        (points,) = struct.unpack_from(fmt, data, off)
+        return int(points)
+    except (struct.error, IndexError):
+        return None
+
+
+def check_trajectory(traj: Trajectory, lower: np.ndarray, upper: np.ndarray) -> Optional[str]:
+    """Why the simulator refuses ``traj`` (duration, joint limits, speed and acceleration
+    bounds at the knots and at CHECK_SAMPLES points inside each segment), or None."""
+    if traj.duration > MAX_TRAJECTORY_DURATION:
+        return (f"duration {traj.duration:.6g} s is over the bound {MAX_TRAJECTORY_DURATION:g} s "
+                "(flexarm_planner.physics.bounds.MAX_TRAJECTORY_DURATION)")
+    names = traj.joint_names
+    why = state_bound_violation(traj.knots, lower, upper, names, "point")
+    if why:
+        return why
+    t = traj.knot_times
+    frac = (np.arange(1, CHECK_SAMPLES + 1) / (CHECK_SAMPLES + 1))[None, :]
+    times = (t[:-1, None] + np.diff(t)[:, None] * frac).ravel()  # on the knot_times axis
+    pos, vel, acc = sample_states(t, traj.coefficients, times)
+    why = state_bound_violation(np.stack([pos, vel, acc], axis=-1), lower, upper, names,
+                                "sample", tolerance=LIMIT_TOLERANCE)
+    if why:
+        k = int(why.split()[1])
+        seg = k // CHECK_SAMPLES
+        return (f"between point {seg} and point {seg + 1} (t = {times[k]:.6g} s) "
+                + why.split(" ", 2)[2])
+    return None
 
 
 class SimulatorStartError(RuntimeError):
@@ -58,37 +124,47 @@ class SimulatorStartError(RuntimeError):
 
 class MotionRecorder:
     """Samples the simulator state every ``every`` steps from the start of a motion until
-    motion end + settle_time; turns the samples into the core's VibrationResponse metrics."""
+    motion end + settle_time (into arrays allocated once: a long motion costs no more per
+    sample); turns the samples into the core's VibrationResponse metrics."""
 
     def __init__(self, sim: CoupledSimulator, every: int, duration: float, settle_time: float):
         self.sim = sim
         self.every = every
         self.duration = duration
         self.end_time = sim.start_time + duration + settle_time
-        self.t, self.theta, self.omega, self.phi, self.phi_rate = [], [], [], [], []
+        rows = int(np.ceil((duration + settle_time) / (every * sim.dt))) + 2
+        n = sim.arm.n
+        self._t = np.empty(rows)
+        self._states = np.empty((4, rows, n))  # theta, omega, phi, phi_rate
+        self.rows = 0
         self.steps_to_sample = 0
         self.record()
 
     def record(self) -> None:
         s = self.sim
-        th, om, _ = s.commanded()
-        self.t.append(s.t - s.start_time)
-        self.theta.append(th)
-        self.omega.append(om)
-        self.phi.append(s.phi.copy())
-        self.phi_rate.append(s.phi_rate.copy())
+        if self.rows < self._t.shape[0]:
+            th, om, _ = s.commanded()
+            r = self.rows
+            self._t[r] = s.t - s.start_time
+            self._states[0, r] = th
+            self._states[1, r] = om
+            self._states[2, r] = s.phi
+            self._states[3, r] = s.phi_rate
+            self.rows += 1
         self.steps_to_sample = self.every
+
+    @property
+    def t(self) -> np.ndarray:
+        return self._t[:self.rows]
 
     @property
     def done(self) -> bool:
         return self.sim.t >= self.end_time - 0.5 * self.sim.dt
 
     def response(self) -> VibrationResponse:
-        th = np.array(self.theta)
-        om = np.array(self.omega)
-        return VibrationResponse.from_states("coupled", self.sim.arm, np.array(self.t), th, om,
-                                             np.array(self.phi) - th,
-                                             np.array(self.phi_rate) - om, t_end=self.duration)
+        th, om, ph, phd = (a[:self.rows] for a in self._states)
+        return VibrationResponse.from_states("coupled", self.sim.arm, self.t.copy(), th, om,
+                                             ph - th, phd - om, t_end=self.duration)
 
 
 def _float_desc(text: str, lo: float, hi: float, read_only: bool = False) -> ParameterDescriptor:
@@ -119,6 +195,13 @@ class SimulatorNode(Node):
         d("initial_positions", Parameter.Type.DOUBLE_ARRAY, ParameterDescriptor(
             type=ParameterType.PARAMETER_DOUBLE_ARRAY, read_only=True,
             description="joint angles at start, arm at rest [rad]; empty = all zero"))
+        d("max_trajectory_points", 2000, ParameterDescriptor(
+            type=ParameterType.PARAMETER_INTEGER, read_only=True,
+            description="trajectories with more points are ignored with an error, counted in "
+                        "the serialized message before it is deserialized (rclpy deserializes "
+                        "~16 us per point on this machine, blocking the node: 200,000 points stall "
+                        "it for seconds; 2000 points cost ~30 ms)",
+            integer_range=[IntegerRange(from_value=2, to_value=1_000_000, step=1)]))
         d("frame_id", "world", ParameterDescriptor(
             type=ParameterType.PARAMETER_STRING, read_only=True,
             description="frame of the vibration end-effector points and of the markers"))
@@ -140,6 +223,7 @@ class SimulatorNode(Node):
         self.settle_time = float(p("settle_time").value)
         self.sample_every = max(1, int(round(float(p("sample_period").value) / self.dt)))
         self.frame_id = p("frame_id").value
+        self.max_points = int(p("max_trajectory_points").value)
         self.names = list(self.arm.joint_names)
         self.sim = CoupledSimulator(self.arm, dt=self.dt, initial_positions=init)
         self.sim.step(1)  # load the compiled kernels now, not during the first motion
@@ -152,8 +236,10 @@ class SimulatorNode(Node):
         self.pub_vib = self.create_publisher(VibrationState, "vibration", 10)
         self.pub_markers = self.create_publisher(MarkerArray, "markers", 10)
         self.pub_summary = self.create_publisher(MotionSummary, "motion_summary", 10)
+        # raw: the point count is read from the serialized message, so an oversized one is
+        # refused without paying for its deserialization
         self.sub = self.create_subscription(JointTrajectory, "joint_trajectory",
-                                            self._on_trajectory, 10)
+                                            self._on_trajectory_raw, 10, raw=True)
         self.init_positions = init
         self.reset_service = self.create_service(Trigger, "reset", self._on_reset)
         self._t0_wall = time.monotonic()
@@ -176,6 +262,31 @@ class SimulatorNode(Node):
             return None
 
     # ------------------------------------------------------------------ trajectories
+    def _on_trajectory_raw(self, data: bytes) -> None:
+        """Never raises: a bad trajectory is ignored with one error log."""
+        try:
+            points = serialized_point_count(data)
+            if points is not None and points > self.max_points:
+                self.get_logger().error(
+                    f"ignored trajectory: {points} points, more than max_trajectory_points "
+                    f"({self.max_points}); send fewer knots (they are joined by quintics)")
+                return
+            enabled = gc.isenabled()
+            gc.disable()  # the cyclic GC makes deserializing many points quadratic
+            try:
+                msg = deserialize_message(data, JointTrajectory)
+            finally:
+                if enabled:
+                    gc.enable()
+            if len(msg.points) > self.max_points:
+                self.get_logger().error(
+                    f"ignored trajectory: {len(msg.points)} points, more than "
+                    f"max_trajectory_points ({self.max_points})")
+                return
+            self._on_trajectory(msg)
+        except Exception as exc:  # noqa: BLE001 - the node keeps running its motion
+            self.get_logger().error(f"ignored trajectory: {type(exc).__name__}: {exc}")
+
     def _on_trajectory(self, msg: JointTrajectory) -> None:
         try:
             if len(msg.points) == 1:  # a single point: go there from the current command
@@ -184,11 +295,16 @@ class SimulatorNode(Node):
         except ValueError as exc:
             self.get_logger().error(f"ignored trajectory: {exc}")
             return
+        if traj.knot_times[0] < 0.0:
+            self.get_logger().error(f"ignored trajectory: first time_from_start is negative "
+                                    f"({traj.knot_times[0]:.9g} s)")
+            return
+        why = check_trajectory(traj, self.arm.lower, self.arm.upper)
+        if why:
+            self.get_logger().error(f"ignored trajectory: {why}")
+            return
         if traj.knot_times[0] > 0.0:  # reach the first point from the current commanded state
             traj = self._from_current(traj)
-        elif traj.knot_times[0] < 0.0:
-            self.get_logger().error("ignored trajectory: first time_from_start is negative")
-            return
         theta_now = self.sim.commanded()[0]
         jump = np.max(np.abs(traj.knots[0, :, 0] - theta_now))
         if jump > 1e-3:
@@ -331,7 +447,7 @@ class SimulatorNode(Node):
 
     def _finish_motion(self, interrupted: bool = False) -> None:
         rec, self.recorder = self.recorder, None
-        if rec is None or len(rec.t) < 2:
+        if rec is None or rec.rows < 2:
             return
         resp = rec.response()
         m = resp.metrics()

@@ -106,9 +106,18 @@ def trajectory_state(knot_times, coeffs, t, pos, vel, acc):
             vel[j] = 0.0
             acc[j] = 0.0
         return
-    s = 0
-    while s < K - 1 and t >= knot_times[s + 1]:
-        s += 1
+    # the segment s with knot_times[s] <= t < knot_times[s + 1], by bisection: O(log K) per
+    # call, so a long trajectory (the simulator steps 10^4 times a second) costs no more per
+    # step than a short one (a linear scan made a 200,000-knot trajectory ~10^5 times slower)
+    lo = 0
+    hi = K - 1
+    while lo < hi:
+        mid = (lo + hi + 1) // 2
+        if t >= knot_times[mid]:
+            lo = mid
+        else:
+            hi = mid - 1
+    s = lo
     tau = t - knot_times[s]
     for j in range(n):
         p, v, a = segment_state(coeffs[s, j], tau)

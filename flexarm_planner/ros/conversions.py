@@ -70,12 +70,37 @@ def _component(values, n: int, what: str, required: bool) -> np.ndarray:
     return a
 
 
+def _point_components(points, attr: str, n: int, required: bool) -> np.ndarray:
+    """(K, n) array of one component (``positions``, ``velocities``, ``accelerations``) of all
+    points, vectorised (one join of the float64 buffers); an empty optional entry is zero.
+    Raises ValueError naming the first point of a wrong length."""
+    rows = [getattr(p, attr) for p in points]
+    lens = np.fromiter((len(r) for r in rows), dtype=np.int64, count=len(rows))
+    bad = (lens != n) & ((lens != 0) | required)
+    if bad.any():
+        i = int(np.argmax(bad))
+        raise ValueError(f"point {i} {attr}: expected {n} values (one per joint)"
+                         + ("" if required else " or none (= zero)") + f", got {int(lens[i])}")
+    out = np.zeros((len(rows), n))
+    full = lens == n
+    if not full.any():
+        return out
+    sel = rows if full.all() else [r for r, f in zip(rows, full) if f]
+    try:  # rclpy gives array.array('d'): join the raw buffers
+        flat = np.frombuffer(b"".join(sel), dtype=np.float64)
+    except TypeError:  # plain sequences
+        flat = np.asarray([list(r) for r in sel], dtype=float).ravel()
+    out[full] = flat.reshape(-1, n)
+    return out
+
+
 def trajectory_from_msg(msg, expected_names: Sequence[str] | None = None) -> Trajectory:
     """trajectory_msgs/JointTrajectory -> core Trajectory.
 
     With ``expected_names`` the message's joints must be the same set; they are reordered to
     ``expected_names`` (as a joint_trajectory_controller does).  Empty velocities/accelerations
-    mean zero.  Raises ValueError with a precise message."""
+    mean zero.  Vectorised over the points (a 10,000-point message converts in milliseconds).
+    Raises ValueError with a precise message (naming the first offending point)."""
     names = list(msg.joint_names)
     n = len(names)
     if n == 0:
@@ -95,22 +120,25 @@ def trajectory_from_msg(msg, expected_names: Sequence[str] | None = None) -> Tra
                              f"expected {expected}")
         order = [names.index(j) for j in expected]
         out_names = expected
-    if len(msg.points) < 2:
+    points = msg.points
+    if len(points) < 2:
         raise ValueError(f"trajectory needs at least 2 points (start and goal), got "
-                         f"{len(msg.points)}")
-    times, knots = [], []
-    for i, p in enumerate(msg.points):
-        pos = _component(p.positions, n, f"point {i} positions", True)
-        vel = _component(p.velocities, n, f"point {i} velocities", False)
-        acc = _component(p.accelerations, n, f"point {i} accelerations", False)
-        knot = np.stack([pos, vel, acc], axis=-1)[order]
-        if not np.all(np.isfinite(knot)):
-            raise ValueError(f"point {i} has a non-finite value")
-        times.append(duration_from_msg(p.time_from_start))
-        knots.append(knot)
-    if not all(b > a for a, b in zip(times, times[1:])):
-        raise ValueError(f"trajectory time_from_start must be strictly increasing, got {times}")
-    return Trajectory(times, np.array(knots), out_names)
+                         f"{len(points)}")
+    knots = np.stack([_point_components(points, "positions", n, True),
+                      _point_components(points, "velocities", n, False),
+                      _point_components(points, "accelerations", n, False)], axis=-1)[:, order]
+    finite = np.isfinite(knots).all(axis=(1, 2))
+    if not finite.all():
+        raise ValueError(f"point {int(np.argmin(finite))} has a non-finite value")
+    durs = [p.time_from_start for p in points]
+    times = (np.fromiter((d.sec for d in durs), dtype=float, count=len(durs))
+             + 1e-9 * np.fromiter((d.nanosec for d in durs), dtype=float, count=len(durs)))
+    step_ok = np.diff(times) > 0
+    if not step_ok.all():
+        i = int(np.argmin(step_ok)) + 1
+        raise ValueError(f"trajectory time_from_start must be strictly increasing: point {i} at "
+                         f"{times[i]:.9g} s is not after point {i - 1} at {times[i - 1]:.9g} s")
+    return Trajectory(times, knots, out_names)
 
 
 # ---------------------------------------------------------------------------- requests

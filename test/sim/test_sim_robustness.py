@@ -1,0 +1,191 @@
+"""The simulator node against bad trajectories on its topic, over real DDS (issue 14).
+
+Every class of bad trajectory is ignored with exactly one precise error log; the running
+motion goes on; a long valid trajectory is accepted; joint_states stay within 5 % of the
+configured rate in every 2 s window throughout; the reset service keeps answering.
+"""
+import gc
+import math
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from conftest import start_node
+from support.ros_helpers import cli
+
+pytestmark = pytest.mark.ros
+
+RATE = 100.0   # the node's default publish rate
+NS = "/robust"
+WINDOW = 2.0   # s, joint_states are counted per window of this length
+
+
+def _traj(names, points):
+    """JointTrajectory from (time, positions[, velocities[, accelerations]]) tuples."""
+    from builtin_interfaces.msg import Duration
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+    msg = JointTrajectory(joint_names=list(names))
+    for p in points:
+        t = p[0]
+        ns = int(round(t * 1e9))
+        q = JointTrajectoryPoint(positions=list(p[1]),
+                                 time_from_start=Duration(sec=ns // 10**9, nanosec=ns % 10**9))
+        if len(p) > 2:
+            q.velocities = list(p[2])
+        if len(p) > 3:
+            q.accelerations = list(p[3])
+        msg.points.append(q)
+    return msg
+
+
+J = ["joint1", "joint2", "joint3"]
+Z = [0.0, 0.0, 0.0]
+
+#: (class, message, expected words of the one error line)
+BAD = [
+    ("nan position", lambda: _traj(J, [(0.0, Z), (1.0, [math.nan, 0, 0])]),
+     "point 1 has a non-finite value"),
+    ("inf velocity", lambda: _traj(J, [(0.0, Z), (1.0, Z, [math.inf, 0, 0])]),
+     "point 1 has a non-finite value"),
+    ("decreasing times", lambda: _traj(J, [(0.0, Z), (1.0, Z), (0.5, Z)]),
+     "point 2 at 0.5 s is not after point 1 at 1 s"),
+    ("repeated time", lambda: _traj(J, [(0.0, Z), (1.0, Z), (1.0, Z)]),
+     "strictly increasing"),
+    ("negative time", lambda: _traj(J, [(-1.0, Z), (1.0, Z)]),
+     "first time_from_start is negative"),
+    ("unknown joint", lambda: _traj(["a", "joint2", "joint3"], [(0.0, Z), (1.0, Z)]),
+     "unknown joint(s) ['a']"),
+    ("missing joint", lambda: _traj(["joint1", "joint2"], [(0.0, Z[:2]), (1.0, Z[:2])]),
+     "trajectory has 2 joints"),
+    ("repeated joint", lambda: _traj(["joint1", "joint1", "joint3"], [(0.0, Z), (1.0, Z)]),
+     "not unique"),
+    ("empty", lambda: _traj([], []), "trajectory has no joint_names"),
+    ("no points", lambda: _traj(J, []), "needs at least 2 points"),
+    ("wrong position count", lambda: _traj(J, [(0.0, Z), (1.0, [0.1, 0.2])]),
+     "point 1 positions: expected 3 values"),
+    ("beyond joint limit", lambda: _traj(J, [(0.0, Z), (1.0, [50.0, 0, 0])]),
+     "point 1 position of joint 1 (joint1) = 50 rad is outside the joint limits"),
+    ("overshoot between knots", lambda: _traj(J, [(0.0, [2.3, 0, 0]), (1.0, [2.3, 0, 0], [400.0, 0, 0])]),
+     "between point 0 and point 1"),
+    ("absurd velocity", lambda: _traj(J, [(0.0, Z), (1.0, [0.1, 0, 0], [1e6, 0, 0])]),
+     "point 1 velocity of joint 1 (joint1) = 1e+06 rad/s exceeds the bound"),
+    ("absurd acceleration", lambda: _traj(J, [(0.0, Z), (1.0, [0.1, 0, 0], Z, [0, 1e9, 0])]),
+     "point 1 acceleration of joint 2 (joint2) = 1e+09 rad/s^2 exceeds the bound"),
+    ("single point beyond joint limit", lambda: _traj(J, [(1.0, [0.0, -50.0, 0.0])]),
+     "point 1 position of joint 2 (joint2) = -50 rad is outside the joint limits"),
+    ("absurd duration", lambda: _traj(J, [(0.0, Z), (1e6, [0.1, 0, 0])]),
+     "duration 1e+06 s is over the bound 600 s"),
+]
+
+
+def _huge(points: int):
+    """A serialized, otherwise valid trajectory of ``points`` points 0.1 ms apart."""
+    from rclpy.serialization import serialize_message
+
+    gc.disable()
+    try:
+        t = np.arange(points) * 1e-4
+        q = 0.2 * np.sin(t)[:, None] * np.ones(3)
+        msg = _traj(J, zip(t, q.tolist()))
+        return serialize_message(msg)
+    finally:
+        gc.enable()
+
+
+@pytest.fixture(scope="module")
+def sim_system():
+    sim = start_node(*cli("sim", "--settle-time", "0.2", "--ros-args", "-r", f"__ns:={NS}"),
+                     ready="simulator ready", timeout=90)
+    from flexarm_planner.ros.client import SystemClient
+
+    client = SystemClient(namespace=NS, name="test_sim_robustness")
+    client.wait_for_system(60, planner=False)
+    yield sim, client
+    client.close()
+    sim.stop()
+
+
+def _count(sim, needle):
+    return sum(needle in line for line in sim.lines)
+
+
+def _wait_count(sim, needle, k, timeout=20.0):
+    deadline = time.monotonic() + timeout
+    while _count(sim, needle) < k:
+        assert sim.proc.poll() is None, f"simulator died:\n{sim.output}"
+        assert time.monotonic() < deadline, f"{k} x {needle!r} not seen:\n{sim.output}"
+        time.sleep(0.02)
+
+
+def _publisher(client):
+    from trajectory_msgs.msg import JointTrajectory
+
+    pub = client.node.create_publisher(JointTrajectory, f"{NS}/joint_trajectory", 10)
+    deadline = time.monotonic() + 20
+    while pub.get_subscription_count() == 0:
+        assert time.monotonic() < deadline, "simulator does not subscribe joint_trajectory"
+        time.sleep(0.05)
+    return pub
+
+
+def _window_counts(times, t0, t1):
+    edges = np.arange(t0, t1 - WINDOW + 1e-9, WINDOW)
+    ts = np.asarray(times)
+    return [int(np.count_nonzero((ts >= a) & (ts < a + WINDOW))) for a in edges]
+
+
+def test_bad_trajectories_rejected_motion_rate_and_reset_unaffected(sim_system):
+    sim, client = sim_system
+    pub = _publisher(client)
+    huge = _huge(200_000)  # built before the measured period (building it is slow in Python)
+    try:
+        # a valid 8 s motion runs while the bad ones arrive
+        good = _traj(J, [(0.0, Z), (8.0, [0.5, -0.3, 0.2])])
+        pub.publish(good)
+        _wait_count(sim, "executing trajectory 1:", 1)
+        t0 = time.monotonic()
+        rejected = 0
+        for name, make, words in BAD:
+            pub.publish(make())
+            rejected += 1
+            _wait_count(sim, "ignored trajectory", rejected)
+            line = [ln for ln in sim.lines if "ignored trajectory" in ln][-1]
+            assert words in line, f"{name}: {line}"
+        pub.publish(huge)
+        rejected += 1
+        _wait_count(sim, "ignored trajectory", rejected)
+        line = [ln for ln in sim.lines if "ignored trajectory" in ln][-1]
+        assert "200000 points, more than max_trajectory_points (2000)" in line
+        # the running motion was not touched: still motion 1, commanded along its quintic
+        assert _count(sim, "executing trajectory") == 1
+        with client._cond:
+            n = len(client.joint_state_times)
+        client._cond.acquire()
+        client._cond.wait_for(lambda: len(client.joint_state_times) > n + 5, 5)
+        client._cond.release()
+        # a long valid trajectory (the bound: 2000 points over 2 s) is accepted
+        t = np.linspace(0.0, 2.0, 2000)
+        long_ok = _traj(J, zip(t, (0.5 + 0.1 * np.sin(3 * t)[:, None] * np.ones(3)).tolist()))
+        pub.publish(long_ok)
+        _wait_count(sim, "executing trajectory 2: 2000 knots", 1)
+        _wait_count(sim, "motion 1 interrupted by a new trajectory", 1)
+        # reset answers promptly
+        t_reset = time.monotonic()
+        resp = client.reset(timeout=5.0)
+        assert resp.success and time.monotonic() - t_reset < 2.0
+        # keep counting for a while after the last event, then check every window
+        end = time.monotonic() + 2 * WINDOW
+        while time.monotonic() < end:
+            time.sleep(0.1)
+        t1 = time.monotonic()
+        assert _count(sim, "ignored trajectory") == rejected == len(BAD) + 1
+        assert "Traceback" not in sim.output
+        counts = _window_counts(client.joint_state_times, t0, t1)
+        assert len(counts) >= 2
+        low = [c for c in counts if c < 0.95 * RATE * WINDOW]
+        assert not low, f"joint_states per {WINDOW:g} s window: {counts} (nominal {RATE * WINDOW:g})"
+    finally:
+        client.node.destroy_publisher(pub)
