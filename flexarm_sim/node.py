@@ -48,6 +48,7 @@ from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import Marker, MarkerArray
 
 from flexarm_interfaces.msg import MotionSummary, VibrationState
+from flexarm_planner.errors import ConfigurationError
 from flexarm_planner.physics.arm import ArmParameterError
 from flexarm_planner.physics.bounds import MAX_TRAJECTORY_DURATION, state_bound_violation
 from flexarm_planner.physics.dynamics import forward_kinematics
@@ -118,7 +119,7 @@ def check_trajectory(traj: Trajectory, lower: np.ndarray, upper: np.ndarray) -> 
     return None
 
 
-class SimulatorStartError(RuntimeError):
+class SimulatorStartError(ConfigurationError, RuntimeError):
     pass
 
 

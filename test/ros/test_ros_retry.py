@@ -31,7 +31,7 @@ def test_flexarm_plan_retries_a_lost_response(node_starter):
 def test_flexarm_plan_gives_up_after_the_retries(node_starter):
     node_starter(str(SERVER), "/retry2/plan_trajectory", "5", "30.0", ready="READY")
     r = _plan("/retry2/plan_trajectory", "--response-timeout", "1", "--retries", "1")
-    assert r.returncode == 1
+    assert r.returncode == 8  # UNAVAILABLE
     assert r.stderr.count("sending the request again") == 1
     assert "no response from /retry2/plan_trajectory within 1 s (2 attempts)" in r.stderr
 
