@@ -18,7 +18,9 @@ import numpy as np
 
 from flexarm_planner.errors import PlanningRequestError
 from flexarm_planner.physics.arm import ArmParameters
-from flexarm_planner.planning.qc import motion_scale, request_features, x0_via_points
+from flexarm_planner.physics.bounds import MAX_JOINT_ACCELERATION, MAX_JOINT_SPEED
+from flexarm_planner.planning.qc import (motion_scale, qc_trajectory, request_features,
+                                         x0_via_points)
 
 __all__ = ["METHODS", "MIN_DURATION", "MAX_DURATION", "PlanRequest", "PlanningRequestError",
            "as_state", "validate_request"]
@@ -31,6 +33,9 @@ MIN_DURATION = 0.05
 MAX_DURATION = 60.0
 
 _COMPONENTS = ("position", "velocity", "acceleration")
+_BOUNDS = ((1, MAX_JOINT_SPEED, "rad/s"), (2, MAX_JOINT_ACCELERATION, "rad/s^2"))
+#: samples of the QC quintic checked against the joint limits
+QC_LIMIT_SAMPLES = 257
 
 
 def as_state(value: Sequence[float] | np.ndarray, n: int, name: str) -> np.ndarray:
@@ -93,11 +98,15 @@ def validate_request(arm: ArmParameters, start, goal, duration, method: str,
     the motion scale and Q for ``n_via`` via-points.
 
     ``start``/``goal``: (n,) positions at rest or (n, 3) states; ``duration`` s; empty or
-    None ``joint_names`` mean the arm's order.  Checked in this order: method, joint names,
-    start, goal, duration, seed.  Raises PlanningRequestError with one precise message per
-    failure."""
+    None ``joint_names`` mean the arm's order.  Checked in this order: method (exactly one of
+    METHODS, no padding or other case), joint names, start, goal (finite, positions inside the
+    joint limits, |velocity| <= MAX_JOINT_SPEED, |acceleration| <= MAX_JOINT_ACCELERATION of
+    :mod:`flexarm_planner.physics.bounds`), duration, seed, and last that the QC quintic
+    between them (the reference every method corrects, and the centre of the PSO box) stays
+    inside the joint limits (at its via points and at QC_LIMIT_SAMPLES times).  Raises
+    PlanningRequestError with one precise message per failure."""
     n = arm.n
-    if method not in METHODS:
+    if not isinstance(method, str) or method not in METHODS:
         raise PlanningRequestError(f"method {method!r} is unknown; choose one of {', '.join(METHODS)}")
     if joint_names is not None and len(joint_names) > 0:
         names = list(joint_names)
@@ -120,6 +129,16 @@ def validate_request(arm: ArmParameters, start, goal, duration, method: str,
             raise PlanningRequestError(
                 f"{name} position of joint {j + 1} ({arm.joint_names[j]}) = {st[j, 0]:.6g} rad is "
                 f"outside the joint limits [{arm.lower[j]:.6g}, {arm.upper[j]:.6g}]")
+        for c, bound, unit in _BOUNDS:
+            out = np.abs(st[:, c]) > bound
+            if out.any():
+                j = int(np.argmax(out))
+                raise PlanningRequestError(
+                    f"{name} {_COMPONENTS[c]} of joint {j + 1} ({arm.joint_names[j]}) = "
+                    f"{st[j, c]:.6g} {unit} exceeds the bound +-{bound:g} {unit} "
+                    "(flexarm_planner.physics.bounds)")
+    if isinstance(duration, bool):
+        raise PlanningRequestError(f"duration: expected a number of seconds, got {duration!r}")
     try:
         T = float(duration)
     except (TypeError, ValueError):
@@ -134,6 +153,7 @@ def validate_request(arm: ArmParameters, start, goal, duration, method: str,
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise PlanningRequestError(f"seed must be a non-negative integer, got {seed!r}")
     x0 = x0_via_points(s, g, T, n_via)
+    _check_qc_inside_limits(arm, s, g, T, x0)
     scale = motion_scale(s, g, T, n_via)
     features = request_features(s, g, T)
     for a in (s, g, x0, scale, features):
@@ -141,3 +161,22 @@ def validate_request(arm: ArmParameters, start, goal, duration, method: str,
     return PlanRequest(start=s, goal=g, duration=T, method=method,
                        joint_names=tuple(arm.joint_names), seed=int(seed), x0=x0, scale=scale,
                        features=features)
+
+
+def _check_qc_inside_limits(arm: ArmParameters, start: np.ndarray, goal: np.ndarray, T: float,
+                            x0: np.ndarray) -> None:
+    """Raise PlanningRequestError if the QC quintic from ``start`` to ``goal`` in ``T`` s
+    leaves the joint limits (boundary velocities or accelerations too large for T): at the
+    via points X0 ``x0`` (N, n, 3) exactly, and at QC_LIMIT_SAMPLES times."""
+    t = np.linspace(0.0, T, QC_LIMIT_SAMPLES)
+    pos = qc_trajectory(start, goal, T).at_time(t)[0]                    # (S, n)
+    pos = np.concatenate([pos, x0[..., 0]])
+    out = (pos < arm.lower) | (pos > arm.upper)
+    if out.any():
+        j = int(np.nonzero(out.any(axis=0))[0][0])
+        worst = pos[:, j][np.argmax(np.maximum(pos[:, j] - arm.upper[j], arm.lower[j] - pos[:, j]))]
+        raise PlanningRequestError(
+            f"the quintic (qc) from start to goal in {T:g} s leaves the joint limits: joint "
+            f"{j + 1} ({arm.joint_names[j]}) reaches {worst:.6g} rad, limits "
+            f"[{arm.lower[j]:.6g}, {arm.upper[j]:.6g}]; the boundary velocities or "
+            "accelerations are too large for this duration")

@@ -174,7 +174,7 @@ def request_to_plan_args(request, default_method: str) -> dict:
         "start": point_to_state(request.start, "start"),
         "goal": point_to_state(request.goal, "goal"),
         "duration": float(request.duration),
-        "method": (request.method or default_method).strip(),
+        "method": request.method or default_method,  # not stripped: " bpnn " is refused
         "seed": int(request.seed),
         "joint_names": list(request.joint_names) or None,
     }
