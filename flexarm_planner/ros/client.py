@@ -51,7 +51,8 @@ def call_with_retries(client, request, wait: Callable[[object, float], bool],
     ``wait(future, seconds) -> bool`` waits for the future (spinning, or on an event set by a
     spinning thread).  A request without a response within ``attempt_timeout`` is withdrawn
     (``remove_pending_request``: a late answer is then dropped) and sent again, at most
-    ``retries`` times; ``log`` gets one line per retry.  Only for idempotent requests.
+    ``retries`` times, after waiting up to ``attempt_timeout`` for the service if it is gone
+    (a restarting planner); ``log`` gets one line per retry.  Only for idempotent requests.
     Raises TimeoutError after the last attempt."""
     attempts = int(retries) + 1
     for attempt in range(1, attempts + 1):
@@ -59,9 +60,16 @@ def call_with_retries(client, request, wait: Callable[[object, float], bool],
         if wait(fut, attempt_timeout) and fut.done():
             return fut.result()
         client.remove_pending_request(fut)
-        if attempt < attempts and log is not None:
+        if attempt == attempts:
+            break
+        if log is not None:
             log(f"no response from {client.srv_name} within {attempt_timeout:g} s (attempt "
                 f"{attempt} of {attempts}); sending the request again (planning is idempotent)")
+        if not client.service_is_ready():  # the planner is down (restarting?): wait for it
+            if log is not None:
+                log(f"{client.srv_name} is not available; waiting up to {attempt_timeout:g} s "
+                    "for it to come back")
+            client.wait_for_service(timeout_sec=attempt_timeout)
     raise TimeoutError(f"no response from {client.srv_name} within {attempt_timeout:g} s "
                        f"({attempts} attempt{'s' if attempts > 1 else ''})")
 
