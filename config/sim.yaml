@@ -6,4 +6,5 @@
     publish_rate: 100.0       # Hz, joint_states / commanded_joint_states / vibration / markers
     settle_time: 1.0          # s simulated after each motion before motion_summary
     sample_period: 0.001      # s, sampling of the measured J and deflections
+    max_trajectory_points: 1000  # longer trajectories are ignored with an error (docs/robustness.md)
     frame_id: world

@@ -196,12 +196,12 @@ class SimulatorNode(Node):
         d("initial_positions", Parameter.Type.DOUBLE_ARRAY, ParameterDescriptor(
             type=ParameterType.PARAMETER_DOUBLE_ARRAY, read_only=True,
             description="joint angles at start, arm at rest [rad]; empty = all zero"))
-        d("max_trajectory_points", 2000, ParameterDescriptor(
+        d("max_trajectory_points", 1000, ParameterDescriptor(
             type=ParameterType.PARAMETER_INTEGER, read_only=True,
             description="trajectories with more points are ignored with an error, counted in "
                         "the serialized message before it is deserialized (rclpy deserializes "
                         "~16 us per point on this machine, blocking the node: 200,000 points stall "
-                        "it for seconds; 2000 points cost ~30 ms)",
+                        "it for seconds; the default 1000 bounds the stall to tens of ms)",
             integer_range=[IntegerRange(from_value=2, to_value=1_000_000, step=1)]))
         d("frame_id", "world", ParameterDescriptor(
             type=ParameterType.PARAMETER_STRING, read_only=True,

@@ -158,7 +158,7 @@ def test_bad_trajectories_rejected_motion_rate_and_reset_unaffected(sim_system):
         rejected += 1
         _wait_count(sim, "ignored trajectory", rejected)
         line = [ln for ln in sim.lines if "ignored trajectory" in ln][-1]
-        assert "200000 points, more than max_trajectory_points (2000)" in line
+        assert "200000 points, more than max_trajectory_points (1000)" in line
         # the running motion was not touched: still motion 1, commanded along its quintic
         assert _count(sim, "executing trajectory") == 1
         with client._cond:
@@ -166,11 +166,11 @@ def test_bad_trajectories_rejected_motion_rate_and_reset_unaffected(sim_system):
         client._cond.acquire()
         client._cond.wait_for(lambda: len(client.joint_state_times) > n + 5, 5)
         client._cond.release()
-        # a long valid trajectory (the bound: 2000 points over 2 s) is accepted
-        t = np.linspace(0.0, 2.0, 2000)
+        # a long valid trajectory (the bound: 1000 points over 2 s) is accepted
+        t = np.linspace(0.0, 2.0, 1000)
         long_ok = _traj(J, zip(t, (0.5 + 0.1 * np.sin(3 * t)[:, None] * np.ones(3)).tolist()))
         pub.publish(long_ok)
-        _wait_count(sim, "executing trajectory 2: 2000 knots", 1)
+        _wait_count(sim, "executing trajectory 2: 1000 knots", 1)
         _wait_count(sim, "motion 1 interrupted by a new trajectory", 1)
         # reset answers promptly
         t_reset = time.monotonic()
