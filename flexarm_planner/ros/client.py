@@ -106,7 +106,8 @@ class SystemClient:
         self._cond = threading.Condition()
         self.summaries: list[MotionSummary] = []
         self.vibration: list[VibrationState] = []
-        self.joint_state_times: list[float] = []
+        self.joint_state_times: list[float] = []   # monotonic receipt times
+        self.joint_state_stamps: list[float] = []  # header stamps (the simulator's clock)
         self.record_vibration = False
         self.node.create_subscription(MotionSummary, f"{ns}/motion_summary", self._on_summary, 10)
         self.node.create_subscription(VibrationState, f"{ns}/vibration", self._on_vibration, 100)
@@ -135,6 +136,7 @@ class SystemClient:
     def _on_joint_state(self, msg):
         with self._cond:
             self.joint_state_times.append(time.monotonic())
+            self.joint_state_stamps.append(msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec)
             self._cond.notify_all()
 
     # ------------------------------------------------------------------ waiting
