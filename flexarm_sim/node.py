@@ -102,21 +102,20 @@ def check_trajectory(traj: Trajectory, lower: np.ndarray, upper: np.ndarray) -> 
         return (f"duration {traj.duration:.6g} s is over the bound {MAX_TRAJECTORY_DURATION:g} s "
                 "(flexarm_planner.physics.bounds.MAX_TRAJECTORY_DURATION)")
     names = traj.joint_names
-    why = state_bound_violation(traj.knots, lower, upper, names, "point")
+    why = state_bound_violation(traj.knots, lower, upper, names)
     if why:
         return why
     t = traj.knot_times
     frac = (np.arange(1, CHECK_SAMPLES + 1) / (CHECK_SAMPLES + 1))[None, :]
     times = (t[:-1, None] + np.diff(t)[:, None] * frac).ravel()  # on the knot_times axis
     pos, vel, acc = sample_states(t, traj.coefficients, times)
-    why = state_bound_violation(np.stack([pos, vel, acc], axis=-1), lower, upper, names,
-                                "sample", tolerance=LIMIT_TOLERANCE)
-    if why:
-        k = int(why.split()[1])
+
+    def between(k: int) -> str:
         seg = k // CHECK_SAMPLES
-        return (f"between point {seg} and point {seg + 1} (t = {times[k]:.6g} s) "
-                + why.split(" ", 2)[2])
-    return None
+        return f"between point {seg} and point {seg + 1} (t = {times[k]:.6g} s)"
+
+    return state_bound_violation(np.stack([pos, vel, acc], axis=-1), lower, upper, names,
+                                 between, tolerance=LIMIT_TOLERANCE)
 
 
 class SimulatorStartError(ConfigurationError, RuntimeError):

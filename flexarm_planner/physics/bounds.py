@@ -14,7 +14,7 @@ numerics (1e6 rad/s made the PSO's search box empty):
 """
 from __future__ import annotations
 
-from typing import Optional, Sequence
+from typing import Callable, Optional, Sequence
 
 import numpy as np
 
@@ -29,7 +29,8 @@ _COMPONENTS = (("position", "rad"), ("velocity", "rad/s"), ("acceleration", "rad
 
 
 def state_bound_violation(states: np.ndarray, lower: np.ndarray, upper: np.ndarray,
-                          joint_names: Sequence[str], what: str = "point",
+                          joint_names: Sequence[str],
+                          label: Callable[[int], str] = lambda k: f"point {k}",
                           tolerance: float = 0.0) -> Optional[str]:
     """The first violation of the bounds by joint states, as a message, or None.
 
@@ -38,7 +39,7 @@ def state_bound_violation(states: np.ndarray, lower: np.ndarray, upper: np.ndarr
             and joint, finite.
         lower, upper: (n,) joint position limits [rad].
         joint_names: n names for the message.
-        what: how a state is named in the message ("point" -> "point 3 ...").
+        label: how state k is named in the message (default "point k").
         tolerance: slack on the position limits [rad].
     The message names the state index, the joint, the component, the value and the bound."""
     states = np.asarray(states, dtype=float)
@@ -48,13 +49,13 @@ def state_bound_violation(states: np.ndarray, lower: np.ndarray, upper: np.ndarr
     bad = (pos < lim_lo) | (pos > lim_hi)
     if bad.any():
         k, j = (int(x[0]) for x in np.nonzero(bad))
-        return (f"{what} {k} position of joint {j + 1} ({joint_names[j]}) = {pos[k, j]:.6g} rad "
+        return (f"{label(k)} position of joint {j + 1} ({joint_names[j]}) = {pos[k, j]:.6g} rad "
                 f"is outside the joint limits [{lower[j]:.6g}, {upper[j]:.6g}]")
     for c, bound in ((1, MAX_JOINT_SPEED), (2, MAX_JOINT_ACCELERATION)):
         bad = np.abs(states[..., c]) > bound
         if bad.any():
             k, j = (int(x[0]) for x in np.nonzero(bad))
             name, unit = _COMPONENTS[c]
-            return (f"{what} {k} {name} of joint {j + 1} ({joint_names[j]}) = "
+            return (f"{label(k)} {name} of joint {j + 1} ({joint_names[j]}) = "
                     f"{states[k, j, c]:.6g} {unit} exceeds the bound +-{bound:g} {unit}")
     return None
