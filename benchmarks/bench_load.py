@@ -27,6 +27,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -292,6 +293,7 @@ def main(argv=None) -> int:
                 planner.wait(10)
             except subprocess.TimeoutExpired:
                 planner.kill()
+        shutil.rmtree(tmp, ignore_errors=True)
     if not records:
         print("bench_load: no records (the client processes failed)", flush=True)
         return 1

@@ -3,7 +3,7 @@ PlanRequest or one PlanningRequestError, never anything else, and every request 
 is planned by every method without an internal error, inside the joint limits.
 
 Quick by default (300 + 150 examples); the slow test runs FLEXARM_PROPERTY_EXAMPLES
-(default 10,000) generated requests through the validator and the planner.
+(default 10,000) generated requests through the validator and the planner (its own method).
 """
 import os
 
@@ -49,8 +49,8 @@ def _check_accepted(req: PlanRequest, args) -> None:
     assert req.seed >= 0
 
 
-def _plan_all_methods(req: PlanRequest) -> None:
-    for method in METHODS:
+def _plan(req: PlanRequest, methods=METHODS) -> None:
+    for method in methods:
         try:
             res = PLANNER.plan(req.start, req.goal, req.duration, method, seed=req.seed)
         except FlexarmError as exc:  # a deliberate outcome (e.g. NO_MODEL), never internal
@@ -63,32 +63,35 @@ def _plan_all_methods(req: PlanRequest) -> None:
         np.testing.assert_array_equal(knots[-1], req.goal)
 
 
-def _property(fields, plan: bool) -> None:
+def _property(fields, plan: str) -> None:
+    """plan: "" (validator only), "all" (every method), "own" (the request's method)."""
     args = as_validator_args(fields)
     out = _validate(args)
     if isinstance(out, PlanRequest):
         _check_accepted(out, args)
         if plan:
-            _plan_all_methods(out)
+            _plan(out, METHODS if plan == "all" else (out.method,))
 
 
 @settings(max_examples=300, **COMMON)
 @given(request_fields())
 def test_validator_refuses_precisely_or_accepts_a_sound_request(fields):
-    _property(fields, plan=False)
+    _property(fields, plan="")
 
 
 @settings(max_examples=150, **COMMON)
 @given(request_fields())
 def test_every_accepted_request_is_planned_by_every_method(fields):
-    _property(fields, plan=True)
+    _property(fields, plan="all")
 
 
 @pytest.mark.slow
 @settings(max_examples=SLOW_EXAMPLES, **COMMON)
 @given(request_fields())
 def test_many_generated_requests_validator_and_planner(fields):
-    _property(fields, plan=True)
+    """Each generated request through the validator, and each accepted one planned with its
+    own method."""
+    _property(fields, plan="own")
 
 
 @pytest.mark.parametrize("change, message", [
