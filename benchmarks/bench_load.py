@@ -16,8 +16,9 @@ in-domain ``bpnn``, ``qc`` and invalid requests (10 kinds of bad field), and pri
   ratio (no slow-down over time).
 
     .venv/bin/python benchmarks/bench_load.py                      # 8 x 1000, fixed QoS
+    .venv/bin/python benchmarks/bench_load.py --executor single    # Python client executors
     .venv/bin/python benchmarks/bench_load.py --clients 8 --requests 125 --depth 10 \
-        --client-depth 10 --mix bpnn=1                             # the issue's set-up, ROS QoS
+        --client-depth 10 --mix bpnn=1 --executor single           # the issue's set-up, ROS QoS
     .venv/bin/python benchmarks/bench_load.py --json out.json      # also write the figures
 
 Exit status 0 when the targets hold (0 lost, 0 internal, 0 failed, 0 accepted), 1 otherwise.
@@ -122,7 +123,12 @@ def worker(args) -> int:
     rclpy.init(context=ctx)
     node = rclpy.create_node(f"bench_load_{args.worker}_{os.getpid()}", context=ctx)
     cli = node.create_client(PlanTrajectory, SERVICE, qos_profile=service_qos(args.client_depth))
-    ex = SingleThreadedExecutor(context=ctx)
+    if args.executor == "events":
+        from rclpy.experimental import EventsExecutor
+
+        ex = EventsExecutor(context=ctx)
+    else:
+        ex = SingleThreadedExecutor(context=ctx)
     ex.add_node(node)
     records = []
     retried = [0]
@@ -228,6 +234,11 @@ def main(argv=None) -> int:
     ap.add_argument("--client-depth", type=int, default=1000,
                     help="history depth of the clients' service QoS (ROS default: 10)")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--executor", choices=("single", "events"), default="events",
+                    help="the clients' executor: rclpy.experimental.EventsExecutor (default; "
+                         "it discards the other clients' responses in C++) or rclpy's "
+                         "SingleThreadedExecutor (one Python iteration per response of any "
+                         "client: the clients fall behind, docs/robustness.md)")
     ap.add_argument("--no-planner", action="store_true", help="use a planner already running")
     ap.add_argument("--json", metavar="FILE", help="also write the figures as JSON")
     ap.add_argument("--worker", type=int, help=argparse.SUPPRESS)
@@ -249,7 +260,8 @@ def main(argv=None) -> int:
     planner = None
     print(f"bench_load: {args.clients} clients x {args.requests} requests, mix {mix}, attempt "
           f"timeout {args.timeout:g} s, retries {args.retries}, client depth "
-          f"{args.client_depth}, planner depth {args.depth or 'default (1000)'}, "
+          f"{args.client_depth}, planner depth {args.depth or 'default (1000)'}, client executor "
+          f"{args.executor}, "
           f"ROS_DOMAIN_ID={os.environ['ROS_DOMAIN_ID']}, {os.cpu_count()} CPUs, load average "
           f"{os.getloadavg()[0]:.2f}", flush=True)
     try:
@@ -267,7 +279,7 @@ def main(argv=None) -> int:
                    "--out", str(tmp / f"w{w}.json"), "--mix-json", json.dumps(list(mix.items())),
                    "--requests", str(args.requests), "--timeout", str(args.timeout),
                    "--retries", str(args.retries), "--client-depth", str(args.client_depth),
-                   "--seed", str(args.seed)]
+                   "--seed", str(args.seed), "--executor", args.executor]
             workers.append(subprocess.Popen(cmd, env=env, stdin=subprocess.DEVNULL))
         deadline = time.monotonic() + 120
         while sum(Path(tmp, f"ready{w}").exists() for w in range(args.clients)) < args.clients:
