@@ -9,9 +9,14 @@ from __future__ import annotations
 
 import argparse
 import os
+import subprocess
 import sys
 import time
 from pathlib import Path
+
+# The heavy modules (numpy and the compiled kernels, rclpy, torch, matplotlib) are imported
+# inside the functions that use them, so that `flexarm --help` and the other subcommands
+# never load them (cli/__init__.py; tested by test_cli).  None of these imports avoids a cycle.
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -65,7 +70,7 @@ def run(args: argparse.Namespace) -> int:
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"  # the demo never leaves loopback
     os.environ.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 101))
     os.environ.pop("ROS_STATIC_PEERS", None)
-    from flexarm_planner.cli.up import node_env, start_nodes, stop_nodes
+    from flexarm_planner.cli.up import node_env, stop_nodes
     from flexarm_planner.resources import default_model_path
 
     out = Path(args.output)
@@ -87,7 +92,6 @@ def run(args: argparse.Namespace) -> int:
     logs = [open(out / "sim.log", "w"), open(out / "planner.log", "w")]
     env = node_env()
     base = [sys.executable, "-m", "flexarm_planner.cli"]
-    import subprocess
 
     procs = [subprocess.Popen(base + ["sim"], env=env, stdout=logs[0], stderr=subprocess.STDOUT,
                               stdin=subprocess.DEVNULL, start_new_session=True),

@@ -21,13 +21,15 @@ import hashlib
 import json
 import math
 from pathlib import Path
-from typing import Any, Callable, Mapping, Sequence
+from typing import Any, Callable, Mapping, NamedTuple, Sequence
 
 import numpy as np
+import yaml
 
 from flexarm_planner.errors import ConfigurationError
 
 __all__ = [
+    "ArmArrays",
     "ArmParameterError",
     "ArmParameters",
     "STIFFNESS_FORMULAS",
@@ -39,6 +41,23 @@ __all__ = [
 
 class ArmParameterError(ConfigurationError):
     """Raised for an invalid arm parameter; the message names the field."""
+
+
+class ArmArrays(NamedTuple):
+    """The arm as the compiled kernels take it (:mod:`flexarm_planner.physics.kernels`): one
+    argument, read-only contiguous float64 arrays, each (n,)."""
+
+    #: link lengths l_i, m
+    l: np.ndarray
+    #: link masses m_i, kg
+    m: np.ndarray
+    #: joint-to-centroid distances l_ig, m
+    lg: np.ndarray
+    #: joint stiffnesses k_i, N m/rad
+    k: np.ndarray
+    #: joint limits, rad
+    lower: np.ndarray
+    upper: np.ndarray
 
 
 def _cantilever(E: float, I: np.ndarray, l: np.ndarray) -> np.ndarray:
@@ -164,12 +183,13 @@ class ArmParameters:
         return _read_only(self.joint_upper_limits)
 
     @functools.cached_property
-    def _kernel_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        return (_read_only(self.lengths), _read_only(self.masses), _read_only(self.centroids),
-                self.stiffness)
+    def _kernel_arrays(self) -> ArmArrays:
+        return ArmArrays(_read_only(self.lengths), _read_only(self.masses),
+                         _read_only(self.centroids), self.stiffness, self.lower, self.upper)
 
-    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """(lengths, masses, centroids, stiffness) as contiguous float64 arrays for the kernels."""
+    def arrays(self) -> ArmArrays:
+        """The arm's arrays for the compiled kernels (lengths, masses, centroids, stiffness,
+        joint limits), computed once."""
         return self._kernel_arrays
 
     def to_dict(self) -> dict[str, Any]:
@@ -263,8 +283,6 @@ def default_arm() -> ArmParameters:
 def load_arm(path: str | Path) -> ArmParameters:
     """Load arm parameters from a ROS parameters YAML (``/**: ros__parameters: arm: {...}``)
     or a plain mapping with an ``arm`` key or the fields at top level."""
-    import yaml
-
     path = Path(path)
     try:
         data = yaml.safe_load(path.read_text())
@@ -286,7 +304,5 @@ def load_arm(path: str | Path) -> ArmParameters:
 
 def save_arm(arm: ArmParameters, path: str | Path) -> None:
     """Write ``arm`` as a ROS parameters YAML that :func:`load_arm` (and a ROS node) reads."""
-    import yaml
-
     Path(path).write_text(yaml.safe_dump({"/**": {"ros__parameters": {"arm": arm.to_dict()}}},
                                          sort_keys=False))

@@ -31,14 +31,15 @@ from pathlib import Path
 from typing import Sequence
 
 import numpy as np
-from numba import njit
 
 from flexarm_planner.errors import NoModelError
 from flexarm_planner.physics.arm import ArmParameters
-from flexarm_planner.physics.trajectory import Trajectory, _quintic_kernel, via_point_times
-from flexarm_planner.physics.vibration import _EMPTY2, _EMPTY3, _paper_kernel, n_steps
+from flexarm_planner.physics.cost import suppression
+from flexarm_planner.physics.kernels import score_kernel
+from flexarm_planner.physics.trajectory import Trajectory, limit_check_times, via_point_times
+from flexarm_planner.physics.vibration import n_steps
 from flexarm_planner.planning.bpnn import BpnnModel
-from flexarm_planner.planning.pso import LIMIT_CHECK_SAMPLES, PsoSettings, _excursion_kernel, pso_search
+from flexarm_planner.planning.pso import PsoSettings, pso_search
 from flexarm_planner.planning.qc import qc_trajectory
 from flexarm_planner.planning.request import PlanRequest, validate_request
 
@@ -145,7 +146,8 @@ class PlanResult:
 
     @property
     def suppression(self) -> float:
-        return 1.0 - self.objective / self.objective_qc if self.objective_qc > 0 else 0.0
+        """1 - J / J_qc (:func:`flexarm_planner.physics.cost.suppression`; NaN without motion)."""
+        return suppression(self.objective, self.objective_qc)
 
     def to_dict(self) -> dict:
         """The trajectory JSON plus objective, objective_qc, method, planning_time, warnings,
@@ -181,33 +183,10 @@ def _duration_constants(duration: float, n_via: int, dt: float
     ``via_point_times``, ``batch_arguments`` and ``limit_violation`` use."""
     times = np.ascontiguousarray(via_point_times(0.0, duration, n_via))
     steps = n_steps(times[-1] - times[0], dt)
-    tau = np.linspace(0.0, duration / (n_via + 1), LIMIT_CHECK_SAMPLES)
+    tau = limit_check_times(duration, n_via + 1)
     for a in (times, tau):
         a.setflags(write=False)
     return times, (times[-1] - times[0]) / steps, steps, tau
-
-
-@njit(cache=True, nogil=True)
-def _score_kernel(start, goal, x0, via_sets, times, h, steps, l, m, lg, k, tau, lower, upper,
-                  J, excursion, knots, coeffs, empty2, empty3):
-    """J (C+1,) of X0 and of the C via-point sets (C, N, n, 3) between start and goal (n, 3),
-    and the joint-limit excursion (C,) of each set: knots (C+1, N+2, n, 3), quintic
-    coefficients (C+1, N+1, n, 6; eq. 49-50), the paper's model (eq. 53) and the limit check
-    in one compiled call."""
-    C, N = via_sets.shape[0], x0.shape[0]
-    for b in range(C + 1):
-        knots[b, 0] = start
-        knots[b, N + 1] = goal
-        for v in range(N):
-            knots[b, v + 1] = x0[v] if b == 0 else via_sets[b - 1, v]
-    seg = np.empty(N + 1)
-    for s in range(N + 1):
-        seg[s] = times[s + 1] - times[s]  # np.diff(times), as Trajectory computes it
-    _quintic_kernel(seg, knots, coeffs)
-    _paper_kernel(times, coeffs, times[0], h, steps, l, m, lg, k, J, False,
-                  empty2, empty3, empty3, empty3, empty3)
-    if C > 0:
-        _excursion_kernel(coeffs[1:], tau, lower, upper, excursion)
 
 
 class Planner:
@@ -223,12 +202,12 @@ class Planner:
         exemplars: ``bpnn`` requests inside the domain also score the corrections of this
             many nearest database requests stored in the model (0: the network alone; a
             model without exemplars: the network alone).
-        dt: step of the objective that scores QC and the candidates, s.  The stepper is
-            exact for the linearised spring and second order in the torque; at the default
-            4 ms, J is within 0.3 % (median 0.07 %) of its 0.1 ms value on 100 random goals,
-            and the line search picks the same candidate as at 0.1 ms on every one of them,
-            at a quarter of the 1 ms cost: the scoring is most of an online ``bpnn`` plan.
-            The returned ``objective`` is this J.
+        dt: step of the objective (eq. 53, paper's model) that scores QC and the
+            candidates, s; the returned ``objective`` is this J (default 4 ms: its accuracy
+            against 0.1 ms and its cost are in docs/planning.md).
+
+    Raises ValueError for ``exemplars`` < 0 and ModelFileError for a model that cannot be
+    used (missing, corrupt, or for another arm).
     """
 
     def __init__(self, arm: ArmParameters, model: BpnnModel | str | Path | None = None,
@@ -254,7 +233,7 @@ class Planner:
         whether each set stays inside the joint limits, (C,); and the knots (C+1, N+2, n, 3)
         and quintic coefficients (C+1, N+1, n, 6) of the C+1 trajectories.
 
-        One compiled call (:func:`_score_kernel`) doing what ``via_point_coefficients``,
+        One compiled call (:func:`~flexarm_planner.physics.kernels.score_kernel`) doing what ``via_point_coefficients``,
         ``objective_batch`` and ``limit_violation`` do, bit for bit: an online plan is a
         handful of such small steps, and right after other work (a simulation) every
         separate numpy call costs several times its warm time."""
@@ -263,9 +242,8 @@ class Planner:
         C, (N, n) = len(via_sets), x0.shape[:2]
         J, excursion = np.empty(C + 1), np.empty(C)
         knots, coeffs = np.empty((C + 1, N + 2, n, 3)), np.empty((C + 1, N + 1, n, 6))
-        _score_kernel(req.start, req.goal, x0, np.ascontiguousarray(via_sets, dtype=float), times, h,
-                      steps, *self.arm.arrays(), tau, self.arm.lower, self.arm.upper, J,
-                      excursion, knots, coeffs, _EMPTY2, _EMPTY3)
+        score_kernel(req.start, req.goal, x0, np.ascontiguousarray(via_sets, dtype=float), times,
+                     h, steps, tau, self.arm.arrays(), J, excursion, knots, coeffs)
         return J, excursion == 0.0, knots, coeffs
 
     def request(self, start, goal, duration: float = 1.0, method: str = "bpnn", seed: int = 0,
