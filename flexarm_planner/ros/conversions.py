@@ -70,8 +70,11 @@ def _point_components(points, attr: str, n: int, required: bool) -> np.ndarray:
     bad = (lens != n) & ((lens != 0) | required)
     if bad.any():
         i = int(np.argmax(bad))
-        raise ValueError(f"point {i} {attr}: expected {n} values (one per joint)"
-                         + ("" if required else " or none (= zero)") + f", got {int(lens[i])}")
+        if required:
+            raise ValueError(f"point {i}.{attr}: expected {n} values (one per joint), "
+                             f"got {int(lens[i])}")
+        raise ValueError(f"point {i}.{attr}: expected {n} values (one per position) or none "
+                         f"(= zero), got {int(lens[i])}")
     out = np.zeros((len(rows), n))
     full = lens == n
     if not full.any():

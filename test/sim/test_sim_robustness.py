@@ -66,7 +66,7 @@ BAD = [
     ("empty", lambda: _traj([], []), "trajectory has no joint_names"),
     ("no points", lambda: _traj(J, []), "needs at least 2 points"),
     ("wrong position count", lambda: _traj(J, [(0.0, Z), (1.0, [0.1, 0.2])]),
-     "point 1 positions: expected 3 values"),
+     "point 1.positions: expected 3 values"),
     ("beyond joint limit", lambda: _traj(J, [(0.0, Z), (1.0, [50.0, 0, 0])]),
      "point 1 position of joint 1 (joint1) = 50 rad is outside the joint limits"),
     ("overshoot between knots", lambda: _traj(J, [(0.0, [2.3, 0, 0]), (1.0, [2.3, 0, 0], [400.0, 0, 0])]),
