@@ -203,7 +203,7 @@ def test_bad_trajectories_rejected_motion_rate_and_reset_unaffected(sim_system):
         t_reset = time.monotonic()
         resp = client.reset(timeout=5.0)
         assert resp.success and time.monotonic() - t_reset < 2.0
-        time.sleep(2 * WINDOW)  # keep counting after the last event
+        time.sleep(2 * WINDOW + 0.5)  # keep counting after the last event
         t1 = time.monotonic()
         assert _count(sim, "ignored trajectory") == rejected
         assert "Traceback" not in sim.output
@@ -229,7 +229,7 @@ def test_200000_points_rejected_before_deserializing(sim_system):
         t0 = time.monotonic()
         assert "200000 points, more than max_trajectory_points (1000)" in _last_rejection(sim)
         assert client.reset(timeout=5.0).success
-        time.sleep(2 * WINDOW)
+        time.sleep(2 * WINDOW + 0.5)
         assert _count(sim, "ignored trajectory") == before + 1
         _check_windows(client, t0, time.monotonic(), "after the 200,000-point trajectory",
                        baseline)
