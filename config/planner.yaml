@@ -16,5 +16,7 @@
     default_allowed_planning_time: 30.0  # s, for requests with allowed_planning_time 0; a search
                               # stops at it and answers its best so far (deadline_reached)
     max_concurrent_pso: 2     # more simultaneous PSO requests are refused as "busy"
+    service_depth: 1000       # KEEP_LAST depth of the service (ROS default 10 loses responses
+                              # under concurrency: docs/robustness.md)
     executor_threads: 6
     execute_timeout: 5.0      # s, an execute request waits this long for the simulator action to accept

@@ -3,12 +3,17 @@ the benchmark: plan, execute on the simulator's ``follow_joint_trajectory`` acti
 simulator, wait for motion summaries, record vibration.
 
 The client node spins in a background thread with its own rclpy Context.
+
+Lost responses: planning is idempotent, so a PlanTrajectory request that gets no response within
+its attempt timeout is sent again, a bounded number of times (:func:`call_with_retries`), and
+each retry is logged.  All clients use the service QoS of :mod:`flexarm_planner.ros.qos`
+(KEEP_LAST 1000, not the default 10, which loses responses under concurrency).
 """
 from __future__ import annotations
 
 import threading
 import time
-from typing import Optional
+from typing import Callable, Optional
 
 import rclpy
 from rclpy.action import ActionClient
@@ -21,7 +26,55 @@ from flexarm_interfaces.srv import PlanTrajectory
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-__all__ = ["SystemClient", "plan_request", "follow_goal", "GoalRejected", "Execution"]
+from flexarm_planner.ros.qos import service_qos
+
+__all__ = ["SystemClient", "plan_request", "follow_goal", "GoalRejected", "Execution",
+           "call_with_retries", "attempt_timeout_for", "DEFAULT_RETRIES", "QUICK_ATTEMPT_TIMEOUT"]
+
+#: Retries of a PlanTrajectory request that timed out (so at most 1 + DEFAULT_RETRIES attempts).
+DEFAULT_RETRIES = 2
+#: Attempt timeout [s] of quick requests (qc, bpnn, empty method): they plan in milliseconds,
+#: so no response within this time means a lost request or response, or a planner that is down.
+QUICK_ATTEMPT_TIMEOUT = 10.0
+
+
+def attempt_timeout_for(method: str, total: float) -> float:
+    """Seconds one attempt waits: ``total`` for pso (a search may take minutes), else
+    min(total, QUICK_ATTEMPT_TIMEOUT)."""
+    if method.strip() == "pso":
+        return float(total)
+    return min(float(total), QUICK_ATTEMPT_TIMEOUT)
+
+
+def call_with_retries(client, request, wait: Callable[[object, float], bool],
+                      attempt_timeout: float, retries: int = DEFAULT_RETRIES,
+                      log: Optional[Callable[[str], None]] = None):
+    """Send ``request`` on ``client`` (an rclpy Client); return the response.
+
+    ``wait(future, seconds) -> bool`` waits for the future (spinning, or on an event set by a
+    spinning thread).  A request without a response within ``attempt_timeout`` is withdrawn
+    (``remove_pending_request``: a late answer is then dropped) and sent again, at most
+    ``retries`` times, after waiting up to ``attempt_timeout`` for the service if it is gone
+    (a restarting planner); ``log`` gets one line per retry.  Only for idempotent requests.
+    Raises TimeoutError after the last attempt."""
+    attempts = int(retries) + 1
+    for attempt in range(1, attempts + 1):
+        fut = client.call_async(request)
+        if wait(fut, attempt_timeout) and fut.done():
+            return fut.result()
+        client.remove_pending_request(fut)
+        if attempt == attempts:
+            break
+        if log is not None:
+            log(f"no response from {client.srv_name} within {attempt_timeout:g} s (attempt "
+                f"{attempt} of {attempts}); sending the request again (planning is idempotent)")
+        if not client.service_is_ready():  # the planner is down (restarting?): wait for it
+            if log is not None:
+                log(f"{client.srv_name} is not available; waiting up to {attempt_timeout:g} s "
+                    "for it to come back")
+            client.wait_for_service(timeout_sec=attempt_timeout)
+    raise TimeoutError(f"no response from {client.srv_name} within {attempt_timeout:g} s "
+                       f"({attempts} attempt{'s' if attempts > 1 else ''})")
 
 
 class GoalRejected(RuntimeError):
@@ -99,19 +152,27 @@ def plan_request(goal, start=None, duration=1.0, method="", seed=0, execute=Fals
 
 
 class SystemClient:
-    def __init__(self, namespace: str = "/flexarm", name: str = "flexarm_client"):
+    """Client of the planner and the simulator.  ``retries``: how often a planning request
+    without a response is sent again (each retry logged as a warning of the client node)."""
+
+    def __init__(self, namespace: str = "/flexarm", name: str = "flexarm_client",
+                 retries: int = DEFAULT_RETRIES):
         self.ctx = Context()
         rclpy.init(context=self.ctx)
         self.node = rclpy.create_node(name, context=self.ctx)
+        self.retries = int(retries)
+        self.retried = 0  # retries made so far (for tests and benchmarks)
         ns = namespace.rstrip("/")
-        self.plan_client = self.node.create_client(PlanTrajectory, f"{ns}/plan_trajectory")
+        self.plan_client = self.node.create_client(PlanTrajectory, f"{ns}/plan_trajectory",
+                                                   qos_profile=service_qos())
         self.reset_client = self.node.create_client(Trigger, f"{ns}/reset")
         self.follow_client = ActionClient(self.node, FollowJointTrajectory,
                                           f"{ns}/follow_joint_trajectory")
         self._cond = threading.Condition()
         self.summaries: list[MotionSummary] = []
         self.vibration: list[VibrationState] = []
-        self.joint_state_times: list[float] = []
+        self.joint_state_times: list[float] = []   # monotonic receipt times
+        self.joint_state_stamps: list[float] = []  # header stamps (the simulator's clock)
         self.record_vibration = False
         self.node.create_subscription(MotionSummary, f"{ns}/motion_summary", self._on_summary, 10)
         self.node.create_subscription(VibrationState, f"{ns}/vibration", self._on_vibration, 100)
@@ -140,6 +201,7 @@ class SystemClient:
     def _on_joint_state(self, msg):
         with self._cond:
             self.joint_state_times.append(time.monotonic())
+            self.joint_state_stamps.append(msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec)
             self._cond.notify_all()
 
     # ------------------------------------------------------------------ waiting
@@ -166,17 +228,27 @@ class SystemClient:
             n = len(self.joint_state_times)
             return self._cond.wait_for(lambda: len(self.joint_state_times) >= n + count, timeout)
 
-    def _call(self, client, request, timeout: float):
+    @staticmethod
+    def _wait(fut, timeout: float) -> bool:
         ev = threading.Event()
-        fut = client.call_async(request)
         fut.add_done_callback(lambda _f: ev.set())
-        if not ev.wait(timeout):
-            client.remove_pending_request(fut)
-            raise TimeoutError(f"no response from {client.srv_name} within {timeout:g} s")
-        return fut.result()
+        return ev.wait(timeout)
 
-    def plan(self, request, timeout: float = 300.0):
-        return self._call(self.plan_client, request, timeout)
+    def _call(self, client, request, timeout: float):
+        return call_with_retries(client, request, self._wait, timeout, retries=0)
+
+    def _log_retry(self, line: str) -> None:
+        self.retried += 1
+        self.node.get_logger().warning(line)
+
+    def plan(self, request, timeout: float = 300.0, retries: Optional[int] = None):
+        """The PlanTrajectory response.  Each attempt waits attempt_timeout_for(method,
+        timeout); a request without a response is sent again up to ``retries`` times (default
+        self.retries).  Raises TimeoutError when no attempt got a response."""
+        return call_with_retries(self.plan_client, request, self._wait,
+                                 attempt_timeout_for(request.method, timeout),
+                                 self.retries if retries is None else int(retries),
+                                 self._log_retry)
 
     def reset(self, timeout: float = 10.0):
         return self._call(self.reset_client, Trigger.Request(), timeout)
@@ -208,7 +280,9 @@ class SystemClient:
         """Reset the simulator, plan (without the planner's execute), execute the plan as a
         follow_joint_trajectory goal and wait for its result.
         Returns (response, summary, vibration messages recorded during the motion); the
-        summary is the result's.  Raises RuntimeError if planning or execution fails."""
+        summary is the result's.  A lost planning response is retried (``self.retries``
+        times: planning without execute is idempotent).  Raises RuntimeError if planning or
+        execution fails."""
         self.reset()
         time.sleep(0.05)
         request.execute = False

@@ -22,6 +22,10 @@ INVALID_REQUEST, NO_MODEL, BUSY or INTERNAL_ERROR.
 Bounded planning time: a request's ``allowed_planning_time`` (0 = the parameter
 ``default_allowed_planning_time``) bounds every method; the response reports
 ``planning_time``, the ``allowed_planning_time`` that applied and ``deadline_reached``.
+
+QoS: the service uses :func:`flexarm_planner.ros.qos.service_qos` with depth ``service_depth``
+(default 1000) instead of the default services profile (KEEP_LAST 10), which loses responses
+when many clients call at once (see flexarm_planner/ros/qos.py and docs/robustness.md).
 """
 from __future__ import annotations
 
@@ -55,6 +59,7 @@ from flexarm_planner.resources import default_arm_file, default_model_path
 from flexarm_planner.ros.conversions import (error_to_response, request_to_plan_args,
                                              result_to_response, trajectory_to_msg)
 from flexarm_planner.ros.params import load_arm_parameter
+from flexarm_planner.ros.qos import SERVICE_DEPTH, service_qos
 
 __all__ = ["PlannerNode", "PlannerStartError", "main"]
 
@@ -135,7 +140,9 @@ class PlannerNode(Node):
         self.execute_timeout = float(p("execute_timeout").value)
         self.follow_client = ActionClient(self, FollowJointTrajectory, "follow_joint_trajectory",
                                           callback_group=self._group)
+        self.service_depth = int(p("service_depth").value)
         self.service = self.create_service(PlanTrajectory, "plan_trajectory", self._on_plan,
+                                           qos_profile=service_qos(self.service_depth),
                                            callback_group=self._group)
         self.get_logger().info(
             f"planner ready: service {self.resolve_service_name('plan_trajectory')}, arm {self.arm.fingerprint()} "
@@ -146,7 +153,7 @@ class PlannerNode(Node):
             f"{self.default_method}, "
             f"pso {pso.particles} particles x {pso.iterations} iterations "
             f"(+{pso.polish_iterations} polish), default allowed planning time "
-            f"{self.default_allowed_planning_time:g} s")
+            f"{self.default_allowed_planning_time:g} s, service history depth {self.service_depth}")
 
     # ------------------------------------------------------------------ parameters
     def _declare_parameters(self) -> None:
@@ -186,6 +193,9 @@ class PlannerNode(Node):
         d("execute_timeout", 5.0, _float_desc(
             "how long an execute request waits for the simulator's follow_joint_trajectory "
             "action to be there and to accept the goal [s]", 0.1, 60.0, True))
+        d("service_depth", SERVICE_DEPTH, _int_desc(
+            "history depth (KEEP_LAST) of the service's request reader and response writer; "
+            "the ROS default 10 loses responses when many clients call at once", 1, 100000, True))
         d("executor_threads", 6, _int_desc(
             "threads of the MultiThreadedExecutor (used by main())", 2, 64, True))
         if self.get_parameter("default_method").value not in METHODS:
