@@ -162,7 +162,28 @@ class MotionRecorder:
 
     @property
     def t(self) -> np.ndarray:
+        """(rows,) sample times from the motion's start, s (a view)."""
         return self._t[:self.rows]
+
+    @property
+    def theta(self) -> np.ndarray:
+        """(rows, n) commanded positions, rad (a view)."""
+        return self._states[0, :self.rows]
+
+    @property
+    def omega(self) -> np.ndarray:
+        """(rows, n) commanded velocities, rad/s (a view)."""
+        return self._states[1, :self.rows]
+
+    @property
+    def phi(self) -> np.ndarray:
+        """(rows, n) actual link angles, rad (a view)."""
+        return self._states[2, :self.rows]
+
+    @property
+    def phi_rate(self) -> np.ndarray:
+        """(rows, n) actual link rates, rad/s (a view)."""
+        return self._states[3, :self.rows]
 
     @property
     def done(self) -> bool:

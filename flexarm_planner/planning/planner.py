@@ -15,7 +15,7 @@ settings ``fallback_pso``) and one selection step (:meth:`Planner.plan_request`)
 Selection: the plan is never worse than QC under the paper's model and never leaves the joint
 limits or the arm's motor limits (velocity, acceleration, torque on the dense check of
 :mod:`flexarm_planner.physics.limits`).  A request whose QC quintic breaks the motor limits is
-refused before any candidate is made (:class:`MotorLimitError`, with the shortest duration at
+refused by :func:`validate_request` before any candidate is made (:class:`MotorLimitError`, with the shortest duration at
 which the quintic keeps them): the search is anchored at X0 and a via-point plan moves harder
 than its quintic (database medians of the peak acceleration: 2-3 x).  The candidates of the first round are scored in one compiled call together with QC
 and the best feasible one no worse than QC is kept; for the network these are its correction
@@ -44,11 +44,11 @@ from typing import Sequence
 
 import numpy as np
 
-from flexarm_planner.errors import MotorLimitError, NoModelError
+from flexarm_planner.errors import NoModelError
 from flexarm_planner.physics.arm import ArmParameters
 from flexarm_planner.physics.cost import suppression
 from flexarm_planner.physics.kernels import score_kernel
-from flexarm_planner.physics.limits import check_trajectory, limit_ratio, shortest_feasible_duration
+from flexarm_planner.physics.limits import limit_ratio
 from flexarm_planner.physics.trajectory import Trajectory, limit_check_times, via_point_times
 from flexarm_planner.physics.vibration import n_steps, objective_step
 from flexarm_planner.planning.bpnn import BpnnModel
@@ -359,7 +359,6 @@ class Planner:
         return self._plan(req, time.perf_counter())
 
     def _plan(self, req: PlanRequest, t0: float) -> PlanResult:
-        self._check_qc_limits(req)
         if req.method == "qc":
             J_qc = float(self._score(req, req.x0[None][:0])[0][0])
             return self._qc_result(req, J_qc, t0, [])
@@ -375,19 +374,6 @@ class Planner:
         proposal = (self._pso_candidates(req, deadline) if req.method == "pso"
                     else self._bpnn_candidates(req, reasons, deadline))
         return self._select(req, proposal, t0)
-
-    def _check_qc_limits(self, req: PlanRequest) -> None:
-        """Raise MotorLimitError unless the QC quintic of ``req`` keeps the motor limits."""
-        qc = qc_trajectory(req.start, req.goal, req.duration, req.joint_names)
-        violation = check_trajectory(self.arm, qc)
-        if violation is None:
-            return
-        T = shortest_feasible_duration(self.arm, req.start, req.goal)
-        shortest = (f"the shortest feasible duration is {T:.3f} s" if np.isfinite(T) else
-                    "no duration up to 60 s keeps them")
-        raise MotorLimitError(f"a motion of {req.duration:g} s from start to goal cannot keep the "
-                              f"arm's motor limits: its quintic's {violation.message}; "
-                              f"{shortest}", T)
 
     # ------------------------------------------------------------------ negligible vibration
     def _is_negligible(self, req: PlanRequest, J_qc: float) -> bool:

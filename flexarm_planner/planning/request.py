@@ -16,10 +16,11 @@ from typing import Sequence
 
 import numpy as np
 
-from flexarm_planner.errors import PlanningRequestError
+from flexarm_planner.errors import MotorLimitError, PlanningRequestError
 from flexarm_planner.physics.arm import ArmParameters
 from flexarm_planner.physics.bounds import MAX_JOINT_ACCELERATION, MAX_JOINT_SPEED
-from flexarm_planner.physics.trajectory import rest_state
+from flexarm_planner.physics.limits import check_trajectory, shortest_feasible_duration
+from flexarm_planner.physics.trajectory import Trajectory, rest_state
 from flexarm_planner.planning.qc import (motion_scale, qc_trajectory, request_features,
                                          x0_via_points)
 
@@ -107,7 +108,8 @@ def validate_request(arm: ArmParameters, start, goal, duration, method: str,
     joint limits, |velocity| <= MAX_JOINT_SPEED, |acceleration| <= MAX_JOINT_ACCELERATION of
     :mod:`flexarm_planner.physics.bounds`), duration, seed, allowed planning time, and last that the QC quintic
     between them (the reference every method corrects, and the centre of the PSO box) stays
-    inside the joint limits (at its via points and at QC_LIMIT_SAMPLES times).  Raises
+    inside the joint limits (at its via points and at QC_LIMIT_SAMPLES times) and keeps the
+    motor limits (else MotorLimitError with the shortest feasible duration).  Raises
     PlanningRequestError with one precise message per failure."""
     n = arm.n
     if not isinstance(method, str) or method not in METHODS:
@@ -167,7 +169,9 @@ def validate_request(arm: ArmParameters, start, goal, duration, method: str,
             raise PlanningRequestError(f"allowed_planning_time must be a positive, finite number "
                                        f"of seconds, got {allowed_planning_time!r}")
     x0 = x0_via_points(s, g, T, n_via)
-    _check_qc_inside_limits(arm, s, g, T, x0)
+    qc = qc_trajectory(s, g, T)
+    _check_qc_inside_limits(arm, qc, x0)
+    _check_qc_motor_limits(arm, qc, s, g)
     scale = motion_scale(s, g, T, n_via)
     features = request_features(s, g, T)
     for a in (s, g, x0, scale, features):
@@ -178,13 +182,13 @@ def validate_request(arm: ArmParameters, start, goal, duration, method: str,
                        features=features)
 
 
-def _check_qc_inside_limits(arm: ArmParameters, start: np.ndarray, goal: np.ndarray, T: float,
-                            x0: np.ndarray) -> None:
-    """Raise PlanningRequestError if the QC quintic from ``start`` to ``goal`` in ``T`` s
-    leaves the joint limits (boundary velocities or accelerations too large for T): at the
-    via points X0 ``x0`` (N, n, 3) exactly, and at QC_LIMIT_SAMPLES times."""
+def _check_qc_inside_limits(arm: ArmParameters, qc: Trajectory, x0: np.ndarray) -> None:
+    """Raise PlanningRequestError if the QC quintic ``qc`` of the request leaves the joint
+    limits (boundary velocities or accelerations too large for its duration): at the via
+    points X0 ``x0`` (N, n, 3) exactly, and at QC_LIMIT_SAMPLES times."""
+    T = qc.duration
     t = np.linspace(0.0, T, QC_LIMIT_SAMPLES)
-    pos = qc_trajectory(start, goal, T).at_time(t)[0]                    # (S, n)
+    pos = qc.at_time(t)[0]                                               # (S, n)
     pos = np.concatenate([pos, x0[..., 0]])
     out = (pos < arm.lower) | (pos > arm.upper)
     if out.any():
@@ -195,3 +199,21 @@ def _check_qc_inside_limits(arm: ArmParameters, start: np.ndarray, goal: np.ndar
             f"{j + 1} ({arm.joint_names[j]}) reaches {worst:.6g} rad, limits "
             f"[{arm.lower[j]:.6g}, {arm.upper[j]:.6g}]; the boundary velocities or "
             "accelerations are too large for this duration")
+
+
+def _check_qc_motor_limits(arm: ArmParameters, qc: Trajectory, start: np.ndarray,
+                           goal: np.ndarray) -> None:
+    """Raise MotorLimitError (a PlanningRequestError carrying the shortest feasible duration)
+    unless the request's QC quintic keeps the arm's velocity, acceleration and torque limits
+    (:func:`flexarm_planner.physics.limits.check_trajectory`): every plan is anchored at X0 and
+    moves at least as hard as QC, so a request whose QC breaks them is refused before any
+    search (docs/planning.md, "Motor limits")."""
+    violation = check_trajectory(arm, qc)
+    if violation is None:
+        return
+    T = shortest_feasible_duration(arm, start, goal)
+    shortest = (f"the shortest feasible duration is {T:.3f} s" if np.isfinite(T) else
+                "no duration up to 60 s keeps them")
+    raise MotorLimitError(f"a motion of {qc.duration:g} s from start to goal cannot keep the "
+                          f"arm's motor limits: its quintic's {violation.message}; "
+                          f"{shortest}", T)

@@ -182,7 +182,7 @@ def test_bad_trajectories_rejected_motion_rate_and_reset_unaffected(sim_system):
         # a valid 20 s motion runs while the bad ones arrive
         good = _traj(J, [(0.0, Z), (20.0, [0.5, -0.3, 0.2])])
         pub.publish(good)
-        _wait_count(sim, "executing trajectory 1:", 1)
+        _wait_count(sim, "executing trajectory 1 (", 1)
         baseline = _baseline(client)
         t0 = time.monotonic()
         rejected = _count(sim, "ignored trajectory")
@@ -197,8 +197,8 @@ def test_bad_trajectories_rejected_motion_rate_and_reset_unaffected(sim_system):
         t = np.linspace(0.0, 2.0, 1000)
         long_ok = _traj(J, zip(t, (0.5 + 0.1 * np.sin(3 * t)[:, None] * np.ones(3)).tolist()))
         pub.publish(long_ok)
-        _wait_count(sim, "executing trajectory 2: 1000 knots", 1)
-        _wait_count(sim, "motion 1 interrupted by a new trajectory", 1)
+        _wait_count(sim, "executing trajectory 2 (a trajectory on the joint_trajectory topic): 1000 knots", 1)
+        _wait_count(sim, "motion 1 interrupted by a trajectory on the joint_trajectory topic", 1)
         # reset answers promptly
         t_reset = time.monotonic()
         resp = client.reset(timeout=5.0)
