@@ -50,10 +50,17 @@ from flexarm_planner.planning.qc import (motion_scale, request_features, via_poi
 from flexarm_planner.serialization import jsonable
 
 __all__ = ["FORMAT_VERSION", "ModelFileError", "BpnnModel", "network_input", "train_bpnn",
-           "dataset_hash", "MinMax", "mirror_groups", "validation_split", "mirror_augment",
+           "dataset_hash", "MinMax", "mirror_groups", "general_input", "INPUT_KINDS", "validation_split", "mirror_augment",
            "finetune_bpnn"]
 
-FORMAT_VERSION = 2  # 2: targets divided by motion_scale
+FORMAT_VERSION = 3  # 2: targets divided by motion_scale; 3: the input kind in the meta
+#: versions this flexarm reads (2: the paper's inputs, written before the input kinds)
+READABLE_VERSIONS = (2, 3)
+
+#: The network inputs a model can take (``BpnnModel.inputs``):
+#: ``paper``: IN = [Q, X0] ((8 + 3 N) n values, eq. 56), the paper's network;
+#: ``general``: the request in the arm's own coordinates, 2 n values (:func:`general_input`).
+INPUT_KINDS = ("paper", "general")
 
 
 class ModelFileError(ConfigurationError):
@@ -65,6 +72,18 @@ def network_input(start: np.ndarray, goal: np.ndarray, duration: float, n_via: i
     q = request_features(start, goal, duration)
     x0 = x0_via_points(start, goal, duration, n_via)
     return np.concatenate([q.ravel(), x0.ravel()])
+
+
+def general_input(features: np.ndarray) -> np.ndarray:
+    """The general network's input from Q (..., n, 8) (eq. 46): (..., 2 n) =
+    [theta_0 of joints 2..n, theta_f - theta_0 of joints 1..n, T].
+
+    The planar arm has no gravity, so both models are unchanged by a common shift of joint
+    1 (its start angle is left out) and by the mirror theta -> -theta (the network is odd in
+    the angles, :attr:`BpnnModel.symmetric`).  Only rest-to-rest requests are in a general
+    model's domain, so the boundary rates are not inputs."""
+    q = np.asarray(features, dtype=float)
+    return np.concatenate([q[..., 1:, 0], q[..., :, 4] - q[..., :, 0], q[..., :1, 7]], axis=-1)
 
 
 @dataclasses.dataclass
@@ -150,15 +169,34 @@ class BpnnModel:
     exemplar_keys: np.ndarray | None = None
     #: (E, O) their normalised targets ADN
     exemplar_outputs: np.ndarray | None = None
+    #: what the network reads (:data:`INPUT_KINDS`)
+    inputs: str = "paper"
+    #: the network is odd under the mirror theta -> -theta (``general`` only): it computes
+    #: (g(x) - g(mirror x)) / 2 of its tanh layer g, so the mirrored request gets exactly the
+    #: mirrored correction (b2 is then unused)
+    symmetric: bool = False
 
     def __post_init__(self) -> None:
+        if self.inputs not in INPUT_KINDS:
+            raise ValueError(f"network inputs must be one of {INPUT_KINDS}, got {self.inputs!r}")
+        if self.symmetric and self.inputs != "general":
+            raise ValueError("only a general network can be mirror-symmetric")
+        n = self.n_joints
+        # the angle features change sign under the mirror (their normalisation must be odd)
+        self._angles = 2 * n - 1 if self.inputs == "general" else 0
+        if self.symmetric:
+            lo, hi = self.input_norm.lo[:self._angles], self.input_norm.hi[:self._angles]
+            if not np.allclose(lo, -hi):
+                raise ValueError("a mirror-symmetric network needs an odd normalisation of its "
+                                 "angle inputs (lo = -hi)")
         # the domain box as arrays once (the file stores lists): it is checked on every request
         d = self.domain
         self._domain_box = tuple(np.asarray(d[f"{w}_{b}"], dtype=float)
                                  for w in ("start", "goal") for b in ("lower", "upper"))
         if (self.exemplar_keys is None) != (self.exemplar_outputs is None):
             raise ValueError("exemplar_keys and exemplar_outputs come together")
-        self._key_index = exemplar_key_index(self.input_norm, self.n_joints)
+        self._key_index = (exemplar_key_index(self.input_norm, self.n_joints)
+                           if self.inputs == "paper" else np.arange(self.W1.shape[0]))
         if self.exemplar_keys is not None:
             self.exemplar_keys = np.ascontiguousarray(self.exemplar_keys, dtype=np.float32)
             self.exemplar_outputs = np.ascontiguousarray(self.exemplar_outputs, dtype=np.float32)
@@ -169,8 +207,6 @@ class BpnnModel:
                     or E == 0):
                 raise ValueError(f"exemplars: keys {self.exemplar_keys.shape} and outputs "
                                  f"{self.exemplar_outputs.shape}, expected (E, {K}) and (E, {O})")
-            self._key_gain = self.input_norm._fwd_gain[self._key_index]
-            self._key_offset = self.input_norm._fwd_offset[self._key_index]
 
     @property
     def n_exemplars(self) -> int:
@@ -179,25 +215,41 @@ class BpnnModel:
     # ------------------------------------------------------------------ inference
     def predict_normalised(self, features: np.ndarray) -> np.ndarray:
         """ADN for normalised inputs (..., I) -> (..., O)."""
+        if self.symmetric:
+            a = self._angles
+            za = features[..., :a] @ self.W1[:a]
+            zt = features[..., a:] @ self.W1[a:] + self.b1
+            return 0.5 * (np.tanh(zt + za) - np.tanh(zt - za)) @ self.W2
         return np.tanh(features @ self.W1 + self.b1) @ self.W2 + self.b2
 
     def predict_adjustment(self, features: np.ndarray) -> np.ndarray:
-        """AD / motion_scale for raw inputs IN (..., I) -> (..., O)."""
+        """AD / motion_scale for raw inputs (..., I) (IN, or :func:`general_input`) -> (..., O)."""
         return self.output_norm.inverse(self.predict_normalised(self.input_norm.forward(features)))
+
+    def network_input(self, features: np.ndarray, x0: np.ndarray) -> np.ndarray:
+        """This model's raw input for a request's Q (n, 8) and X0 (N, n, 3): IN = [Q, X0]
+        (``paper``) or :func:`general_input` (``general``), (I,)."""
+        if self.inputs == "general":
+            return general_input(features)
+        return np.concatenate([features.ravel(), x0.ravel()])
 
     def predict_via_points(self, features: np.ndarray, x0: np.ndarray,
                            scale: np.ndarray) -> np.ndarray:
         """OU = X0 + AD * scale, (N, n, 3), for one request (Fig. 13): its features Q (n, 8),
         X0 (N, n, 3) and motion scale (N, n, 3) (as :class:`PlanRequest` holds them)."""
-        ad = self.predict_adjustment(np.concatenate([features.ravel(), x0.ravel()]))
+        ad = self.predict_adjustment(self.network_input(features, x0))
         return x0 + ad.reshape(x0.shape) * scale
 
     def request_key(self, start: np.ndarray, goal: np.ndarray, duration: float) -> np.ndarray:
         """The request's coordinates in the exemplar search, (K,): its normalised request
         features Q (eq. 46, 60), only those that vary in the training set, as
         :attr:`exemplar_keys` stores the training requests."""
-        q = request_features(start, goal, duration).ravel()[self._key_index]
-        return self.input_norm.forward_subset(q, self._key_index)
+        return self._exemplar_query(request_features(start, goal, duration))
+
+    def _exemplar_query(self, features: np.ndarray) -> np.ndarray:
+        """The normalised exemplar coordinates (K,) of a request's Q (n, 8)."""
+        q = (general_input(features) if self.inputs == "general" else features.ravel())
+        return self.input_norm.forward_subset(q[self._key_index], self._key_index)
 
     def via_points(self, start: np.ndarray, goal: np.ndarray, duration: float) -> np.ndarray:
         """OU (N, n, 3) for the (n, 3) states ``start``, ``goal`` and ``duration`` s
@@ -217,9 +269,8 @@ class BpnnModel:
         planner scores it like the network's and keeps the better."""
         if self.exemplar_keys is None or k <= 0:
             return np.empty((0,) + x0.shape)
-        q = features.ravel()[self._key_index]
         near = np.empty(min(int(k), self.n_exemplars), dtype=np.int64)
-        _nearest(self.exemplar_keys, q * self._key_gain + self._key_offset, near)
+        _nearest(self.exemplar_keys, self._exemplar_query(features), near)
         ad = self.output_norm.inverse(self.exemplar_outputs[near].astype(float))
         return x0 + ad.reshape((near.size,) + x0.shape) * scale
 
@@ -267,7 +318,8 @@ class BpnnModel:
                 "stiffness_formula": self.stiffness_formula, "n_joints": self.n_joints,
                 "n_via": self.n_via, "hidden": int(self.W1.shape[1]),
                 "domain": jsonable(self.domain), "dataset": jsonable(self.dataset),
-                "training": jsonable(self.training)}
+                "training": jsonable(self.training), "inputs": self.inputs,
+                "symmetric": bool(self.symmetric)}
 
     def save(self, path: str | Path) -> None:
         path = Path(path)
@@ -300,14 +352,16 @@ class BpnnModel:
             raise ModelFileError(f"model file {path} is corrupt or not a flexarm model: {exc}") from None
         if meta.get("format") != "flexarm-bpnn":
             raise ModelFileError(f"model file {path} is not a flexarm BPNN model")
-        if meta.get("format_version") != FORMAT_VERSION:
+        if meta.get("format_version") not in READABLE_VERSIONS:
             raise ModelFileError(f"model file {path} has format version {meta.get('format_version')},"
-                                 f" this flexarm reads version {FORMAT_VERSION}")
+                                 f" this flexarm reads versions "
+                                 f"{', '.join(map(str, READABLE_VERSIONS))}")
+        inputs = meta.get("inputs", "paper")
         W1, W2 = arrays["W1"], arrays["W2"]
         if W1.ndim != 2 or W2.ndim != 2 or W1.shape[1] != W2.shape[0]:
             raise ModelFileError(f"model file {path} has inconsistent weight shapes")
         n_joints, n_via = int(meta["n_joints"]), int(meta["n_via"])
-        expected_in = (8 + 3 * n_via) * n_joints
+        expected_in = (8 + 3 * n_via) * n_joints if inputs == "paper" else 2 * n_joints
         if W1.shape[0] != expected_in or W2.shape[1] != 3 * n_via * n_joints:
             raise ModelFileError(f"model file {path}: weight shapes {W1.shape}, {W2.shape} do not "
                                  f"match a {n_joints}-joint arm with {n_via} via-points")
@@ -320,7 +374,8 @@ class BpnnModel:
                         n_via=n_via, domain=meta["domain"], dataset=meta["dataset"],
                         training=meta.get("training", {}), format_version=meta["format_version"],
                         exemplar_keys=arrays.get("exemplar_keys"),
-                        exemplar_outputs=arrays.get("exemplar_outputs"))
+                        exemplar_outputs=arrays.get("exemplar_outputs"), inputs=inputs,
+                        symmetric=bool(meta.get("symmetric", False)))
         except ValueError as exc:
             raise ModelFileError(f"model file {path}: {exc}") from None
         if arm is not None:

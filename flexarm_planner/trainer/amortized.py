@@ -1,0 +1,428 @@
+"""The general network, trained on the objective itself (amortised optimisation; beyond the paper).
+
+The domain (:func:`general_domain`): every rest-to-rest motion with start and goal inside the
+joint limits and a duration in [0.5, 2.5] s whose quintic keeps the motor limits (the
+planner refuses the others).  A PSO label per request would be needed for a regression in
+this six-dimensional space (and the labels are multi-basin: docs/planning.md), so the
+network is trained on what counts online: each step draws a fresh batch of random requests
+(:func:`sample_requests`), plans them with the network (correction AD = net(x) * motion
+scale added to X0, eq. 51-52; the input x is :func:`~flexarm_planner.planning.bpnn.general_input`),
+and descends the mean of
+
+    C = J(plan) / J(QC)                      (paper's model, the fast stepper, eq. 53)
+        + limit_weight * sum_q,j relu(peak_qj / limit_qj - 1)^2     (motor limits)
+        + position_weight * sum_j>=2 (excess of the joint limits, rad)^2
+
+through the differentiable models of :mod:`flexarm_planner.physics.differentiable`
+(torch autograd; the gradient is checked against finite differences in the tests).  The
+mean of J / J_qc is one minus the mean suppression, the figure the evaluation reports.
+Joint 1's absolute angle is not an input (the models do not depend on it), so its joint
+limit is left to the planner's selection (it scales a correction that leaves them).
+
+A share of every batch (``paper_slice_fraction``) comes from the paper's slice (from rest at
+0, 1 s), the requests the paper evaluates on.
+
+Reproducible: one seeded ``numpy.random.Generator`` draws every batch, torch is seeded, and
+the checkpoint (written atomically every ``checkpoint_every`` steps and at a time limit)
+holds the weights, the optimiser, the generator's state and the history, so a killed run
+resumes where its checkpoint left it and ends with the same model as an uninterrupted run on
+the same number of threads.
+
+Imports torch (heavy): the trainer only.  No ROS imports.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+import torch
+
+from flexarm_planner.physics import differentiable as dm
+from flexarm_planner.physics.arm import ArmParameters
+from flexarm_planner.planning.bpnn import FORMAT_VERSION, BpnnModel, MinMax
+from flexarm_planner.serialization import jsonable
+
+__all__ = ["AmortizedSettings", "general_domain", "sample_requests", "GeneralNetwork",
+           "RequestBatch", "plan_cost", "train_general", "CHECKPOINT_VERSION"]
+
+CHECKPOINT_VERSION = 1
+
+
+@dataclasses.dataclass(frozen=True)
+class AmortizedSettings:
+    """Settings of :func:`train_general` (all stored in the model's meta and the checkpoint).
+
+    Attributes:
+        hidden: tanh units of the one hidden layer.
+        steps: optimiser steps (one fresh batch each).
+        batch_size: requests per step.
+        learning_rate: Adam's initial rate, cosine-annealed to 1 % of it over ``steps``.
+        objective_steps: grid steps per motion of the paper objective (a multiple of N + 1;
+            160: J within 0.6 % of its 0.25 ms value at 0.5-2.5 s, docs/training.md).
+        duration_lower, duration_upper: the domain's durations, s.
+        paper_slice_fraction: share of each batch from rest at 0 in 1 s.
+        limit_weight: weight of the squared motor-limit excess (per unit of limit ratio).
+        position_weight: weight of the squared joint-limit excess, per rad^2.
+        validation_size: fixed validation requests (own seed stream), scored every
+            ``validate_every`` steps; the best are the weights kept.
+        checkpoint_every: steps between checkpoints.
+        seed: seed of the request generator and of torch.
+        n_via: via-points per joint (N).
+    """
+
+    hidden: int = 256
+    steps: int = 4000
+    batch_size: int = 256
+    learning_rate: float = 3e-3
+    objective_steps: int = 160
+    duration_lower: float = 0.5
+    duration_upper: float = 2.5
+    paper_slice_fraction: float = 0.2
+    limit_weight: float = 10.0
+    position_weight: float = 100.0
+    validation_size: int = 512
+    validate_every: int = 100
+    checkpoint_every: int = 100
+    seed: int = 0
+    n_via: int = 3
+    loss: str = "log"
+
+    def __post_init__(self) -> None:
+        if self.loss not in ("ratio", "log"):
+            raise ValueError(f"loss must be 'ratio' or 'log', got {self.loss!r}")
+        if self.objective_steps % (self.n_via + 1):
+            raise ValueError(f"objective_steps ({self.objective_steps}) must be a multiple of "
+                             f"N + 1 = {self.n_via + 1}")
+        if not 0.0 < self.duration_lower < self.duration_upper:
+            raise ValueError("need 0 < duration_lower < duration_upper")
+        if not 0.0 <= self.paper_slice_fraction <= 1.0:
+            raise ValueError("paper_slice_fraction must lie in [0, 1]")
+        for name in ("hidden", "steps", "batch_size", "validation_size", "validate_every",
+                     "checkpoint_every"):
+            if int(getattr(self, name)) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+
+
+def general_domain(arm: ArmParameters, settings: AmortizedSettings) -> dict[str, Any]:
+    """The domain a general model declares (the format of ``BpnnModel.domain``): positions
+    inside the joint limits, velocities and accelerations 0 at both ends, durations in
+    [duration_lower, duration_upper] s; ``kind`` names it for the docs and the CLI."""
+    lo = np.stack([arm.lower, np.zeros(arm.n), np.zeros(arm.n)], axis=1)
+    hi = np.stack([arm.upper, np.zeros(arm.n), np.zeros(arm.n)], axis=1)
+    return {"kind": "rest_to_rest", "start_lower": lo, "start_upper": hi, "goal_lower": lo,
+            "goal_upper": hi, "duration_lower": float(settings.duration_lower),
+            "duration_upper": float(settings.duration_upper),
+            "motor_limits": "the quintic of the request keeps them (else it is refused)"}
+
+
+@dataclasses.dataclass(frozen=True)
+class RequestBatch:
+    """B rest-to-rest requests: start and goal positions (B, n) rad, durations (B,) s."""
+
+    start: np.ndarray
+    goal: np.ndarray
+    duration: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.duration.shape[0])
+
+
+def _s_curve(n_via: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The rest-to-rest quintic s(u) = 10 u^3 - 15 u^4 + 6 u^5 and its first two derivatives
+    at the via-point times u = k / (N + 1), k = 1..N: X0 = start + delta [s, s'/T, s''/T^2]."""
+    u = np.arange(1, n_via + 1) / (n_via + 1)
+    return (10 * u**3 - 15 * u**4 + 6 * u**5, 30 * u**2 - 60 * u**3 + 30 * u**4,
+            60 * u - 180 * u**2 + 120 * u**3)
+
+
+class GeneralNetwork(torch.nn.Module):
+    """The general network in torch: normalised input x (B, 2n) -> ADN (B, 3 N n), one tanh
+    layer, odd in the angle inputs (:attr:`BpnnModel.symmetric`).  The output layer starts at
+    zero, so the untrained network answers X0 (the quintic)."""
+
+    def __init__(self, n_joints: int, n_via: int, hidden: int):
+        super().__init__()
+        self.angles = 2 * n_joints - 1
+        self.W1 = torch.nn.Parameter(torch.empty(2 * n_joints, hidden, dtype=torch.float64))
+        self.b1 = torch.nn.Parameter(torch.empty(hidden, dtype=torch.float64))
+        self.W2 = torch.nn.Parameter(torch.zeros(hidden, 3 * n_via * n_joints,
+                                                 dtype=torch.float64))
+        bound = 1.0 / np.sqrt(2 * n_joints)
+        torch.nn.init.uniform_(self.W1, -bound, bound)
+        torch.nn.init.uniform_(self.b1, -bound, bound)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        a = self.angles
+        za = x[:, :a] @ self.W1[:a]
+        zt = x[:, a:] @ self.W1[a:] + self.b1
+        return 0.5 * (torch.tanh(zt + za) - torch.tanh(zt - za)) @ self.W2
+
+
+def input_normalisation(arm: ArmParameters, settings: AmortizedSettings) -> MinMax:
+    """The fixed map of the general input to [-1, 1] (from the domain, not from data): start
+    angles of joints 2..n by +-max|limit|, displacements by +-(upper - lower), T by its range
+    (odd in the angles, as the mirror symmetry needs)."""
+    reach = np.maximum(np.abs(arm.lower), np.abs(arm.upper))[1:]
+    span = arm.upper - arm.lower
+    lo = np.concatenate([-reach, -span, [settings.duration_lower]])
+    hi = np.concatenate([reach, span, [settings.duration_upper]])
+    return MinMax(lo, hi)
+
+
+def _qc_peak_ratio(tarm: dm.TorchArm, start: np.ndarray, goal: np.ndarray,
+                   duration: np.ndarray, steps: int, n_via: int) -> np.ndarray:
+    """Largest motor-limit ratio of each request's quintic on the objective grid, (B,)."""
+    with torch.no_grad():
+        knots = _rest_knots(torch.as_tensor(start), torch.as_tensor(goal), None)
+        dur = torch.as_tensor(duration)
+        coeffs = dm.quintic_coefficients(dur, knots)
+        motion = dm.sample_motion(coeffs, dur, steps)
+        peaks = dm.motion_peaks(tarm, motion)
+        return torch.amax(peaks / tarm.motion_limits, dim=(1, 2)).numpy()
+
+
+def sample_requests(arm: ArmParameters, rng: np.random.Generator, size: int,
+                    settings: AmortizedSettings, tarm: dm.TorchArm | None = None) -> RequestBatch:
+    """``size`` random requests of the domain: start and goal uniform in the joint limits,
+    duration uniform in [duration_lower, duration_upper] s, a share ``paper_slice_fraction``
+    from rest at 0 in 1 s instead; requests whose quintic breaks the motor limits are drawn
+    again (the planner refuses them)."""
+    tarm = tarm or dm.TorchArm.from_arm(arm)
+    n = arm.n
+    starts, goals, durs = [], [], []
+    have = 0
+    while have < size:
+        m = 2 * (size - have) + 8
+        start = rng.uniform(arm.lower, arm.upper, size=(m, n))
+        goal = rng.uniform(arm.lower, arm.upper, size=(m, n))
+        dur = rng.uniform(settings.duration_lower, settings.duration_upper, size=m)
+        paper = rng.random(m) < settings.paper_slice_fraction
+        start[paper] = 0.0
+        dur[paper] = 1.0
+        ok = _qc_peak_ratio(tarm, start, goal, dur, settings.objective_steps, settings.n_via) <= 1.0
+        starts.append(start[ok])
+        goals.append(goal[ok])
+        durs.append(dur[ok])
+        have += int(ok.sum())
+    return RequestBatch(np.concatenate(starts)[:size], np.concatenate(goals)[:size],
+                        np.concatenate(durs)[:size])
+
+
+def _rest_knots(start: torch.Tensor, goal: torch.Tensor, via: torch.Tensor | None) -> torch.Tensor:
+    """Knots (B, N+2, n, 3) from rest at ``start`` (B, n) through ``via`` (B, N, n, 3) (None:
+    no via-points) to rest at ``goal``."""
+    z = torch.zeros_like(start)
+    s = torch.stack([start, z, z], dim=-1)[:, None]
+    g = torch.stack([goal, z, z], dim=-1)[:, None]
+    return torch.cat([s, g] if via is None else [s, via, g], dim=1)
+
+
+def plan_cost(net: GeneralNetwork, arm: ArmParameters, tarm: dm.TorchArm, norm: MinMax,
+              batch: RequestBatch, settings: AmortizedSettings
+              ) -> tuple[torch.Tensor, dict[str, np.ndarray]]:
+    """C (see the module docstring) of the network's plans for ``batch``, (B,), and the parts
+    of it (numpy, (B,)): ``ratio`` J / J_qc, ``limit`` the largest motor-limit ratio,
+    ``position`` the joint-limit excess of joints 2..n, rad."""
+    n, N = arm.n, settings.n_via
+    start = torch.as_tensor(batch.start)
+    goal = torch.as_tensor(batch.goal)
+    T = torch.as_tensor(batch.duration)
+    delta = goal - start
+    raw = torch.cat([start[:, 1:], delta, T[:, None]], dim=1)
+    x = raw * torch.as_tensor(norm._fwd_gain) + torch.as_tensor(norm._fwd_offset)
+    s, sd, sdd = (torch.as_tensor(a) for a in _s_curve(N))
+    x0 = torch.stack([start[:, None] + delta[:, None] * s[None, :, None],
+                      delta[:, None] * sd[None, :, None] / T[:, None, None],
+                      delta[:, None] * sdd[None, :, None] / T[:, None, None] ** 2], dim=-1)
+    scale = torch.clamp(delta.abs().amax(dim=1), min=0.1)  # motion_scale's s
+    unit = torch.stack([torch.ones_like(T), 1.0 / T, 1.0 / T**2], dim=-1)  # (B, 3)
+    ad = net(x).reshape(-1, N, n, 3) * (scale[:, None] * unit)[:, None, None, :]
+    knots = torch.cat([_rest_knots(start, goal, x0 + ad), _rest_knots(start, goal, x0)])
+    dur2 = torch.cat([T, T])
+    coeffs = dm.quintic_coefficients(dur2 / (N + 1), knots)
+    motion = dm.sample_motion(coeffs, dur2, settings.objective_steps)
+    J = dm.paper_objective(tarm, motion)
+    B = len(batch)
+    J_plan, J_qc = J[:B], J[B:].detach()
+    ratio = J_plan / torch.clamp(J_qc, min=1e-12)
+    plan = dm.Motion(*(a[:B] for a in (motion.theta, motion.omega, motion.alpha)),
+                     motion.h[:B], motion.duration[:B])
+    peaks = dm.motion_peaks(tarm, plan) / tarm.motion_limits  # (B, 3, n)
+    limit_excess = torch.sum(torch.relu(peaks - 1.0) ** 2, dim=(1, 2))
+    pos = plan.theta[:, :, 1:]
+    over = torch.relu(pos - tarm.upper[1:]) + torch.relu(tarm.lower[1:] - pos)
+    position_excess = over.amax(dim=1)
+    fit = ratio if settings.loss == "ratio" else torch.log(torch.clamp(ratio, min=1e-9))
+    cost = (fit + settings.limit_weight * limit_excess
+            + settings.position_weight * torch.sum(position_excess**2, dim=1))
+    parts = {"ratio": ratio.detach().numpy(),
+             "limit": torch.amax(peaks, dim=(1, 2)).detach().numpy(),
+             "position": position_excess.detach().amax(dim=1).numpy()}
+    return cost, parts
+
+
+def _checkpoint_path(model_path: Path) -> Path:
+    return model_path.with_name(model_path.name + ".ckpt")
+
+
+def _save_checkpoint(path: Path, state: dict[str, Any]) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    torch.save(state, tmp)
+    os.replace(tmp, path)  # atomic: a kill never leaves a half-written checkpoint
+
+
+def train_general(arm: ArmParameters, model_path: str | Path,
+                  settings: AmortizedSettings | None = None, *, resume: bool = True,
+                  max_seconds: float | None = None, exemplars: dict[str, np.ndarray] | None = None,
+                  progress: Callable[[int, dict[str, float]], None] | None = None,
+                  command: str = "") -> tuple[BpnnModel | None, dict[str, Any]]:
+    """Train the general network and write it to ``model_path`` (a ``.npz`` model file).
+
+    Args:
+        resume: continue from ``<model_path>.ckpt`` when it exists (its settings and arm must
+            match, else ValueError); False starts afresh (overwriting the checkpoint).
+        max_seconds: stop after this much wall time this run, checkpoint and return (None, info);
+            a later call with ``resume`` goes on.
+        exemplars: database exemplars to store in the model: ``start``, ``goal`` (S, n)
+            positions, ``duration`` (S,), ``via_points`` (S, N, n, 3) (e.g. the PSO database
+            of the paper's slice); the planner scores the nearest ones beside the network.
+        progress: called as progress(step, figures) after every step (figures: ``cost``,
+            ``ratio``, and ``val_cost``/``val_ratio`` when validated).
+    Returns:
+        (model, info): the model with the best validation weights (None when stopped by
+        ``max_seconds`` before the last step), and info (history, timings, checkpoint path).
+    """
+    settings = settings or AmortizedSettings()
+    model_path = Path(model_path)
+    ckpt_path = _checkpoint_path(model_path)
+    tarm = dm.TorchArm.from_arm(arm)
+    norm = input_normalisation(arm, settings)
+    torch.manual_seed(settings.seed)
+    net = GeneralNetwork(arm.n, settings.n_via, settings.hidden)
+    opt = torch.optim.Adam(net.parameters(), lr=settings.learning_rate)
+    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=settings.steps,
+                                                       eta_min=settings.learning_rate * 0.01)
+    rng = np.random.default_rng(settings.seed)
+    val_rng = np.random.default_rng([settings.seed, 1])  # its own stream: fixed requests
+    validation = sample_requests(arm, val_rng, settings.validation_size, settings, tarm)
+    identity = {"settings": dataclasses.asdict(settings), "arm": arm.fingerprint(),
+                "version": CHECKPOINT_VERSION}
+    step = 0
+    history: dict[str, list] = {"step": [], "cost": [], "ratio": [], "val_step": [],
+                                "val_cost": [], "val_ratio": [], "val_limit_ok": []}
+    best: tuple[float, dict | None, int] = (float("inf"), None, 0)
+    wall_before = cpu_before = 0.0
+    if resume and ckpt_path.is_file():
+        state = torch.load(ckpt_path, weights_only=False)
+        if state["identity"] != identity:
+            raise ValueError(f"checkpoint {ckpt_path} was made with other settings or for "
+                             "another arm; delete it or pass the same settings")
+        net.load_state_dict(state["net"])
+        opt.load_state_dict(state["opt"])
+        sched.load_state_dict(state["sched"])
+        rng.bit_generator.state = state["rng"]
+        torch.set_rng_state(state["torch_rng"])
+        step, history = state["step"], state["history"]
+        best = (state["best_cost"], state["best_net"], state["best_step"])
+        wall_before, cpu_before = state["wall"], state["cpu"]
+    t_wall, t_cpu = time.perf_counter(), time.process_time()
+
+    def checkpoint() -> None:
+        _save_checkpoint(ckpt_path, {
+            "identity": identity, "net": net.state_dict(), "opt": opt.state_dict(),
+            "sched": sched.state_dict(), "rng": rng.bit_generator.state,
+            "torch_rng": torch.get_rng_state(), "step": step, "history": history,
+            "best_cost": best[0], "best_net": best[1], "best_step": best[2],
+            "wall": wall_before + time.perf_counter() - t_wall,
+            "cpu": cpu_before + time.process_time() - t_cpu})
+
+    while step < settings.steps:
+        batch = sample_requests(arm, rng, settings.batch_size, settings, tarm)
+        cost, parts = plan_cost(net, arm, tarm, norm, batch, settings)
+        loss = cost.mean()
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        sched.step()
+        step += 1
+        figures = {"cost": float(loss.detach()), "ratio": float(np.mean(parts["ratio"]))}
+        history["step"].append(step)
+        history["cost"].append(figures["cost"])
+        history["ratio"].append(figures["ratio"])
+        if step % settings.validate_every == 0 or step == settings.steps:
+            with torch.no_grad():
+                vcost, vparts = plan_cost(net, arm, tarm, norm, validation, settings)
+            vc = float(vcost.mean())
+            figures.update(val_cost=vc, val_ratio=float(np.mean(vparts["ratio"])))
+            history["val_step"].append(step)
+            history["val_cost"].append(vc)
+            history["val_ratio"].append(figures["val_ratio"])
+            history["val_limit_ok"].append(float(np.mean(vparts["limit"] <= 1.0)))
+            # the figure the selection sees: a plan worse than QC is answered by QC
+            history.setdefault("val_clipped", []).append(float(np.mean(np.minimum(vparts["ratio"], 1.0))))
+            figures["val_clipped"] = history["val_clipped"][-1]
+            if vc < best[0]:
+                best = (vc, {k: v.detach().clone() for k, v in net.state_dict().items()}, step)
+        if progress is not None:
+            progress(step, figures)
+        if step % settings.checkpoint_every == 0:
+            checkpoint()
+        if max_seconds is not None and time.perf_counter() - t_wall > max_seconds \
+                and step < settings.steps:
+            checkpoint()
+            return None, {"stopped_at": step, "checkpoint": str(ckpt_path), "history": history}
+    checkpoint()
+    wall = wall_before + time.perf_counter() - t_wall
+    cpu = cpu_before + time.process_time() - t_cpu
+    final = best[1] if best[1] is not None else net.state_dict()
+    info = {"history": history, "best_step": best[2], "best_val_cost": best[0],
+            "wall_time": wall, "cpu_time": cpu, "checkpoint": str(ckpt_path),
+            "threads": torch.get_num_threads()}
+    model = _export(arm, settings, norm, final, exemplars, info, command)
+    model.save(model_path)
+    return model, info
+
+
+def _export(arm: ArmParameters, settings: AmortizedSettings, norm: MinMax,
+            state: dict[str, torch.Tensor], exemplars: dict[str, np.ndarray] | None,
+            info: dict[str, Any], command: str) -> BpnnModel:
+    """The trained weights as a :class:`BpnnModel` (``general``, mirror-symmetric)."""
+    n, N = arm.n, settings.n_via
+    O = 3 * N * n
+    out_norm = MinMax(-np.ones(O), np.ones(O))  # the network outputs AD / motion scale itself
+    keys = outs = None
+    size = 0
+    if exemplars is not None:
+        start, goal = np.asarray(exemplars["start"], float), np.asarray(exemplars["goal"], float)
+        dur = np.asarray(exemplars["duration"], float)
+        via = np.asarray(exemplars["via_points"], float).reshape(len(dur), N, n, 3)
+        s, sd, sdd = _s_curve(N)
+        delta = goal - start
+        x0 = np.stack([start[:, None] + delta[:, None] * s[None, :, None],
+                       delta[:, None] * sd[None, :, None] / dur[:, None, None],
+                       delta[:, None] * sdd[None, :, None] / dur[:, None, None] ** 2], axis=-1)
+        scale = np.maximum(np.abs(delta).max(axis=1), 0.1)
+        unit = np.stack([np.ones_like(dur), 1 / dur, 1 / dur**2], axis=-1)
+        outs = ((via - x0) / (scale[:, None] * unit)[:, None, None, :]).reshape(len(dur), O)
+        keys = norm.forward(np.concatenate([start[:, 1:], delta, dur[:, None]], axis=1))
+        size = len(dur)
+    training = {"kind": "amortized", "objective": "mean J/J_qc (paper model) + limit penalties",
+                "settings": dataclasses.asdict(settings),
+                "best_step": info["best_step"], "best_val_cost": info["best_val_cost"],
+                "final_val_ratio": info["history"]["val_ratio"][-1],
+                "wall_time": info["wall_time"], "cpu_time": info["cpu_time"],
+                "threads": info["threads"], "command": command}
+    return BpnnModel(
+        W1=state["W1"].numpy().copy(), b1=state["b1"].numpy().copy(),
+        W2=state["W2"].numpy().copy(), b2=np.zeros(O), input_norm=norm, output_norm=out_norm,
+        arm_fingerprint=arm.fingerprint(), stiffness_formula=arm.stiffness_formula,
+        n_joints=n, n_via=N, domain=general_domain(arm, settings),
+        dataset={"size": size, "exemplars": "PSO database" if size else "none",
+                 "requests_seen": settings.steps * settings.batch_size},
+        training=json.loads(json.dumps(jsonable(training))), format_version=FORMAT_VERSION,
+        exemplar_keys=keys, exemplar_outputs=outs, inputs="general", symmetric=True)
