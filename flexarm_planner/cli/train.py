@@ -4,6 +4,7 @@
     flexarm train fit      --db models/pso_database.npz --model models/default.npz
     flexarm train all      (database, then fit)
     flexarm train export   --db models/pso_database.sqlite --out pso_database.npz
+    flexarm train general  --model models/default.npz   (the shipped general model)
 
 ``python -m flexarm_planner.trainer ...`` is the same command.  Heavy imports
 (numba, torch, dask, matplotlib) happen inside :func:`run`.  See docs/training.md.
@@ -145,6 +146,40 @@ def _add_fit_options(p: argparse.ArgumentParser) -> None:
                         "the number of cores)")
 
 
+def _add_general_options(p: argparse.ArgumentParser) -> None:
+    from_ = "AmortizedSettings"
+    p.add_argument("--model", default=DEFAULT_MODEL, metavar="OUT",
+                   help=f"model file to write (default: {DEFAULT_MODEL}); the checkpoint is "
+                        "OUT.ckpt, the learning curve OUT_loss.csv / OUT_loss.png, the report "
+                        "OUT_training.md")
+    _add_arm(p)
+    g = p.add_argument_group(f"training (defaults: {from_}; stored in the checkpoint and model)")
+    g.add_argument("--steps", type=int, default=None, metavar="K", help="optimiser steps (default: 5000)")
+    g.add_argument("--batch-size", type=int, default=None, metavar="B",
+                   help="fresh random requests per step (default: 256)")
+    g.add_argument("--learning-rate", type=float, default=None, metavar="LR",
+                   help="Adam's initial step, cosine-annealed (default: 1e-3)")
+    g.add_argument("--hidden", type=int, default=None, metavar="H", help="hidden tanh units (default: 256)")
+    g.add_argument("--loss", choices=("log", "ratio"), default=None,
+                   help="per-request fit term: log(J/J_qc) or J/J_qc (default: log)")
+    g.add_argument("--objective-steps", type=int, default=None, metavar="S",
+                   help="grid steps per motion of the paper objective (default: 160)")
+    g.add_argument("--paper-slice", type=float, default=None, metavar="FRACTION",
+                   help="share of each batch from rest at 0 in 1 s (default: 0.2)")
+    g.add_argument("--seed", type=int, default=None, help="seed of the requests and weights (default: 0)")
+    g = p.add_argument_group("execution (not part of the model's identity)")
+    g.add_argument("--exemplars", default=DEFAULT_FIT_DB, metavar="DB",
+                   help="PSO database whose samples the model keeps as exemplars, scored "
+                        f"beside the network (default: {DEFAULT_FIT_DB}; 'none': none)")
+    g.add_argument("--threads", type=int, default=0, metavar="T",
+                   help="torch threads (default: 0, torch's default = the cores); a resumed run "
+                        "reproduces an uninterrupted one on the same thread count")
+    g.add_argument("--max-minutes", type=float, default=None, metavar="M",
+                   help="stop after M minutes of this run, checkpointed; rerun to resume")
+    g.add_argument("--restart", action="store_true",
+                   help="ignore an existing checkpoint and start afresh")
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     sub = parser.add_subparsers(dest="action", metavar="ACTION")
@@ -173,7 +208,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                        description="Write every stored sample as arrays into a .npz file.")
     _add_db(p)
     p.add_argument("--out", required=True, metavar="X.npz", help="output .npz file")
-    for action in ("database", "fit", "all", "export"):
+    p = sub.add_parser("general", help="train the general model on the objective (shipped model)",
+                       description="Train the general network (rest-to-rest requests anywhere "
+                                   "in the joint limits, durations 0.5-2.5 s) on the J of its "
+                                   "own plans over fresh random requests (docs/training.md). "
+                                   "Checkpoints every 100 steps; killing it and rerunning the "
+                                   "same command resumes.")
+    _add_general_options(p)
+    for action in ("database", "fit", "all", "export", "general"):
         sub.choices[action].add_argument("--no-progress", action="store_true",
                                          default=argparse.SUPPRESS, help="no progress bar")
 
@@ -281,6 +323,60 @@ def _fit(args: argparse.Namespace, command: str) -> int:
     return 0
 
 
+def _general(args: argparse.Namespace, command: str) -> int:
+    import torch
+
+    from flexarm_planner.trainer.amortized import (AmortizedSettings, train_general,
+                                                   write_general_outputs)
+    from flexarm_planner.planning.bpnn import mirror_augment
+    from flexarm_planner.trainer.database import load_database
+
+    overrides = {"steps": args.steps, "batch_size": args.batch_size,
+                 "learning_rate": args.learning_rate, "hidden": args.hidden, "loss": args.loss,
+                 "objective_steps": args.objective_steps,
+                 "paper_slice_fraction": args.paper_slice, "seed": args.seed}
+    settings = AmortizedSettings(**{k: v for k, v in overrides.items() if v is not None})
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    exemplars = None
+    if str(args.exemplars).lower() != "none":
+        db = load_database(args.exemplars)
+        # with their mirror images (exact by the arm's symmetry, as the network is)
+        st, gl, du, via = mirror_augment(_arm(args), db["starts"], db["goals"], db["durations"],
+                                         db["via_points"])
+        exemplars = {"start": st[..., 0], "goal": gl[..., 0], "duration": du, "via_points": via}
+    bar = None
+    if not args.no_progress:
+        from tqdm import tqdm  # the progress bar only
+
+        bar = tqdm(total=settings.steps, unit="step", file=sys.stderr, desc="train general")
+
+    def progress(step: int, figures: dict) -> None:
+        if bar is not None:
+            bar.n = step
+            bar.set_postfix({k: f"{v:.3f}" for k, v in figures.items()}, refresh=False)
+            bar.refresh()
+        elif "val_cost" in figures:
+            print(f"step {step}: " + ", ".join(f"{k} {v:.4f}" for k, v in figures.items()),
+                  flush=True)
+
+    try:
+        model, info = train_general(_arm(args), args.model, settings, resume=not args.restart,
+                                    max_seconds=None if args.max_minutes is None
+                                    else 60.0 * args.max_minutes,
+                                    exemplars=exemplars, progress=progress, command=command)
+    finally:
+        if bar is not None:
+            bar.close()
+    if model is None:
+        print(f"stopped at step {info['stopped_at']} of {settings.steps} (checkpoint "
+              f"{info['checkpoint']}); rerun the same command to resume", flush=True)
+        return 0
+    for line in write_general_outputs(args.model, model, info):
+        print(line, flush=True)
+    return 0
+
+
 def run(args: argparse.Namespace) -> int:
     from flexarm_planner.physics.arm import ArmParameterError
     from flexarm_planner.planning.bpnn import ModelFileError
@@ -288,7 +384,7 @@ def run(args: argparse.Namespace) -> int:
 
     action = getattr(args, "action", None)
     if action is None:
-        _err("choose an action: database, fit, all or export (flexarm train --help)")
+        _err("choose an action: database, fit, all, export or general (flexarm train --help)")
         return 2
     command = getattr(args, "command_line", None) or command_line()
     try:
@@ -299,6 +395,8 @@ def run(args: argparse.Namespace) -> int:
         if action == "all":
             rc = _database(args, command)
             return rc if rc else _fit(args, command)
+        if action == "general":
+            return _general(args, command)
         if action == "export":
             count = export_npz(args.db, args.out)
             print(f"exported {count} samples from {args.db} to {args.out}", flush=True)

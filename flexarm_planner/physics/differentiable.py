@@ -53,9 +53,8 @@ class TorchArm:
     @classmethod
     def from_arm(cls, arm: ArmParameters) -> "TorchArm":
         a = arm.arrays()
-        t = lambda x: torch.as_tensor(np.asarray(x, dtype=float), dtype=torch.float64)  # noqa: E731
-        return cls(t(a.l), t(a.m), t(a.lg), t(a.k), t(a.lower), t(a.upper),
-                   t(arm.motion_limits))
+        return cls(*(torch.tensor(np.array(x, dtype=float)) for x in
+                     (a.l, a.m, a.lg, a.k, a.lower, a.upper, arm.motion_limits)))
 
     @property
     def n(self) -> int:
@@ -65,6 +64,7 @@ class TorchArm:
 def quintic_coefficients(h: torch.Tensor, knots: torch.Tensor) -> torch.Tensor:
     """Quintics joining consecutive knots (eq. 49-50): h (B,) the (common) segment duration of
     each request, knots (B, K+1, n, 3) -> coefficients (B, K, n, 6) in local time."""
+    h = h.to(knots.dtype)  # a float32 h would cost 1e-6 of every coefficient
     p0, v0, a0 = knots[:, :-1, :, 0], knots[:, :-1, :, 1], knots[:, :-1, :, 2]
     p1, v1, a1 = knots[:, 1:, :, 0], knots[:, 1:, :, 1], knots[:, 1:, :, 2]
     hk = h[:, None, None]
@@ -93,6 +93,7 @@ def sample_motion(coeffs: torch.Tensor, duration: torch.Tensor, steps: int,
     (B,) s) at ``steps * substeps`` equal steps (a multiple of K): the grid of
     :class:`Motion` (with ``substeps`` = 2 also the RK4 half steps)."""
     B, K, n, _ = coeffs.shape
+    duration = duration.to(coeffs.dtype)
     total = int(steps) * int(substeps)
     if total % K:
         raise ValueError(f"the step count {total} is not a multiple of the {K} segments")
@@ -200,6 +201,7 @@ def coupled_objective(arm: TorchArm, coeffs: torch.Tensor, duration: torch.Tenso
     """J (eq. 43-45, 53, M_ii of the commanded configuration) of the coupled model
     M(phi) phi'' + c(phi, phi') = -K (phi - theta(t)) along the quintics coeffs (B, K, n, 6)
     over ``duration`` (B,) s: classical RK4 with ``steps`` equal steps from delta = 0, (B,)."""
+    duration = duration.to(coeffs.dtype)
     half = sample_motion(coeffs, duration, steps, substeps=2)
     th = half.theta  # (B, 2S+1, n) commanded positions at the half steps
     k = arm.k

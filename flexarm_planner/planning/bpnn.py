@@ -108,6 +108,16 @@ class MinMax:
         self._inv_offset = self.lo + half
 
     @property
+    def forward_gain(self) -> np.ndarray:
+        """g of the forward map x -> g x + o (0 for constant features)."""
+        return self._fwd_gain
+
+    @property
+    def forward_offset(self) -> np.ndarray:
+        """o of the forward map x -> g x + o."""
+        return self._fwd_offset
+
+    @property
     def half_span(self) -> np.ndarray:
         """(hi - lo) / 2, 0 for constant features: d inverse / d z."""
         return self._inv_gain

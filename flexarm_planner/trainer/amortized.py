@@ -48,7 +48,8 @@ from flexarm_planner.planning.bpnn import FORMAT_VERSION, BpnnModel, MinMax
 from flexarm_planner.serialization import jsonable
 
 __all__ = ["AmortizedSettings", "general_domain", "sample_requests", "GeneralNetwork",
-           "RequestBatch", "plan_cost", "train_general", "CHECKPOINT_VERSION"]
+           "RequestBatch", "plan_cost", "train_general", "CHECKPOINT_VERSION",
+           "write_general_outputs", "input_normalisation", "network_via_points"]
 
 CHECKPOINT_VERSION = 1
 
@@ -76,9 +77,9 @@ class AmortizedSettings:
     """
 
     hidden: int = 256
-    steps: int = 4000
+    steps: int = 5000
     batch_size: int = 256
-    learning_rate: float = 3e-3
+    learning_rate: float = 1e-3
     objective_steps: int = 160
     duration_lower: float = 0.5
     duration_upper: float = 2.5
@@ -222,6 +223,26 @@ def _rest_knots(start: torch.Tensor, goal: torch.Tensor, via: torch.Tensor | Non
     return torch.cat([s, g] if via is None else [s, via, g], dim=1)
 
 
+def network_via_points(net: GeneralNetwork, norm: MinMax, batch: RequestBatch, n_via: int
+                       ) -> tuple[torch.Tensor, torch.Tensor]:
+    """The network's via-points OU = X0 + AD and X0 (eq. 51-52), each (B, N, n, 3), for the
+    rest-to-rest requests ``batch`` (what :meth:`BpnnModel.via_points` computes in numpy)."""
+    start = torch.as_tensor(batch.start)
+    goal = torch.as_tensor(batch.goal)
+    T = torch.as_tensor(batch.duration)
+    delta = goal - start
+    raw = torch.cat([start[:, 1:], delta, T[:, None]], dim=1)  # general_input
+    x = raw * torch.as_tensor(norm.forward_gain) + torch.as_tensor(norm.forward_offset)
+    s, sd, sdd = (torch.as_tensor(a) for a in _s_curve(n_via))
+    x0 = torch.stack([start[:, None] + delta[:, None] * s[None, :, None],
+                      delta[:, None] * sd[None, :, None] / T[:, None, None],
+                      delta[:, None] * sdd[None, :, None] / T[:, None, None] ** 2], dim=-1)
+    scale = torch.clamp(delta.abs().amax(dim=1), min=0.1)  # motion_scale's s
+    unit = torch.stack([torch.ones_like(T), 1.0 / T, 1.0 / T**2], dim=-1)  # (B, 3)
+    ad = net(x).reshape(x0.shape) * (scale[:, None] * unit)[:, None, None, :]
+    return x0 + ad, x0
+
+
 def plan_cost(net: GeneralNetwork, arm: ArmParameters, tarm: dm.TorchArm, norm: MinMax,
               batch: RequestBatch, settings: AmortizedSettings
               ) -> tuple[torch.Tensor, dict[str, np.ndarray]]:
@@ -232,17 +253,8 @@ def plan_cost(net: GeneralNetwork, arm: ArmParameters, tarm: dm.TorchArm, norm: 
     start = torch.as_tensor(batch.start)
     goal = torch.as_tensor(batch.goal)
     T = torch.as_tensor(batch.duration)
-    delta = goal - start
-    raw = torch.cat([start[:, 1:], delta, T[:, None]], dim=1)
-    x = raw * torch.as_tensor(norm._fwd_gain) + torch.as_tensor(norm._fwd_offset)
-    s, sd, sdd = (torch.as_tensor(a) for a in _s_curve(N))
-    x0 = torch.stack([start[:, None] + delta[:, None] * s[None, :, None],
-                      delta[:, None] * sd[None, :, None] / T[:, None, None],
-                      delta[:, None] * sdd[None, :, None] / T[:, None, None] ** 2], dim=-1)
-    scale = torch.clamp(delta.abs().amax(dim=1), min=0.1)  # motion_scale's s
-    unit = torch.stack([torch.ones_like(T), 1.0 / T, 1.0 / T**2], dim=-1)  # (B, 3)
-    ad = net(x).reshape(-1, N, n, 3) * (scale[:, None] * unit)[:, None, None, :]
-    knots = torch.cat([_rest_knots(start, goal, x0 + ad), _rest_knots(start, goal, x0)])
+    via, x0 = network_via_points(net, norm, batch, N)
+    knots = torch.cat([_rest_knots(start, goal, via), _rest_knots(start, goal, x0)])
     dur2 = torch.cat([T, T])
     coeffs = dm.quintic_coefficients(dur2 / (N + 1), knots)
     motion = dm.sample_motion(coeffs, dur2, settings.objective_steps)
@@ -426,3 +438,58 @@ def _export(arm: ArmParameters, settings: AmortizedSettings, norm: MinMax,
                  "requests_seen": settings.steps * settings.batch_size},
         training=json.loads(json.dumps(jsonable(training))), format_version=FORMAT_VERSION,
         exemplar_keys=keys, exemplar_outputs=outs, inputs="general", symmetric=True)
+
+
+def write_general_outputs(model_path: str | Path, model: BpnnModel, info: dict[str, Any]
+                          ) -> list[str]:
+    """The learning curve (CSV and PNG: training cost per step, validation J / J_qc) and the
+    training report (Markdown) next to ``model_path``; returns the lines to print."""
+    p = Path(model_path)
+    stem = p.name[:-4] if p.name.endswith(".npz") else p.name
+    csv, png, md = (p.with_name(stem + suffix) for suffix in ("_loss.csv", "_loss.png",
+                                                              "_training.md"))
+    h = info["history"]
+    val = dict(zip(h["val_step"], zip(h["val_cost"], h["val_ratio"], h["val_clipped"])))
+    with open(csv, "w") as fh:
+        fh.write("step,cost,ratio,val_cost,val_ratio,val_clipped_ratio\n")
+        for step, c, r in zip(h["step"], h["cost"], h["ratio"]):
+            v = val.get(step)
+            fh.write(f"{step},{c:.6e},{r:.6e}," + (",".join(f"{x:.6e}" for x in v) if v
+                                                    else ",,") + "\n")
+    plotted = _plot(png, h)
+    t = model.training
+    lines = [f"model: {p} (general, {model.n_joints} joints, hidden {model.W1.shape[1]}, "
+             f"{model.n_exemplars} exemplars)",
+             f"steps: {t['settings']['steps']} x {t['settings']['batch_size']} requests; best "
+             f"validation step {t['best_step']}",
+             f"validation (its own {t['settings']['validation_size']} requests): mean J/J_qc "
+             f"{h['val_ratio'][-1]:.4f} (last), mean min(J/J_qc, 1) {min(h['val_clipped']):.4f} "
+             "(best)",
+             f"wall time {t['wall_time']:.0f} s, CPU time {t['cpu_time']:.0f} s, "
+             f"{t['threads']} torch threads",
+             f"learning curve: {csv}" + (f", {png}" if plotted else "")]
+    md.write_text("# Training report: general model\n\n" + "\n".join(f"- {x}" for x in lines)
+                  + f"\n- command: `{t.get('command') or '(library call)'}`\n")
+    return lines + [f"training report: {md}"]
+
+
+def _plot(path: Path, h: dict[str, list]) -> bool:
+    try:
+        import matplotlib  # optional: the plot is a convenience
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except Exception:  # noqa: BLE001 - the plot is a convenience
+        return False
+    fig, ax = plt.subplots(figsize=(6.4, 4.0), dpi=100)
+    ax.plot(h["val_step"], h["val_ratio"], label="validation mean J/J_qc")
+    ax.plot(h["val_step"], h["val_clipped"], label="validation mean min(J/J_qc, 1)")
+    ax.set_xlabel("step")
+    ax.set_ylabel("J / J_qc (paper model)")
+    ax.set_ylim(0, 1.2)
+    ax.grid(True, alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return True

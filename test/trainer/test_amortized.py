@@ -1,0 +1,122 @@
+"""The amortised trainer of the general network (issue 13, items 3-4): the request sampler, the
+mirror-odd network, the exported model, checkpoints and resume."""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+
+from flexarm_planner.physics.arm import default_arm  # noqa: E402
+from flexarm_planner.physics.limits import limit_ratio  # noqa: E402
+from flexarm_planner.physics.trajectory import rest_state  # noqa: E402
+from flexarm_planner.planning.bpnn import BpnnModel  # noqa: E402
+from flexarm_planner.planning.qc import qc_trajectory  # noqa: E402
+from flexarm_planner.trainer import amortized as am  # noqa: E402
+
+TINY = am.AmortizedSettings(hidden=8, steps=4, batch_size=8, objective_steps=40,
+                            validation_size=8, validate_every=2, checkpoint_every=2)
+
+
+@pytest.fixture(scope="module")
+def arm():
+    return default_arm()
+
+
+def test_sampled_requests_lie_in_the_domain_and_keep_the_motor_limits(arm):
+    s = dataclasses.replace(TINY, paper_slice_fraction=0.3)
+    b = am.sample_requests(arm, np.random.default_rng(4), 200, s)
+    assert len(b) == 200
+    for pos in (b.start, b.goal):
+        assert np.all((pos >= arm.lower) & (pos <= arm.upper))
+    assert np.all((b.duration >= 0.5) & (b.duration <= 2.5))
+    paper = np.all(b.start == 0.0, axis=1) & (b.duration == 1.0)
+    assert 0.15 < paper.mean() < 0.45  # about the requested share of the paper's slice
+    for i in range(0, 200, 20):  # every quintic keeps the limits (dense check, small margin)
+        traj = qc_trajectory(rest_state(b.start[i]), rest_state(b.goal[i]), b.duration[i])
+        assert limit_ratio(arm, traj.knot_times, traj.coefficients) <= 1.0 + 1e-2
+
+
+def test_the_sampler_is_reproducible_from_its_seed(arm):
+    a = am.sample_requests(arm, np.random.default_rng(9), 16, TINY)
+    b = am.sample_requests(arm, np.random.default_rng(9), 16, TINY)
+    np.testing.assert_array_equal(a.goal, b.goal)
+    np.testing.assert_array_equal(a.duration, b.duration)
+
+
+def test_the_network_is_odd_under_the_mirror():
+    torch.manual_seed(0)
+    net = am.GeneralNetwork(3, 3, 16)
+    torch.nn.init.normal_(net.W2)
+    x = torch.rand(5, 6, dtype=torch.float64) * 2 - 1
+    mirrored = torch.cat([-x[:, :5], x[:, 5:]], dim=1)
+    torch.testing.assert_close(net(mirrored), -net(x))
+
+
+@pytest.fixture(scope="module")
+def trained(arm, tmp_path_factory):
+    path = tmp_path_factory.mktemp("general") / "general.npz"
+    model, info = am.train_general(arm, path, TINY, resume=False)
+    return path, model, info
+
+
+def test_the_exported_model_plans_what_the_trained_network_plans(arm, trained):
+    path, model, _ = trained
+    loaded = BpnnModel.load(path, arm)
+    assert loaded.inputs == "general" and loaded.symmetric
+    state = torch.load(str(path) + ".ckpt", weights_only=False)["best_net"]
+    net = am.GeneralNetwork(3, 3, TINY.hidden)
+    net.load_state_dict(state)
+    batch = am.sample_requests(arm, np.random.default_rng(1), 3, TINY)
+    with torch.no_grad():
+        via, _ = am.network_via_points(net, am.input_normalisation(arm, TINY), batch, 3)
+    for i in range(3):
+        got = loaded.via_points(rest_state(batch.start[i]), rest_state(batch.goal[i]),
+                                float(batch.duration[i]))
+        np.testing.assert_allclose(got, via[i].numpy(), rtol=1e-9, atol=1e-9)
+
+
+def test_the_model_gives_the_mirrored_request_the_mirrored_plan(arm, trained):
+    model = trained[1]
+    s, g = rest_state([0.3, -0.4, 0.9]), rest_state([1.2, 0.5, -1.0])
+    np.testing.assert_allclose(model.via_points(-s, -g, 1.3), -model.via_points(s, g, 1.3),
+                               atol=1e-12)
+
+
+def test_the_model_declares_the_rest_to_rest_domain(arm, trained):
+    model = trained[1]
+    assert model.domain_violations(rest_state([2.0, -2.0, 1.0]), rest_state([-2.0, 2.0, 0.0]),
+                                   2.4) == []
+    moving = rest_state([0.0, 0.0, 0.0])
+    moving[0, 1] = 0.5
+    assert any("start velocity of joint 1" in r
+               for r in model.domain_violations(moving, rest_state([1, 0, 0]), 1.0))
+    assert any("duration 3 s is outside" in r
+               for r in model.domain_violations(rest_state([0, 0, 0]), rest_state([1, 0, 0]), 3.0))
+
+
+def test_a_killed_run_resumes_to_the_same_model(arm, tmp_path, trained):
+    """Stopped after its first step (max_seconds=0) and resumed: the weights of an
+    uninterrupted run, bit for bit (same thread count)."""
+    path = tmp_path / "resumed.npz"
+    model, info = am.train_general(arm, path, TINY, resume=False, max_seconds=0.0)
+    assert model is None and info["stopped_at"] == 1
+    model, _ = am.train_general(arm, path, TINY, resume=True)
+    np.testing.assert_array_equal(model.W1, trained[1].W1)
+    np.testing.assert_array_equal(model.W2, trained[1].W2)
+
+
+def test_a_checkpoint_of_other_settings_is_refused(arm, tmp_path):
+    path = tmp_path / "m.npz"
+    am.train_general(arm, path, TINY, resume=False, max_seconds=0.0)
+    with pytest.raises(ValueError, match="other settings"):
+        am.train_general(arm, path, dataclasses.replace(TINY, hidden=9), resume=True)
+
+
+def test_settings_are_checked():
+    with pytest.raises(ValueError, match="multiple of N \\+ 1"):
+        am.AmortizedSettings(objective_steps=150)
+    with pytest.raises(ValueError, match="loss must be"):
+        am.AmortizedSettings(loss="mse")
