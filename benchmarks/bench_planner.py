@@ -15,6 +15,15 @@ Pinned to one core with one thread; compiled kernels are warmed up first.
      and of QC), median over 200 calls.  Uses models/default.npz if present, else trains a tiny
      model on a few short PSO searches (says so; its suppression means nothing).
      Target: median < 1 ms.
+  4. General requests (issue 13; development set, seed 2020, stream 2: rest-to-rest, start and
+     goal anywhere in the joint limits, 0.5-2.5 s): one BPNN plan in process over 300
+     requests, median and p99; how many left the network path (fallbacks; target 0).
+     Targets: median <= 1 ms, p99 <= 3 ms.
+  5. The first plan of a fresh process (a subprocess: import, then load the model and plan
+     one general request, as the CLI does); target < 50 ms beyond the import.
+  6. Suppression on general requests (``--general-goals``, default 20): BPNN against PSO on
+     the same requests, paper model (1 ms) and coupled simulator (1e-4 s); target: BPNN's mean
+     >= 95 % of PSO's under both (the held-out figure is ``flexarm evaluate``'s).
 """
 from __future__ import annotations
 
@@ -36,7 +45,8 @@ import numpy as np  # noqa: E402
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from flexarm_planner.physics.arm import default_arm  # noqa: E402
-from flexarm_planner.evaluation.protocol import DEVELOPMENT_SEED, evaluation_goals  # noqa: E402
+from flexarm_planner.evaluation.protocol import (DEVELOPMENT_SEED, evaluation_goals,  # noqa: E402
+                                                 general_requests)
 from flexarm_planner.planning.planner import Planner  # noqa: E402
 from flexarm_planner.resources import default_model_path  # noqa: E402
 from flexarm_planner.planning.pso import PsoSettings, pso_search  # noqa: E402
@@ -73,6 +83,10 @@ def main() -> int:
     ap.add_argument("--quick", action="store_true", help="fewer repeats and goals (smoke run)")
     ap.add_argument("--goals", type=int, default=None, help="goals for the suppression figure (20)")
     ap.add_argument("--model", default=None, help="BPNN model (default models/default.npz)")
+    ap.add_argument("--general-goals", type=int, default=None,
+                    help="general requests for the suppression figure of part 6 (20; 0: skip)")
+    ap.add_argument("--skip-paper", action="store_true",
+                    help="skip parts 1-2 (the paper-domain PSO figures, several minutes)")
     args = ap.parse_args()
     reps_pso, n_goals, reps_bpnn = (1, 3, 50) if args.quick else (5, 20, 200)
     if args.goals:
@@ -86,6 +100,26 @@ def main() -> int:
     paper_response(arm, qc)
     simulate(arm, qc, dt=1e-4, record_every=10)
 
+    rows = []
+    goals = evaluation_goals(arm, n_goals, DEVELOPMENT_SEED)
+    if not args.skip_paper:
+        rows += _paper_parts(arm, start, goal, reps_pso, goals, n_goals)
+    rows += _bpnn_parts(arm, args, goals, reps_bpnn)
+
+    print("flexarm planner benchmark")
+    print(f"  CPU: {_cpu_name()}; pinned: {PINNED}; NUMBA_NUM_THREADS="
+          f"{os.environ['NUMBA_NUM_THREADS']}; python {sys.version.split()[0]}")
+    print()
+    w = max(len(r[0]) for r in rows)
+    print(f"  {'figure':<{w}}  {'measured':>12}  {'target':<22} result")
+    print(f"  {'-' * w}  {'-' * 12}  {'-' * 22} ------")
+    for name, val, target, ok in rows:
+        word = "" if ok is None else ("PASS" if ok else "FAIL")
+        print(f"  {name:<{w}}  {val:>12}  {target:<22} {word}")
+    return 0
+
+
+def _paper_parts(arm, start, goal, reps_pso, goals, n_goals) -> list:
     # 1. PSO search time, paper settings
     rows = []
     for label, settings in ((f"99 x 80 + {PsoSettings().polish_iterations} polish (planner default)", PsoSettings()),
@@ -105,7 +139,6 @@ def main() -> int:
 
     # 2. PSO suppression over the evaluation goals
     planner = Planner(arm)
-    goals = evaluation_goals(arm, n_goals, DEVELOPMENT_SEED)
     sp, sc, raw, fallbacks = [], [], [], 0
     t_all = time.perf_counter()
     for i, g in enumerate(goals):
@@ -129,7 +162,11 @@ def main() -> int:
          "(info)", None),
         ("  wall time of part 2", f"{t_all:8.1f} s", "(info)", None),
     ]
+    return rows
 
+
+def _bpnn_parts(arm, args, goals, reps_bpnn) -> list:
+    rows = []
     # 3. BPNN plan time
     path = Path(args.model) if args.model else default_model_path()
     note = f"model {path}"
@@ -153,21 +190,72 @@ def main() -> int:
               med < 1e-3),
              ("  p90", f"{np.percentile(ts, 90) * 1e3:8.3f} ms", "(info)", None),
              (f"  ({note})", "", "", None)]
+    rows += _general_parts(arm, bp, path, args, reps_bpnn)
     if tmp is not None:
         tmp.cleanup()
-
-    print("flexarm planner benchmark")
-    print(f"  CPU: {_cpu_name()}; pinned: {PINNED}; NUMBA_NUM_THREADS="
-          f"{os.environ['NUMBA_NUM_THREADS']}; python {sys.version.split()[0]}")
-    print()
-    w = max(len(r[0]) for r in rows)
-    print(f"  {'figure':<{w}}  {'measured':>12}  {'target':<22} result")
-    print(f"  {'-' * w}  {'-' * 12}  {'-' * 22} ------")
-    for name, val, target, ok in rows:
-        word = "" if ok is None else ("PASS" if ok else "FAIL")
-        print(f"  {name:<{w}}  {val:>12}  {target:<22} {word}")
-    return 0
+    return rows
 
 
-if __name__ == "__main__":
-    sys.exit(main())
+FRESH_PROCESS = """
+import sys, time
+t0 = time.perf_counter()
+from flexarm_planner.physics.arm import default_arm
+from flexarm_planner.planning.planner import Planner
+t1 = time.perf_counter()
+p = Planner(default_arm(), model=sys.argv[1])
+r = p.plan([0.3, 0.5, -0.3], [1.0, -0.4, 0.9], 1.3, "bpnn")
+t2 = time.perf_counter()
+print(t1 - t0, t2 - t1, r.planning_time, int(r.fallback))
+"""
+
+
+def _general_parts(arm, bp, path, args, reps) -> list:
+    import subprocess
+
+    rows = []
+    if bp.model.inputs != "general":
+        return [("general requests: skipped (the model is not a general one)", "", "", None)]
+    # 4. in-process plan time on general requests
+    count = 300 if reps >= 200 else 60
+    starts, ends, durs = general_requests(arm, count, DEVELOPMENT_SEED)
+    bp.plan(starts[0], ends[0], durs[0], "bpnn")
+    ts, fallbacks = [], 0
+    for s, g, d in zip(starts, ends, durs):
+        t = time.perf_counter()
+        r = bp.plan(s, g, d, "bpnn")
+        ts.append(time.perf_counter() - t)
+        fallbacks += bool(r.fallback)
+    med, p99 = float(np.median(ts)), float(np.percentile(ts, 99))
+    rows += [(f"BPNN plan, general requests, median of {count}", f"{med * 1e3:8.3f} ms",
+              "<= 1 ms", med <= 1e-3),
+             ("  p99", f"{p99 * 1e3:8.3f} ms", "<= 3 ms", p99 <= 3e-3),
+             ("  plans that left the network path (fallbacks)", f"{fallbacks:8d}", "0",
+              fallbacks == 0)]
+    # 5. fresh process
+    env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[1]))
+    out = subprocess.run([sys.executable, "-c", FRESH_PROCESS, str(path)], capture_output=True,
+                         text=True, env=env, check=True).stdout.split()
+    imp, first = float(out[0]), float(out[1])
+    rows += [("first plan of a fresh process beyond the import (load + plan)",
+              f"{first * 1e3:8.1f} ms", "< 50 ms", first < 0.05),
+             ("  the import itself", f"{imp * 1e3:8.1f} ms", "(info)", None)]
+    # 6. suppression against PSO on general requests
+    n = 20 if args.general_goals is None else args.general_goals
+    if n > 0:
+        pso = Planner(arm)
+        sb, sp = {"paper": [], "coupled": []}, {"paper": [], "coupled": []}
+        for i, (s, g, d) in enumerate(zip(starts[:n], ends[:n], durs[:n])):
+            q = qc_trajectory(rest_state(s), rest_state(g), d)
+            jq = {"paper": paper_response(arm, q).J,
+                  "coupled": simulate(arm, q, dt=1e-4, record_every=10).J}
+            for res, out_ in ((bp.plan(s, g, d, "bpnn"), sb),
+                              (pso.plan(s, g, d, "pso", seed=i), sp)):
+                out_["paper"].append(1 - paper_response(arm, res.trajectory).J / jq["paper"])
+                out_["coupled"].append(1 - simulate(arm, res.trajectory, dt=1e-4,
+                                                    record_every=10).J / jq["coupled"])
+        for mod in ("paper", "coupled"):
+            b, p = float(np.mean(sb[mod])), float(np.mean(sp[mod]))
+            rows += [(f"general ({n} requests), {mod}: BPNN / PSO mean suppression",
+                      f"{100 * b:5.1f}/{100 * p:4.1f}", "", None),
+                     ("  BPNN's share of PSO's", f"{100 * b / p:8.1f} %", ">= 95 %", b >= 0.95 * p)]
+    return rows

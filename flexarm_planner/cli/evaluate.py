@@ -5,6 +5,7 @@ robustness study; writes a report folder (README.md, results.json, PNG figures).
                      [--methods qc,pso,bpnn,zv,zvd,zv_mm]
                      [--pso-particles 99 --pso-iterations 80 --pso-polish 100] [--out report/]
                      [--robustness | --no-robustness] [--factors -0.2 -0.1 0.1 0.2] [--workers 2]
+                     [--general 100]
 """
 from __future__ import annotations
 
@@ -66,6 +67,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--sample", type=int, default=1,
                         help="goal number (1-based) shown in the per-sample figures (default 1)")
     parser.add_argument("--arm", default=None, help="arm parameters YAML (default: the paper's arm)")
+    parser.add_argument("--general", type=int, default=100, metavar="N",
+                        help="also N rest-to-rest requests of the general domain (start and goal "
+                             "anywhere in the joint limits, 0.5-2.5 s; same set and seed, their "
+                             "own random stream), reported in OUT/general/ (default 100; 0: none)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -78,7 +83,7 @@ def run(args: argparse.Namespace) -> int:
     from flexarm_planner.provenance import command_line
     from flexarm_planner.resources import default_model_path
     from flexarm_planner.planning.pso import PsoSettings
-    from flexarm_planner.evaluation.report import write_report
+    from flexarm_planner.evaluation.report import write_general_report, write_report
 
     def err(msg: str) -> int:
         print(f"flexarm evaluate: {msg}", file=sys.stderr)
@@ -136,18 +141,38 @@ def run(args: argparse.Namespace) -> int:
                       ", the model stores no training requests" if model else "")
           + f"; tolerance {held['tolerance']:g}")
     info = write_report(result, args.out, sample_histories(result), command=command)
+    _print_table(result, result["config"]["methods"])
+    for note in result["notes"]:
+        print(f"note: {note}")
+    print(f"report: {info['readme']} ({len(info['figures'])} figures, results.json)")
+    if args.general > 0:
+        general = dataclasses.replace(config, domain="general", goals=args.general,
+                                      robustness=False, sample=0)
+        try:
+            gres = run_evaluation(general, progress=not args.no_progress,
+                                  log=lambda s: print(s, file=sys.stderr), command=command)
+        except (ValueError, ModelFileError) as exc:
+            return err(str(exc))
+        ginfo = write_general_report(gres, Path(args.out) / "general", command=command)
+        print(f"general requests ({args.general}, seed {config.seed}, stream 2):")
+        _print_table(gres, gres["config"]["methods"])
+        share = ginfo["figures"].get("bpnn_share_of_pso")
+        if share:
+            print(f"BPNN / PSO mean suppression: {100 * share['paper']:.1f} % (paper), "
+                  f"{100 * share['coupled']:.1f} % (coupled)")
+        print(f"general report: {ginfo['readme']}")
+    return 0
+
+
+def _print_table(result, methods) -> None:
     summ = result["summary"]
     print(f"{'method':<8} {'supp. paper':>12} {'supp. coupled':>14} {'resid. ampl.':>13} "
           f"{'plan time (first, mean)':>23} {'(repeated, median)':>18}")
-    for m in result["config"]["methods"]:
+    for m in methods:
         e = summ[m]
+        rep = e["planning_time_repeated"]["median"]
         print(f"{m:<8} {100 * e['paper']['mean_suppression']:>11.1f}% "
               f"{100 * e['coupled']['mean_suppression']:>13.1f}% "
               f"{1000 * e['coupled']['mean_residual_amplitude']:>10.1f} mm "
               f"{e['planning_time']['mean']:>22.4f}s "
-              + (f"{rep:>17.4f}s" if math.isfinite(rep := e['planning_time_repeated']['median'])
-                 else f"{'-':>18}"))
-    for note in result["notes"]:
-        print(f"note: {note}")
-    print(f"report: {info['readme']} ({len(info['figures'])} figures, results.json)")
-    return 0
+              + (f"{rep:>17.4f}s" if math.isfinite(rep) else f"{'-':>18}"))

@@ -54,6 +54,7 @@ from flexarm_planner.planning.bpnn import BpnnModel
 from flexarm_planner.planning.planner import Planner
 from flexarm_planner.planning.pso import PsoSettings
 from flexarm_planner.planning.qc import qc_trajectory
+from flexarm_planner.planning.request import validate_request
 from flexarm_planner.planning.shapers import ShaperTooLongError, shaped_quintic
 from flexarm_planner.provenance import file_sha256, git_commit
 from flexarm_planner.trainer.database import SamplePlan
@@ -61,7 +62,7 @@ from flexarm_planner.trainer.database import SamplePlan
 __all__ = ["FINAL_SEED", "DEVELOPMENT_SEEDS", "DEVELOPMENT_SEED", "TRAINING_SEEDS", "GOAL_SETS",
            "HELD_OUT_TOLERANCE", "HeldOutError", "ALL_METHODS", "DEFAULT_METHODS",
            "PLANNER_METHODS", "SHAPED_METHODS", "EvaluationConfig", "evaluation_goals",
-           "training_goals", "held_out_check", "check_seed", "perturbations", "run_evaluation",
+           "training_goals", "held_out_check", "general_requests", "DOMAINS", "check_seed", "perturbations", "run_evaluation",
            "evaluate_goals",
            "sample_histories", "summarise"]
 
@@ -100,6 +101,9 @@ ALL_METHODS = PLANNER_METHODS + tuple(SHAPED_METHODS)
 DEFAULT_METHODS = ("qc", "pso", "bpnn", "zv", "zvd", "zv_mm")
 DEFAULT_FACTORS = (-0.2, -0.1, 0.1, 0.2)
 MODELS = ("paper", "coupled")
+DOMAINS = ("paper", "general")
+#: The general domain's durations, s (the shipped general model's, docs/planning.md).
+GENERAL_DURATIONS = (0.5, 2.5)
 
 
 @dataclasses.dataclass
@@ -121,6 +125,9 @@ class EvaluationConfig:
     t_after: float = 1.0
     sample: int = 0                   # goal index shown in the per-sample figures
     arm: ArmParameters = dataclasses.field(default_factory=default_arm)
+    #: "paper": from rest at 0 to the goals in ``duration``; "general": rest-to-rest requests
+    #: of the general domain (:func:`general_requests`; ``duration`` unused)
+    domain: str = "paper"
 
     def __post_init__(self) -> None:
         self.methods = tuple(dict.fromkeys(("qc",) + tuple(self.methods)))  # qc first, always
@@ -137,6 +144,8 @@ class EvaluationConfig:
         self.factors = tuple(float(f) for f in self.factors)
         if any(f <= -1.0 for f in self.factors):
             raise ValueError("robustness factors must be above -100 %")
+        if self.domain not in DOMAINS:
+            raise ValueError(f"domain {self.domain!r}: choose {' or '.join(DOMAINS)}")
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "EvaluationConfig":
@@ -189,31 +198,72 @@ def evaluation_goals(arm: ArmParameters, count: int, seed: int) -> np.ndarray:
     return np.random.default_rng(seed).uniform(arm.lower, arm.upper, size=(count, arm.n))
 
 
-def held_out_check(arm: ArmParameters, goals: np.ndarray, model: Any = None,
-                   duration: float = 1.0,
-                   tolerance: float = HELD_OUT_TOLERANCE) -> dict[str, Any]:
-    """Distances of the goals (count, n) and of their mirror images -goal to the training
-    requests; raises HeldOutError if one lies within ``tolerance``.
+def general_requests(arm: ArmParameters, count: int, seed: int
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``count`` rest-to-rest requests of the general domain: starts and goals (count, n)
+    uniform in the joint limits, durations (count,) uniform in :data:`GENERAL_DURATIONS`,
+    drawn from ``default_rng([seed, 2])`` (a stream of its own: the trainer draws from
+    ``default_rng(training seed)``); a request whose quintic breaks the motor limits (the
+    planner refuses it: :func:`~flexarm_planner.planning.request.validate_request`) is drawn
+    again.  Raises HeldOutError for a training seed."""
+    check_seed(seed, "development")
+    rng = np.random.default_rng([seed, 2])
+    starts, goals, durations = [], [], []
+    while len(durations) < count:
+        s = rng.uniform(arm.lower, arm.upper)
+        g = rng.uniform(arm.lower, arm.upper)
+        d = float(rng.uniform(*GENERAL_DURATIONS))
+        try:
+            validate_request(arm, s, g, d, "qc")
+        except PlanningRequestError:
+            continue
+        starts.append(s)
+        goals.append(g)
+        durations.append(d)
+    return np.array(starts).reshape(-1, arm.n), np.array(goals).reshape(-1, arm.n), \
+        np.array(durations)
 
-    Against the trainer's default sample plan (:func:`training_goals`, max-norm in rad) and,
-    for a :class:`~flexarm_planner.planning.bpnn.BpnnModel` with exemplars, its own stored
-    training requests (Euclidean in its normalised request features, as its exemplar search
-    measures; every motion from rest at 0 in ``duration``).  Returns {"sample_plan":
-    {"requests", "min_distance", "units"}, "model": {...} or None, "tolerance"}."""
+
+def held_out_check(arm: ArmParameters, goals: np.ndarray, model: Any = None,
+                   duration: float = 1.0, tolerance: float = HELD_OUT_TOLERANCE, *,
+                   starts: np.ndarray | None = None,
+                   durations: np.ndarray | None = None) -> dict[str, Any]:
+    """Distances of the requests and of their mirror images to the training requests; raises
+    HeldOutError if one lies within ``tolerance``.
+
+    Requests: from rest at ``starts`` (count, n) (None: 0) to rest at ``goals`` (count, n) in
+    ``durations`` (count,) s (None: ``duration`` each).  Against the trainer's default
+    sample plan (:func:`training_goals`, from rest at 0 in 1 s; max-norm in rad over start,
+    goal and duration) and, for a :class:`~flexarm_planner.planning.bpnn.BpnnModel` with
+    exemplars, its own stored training requests (Euclidean in its normalised request
+    features, as its exemplar search measures).  (A general model's training requests are
+    fresh random draws of its own generator, never stored: disjoint from these with
+    probability 1, docs/evaluation.md.)  Returns {"sample_plan": {"requests",
+    "min_distance", "units"}, "model": {...} or None, "tolerance"}."""
     goals = np.asarray(goals, dtype=float)
-    both = np.concatenate([goals, -goals])  # a goal's mirror is as close to the mirrored set
-    train = training_goals(arm)
-    d_plan = float(np.max(np.abs(both[:, None, :] - train[None, :, :]), axis=-1).min())
+    starts = np.zeros_like(goals) if starts is None else np.asarray(starts, dtype=float)
+    durations = (np.full(len(goals), float(duration)) if durations is None
+                 else np.asarray(durations, dtype=float))
+    # a request's mirror is as close to the mirrored set
+    req = np.concatenate([np.concatenate([starts, goals, durations[:, None]], axis=1),
+                          np.concatenate([-starts, -goals, durations[:, None]], axis=1)])
+    train_goals = training_goals(arm)
+    train = np.concatenate([np.zeros_like(train_goals), train_goals,
+                            np.ones((len(train_goals), 1))], axis=1)
+    d_plan = float(np.max(np.abs(req[:, None, :] - train[None, :, :]), axis=-1).min())
     out: dict[str, Any] = {"tolerance": tolerance,
                            "sample_plan": {"requests": int(len(train)), "min_distance": d_plan,
-                                           "units": "rad, max-norm over the joints"},
+                                           "units": "rad (s), max-norm over start, goal and "
+                                                    "duration"},
                            "model": None}
     if d_plan <= tolerance:
-        raise HeldOutError(f"an evaluation goal (or its mirror) lies {d_plan:.3g} rad from a goal "
-                           f"of the trainer's sample plan (tolerance {tolerance:g}): not held out")
+        raise HeldOutError(f"an evaluation request (or its mirror) lies {d_plan:.3g} rad from a "
+                           f"request of the trainer's sample plan (tolerance {tolerance:g}): "
+                           "not held out")
     if model is not None and model.n_exemplars:
-        zero = rest_state(np.zeros(arm.n))
-        keys = np.stack([model.request_key(zero, rest_state(g), duration) for g in both])
+        n = arm.n
+        keys = np.stack([model.request_key(rest_state(r[:n]), rest_state(r[n:2 * n]), r[-1])
+                         for r in req])
         ex = model.exemplar_keys.astype(float)
         d2 = (np.sum(keys**2, axis=1)[:, None] + np.sum(ex**2, axis=1)[None, :]
               - 2.0 * keys @ ex.T)
@@ -221,9 +271,9 @@ def held_out_check(arm: ArmParameters, goals: np.ndarray, model: Any = None,
         out["model"] = {"requests": model.n_exemplars, "min_distance": d_model,
                         "units": "Euclidean in the model's normalised request features"}
         if d_model <= tolerance:
-            raise HeldOutError(f"an evaluation goal (or its mirror) lies {d_model:.3g} (normalised)"
-                               f" from one of the model's {model.n_exemplars} stored training "
-                               f"requests (tolerance {tolerance:g}): not held out")
+            raise HeldOutError(f"an evaluation request (or its mirror) lies {d_model:.3g} "
+                               f"(normalised) from one of the model's {model.n_exemplars} "
+                               f"stored training requests (tolerance {tolerance:g}): not held out")
     return out
 
 
@@ -273,23 +323,22 @@ def _init_worker(config: EvaluationConfig) -> None:
         planner.plan(np.zeros(arm.n), np.full(arm.n, 0.1), config.duration, "bpnn")
 
 
-def _plan(method: str, goal: np.ndarray, index: int):
+def _plan(method: str, start: np.ndarray, goal: np.ndarray, duration: float, index: int):
     """(trajectory or None, info dict)."""
     config: EvaluationConfig = _WORKER["config"]
     arm = config.arm
-    start = np.zeros(arm.n)
     if method in SHAPED_METHODS:
         kind, design = SHAPED_METHODS[method]
         t0 = time.perf_counter()
         try:
-            traj = shaped_quintic(start, goal, config.duration, kind=kind, arm=arm, design=design)
+            traj = shaped_quintic(start, goal, duration, kind=kind, arm=arm, design=design)
         except ShaperTooLongError as exc:
             return None, {"feasible": False, "error": str(exc), "method_used": None,
                           "planning_time": time.perf_counter() - t0, "warnings": []}
         return traj, {"feasible": True, "method_used": method,
                       "planning_time": time.perf_counter() - t0, "warnings": []}
     try:
-        res = _WORKER["planner"].plan(start, goal, config.duration, method=method,
+        res = _WORKER["planner"].plan(start, goal, duration, method=method,
                                       seed=config.seed + index)
     except PlanningRequestError as exc:
         return None, {"feasible": False, "error": str(exc), "method_used": None,
@@ -303,20 +352,28 @@ def _plan(method: str, goal: np.ndarray, index: int):
         # The first call above follows the previous plan's simulation, with the caches full
         # of its data; the same request planned again at once shows the planner's own speed
         # (what benchmarks/bench_planner.py measures).  Both are reported.
-        times = [_WORKER["planner"].plan(start, goal, config.duration, method=method,
+        times = [_WORKER["planner"].plan(start, goal, duration, method=method,
                                          seed=config.seed + index).planning_time
                  for _ in range(REPEAT_TIMING_CALLS)]
         info["planning_time_repeated"] = float(np.median(times))
     return res.trajectory, info
 
 
-def _evaluate_goal(index: int, goal: np.ndarray) -> dict[str, Any]:
+def _evaluate_goal(index: int, goal: np.ndarray, start: np.ndarray | None = None,
+                   duration: float | None = None) -> dict[str, Any]:
+    """One request's record: from rest at ``start`` (None: 0) to rest at ``goal`` (n,) in
+    ``duration`` s (None: the config's)."""
     config: EvaluationConfig = _WORKER["config"]
     arm = config.arm
+    start = np.zeros(arm.n) if start is None else np.asarray(start, dtype=float)
+    duration = config.duration if duration is None else float(duration)
     every = max(1, int(round(config.model_dt / config.sim_dt)))
-    out: dict[str, Any] = {"index": index, "goal": np.asarray(goal).tolist(), "methods": {}}
+    out: dict[str, Any] = {"index": index, "goal": np.asarray(goal).tolist(),
+                           "start": start.tolist(), "duration": duration,
+                           "move": float(np.max(np.abs(np.asarray(goal) - start))),
+                           "methods": {}}
     for method in config.methods:
-        traj, info = _plan(method, goal, index)
+        traj, info = _plan(method, start, goal, duration, index)
         if traj is not None:
             info["trajectory"] = {"knot_times": traj.knot_times.tolist(),
                                   "knots": traj.knots.tolist()}
@@ -344,9 +401,18 @@ def evaluate_goals(config: EvaluationConfig, indices: Sequence[int]) -> list[dic
     """The per-goal records (as ``run_evaluation``'s ``samples``) of the goals ``indices`` of
     the config's goal set, in this process: to recompute part of a report.  Runs the same
     worker code as :func:`run_evaluation` (suppression fields are added by :func:`summarise`)."""
-    goals = evaluation_goals(config.arm, config.goals, config.seed)
+    starts, goals, durations = _requests(config)
     _init_worker(config)
-    return [_evaluate_goal(int(i), goals[int(i)]) for i in indices]
+    return [_evaluate_goal(int(i), goals[int(i)], starts[int(i)], durations[int(i)])
+            for i in indices]
+
+
+def _requests(config: EvaluationConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The config's requests: starts, goals (count, n) and durations (count,)."""
+    if config.domain == "general":
+        return general_requests(config.arm, config.goals, config.seed)
+    goals = evaluation_goals(config.arm, config.goals, config.seed)
+    return np.zeros_like(goals), goals, np.full(len(goals), float(config.duration))
 
 
 # ---------------------------------------------------------------------------- summary
@@ -443,14 +509,16 @@ def run_evaluation(config: EvaluationConfig, progress: bool = True,
     if methods != list(config.methods):
         config = dataclasses.replace(config, methods=tuple(methods))
     check_seed(config.seed, config.goal_set)
-    goals = evaluation_goals(config.arm, config.goals, config.seed)
+    starts, goals, durations = _requests(config)
     model = BpnnModel.load(config.model, config.arm) if config.model else None
-    held_out = held_out_check(config.arm, goals, model, config.duration)
+    held_out = held_out_check(config.arm, goals, model, config.duration,
+                              starts=starts if config.domain == "general" else None,
+                              durations=durations if config.domain == "general" else None)
     provenance = {"git_commit": git_commit(), "command": command,
                   "model_sha256": file_sha256(config.model) if config.model else None}
     cases = perturbations(config.factors) if config.robustness else []
     t0 = time.perf_counter()
-    jobs = [(i, g) for i, g in enumerate(goals)]
+    jobs = [(i, g, st, d) for i, (g, st, d) in enumerate(zip(goals, starts, durations))]
     bar = None
     if progress:
         from tqdm import tqdm  # the progress bar only: not loaded for a quiet run
@@ -491,7 +559,8 @@ def run_evaluation(config: EvaluationConfig, progress: bool = True,
     wall = time.perf_counter() - t0
     log(f"evaluated {len(samples)} goals x {len(config.methods)} methods in {wall:.1f} s")
     return {"format": "flexarm-evaluation", "version": 2, "config": config.to_dict(),
-            "goals": goals.tolist(), "held_out": held_out, "provenance": provenance,
+            "goals": goals.tolist(), "starts": starts.tolist(),
+            "durations": durations.tolist(), "held_out": held_out, "provenance": provenance,
             "cases": cases, "samples": samples, "summary": summary,
             "robustness": robustness, "notes": notes, "wall_time": wall,
             "created": time.strftime("%Y-%m-%dT%H:%M:%S%z")}

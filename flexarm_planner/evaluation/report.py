@@ -27,7 +27,7 @@ from flexarm_planner.evaluation.protocol import (REPEAT_TIMING_BELOW, REPEAT_TIM
                                                  sample_histories)
 from flexarm_planner.serialization import jsonable
 
-__all__ = ["write_report", "loss_csv_path", "PAPER", "TARGETS", "figure_names", "targets_table"]
+__all__ = ["write_report", "write_general_report", "general_figures", "loss_csv_path", "PAPER", "TARGETS", "figure_names", "targets_table"]
 
 #: The paper's results (Sec. IV.D, Fig. 31): mean suppression vs QC, mean run time (MATLAB).
 PAPER = {"qc": (0.0, 4.6), "pso": (0.77, 24480.0), "bpnn": (0.584, 7.4)}
@@ -575,3 +575,106 @@ def write_report(result: dict[str, Any], out: str | Path, histories: dict[str, A
     (out / "README.md").write_text(_markdown(result, methods, figures, skipped, command))
     return {"figures": [f for f, _ in figures], "skipped": skipped,
             "readme": out / "README.md", "json": out / "results.json"}
+
+
+# ---------------------------------------------------------------------------- general domain
+
+#: Issue 13 targets on the general requests: BPNN's mean suppression at least this share of
+#: PSO's on the same requests, under each model; BPNN planning time median and p99, s.
+GENERAL_SHARE_TARGET = 0.95
+GENERAL_TIME_TARGETS = (1e-3, 3e-3)
+
+
+def general_figures(result: dict[str, Any]) -> dict[str, Any]:
+    """The general section's figures as numbers, per method (not qc): BPNN / PSO share of the
+    mean suppression per model, count of requests worse than QC per model, fallbacks."""
+    summ = result["summary"]
+    out: dict[str, Any] = {}
+    for m in result["config"]["methods"]:
+        if m == "qc":
+            continue
+        ok = [s["methods"][m] for s in result["samples"] if s["methods"][m]["feasible"]]
+        out[m] = {"worse_than_qc": {mod: sum(1 for i in ok if i["suppression"][mod] < -1e-9)
+                                    for mod in ("paper", "coupled")},
+                  "fallbacks": sum(1 for i in ok if i.get("fallback"))}
+    if "bpnn" in summ and "pso" in summ:
+        out["bpnn_share_of_pso"] = {
+            mod: summ["bpnn"][mod]["mean_suppression"] / summ["pso"][mod]["mean_suppression"]
+            for mod in ("paper", "coupled")}
+    return out
+
+
+def _fig_general(plt, result, methods, key, xlabel, path):
+    fig, ax = plt.subplots(1, 2, figsize=(11, 4.2), sharey=True)
+    for k, mod in enumerate(("paper", "coupled")):
+        for m in methods:
+            if m == "qc":
+                continue
+            pts = [(s[key], 100 * s["methods"][m]["suppression"][mod]) for s in result["samples"]
+                   if s["methods"][m]["feasible"]]
+            if pts:
+                x, y = zip(*pts)
+                ax[k].scatter(x, y, s=12, label=LABELS.get(m, m), color=COLORS.get(m), alpha=0.75)
+        ax[k].axhline(0, color="k", lw=0.8)
+        ax[k].set_xlabel(xlabel)
+        ax[k].set_title("paper model" if mod == "paper" else "coupled simulator")
+        ax[k].grid(alpha=0.3)
+        ax[k].set_ylim(-50, 102)
+    ax[0].set_ylabel("suppression of J vs QC (%)")
+    ax[0].legend(fontsize=8)
+    fig.suptitle(f"General requests: suppression against {xlabel} (points below -50 % clipped)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def write_general_report(result: dict[str, Any], out: str | Path,
+                         command: str = "flexarm evaluate") -> dict[str, Any]:
+    """The general-domain section: README.md, results.json and two figures (suppression
+    against the duration and against the size of the move) into ``out``."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    plt = _plt()
+    methods = list(result["config"]["methods"])
+    _fig_general(plt, result, methods, "duration", "duration (s)", out / "suppression_vs_duration.png")
+    _fig_general(plt, result, methods, "move", "size of the move, max |goal - start| (rad)",
+                 out / "suppression_vs_move.png")
+    figs = general_figures(result)
+    summ = result["summary"]
+    cfg = result["config"]
+    L = ["# General requests: rest-to-rest anywhere in the joint limits, 0.5-2.5 s", "",
+         f"Command: `{command}`", "",
+         f"Set: {cfg['goal_set']}, seed {cfg['seed']}, {cfg['goals']} requests: start and goal "
+         "uniform in the joint limits, duration uniform in [0.5, 2.5] s, drawn from "
+         f"`default_rng([{cfg['seed']}, 2])`; requests whose quintic breaks the motor limits "
+         "are drawn again (the planner refuses them).  Measured as the paper-domain report: "
+         "paper model at 1 ms, coupled simulator at 0.1 ms, both continued 1 s past the stop.",
+         "", "| method | supp. paper (mean) | supp. coupled (mean) | worst request paper / "
+         "coupled | worse than QC (paper / coupled) | residual ampl. coupled | plan time "
+         "median (repeated) | fallbacks |", "|---|---|---|---|---|---|---|---|"]
+    for m in methods:
+        e = summ[m]
+        f = figs.get(m, {"worse_than_qc": {"paper": 0, "coupled": 0}, "fallbacks": 0})
+        L.append(f"| {LABELS.get(m, m)} | {_pct(e['paper']['mean_suppression'])} | "
+                 f"{_pct(e['coupled']['mean_suppression'])} | "
+                 f"{_pct(e['paper']['min_suppression'])} / {_pct(e['coupled']['min_suppression'])} | "
+                 f"{f['worse_than_qc']['paper']} / {f['worse_than_qc']['coupled']} | "
+                 f"{_mm(e['coupled']['mean_residual_amplitude'])} | "
+                 f"{_time(e['planning_time_repeated']['median'])} | {f['fallbacks']} |")
+    L.append("")
+    if "bpnn_share_of_pso" in figs:
+        sh = figs["bpnn_share_of_pso"]
+        ok = all(v >= GENERAL_SHARE_TARGET for v in sh.values())
+        L.append(f"BPNN's mean suppression as a share of PSO's on the same requests: "
+                 f"{100 * sh['paper']:.1f} % (paper model), {100 * sh['coupled']:.1f} % "
+                 f"(coupled); target >= {100 * GENERAL_SHARE_TARGET:.0f} % under both: "
+                 f"{'MET' if ok else 'NOT MET'}.")
+        L.append("")
+    L += ["![suppression vs duration](suppression_vs_duration.png)", "",
+          "![suppression vs move size](suppression_vs_move.png)", ""]
+    for note in result["notes"]:
+        L.append(f"- note: {note}")
+    (out / "results.json").write_text(json.dumps(jsonable(dict(result, general=figs),
+                                                          strict=True), indent=1))
+    (out / "README.md").write_text("\n".join(L) + "\n")
+    return {"readme": out / "README.md", "json": out / "results.json", "figures": figs}

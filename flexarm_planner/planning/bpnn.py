@@ -45,8 +45,8 @@ from flexarm_planner.physics.cost import (FINETUNE_LIMIT_POWER, FINETUNE_LIMIT_W
 from flexarm_planner.physics.coupled import coupled_objective_batch
 from flexarm_planner.physics.trajectory import limit_violation
 from flexarm_planner.physics.vibration import objective_batch
-from flexarm_planner.planning.qc import (motion_scale, request_features, via_point_coefficients,
-                                         x0_via_points)
+from flexarm_planner.planning.qc import (modal_phase, motion_scale, request_features,
+                                         via_point_coefficients, x0_via_points)
 from flexarm_planner.serialization import jsonable
 
 __all__ = ["FORMAT_VERSION", "ModelFileError", "BpnnModel", "network_input", "train_bpnn",
@@ -74,16 +74,22 @@ def network_input(start: np.ndarray, goal: np.ndarray, duration: float, n_via: i
     return np.concatenate([q.ravel(), x0.ravel()])
 
 
-def general_input(features: np.ndarray) -> np.ndarray:
+def general_input(features: np.ndarray, arm: ArmParameters | None = None) -> np.ndarray:
     """The general network's input from Q (..., n, 8) (eq. 46): (..., 2 n) =
-    [theta_0 of joints 2..n, theta_f - theta_0 of joints 1..n, T].
+    [theta_0 of joints 2..n, theta_f - theta_0 of joints 1..n, T], and with ``arm`` also
+    [sin Phi, cos Phi] (..., 4 n in all) of each joint's modal phase over the motion
+    (:func:`~flexarm_planner.planning.qc.modal_phase`).
 
     The planar arm has no gravity, so both models are unchanged by a common shift of joint
     1 (its start angle is left out) and by the mirror theta -> -theta (the network is odd in
     the angles, :attr:`BpnnModel.symmetric`).  Only rest-to-rest requests are in a general
     model's domain, so the boundary rates are not inputs."""
     q = np.asarray(features, dtype=float)
-    return np.concatenate([q[..., 1:, 0], q[..., :, 4] - q[..., :, 0], q[..., :1, 7]], axis=-1)
+    base = [q[..., 1:, 0], q[..., :, 4] - q[..., :, 0], q[..., :1, 7]]
+    if arm is not None:
+        phi = modal_phase(arm, q[..., :, 0], q[..., :, 4], q[..., 0, 7])
+        base += [np.sin(phi), np.cos(phi)]
+    return np.concatenate(base, axis=-1)
 
 
 @dataclasses.dataclass
@@ -185,8 +191,13 @@ class BpnnModel:
     #: (g(x) - g(mirror x)) / 2 of its tanh layer g, so the mirrored request gets exactly the
     #: mirrored correction (b2 is then unused)
     symmetric: bool = False
+    #: for a general network with modal-phase inputs (:func:`general_input`): the arm they
+    #: are computed for (stored in the model file; its fingerprint is the model's)
+    phase_arm: ArmParameters | None = None
 
     def __post_init__(self) -> None:
+        if self.phase_arm is not None and self.phase_arm.fingerprint() != self.arm_fingerprint:
+            raise ValueError("the model's phase arm is not the arm it was trained for")
         if self.inputs not in INPUT_KINDS:
             raise ValueError(f"network inputs must be one of {INPUT_KINDS}, got {self.inputs!r}")
         if self.symmetric and self.inputs != "general":
@@ -240,7 +251,7 @@ class BpnnModel:
         """This model's raw input for a request's Q (n, 8) and X0 (N, n, 3): IN = [Q, X0]
         (``paper``) or :func:`general_input` (``general``), (I,)."""
         if self.inputs == "general":
-            return general_input(features)
+            return general_input(features, self.phase_arm)
         return np.concatenate([features.ravel(), x0.ravel()])
 
     def predict_via_points(self, features: np.ndarray, x0: np.ndarray,
@@ -258,7 +269,8 @@ class BpnnModel:
 
     def _exemplar_query(self, features: np.ndarray) -> np.ndarray:
         """The normalised exemplar coordinates (K,) of a request's Q (n, 8)."""
-        q = (general_input(features) if self.inputs == "general" else features.ravel())
+        q = (general_input(features, self.phase_arm) if self.inputs == "general"
+             else features.ravel())
         return self.input_norm.forward_subset(q[self._key_index], self._key_index)
 
     def via_points(self, start: np.ndarray, goal: np.ndarray, duration: float) -> np.ndarray:
@@ -329,7 +341,8 @@ class BpnnModel:
                 "n_via": self.n_via, "hidden": int(self.W1.shape[1]),
                 "domain": jsonable(self.domain), "dataset": jsonable(self.dataset),
                 "training": jsonable(self.training), "inputs": self.inputs,
-                "symmetric": bool(self.symmetric)}
+                "symmetric": bool(self.symmetric),
+                "phase_arm": None if self.phase_arm is None else jsonable(self.phase_arm.to_dict())}
 
     def save(self, path: str | Path) -> None:
         path = Path(path)
@@ -371,7 +384,10 @@ class BpnnModel:
         if W1.ndim != 2 or W2.ndim != 2 or W1.shape[1] != W2.shape[0]:
             raise ModelFileError(f"model file {path} has inconsistent weight shapes")
         n_joints, n_via = int(meta["n_joints"]), int(meta["n_via"])
-        expected_in = (8 + 3 * n_via) * n_joints if inputs == "paper" else 2 * n_joints
+        phase_arm = (None if meta.get("phase_arm") is None
+                     else ArmParameters.from_dict(meta["phase_arm"]))
+        expected_in = ((8 + 3 * n_via) * n_joints if inputs == "paper"
+                       else (4 if phase_arm is not None else 2) * n_joints)
         if W1.shape[0] != expected_in or W2.shape[1] != 3 * n_via * n_joints:
             raise ModelFileError(f"model file {path}: weight shapes {W1.shape}, {W2.shape} do not "
                                  f"match a {n_joints}-joint arm with {n_via} via-points")
@@ -385,7 +401,7 @@ class BpnnModel:
                         training=meta.get("training", {}), format_version=meta["format_version"],
                         exemplar_keys=arrays.get("exemplar_keys"),
                         exemplar_outputs=arrays.get("exemplar_outputs"), inputs=inputs,
-                        symmetric=bool(meta.get("symmetric", False)))
+                        symmetric=bool(meta.get("symmetric", False)), phase_arm=phase_arm)
         except ValueError as exc:
             raise ModelFileError(f"model file {path}: {exc}") from None
         if arm is not None:

@@ -322,8 +322,10 @@ class Planner:
             for allowed in (None, 60.0):
                 tiny.plan(z, g, 1.0, m, allowed_planning_time=allowed)
             tiny.plan(z, z, 1.0, m)  # negligible: QC at once
-        if "bpnn" in searched:  # outside the domain of any model trained from rest at zero
-            tiny.plan(g, -g, 1.0, "bpnn", allowed_planning_time=60.0)
+        if "bpnn" in searched:  # outside the domain of any model: the start moves
+            moving = np.zeros((self.arm.n, 3))
+            moving[:, 1] = 0.1
+            tiny.plan(moving, -g, 1.0, "bpnn", allowed_planning_time=60.0)
 
     def _dt(self, req: PlanRequest) -> float:
         """The step at which this planner scores ``req``'s trajectories."""

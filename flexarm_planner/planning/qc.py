@@ -12,11 +12,13 @@ from typing import Sequence
 
 import numpy as np
 
+from flexarm_planner.physics.arm import ArmParameters
+from flexarm_planner.physics.dynamics import mass_matrix
 from flexarm_planner.physics.kernels import x0_kernel
 from flexarm_planner.physics.trajectory import Trajectory, quintic_coefficients, via_point_times
 
 __all__ = ["qc_trajectory", "x0_via_points", "via_point_trajectory", "via_point_coefficients",
-           "request_features", "motion_scale", "NEGLIGIBLE_VIBRATION", "motion_energy",
+           "request_features", "motion_scale", "modal_phase", "NEGLIGIBLE_VIBRATION", "motion_energy",
            "relative_vibration"]
 
 #: J_qc / motion_energy at or below which QC's vibration counts as negligible and a request is
@@ -114,3 +116,22 @@ def motion_scale(start: np.ndarray, goal: np.ndarray, duration: float, n_via: in
     out = np.empty((n_via, start.shape[0], 3))  # filled in place: it runs on every request
     out[...] = (s, s * (1.0 / duration), s * (1.0 / duration**2))  # as s [1, 1/T, 1/T^2]
     return out
+
+
+def modal_phase(arm: ArmParameters, start: np.ndarray, goal: np.ndarray,
+                duration: np.ndarray | float) -> np.ndarray:
+    """The phase each joint's spring accumulates over the motion under the paper's model,
+    Phi_i = int_0^T sqrt(k_i / M_ii(theta(t))) dt, rad, by Simpson's rule on the straight
+    line from ``start`` to ``goal`` positions (..., n) (the QC path; M_ii depends on the
+    configuration only), durations (...) s: (..., n).
+
+    Where a motion ends in the spring's cycle decides how much of the vibration the stop
+    leaves (the residual depends on sin and cos of Phi), so the general network gets sin Phi
+    and cos Phi as inputs: T alone would make it learn a dozen oscillations over the domain's
+    durations (docs/training.md)."""
+    start = np.asarray(start, dtype=float)
+    goal = np.asarray(goal, dtype=float)
+    k = arm.stiffness
+    w = [np.sqrt(k / np.diagonal(mass_matrix(arm, th), axis1=-2, axis2=-1))
+         for th in (start, 0.5 * (start + goal), goal)]
+    return np.asarray(duration, dtype=float)[..., None] * (w[0] + 4.0 * w[1] + w[2]) / 6.0

@@ -45,6 +45,7 @@ import torch
 from flexarm_planner.physics import differentiable as dm
 from flexarm_planner.physics.arm import ArmParameters
 from flexarm_planner.planning.bpnn import FORMAT_VERSION, BpnnModel, MinMax
+from flexarm_planner.planning.qc import modal_phase as qc_modal_phase
 from flexarm_planner.serialization import jsonable
 
 __all__ = ["AmortizedSettings", "general_domain", "sample_requests", "GeneralNetwork",
@@ -74,6 +75,10 @@ class AmortizedSettings:
         checkpoint_every: steps between checkpoints.
         seed: seed of the request generator and of torch.
         n_via: via-points per joint (N).
+        loss: the per-request fit term, ``log`` (log J/J_qc: every request counts alike) or
+            ``ratio`` (J/J_qc itself).
+        phase_features: the network also reads sin and cos of each joint's modal phase over
+            the motion (:func:`~flexarm_planner.planning.qc.modal_phase`).
     """
 
     hidden: int = 256
@@ -92,6 +97,7 @@ class AmortizedSettings:
     seed: int = 0
     n_via: int = 3
     loss: str = "log"
+    phase_features: bool = True
 
     def __post_init__(self) -> None:
         if self.loss not in ("ratio", "log"):
@@ -146,14 +152,15 @@ class GeneralNetwork(torch.nn.Module):
     layer, odd in the angle inputs (:attr:`BpnnModel.symmetric`).  The output layer starts at
     zero, so the untrained network answers X0 (the quintic)."""
 
-    def __init__(self, n_joints: int, n_via: int, hidden: int):
+    def __init__(self, n_joints: int, n_via: int, hidden: int, phase_features: bool = False):
         super().__init__()
         self.angles = 2 * n_joints - 1
-        self.W1 = torch.nn.Parameter(torch.empty(2 * n_joints, hidden, dtype=torch.float64))
+        inputs = (4 if phase_features else 2) * n_joints
+        self.W1 = torch.nn.Parameter(torch.empty(inputs, hidden, dtype=torch.float64))
         self.b1 = torch.nn.Parameter(torch.empty(hidden, dtype=torch.float64))
         self.W2 = torch.nn.Parameter(torch.zeros(hidden, 3 * n_via * n_joints,
                                                  dtype=torch.float64))
-        bound = 1.0 / np.sqrt(2 * n_joints)
+        bound = 1.0 / np.sqrt(inputs)
         torch.nn.init.uniform_(self.W1, -bound, bound)
         torch.nn.init.uniform_(self.b1, -bound, bound)
 
@@ -172,7 +179,19 @@ def input_normalisation(arm: ArmParameters, settings: AmortizedSettings) -> MinM
     span = arm.upper - arm.lower
     lo = np.concatenate([-reach, -span, [settings.duration_lower]])
     hi = np.concatenate([reach, span, [settings.duration_upper]])
+    if settings.phase_features:  # sin and cos of the phases: already in [-1, 1]
+        lo = np.concatenate([lo, -np.ones(2 * arm.n)])
+        hi = np.concatenate([hi, np.ones(2 * arm.n)])
     return MinMax(lo, hi)
+
+
+def modal_phase(tarm: dm.TorchArm, start: torch.Tensor, goal: torch.Tensor,
+                duration: torch.Tensor) -> torch.Tensor:
+    """:func:`flexarm_planner.planning.qc.modal_phase` in torch: (B, n)."""
+    w = [torch.sqrt(tarm.k / dm.rigid(tarm, th, torch.zeros_like(th), torch.zeros_like(th),
+                                      full_mass=False)[0])
+         for th in (start, 0.5 * (start + goal), goal)]
+    return duration[:, None] * (w[0] + 4.0 * w[1] + w[2]) / 6.0
 
 
 def _qc_peak_ratio(tarm: dm.TorchArm, start: np.ndarray, goal: np.ndarray,
@@ -223,15 +242,20 @@ def _rest_knots(start: torch.Tensor, goal: torch.Tensor, via: torch.Tensor | Non
     return torch.cat([s, g] if via is None else [s, via, g], dim=1)
 
 
-def network_via_points(net: GeneralNetwork, norm: MinMax, batch: RequestBatch, n_via: int
-                       ) -> tuple[torch.Tensor, torch.Tensor]:
+def network_via_points(net: GeneralNetwork, norm: MinMax, batch: RequestBatch, n_via: int,
+                       tarm: dm.TorchArm | None = None) -> tuple[torch.Tensor, torch.Tensor]:
     """The network's via-points OU = X0 + AD and X0 (eq. 51-52), each (B, N, n, 3), for the
-    rest-to-rest requests ``batch`` (what :meth:`BpnnModel.via_points` computes in numpy)."""
+    rest-to-rest requests ``batch`` (what :meth:`BpnnModel.via_points` computes in numpy);
+    ``tarm``: the arm of the modal-phase inputs (None: the network has none)."""
     start = torch.as_tensor(batch.start)
     goal = torch.as_tensor(batch.goal)
     T = torch.as_tensor(batch.duration)
     delta = goal - start
-    raw = torch.cat([start[:, 1:], delta, T[:, None]], dim=1)  # general_input
+    raw = [start[:, 1:], delta, T[:, None]]  # general_input
+    if tarm is not None:
+        phi = modal_phase(tarm, start, goal, T)
+        raw += [torch.sin(phi), torch.cos(phi)]
+    raw = torch.cat(raw, dim=1)
     x = raw * torch.as_tensor(norm.forward_gain) + torch.as_tensor(norm.forward_offset)
     s, sd, sdd = (torch.as_tensor(a) for a in _s_curve(n_via))
     x0 = torch.stack([start[:, None] + delta[:, None] * s[None, :, None],
@@ -249,11 +273,11 @@ def plan_cost(net: GeneralNetwork, arm: ArmParameters, tarm: dm.TorchArm, norm: 
     """C (see the module docstring) of the network's plans for ``batch``, (B,), and the parts
     of it (numpy, (B,)): ``ratio`` J / J_qc, ``limit`` the largest motor-limit ratio,
     ``position`` the joint-limit excess of joints 2..n, rad."""
-    n, N = arm.n, settings.n_via
+    N = settings.n_via
     start = torch.as_tensor(batch.start)
     goal = torch.as_tensor(batch.goal)
     T = torch.as_tensor(batch.duration)
-    via, x0 = network_via_points(net, norm, batch, N)
+    via, x0 = network_via_points(net, norm, batch, N, tarm if settings.phase_features else None)
     knots = torch.cat([_rest_knots(start, goal, via), _rest_knots(start, goal, x0)])
     dur2 = torch.cat([T, T])
     coeffs = dm.quintic_coefficients(dur2 / (N + 1), knots)
@@ -315,7 +339,7 @@ def train_general(arm: ArmParameters, model_path: str | Path,
     tarm = dm.TorchArm.from_arm(arm)
     norm = input_normalisation(arm, settings)
     torch.manual_seed(settings.seed)
-    net = GeneralNetwork(arm.n, settings.n_via, settings.hidden)
+    net = GeneralNetwork(arm.n, settings.n_via, settings.hidden, settings.phase_features)
     opt = torch.optim.Adam(net.parameters(), lr=settings.learning_rate)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=settings.steps,
                                                        eta_min=settings.learning_rate * 0.01)
@@ -421,7 +445,11 @@ def _export(arm: ArmParameters, settings: AmortizedSettings, norm: MinMax,
         scale = np.maximum(np.abs(delta).max(axis=1), 0.1)
         unit = np.stack([np.ones_like(dur), 1 / dur, 1 / dur**2], axis=-1)
         outs = ((via - x0) / (scale[:, None] * unit)[:, None, None, :]).reshape(len(dur), O)
-        keys = norm.forward(np.concatenate([start[:, 1:], delta, dur[:, None]], axis=1))
+        raw = [start[:, 1:], delta, dur[:, None]]
+        if settings.phase_features:
+            phi = qc_modal_phase(arm, start, goal, dur)
+            raw += [np.sin(phi), np.cos(phi)]
+        keys = norm.forward(np.concatenate(raw, axis=1))
         size = len(dur)
     training = {"kind": "amortized", "objective": "mean J/J_qc (paper model) + limit penalties",
                 "settings": dataclasses.asdict(settings),
@@ -437,7 +465,8 @@ def _export(arm: ArmParameters, settings: AmortizedSettings, norm: MinMax,
         dataset={"size": size, "exemplars": "PSO database" if size else "none",
                  "requests_seen": settings.steps * settings.batch_size},
         training=json.loads(json.dumps(jsonable(training))), format_version=FORMAT_VERSION,
-        exemplar_keys=keys, exemplar_outputs=outs, inputs="general", symmetric=True)
+        exemplar_keys=keys, exemplar_outputs=outs, inputs="general", symmetric=True,
+        phase_arm=arm if settings.phase_features else None)
 
 
 def write_general_outputs(model_path: str | Path, model: BpnnModel, info: dict[str, Any]

@@ -15,8 +15,10 @@ from flexarm_planner.physics.arm import default_arm
 from flexarm_planner.planning.bpnn import BpnnModel, train_bpnn
 from flexarm_planner.evaluation.protocol import (DEVELOPMENT_SEEDS, FINAL_SEED, HELD_OUT_TOLERANCE,
                                                  TRAINING_SEEDS, EvaluationConfig, HeldOutError,
-                                                 evaluation_goals, held_out_check, run_evaluation,
-                                                 summarise, training_goals)
+                                                 evaluation_goals, general_requests,
+                                                 held_out_check, run_evaluation, summarise,
+                                                 training_goals)
+from flexarm_planner.planning.request import validate_request
 from flexarm_planner.planning.pso import PsoSettings, pso_search
 from flexarm_planner.evaluation.report import figure_names, targets_table
 from flexarm_planner.provenance import file_sha256
@@ -214,7 +216,7 @@ def test_evaluate_end_to_end(tmp_path, tiny_model, capsys):
     rc = cli.main(["evaluate", "--goals", "3", "--pso-particles", "10", "--pso-iterations", "5",
                    "--pso-polish", "5", "--factors", "0.2", "--model", str(tiny_model),
                    "--methods", "qc,pso,bpnn,zv,zvd,zv_mm", "--workers", "2", "--out", str(out),
-                   "--no-progress"])
+                   "--no-progress", "--general", "2"])
     assert rc == 0, capsys.readouterr().err
     methods = ["qc", "pso", "bpnn", "zv", "zvd", "zv_mm"]
     names = figure_names(methods) + ["fig23_bpnn_loss.png"]
@@ -269,6 +271,38 @@ def test_evaluate_end_to_end(tmp_path, tiny_model, capsys):
     assert res["provenance"]["model_sha256"] in readme and "Robustness" in readme
     for name in names:
         assert f"({name})" in readme
+    # the general section: its own requests, figures against duration and move size
+    gen = json.loads((out / "general" / "results.json").read_text())
+    assert gen["config"]["domain"] == "general" and len(gen["samples"]) == 2
+    starts, goals, durations = general_requests(default_arm(), 2, FINAL_SEED)
+    np.testing.assert_allclose(gen["starts"], starts)
+    np.testing.assert_allclose(gen["durations"], durations)
+    for s in gen["samples"]:
+        assert s["duration"] == pytest.approx(durations[s["index"]])
+        assert s["move"] == pytest.approx(np.max(np.abs(goals[s["index"]] - starts[s["index"]])))
+    for name in ("suppression_vs_duration.png", "suppression_vs_move.png", "README.md"):
+        assert (out / "general" / name).stat().st_size > 0
+    assert "bpnn_share_of_pso" in gen["general"]
+    assert "general requests (2," in capsys.readouterr().out
+
+
+def test_general_requests_are_valid_seeded_and_held_out():
+    arm = default_arm()
+    starts, goals, durations = general_requests(arm, 30, 2020)
+    again = general_requests(arm, 30, 2020)
+    np.testing.assert_array_equal(goals, again[1])
+    assert np.all((durations >= 0.5) & (durations <= 2.5))
+    for pos in (starts, goals):
+        assert np.all((pos >= arm.lower) & (pos <= arm.upper))
+    for s, g, d in zip(starts, goals, durations):  # all accepted by the planner's validator
+        validate_request(arm, s, g, d, "qc")
+    assert not np.allclose(starts, 0.0)
+    held = held_out_check(arm, goals, starts=starts, durations=durations)
+    assert held["sample_plan"]["min_distance"] > HELD_OUT_TOLERANCE
+    with pytest.raises(HeldOutError, match="trainer's seed"):
+        general_requests(arm, 3, 0)
+    with pytest.raises(ValueError, match="domain 'sphere'"):
+        EvaluationConfig(domain="sphere")
 
 
 @pytest.mark.slow

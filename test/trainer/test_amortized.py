@@ -9,6 +9,7 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
+from flexarm_planner.physics import differentiable as dm  # noqa: E402
 from flexarm_planner.physics.arm import default_arm  # noqa: E402
 from flexarm_planner.physics.limits import limit_ratio  # noqa: E402
 from flexarm_planner.physics.trajectory import rest_state  # noqa: E402
@@ -47,10 +48,11 @@ def test_the_sampler_is_reproducible_from_its_seed(arm):
 
 
 def test_the_network_is_odd_under_the_mirror():
+    """Angles (5 inputs) change sign, the duration and the modal phases' sin/cos do not."""
     torch.manual_seed(0)
-    net = am.GeneralNetwork(3, 3, 16)
+    net = am.GeneralNetwork(3, 3, 16, phase_features=True)
     torch.nn.init.normal_(net.W2)
-    x = torch.rand(5, 6, dtype=torch.float64) * 2 - 1
+    x = torch.rand(5, 12, dtype=torch.float64) * 2 - 1
     mirrored = torch.cat([-x[:, :5], x[:, 5:]], dim=1)
     torch.testing.assert_close(net(mirrored), -net(x))
 
@@ -67,11 +69,12 @@ def test_the_exported_model_plans_what_the_trained_network_plans(arm, trained):
     loaded = BpnnModel.load(path, arm)
     assert loaded.inputs == "general" and loaded.symmetric
     state = torch.load(str(path) + ".ckpt", weights_only=False)["best_net"]
-    net = am.GeneralNetwork(3, 3, TINY.hidden)
+    net = am.GeneralNetwork(3, 3, TINY.hidden, TINY.phase_features)
     net.load_state_dict(state)
     batch = am.sample_requests(arm, np.random.default_rng(1), 3, TINY)
     with torch.no_grad():
-        via, _ = am.network_via_points(net, am.input_normalisation(arm, TINY), batch, 3)
+        via, _ = am.network_via_points(net, am.input_normalisation(arm, TINY), batch, 3,
+                                       dm.TorchArm.from_arm(arm))
     for i in range(3):
         got = loaded.via_points(rest_state(batch.start[i]), rest_state(batch.goal[i]),
                                 float(batch.duration[i]))
@@ -113,6 +116,16 @@ def test_a_checkpoint_of_other_settings_is_refused(arm, tmp_path):
     am.train_general(arm, path, TINY, resume=False, max_seconds=0.0)
     with pytest.raises(ValueError, match="other settings"):
         am.train_general(arm, path, dataclasses.replace(TINY, hidden=9), resume=True)
+
+
+def test_modal_phase_in_torch_is_the_numpy_one(arm):
+    from flexarm_planner.planning.qc import modal_phase
+
+    b = am.sample_requests(arm, np.random.default_rng(2), 4, TINY)
+    got = am.modal_phase(dm.TorchArm.from_arm(arm), torch.as_tensor(b.start),
+                         torch.as_tensor(b.goal), torch.as_tensor(b.duration))
+    np.testing.assert_allclose(got.numpy(), modal_phase(arm, b.start, b.goal, b.duration),
+                               rtol=1e-12)
 
 
 def test_settings_are_checked():
