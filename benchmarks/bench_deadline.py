@@ -282,7 +282,7 @@ def main() -> int:
     ap.add_argument("--skip", nargs="*", default=[], choices=("1", "2", "3", "4", "5", "6"),
                     help="parts to skip")
     args = ap.parse_args()
-    from flexarm_planner.ros.planner_node import DEFAULT_ALLOWED_PLANNING_TIME
+    from flexarm_planner.ros.params import DEFAULT_ALLOWED_PLANNING_TIME
 
     arm = default_arm()
     print(f"bench_deadline: {cpu_name()}, pinned: {PINNED}")

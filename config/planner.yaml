@@ -1,4 +1,6 @@
-# Planner node parameters (flexarm_planner/node.py; README "ROS nodes and commands").
+# Planner node parameters (declared from the table in flexarm_planner/ros/params.py, with
+# descriptions and ranges; README "ROS nodes and commands"; test/ros/test_ros_params.py checks
+# this file against it). arm_file and joint_names are not here: see the table.
 # Node `planner` in namespace /flexarm; all are read-only, set at start.
 /**:
   ros__parameters:

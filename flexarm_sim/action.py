@@ -29,16 +29,17 @@ import numpy as np
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.task import Future
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from flexarm_interfaces.action import FollowJointTrajectory
 from flexarm_interfaces.msg import MotionSummary
 from flexarm_planner.physics.trajectory import Trajectory
 from flexarm_planner.ros.conversions import duration_from_msg, duration_to_msg, trajectory_from_msg
+from flexarm_planner.ros.params import ACTION_PREFIX, SIM, declare_parameters, parameters_of
 from flexarm_sim.execution import (ExecutionCode, GoalError, ToleranceEntry, Tolerances,
                                    goal_miss, goal_reached, path_violation, resolve_tolerances,
                                    stop_trajectory, validate_goal_trajectory)
+from flexarm_sim.simulator import MotionRecorder
 
 __all__ = ["FollowJointTrajectoryServer", "ACTION_NAME"]
 
@@ -56,14 +57,9 @@ class _Goal:
     goal: Tolerances
     goal_time: float
     future: Future
-    recorder: Any = None  # the node's MotionRecorder of this goal's motion
+    recorder: Optional[MotionRecorder] = None  # the node's recorder of this goal's motion
     scanned: int = 0
     outcome: Optional[tuple[ExecutionCode, str]] = None  # decided at the end of the motion
-
-
-def _desc(text: str, lo: float, hi: float) -> ParameterDescriptor:
-    return ParameterDescriptor(description=text, read_only=True,
-                               floating_point_range=[FloatingPointRange(from_value=lo, to_value=hi)])
 
 
 class FollowJointTrajectoryServer:
@@ -73,22 +69,7 @@ class FollowJointTrajectoryServer:
 
     def __init__(self, node: Any):
         self.node = node
-        d = node.declare_parameter
-        d("action.path_position_tolerance", 0.0, _desc(
-            "default path tolerance |phi - theta| per joint [rad] of follow_joint_trajectory "
-            "goals (0 = none)", 0.0, 10.0))
-        d("action.path_velocity_tolerance", 0.0, _desc(
-            "default path tolerance |phi' - theta'| per joint [rad/s] (0 = none)", 0.0, 100.0))
-        d("action.goal_position_tolerance", 0.0, _desc(
-            "default goal tolerance |phi - theta_final| per joint [rad] (0 = none)", 0.0, 10.0))
-        d("action.goal_velocity_tolerance", 0.0, _desc(
-            "default goal tolerance |phi'| per joint [rad/s] (0 = none)", 0.0, 100.0))
-        d("action.goal_time_tolerance", 0.0, _desc(
-            "default goal_time_tolerance [s]: the goal tolerances must hold by the end of the "
-            "trajectory plus this (capped at settle_time; 0 = at the end)", 0.0, 60.0))
-        d("action.stop_time", 0.3, _desc(
-            "duration of the smooth stop on cancel or abort [s] (doubled until it keeps the "
-            "motor limits)", 0.01, 10.0))
+        declare_parameters(node, parameters_of(SIM, ACTION_PREFIX))
         p = node.get_parameter
         self.defaults = {k: float(p(f"action.{k}").value) for k in (
             "path_position_tolerance", "path_velocity_tolerance", "goal_position_tolerance",

@@ -3,11 +3,10 @@ from __future__ import annotations
 
 import argparse
 
-# The heavy modules (rclpy and the node) are imported
-# inside the functions that use them, so that `flexarm --help` and the other subcommands
-# never load them (cli/__init__.py; tested by test_cli).  None of these imports avoids a cycle.
-
-from flexarm_planner.ros.params import ros_arguments
+# The heavy modules (rclpy, the node and the parameter table, which imports rclpy and the core)
+# are imported inside the functions that use them, so that `flexarm --help` and the other
+# subcommands never load them (cli/__init__.py; tested by test_cli).  None of these imports
+# avoids a cycle.
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -21,6 +20,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from flexarm_sim.node import main
+    from flexarm_planner.ros.params import ros_arguments
 
     return main(["flexarm_sim_node"] + ros_arguments(args, {
         "arm": "arm_file", "rate": "publish_rate", "step": "step",

@@ -40,12 +40,9 @@ import numpy as np
 import rclpy
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Point
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                ParameterType)
 from rclpy.exceptions import ParameterUninitializedException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
@@ -58,15 +55,15 @@ from flexarm_planner.errors import ConfigurationError
 from flexarm_planner.physics.arm import ArmParameterError
 from flexarm_planner.physics.bounds import MAX_TRAJECTORY_DURATION, state_bound_violation
 from flexarm_planner.physics.dynamics import forward_kinematics
-from flexarm_planner.resources import default_arm_file
-from flexarm_planner.ros.params import load_arm_parameter
+from flexarm_planner.ros.params import (ACTION_PREFIX, SIM, declare_parameters, load_arm_parameter,
+                                        parameters_of)
 from flexarm_planner.ros.conversions import trajectory_from_msg
 from flexarm_planner.physics.trajectory import Trajectory, sample_states
-from flexarm_planner.physics.vibration import VibrationResponse, residual_energy
+from flexarm_planner.physics.vibration import residual_energy
 from flexarm_sim.action import FollowJointTrajectoryServer
-from flexarm_sim.simulator import CoupledSimulator, hold_trajectory
+from flexarm_sim.simulator import CoupledSimulator, MotionRecorder, hold_trajectory
 
-__all__ = ["SimulatorNode", "SimulatorStartError", "MotionRecorder", "main",
+__all__ = ["SimulatorNode", "SimulatorStartError", "main",
            "serialized_point_count", "check_trajectory"]
 
 NODE_NAME = "sim"
@@ -129,110 +126,11 @@ class SimulatorStartError(ConfigurationError, RuntimeError):
     pass
 
 
-class MotionRecorder:
-    """Samples the simulator state every ``every`` steps from the start of a motion until
-    motion end + settle_time (into arrays allocated once: a long motion costs no more per
-    sample); turns the samples into the core's VibrationResponse metrics."""
-
-    def __init__(self, sim: CoupledSimulator, every: int, duration: float, settle_time: float):
-        self.sim = sim
-        self.every = every
-        self.duration = duration
-        self.end_time = sim.start_time + duration + settle_time
-        rows = int(np.ceil((duration + settle_time) / (every * sim.dt))) + 2
-        n = sim.arm.n
-        self._t = np.empty(rows)
-        self._states = np.empty((4, rows, n))  # theta, omega, phi, phi_rate
-        self.rows = 0
-        self.steps_to_sample = 0
-        self.record()
-
-    def record(self) -> None:
-        s = self.sim
-        if self.rows < self._t.shape[0]:
-            th, om, _ = s.commanded()
-            r = self.rows
-            self._t[r] = s.t - s.start_time
-            self._states[0, r] = th
-            self._states[1, r] = om
-            self._states[2, r] = s.phi
-            self._states[3, r] = s.phi_rate
-            self.rows += 1
-        self.steps_to_sample = self.every
-
-    @property
-    def t(self) -> np.ndarray:
-        """(rows,) sample times from the motion's start, s (a view)."""
-        return self._t[:self.rows]
-
-    @property
-    def theta(self) -> np.ndarray:
-        """(rows, n) commanded positions, rad (a view)."""
-        return self._states[0, :self.rows]
-
-    @property
-    def omega(self) -> np.ndarray:
-        """(rows, n) commanded velocities, rad/s (a view)."""
-        return self._states[1, :self.rows]
-
-    @property
-    def phi(self) -> np.ndarray:
-        """(rows, n) actual link angles, rad (a view)."""
-        return self._states[2, :self.rows]
-
-    @property
-    def phi_rate(self) -> np.ndarray:
-        """(rows, n) actual link rates, rad/s (a view)."""
-        return self._states[3, :self.rows]
-
-    @property
-    def done(self) -> bool:
-        return self.sim.t >= self.end_time - 0.5 * self.sim.dt
-
-    def response(self) -> VibrationResponse:
-        th, om, ph, phd = (a[:self.rows] for a in self._states)
-        return VibrationResponse.from_states("coupled", self.sim.arm, self.t.copy(), th, om,
-                                             ph - th, phd - om, t_end=self.duration)
-
-
-def _float_desc(text: str, lo: float, hi: float, read_only: bool = False) -> ParameterDescriptor:
-    return ParameterDescriptor(description=text, read_only=read_only,
-                               floating_point_range=[FloatingPointRange(from_value=lo, to_value=hi)])
-
-
 class SimulatorNode(Node):
     def __init__(self, node_name: str = NODE_NAME, namespace: str = NAMESPACE, **kwargs):
         super().__init__(node_name, namespace=namespace, **kwargs)
-        d = self.declare_parameter
-        d("arm_file", default_arm_file(), ParameterDescriptor(
-            type=ParameterType.PARAMETER_STRING, read_only=True,
-            description="arm parameters YAML of the simulated arm; empty = built-in paper arm"))
-        d("joint_names", Parameter.Type.STRING_ARRAY, ParameterDescriptor(
-            type=ParameterType.PARAMETER_STRING_ARRAY, read_only=True,
-            description="joint names in order; empty = those of arm_file"))
-        d("step", 1e-4, _float_desc(
-            "fixed RK4 step of the coupled model [s] (1e-4 = 10 kHz; coarser steps damp the "
-            "stiff coupled mode)", 1e-6, 1e-3, read_only=True))
-        d("publish_rate", 100.0, _float_desc("rate of joint_states, commanded_joint_states, "
-                                             "vibration and markers [Hz]", 1.0, 1000.0, True))
-        d("settle_time", 1.0, _float_desc("time after the end of a motion that is simulated and "
-                                          "measured before motion_summary is published [s]",
-                                          0.0, 60.0, True))
-        d("sample_period", 1e-3, _float_desc("sampling period of the measured J and deflections "
-                                             "[s] (rounded to a multiple of step)", 1e-6, 0.1, True))
-        d("initial_positions", Parameter.Type.DOUBLE_ARRAY, ParameterDescriptor(
-            type=ParameterType.PARAMETER_DOUBLE_ARRAY, read_only=True,
-            description="joint angles at start, arm at rest [rad]; empty = all zero"))
-        d("max_trajectory_points", 1000, ParameterDescriptor(
-            type=ParameterType.PARAMETER_INTEGER, read_only=True,
-            description="trajectories with more points are ignored with an error, counted in "
-                        "the serialized message before it is deserialized (rclpy deserializes "
-                        "~16 us per point on this machine, blocking the node: 200,000 points stall "
-                        "it for seconds; the default 1000 bounds the stall to tens of ms)",
-            integer_range=[IntegerRange(from_value=2, to_value=1_000_000, step=1)]))
-        d("frame_id", "world", ParameterDescriptor(
-            type=ParameterType.PARAMETER_STRING, read_only=True,
-            description="frame of the vibration end-effector points and of the markers"))
+        # the action server declares the action.* ones
+        declare_parameters(self, parameters_of(SIM, exclude_prefix=ACTION_PREFIX))
         p = self.get_parameter
         try:
             names = self._optional("joint_names") or []

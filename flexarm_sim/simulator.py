@@ -2,7 +2,8 @@
 
 The equations and the compiled RK4 stepper are physics
 (:mod:`flexarm_planner.physics.coupled`); this module keeps the state of one running arm: the
-link angles and rates, the simulation time and the trajectory being executed.  No ROS imports.
+link angles and rates, the simulation time and the trajectory being executed;
+:class:`MotionRecorder` samples a running motion and measures it.  No ROS imports.
 """
 from __future__ import annotations
 
@@ -11,8 +12,9 @@ import numpy as np
 from flexarm_planner.physics.arm import ArmParameters
 from flexarm_planner.physics.kernels import rk4_advance
 from flexarm_planner.physics.trajectory import Trajectory, rest_state
+from flexarm_planner.physics.vibration import VibrationResponse
 
-__all__ = ["CoupledSimulator", "hold_trajectory"]
+__all__ = ["CoupledSimulator", "MotionRecorder", "hold_trajectory"]
 
 
 def hold_trajectory(positions: np.ndarray, joint_names=None) -> Trajectory:
@@ -74,3 +76,82 @@ class CoupledSimulator:
         rk4_advance(tr.knot_times, tr.coefficients, self.t - self.start_time, self.dt,
                     int(steps), self.phi, self.phi_rate, self._arrays)
         self.t += steps * self.dt
+
+
+class MotionRecorder:
+    """Samples the simulator state every ``every`` steps from the start of a motion until
+    motion end + settle_time (into arrays allocated once: a long motion costs no more per
+    sample); turns the samples into the core's VibrationResponse metrics.
+
+    The stepping loop (the sim node's) steps ``sim`` by at most :attr:`steps_to_sample` steps,
+    counts them off it and calls :meth:`record` when it reaches 0, until :attr:`done`.  The
+    first sample is taken at construction.  Samples beyond the preallocated rows (a caller that
+    steps past :attr:`done`) are dropped.
+
+    Args:
+        sim: the simulator, whose trajectory of this motion has just been set (its
+            ``start_time`` is the motion's start).
+        every: steps between samples, >= 1.
+        duration: the motion's duration T, s.
+        settle_time: time measured after T, s.
+    """
+
+    def __init__(self, sim: CoupledSimulator, every: int, duration: float, settle_time: float):
+        self.sim = sim
+        self.every = every
+        self.duration = duration
+        self.end_time = sim.start_time + duration + settle_time
+        rows = int(np.ceil((duration + settle_time) / (every * sim.dt))) + 2
+        n = sim.arm.n
+        self._t = np.empty(rows)
+        self._states = np.empty((4, rows, n))  # theta, omega, phi, phi_rate
+        self.rows = 0
+        self.steps_to_sample = 0
+        self.record()
+
+    def record(self) -> None:
+        s = self.sim
+        if self.rows < self._t.shape[0]:
+            th, om, _ = s.commanded()
+            r = self.rows
+            self._t[r] = s.t - s.start_time
+            self._states[0, r] = th
+            self._states[1, r] = om
+            self._states[2, r] = s.phi
+            self._states[3, r] = s.phi_rate
+            self.rows += 1
+        self.steps_to_sample = self.every
+
+    @property
+    def t(self) -> np.ndarray:
+        """(rows,) sample times from the motion's start, s (a view)."""
+        return self._t[:self.rows]
+
+    @property
+    def theta(self) -> np.ndarray:
+        """(rows, n) commanded positions, rad (a view)."""
+        return self._states[0, :self.rows]
+
+    @property
+    def omega(self) -> np.ndarray:
+        """(rows, n) commanded velocities, rad/s (a view)."""
+        return self._states[1, :self.rows]
+
+    @property
+    def phi(self) -> np.ndarray:
+        """(rows, n) actual link angles, rad (a view)."""
+        return self._states[2, :self.rows]
+
+    @property
+    def phi_rate(self) -> np.ndarray:
+        """(rows, n) actual link rates, rad/s (a view)."""
+        return self._states[3, :self.rows]
+
+    @property
+    def done(self) -> bool:
+        return self.sim.t >= self.end_time - 0.5 * self.sim.dt
+
+    def response(self) -> VibrationResponse:
+        th, om, ph, phd = (a[:self.rows] for a in self._states)
+        return VibrationResponse.from_states("coupled", self.sim.arm, self.t.copy(), th, om,
+                                             ph - th, phd - om, t_end=self.duration)

@@ -1,16 +1,259 @@
-"""Parameter helpers shared by the planner and simulator nodes and their command lines.
+"""The ROS parameters of both nodes, as one declarative table, and the helpers around them.
 
-No rclpy import: these turn parameter values into core objects (the arm) and command-line
-options into ``--ros-args`` lists.
+:data:`PARAMETERS` lists every parameter of the planner node (:mod:`flexarm_planner.ros.planner_node`)
+and of the simulator node (``flexarm_sim.node``, its ``action.*`` parameters declared by
+``flexarm_sim.action``): name, type, default, description, range (or choices), read-only flag and
+the node that declares it.  Both nodes declare theirs from it with :func:`declare_parameters`;
+``config/planner.yaml`` and ``config/sim.yaml`` ship a value of each (but the three whose
+:attr:`ParameterSpec.outside_config` says why not), tested by test/ros/test_ros_params.py, which
+also checks that README.md / docs/*.md name each one.
+
+Besides: :func:`load_arm_parameter` turns the arm parameters into the core's arm,
+:func:`ros_arguments` command-line options into a ``--ros-args`` list.
 """
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import enum
+from typing import Any, Callable, Iterable, Optional, Union
+
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                ParameterType as RosParameterType)
+from rclpy.parameter import Parameter
 
 from flexarm_planner.physics.arm import ArmParameterError, ArmParameters, default_arm, load_arm
+from flexarm_planner.planning.pso import PsoSettings
+from flexarm_planner.planning.request import METHODS
+from flexarm_planner.resources import default_arm_file
+from flexarm_planner.ros.qos import SERVICE_DEPTH
 
-__all__ = ["load_arm_parameter", "ros_arguments"]
+__all__ = ["PLANNER", "SIM", "ACTION_PREFIX", "ParameterKind", "ParameterSpec", "PARAMETERS",
+           "DEFAULT_ALLOWED_PLANNING_TIME", "parameters_of", "descriptor", "declare_parameters",
+           "load_arm_parameter", "ros_arguments"]
+
+#: the node names of the table (NODE_NAME of each node module)
+PLANNER = "planner"
+SIM = "sim"
+#: the simulator's parameters of its follow_joint_trajectory action start with this
+ACTION_PREFIX = "action."
+#: default of the parameter default_allowed_planning_time, s: a default PSO of a 1 s motion
+#: (about 5 s on one core; more on a busy machine) runs to its end
+DEFAULT_ALLOWED_PLANNING_TIME = 30.0
+
+
+class ParameterKind(enum.Enum):
+    """The ROS type of a parameter: value = (rcl_interfaces ParameterType, Python type of a value
+    or of an array's items)."""
+    STRING = (RosParameterType.PARAMETER_STRING, str)
+    INTEGER = (RosParameterType.PARAMETER_INTEGER, int)
+    DOUBLE = (RosParameterType.PARAMETER_DOUBLE, float)
+    STRING_ARRAY = (RosParameterType.PARAMETER_STRING_ARRAY, str)
+    DOUBLE_ARRAY = (RosParameterType.PARAMETER_DOUBLE_ARRAY, float)
+
+    @property
+    def ros_type(self) -> int:
+        return self.value[0]
+
+    @property
+    def is_array(self) -> bool:
+        return self in (ParameterKind.STRING_ARRAY, ParameterKind.DOUBLE_ARRAY)
+
+    def accepts(self, value: Any) -> bool:
+        """Whether ``value`` (as a parameter file gives it) has this type: an int is no double
+        (rclpy refuses ``100`` for a double parameter) and a bool no integer."""
+        item = self.value[1]
+        values = value if self.is_array else [value]
+        if self.is_array and not isinstance(value, list):
+            return False
+        return all(isinstance(v, item) and not isinstance(v, bool) for v in values)
+
+
+@dataclasses.dataclass(frozen=True)
+class ParameterSpec:
+    """One ROS parameter of one node.
+
+    Attributes:
+        name: the parameter's name (``pso.particles``: a ``pso:`` section in a parameter file).
+        node: the node that declares it, :data:`PLANNER` or :data:`SIM`.
+        kind: its type.
+        default: its default value; a callable is called when the node declares it (a default
+            that depends on where the package is installed); None: none, the parameter stays
+            unset (an empty array, which ROS parameter files cannot write) until given.
+        description: the descriptor's description (units in brackets).
+        range: (from, to), inclusive, of a number; None = any.
+        choices: the allowed strings of a string parameter; () = any.
+        read_only: set at start only.
+        outside_config: why the parameter is not in config/<node>.yaml; "" = it is.
+    """
+    name: str
+    node: str
+    kind: ParameterKind
+    default: Union[None, str, int, float, Callable[[], Any]]
+    description: str
+    range: Optional[tuple[float, float]] = None
+    choices: tuple[str, ...] = ()
+    read_only: bool = True
+    outside_config: str = ""
+
+    def default_value(self) -> Any:
+        """The default to declare (the callable's result for a computed one)."""
+        return self.default() if callable(self.default) else self.default
+
+    def check(self, value: Any) -> Optional[str]:
+        """Why ``value`` is not a valid value of this parameter (type, range, choices), or None."""
+        if not self.kind.accepts(value):
+            return f"{self.name}: {value!r} is not a {self.kind.name.lower()}"
+        if self.range is not None and not self.range[0] <= value <= self.range[1]:
+            return f"{self.name}: {value!r} is outside [{self.range[0]:g}, {self.range[1]:g}]"
+        if self.choices and value not in self.choices:
+            return f"{self.name}: {value!r} is not one of {', '.join(self.choices)}"
+        return None
+
+
+_PSO = PsoSettings()  # the core's defaults
+_ARM_FILE_ELSEWHERE = ("its default is where the package is installed (config/arm.yaml of the "
+                       "source tree or the share); the launch file and `flexarm up` pass it")
+#: rcl reads ``[]`` in a parameter file as a value without a type, which leaves the parameter
+#: unset just as leaving it out does: an unset array has nothing to ship
+_EMPTY_ARRAY = "unset (empty) unless given; [] in a parameter file is the same as leaving it out"
+
+PARAMETERS: tuple[ParameterSpec, ...] = (
+    # ---------------------------------------------------------------- planner node
+    ParameterSpec("arm_file", PLANNER, ParameterKind.STRING, default_arm_file,
+                  "arm parameters YAML (config/arm.yaml layout); empty = built-in paper arm",
+                  outside_config=_ARM_FILE_ELSEWHERE),
+    ParameterSpec("joint_names", PLANNER, ParameterKind.STRING_ARRAY, None,
+                  "joint names of the arm's joints in order; empty = those of arm_file",
+                  outside_config=_EMPTY_ARRAY),
+    ParameterSpec("model_file", PLANNER, ParameterKind.STRING, "",
+                  "trained BPNN model (.npz); empty = the shipped models/default.npz "
+                  "(bpnn disabled with a warning while it does not exist); 'none' = no model"),
+    ParameterSpec("default_method", PLANNER, ParameterKind.STRING, "bpnn",
+                  "method used when a request's method is empty: " + " | ".join(METHODS),
+                  choices=METHODS),
+    ParameterSpec("bpnn_exemplars", PLANNER, ParameterKind.INTEGER, 2,
+                  "database exemplars (nearest training requests stored in the model) whose "
+                  "corrections a bpnn plan also scores; 0 = the network alone", (0, 64)),
+    ParameterSpec("pso.particles", PLANNER, ParameterKind.INTEGER, _PSO.particles,
+                  "PSO swarm size (paper: 99)", (1, 10000)),
+    ParameterSpec("pso.iterations", PLANNER, ParameterKind.INTEGER, _PSO.iterations,
+                  "PSO iterations (paper: 80)", (1, 100000)),
+    ParameterSpec("pso.inertia", PLANNER, ParameterKind.DOUBLE, _PSO.inertia,
+                  "PSO inertia weight w (eq. 55)", (0.0, 2.0)),
+    ParameterSpec("pso.cognitive", PLANNER, ParameterKind.DOUBLE, _PSO.cognitive,
+                  "PSO cognitive factor c1 (eq. 55)", (0.0, 5.0)),
+    ParameterSpec("pso.social", PLANNER, ParameterKind.DOUBLE, _PSO.social,
+                  "PSO social factor c2 (eq. 55)", (0.0, 5.0)),
+    ParameterSpec("pso.polish_iterations", PLANNER, ParameterKind.INTEGER, _PSO.polish_iterations,
+                  "L-BFGS-B polish iterations after the swarm (0 = plain PSO)", (0, 10000)),
+    ParameterSpec("default_allowed_planning_time", PLANNER, ParameterKind.DOUBLE,
+                  DEFAULT_ALLOWED_PLANNING_TIME,
+                  "allowed planning time [s] of a request whose allowed_planning_time is 0: a "
+                  "search stops at it and answers its best so far", (0.001, 3600.0)),
+    ParameterSpec("max_concurrent_pso", PLANNER, ParameterKind.INTEGER, 2,
+                  "PSO searches run at once; more are refused as busy (quick requests stay "
+                  "served)", (1, 64)),
+    ParameterSpec("execute_timeout", PLANNER, ParameterKind.DOUBLE, 5.0,
+                  "how long an execute request waits for the simulator's follow_joint_trajectory "
+                  "action to be there and to accept the goal [s]", (0.1, 60.0)),
+    ParameterSpec("service_depth", PLANNER, ParameterKind.INTEGER, SERVICE_DEPTH,
+                  "history depth (KEEP_LAST) of the service's request reader and response "
+                  "writer; the ROS default 10 loses responses when many clients call at once",
+                  (1, 100000)),
+    ParameterSpec("executor_threads", PLANNER, ParameterKind.INTEGER, 6,
+                  "threads of the MultiThreadedExecutor (used by main())", (2, 64)),
+    # ---------------------------------------------------------------- simulator node
+    ParameterSpec("arm_file", SIM, ParameterKind.STRING, default_arm_file,
+                  "arm parameters YAML of the simulated arm; empty = built-in paper arm",
+                  outside_config=_ARM_FILE_ELSEWHERE),
+    ParameterSpec("joint_names", SIM, ParameterKind.STRING_ARRAY, None,
+                  "joint names in order; empty = those of arm_file", outside_config=_EMPTY_ARRAY),
+    ParameterSpec("step", SIM, ParameterKind.DOUBLE, 1e-4,
+                  "fixed RK4 step of the coupled model [s] (1e-4 = 10 kHz; coarser steps damp the "
+                  "stiff coupled mode)", (1e-6, 1e-3)),
+    ParameterSpec("publish_rate", SIM, ParameterKind.DOUBLE, 100.0,
+                  "rate of joint_states, commanded_joint_states, vibration and markers [Hz]",
+                  (1.0, 1000.0)),
+    ParameterSpec("settle_time", SIM, ParameterKind.DOUBLE, 1.0,
+                  "time after the end of a motion that is simulated and measured before "
+                  "motion_summary is published [s]", (0.0, 60.0)),
+    ParameterSpec("sample_period", SIM, ParameterKind.DOUBLE, 1e-3,
+                  "sampling period of the measured J and deflections [s] (rounded to a multiple "
+                  "of step)", (1e-6, 0.1)),
+    ParameterSpec("initial_positions", SIM, ParameterKind.DOUBLE_ARRAY, None,
+                  "joint angles at start, arm at rest [rad]; empty = all zero",
+                  outside_config=_EMPTY_ARRAY),
+    ParameterSpec("max_trajectory_points", SIM, ParameterKind.INTEGER, 1000,
+                  "trajectories with more points are ignored with an error, counted in the "
+                  "serialized message before it is deserialized (rclpy deserializes ~16 us per "
+                  "point on this machine, blocking the node: 200,000 points stall it for "
+                  "seconds; the default 1000 bounds the stall to tens of ms)", (2, 1_000_000)),
+    ParameterSpec("frame_id", SIM, ParameterKind.STRING, "world",
+                  "frame of the vibration end-effector points and of the markers"),
+    # ------------------------------------------ the simulator's follow_joint_trajectory action
+    ParameterSpec("action.path_position_tolerance", SIM, ParameterKind.DOUBLE, 0.0,
+                  "default path tolerance |phi - theta| per joint [rad] of "
+                  "follow_joint_trajectory goals (0 = none)", (0.0, 10.0)),
+    ParameterSpec("action.path_velocity_tolerance", SIM, ParameterKind.DOUBLE, 0.0,
+                  "default path tolerance |phi' - theta'| per joint [rad/s] (0 = none)",
+                  (0.0, 100.0)),
+    ParameterSpec("action.goal_position_tolerance", SIM, ParameterKind.DOUBLE, 0.0,
+                  "default goal tolerance |phi - theta_final| per joint [rad] (0 = none)",
+                  (0.0, 10.0)),
+    ParameterSpec("action.goal_velocity_tolerance", SIM, ParameterKind.DOUBLE, 0.0,
+                  "default goal tolerance |phi'| per joint [rad/s] (0 = none)", (0.0, 100.0)),
+    ParameterSpec("action.goal_time_tolerance", SIM, ParameterKind.DOUBLE, 0.0,
+                  "default goal_time_tolerance [s]: the goal tolerances must hold by the end of "
+                  "the trajectory plus this (capped at settle_time; 0 = at the end)", (0.0, 60.0)),
+    ParameterSpec("action.stop_time", SIM, ParameterKind.DOUBLE, 0.3,
+                  "duration of the smooth stop on cancel or abort [s] (doubled until it keeps the "
+                  "motor limits)", (0.01, 10.0)),
+)
+
+
+def parameters_of(node: str, prefix: str = "", *, exclude_prefix: str = "") -> tuple[ParameterSpec, ...]:
+    """The table's parameters of ``node`` (:data:`PLANNER` or :data:`SIM`) in table order, those
+    whose names start with ``prefix`` and (if given) not with ``exclude_prefix``.
+
+    Raises ValueError for an unknown node."""
+    if node not in (PLANNER, SIM):
+        raise ValueError(f"unknown node {node!r}; the table has {PLANNER!r} and {SIM!r}")
+    return tuple(s for s in PARAMETERS if s.node == node and s.name.startswith(prefix)
+                 and not (exclude_prefix and s.name.startswith(exclude_prefix)))
+
+
+def descriptor(spec: ParameterSpec) -> ParameterDescriptor:
+    """The rcl_interfaces ParameterDescriptor of ``spec``: type, description, read_only, the
+    integer (step 1) or floating-point range, the choices as additional_constraints."""
+    d = ParameterDescriptor(type=spec.kind.ros_type, description=spec.description,
+                            read_only=spec.read_only)
+    if spec.choices:
+        d.additional_constraints = "one of " + ", ".join(spec.choices)
+    if spec.range is not None:
+        lo, hi = spec.range
+        if spec.kind is ParameterKind.INTEGER:
+            d.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi), step=1)]
+        elif spec.kind is ParameterKind.DOUBLE:
+            d.floating_point_range = [FloatingPointRange(from_value=float(lo), to_value=float(hi))]
+        else:
+            raise ValueError(f"parameter {spec.name}: a range needs an integer or double type")
+    return d
+
+
+_UNSET = {ParameterKind.STRING_ARRAY: Parameter.Type.STRING_ARRAY,
+          ParameterKind.DOUBLE_ARRAY: Parameter.Type.DOUBLE_ARRAY}
+
+
+def declare_parameters(node: Any, specs: Iterable[ParameterSpec]) -> None:
+    """Declare ``specs`` on the rclpy ``node`` with their defaults and descriptors (a parameter
+    without a default is declared unset, of its type).  Raises what rclpy raises for an
+    overriding value outside the range or of the wrong type."""
+    for spec in specs:
+        value = spec.default_value()
+        if value is None:
+            value = _UNSET[spec.kind]
+        node.declare_parameter(spec.name, value, descriptor(spec))
 
 
 def load_arm_parameter(path: str, joint_names: list[str] | None = None) -> ArmParameters:

@@ -9,7 +9,8 @@ response comes once the goal is accepted (EXECUTION_FAILED if no server answers 
 ``execute_timeout`` or it rejects the goal), the goal's result is logged.
 
 All planning is done by the pure core (:class:`flexarm_planner.planning.planner.Planner`); this module
-only declares parameters, converts messages and schedules requests.
+only declares parameters (those of :data:`flexarm_planner.ros.params.PARAMETERS` for this node),
+converts messages and schedules requests.
 
 Concurrency: the service sits in a ReentrantCallbackGroup served by a MultiThreadedExecutor,
 so a long ``pso`` request never blocks quick ``qc``/``bpnn`` requests from other clients. At
@@ -35,13 +36,10 @@ from pathlib import Path
 from typing import Optional
 
 import rclpy
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                ParameterType)
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.exceptions import ParameterUninitializedException
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.action import ActionClient
 
 from flexarm_interfaces.action import FollowJointTrajectory
@@ -55,33 +53,20 @@ from flexarm_planner.planning.bpnn import ModelFileError
 from flexarm_planner.planning.planner import Planner
 from flexarm_planner.planning.pso import PsoSettings
 from flexarm_planner.planning.request import METHODS
-from flexarm_planner.resources import default_arm_file, default_model_path
+from flexarm_planner.resources import default_model_path
 from flexarm_planner.ros.conversions import (error_to_response, request_to_plan_args,
                                              result_to_response, trajectory_to_msg)
-from flexarm_planner.ros.params import load_arm_parameter
-from flexarm_planner.ros.qos import SERVICE_DEPTH, service_qos
+from flexarm_planner.ros.params import PLANNER, declare_parameters, load_arm_parameter, parameters_of
+from flexarm_planner.ros.qos import service_qos
 
 __all__ = ["PlannerNode", "PlannerStartError", "main"]
 
 NODE_NAME = "planner"
 NAMESPACE = "flexarm"
-#: default of the parameter default_allowed_planning_time, s: a default PSO of a 1 s motion
-#: (about 5 s on one core; more on a busy machine) runs to its end
-DEFAULT_ALLOWED_PLANNING_TIME = 30.0
 
 
 class PlannerStartError(ConfigurationError, RuntimeError):
     """The node cannot start (bad arm file, model for another arm, bad parameter)."""
-
-
-def _float_desc(text: str, lo: float, hi: float, read_only: bool = False) -> ParameterDescriptor:
-    return ParameterDescriptor(description=text, read_only=read_only,
-                               floating_point_range=[FloatingPointRange(from_value=lo, to_value=hi)])
-
-
-def _int_desc(text: str, lo: int, hi: int, read_only: bool = False) -> ParameterDescriptor:
-    return ParameterDescriptor(description=text, read_only=read_only,
-                               integer_range=[IntegerRange(from_value=lo, to_value=hi, step=1)])
 
 
 class PlannerNode(Node):
@@ -157,47 +142,7 @@ class PlannerNode(Node):
 
     # ------------------------------------------------------------------ parameters
     def _declare_parameters(self) -> None:
-        d = self.declare_parameter
-        dp = PsoSettings()  # defaults of the core
-        str_t = ParameterType.PARAMETER_STRING
-        d("arm_file", default_arm_file(), ParameterDescriptor(
-            type=str_t, read_only=True,
-            description="arm parameters YAML (config/arm.yaml layout); empty = built-in paper arm"))
-        d("joint_names", Parameter.Type.STRING_ARRAY, ParameterDescriptor(
-            type=ParameterType.PARAMETER_STRING_ARRAY, read_only=True,
-            description="joint names of the arm's joints in order; empty = those of arm_file"))
-        d("model_file", "", ParameterDescriptor(
-            type=str_t, read_only=True,
-            description="trained BPNN model (.npz); empty = the shipped models/default.npz "
-                        "(bpnn disabled with a warning while it does not exist); 'none' = no model"))
-        d("default_method", "bpnn", ParameterDescriptor(
-            type=str_t, read_only=True,
-            description="method used when a request's method is empty: " + " | ".join(METHODS),
-            additional_constraints="one of " + ", ".join(METHODS)))
-        d("bpnn_exemplars", 2, _int_desc(
-            "database exemplars (nearest training requests stored in the model) whose "
-            "corrections a bpnn plan also scores; 0 = the network alone", 0, 64, True))
-        d("pso.particles", dp.particles, _int_desc("PSO swarm size (paper: 99)", 1, 10000, True))
-        d("pso.iterations", dp.iterations, _int_desc("PSO iterations (paper: 80)", 1, 100000, True))
-        d("pso.inertia", dp.inertia, _float_desc("PSO inertia weight w (eq. 55)", 0.0, 2.0, True))
-        d("pso.cognitive", dp.cognitive, _float_desc("PSO cognitive factor c1 (eq. 55)", 0.0, 5.0, True))
-        d("pso.social", dp.social, _float_desc("PSO social factor c2 (eq. 55)", 0.0, 5.0, True))
-        d("pso.polish_iterations", dp.polish_iterations, _int_desc(
-            "L-BFGS-B polish iterations after the swarm (0 = plain PSO)", 0, 10000, True))
-        d("default_allowed_planning_time", DEFAULT_ALLOWED_PLANNING_TIME, _float_desc(
-            "allowed planning time [s] of a request whose allowed_planning_time is 0: a search "
-            "stops at it and answers its best so far", 0.001, 3600.0, True))
-        d("max_concurrent_pso", 2, _int_desc(
-            "PSO searches run at once; more are refused as busy (quick requests stay served)",
-            1, 64, True))
-        d("execute_timeout", 5.0, _float_desc(
-            "how long an execute request waits for the simulator's follow_joint_trajectory "
-            "action to be there and to accept the goal [s]", 0.1, 60.0, True))
-        d("service_depth", SERVICE_DEPTH, _int_desc(
-            "history depth (KEEP_LAST) of the service's request reader and response writer; "
-            "the ROS default 10 loses responses when many clients call at once", 1, 100000, True))
-        d("executor_threads", 6, _int_desc(
-            "threads of the MultiThreadedExecutor (used by main())", 2, 64, True))
+        declare_parameters(self, parameters_of(PLANNER))
         if self.get_parameter("default_method").value not in METHODS:
             msg = (f"default_method {self.get_parameter('default_method').value!r} is unknown; "
                    f"choose one of {', '.join(METHODS)}")

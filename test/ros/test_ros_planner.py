@@ -160,7 +160,7 @@ def test_the_service_reports_a_search_cut_by_the_allowed_planning_time(planner):
 
 
 def test_an_allowed_planning_time_of_zero_is_the_nodes_default(planner):
-    from flexarm_planner.ros.planner_node import DEFAULT_ALLOWED_PLANNING_TIME
+    from flexarm_planner.ros.params import DEFAULT_ALLOWED_PLANNING_TIME
 
     _, client = planner
     resp = client.plan(_req(method="qc"))
@@ -304,14 +304,3 @@ def test_default_allowed_planning_time_parameter_applies_to_requests_with_zero()
         assert resp.planning_time <= 0.15 + 0.05
         own = client.plan(_req(method="pso", allowed_planning_time=0.1))
         assert own.success and own.allowed_planning_time == 0.1
-
-
-def test_the_shipped_config_declares_default_allowed_planning_time():
-    import yaml
-
-    from flexarm_planner.resources import share_file
-    from flexarm_planner.ros.planner_node import DEFAULT_ALLOWED_PLANNING_TIME
-
-    config = share_file("config/planner.yaml")
-    params = yaml.safe_load(config.read_text())["/**"]["ros__parameters"]
-    assert params["default_allowed_planning_time"] == DEFAULT_ALLOWED_PLANNING_TIME
