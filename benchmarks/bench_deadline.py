@@ -51,10 +51,9 @@ from flexarm_planner.physics.arm import default_arm  # noqa: E402
 from flexarm_planner.physics.trajectory import rest_state  # noqa: E402
 from flexarm_planner.planning.planner import Planner  # noqa: E402
 from flexarm_planner.physics.vibration import objective_batch, objective_step  # noqa: E402
-from flexarm_planner.planning.pso import PsoSettings, pso_search, search_box  # noqa: E402
+from flexarm_planner.planning.pso import PsoSettings, pso_search, swarm_like_trajectories  # noqa: E402
 from flexarm_planner.planning.qc import (NEGLIGIBLE_VIBRATION, motion_energy,  # noqa: E402
-                                         relative_vibration, via_point_coefficients,
-                                         x0_via_points)
+                                         relative_vibration, x0_via_points)
 from flexarm_planner.resources import default_model_path  # noqa: E402
 
 DEV_SEED = 1818
@@ -226,26 +225,19 @@ def quality(goals: np.ndarray, baseline: str, default_allowance: float) -> None:
               f"planning time {med:.2f} s")
 
 
-def _swarm_like(arm, T, rng, count=8):
-    s, g = rest_state(np.zeros(arm.n)), rest_state(rng.uniform(arm.lower, arm.upper))
-    x0, lo, hi = search_box(arm, s, g, T, PsoSettings())
-    X = x0 + 0.5 * (rng.uniform(lo, hi, size=(count,) + x0.shape) - x0)
-    X[0] = x0
-    return via_point_coefficients(s, g, X, T)
-
-
 def resolution_accuracy(arm, goals_per_duration: int) -> None:
     print("\n5. Resolution rule: largest |J / J(1 ms) - 1| over QC and 7 swarm-like "
           f"trajectories of {goals_per_duration} random goals per duration")
     rng = np.random.default_rng(DEV_SEED)
     err = [max(float(np.max(np.abs(objective_batch(arm, t, c, 1e-3)
                                    / objective_batch(arm, t, c, 5e-4) - 1)))
-               for t, c in (_swarm_like(arm, 1.0, rng) for _ in range(goals_per_duration)))]
+               for t, c in (swarm_like_trajectories(arm, 1.0, rng)
+                            for _ in range(goals_per_duration)))]
     print(f"  for scale, 1 s motions, J(1 ms) against J(0.5 ms): {err[0]:.2e}")
     for T in (2.5, 10.0, 30.0, 60.0):
         e_pso, e_plan = 0.0, 0.0
         for _ in range(goals_per_duration):
-            t, c = _swarm_like(arm, T, rng)
+            t, c = swarm_like_trajectories(arm, T, rng)
             ref = objective_batch(arm, t, c, 1e-3)
             e_pso = max(e_pso, float(np.max(np.abs(
                 objective_batch(arm, t, c, objective_step(T, 1e-3, 2.0)) / ref - 1))))

@@ -31,11 +31,11 @@ from flexarm_planner.physics.arm import ArmParameters
 from flexarm_planner.physics.cost import POLISH_LIMIT_POWER, blended_cost, suppression
 from flexarm_planner.physics.coupled import coupled_objective_batch
 from flexarm_planner.physics.limits import limit_ratio
-from flexarm_planner.physics.trajectory import limit_violation
+from flexarm_planner.physics.trajectory import limit_violation, rest_state
 from flexarm_planner.physics.vibration import objective_batch, objective_step
 from flexarm_planner.planning.qc import via_point_coefficients, x0_via_points
 
-__all__ = ["PsoSettings", "PsoResult", "pso_search", "search_box"]
+__all__ = ["PsoSettings", "PsoResult", "pso_search", "search_box", "swarm_like_trajectories"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -190,6 +190,22 @@ def search_box(arm: ArmParameters, start: np.ndarray, goal: np.ndarray, duration
     lower[..., 0] = np.maximum(lower[..., 0], arm.lower)
     upper[..., 0] = np.minimum(upper[..., 0], arm.upper)
     return x0, lower, upper
+
+
+def swarm_like_trajectories(arm: ArmParameters, duration: float, rng: np.random.Generator,
+                            count: int = 8) -> tuple[np.ndarray, np.ndarray]:
+    """Trajectories like those a swarm scores, for checking objectives: from rest at 0 to rest
+    at a goal drawn uniformly in the joint limits, X0 and ``count - 1`` particles spread over
+    half the default search box (:func:`search_box` with ``PsoSettings()``) around it.
+
+    Draws the goal (n,) and then the (count, N, n, 3) particles from ``rng``, in that order.
+    Returns the knot times (N+2,), s, and the quintic coefficients (count, N+1, n, 6)
+    (:func:`flexarm_planner.planning.qc.via_point_coefficients`); row 0 is X0's."""
+    start, goal = rest_state(np.zeros(arm.n)), rest_state(rng.uniform(arm.lower, arm.upper))
+    x0, lower, upper = search_box(arm, start, goal, duration, PsoSettings())
+    X = x0 + 0.5 * (rng.uniform(lower, upper, size=(count,) + x0.shape) - x0)
+    X[0] = x0
+    return via_point_coefficients(start, goal, X, duration)
 
 
 def pso_search(arm: ArmParameters, start: np.ndarray, goal: np.ndarray, duration: float,

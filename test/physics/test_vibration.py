@@ -16,7 +16,7 @@ from flexarm_planner.physics.vibration import (exact_objective, n_steps, objecti
                                                objective_batch, objective_step, paper_response,
                                                reference_response, residual_energy,
                                                theorem2_response)
-from flexarm_planner.planning.pso import PsoSettings, search_box
+from flexarm_planner.planning.pso import swarm_like_trajectories
 
 from support.arms import ARMS, GOALS, L  # noqa: E402  (test/ is on sys.path)
 START3, GOAL3 = rest_state([0.0, 0.0, 0.0]), rest_state([1.5, -1.0, 2.0])  # the spec's QC move
@@ -229,15 +229,6 @@ def test_objective_step_keeps_dt_up_to_the_full_resolution_duration_then_fixes_t
         assert n_steps(T, h) == 2000 and h == pytest.approx(T / 2000, rel=1e-15)
 
 
-def _swarm_like(arm, T, rng, count=8):
-    """Coefficients of X0 and of particles spread over half the PSO box, for a random goal."""
-    s, g = rest_state(np.zeros(arm.n)), rest_state(rng.uniform(arm.lower, arm.upper))
-    x0, lo, hi = search_box(arm, s, g, T, PsoSettings())
-    X = x0 + 0.5 * (rng.uniform(lo, hi, size=(count,) + x0.shape) - x0)
-    X[0] = x0
-    return via_point_coefficients(s, g, X, T)
-
-
 @pytest.mark.parametrize("T", [2.5, 10.0, 60.0])
 def test_capped_resolution_matches_the_1ms_objective(arm, T):
     """2000 steps per motion (the PSO's default resolution_duration of 2 s): J within 2e-4 of
@@ -245,7 +236,7 @@ def test_capped_resolution_matches_the_1ms_objective(arm, T):
     trajectories."""
     rng = np.random.default_rng(int(T * 10))
     for _ in range(3):
-        times, coeffs = _swarm_like(arm, T, rng)
+        times, coeffs = swarm_like_trajectories(arm, T, rng)
         J_1ms = objective_batch(arm, times, coeffs, 1e-3)
         J = objective_batch(arm, times, coeffs, objective_step(T, 1e-3, 2.0))
         np.testing.assert_allclose(J, J_1ms, rtol=2e-4)
