@@ -2,15 +2,14 @@
 
 The node runs in its own process (``flexarm planner``); the client is in the pytest process.
 """
-import contextlib
 import math
 import threading
 
 import numpy as np
 import pytest
 
-from conftest import RUN_NAMESPACE, NodeProcess, start_node
-from support.ros_helpers import GOAL, cli, make_tiny_model
+from conftest import RUN_NAMESPACE, NodeProcess
+from support.ros_helpers import GOAL, cli, make_tiny_model, node_and_client
 
 pytestmark = pytest.mark.ros
 
@@ -24,19 +23,12 @@ def tiny_model(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def planner(tiny_model):
-    node = start_node(*cli("planner", "--model", str(tiny_model),
-                           "--pso-particles", str(PSO["particles"]),
-                           "--pso-iterations", str(PSO["iterations"]),
-                           "--pso-polish", str(PSO["polish_iterations"]),
-                           "--ros-args", "-r", f"__ns:={RUN_NAMESPACE}"),
-                      ready="planner ready", timeout=60)
-    from flexarm_planner.ros.client import SystemClient
-
-    client = SystemClient(namespace=RUN_NAMESPACE, name="test_planner_client")
-    client.wait_for_system(30, sim=False)
-    yield node, client
-    client.close()
-    node.stop()
+    with node_and_client("planner", "--model", str(tiny_model),
+                         "--pso-particles", str(PSO["particles"]),
+                         "--pso-iterations", str(PSO["iterations"]),
+                         "--pso-polish", str(PSO["polish_iterations"]),
+                         client_name="test_planner_client") as system:
+        yield system
 
 
 @pytest.fixture(scope="module")
@@ -226,24 +218,12 @@ def test_model_for_another_arm_fails_start(tiny_model, tmp_path):
     assert "Traceback" not in node.output
 
 
-@contextlib.contextmanager
 def _planner_in(namespace: str, *args: str):
     """A planner node of its own (``flexarm planner ARGS``) in ``namespace`` and a client of it:
     the module's planner may still be serving RUN_NAMESPACE/plan_trajectory, and a client must not
     reach that one instead.  Yields (node, client)."""
-    from flexarm_planner.ros.client import SystemClient
-
-    node = start_node(*cli("planner", *args, "--ros-args", "-r", f"__ns:={namespace}"),
-                      ready="planner ready", timeout=60)
-    try:
-        client = SystemClient(namespace=namespace, name=f"test{namespace.replace('/', '_')}_client")
-        try:
-            client.wait_for_system(30, sim=False)
-            yield node, client
-        finally:
-            client.close()
-    finally:
-        node.stop()
+    return node_and_client("planner", *args, namespace=namespace,
+                           client_name=f"test{namespace.replace('/', '_')}_client")
 
 
 def test_no_model_starts_with_bpnn_disabled(tmp_path):

@@ -6,9 +6,8 @@ import os
 import pytest
 from hypothesis import HealthCheck, assume, given, settings
 
-from conftest import start_node
 from support.request_strategies import request_fields
-from support.ros_helpers import cli
+from support.ros_helpers import node_and_client
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -18,16 +17,10 @@ NS = "/props"
 
 @pytest.fixture(scope="module")
 def planner_system():
-    node = start_node(*cli("planner", "--pso-particles", "4", "--pso-iterations", "2",
-                           "--pso-polish", "0", "--ros-args", "-r", f"__ns:={NS}"),
-                      ready="planner ready", timeout=90)
-    from flexarm_planner.ros.client import SystemClient
-
-    client = SystemClient(namespace=NS, name="test_ros_properties", retries=0)
-    client.wait_for_system(60, sim=False)
-    yield node, client
-    client.close()
-    node.stop()
+    with node_and_client("planner", "--pso-particles", "4", "--pso-iterations", "2",
+                         "--pso-polish", "0", namespace=NS, client_name="test_ros_properties",
+                         start_timeout=90, wait_timeout=60, retries=0) as system:
+        yield system
 
 
 def _ros_request(fields):

@@ -9,8 +9,8 @@ import time
 import numpy as np
 import pytest
 
-from conftest import RUN_NAMESPACE, start_node
-from support.ros_helpers import GOAL, cli
+from conftest import RUN_NAMESPACE
+from support.ros_helpers import GOAL, node_and_client
 
 pytestmark = pytest.mark.ros
 
@@ -19,16 +19,9 @@ STATUS_SUCCEEDED, STATUS_CANCELED, STATUS_ABORTED = 4, 5, 6
 
 @pytest.fixture(scope="module")
 def system():
-    sim = start_node(*cli("sim", "--rate", "50", "--settle-time", "0.3", "--ros-args", "-r",
-                          f"__ns:={RUN_NAMESPACE}"),
-                     ready="simulator ready", timeout=60)
-    from flexarm_planner.ros.client import SystemClient
-
-    client = SystemClient(namespace=RUN_NAMESPACE, name="test_action_client")
-    client.wait_for_system(30, planner=False)
-    yield sim, client
-    client.close()
-    sim.stop()
+    with node_and_client("sim", "--rate", "50", "--settle-time", "0.3",
+                         client_name="test_action_client") as system:
+        yield system
 
 
 def _qc_msg(goal, duration, start=None, stamp=None):

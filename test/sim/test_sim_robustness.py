@@ -13,8 +13,7 @@ import time
 import numpy as np
 import pytest
 
-from conftest import start_node
-from support.ros_helpers import cli
+from support.ros_helpers import node_and_client
 
 pytestmark = pytest.mark.ros
 
@@ -98,15 +97,10 @@ def _huge(points: int):
 
 @pytest.fixture(scope="module")
 def sim_system():
-    sim = start_node(*cli("sim", "--settle-time", "0.2", "--ros-args", "-r", f"__ns:={NS}"),
-                     ready="simulator ready", timeout=90)
-    from flexarm_planner.ros.client import SystemClient
-
-    client = SystemClient(namespace=NS, name="test_sim_robustness")
-    client.wait_for_system(60, planner=False)
-    yield sim, client
-    client.close()
-    sim.stop()
+    with node_and_client("sim", "--settle-time", "0.2", namespace=NS,
+                         client_name="test_sim_robustness", start_timeout=90,
+                         wait_timeout=60) as system:
+        yield system
 
 
 def _count(sim, needle):

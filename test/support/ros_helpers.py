@@ -1,12 +1,13 @@
-"""Helpers shared by the ROS tests: a tiny BPNN model, node command lines."""
+"""Helpers shared by the ROS tests: a tiny BPNN model, node command lines, a node with a client."""
 from __future__ import annotations
 
-import sys
+import contextlib
 from pathlib import Path
+from typing import Iterator
 
 import numpy as np
 
-from conftest import REPO
+from conftest import RUN_NAMESPACE, NodeProcess, start_node
 
 #: A goal where the optimised plans beat the quintic under the coupled model too
 #: (on [1.5, -1.0, 2.0] the PSO plan leaves the joint limits and the planner answers with qc).
@@ -42,6 +43,36 @@ def make_tiny_model(path: Path) -> Path:
 def cli(*args: str) -> list[str]:
     """Arguments for NodeProcess / start_node: python -m flexarm_planner.cli ARGS."""
     return ["-m", "flexarm_planner.cli", *args]
+
+
+#: the log line each node prints once it serves
+READY = {"planner": "planner ready", "sim": "simulator ready"}
+
+
+@contextlib.contextmanager
+def node_and_client(command: str, *args: str, client_name: str, namespace: str = RUN_NAMESPACE,
+                    start_timeout: float = 60.0, wait_timeout: float = 30.0,
+                    **client_options) -> Iterator[tuple[NodeProcess, object]]:
+    """``flexarm COMMAND ARGS`` (``planner`` or ``sim``) in its own process, remapped into
+    ``namespace``, and a :class:`flexarm_planner.ros.client.SystemClient` named ``client_name``
+    (``client_options`` passed on, e.g. ``retries``) in this one.  Yields (node, client) once the
+    node logged READY[command] (within ``start_timeout`` s) and the client reaches it (that node
+    only, within ``wait_timeout`` s); afterwards, or when either wait fails, closes the client and
+    stops the node.  ARGS may hold a ``--ros-args`` section of their own."""
+    from flexarm_planner.ros.client import SystemClient
+
+    node = start_node(*cli(command, *args, "--ros-args", "-r", f"__ns:={namespace}"),
+                      ready=READY[command], timeout=start_timeout)
+    try:
+        client = SystemClient(namespace=namespace, name=client_name, **client_options)
+        try:
+            client.wait_for_system(wait_timeout, planner=command == "planner",
+                                   sim=command == "sim")
+            yield node, client
+        finally:
+            client.close()
+    finally:
+        node.stop()
 
 
 def knots_of(traj_msg) -> tuple[np.ndarray, np.ndarray]:
