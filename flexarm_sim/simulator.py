@@ -78,6 +78,11 @@ class CoupledSimulator:
         self.t += steps * self.dt
 
 
+def _state_rows(index: int, doc: str) -> property:
+    """A read-only view property of MotionRecorder: row ``index`` of its states, recorded rows."""
+    return property(lambda self: self._states[index, :self.rows], doc=doc)
+
+
 class MotionRecorder:
     """Samples the simulator state every ``every`` steps from the start of a motion until
     motion end + settle_time (into arrays allocated once: a long motion costs no more per
@@ -110,6 +115,8 @@ class MotionRecorder:
         self.record()
 
     def record(self) -> None:
+        """Sample the simulator's state now (dropped when the rows are full) and restart the
+        count of steps to the next sample."""
         s = self.sim
         if self.rows < self._t.shape[0]:
             th, om, _ = s.commanded()
@@ -127,31 +134,18 @@ class MotionRecorder:
         """(rows,) sample times from the motion's start, s (a view)."""
         return self._t[:self.rows]
 
-    @property
-    def theta(self) -> np.ndarray:
-        """(rows, n) commanded positions, rad (a view)."""
-        return self._states[0, :self.rows]
-
-    @property
-    def omega(self) -> np.ndarray:
-        """(rows, n) commanded velocities, rad/s (a view)."""
-        return self._states[1, :self.rows]
-
-    @property
-    def phi(self) -> np.ndarray:
-        """(rows, n) actual link angles, rad (a view)."""
-        return self._states[2, :self.rows]
-
-    @property
-    def phi_rate(self) -> np.ndarray:
-        """(rows, n) actual link rates, rad/s (a view)."""
-        return self._states[3, :self.rows]
+    theta = _state_rows(0, "(rows, n) commanded positions, rad (a view).")
+    omega = _state_rows(1, "(rows, n) commanded velocities, rad/s (a view).")
+    phi = _state_rows(2, "(rows, n) actual link angles, rad (a view).")
+    phi_rate = _state_rows(3, "(rows, n) actual link rates, rad/s (a view).")
 
     @property
     def done(self) -> bool:
+        """Whether the simulation time has reached motion end + settle_time."""
         return self.sim.t >= self.end_time - 0.5 * self.sim.dt
 
     def response(self) -> VibrationResponse:
+        """The core's measure of the samples so far (the "coupled" model, T = duration)."""
         th, om, ph, phd = (a[:self.rows] for a in self._states)
         return VibrationResponse.from_states("coupled", self.sim.arm, self.t.copy(), th, om,
                                              ph - th, phd - om, t_end=self.duration)
