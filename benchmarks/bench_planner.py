@@ -59,7 +59,7 @@ from flexarm_planner.physics.coupled import simulate  # noqa: E402
 
 
 def _tiny_model(arm, path: Path) -> Path:
-    from flexarm_planner.planning.bpnn import train_bpnn
+    from flexarm_planner.trainer.train import train_bpnn
 
     rng = np.random.default_rng(7)
     goals = rng.uniform(arm.lower, arm.upper, size=(12, arm.n))

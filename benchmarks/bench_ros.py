@@ -64,7 +64,7 @@ def _wait_ready(proc, log: Path, needle, timeout=90):
 def _tiny_model(path: Path) -> Path:
     sys.path.insert(0, str(REPO / "test"))
     from flexarm_planner.physics.arm import default_arm
-    from flexarm_planner.planning.bpnn import train_bpnn
+    from flexarm_planner.trainer.train import train_bpnn
     from flexarm_planner.planning.pso import PsoSettings, pso_search
 
     arm = default_arm()

@@ -27,7 +27,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from flexarm_planner.physics.arm import ArmParameters  # noqa: E402
-from flexarm_planner.planning.bpnn import (MinMax, mirror_augment, mirror_groups,  # noqa: E402
+from flexarm_planner.planning.bpnn import MinMax  # noqa: E402
+from flexarm_planner.trainer.train import (mirror_augment, mirror_groups,  # noqa: E402
                                            validation_split)
 from flexarm_planner.planning.qc import motion_scale  # noqa: E402
 from flexarm_planner.planning.qc import x0_via_points  # noqa: E402

@@ -66,7 +66,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="motion duration [s] (default 1.0)")
     parser.add_argument("--method", choices=("qc", "pso", "bpnn"),
                         help="planning method (default: the planner's default_method; "
-                             "--local: bpnn if a model is available, else qc)")
+                             "--local: bpnn if a model is available, else qc). The shipped "
+                             "model's domain: every rest-to-rest motion with start and goal "
+                             "inside the joint limits and a duration in [0.5, 2.5] s (its "
+                             "quintic within the motor limits), answered by the network in "
+                             "about a millisecond; other requests (moving boundary states, "
+                             "other durations) get a short PSO search with a warning")
     parser.add_argument("--seed", type=int, default=0, help="seed of pso (0 = default)")
     parser.add_argument("--allowed-planning-time", type=float, default=0.0, metavar="S",
                         help="longest planning time [s]: a search stops at it and answers its "

@@ -328,7 +328,7 @@ def _general(args: argparse.Namespace, command: str) -> int:
 
     from flexarm_planner.trainer.amortized import (AmortizedSettings, train_general,
                                                    write_general_outputs)
-    from flexarm_planner.planning.bpnn import mirror_augment
+    from flexarm_planner.trainer.train import mirror_augment
     from flexarm_planner.trainer.database import load_database
 
     overrides = {"steps": args.steps, "batch_size": args.batch_size,

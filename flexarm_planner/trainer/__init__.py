@@ -2,11 +2,15 @@
 
 - :mod:`.database`: the sample plan, the crash-safe SQLite store, the parallel
   (local processes or Dask) PSO runner and the ``.npz`` export.
-- :mod:`.fit`: BPNN training on a database, loss curve (CSV + PNG), model file, report.
+- :mod:`.train`: the paper's BPNN trained on a database (MSE), its fine-tuning on the
+  objective, and the database helpers (mirror images, split by mirror group).
+- :mod:`.fit`: the database fit end to end: loss curve (CSV + PNG), model file, report.
+- :mod:`.amortized`: the general network trained on the objective of its own plans over fresh
+  random requests (the shipped model, ``flexarm train general``).
 
 Heavy imports (numba, torch, dask, matplotlib) happen inside functions, so that
 importing this package stays cheap.  No ROS imports.
 """
 from __future__ import annotations
 
-__all__ = ["database", "fit"]
+__all__ = ["database", "fit", "train", "amortized"]

@@ -1,6 +1,6 @@
 """Fit the BPNN on a PSO database and write the model, its loss curve and a training report.
 
-Uses :func:`flexarm_planner.planning.bpnn.train_bpnn` (validation split, seeded; the weights of
+Uses :func:`flexarm_planner.trainer.train.train_bpnn` (validation split, seeded; the weights of
 the epoch with the lowest validation loss are kept).  Next to the model
 ``X.npz`` it writes ``X_loss.csv`` (epoch, train_loss, val_loss in normalised units)
 and ``X_loss.png``; the model file's ``training`` entry records the command line, the
@@ -21,10 +21,10 @@ import numpy as np
 
 from flexarm_planner.physics.arm import ArmParameters
 from flexarm_planner.physics.cost import suppression
-from flexarm_planner.planning.bpnn import (finetune_bpnn, mirror_augment, mirror_groups, train_bpnn,
-                                           validation_split)
 from flexarm_planner.provenance import file_sha256, git_commit
 from flexarm_planner.trainer.database import DatabaseError, DatabaseMismatchError, load_database
+from flexarm_planner.trainer.train import (finetune_bpnn, mirror_augment, mirror_groups,
+                                           train_bpnn, validation_split)
 
 __all__ = ["FitSummary", "fit_database", "loss_paths", "write_report"]
 
@@ -120,7 +120,7 @@ def fit_database(db_path: str | Path, model_path: str | Path, *, arm=None, hidde
         threads: torch intra-op threads during the fit (default 1: the network is tiny, see
             docs/training.md; None: torch's default).
         finetune_steps: after the MSE fit, this many steps of
-            :func:`flexarm_planner.planning.bpnn.finetune_bpnn` (the network fine-tuned on the
+            :func:`flexarm_planner.trainer.train.finetune_bpnn` (the network fine-tuned on the
             objective of its own plans, on the database's requests; the checkpoint is chosen
             on the validation requests); 0: none (the paper's fit).
         finetune_workers: threads of the fine-tuning's objective evaluations.
@@ -129,7 +129,7 @@ def fit_database(db_path: str | Path, model_path: str | Path, *, arm=None, hidde
         exemplars: store the (augmented) samples in the model as database exemplars,
             the planner's nearest-neighbour candidates (:meth:`BpnnModel.exemplar_via_points`).
         mirror: also train on the mirror image theta -> -theta of each sample
-            (:func:`flexarm_planner.planning.bpnn.mirror_augment`; exact by symmetry).
+            (:func:`flexarm_planner.trainer.train.mirror_augment`; exact by symmetry).
     Raises:
         DatabaseError: missing/corrupt database, too few samples, or another arm.
     """

@@ -12,7 +12,8 @@ import pytest
 
 from flexarm_planner import cli
 from flexarm_planner.physics.arm import default_arm
-from flexarm_planner.planning.bpnn import BpnnModel, train_bpnn
+from flexarm_planner.planning.bpnn import BpnnModel
+from flexarm_planner.trainer.train import train_bpnn
 from flexarm_planner.evaluation.protocol import (DEVELOPMENT_SEEDS, FINAL_SEED, HELD_OUT_TOLERANCE,
                                                  TRAINING_SEEDS, EvaluationConfig, HeldOutError,
                                                  evaluation_goals, general_requests,

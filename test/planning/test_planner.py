@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from flexarm_planner.physics.arm import default_arm
-from flexarm_planner.planning.bpnn import BpnnModel, ModelFileError, network_input, train_bpnn
+from flexarm_planner.planning.bpnn import BpnnModel, ModelFileError, network_input
+from flexarm_planner.trainer.train import train_bpnn
 from flexarm_planner.errors import ErrorCode, NoModelError, PlanningRequestError, error_code
 from flexarm_planner.planning.planner import Candidate, CandidateSource, Planner
 from flexarm_planner.planning.request import PlanRequest, validate_request
@@ -336,7 +337,7 @@ def test_plan_accepts_full_states_with_velocity_and_acceleration():
 
 def test_bpnn_mirror_symmetry_the_mirror_plan_has_the_same_J():
     """theta -> -theta maps a plan to one with the same J under both models (no gravity)."""
-    from flexarm_planner.planning.bpnn import mirror_augment
+    from flexarm_planner.trainer.train import mirror_augment
     from flexarm_planner.physics.coupled import coupled_objective_batch
 
     goal = rest_state([1.1, -0.4, 0.9])

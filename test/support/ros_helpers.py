@@ -18,7 +18,7 @@ TINY_PSO = dict(particles=10, iterations=5, polish_iterations=0)
 def make_tiny_model(path: Path) -> Path:
     """Train a tiny BPNN on a few tiny PSO results around GOAL (domain covers GOAL, T = 1 s)."""
     from flexarm_planner.physics.arm import default_arm
-    from flexarm_planner.planning.bpnn import train_bpnn
+    from flexarm_planner.trainer.train import train_bpnn
     from flexarm_planner.planning.pso import PsoSettings, pso_search
 
     arm = default_arm()

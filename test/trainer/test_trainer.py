@@ -253,7 +253,7 @@ def test_finetune_without_held_out_requests_chooses_on_the_training_ones(referen
 def test_validation_split_holds_out_mirror_twins():
     """Drawn by mirror group after augmenting: no validation request has its mirror image
     (added, or the symmetric grid's own twin) in the training split; about the fraction."""
-    from flexarm_planner.planning.bpnn import mirror_augment, mirror_groups, validation_split
+    from flexarm_planner.trainer.train import mirror_augment, mirror_groups, validation_split
 
     arm = default_arm()
     plan = SamplePlan(grid_points=3, random_goals=20, seed=5)  # 27 grid goals (symmetric) + 20
@@ -285,7 +285,7 @@ def test_finetuning_lowers_the_cost_where_it_can(reference_db):
     objective lowers the mean cost of its plans, recomputed here from the plans themselves."""
     from flexarm_planner.physics.coupled import coupled_objective_batch
     from flexarm_planner.physics.vibration import objective_batch
-    from flexarm_planner.planning.bpnn import finetune_bpnn, train_bpnn
+    from flexarm_planner.trainer.train import finetune_bpnn, train_bpnn
     from flexarm_planner.physics.trajectory import limit_violation
     from flexarm_planner.planning.qc import via_point_coefficients, x0_via_points
 
