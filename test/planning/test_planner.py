@@ -452,7 +452,9 @@ def test_fallback_is_set_exactly_when_a_fallback_answered():
     assert inside.fallback == bool(inside.warnings)
     if not inside.fallback:
         assert inside.candidate.source in (CandidateSource.NETWORK, CandidateSource.EXEMPLAR)
-    outside = planner.plan(REST, [1.0, 0.5, -1.0], 1.2, "bpnn")  # the model knows 1 s only
+    moving = REST.copy()
+    moving[0, 1] = 0.3  # the model knows rest-to-rest motions only
+    outside = planner.plan(moving, [1.0, 0.5, -1.0], 1.2, "bpnn")
     assert outside.method == "bpnn" and outside.fallback
     assert outside.candidate.source in (CandidateSource.PSO, CandidateSource.QC)
     assert outside.to_dict()["fallback"] is True and outside.to_dict()["method"] == "bpnn"

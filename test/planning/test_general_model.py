@@ -1,0 +1,66 @@
+"""The planner with a general model (issue 13, item 1): rest-to-rest requests anywhere in the
+joint limits and 0.5-2.5 s are answered by the network path, no fallback and no warning;
+moving boundary states and other durations by the documented fallback, with its warning."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+pytest.importorskip("torch")
+
+from flexarm_planner.physics.arm import default_arm  # noqa: E402
+from flexarm_planner.physics.trajectory import rest_state  # noqa: E402
+from flexarm_planner.planning.planner import CandidateSource, Planner  # noqa: E402
+from flexarm_planner.planning.pso import PsoSettings  # noqa: E402
+from flexarm_planner.trainer.amortized import AmortizedSettings, train_general  # noqa: E402
+
+ARM = default_arm()
+TINY = AmortizedSettings(hidden=8, steps=3, batch_size=8, objective_steps=40, validation_size=8,
+                         validate_every=3, checkpoint_every=3)
+
+
+@pytest.fixture(scope="module")
+def planner(tmp_path_factory):
+    path = tmp_path_factory.mktemp("general") / "general.npz"
+    train_general(ARM, path, TINY, resume=False)
+    return Planner(ARM, model=path,
+                   fallback_pso=PsoSettings(particles=6, iterations=3, polish_iterations=2))
+
+
+@pytest.mark.parametrize("start, goal, duration", [
+    ([0.3, 0.5, -0.3], [1.0, -0.4, 0.9], 1.0),
+    ([-2.3, 2.3, -2.0], [2.3, -2.3, 2.0], 2.5),      # across the whole workspace, slowest
+    ([0.0, 0.0, 0.0], [0.5, 0.2, -0.3], 0.5),       # fastest
+    ([1.2, -0.7, 0.4], [1.2, -0.7, 0.4 + 1e-3], 1.7),  # a tiny move
+])
+def test_rest_to_rest_requests_of_the_domain_take_the_network_path(planner, start, goal, duration):
+    """No PSO search and no domain warning (this tiny model's corrections may still lose to
+    QC, which the selection then answers with its own warning: never worse than QC)."""
+    res = planner.plan(start, goal, duration, "bpnn")
+    assert res.candidate.source is not CandidateSource.PSO
+    assert not any("training domain" in w for w in res.warnings)
+    assert res.fallback == (res.candidate.source is CandidateSource.QC)
+    assert res.objective <= res.objective_qc  # never worse than QC (paper model, planner's dt)
+
+
+def test_the_shift_of_joint_1_changes_nothing_but_the_angles(planner):
+    """The models do not depend on joint 1's angle, nor does the network: shifted requests get
+    the shifted plan and the same J."""
+    a = planner.plan([0.2, 0.5, -0.3], [1.0, -0.4, 0.9], 1.3, "bpnn")
+    b = planner.plan([0.9, 0.5, -0.3], [1.7, -0.4, 0.9], 1.3, "bpnn")
+    shift = np.zeros((1, 3, 3))
+    shift[0, 0, 0] = 0.7
+    np.testing.assert_allclose(b.trajectory.knots, a.trajectory.knots + shift, atol=1e-9)
+    assert b.objective == pytest.approx(a.objective, rel=1e-6)
+
+
+@pytest.mark.parametrize("case", ["moving start", "duration 3 s", "duration 0.3 s"])
+def test_requests_outside_the_domain_fall_back_with_a_warning(planner, case):
+    start, duration = rest_state([0.3, 0.5, -0.3]), 1.0
+    if case == "moving start":
+        start[1, 1] = 0.4
+    else:
+        duration = float(case.split()[1])
+    res = planner.plan(start, [0.8, -0.2, 0.5], duration, "bpnn")
+    assert res.fallback
+    assert any("outside the model's training domain" in w for w in res.warnings)
