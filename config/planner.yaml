@@ -15,6 +15,14 @@
       polish_iterations: 100
     default_allowed_planning_time: 30.0  # s, for requests with allowed_planning_time 0; a search
                               # stops at it and answers its best so far (deadline_reached)
+    calm:                     # the fastest calm move (requests with duration 0; docs/planning.md)
+      residual_tolerance: 0.2 # m, residual end-effector amplitude after the stop allowed for a
+                              # request whose residual_tolerance is 0
+      residual_model: both    # paper | both (the larger of the paper and coupled models')
+      window: 3.0             # s after the stop over which the residual amplitude is taken
+      growth: 1.1             # ratio of consecutive durations of the scan
+      resolution: 0.01        # s, the bisection's final bracket
+      max_duration: 10.0      # s, the longest duration tried
     max_concurrent_pso: 2     # more simultaneous PSO requests are refused as "busy"
     service_depth: 1000       # KEEP_LAST depth of the service (ROS default 10 loses responses
                               # under concurrency: docs/robustness.md)

@@ -2,6 +2,13 @@
 
     flexarm plan --goal 1.0 0.5 -1.0 --duration 1 --method pso --json
     flexarm plan --local --goal 1.0 0.5 -1.0 --method qc
+    flexarm plan --local --goal 1.0 0.5 -1.0 --method pso --duration 0 --residual-tolerance 0.1
+
+``--duration 0`` asks for the fastest calm move: the shortest duration within the motor
+limits whose predicted residual end-effector amplitude stays at or below
+``--residual-tolerance`` m (0 or absent: the node's ``calm.residual_tolerance``; ``--local``:
+0.2 m); the summary's first line and the JSON keys ``duration``, ``residual_amplitude`` and
+``residual_tolerance`` give the chosen duration and residual (docs/planning.md).
 
 ``--json`` prints one JSON object, PlanResult.to_dict() (trajectory joint_names/points plus
 objective, objective_qc, method, planning_time, warnings, candidate, fallback,
@@ -26,7 +33,8 @@ import sys
 import time
 from typing import Optional
 
-from flexarm_planner.errors import ErrorCode, FlexarmError, UnavailableError, error_code
+from flexarm_planner.errors import (ErrorCode, FlexarmError, PlanningRequestError,
+                                    UnavailableError, error_code)
 
 SERVICE = "/flexarm/plan_trajectory"
 
@@ -63,7 +71,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--start", type=float, nargs="+", metavar="S",
                         help="start joint angles [rad] (default: all zero), at rest")
     parser.add_argument("--duration", type=float, default=1.0, metavar="T",
-                        help="motion duration [s] (default 1.0)")
+                        help="motion duration [s] (default 1.0); 0 = the fastest calm move "
+                             "(see --residual-tolerance)")
+    parser.add_argument("--residual-tolerance", type=float, default=0.0, metavar="M",
+                        help="with --duration 0: the largest residual end-effector amplitude "
+                             "[m] after the stop (0 = the planner node's "
+                             "calm.residual_tolerance; --local: 0.2)")
     parser.add_argument("--method", choices=("qc", "pso", "bpnn"),
                         help="planning method (default: the planner's default_method; "
                              "--local: bpnn if a model is available, else qc)")
@@ -98,6 +111,8 @@ def _plan_local(args: argparse.Namespace) -> dict:
     # imported here, not at the top: numpy and the compiled kernels load only when planning
     # in process (``flexarm plan --help`` and the service path stay light)
     from flexarm_planner.physics.arm import default_arm, load_arm
+    from flexarm_planner.planning.calm import (DEFAULT_RESIDUAL_TOLERANCE, calm_requested,
+                                               fastest_calm_move)
     from flexarm_planner.planning.planner import Planner
     from flexarm_planner.resources import default_model_path
 
@@ -111,8 +126,20 @@ def _plan_local(args: argparse.Namespace) -> dict:
         print("flexarm plan: no model available, planning with qc", file=sys.stderr)
     start = args.start if args.start is not None else [0.0] * arm.n
     planner.warm_up([method])  # kernels loaded first: planning_time (and the allowance) is planning
+    allowed = args.allowed_planning_time or None
+    if calm_requested(args.duration, args.residual_tolerance):
+        calm = fastest_calm_move(planner, start, args.goal, method,
+                                 args.residual_tolerance or DEFAULT_RESIDUAL_TOLERANCE,
+                                 seed=args.seed, allowed_planning_time=allowed)
+        if not calm.met:
+            raise PlanningRequestError(calm.message)
+        d = calm.plan.to_dict()
+        d.update(planning_time=calm.planning_time, deadline_reached=calm.deadline_reached,
+                 duration=calm.duration, residual_amplitude=calm.residual,
+                 residual_tolerance=calm.tolerance, message=calm.message)
+        return d
     result = planner.plan(start, args.goal, args.duration, method, seed=args.seed,
-                          allowed_planning_time=args.allowed_planning_time or None)
+                          allowed_planning_time=allowed)
     d = result.to_dict()
     if result.note:
         d["message"] = result.note
@@ -189,6 +216,7 @@ def _plan_service(args: argparse.Namespace) -> dict:
     req.seed = int(args.seed)
     req.execute = bool(args.execute)
     req.allowed_planning_time = float(args.allowed_planning_time)
+    req.residual_tolerance = float(args.residual_tolerance)
     retries = args.retries if args.retries is not None else (0 if args.execute else None)
     if retries is not None and retries < 0:
         raise PlanRefused(ErrorCode.INVALID_REQUEST, f"--retries must be >= 0, got {retries}")
@@ -200,6 +228,9 @@ def _plan_service(args: argparse.Namespace) -> dict:
             code = ErrorCode.INTERNAL_ERROR
         raise PlanRefused(code, resp.message)
     d = response_to_dict(resp)
+    if req.duration == 0.0:  # the fastest calm move: what it chose
+        d.update(duration=float(resp.duration), residual_amplitude=float(resp.residual_amplitude),
+                 residual_tolerance=float(resp.residual_tolerance))
     d["message"] = resp.message
     return d
 
@@ -218,6 +249,10 @@ def _print_summary(d: dict) -> None:
 
     J, Jq = d["objective"], d["objective_qc"]
     supp = suppression(J, Jq)
+    if "residual_amplitude" in d:
+        print(f"fastest calm move: duration {d['duration']:.3f} s, predicted residual "
+              f"end-effector amplitude {d['residual_amplitude']:.4g} m (tolerance "
+              f"{d['residual_tolerance']:.4g} m)")
     pts = d["points"]
     kept = f" [{d['candidate']}{', fallback' if d.get('fallback') else ''}]" if d.get(
         "candidate") else ""

@@ -65,7 +65,7 @@ from flexarm_planner.planning.planner import PlanResult, Planner
 from flexarm_planner.planning.request import MAX_DURATION, MIN_DURATION, validate_request
 
 __all__ = ["RESIDUAL_MODELS", "CalmSettings", "CalmStatus", "CalmResult", "residual_amplitude",
-           "predicted_residual", "validate_tolerance", "fastest_calm_move", "DEFAULT_RESIDUAL_TOLERANCE"]
+           "predicted_residual", "validate_tolerance", "calm_requested", "fastest_calm_move", "DEFAULT_RESIDUAL_TOLERANCE"]
 
 #: Default residual tolerance of the planner node (m): ``calm.residual_tolerance``.  The
 #: quintic from rest at 0 to [1, 0.5, -1] leaves 0.80 m at 1 s and 0.25 m at 1.2 s on the
@@ -248,6 +248,36 @@ def validate_tolerance(tolerance) -> float:
     if tol <= 0:
         raise PlanningRequestError(f"residual_tolerance must be positive, got {tol:g} m")
     return tol
+
+
+def calm_requested(duration, residual_tolerance) -> bool:
+    """Whether a service request asks for the fastest calm move: ``duration`` 0 (s).  A
+    ``residual_tolerance`` (m) is then 0 (the node's default) or checked by
+    :func:`validate_tolerance`; with any other duration it must be 0.  Raises
+    PlanningRequestError for a tolerance that is not a number, negative or non-finite, or
+    given with a duration (the duration itself is checked by ``validate_request``)."""
+    if isinstance(residual_tolerance, bool):
+        raise PlanningRequestError(f"residual_tolerance: expected a number of metres, got "
+                                   f"{residual_tolerance!r}")
+    try:
+        tol = float(residual_tolerance)
+    except (TypeError, ValueError):
+        raise PlanningRequestError(f"residual_tolerance: expected a number of metres, got "
+                                   f"{residual_tolerance!r}") from None
+    try:
+        calm = float(duration) == 0.0
+    except (TypeError, ValueError):
+        calm = False  # validate_request names the bad duration
+    if not calm:
+        if tol != 0.0:
+            raise PlanningRequestError(
+                f"residual_tolerance ({residual_tolerance!r} m) applies only to the fastest "
+                f"calm move (duration 0); this request has duration {duration!r} s: give 0 "
+                "as the tolerance or as the duration")
+        return False
+    if tol != 0.0:
+        validate_tolerance(tol)
+    return True
 
 
 def fastest_calm_move(planner: Planner, start, goal, method: str, tolerance: float, *,

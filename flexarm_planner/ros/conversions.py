@@ -20,10 +20,12 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from flexarm_planner.errors import ErrorCode, PlanningRequestError
 from flexarm_planner.physics.trajectory import Trajectory
+from flexarm_planner.planning.calm import CalmResult
 from flexarm_planner.planning.planner import PlanResult
 
 __all__ = ["duration_to_msg", "duration_from_msg", "trajectory_to_msg", "trajectory_from_msg",
-           "point_to_state", "request_to_plan_args", "result_to_response", "error_to_response",
+           "point_to_state", "request_to_plan_args", "request_to_calm_args", "result_to_response",
+           "calm_result_to_response", "error_to_response",
            "response_to_dict",
            "trajectory_from_response"]
 
@@ -181,6 +183,20 @@ def request_to_plan_args(request, default_method: str,
     }
 
 
+def request_to_calm_args(request, default_method: str, default_allowed_planning_time: float,
+                         default_residual_tolerance: float) -> dict:
+    """A fastest-calm-move PlanTrajectory.Request (duration 0) -> keyword arguments of
+    :func:`flexarm_planner.planning.calm.fastest_calm_move` after the planner (start, goal,
+    method, tolerance, seed, joint_names, allowed_planning_time); a residual_tolerance of 0
+    becomes ``default_residual_tolerance`` (m).  Converts only, like
+    :func:`request_to_plan_args`."""
+    args = request_to_plan_args(request, default_method, default_allowed_planning_time)
+    del args["duration"]
+    tol = float(request.residual_tolerance)
+    args["tolerance"] = default_residual_tolerance if tol == 0.0 else tol
+    return args
+
+
 # ---------------------------------------------------------------------------- responses
 
 def result_to_response(result: PlanResult, response, message: str = ""):
@@ -199,6 +215,27 @@ def result_to_response(result: PlanResult, response, message: str = ""):
     response.allowed_planning_time = float(result.allowed_planning_time or 0.0)  # 0: no limit
     response.deadline_reached = bool(result.deadline_reached)
     response.negligible_vibration = bool(result.negligible_vibration)
+    response.duration = float(result.trajectory.duration)
+    response.residual_amplitude = float("nan")
+    response.residual_tolerance = float("nan")
+    return response
+
+
+def calm_result_to_response(result: CalmResult, response, message: str = ""):
+    """Fill a PlanTrajectory.Response from a fastest calm move that met its tolerance: its
+    plan as :func:`result_to_response` does, the chosen duration, the predicted residual and
+    the tolerance; planning_time and allowed_planning_time are the whole search's, and
+    deadline_reached whether the allowance cut it."""
+    if not result.met:
+        raise ValueError(f"calm_result_to_response needs a result that met its tolerance, got "
+                         f"{result.status.value}")
+    result_to_response(result.plan, response, message)
+    response.planning_time = float(result.planning_time)
+    response.allowed_planning_time = float(result.allowed_planning_time or 0.0)
+    response.deadline_reached = bool(result.deadline_reached)
+    response.duration = float(result.duration)
+    response.residual_amplitude = float(result.residual)
+    response.residual_tolerance = float(result.tolerance)
     return response
 
 

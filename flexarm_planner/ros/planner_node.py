@@ -19,6 +19,13 @@ once (success = false, error_code BUSY) so that executor threads stay free for q
 Every answer carries an ``error_code`` (:class:`flexarm_planner.errors.ErrorCode`): SUCCESS,
 INVALID_REQUEST, NO_MODEL, BUSY or INTERNAL_ERROR.
 
+Fastest calm move: a request with duration 0 is answered by
+:func:`flexarm_planner.planning.calm.fastest_calm_move` with the request's
+``residual_tolerance`` (0 = the parameter ``calm.residual_tolerance``) and the ``calm.*``
+settings; the response's ``duration``, ``residual_amplitude`` and ``residual_tolerance`` say
+what was chosen.  No duration meeting the tolerance (or none before the allowed planning time
+ran out) is INVALID_REQUEST with the smallest residual found in the message.
+
 Bounded planning time: a request's ``allowed_planning_time`` (0 = the parameter
 ``default_allowed_planning_time``) bounds every method; the response reports
 ``planning_time``, the ``allowed_planning_time`` that applied and ``deadline_reached``.
@@ -48,15 +55,18 @@ from flexarm_interfaces.action import FollowJointTrajectory
 from flexarm_interfaces.srv import PlanTrajectory
 
 from flexarm_planner.errors import (BusyError, ExecutionError, ConfigurationError, ErrorCode, FlexarmError,
-                                    error_code)
+                                    PlanningRequestError, error_code)
 from flexarm_planner.physics.arm import ArmParameterError
 from flexarm_planner.physics.cost import format_suppression
 from flexarm_planner.planning.bpnn import ModelFileError
+from flexarm_planner.planning.calm import (DEFAULT_RESIDUAL_TOLERANCE, RESIDUAL_MODELS,
+                                           CalmSettings, calm_requested, fastest_calm_move)
 from flexarm_planner.planning.planner import Planner
 from flexarm_planner.planning.pso import PsoSettings
 from flexarm_planner.planning.request import METHODS
 from flexarm_planner.resources import default_arm_file, default_model_path
-from flexarm_planner.ros.conversions import (error_to_response, request_to_plan_args,
+from flexarm_planner.ros.conversions import (calm_result_to_response, error_to_response,
+                                             request_to_calm_args, request_to_plan_args,
                                              result_to_response, trajectory_to_msg)
 from flexarm_planner.ros.params import load_arm_parameter
 from flexarm_planner.ros.qos import SERVICE_DEPTH, service_qos
@@ -132,6 +142,16 @@ class PlannerNode(Node):
                 self.default_method = "qc"
         self.max_concurrent_pso = int(p("max_concurrent_pso").value)
         self.default_allowed_planning_time = float(p("default_allowed_planning_time").value)
+        self.default_residual_tolerance = float(p("calm.residual_tolerance").value)
+        try:
+            self.calm = CalmSettings(model=p("calm.residual_model").value,
+                                     window=p("calm.window").value,
+                                     growth=p("calm.growth").value,
+                                     resolution=p("calm.resolution").value,
+                                     max_duration=p("calm.max_duration").value)
+        except ValueError as exc:
+            self.get_logger().error(f"bad calm.* parameter: {exc}")
+            raise PlannerStartError(f"bad calm.* parameter: {exc}") from None
         self._pso_running = 0
         self._lock = threading.Lock()
         self._warm_up()
@@ -153,7 +173,10 @@ class PlannerNode(Node):
             f"{self.default_method}, "
             f"pso {pso.particles} particles x {pso.iterations} iterations "
             f"(+{pso.polish_iterations} polish), default allowed planning time "
-            f"{self.default_allowed_planning_time:g} s, service history depth {self.service_depth}")
+            f"{self.default_allowed_planning_time:g} s, fastest calm move (duration 0): "
+            f"residual tolerance {self.default_residual_tolerance:g} m "
+            f"({self.calm.model} model{'s' if self.calm.model == 'both' else ''}), "
+            f"service history depth {self.service_depth}")
 
     # ------------------------------------------------------------------ parameters
     def _declare_parameters(self) -> None:
@@ -187,6 +210,23 @@ class PlannerNode(Node):
         d("default_allowed_planning_time", DEFAULT_ALLOWED_PLANNING_TIME, _float_desc(
             "allowed planning time [s] of a request whose allowed_planning_time is 0: a search "
             "stops at it and answers its best so far", 0.001, 3600.0, True))
+        d("calm.residual_tolerance", DEFAULT_RESIDUAL_TOLERANCE, _float_desc(
+            "fastest calm move (request duration 0): residual end-effector amplitude [m] after "
+            "the stop allowed for a request whose residual_tolerance is 0", 1e-6, 100.0, True))
+        d("calm.residual_model", CalmSettings.model, ParameterDescriptor(
+            type=str_t, read_only=True,
+            description="model that predicts the fastest calm move's residual: paper (the "
+                        "paper's decoupled model) | both (the larger of paper and coupled)",
+            additional_constraints="one of " + ", ".join(RESIDUAL_MODELS)))
+        d("calm.window", CalmSettings.window, _float_desc(
+            "seconds after the stop over which the residual amplitude is taken", 0.1, 60.0, True))
+        d("calm.growth", CalmSettings.growth, _float_desc(
+            "ratio of consecutive durations of the fastest calm move's scan", 1.001, 4.0, True))
+        d("calm.resolution", CalmSettings.resolution, _float_desc(
+            "the fastest calm move's bisection stops at a bracket this long [s]", 1e-4, 1.0,
+            True))
+        d("calm.max_duration", CalmSettings.max_duration, _float_desc(
+            "longest duration the fastest calm move tries [s]", 0.05, 60.0, True))
         d("max_concurrent_pso", 2, _int_desc(
             "PSO searches run at once; more are refused as busy (quick requests stay served)",
             1, 64, True))
@@ -232,22 +272,32 @@ class PlannerNode(Node):
             self.get_logger().error(response.message)
             return response
 
+    def _acquire_pso(self, method: str) -> bool:
+        """Count a PSO search (raise BusyError beyond max_concurrent_pso); True if counted."""
+        if method != "pso":
+            return False
+        with self._lock:
+            if self._pso_running >= self.max_concurrent_pso:
+                raise BusyError(f"busy: {self._pso_running} PSO searches are already running "
+                                "(max_concurrent_pso); retry later or use bpnn/qc")
+            self._pso_running += 1
+        return True
+
+    def _release_pso(self, counted: bool) -> None:
+        if counted:
+            with self._lock:
+                self._pso_running -= 1
+
     def _plan(self, request, response):
+        if calm_requested(request.duration, request.residual_tolerance):
+            return self._plan_calm(request, response)
         req = self.planner.request(**request_to_plan_args(request, self.default_method,
                                                           self.default_allowed_planning_time))
-        is_pso = req.method == "pso"
-        if is_pso:
-            with self._lock:
-                if self._pso_running >= self.max_concurrent_pso:
-                    raise BusyError(f"busy: {self._pso_running} PSO searches are already running "
-                                    "(max_concurrent_pso); retry later or use bpnn/qc")
-                self._pso_running += 1
+        counted = self._acquire_pso(req.method)
         try:
             result = self.planner.plan_request(req)
         finally:
-            if is_pso:
-                with self._lock:
-                    self._pso_running -= 1
+            self._release_pso(counted)
         kept = f"{result.candidate}, fallback" if result.fallback else str(result.candidate)
         if result.negligible_vibration:
             msg = (f"{result.method} request answered in {result.planning_time * 1e3:.1f} ms: "
@@ -263,6 +313,29 @@ class PlannerNode(Node):
         result_to_response(result, response, msg)
         if request.execute:
             response.message += "; " + self._execute(result.trajectory, response.message)
+        self.get_logger().info(response.message)
+        return response
+
+    def _plan_calm(self, request, response):
+        """The fastest calm move (request duration 0); refuses (INVALID_REQUEST) when no
+        duration met the tolerance."""
+        args = request_to_calm_args(request, self.default_method,
+                                    self.default_allowed_planning_time,
+                                    self.default_residual_tolerance)
+        counted = self._acquire_pso(args["method"])
+        try:
+            result = fastest_calm_move(self.planner, settings=self.calm, **args)
+        finally:
+            self._release_pso(counted)
+        if not result.met:
+            raise PlanningRequestError(result.message)
+        plan = result.plan
+        kept = f"{plan.candidate}, fallback" if plan.fallback else str(plan.candidate)
+        msg = (f"{result.message}; planned with {plan.method} ({kept}): predicted J "
+               f"{plan.objective:.6g} (qc {plan.objective_qc:.6g})")
+        calm_result_to_response(result, response, msg)
+        if request.execute:
+            response.message += "; " + self._execute(plan.trajectory, response.message)
         self.get_logger().info(response.message)
         return response
 
