@@ -19,7 +19,7 @@ deadline); 0 or absent: the node's ``default_allowed_planning_time`` (service), 
 the message is on stderr.
 
 Via the service, a request without a response within ``--response-timeout`` (default 10 s for
-qc/bpnn, 600 s for pso) is sent again up to ``--retries`` times (default 2; planning is
+qc/bpnn, 600 s for pso and for the fastest calm move) is sent again up to ``--retries`` times (default 2; planning is
 idempotent), with one line on stderr per retry; no answer after the last attempt is
 UNAVAILABLE (exit 8).  An ``--execute`` request is not retried unless ``--retries`` is given:
 its plan may already be running on the simulator.
@@ -96,7 +96,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--timeout", type=float, default=10.0, metavar="S",
                         help="seconds to wait for the planner service (default 10)")
     parser.add_argument("--response-timeout", type=float, metavar="S",
-                        help="seconds one attempt waits for the response (default 10; pso 600)")
+                        help="seconds one attempt waits for the response (default 10; pso and "
+                             "--duration 0: 600)")
     parser.add_argument("--retries", type=int, metavar="N",
                         help="times a request without a response is sent again (default 2; "
                              "0 with --execute)")
@@ -155,7 +156,7 @@ def call_service(request, service: str = SERVICE, timeout: float = 10.0,
     """Call PlanTrajectory from a short-lived node; return the response.
 
     Waits ``timeout`` s for the service; each attempt waits ``response_timeout`` s (default
-    attempt_timeout_for(method, 600)); an unanswered request is sent again up to ``retries``
+    attempt_timeout_for(method, 600, duration)); an unanswered request is sent again up to ``retries``
     times (default ros.client.DEFAULT_RETRIES), each retry reported on stderr.
     Raises ServiceError."""
     # rclpy is imported only on the service path: --local never loads ROS (tested)
@@ -170,7 +171,7 @@ def call_service(request, service: str = SERVICE, timeout: float = 10.0,
     if retries is None:
         retries = DEFAULT_RETRIES
     if response_timeout is None:
-        response_timeout = attempt_timeout_for(request.method, 600.0)
+        response_timeout = attempt_timeout_for(request.method, 600.0, request.duration)
     ctx = Context()
     rclpy.init(context=ctx)
     node = None

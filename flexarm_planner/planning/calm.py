@@ -296,7 +296,8 @@ def fastest_calm_move(planner: Planner, start, goal, method: str, tolerance: flo
     Raises PlanningRequestError (one message per failure) for a bad tolerance, a request that
     :func:`validate_request` refuses (method, joint names, states, seed, allowance: checked at
     ``settings.max_duration``), a goal that is not at rest, or NoModelError; MotorLimitError
-    when no duration up to ``settings.max_duration`` keeps the motor limits.  A tolerance no
+    (with the shortest feasible duration) when not even ``settings.max_duration`` keeps the
+    motor limits.  A tolerance no
     duration meets, or a deadline before any met it, is a result (status NOT_MET / DEADLINE)."""
     t0 = time.perf_counter()
     settings = settings or CalmSettings()

@@ -38,10 +38,11 @@ DEFAULT_RETRIES = 2
 QUICK_ATTEMPT_TIMEOUT = 10.0
 
 
-def attempt_timeout_for(method: str, total: float) -> float:
-    """Seconds one attempt waits: ``total`` for pso (a search may take minutes), else
+def attempt_timeout_for(method: str, total: float, duration: float | None = None) -> float:
+    """Seconds one attempt waits: ``total`` for pso (a search may take minutes) and for the
+    fastest calm move (``duration`` 0: a plan per duration tried), else
     min(total, QUICK_ATTEMPT_TIMEOUT)."""
-    if method.strip() == "pso":
+    if method.strip() == "pso" or duration == 0.0:
         return float(total)
     return min(float(total), QUICK_ATTEMPT_TIMEOUT)
 
@@ -135,9 +136,11 @@ class Execution:
 
 
 def plan_request(goal, start=None, duration=1.0, method="", seed=0, execute=False,
-                 joint_names=None, allowed_planning_time=0.0) -> PlanTrajectory.Request:
+                 joint_names=None, allowed_planning_time=0.0,
+                 residual_tolerance=0.0) -> PlanTrajectory.Request:
     """A PlanTrajectory request from rest at ``start`` (default zeros) to rest at ``goal``;
-    ``allowed_planning_time`` s, 0 = the node's default."""
+    ``allowed_planning_time`` s, 0 = the node's default; ``duration`` 0 = the fastest calm
+    move with ``residual_tolerance`` m (0 = the node's default)."""
     req = PlanTrajectory.Request()
     req.goal.positions = [float(x) for x in goal]
     req.start.positions = [float(x) for x in (start if start is not None else [0.0] * len(goal))]
@@ -146,6 +149,7 @@ def plan_request(goal, start=None, duration=1.0, method="", seed=0, execute=Fals
     req.seed = int(seed)
     req.execute = bool(execute)
     req.allowed_planning_time = float(allowed_planning_time)
+    req.residual_tolerance = float(residual_tolerance)
     if joint_names:
         req.joint_names = list(joint_names)
     return req
@@ -246,7 +250,8 @@ class SystemClient:
         timeout); a request without a response is sent again up to ``retries`` times (default
         self.retries).  Raises TimeoutError when no attempt got a response."""
         return call_with_retries(self.plan_client, request, self._wait,
-                                 attempt_timeout_for(request.method, timeout),
+                                 attempt_timeout_for(request.method, timeout,
+                                                     request.duration),
                                  self.retries if retries is None else int(retries),
                                  self._log_retry)
 

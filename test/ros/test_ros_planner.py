@@ -315,3 +315,71 @@ def test_the_shipped_config_declares_default_allowed_planning_time():
     config = share_file("config/planner.yaml")
     params = yaml.safe_load(config.read_text())["/**"]["ros__parameters"]
     assert params["default_allowed_planning_time"] == DEFAULT_ALLOWED_PLANNING_TIME
+
+
+#: How far above its tolerance the calm move's residual may be on the coupled simulator: the
+#: node predicts it with the coupled model at a 2 ms RK4 step (model "both"), the simulator
+#: steps at 0.1 ms; the two agree to about 1e-4 relative (test/planning/test_calm.py), so 1 %.
+CALM_MARGIN = 0.01
+
+
+def _calm_on_the_simulator(resp, tolerance):
+    """The answer's residual on the coupled model at the simulator's 0.1 ms step, m."""
+    from flexarm_planner.physics.arm import default_arm
+    from flexarm_planner.physics.coupled import simulate
+    from flexarm_planner.planning.calm import CalmSettings
+    from flexarm_planner.ros.conversions import trajectory_from_msg
+
+    traj = trajectory_from_msg(resp.trajectory)
+    assert traj.duration == pytest.approx(resp.duration, abs=1e-9)
+    return simulate(default_arm(), traj, 1e-4, t_after=CalmSettings().window).metrics()[
+        "residual_amplitude"]
+
+
+def test_fastest_calm_move_meets_its_tolerance_on_the_coupled_simulator(planner, core):
+    from flexarm_planner.planning.calm import fastest_calm_move
+
+    _, client = planner
+    resp = client.plan(_req(method="qc", duration=0.0, residual_tolerance=0.1))
+    assert resp.success and resp.error_code == resp.SUCCESS, resp.message
+    assert resp.message.startswith("fastest calm move (qc): ")
+    expected = fastest_calm_move(core, [0.0, 0.0, 0.0], GOAL, "qc", 0.1)
+    assert resp.duration == expected.duration and resp.residual_amplitude == expected.residual
+    assert resp.residual_tolerance == 0.1 and resp.residual_amplitude <= 0.1
+    assert resp.duration >= expected.shortest_feasible
+    assert _calm_on_the_simulator(resp, 0.1) <= 0.1 * (1 + CALM_MARGIN)
+    # a tolerance of 0 is the node's calm.residual_tolerance (config/planner.yaml: 0.2 m)
+    default = client.plan(_req(method="qc", duration=0.0))
+    assert default.success and default.residual_tolerance == 0.2
+    assert default.duration < resp.duration and default.residual_amplitude <= 0.2
+    # a plan with a duration states it, and no residual
+    plain = client.plan(_req(method="qc"))
+    assert plain.success and plain.duration == 1.0 and math.isnan(plain.residual_amplitude)
+
+
+@pytest.mark.slow
+def test_fastest_calm_pso_move_meets_its_tolerance_on_the_coupled_simulator(planner):
+    _, client = planner
+    resp = client.plan(_req(method="pso", seed=4, duration=0.0, residual_tolerance=0.15,
+                            allowed_planning_time=600.0))
+    assert resp.success, resp.message
+    assert resp.method == "pso" and resp.residual_amplitude <= 0.15
+    assert _calm_on_the_simulator(resp, 0.15) <= 0.15 * (1 + CALM_MARGIN)
+
+
+@pytest.mark.parametrize("kw, match", [
+    (dict(duration=1.0, residual_tolerance=0.1),
+     r"residual_tolerance \(0.1 m\) applies only to the fastest calm move \(duration 0\)"),
+    (dict(duration=0.0, residual_tolerance=-0.1), r"residual_tolerance must be positive"),
+    (dict(duration=0.0, residual_tolerance=1e-7),
+     r"no duration from 0.435 s \(the shortest within the motor limits\) to 10.000 s meets "
+     r"the residual tolerance 1e-07 m with method qc"),
+])
+def test_bad_calm_requests_are_refused_and_the_node_keeps_serving(planner, kw, match):
+    import re
+
+    _, client = planner
+    resp = client.plan(_req(method="qc", **kw))
+    assert not resp.success and resp.error_code == resp.INVALID_REQUEST
+    assert re.search(match, resp.message), resp.message
+    assert client.plan(_req(method="qc")).success
