@@ -38,12 +38,37 @@ def test_local_does_not_import_rclpy():
     assert "RCLPY False 0" in r.stderr, r.stderr
 
 
+def test_local_fastest_calm_move_prints_the_chosen_duration_and_residual():
+    from flexarm_planner.physics.arm import default_arm
+    from flexarm_planner.planning.calm import fastest_calm_move
+    from flexarm_planner.planning.planner import Planner
+
+    args = ("--local", "--method", "qc", "--goal", *map(str, GOAL), "--duration", "0",
+            "--residual-tolerance", "0.1")
+    expected = fastest_calm_move(Planner(default_arm()), [0.0, 0.0, 0.0], GOAL, "qc", 0.1)
+    r = _plan(*args)
+    assert r.returncode == 0, r.stderr
+    first = r.stdout.splitlines()[0]
+    assert first == (f"fastest calm move: duration {expected.duration:.3f} s, predicted residual "
+                     f"end-effector amplitude {expected.residual:.4g} m (tolerance 0.1 m)")
+    j = _plan(*args, "--json")
+    d = json.loads(j.stdout)
+    assert set(d) == KEYS | {"duration", "residual_amplitude", "residual_tolerance"}
+    assert (d["duration"], d["residual_amplitude"], d["residual_tolerance"]) == (
+        expected.duration, expected.residual, 0.1)
+    assert d["points"][-1]["time_from_start"] == pytest.approx(expected.duration, abs=1e-9)
+
+
 @pytest.mark.parametrize("args, status, message", [
     (["--method", "qc", "--goal", "1.0", "0.5", "3.0"], 3,
      "goal position of joint 3 (joint3) = 3 rad is outside"),
     (["--method", "qc", "--goal", "1.0", "0.5"], 3, "goal: expected 3 joints, got 2"),
-    (["--method", "qc", "--goal", "1.0", "0.5", "-1.0", "--duration", "0"], 3,
-     "duration must be positive"),
+    (["--method", "qc", "--goal", "1.0", "0.5", "-1.0", "--duration", "-1"], 3,
+     "duration must be positive, got -1 s"),
+    (["--method", "qc", "--goal", "1.0", "0.5", "-1.0", "--duration", "0",
+      "--residual-tolerance", "-0.1"], 3, "residual_tolerance must be positive, got -0.1 m"),
+    (["--method", "qc", "--goal", "1.0", "0.5", "-1.0", "--residual-tolerance", "0.1"], 3,
+     "residual_tolerance (0.1 m) applies only to the fastest calm move (duration 0)"),
     (["--method", "qc", "--goal", "1.0", "0.5", "-1.0", "--seed", "-1"], 3,
      "seed must be a non-negative integer"),
     (["--method", "bpnn", "--model", "none.npz", "--goal", "1.0", "0.5", "-1.0"], 7,

@@ -10,9 +10,10 @@ from flexarm_interfaces.srv import PlanTrajectory  # noqa: E402
 from flexarm_planner.physics.arm import default_arm  # noqa: E402
 from flexarm_planner.errors import ErrorCode, PlanningRequestError  # noqa: E402
 from flexarm_planner.planning.planner import Planner  # noqa: E402
-from flexarm_planner.ros.conversions import (duration_from_msg, duration_to_msg,  # noqa: E402
+from flexarm_planner.ros.conversions import (calm_result_to_response,  # noqa: E402
+                                             duration_from_msg, duration_to_msg,
                                              error_to_response, point_to_state,
-                                             request_to_plan_args,
+                                             request_to_calm_args, request_to_plan_args,
                                              response_to_dict, result_to_response,
                                              trajectory_from_msg, trajectory_to_msg)
 from flexarm_planner.physics.trajectory import Trajectory  # noqa: E402
@@ -191,3 +192,35 @@ def test_the_response_reports_the_allowance_the_cut_and_a_negligible_request():
     resp = result_to_response(slow, PlanTrajectory.Response(), "ok")
     assert resp.negligible_vibration and not resp.deadline_reached and resp.candidate == "qc"
     assert response_to_dict(resp) == slow.to_dict()
+
+
+def test_a_calm_request_converts_with_the_node_defaults():
+    req = PlanTrajectory.Request()
+    req.goal.positions = [1.0, 0.5, -1.0]
+    req.start.positions = [0.0, 0.0, 0.0]
+    req.duration = 0.0
+    args = request_to_calm_args(req, "qc", 30.0, 0.2)
+    assert "duration" not in args
+    assert (args["method"], args["tolerance"], args["allowed_planning_time"]) == ("qc", 0.2, 30.0)
+    req.residual_tolerance = 0.05
+    assert request_to_calm_args(req, "qc", 30.0, 0.2)["tolerance"] == 0.05
+
+
+def test_the_calm_response_states_the_chosen_duration_and_residual():
+    from flexarm_planner.planning.calm import CalmSettings, fastest_calm_move
+
+    planner = Planner(default_arm())
+    res = fastest_calm_move(planner, [0, 0, 0], [1.0, 0.5, -1.0], "qc", 0.1)
+    resp = calm_result_to_response(res, PlanTrajectory.Response(), "ok")
+    assert resp.success and resp.error_code == PlanTrajectory.Response.SUCCESS
+    assert (resp.duration, resp.residual_amplitude, resp.residual_tolerance) == (
+        res.duration, res.residual, 0.1)
+    assert resp.planning_time == res.planning_time and resp.objective == res.plan.objective
+    assert trajectory_from_msg(resp.trajectory).duration == pytest.approx(res.duration, abs=1e-9)
+    plain = result_to_response(res.plan, PlanTrajectory.Response(), "ok")
+    assert plain.duration == pytest.approx(res.duration, abs=1e-12)
+    assert math.isnan(plain.residual_amplitude) and math.isnan(plain.residual_tolerance)
+    missed = fastest_calm_move(planner, [0, 0, 0], [1.0, 0.5, -1.0], "qc", 1e-6,
+                               settings=CalmSettings(max_duration=0.6))
+    with pytest.raises(ValueError, match="needs a result that met its tolerance, got not_met"):
+        calm_result_to_response(missed, PlanTrajectory.Response())

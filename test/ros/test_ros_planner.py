@@ -48,11 +48,23 @@ def core(tiny_model):
     return Planner(default_arm(), model=tiny_model, pso=PsoSettings(**PSO))
 
 
+def _moving_goal():
+    """GOAL with joint 1 still moving at 0.5 rad/s (a JointTrajectoryPoint)."""
+    from trajectory_msgs.msg import JointTrajectoryPoint
+
+    return JointTrajectoryPoint(positions=GOAL, velocities=[0.5, 0.0, 0.0])
+
+
 def _req(**kw):
     from flexarm_planner.ros.client import plan_request
 
     kw.setdefault("goal", GOAL)
-    return plan_request(**kw)
+    goal = kw.pop("goal")
+    if not isinstance(goal, list):  # a full state
+        req = plan_request(GOAL, **kw)
+        req.goal = goal
+        return req
+    return plan_request(goal, **kw)
 
 
 @pytest.mark.parametrize("method, seed", [("qc", 0), ("pso", 5), ("bpnn", 0)])
@@ -89,7 +101,8 @@ BAD = [
      "goal position of joint 2 (joint2) is not a finite number: nan"),
     ("out of limit", dict(goal=[1.0, 0.5, 3.0]),
      "goal position of joint 3 (joint3) = 3 rad is outside the joint limits"),
-    ("zero duration", dict(duration=0.0), "duration must be positive, got 0 s"),
+    ("zero duration, moving goal", dict(duration=0.0, goal=_moving_goal()),
+     "the fastest calm move needs a goal at rest: goal velocity of joint 1 (joint1) is 0.5"),
     ("negative duration", dict(duration=-1.0), "duration must be positive, got -1 s"),
     ("unknown method", dict(method="rrt"), "method 'rrt' is unknown; choose one of qc, pso, bpnn"),
     ("negative allowed planning time", dict(allowed_planning_time=-1.0),

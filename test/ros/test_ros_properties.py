@@ -70,6 +70,8 @@ def test_generated_requests_over_dds(planner_system):
     @given(request_fields(uint32_seed=True))
     def one(fields):
         assume("\x00" not in fields["method"])  # a ROS string ends at NUL
+        # duration 0 is the fastest calm move, a search (test_ros_planner.py tests it)
+        assume(fields["duration"] != 0.0)
         req = _ros_request(fields)
         accepted, why = _local_outcome(req)
         resp = client.plan(req, timeout=60.0, retries=0)
