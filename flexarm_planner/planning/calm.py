@@ -22,7 +22,7 @@ theta = 0, 0.74 s) is where its largest excursion is looked for.  Two models
   dynamics).  The paper's model drops the inertial coupling between the joints, and on the
   quintic the coupled arm's residual is 2-3 x the paper model's (docs/planning.md): a move
   calm only on the paper's model shakes on the simulator.  RK4 at 2 ms gives the residual
-  of the 0.1 ms simulation to 1e-4 (relative) at about 4 ms per plan.
+  of the 0.1 ms simulation to about 1e-4 (relative) at about 4 ms per plan.
 
 The search (:func:`fastest_calm_move`): durations from the shortest at which the request's
 quintic keeps the arm's motor limits (:func:`~flexarm_planner.physics.limits.
@@ -67,9 +67,9 @@ from flexarm_planner.planning.request import MAX_DURATION, MIN_DURATION, validat
 __all__ = ["RESIDUAL_MODELS", "CalmSettings", "CalmStatus", "CalmResult", "residual_amplitude",
            "predicted_residual", "validate_tolerance", "calm_requested", "fastest_calm_move", "DEFAULT_RESIDUAL_TOLERANCE"]
 
-#: Default residual tolerance of the planner node (m): ``calm.residual_tolerance``.  The
-#: quintic from rest at 0 to [1, 0.5, -1] leaves 0.80 m at 1 s and 0.25 m at 1.2 s on the
-#: paper's arm (docs/planning.md).
+#: Default residual tolerance of the planner node (m): ``calm.residual_tolerance``.  For
+#: scale: the quintic from rest at 0 to [1, 0.5, -1] leaves 0.80 m (paper model) at 1 s, and
+#: 0.25 m (paper) / 0.55 m (coupled) at 1.2 s on the paper's arm.
 DEFAULT_RESIDUAL_TOLERANCE = 0.2
 
 #: The models a residual is predicted with (CalmSettings.model).
