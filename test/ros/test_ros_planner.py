@@ -396,3 +396,18 @@ def test_bad_calm_requests_are_refused_and_the_node_keeps_serving(planner, kw, m
     assert not resp.success and resp.error_code == resp.INVALID_REQUEST
     assert re.search(match, resp.message), resp.message
     assert client.plan(_req(method="qc")).success
+
+
+def test_the_shipped_config_declares_the_calm_parameters_at_the_core_defaults():
+    import yaml
+
+    from flexarm_planner.planning.calm import DEFAULT_RESIDUAL_TOLERANCE, CalmSettings
+    from flexarm_planner.resources import share_file
+
+    params = yaml.safe_load(share_file("config/planner.yaml").read_text())["/**"][
+        "ros__parameters"]
+    core = CalmSettings()
+    assert params["calm"] == {"residual_tolerance": DEFAULT_RESIDUAL_TOLERANCE,
+                              "residual_model": core.model, "window": core.window,
+                              "growth": core.growth, "resolution": core.resolution,
+                              "max_duration": core.max_duration}
