@@ -142,5 +142,16 @@ def test_service_json_same_keys_and_plan_as_local():
         assert bad.returncode == 3 and "outside the joint limits" in bad.stderr
         no_model = _plan("--method", "bpnn", "--goal", *map(str, GOAL), *service)
         assert no_model.returncode == 4 and "needs a trained model" in no_model.stderr
+        calm = ("--json", "--method", "qc", "--goal", *map(str, GOAL), "--duration", "0",
+                "--residual-tolerance", "0.1")
+        d = json.loads(_plan(*calm, *service).stdout)
+        local = json.loads(_plan("--local", *calm).stdout)
+        assert set(d) == set(local) == KEYS | {"duration", "residual_amplitude",
+                                               "residual_tolerance"}
+        # (time_from_start travels as a builtin_interfaces/Duration: nanoseconds)
+        assert [p["positions"] for p in d["points"]] == [p["positions"] for p in local["points"]]
+        assert d["points"][-1]["time_from_start"] == pytest.approx(local["duration"], abs=1e-9)
+        assert (d["duration"], d["residual_amplitude"], d["residual_tolerance"]) == (
+            local["duration"], local["residual_amplitude"], 0.1)
     finally:
         node.stop()
