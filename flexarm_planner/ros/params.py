@@ -23,6 +23,7 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
 from rclpy.parameter import Parameter
 
 from flexarm_planner.physics.arm import ArmParameterError, ArmParameters, default_arm, load_arm
+from flexarm_planner.planning.calm import DEFAULT_RESIDUAL_TOLERANCE, RESIDUAL_MODELS, CalmSettings
 from flexarm_planner.planning.pso import PsoSettings
 from flexarm_planner.planning.request import METHODS
 from flexarm_planner.resources import default_arm_file
@@ -112,6 +113,7 @@ class ParameterSpec:
 
 
 _PSO = PsoSettings()  # the core's defaults
+_CALM = CalmSettings()
 _ARM_FILE_ELSEWHERE = ("its default is where the package is installed (config/arm.yaml of the "
                        "source tree or the share); the launch file and `flexarm up` pass it")
 #: rcl reads ``[]`` in a parameter file as a value without a type, which leaves the parameter
@@ -151,6 +153,25 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
                   DEFAULT_ALLOWED_PLANNING_TIME,
                   "allowed planning time [s] of a request whose allowed_planning_time is 0: a "
                   "search stops at it and answers its best so far", (0.001, 3600.0)),
+    ParameterSpec("calm.residual_tolerance", PLANNER, ParameterKind.DOUBLE,
+                  DEFAULT_RESIDUAL_TOLERANCE,
+                  "fastest calm move (request duration 0): residual end-effector amplitude [m] "
+                  "after the stop allowed for a request whose residual_tolerance is 0",
+                  (1e-6, 100.0)),
+    ParameterSpec("calm.residual_model", PLANNER, ParameterKind.STRING, _CALM.model,
+                  "model that predicts the fastest calm move's residual: paper (the paper's "
+                  "decoupled model) | both (the larger of paper and coupled)",
+                  choices=tuple(RESIDUAL_MODELS)),
+    ParameterSpec("calm.window", PLANNER, ParameterKind.DOUBLE, _CALM.window,
+                  "seconds after the stop over which the residual amplitude is taken",
+                  (0.1, 60.0)),
+    ParameterSpec("calm.growth", PLANNER, ParameterKind.DOUBLE, _CALM.growth,
+                  "ratio of consecutive durations of the fastest calm move's scan", (1.001, 4.0)),
+    ParameterSpec("calm.resolution", PLANNER, ParameterKind.DOUBLE, _CALM.resolution,
+                  "the fastest calm move's bisection stops at a bracket this long [s]",
+                  (1e-4, 1.0)),
+    ParameterSpec("calm.max_duration", PLANNER, ParameterKind.DOUBLE, _CALM.max_duration,
+                  "longest duration the fastest calm move tries [s]", (0.05, 60.0)),
     ParameterSpec("max_concurrent_pso", PLANNER, ParameterKind.INTEGER, 2,
                   "PSO searches run at once; more are refused as busy (quick requests stay "
                   "served)", (1, 64)),
