@@ -4,17 +4,19 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import torch
 
-torch = pytest.importorskip("torch")
+from flexarm_planner.physics import differentiable as dm
+from flexarm_planner.physics.arm import default_arm
+from flexarm_planner.physics.coupled import coupled_objective_batch
+from flexarm_planner.physics.dynamics import inverse_dynamics, mass_matrix
+from flexarm_planner.physics.limits import motion_peaks
+from flexarm_planner.physics.trajectory import rest_state
+from flexarm_planner.physics.vibration import objective_batch
+from flexarm_planner.planning.qc import via_point_coefficients, x0_via_points
 
-from flexarm_planner.physics import differentiable as dm  # noqa: E402
-from flexarm_planner.physics.arm import default_arm  # noqa: E402
-from flexarm_planner.physics.coupled import coupled_objective_batch  # noqa: E402
-from flexarm_planner.physics.dynamics import inverse_dynamics, mass_matrix  # noqa: E402
-from flexarm_planner.physics.limits import motion_peaks  # noqa: E402
-from flexarm_planner.physics.trajectory import rest_state  # noqa: E402
-from flexarm_planner.physics.vibration import objective_batch  # noqa: E402
-from flexarm_planner.planning.qc import via_point_coefficients, x0_via_points  # noqa: E402
+#: torch and a (tiny) training or the compiled kernels' first load: seconds each
+pytestmark = pytest.mark.slow
 
 STEPS = 160
 

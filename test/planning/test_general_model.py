@@ -6,13 +6,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-pytest.importorskip("torch")
+from flexarm_planner.physics.arm import default_arm
+from flexarm_planner.physics.trajectory import rest_state
+from flexarm_planner.planning.planner import CandidateSource, Planner
+from flexarm_planner.planning.pso import PsoSettings
+from flexarm_planner.trainer.amortized import AmortizedSettings, train_general
 
-from flexarm_planner.physics.arm import default_arm  # noqa: E402
-from flexarm_planner.physics.trajectory import rest_state  # noqa: E402
-from flexarm_planner.planning.planner import CandidateSource, Planner  # noqa: E402
-from flexarm_planner.planning.pso import PsoSettings  # noqa: E402
-from flexarm_planner.trainer.amortized import AmortizedSettings, train_general  # noqa: E402
+#: torch and a (tiny) training or the compiled kernels' first load: seconds each
+pytestmark = pytest.mark.slow
 
 ARM = default_arm()
 TINY = AmortizedSettings(hidden=8, steps=3, batch_size=8, objective_steps=40, validation_size=8,

@@ -6,16 +6,18 @@ import dataclasses
 
 import numpy as np
 import pytest
+import torch
 
-torch = pytest.importorskip("torch")
+from flexarm_planner.physics import differentiable as dm
+from flexarm_planner.physics.arm import default_arm
+from flexarm_planner.physics.limits import limit_ratio
+from flexarm_planner.physics.trajectory import rest_state
+from flexarm_planner.planning.bpnn import BpnnModel
+from flexarm_planner.planning.qc import qc_trajectory
+from flexarm_planner.trainer import amortized as am
 
-from flexarm_planner.physics import differentiable as dm  # noqa: E402
-from flexarm_planner.physics.arm import default_arm  # noqa: E402
-from flexarm_planner.physics.limits import limit_ratio  # noqa: E402
-from flexarm_planner.physics.trajectory import rest_state  # noqa: E402
-from flexarm_planner.planning.bpnn import BpnnModel  # noqa: E402
-from flexarm_planner.planning.qc import qc_trajectory  # noqa: E402
-from flexarm_planner.trainer import amortized as am  # noqa: E402
+#: torch and a (tiny) training or the compiled kernels' first load: seconds each
+pytestmark = pytest.mark.slow
 
 TINY = am.AmortizedSettings(hidden=8, steps=4, batch_size=8, objective_steps=40,
                             validation_size=8, validate_every=2, checkpoint_every=2)
