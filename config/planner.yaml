@@ -8,6 +8,7 @@
                               # (bpnn disabled with a warning while it does not exist); "none" = no model
     default_method: bpnn      # qc | pso | bpnn, used when a request's method is empty
     bpnn_exemplars: 2         # nearest database exemplars a bpnn plan also scores (0 = network alone)
+    bpnn_refine: 2            # Gauss-Newton steps refining a bpnn plan online (0 = none)
     pso:
       particles: 99
       iterations: 80

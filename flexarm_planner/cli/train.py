@@ -178,6 +178,11 @@ def _add_general_options(p: argparse.ArgumentParser) -> None:
                    help="stop after M minutes of this run, checkpointed; rerun to resume")
     g.add_argument("--restart", action="store_true",
                    help="ignore an existing checkpoint and start afresh")
+    g.add_argument("--init", default=None, metavar="MODEL",
+                   help="start from this general model's weights (a second training stage, "
+                        "e.g. --learning-rate 3e-4); its sha256 is recorded")
+    g.add_argument("--checkpoint", default=None, metavar="PATH",
+                   help="checkpoint file (default: OUT.ckpt)")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -364,7 +369,8 @@ def _general(args: argparse.Namespace, command: str) -> int:
         model, info = train_general(_arm(args), args.model, settings, resume=not args.restart,
                                     max_seconds=None if args.max_minutes is None
                                     else 60.0 * args.max_minutes,
-                                    exemplars=exemplars, progress=progress, command=command)
+                                    exemplars=exemplars, progress=progress, command=command,
+                                    init=args.init, checkpoint=args.checkpoint)
     finally:
         if bar is not None:
             bar.close()

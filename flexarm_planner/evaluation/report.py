@@ -215,16 +215,19 @@ def _fig_loss(plt, csv_path, path) -> str | None:
         return "no model, so no loss curve"
     if not Path(csv_path).is_file():
         return f"loss curve CSV {csv_path} not found"
-    ep, tr, va = [], [], []
     with open(csv_path, newline="") as fh:
-        for row in csv.DictReader(fh):
-            ep.append(float(row["epoch"]))
-            t = row.get("train", row.get("train_loss"))
-            v = row.get("val", row.get("val_loss"))
-            if t is None:
-                return f"loss curve CSV {csv_path} has no train/train_loss column"
-            tr.append(float(t))
-            va.append(float(v) if v not in (None, "") else np.nan)
+        rows = list(csv.DictReader(fh))
+    if rows and "step" in rows[0]:  # the general network's learning curve (flexarm train general)
+        return _fig_learning_curve(plt, rows, csv_path, path)
+    ep, tr, va = [], [], []
+    for row in rows:
+        ep.append(float(row["epoch"]))
+        t = row.get("train", row.get("train_loss"))
+        v = row.get("val", row.get("val_loss"))
+        if t is None:
+            return f"loss curve CSV {csv_path} has no train/train_loss column"
+        tr.append(float(t))
+        va.append(float(v) if v not in (None, "") else np.nan)
     if not ep:
         return f"loss curve CSV {csv_path} is empty"
     fig, ax = plt.subplots(figsize=(7, 4))
@@ -236,6 +239,29 @@ def _fig_loss(plt, csv_path, path) -> str | None:
     ax.set_title("BPNN training loss (paper Fig. 23)")
     ax.legend()
     ax.grid(alpha=0.3, which="both")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return None
+
+
+def _fig_learning_curve(plt, rows, csv_path, path) -> str | None:
+    """The general network's curve: training log(J/J_qc) cost per step and the validation
+    requests' mean J/J_qc and mean min(J/J_qc, 1)."""
+    val = [r for r in rows if r.get("val_ratio")]
+    if not val:
+        return f"learning curve CSV {csv_path} has no validation rows"
+    step = [float(r["step"]) for r in val]
+    fig, ax = plt.subplots(figsize=(7, 4))
+    ax.plot(step, [float(r["val_ratio"]) for r in val], label="validation mean J/J_qc")
+    ax.plot(step, [float(r["val_clipped_ratio"]) for r in val],
+            label="validation mean min(J/J_qc, 1)")
+    ax.set_xlabel("step (256 fresh random requests each)")
+    ax.set_ylabel("J / J_qc (paper model)")
+    ax.set_ylim(0, 1.5)
+    ax.set_title("General network: trained on the objective (in place of paper Fig. 23)")
+    ax.legend()
+    ax.grid(alpha=0.3)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -594,3 +594,184 @@ def motion_peaks_kernel(knot_times, coeffs, samples, arm, peaks, peak_times):
                         if v > peaks[b, q, j]:
                             peaks[b, q, j] = v
                             peak_times[b, q, j] = when
+
+
+# ---------------------------------------------------------------------------- online refinement
+
+@njit(cache=True, nogil=True)
+def gauss_newton_kernel(start, goal, via, duration, per_segment, arm, damping, stride, out):
+    """One damped Gauss-Newton (Levenberg-Marquardt) step on J (eq. 53, paper's model) with
+    respect to the via-points ``via`` (N, n, 3) between ``start`` and ``goal`` (n, 3) over
+    ``duration`` s (knots equally spaced, as ``via_point_times``): writes the step into
+    ``out`` (N, n, 3).
+
+    The fast stepper (``per_segment`` steps per segment) is run with the tangents of the
+    deflection and its rate with respect to all P = 3 N n via-point values: the forcing's
+    tangent dtau = (dtau/dtheta) dtheta + (dtau/domega) domega + M dalpha, where a via-point
+    value moves its joint's trajectory by a unit quintic on the two segments beside it and
+    dtau/dtheta, dtau/domega are forward differences of the rigid dynamics; the mass is held
+    at its seed values (the approximation of the step).  J is a weighted sum of squares of the
+    deflections and rates (V, eq. 43-45, at the step points: trapezoid weights for the mean,
+    plus V(tf)), so J(via + d) ~ sum w (r + G d)^2, minimised by (A + damping diag A) d = -b,
+    A = sum w G^T G, b = sum w G^T r.  The mean's rows are taken every ``stride`` steps (weight
+    times stride), V(tf) at the end exactly."""
+    N, n = via.shape[0], via.shape[1]
+    P = N * n * 3
+    l, m, lg, k = arm.l, arm.m, arm.lg, arm.k
+    K = N + 1
+    hs = duration / K  # segment length
+    knots = np.empty((1, N + 2, n, 3))
+    knots[0, 0] = start
+    knots[0, N + 1] = goal
+    for v in range(N):
+        knots[0, v + 1] = via[v]
+    seg = np.full(K, hs)
+    coeffs = np.empty((1, K, n, 6))
+    quintic_kernel(seg, knots, coeffs)
+    # unit quintics on one segment: a unit end value (bend[c]) or start value (bstart[c]) of
+    # component c, everything else 0
+    unit = np.zeros((6, 2, 1, 3))
+    for c in range(3):
+        unit[c, 1, 0, c] = 1.0
+        unit[3 + c, 0, 0, c] = 1.0
+    ucoef = np.empty((6, 1, 1, 6))
+    quintic_kernel(seg[:1], unit, ucoef)
+    steps = per_segment * K
+    h = duration / steps
+    A = np.zeros((P, P))
+    b = np.zeros(P)
+    d = np.zeros(n)
+    dv = np.zeros(n)
+    Dd = np.zeros((n, P))
+    Dv = np.zeros((n, P))
+    M = np.empty((n, n))
+    tau = np.empty(n)
+    tp = np.empty(n)
+    Mp = np.empty((n, n))
+    work = np.empty((6, n))
+    pos = np.empty(n)
+    vel = np.empty(n)
+    acc = np.empty(n)
+    Gth = np.empty((n, n))
+    Gom = np.empty((n, n))
+    Dtau = np.empty((n, P))
+    Dprev = np.empty((n, P))
+    Mprev = np.empty(n)
+    fprev = np.empty(n)
+    gd = np.empty(P)
+    eps = 1e-6
+    for s in range(steps + 1):
+        sg = min(s // per_segment, K - 1)
+        loc = (s - sg * per_segment) * h
+        for j in range(n):
+            p_, v_, a_ = segment_state(coeffs[0, sg, j], loc)
+            pos[j] = p_
+            vel[j] = v_
+            acc[j] = a_
+        _rigid(pos, vel, acc, l, m, lg, M, tau, work)
+        for j in range(n):
+            pos[j] += eps
+            _rigid(pos, vel, acc, l, m, lg, Mp, tp, work)
+            pos[j] -= eps
+            for i in range(n):
+                Gth[i, j] = (tp[i] - tau[i]) / eps
+            vel[j] += eps
+            _rigid(pos, vel, acc, l, m, lg, Mp, tp, work)
+            vel[j] -= eps
+            for i in range(n):
+                Gom[i, j] = (tp[i] - tau[i]) / eps
+        # the forcing's tangent: parameter p = (v, j, c) moves joint j on segments v, v + 1
+        for p in range(P):
+            v = p // (3 * n)
+            j = (p // 3) % n
+            c = p % 3
+            if sg == v:
+                b0, b1, b2 = segment_state(ucoef[c, 0, 0], loc)
+            elif sg == v + 1:
+                b0, b1, b2 = segment_state(ucoef[3 + c, 0, 0], loc)
+            else:
+                b0 = b1 = b2 = 0.0
+            for i in range(n):
+                Dtau[i, p] = Gth[i, j] * b0 + Gom[i, j] * b1 + M[i, j] * b2
+        if s == 0:
+            for i in range(n):
+                Mprev[i] = M[i, i]
+                fprev[i] = tau[i]
+                for p in range(P):
+                    Dprev[i, p] = Dtau[i, p]
+            continue
+        for i in range(n):
+            mass = 0.5 * (Mprev[i] + M[i, i])
+            ki = k[i]
+            dn, vn = exact_step(d[i], dv[i], mass, ki, fprev[i], tau[i], h)
+            d[i] = dn
+            dv[i] = vn
+            w = math.sqrt(ki / mass)
+            cw = math.cos(w * h)
+            sw = math.sin(w * h)
+            for p in range(P):
+                df0 = Dprev[i, p]
+                df1 = Dtau[i, p]
+                dsl = (df1 - df0) / h
+                a0 = Dd[i, p]
+                a1 = Dv[i, p]
+                Dd[i, p] = cw * a0 + sw / w * a1 + cw * df0 / ki + sw / w * dsl / ki - df1 / ki
+                Dv[i, p] = -w * sw * a0 + cw * a1 - w * sw * df0 / ki + cw * dsl / ki - dsl / ki
+                Dprev[i, p] = df1
+            Mprev[i] = M[i, i]
+            fprev[i] = tau[i]
+        # rows of this step: V_s weighs h / T in the mean (half at the end) plus 1 at the end
+        if s == steps:
+            wgt = 0.5 * h / duration * stride + 1.0
+        elif s % stride == 0:
+            wgt = h / duration * stride
+        else:
+            continue
+        for i in range(n):
+            for q in range(2):
+                if q == 0:
+                    r, f, row = d[i], 0.5 * wgt * k[i], Dd[i]
+                else:
+                    r, f, row = dv[i], 0.5 * wgt * M[i, i], Dv[i]
+                for p in range(P):
+                    gd[p] = f * row[p]
+                    b[p] += gd[p] * r
+                for p in range(P):
+                    gp = gd[p]
+                    for p2 in range(p, P):
+                        A[p, p2] += gp * row[p2]
+    # (A + damping diag A) x = -b, Cholesky (A is symmetric positive semi-definite)
+    x = out.reshape(P)
+    L = np.zeros((P, P))
+    ridge = 0.0
+    for i in range(P):
+        ridge = max(ridge, A[i, i])
+        for j in range(i, P):
+            A[j, i] = A[i, j]
+    ridge *= 1e-12  # a value without influence moves by 0, not by a division by 0
+    for i in range(P):
+        A[i, i] = A[i, i] * (1.0 + damping) + ridge
+    for j in range(P):
+        s_ = A[j, j]
+        for q in range(j):
+            s_ -= L[j, q] * L[j, q]
+        if not s_ > 0.0:  # no motion, or a numerical breakdown: no step
+            x[:] = 0.0
+            return
+        L[j, j] = math.sqrt(s_)
+        for i in range(j + 1, P):
+            s_ = A[i, j]
+            for q in range(j):
+                s_ -= L[i, q] * L[j, q]
+            L[i, j] = s_ / L[j, j]
+    y = np.empty(P)
+    for i in range(P):
+        s_ = -b[i]
+        for q in range(i):
+            s_ -= L[i, q] * y[q]
+        y[i] = s_ / L[i, i]
+    for i in range(P - 1, -1, -1):
+        s_ = y[i]
+        for q in range(i + 1, P):
+            s_ -= L[q, i] * x[q]
+        x[i] = s_ / L[i, i]

@@ -270,10 +270,11 @@ class BpnnModel:
                                        motion_scale(start, goal, duration, self.n_via))
 
     def nearest_via_points(self, features: np.ndarray, x0: np.ndarray, scale: np.ndarray,
-                           k: int) -> np.ndarray:
+                           k: int, radius: float | None = None) -> np.ndarray:
         """The corrections of the ``k`` training requests nearest to this one, transferred to
         it: X0 + AD_e * scale, (k', N, n, 3) with k' = min(k, exemplars), nearest first
-        (Euclidean in the normalised request features Q (n, 8); empty without exemplars).
+        (Euclidean in the normalised request features Q (n, 8), or the general inputs; empty
+        without exemplars); with ``radius``, only those at most that far.
 
         AD / motion_scale is what the network learns (nearly invariant to the move's size),
         so a neighbour's normalised correction is a candidate for this request too; the
@@ -281,7 +282,11 @@ class BpnnModel:
         if self.exemplar_keys is None or k <= 0:
             return np.empty((0,) + x0.shape)
         near = np.empty(min(int(k), self.n_exemplars), dtype=np.int64)
-        _nearest(self.exemplar_keys, self._exemplar_query(features), near)
+        query = self._exemplar_query(features)
+        _nearest(self.exemplar_keys, query, near)
+        if radius is not None:
+            dist = np.sqrt(np.sum((self.exemplar_keys[near] - query) ** 2, axis=1))
+            near = near[dist <= radius]
         ad = self.output_norm.inverse(self.exemplar_outputs[near].astype(float))
         return x0 + ad.reshape((near.size,) + x0.shape) * scale
 

@@ -24,6 +24,13 @@ none qualifies, the correction is scaled towards X0 (``bpnn``: by 0.25; ``pso``:
 0.25) and only then replaced by the QC trajectory, each time with a warning and
 ``fallback = True``.
 
+Online refinement (``bpnn`` inside the domain, ``refine`` steps, default :data:`REFINE_STEPS`):
+from the first round's best candidate (or from X0 when none beats QC) damped Gauss-Newton steps
+on the paper model's J (:func:`~flexarm_planner.physics.kernels.gauss_newton_kernel`: the fast
+stepper with the tangents of the deflection with respect to the 27 via-point values), each
+scored at full and half length with the same checks, kept only when it lowers J; the kept
+candidate counts its steps (``Candidate.refined``, ``"network x0.75 +gn2"``).
+
 Bounded planning time (``allowed_planning_time``, s; None: no limit): the searches (``pso``,
 and ``bpnn``'s fallback) are anytime and stop in time for the selection to finish within it,
 answering their best so far with a warning and ``deadline_reached``.  Requests whose QC
@@ -47,7 +54,7 @@ import numpy as np
 from flexarm_planner.errors import NoModelError
 from flexarm_planner.physics.arm import ArmParameters
 from flexarm_planner.physics.cost import suppression
-from flexarm_planner.physics.kernels import score_kernel
+from flexarm_planner.physics.kernels import gauss_newton_kernel, score_kernel
 from flexarm_planner.physics.limits import limit_ratio
 from flexarm_planner.physics.trajectory import Trajectory, limit_check_times, via_point_times
 from flexarm_planner.physics.vibration import n_steps, objective_step
@@ -62,6 +69,23 @@ __all__ = ["CandidateSource", "Candidate", "PlanResult", "Planner", "SELECTION_R
 #: Seconds a search leaves of the allowed planning time for the selection step (scoring the
 #: result and QC, building the trajectory: well under 1 ms; docs/planning.md).
 SELECTION_RESERVE = 1e-3
+
+#: Online refinement of a ``bpnn`` plan (beyond the paper): Gauss-Newton steps on J (paper
+#: model) from the best first-round candidate (:func:`~flexarm_planner.physics.kernels.
+#: gauss_newton_kernel`), each scored at full and half length and kept only if it lowers J;
+#: REFINE_STEPS steps by default, at REFINE_PER_SEGMENT fast-stepper steps per segment, with
+#: Levenberg-Marquardt damping REFINE_DAMPING (figures: docs/planning.md).
+REFINE_STEPS = 2
+REFINE_PER_SEGMENT = 15
+REFINE_STRIDE = 3
+REFINE_DAMPING = 1e-3
+REFINE_FACTORS = (1.0, 0.5)
+#: A general model scores its stored exemplars (the PSO database of the paper's slice) only for
+#: requests at most this far from them in its normalised inputs: far away (another start, another
+#: duration) a transferred correction is no candidate, and scoring it costs time (on the
+#: development sets: nearest distance of 100 paper-slice goals, seed 2020: median 0.20, max
+#: 0.80; of 200 general requests, seed 2020 stream 2: min 0.73, 5 % below 1.13).
+EXEMPLAR_RADIUS = 0.75
 
 
 class CandidateSource(str, enum.Enum):
@@ -94,9 +118,13 @@ class Candidate:
     source: CandidateSource
     scale: float = 1.0
     exemplar: int | None = None
+    #: Gauss-Newton refinement steps applied to it online (:data:`REFINE_STEPS`); 0: none
+    refined: int = 0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "source", CandidateSource(self.source))
+        if int(self.refined) < 0:
+            raise ValueError(f"refined counts steps, >= 0, got {self.refined}")
         if (self.source is CandidateSource.EXEMPLAR) != (self.exemplar is not None):
             raise ValueError("exemplar rank is given for, and only for, source 'exemplar'")
         if self.exemplar is not None and self.exemplar < 1:
@@ -106,15 +134,25 @@ class Candidate:
             raise ValueError(f"scale {self.scale!r} is not valid for source {self.source.value}")
 
     def __str__(self) -> str:
+        gn = f" +gn{self.refined}" if self.refined else ""
         if self.source is CandidateSource.EXEMPLAR:
-            return f"exemplar {self.exemplar}"
+            return f"exemplar {self.exemplar}{gn}"
         if self.scale == 1.0:
-            return self.source.value
-        return f"{self.source.value} x{self.scale:g}"
+            return self.source.value + gn
+        return f"{self.source.value} x{self.scale:g}{gn}"
 
     @classmethod
     def parse(cls, text: str) -> "Candidate":
         """The inverse of ``str()``; raises ValueError for any other text."""
+        base, sep, gn = text.partition(" +gn")
+        if sep:
+            try:
+                refined = int(gn)
+                if refined < 1 or str(refined) != gn:
+                    raise ValueError(gn)
+            except ValueError:
+                raise ValueError(f"not a candidate: {text!r}") from None
+            return dataclasses.replace(cls.parse(base), refined=refined)
         source, _, rest = text.partition(" ")
         try:
             if source == CandidateSource.EXEMPLAR.value:
@@ -248,6 +286,8 @@ class Planner:
         negligible_vibration: J_qc / motion_energy at or below which a ``pso`` or ``bpnn``
             request is answered with QC at once
             (:data:`~flexarm_planner.planning.qc.NEGLIGIBLE_VIBRATION`).
+        refine: Gauss-Newton steps refining a ``bpnn`` plan inside the model's domain
+            (:data:`REFINE_STEPS`; 0: the first round's best as it is).
 
     Raises ValueError for ``exemplars`` < 0, ``resolution_duration`` <= 0 or
     ``negligible_vibration`` < 0, and ModelFileError for a model that cannot be used
@@ -257,9 +297,13 @@ class Planner:
     def __init__(self, arm: ArmParameters, model: BpnnModel | str | Path | None = None,
                  pso: PsoSettings | None = None, fallback_pso: PsoSettings | None = None,
                  dt: float = 4e-3, exemplars: int = 2, resolution_duration: float | None = 2.0,
-                 negligible_vibration: float = NEGLIGIBLE_VIBRATION):
+                 negligible_vibration: float = NEGLIGIBLE_VIBRATION,
+                 refine: int = REFINE_STEPS):
         if int(exemplars) < 0:
             raise ValueError(f"exemplars must be >= 0, got {exemplars}")
+        if int(refine) < 0:
+            raise ValueError(f"refine must be >= 0, got {refine}")
+        self.refine = int(refine)
         if resolution_duration is not None and not resolution_duration > 0:
             raise ValueError(f"resolution_duration must be positive or None, got "
                              f"{resolution_duration}")
@@ -313,7 +357,7 @@ class Planner:
                                                         iterations=1, polish_iterations=1),
                        dt=self.dt, exemplars=self.exemplars,
                        resolution_duration=self.resolution_duration,
-                       negligible_vibration=self.negligible_vibration)
+                       negligible_vibration=self.negligible_vibration, refine=self.refine)
         z = np.zeros(self.arm.n)
         g = np.full(self.arm.n, 0.1)
         tiny.plan(z, g, 1.0, "qc")
@@ -429,8 +473,43 @@ class Planner:
                 warnings += (_cut_warning(res, self.fallback_pso, req, "short PSO search"),)
             return Proposal(res.via_points, CandidateSource.PSO, req.x0[None][:0], True,
                             warnings, "bpnn (PSO fallback)", res.deadline_reached)
-        exemplars = self.model.nearest_via_points(req.features, req.x0, req.scale, self.exemplars)
+        # a general model's exemplars (the paper's slice) only where they are near the request
+        radius = EXEMPLAR_RADIUS if self.model.inputs == "general" else None
+        exemplars = self.model.nearest_via_points(req.features, req.x0, req.scale, self.exemplars,
+                                                  radius)
         return Proposal(via, CandidateSource.NETWORK, exemplars, False, (), "bpnn")
+
+    # ------------------------------------------------------------------ refinement
+    def _refine(self, req: PlanRequest, best: tuple, t0: float) -> tuple:
+        """Up to ``refine`` Gauss-Newton steps from ``best`` = (J, candidate, knots, coeffs,
+        via (N, n, 3)); a step is kept only if one of its lengths (:data:`REFINE_FACTORS`)
+        keeps the joint and motor limits and lowers J (so the plan never gets worse).  Stops
+        early when a step does not help, or when the allowed planning time would run out."""
+        J_best, label, knots_b, coeffs_b, via = best
+        times = _duration_constants(req.duration, req.x0.shape[0], self._dt(req))[0]
+        step = np.empty_like(via)
+        start = np.ascontiguousarray(req.start)
+        goal = np.ascontiguousarray(req.goal)
+        for k in range(self.refine):
+            if (req.allowed_planning_time is not None and time.perf_counter() - t0
+                    > req.allowed_planning_time - 2 * SELECTION_RESERVE):
+                break
+            gauss_newton_kernel(start, goal, np.ascontiguousarray(via), float(req.duration),
+                                REFINE_PER_SEGMENT, self.arm.arrays(), REFINE_DAMPING,
+                                REFINE_STRIDE, step)
+            if not np.all(np.isfinite(step)):
+                break
+            cands = np.stack([via + f * step for f in REFINE_FACTORS])
+            Js, feasible, knots, coeffs = self._score(req, cands)
+            feasible = feasible & (limit_ratio(self.arm, times, coeffs[1:]) <= 1.0)
+            ok = feasible & (Js[1:] < J_best)
+            if not ok.any():
+                break
+            i = int(np.argmin(np.where(ok, Js[1:], np.inf)))
+            via = cands[i]
+            J_best, knots_b, coeffs_b = float(Js[1 + i]), knots[1 + i], coeffs[1 + i]
+            label = dataclasses.replace(label, refined=k + 1)
+        return J_best, label, knots_b, coeffs_b, via
 
     # ------------------------------------------------------------------ selection
     def _select(self, req: PlanRequest, proposal: Proposal, t0: float) -> PlanResult:
@@ -444,6 +523,7 @@ class Planner:
             via[..., 0] = np.clip(via[..., 0], self.arm.lower, self.arm.upper)
             warnings.append("via-point positions clipped to the joint limits")
         extra = proposal.exemplars
+        times = _duration_constants(req.duration, x0.shape[0], self._dt(req))[0]
         for r, factors in enumerate(ROUNDS[proposal.source]):
             cands = np.concatenate([np.stack([x0 + f * (via - x0) for f in factors]),
                                     extra if r == 0 else extra[:0]])
@@ -455,21 +535,35 @@ class Planner:
             if (r == 0 and proposal.source is CandidateSource.NETWORK
                     and self._is_negligible(req, J_qc)):  # (a search checked before it began)
                 return self._negligible_result(req, J_qc, t0)
-            times = _duration_constants(req.duration, x0.shape[0], self._dt(req))[0]
             feasible = feasible & (limit_ratio(self.arm, times, coeffs[1:]) <= 1.0)
             ok = feasible & (Js[1:] <= J_qc)
+            if (not ok.any() and r == 0 and proposal.source is CandidateSource.NETWORK
+                    and self.refine):
+                # no first-round candidate beats QC: refine from X0 (the quintic) itself
+                best = self._refine(req, (J_qc, QC_CANDIDATE, knots[0], coeffs[0], x0.copy()),
+                                    t0)
+                if best[1].refined:
+                    traj = Trajectory.from_coefficients(times, best[2], best[3],
+                                                        req.joint_names)
+                    return PlanResult(traj, best[0], J_qc, req.method,
+                                      time.perf_counter() - t0, warnings, best[1],
+                                      fallback=proposal.fallback,
+                                      allowed_planning_time=req.allowed_planning_time,
+                                      deadline_reached=proposal.deadline_reached)
             if ok.any():
                 i = int(np.argmin(np.where(ok, Js[1:], np.inf)))
                 if r > 0:
                     warnings.append(f"{proposal.label} plan was worse than the quintic or left "
                                     f"the joint or motor limits: its via-point correction was "
                                     f"scaled by {factors[i]:g}")
+                best = (float(Js[1 + i]), labels[i], knots[1 + i], coeffs[1 + i], cands[i])
+                if r == 0 and proposal.source is CandidateSource.NETWORK and self.refine:
+                    best = self._refine(req, best, t0)
+                J_best, label, knots_b, coeffs_b, _ = best
                 # the scored trajectory itself (what via_point_trajectory would build, tested)
-                traj = Trajectory.from_coefficients(
-                    _duration_constants(req.duration, x0.shape[0], self._dt(req))[0],
-                    knots[1 + i], coeffs[1 + i], req.joint_names)
-                return PlanResult(traj, float(Js[1 + i]), J_qc, req.method,
-                                  time.perf_counter() - t0, warnings, labels[i],
+                traj = Trajectory.from_coefficients(times, knots_b, coeffs_b, req.joint_names)
+                return PlanResult(traj, J_best, J_qc, req.method,
+                                  time.perf_counter() - t0, warnings, label,
                                   fallback=proposal.fallback or r > 0,
                                   allowed_planning_time=req.allowed_planning_time,
                                   deadline_reached=proposal.deadline_reached)

@@ -24,6 +24,7 @@ from rclpy.parameter import Parameter
 
 from flexarm_planner.physics.arm import ArmParameterError, ArmParameters, default_arm, load_arm
 from flexarm_planner.planning.calm import DEFAULT_RESIDUAL_TOLERANCE, RESIDUAL_MODELS, CalmSettings
+from flexarm_planner.planning.planner import REFINE_STEPS
 from flexarm_planner.planning.pso import PsoSettings
 from flexarm_planner.planning.request import METHODS
 from flexarm_planner.resources import default_arm_file
@@ -137,6 +138,9 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec("bpnn_exemplars", PLANNER, ParameterKind.INTEGER, 2,
                   "database exemplars (nearest training requests stored in the model) whose "
                   "corrections a bpnn plan also scores; 0 = the network alone", (0, 64)),
+    ParameterSpec("bpnn_refine", PLANNER, ParameterKind.INTEGER, REFINE_STEPS,
+                  "Gauss-Newton steps refining a bpnn plan online, each kept only if it lowers "
+                  "J (0 = the network's and exemplars' best as it is)", (0, 10)),
     ParameterSpec("pso.particles", PLANNER, ParameterKind.INTEGER, _PSO.particles,
                   "PSO swarm size (paper: 99)", (1, 10000)),
     ParameterSpec("pso.iterations", PLANNER, ParameterKind.INTEGER, _PSO.iterations,

@@ -114,7 +114,8 @@ class PlannerNode(Node):
             model = model_file
         try:
             self.planner = Planner(self.arm, model=model, pso=pso,
-                                   exemplars=int(p("bpnn_exemplars").value))
+                                   exemplars=int(p("bpnn_exemplars").value),
+                                   refine=int(p("bpnn_refine").value))
         except ModelFileError as exc:
             self.get_logger().error(f"cannot use model {model}: {exc}")
             raise PlannerStartError(f"cannot use model {model}: {exc}") from None

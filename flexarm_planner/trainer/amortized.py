@@ -46,6 +46,7 @@ from flexarm_planner.physics import differentiable as dm
 from flexarm_planner.physics.arm import ArmParameters
 from flexarm_planner.planning.bpnn import FORMAT_VERSION, BpnnModel, MinMax
 from flexarm_planner.planning.qc import modal_phase as qc_modal_phase
+from flexarm_planner.provenance import file_sha256
 from flexarm_planner.serialization import jsonable
 
 __all__ = ["AmortizedSettings", "general_domain", "sample_requests", "GeneralNetwork",
@@ -316,7 +317,9 @@ def train_general(arm: ArmParameters, model_path: str | Path,
                   settings: AmortizedSettings | None = None, *, resume: bool = True,
                   max_seconds: float | None = None, exemplars: dict[str, np.ndarray] | None = None,
                   progress: Callable[[int, dict[str, float]], None] | None = None,
-                  command: str = "") -> tuple[BpnnModel | None, dict[str, Any]]:
+                  command: str = "", init: str | Path | None = None,
+                  checkpoint: str | Path | None = None
+                  ) -> tuple[BpnnModel | None, dict[str, Any]]:
     """Train the general network and write it to ``model_path`` (a ``.npz`` model file).
 
     Args:
@@ -329,13 +332,17 @@ def train_general(arm: ArmParameters, model_path: str | Path,
             of the paper's slice); the planner scores the nearest ones beside the network.
         progress: called as progress(step, figures) after every step (figures: ``cost``,
             ``ratio``, and ``val_cost``/``val_ratio`` when validated).
+        init: a general model file (same arm, hidden size and inputs) whose weights start the
+            training instead of the random initialisation: a second stage of training, e.g.
+            at a lower learning rate (its sha256 is part of the checkpoint's identity).
+        checkpoint: the checkpoint file (default ``<model_path>.ckpt``).
     Returns:
         (model, info): the model with the best validation weights (None when stopped by
         ``max_seconds`` before the last step), and info (history, timings, checkpoint path).
     """
     settings = settings or AmortizedSettings()
     model_path = Path(model_path)
-    ckpt_path = _checkpoint_path(model_path)
+    ckpt_path = Path(checkpoint) if checkpoint is not None else _checkpoint_path(model_path)
     tarm = dm.TorchArm.from_arm(arm)
     norm = input_normalisation(arm, settings)
     torch.manual_seed(settings.seed)
@@ -348,6 +355,17 @@ def train_general(arm: ArmParameters, model_path: str | Path,
     validation = sample_requests(arm, val_rng, settings.validation_size, settings, tarm)
     identity = {"settings": dataclasses.asdict(settings), "arm": arm.fingerprint(),
                 "version": CHECKPOINT_VERSION}
+    if init is not None:
+        start_model = BpnnModel.load(init, arm)
+        if (start_model.inputs != "general" or start_model.W1.shape != tuple(net.W1.shape)
+                or (start_model.phase_arm is not None) != settings.phase_features):
+            raise ValueError(f"{init}: not a general model of this size and these inputs "
+                             f"(its weights {start_model.W1.shape}, inputs {start_model.inputs})")
+        with torch.no_grad():
+            net.W1.copy_(torch.as_tensor(start_model.W1))
+            net.b1.copy_(torch.as_tensor(start_model.b1))
+            net.W2.copy_(torch.as_tensor(start_model.W2))
+        identity["init_sha256"] = file_sha256(init)
     step = 0
     history: dict[str, list] = {"step": [], "cost": [], "ratio": [], "val_step": [],
                                 "val_cost": [], "val_ratio": [], "val_limit_ok": []}
@@ -418,7 +436,7 @@ def train_general(arm: ArmParameters, model_path: str | Path,
     final = best[1] if best[1] is not None else net.state_dict()
     info = {"history": history, "best_step": best[2], "best_val_cost": best[0],
             "wall_time": wall, "cpu_time": cpu, "checkpoint": str(ckpt_path),
-            "threads": torch.get_num_threads()}
+            "threads": torch.get_num_threads(), "init": identity.get("init_sha256")}
     model = _export(arm, settings, norm, final, exemplars, info, command)
     model.save(model_path)
     return model, info
@@ -456,7 +474,8 @@ def _export(arm: ArmParameters, settings: AmortizedSettings, norm: MinMax,
                 "best_step": info["best_step"], "best_val_cost": info["best_val_cost"],
                 "final_val_ratio": info["history"]["val_ratio"][-1],
                 "wall_time": info["wall_time"], "cpu_time": info["cpu_time"],
-                "threads": info["threads"], "command": command}
+                "threads": info["threads"], "command": command,
+                "init_sha256": info.get("init")}
     return BpnnModel(
         W1=state["W1"].numpy().copy(), b1=state["b1"].numpy().copy(),
         W2=state["W2"].numpy().copy(), b2=np.zeros(O), input_norm=norm, output_norm=out_norm,

@@ -14,7 +14,8 @@ ROOT = Path(__file__).resolve().parents[2]
 GOLDEN = Path(__file__).resolve().parents[1] / "data" / "golden_plans.json"
 
 #: (method, start, goal, duration, seed): paper-domain goals, a goal on a joint limit, a move
-#: from a non-zero start (bpnn outside its domain: the seeded short PSO), a zero motion.
+#: from a non-zero start (inside the general model's domain: network and online refinement), a
+#: 3 s move (outside it: the seeded short PSO), a zero motion.
 REQUESTS = [
     ("qc", [0.0, 0.0, 0.0], [1.0, 0.5, -1.0], 1.0, 0),
     ("qc", [0.3, -0.2, 0.1], [1.2, 0.9, -1.4], 1.2, 0),
@@ -23,6 +24,7 @@ REQUESTS = [
     ("bpnn", [0.0, 0.0, 0.0], [2.356194490192345, -0.5, 1.0], 1.0, 0),
     ("bpnn", [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], 1.0, 0),
     ("bpnn", [0.3, -0.2, 0.1], [1.2, 0.9, -1.4], 1.2, 3),
+    ("bpnn", [0.3, -0.2, 0.1], [1.2, 0.9, -1.4], 3.0, 3),
     ("pso", [0.0, 0.0, 0.0], [1.0, 0.5, -1.0], 1.0, 5),
 ]
 

@@ -1,0 +1,108 @@
+"""Online Gauss-Newton refinement of a bpnn plan (issue 13, item 3: "a few batched refinement
+steps online"): the step is a descent direction of J (checked against central differences of
+the compiled objective, an independent computation), it lowers J on random requests, and the
+planner keeps a refined plan only when it is better and inside every limit."""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from flexarm_planner.evaluation.protocol import general_requests
+from flexarm_planner.physics.arm import default_arm
+from flexarm_planner.physics.kernels import gauss_newton_kernel
+from flexarm_planner.physics.limits import limit_ratio
+from flexarm_planner.physics.trajectory import rest_state
+from flexarm_planner.physics.vibration import objective_batch
+from flexarm_planner.planning.planner import (REFINE_DAMPING, REFINE_PER_SEGMENT, REFINE_STRIDE,
+                                              Candidate, CandidateSource, Planner)
+from flexarm_planner.planning.qc import via_point_coefficients, x0_via_points
+from flexarm_planner.resources import default_model_path
+
+ARM = default_arm()
+
+
+def _J(start, goal, via_sets, T):
+    times, coeffs = via_point_coefficients(start, goal, via_sets, T)
+    return objective_batch(ARM, times, coeffs, dt=T / 400)
+
+
+def _step(start, goal, via, T):
+    out = np.empty_like(via)
+    gauss_newton_kernel(start, goal, np.ascontiguousarray(via), T, REFINE_PER_SEGMENT,
+                        ARM.arrays(), REFINE_DAMPING, REFINE_STRIDE, out)
+    return out
+
+
+@pytest.mark.parametrize("index", range(4))
+def test_the_step_is_a_descent_direction_of_J_and_lowers_it(index):
+    starts, goals, durations = general_requests(ARM, 4, 2020)
+    s, g, T = rest_state(starts[index]), rest_state(goals[index]), float(durations[index])
+    x0 = x0_via_points(s, g, T)
+    step = _step(s, g, x0, T)
+    # central differences of the compiled objective along the step: dJ/de at e = 0
+    e = 1e-4
+    Jm, J0, Jp = _J(s, g, np.stack([x0 - e * step, x0, x0 + e * step]), T)
+    assert (Jp - Jm) / (2 * e) < 0.0
+    # the linearised model's step itself (or its half) lowers J a lot from the quintic
+    assert min(_J(s, g, np.stack([x0 + step, x0 + 0.5 * step]), T)) < 0.8 * J0
+
+
+def test_no_motion_gives_no_step():
+    s = rest_state([0.4, -0.3, 0.2])
+    step = _step(s, s, x0_via_points(s, s, 1.0), 1.0)
+    assert np.all(step == 0.0)
+
+
+@pytest.fixture(scope="module")
+def planners():
+    return (Planner(ARM, model=default_model_path(), refine=0),
+            Planner(ARM, model=default_model_path()))
+
+
+def test_refined_plans_are_never_worse_and_keep_the_limits(planners):
+    plain, refined = planners
+    starts, goals, durations = general_requests(ARM, 12, 2020)
+    gained = 0
+    for s, g, T in zip(starts, goals, durations):
+        a, b = plain.plan(s, g, T, "bpnn"), refined.plan(s, g, T, "bpnn")
+        assert b.objective <= a.objective * (1 + 1e-12)
+        assert b.objective <= b.objective_qc
+        traj = b.trajectory
+        assert limit_ratio(ARM, traj.knot_times, traj.coefficients) <= 1.0
+        pos = traj.at_time(np.linspace(0.0, T, 400))[0]
+        assert np.all((pos >= ARM.lower - 1e-9) & (pos <= ARM.upper + 1e-9))
+        gained += b.candidate.refined > 0
+        assert b.candidate.refined == 0 or b.objective < a.objective
+    assert gained >= 6  # refinement helps on most requests
+
+
+def test_refinement_honours_the_allowed_planning_time(planners):
+    _, refined = planners
+    starts, goals, durations = general_requests(ARM, 1, 2020)
+    res = refined.plan(starts[0], goals[0], durations[0], "bpnn", allowed_planning_time=1e-4)
+    assert res.candidate.refined == 0  # no time for a step: the first round's answer
+
+
+@pytest.mark.parametrize("candidate, text", [
+    (Candidate(CandidateSource.NETWORK, refined=2), "network +gn2"),
+    (Candidate(CandidateSource.NETWORK, scale=0.5, refined=1), "network x0.5 +gn1"),
+    (Candidate(CandidateSource.EXEMPLAR, exemplar=1, refined=2), "exemplar 1 +gn2"),
+    (Candidate(CandidateSource.QC, refined=1), "qc +gn1"),
+])
+def test_refined_candidates_print_and_parse_back(candidate, text):
+    assert str(candidate) == text
+    assert Candidate.parse(text) == candidate
+    assert dataclasses.replace(candidate, refined=0) == Candidate.parse(text.split(" +gn")[0])
+
+
+@pytest.mark.parametrize("text", ["network +gn0", "network +gn", "network +gnx", "qc +gn-1"])
+def test_bad_refinement_counts_are_refused(text):
+    with pytest.raises(ValueError, match="not a candidate"):
+        Candidate.parse(text)
+
+
+def test_bad_refine_setting_is_refused():
+    with pytest.raises(ValueError, match="refine must be >= 0"):
+        Planner(ARM, refine=-1)
