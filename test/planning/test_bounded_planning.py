@@ -65,8 +65,8 @@ def test_an_allowance_shorter_than_any_iteration_still_answers_no_worse_than_qc(
 
 
 def test_the_bpnn_fallback_search_respects_the_allowance(planner):
-    start = [0.3, -0.2, 0.1]                          # outside the model's domain (from rest at 0)
-    res = planner.plan(start, GOAL, 1.2, "bpnn", allowed_planning_time=0.05)
+    # outside the model's domain (0.5-2.5 s): the seeded short PSO answers
+    res = planner.plan([0.3, -0.2, 0.1], GOAL, 3.0, "bpnn", allowed_planning_time=0.05)
     assert res.fallback and res.candidate.source in (CandidateSource.PSO, CandidateSource.QC)
     assert res.planning_time <= 0.05 + OVERRUN
     assert res.deadline_reached
@@ -214,6 +214,7 @@ def test_after_warm_up_no_plan_loads_a_kernel():
     p.plan(ZERO, GOAL, 1.0, "pso", seed=1, allowed_planning_time=0.05)
     p.plan(ZERO, GOAL, 1.0, "bpnn", allowed_planning_time=0.05)
     p.plan([0.3, -0.2, 0.1], GOAL, 1.2, "bpnn", allowed_planning_time=0.05)
+    p.plan([0.3, -0.2, 0.1], GOAL, 3.0, "bpnn", allowed_planning_time=0.05)  # outside: PSO
     p.plan(ZERO, GOAL, 60.0, "pso")
     p.plan(ZERO, GOAL, 1.0, "qc")
     assert _loaded_kernels() == before

@@ -35,12 +35,15 @@ def planner(tmp_path_factory):
     ([1.2, -0.7, 0.4], [1.2, -0.7, 0.4 + 1e-3], 1.7),  # a tiny move
 ])
 def test_rest_to_rest_requests_of_the_domain_take_the_network_path(planner, start, goal, duration):
-    """No PSO search and no domain warning (this tiny model's corrections may still lose to
-    QC, which the selection then answers with its own warning: never worse than QC)."""
+    """No PSO search and no domain warning (this tiny model's corrections may lose to QC;
+    then the refinement starts from QC, and only if it fails too does QC answer, with the
+    selection's warning: never worse than QC)."""
     res = planner.plan(start, goal, duration, "bpnn")
     assert res.candidate.source is not CandidateSource.PSO
     assert not any("training domain" in w for w in res.warnings)
-    assert res.fallback == (res.candidate.source is CandidateSource.QC)
+    # QC answers as a fallback only when neither the network nor a refinement step beat it
+    assert res.fallback == (res.candidate.source is CandidateSource.QC
+                            and res.candidate.refined == 0)
     assert res.objective <= res.objective_qc  # never worse than QC (paper model, planner's dt)
 
 

@@ -225,7 +225,9 @@ def test_the_exemplar_of_a_training_request_is_its_own_pso_correction(small_mode
 @pytest.mark.slow
 def test_exemplars_never_make_a_plan_worse_than_the_network_alone(small_model):
     path, *_ = small_model
-    with_ex, alone = Planner(ARM, model=path), Planner(ARM, model=path, exemplars=0)
+    # the first round only: the refinement starts from each one's best, so it is not monotone
+    with_ex = Planner(ARM, model=path, refine=0)
+    alone = Planner(ARM, model=path, exemplars=0, refine=0)
     rng = np.random.default_rng(3)
     chosen = set()
     for g in rng.uniform([0.4, -1.1, 0.4], [1.4, -0.3, 1.4], size=(8, 3)):

@@ -50,19 +50,26 @@ def test_a_request_beyond_the_limits_is_refused_with_the_shortest_feasible_durat
 
 
 def test_a_violating_network_plan_is_scaled_down_or_replaced_by_qc():
-    free = Planner(default_arm(), model=MODEL)
+    free = Planner(default_arm(), model=MODEL, refine=0)
     plain = free.plan(REST, GOAL, 1.0, method="bpnn")
     tight = _tight_arm(1.2)
     # without the tight limits the network's plan breaks them
     assert limit_ratio(tight, plain.trajectory.knot_times, plain.trajectory.coefficients) > 1.0
-    res = Planner(tight, model=MODEL).plan(REST, GOAL, 1.0, method="bpnn")
+    # the first round alone (no online refinement): the violating plan itself is never
+    # answered; a scaled-down correction (3/4 or 1/2 in the first round, 1/4 after it with a
+    # warning) or QC is
+    res = Planner(tight, model=MODEL, refine=0).plan(REST, GOAL, 1.0, method="bpnn")
     assert check_trajectory(tight, res.trajectory) is None
-    assert res.fallback and res.warnings
-    assert "joint or motor limits" in res.warnings[-1]
+    assert res.candidate != plain.candidate or not np.allclose(res.trajectory.knots,
+                                                               plain.trajectory.knots)
+    if res.fallback:
+        assert "joint or motor limits" in res.warnings[-1]
     if res.candidate.source is CandidateSource.QC:
         assert res.objective == res.objective_qc
-    else:
-        assert res.candidate.scale < 1.0
+    # with the refinement its steps keep the tight limits too, and never lose to QC
+    refined = Planner(tight, model=MODEL).plan(REST, GOAL, 1.0, method="bpnn")
+    assert check_trajectory(tight, refined.trajectory) is None
+    assert refined.objective <= res.objective
 
 
 def test_every_answer_keeps_the_limits_on_random_goals():
