@@ -66,15 +66,18 @@ __all__ = ["FINAL_SEED", "DEVELOPMENT_SEEDS", "DEVELOPMENT_SEED", "TRAINING_SEED
            "evaluate_goals",
            "sample_histories", "summarise"]
 
-#: The final set's seed: drawn once on 2026-12-15 with
+#: The final set's seed: drawn on 2026-12-15 with
 #: ``python3 -c "import secrets; print(secrets.randbelow(2**31))"`` (docs/evaluation.md) and
 #: never used for a decision.  Once anything is decided after looking at its figures, it
 #: moves to DEVELOPMENT_SEEDS and a new one is drawn the same way.
-FINAL_SEED = 1210421149
+FINAL_SEED = 1530906949
 #: Seeds whose goals took part in decisions (development sets; refused as "final"):
 #: 7 and 11 chose the exemplar count and rejected the variants of docs/planning.md; 2020, the
-#: earlier report's set, judged the mirror images and the line search.
-DEVELOPMENT_SEEDS = (7, 11, 2020)
+#: earlier report's set, judged the mirror images and the line search (and, with its stream 2
+#: of general requests, the refinement's damping and step count); 1210421149, the final set
+#: until the general model's first report showed the refinement's coupled-model outliers
+#: (docs/evaluation.md).
+DEVELOPMENT_SEEDS = (7, 11, 2020, 1210421149)
 #: The development set the benchmarks use.
 DEVELOPMENT_SEED = 2020
 #: Seeds of the trainer's random goals (the shipped database: 0; extra databases tried: 1).

@@ -78,7 +78,7 @@ SELECTION_RESERVE = 1e-3
 REFINE_STEPS = 2
 REFINE_PER_SEGMENT = 15
 REFINE_STRIDE = 3
-REFINE_DAMPING = 1e-3
+REFINE_DAMPING = 0.1
 REFINE_FACTORS = (1.0, 0.5)
 #: A general model scores its stored exemplars (the PSO database of the paper's slice) only for
 #: requests at most this far from them in its normalised inputs: far away (another start, another
