@@ -676,8 +676,8 @@ def write_general_report(result: dict[str, Any], out: str | Path,
          "are drawn again (the planner refuses them).  Measured as the paper-domain report: "
          "paper model at 1 ms, coupled simulator at 0.1 ms, both continued 1 s past the stop.",
          "", "| method | supp. paper (mean) | supp. coupled (mean) | worst request paper / "
-         "coupled | worse than QC (paper / coupled) | residual ampl. coupled | plan time "
-         "median (repeated) | fallbacks |", "|---|---|---|---|---|---|---|---|"]
+         "coupled | worse than QC (paper / coupled) | residual ampl. coupled (mm, mean) | plan "
+         "time median (first call / repeated) | fallbacks |", "|---|---|---|---|---|---|---|---|"]
     for m in methods:
         e = summ[m]
         f = figs.get(m, {"worse_than_qc": {"paper": 0, "coupled": 0}, "fallbacks": 0})
@@ -686,6 +686,7 @@ def write_general_report(result: dict[str, Any], out: str | Path,
                  f"{_pct(e['paper']['min_suppression'])} / {_pct(e['coupled']['min_suppression'])} | "
                  f"{f['worse_than_qc']['paper']} / {f['worse_than_qc']['coupled']} | "
                  f"{_mm(e['coupled']['mean_residual_amplitude'])} | "
+                 f"{_time(e['planning_time']['median'])} / "
                  f"{_time(e['planning_time_repeated']['median'])} | {f['fallbacks']} |")
     L.append("")
     if "bpnn_share_of_pso" in figs:

@@ -1,0 +1,73 @@
+"""Online refinement ablation (issue 13): bpnn plans with 0-3 Gauss-Newton steps (and the
+damping), on general development requests; prints mean suppression under the paper model (1 ms)
+and the coupled model (RK4 at 0.5 ms), and the plan time (median, p99) in process.
+
+    PYTHONPATH=. .venv/bin/python benchmarks/refinement_ablation.py [--requests 40] [--seed 2020]
+
+Development set only (never the final seed: docs/evaluation.md).
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import flexarm_planner.planning.planner as planner_module  # noqa: E402
+from flexarm_planner.evaluation.protocol import check_seed, general_requests  # noqa: E402
+from flexarm_planner.physics.arm import default_arm  # noqa: E402
+from flexarm_planner.physics.coupled import coupled_objective_batch  # noqa: E402
+from flexarm_planner.physics.trajectory import rest_state  # noqa: E402
+from flexarm_planner.physics.vibration import objective_batch  # noqa: E402
+from flexarm_planner.planning.planner import Planner  # noqa: E402
+from flexarm_planner.planning.qc import qc_trajectory  # noqa: E402
+from flexarm_planner.resources import default_model_path  # noqa: E402
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--requests", type=int, default=40)
+    ap.add_argument("--seed", type=int, default=2020)
+    ap.add_argument("--variants", default="0:0.1,1:0.1,2:0.1,3:0.1,2:0.001",
+                    help="comma-separated STEPS:DAMPING")
+    args = ap.parse_args()
+    check_seed(args.seed, "development")
+    arm = default_arm()
+    starts, goals, durations = general_requests(arm, args.requests, args.seed)
+
+    def J(traj, coupled):
+        c = traj.coefficients[None]
+        if coupled:
+            return coupled_objective_batch(arm, traj.knot_times, c, dt=5e-4)[0]
+        return objective_batch(arm, traj.knot_times, c, dt=1e-3)[0]
+
+    qcs = [qc_trajectory(rest_state(s), rest_state(g), d) for s, g, d in
+           zip(starts, goals, durations)]
+    jq = [(J(q, False), J(q, True)) for q in qcs]
+    print(f"general development requests: {args.requests}, seed {args.seed} stream 2")
+    print(f"{'steps':>5} {'damping':>8} {'paper':>7} {'coupled':>8} {'median':>8} {'p99':>8}")
+    default_damping = planner_module.REFINE_DAMPING
+    for item in args.variants.split(","):
+        steps, damping = item.split(":")
+        planner_module.REFINE_DAMPING = float(damping)
+        p = Planner(arm, model=default_model_path(), refine=int(steps))
+        p.plan(starts[0], goals[0], durations[0], "bpnn")
+        sp, sc, ts = [], [], []
+        for (s, g, d), (a, b) in zip(zip(starts, goals, durations), jq):
+            t = time.perf_counter()
+            r = p.plan(s, g, d, "bpnn")
+            ts.append(time.perf_counter() - t)
+            sp.append(1 - J(r.trajectory, False) / a)
+            sc.append(1 - J(r.trajectory, True) / b)
+        print(f"{steps:>5} {float(damping):>8g} {100 * np.mean(sp):6.1f}% {100 * np.mean(sc):7.1f}% "
+              f"{1e3 * np.median(ts):6.2f}ms {1e3 * np.percentile(ts, 99):6.2f}ms", flush=True)
+    planner_module.REFINE_DAMPING = default_damping
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
