@@ -66,6 +66,9 @@ def _domain():
 def make_request(rng: np.random.Generator, kind: str, dom):
     """A PlanTrajectory.Request of ``kind`` ('bpnn', 'qc' or one of INVALID_KINDS)."""
     from flexarm_interfaces.srv import PlanTrajectory
+    from flexarm_planner.errors import MotorLimitError
+    from flexarm_planner.physics.arm import default_arm
+    from flexarm_planner.planning.request import validate_request
 
     slo, shi, glo, ghi, tlo, thi = dom
 
@@ -73,9 +76,16 @@ def make_request(rng: np.random.Generator, kind: str, dom):
         return lo + (hi - lo) * rng.uniform(0.05, 0.95, np.shape(lo))
 
     req = PlanTrajectory.Request()
-    req.start.positions = np.atleast_1d(inside(slo, shi)).tolist()
-    req.goal.positions = np.atleast_1d(inside(glo, ghi)).tolist()
-    req.duration = float(inside(tlo, thi))
+    while True:  # the domain's requests keep the motor limits (the planner refuses the others)
+        req.start.positions = np.atleast_1d(inside(slo, shi)).tolist()
+        req.goal.positions = np.atleast_1d(inside(glo, ghi)).tolist()
+        req.duration = float(inside(tlo, thi))
+        try:
+            validate_request(default_arm(), req.start.positions, req.goal.positions,
+                             req.duration, "qc")
+            break
+        except MotorLimitError:
+            continue
     req.method = "bpnn" if kind == "bpnn" else "qc"
     n = len(req.goal.positions)
     if kind == "nan_goal":
