@@ -259,3 +259,7 @@ def _general_parts(arm, bp, path, args, reps) -> list:
                       f"{100 * b:5.1f}/{100 * p:4.1f}", "", None),
                      ("  BPNN's share of PSO's", f"{100 * b / p:8.1f} %", ">= 95 %", b >= 0.95 * p)]
     return rows
+
+
+if __name__ == "__main__":
+    sys.exit(main())
