@@ -537,19 +537,7 @@ class Planner:
                 return self._negligible_result(req, J_qc, t0)
             feasible = feasible & (limit_ratio(self.arm, times, coeffs[1:]) <= 1.0)
             ok = feasible & (Js[1:] <= J_qc)
-            if (not ok.any() and r == 0 and proposal.source is CandidateSource.NETWORK
-                    and self.refine):
-                # no first-round candidate beats QC: refine from X0 (the quintic) itself
-                best = self._refine(req, (J_qc, QC_CANDIDATE, knots[0], coeffs[0], x0.copy()),
-                                    t0)
-                if best[1].refined:
-                    traj = Trajectory.from_coefficients(times, best[2], best[3],
-                                                        req.joint_names)
-                    return PlanResult(traj, best[0], J_qc, req.method,
-                                      time.perf_counter() - t0, warnings, best[1],
-                                      fallback=proposal.fallback,
-                                      allowed_planning_time=req.allowed_planning_time,
-                                      deadline_reached=proposal.deadline_reached)
+            refine = r == 0 and proposal.source is CandidateSource.NETWORK and self.refine
             if ok.any():
                 i = int(np.argmin(np.where(ok, Js[1:], np.inf)))
                 if r > 0:
@@ -557,16 +545,21 @@ class Planner:
                                     f"the joint or motor limits: its via-point correction was "
                                     f"scaled by {factors[i]:g}")
                 best = (float(Js[1 + i]), labels[i], knots[1 + i], coeffs[1 + i], cands[i])
-                if r == 0 and proposal.source is CandidateSource.NETWORK and self.refine:
-                    best = self._refine(req, best, t0)
-                J_best, label, knots_b, coeffs_b, _ = best
-                # the scored trajectory itself (what via_point_trajectory would build, tested)
-                traj = Trajectory.from_coefficients(times, knots_b, coeffs_b, req.joint_names)
-                return PlanResult(traj, J_best, J_qc, req.method,
-                                  time.perf_counter() - t0, warnings, label,
-                                  fallback=proposal.fallback or r > 0,
-                                  allowed_planning_time=req.allowed_planning_time,
-                                  deadline_reached=proposal.deadline_reached)
+            elif refine:  # no first-round candidate beats QC: refine from X0 (the quintic) itself
+                best = (J_qc, QC_CANDIDATE, knots[0], coeffs[0], x0.copy())
+            else:
+                continue
+            if refine:
+                best = self._refine(req, best, t0)
+            J_best, label, knots_b, coeffs_b, _ = best
+            if not ok.any() and not label.refined:  # the refinement did not beat QC either
+                continue
+            # the scored trajectory itself (what via_point_trajectory would build, tested)
+            traj = Trajectory.from_coefficients(times, knots_b, coeffs_b, req.joint_names)
+            return PlanResult(traj, J_best, J_qc, req.method, time.perf_counter() - t0,
+                              warnings, label, fallback=proposal.fallback or r > 0,
+                              allowed_planning_time=req.allowed_planning_time,
+                              deadline_reached=proposal.deadline_reached)
         warnings.append(f"{proposal.label} plan was worse than the quintic (QC) or left the joint "
                         "or motor limits, also with its correction scaled down: answered with the "
                         "QC trajectory")
