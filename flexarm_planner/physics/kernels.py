@@ -386,11 +386,23 @@ def _coupled_acceleration(phi, phid, theta, l, m, lg, k, M, c, zeros, work, out)
     _rigid(phi, phid, zeros, l, m, lg, M, c, work)
     for i in range(n):
         out[i] = -c[i] - k[i] * (phi[i] - theta[i])
-    # In-place Cholesky M = L L^T (lower triangle of M overwritten).
+    _cholesky_solve(M, out)
+
+
+@njit(cache=True, nogil=True)
+def _cholesky_solve(M, x):
+    """Solve M z = x in place (z into x) for a symmetric positive definite M (n, n) by the
+    in-place Cholesky factorisation M = L L^T (the lower triangle of M, the only part read, is
+    overwritten with L).  Returns False when a pivot is not positive (M is not positive
+    definite, and x is not a solution)."""
+    n = x.shape[0]
+    ok = True
     for j in range(n):
         s = M[j, j]
         for p in range(j):
             s -= M[j, p] * M[j, p]
+        if not s > 0.0:
+            ok = False
         M[j, j] = np.sqrt(s)
         for i in range(j + 1, n):
             s = M[i, j]
@@ -398,15 +410,16 @@ def _coupled_acceleration(phi, phid, theta, l, m, lg, k, M, c, zeros, work, out)
                 s -= M[i, p] * M[j, p]
             M[i, j] = s / M[j, j]
     for i in range(n):
-        s = out[i]
+        s = x[i]
         for p in range(i):
-            s -= M[i, p] * out[p]
-        out[i] = s / M[i, i]
+            s -= M[i, p] * x[p]
+        x[i] = s / M[i, i]
     for i in range(n - 1, -1, -1):
-        s = out[i]
+        s = x[i]
         for p in range(i + 1, n):
-            s -= M[p, i] * out[p]
-        out[i] = s / M[i, i]
+            s -= M[p, i] * x[p]
+        x[i] = s / M[i, i]
+    return ok
 
 
 @njit(cache=True, nogil=True)
@@ -742,36 +755,14 @@ def gauss_newton_kernel(start, goal, via, duration, per_segment, arm, damping, s
                         A[p, p2] += gp * row[p2]
     # (A + damping diag A) x = -b, Cholesky (A is symmetric positive semi-definite)
     x = out.reshape(P)
-    L = np.zeros((P, P))
     ridge = 0.0
     for i in range(P):
         ridge = max(ridge, A[i, i])
-        for j in range(i, P):
+        x[i] = -b[i]
+        for j in range(i, P):  # the rows were summed into the upper triangle
             A[j, i] = A[i, j]
     ridge *= 1e-12  # a value without influence moves by 0, not by a division by 0
     for i in range(P):
         A[i, i] = A[i, i] * (1.0 + damping) + ridge
-    for j in range(P):
-        s_ = A[j, j]
-        for q in range(j):
-            s_ -= L[j, q] * L[j, q]
-        if not s_ > 0.0:  # no motion, or a numerical breakdown: no step
-            x[:] = 0.0
-            return
-        L[j, j] = math.sqrt(s_)
-        for i in range(j + 1, P):
-            s_ = A[i, j]
-            for q in range(j):
-                s_ -= L[i, q] * L[j, q]
-            L[i, j] = s_ / L[j, j]
-    y = np.empty(P)
-    for i in range(P):
-        s_ = -b[i]
-        for q in range(i):
-            s_ -= L[i, q] * y[q]
-        y[i] = s_ / L[i, i]
-    for i in range(P - 1, -1, -1):
-        s_ = y[i]
-        for q in range(i + 1, P):
-            s_ -= L[q, i] * x[q]
-        x[i] = s_ / L[i, i]
+    if not _cholesky_solve(A, x):  # no motion, or a numerical breakdown: no step
+        x[:] = 0.0
