@@ -34,3 +34,14 @@ def cpu_name() -> str:
     except OSError:
         pass
     return platform.processor() or "unknown CPU"
+
+
+def print_table(rows, target_width: int = 22) -> None:
+    """The benchmarks' result table: rows of (figure, measured, target, ok) with ok True
+    (PASS), False (FAIL) or None (information only)."""
+    w = max(len(r[0]) for r in rows)
+    print(f"  {'figure':<{w}}  {'measured':>12}  {'target':<{target_width}} result")
+    print(f"  {'-' * w}  {'-' * 12}  {'-' * target_width} ------")
+    for name, val, target, ok in rows:
+        word = "" if ok is None else ("PASS" if ok else "FAIL")
+        print(f"  {name:<{w}}  {val:>12}  {target:<{target_width}} {word}")

@@ -16,7 +16,7 @@ from __future__ import annotations
 import os
 
 # One thread everywhere, set before numpy/numba are imported.
-from _common import cpu_name as _cpu_name, single_core  # noqa: E402  (benchmarks/ is sys.path[0])
+from _common import cpu_name as _cpu_name, print_table, single_core  # noqa: E402  (benchmarks/ is sys.path[0])
 
 PINNED = single_core()
 
@@ -129,12 +129,7 @@ def main() -> int:
         ("coupled RK4, 1 s motion @ 1e-4 s, simulate (recorded 1 kHz)",
          f"{rtf_rec:8.1f} x RT", ">= 20x", rtf_rec >= 20),
     ]
-    w = max(len(r[0]) for r in rows)
-    print(f"  {'figure':<{w}}  {'measured':>12}  {'target':<16} result")
-    print(f"  {'-' * w}  {'-' * 12}  {'-' * 16} ------")
-    for name, val, target, ok in rows:
-        word = "" if ok is None else ("PASS" if ok else "FAIL")
-        print(f"  {name:<{w}}  {val:>12}  {target:<16} {word}")
+    print_table(rows, target_width=16)
     if args.accuracy:
         accuracy(arm, start, goal, x0)
     return 0

@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import os
 
-from _common import cpu_name as _cpu_name, single_core  # noqa: E402  (benchmarks/ is sys.path[0])
+from _common import cpu_name as _cpu_name, print_table, single_core  # noqa: E402  (benchmarks/ is sys.path[0])
 
 PINNED = single_core()
 
@@ -110,12 +110,7 @@ def main() -> int:
     print(f"  CPU: {_cpu_name()}; pinned: {PINNED}; NUMBA_NUM_THREADS="
           f"{os.environ['NUMBA_NUM_THREADS']}; python {sys.version.split()[0]}")
     print()
-    w = max(len(r[0]) for r in rows)
-    print(f"  {'figure':<{w}}  {'measured':>12}  {'target':<22} result")
-    print(f"  {'-' * w}  {'-' * 12}  {'-' * 22} ------")
-    for name, val, target, ok in rows:
-        word = "" if ok is None else ("PASS" if ok else "FAIL")
-        print(f"  {name:<{w}}  {val:>12}  {target:<22} {word}")
+    print_table(rows)
     return 0
 
 

@@ -62,7 +62,7 @@ from flexarm_planner.physics.limits import shortest_feasible_duration
 from flexarm_planner.physics.trajectory import Trajectory
 from flexarm_planner.physics.vibration import paper_response
 from flexarm_planner.planning.planner import PlanResult, Planner
-from flexarm_planner.planning.request import MAX_DURATION, MIN_DURATION, validate_request
+from flexarm_planner.planning.request import MAX_DURATION, MIN_DURATION
 
 __all__ = ["RESIDUAL_MODELS", "CalmSettings", "CalmStatus", "CalmResult", "residual_amplitude",
            "predicted_residual", "validate_tolerance", "calm_requested", "fastest_calm_move", "DEFAULT_RESIDUAL_TOLERANCE"]
@@ -231,17 +231,23 @@ def predicted_residual(paper: float, coupled: float) -> float:
     return paper if math.isnan(coupled) else max(paper, coupled)
 
 
-def validate_tolerance(tolerance) -> float:
-    """The residual tolerance as a float, m.  Raises PlanningRequestError unless it is a
-    positive, finite number (a bool is not a number here)."""
+def _tolerance_number(tolerance) -> float:
+    """``tolerance`` as a float (m); PlanningRequestError unless it is a number (a bool is
+    not a number here)."""
     if isinstance(tolerance, bool):
         raise PlanningRequestError(f"residual_tolerance: expected a number of metres, got "
                                    f"{tolerance!r}")
     try:
-        tol = float(tolerance)
+        return float(tolerance)
     except (TypeError, ValueError):
         raise PlanningRequestError(f"residual_tolerance: expected a number of metres, got "
                                    f"{tolerance!r}") from None
+
+
+def validate_tolerance(tolerance) -> float:
+    """The residual tolerance as a float, m.  Raises PlanningRequestError unless it is a
+    positive, finite number (a bool is not a number here)."""
+    tol = _tolerance_number(tolerance)
     if not math.isfinite(tol):
         raise PlanningRequestError(f"residual_tolerance must be a finite number of metres, got "
                                    f"{tolerance!r}")
@@ -256,14 +262,7 @@ def calm_requested(duration, residual_tolerance) -> bool:
     :func:`validate_tolerance`; with any other duration it must be 0.  Raises
     PlanningRequestError for a tolerance that is not a number, negative or non-finite, or
     given with a duration (the duration itself is checked by ``validate_request``)."""
-    if isinstance(residual_tolerance, bool):
-        raise PlanningRequestError(f"residual_tolerance: expected a number of metres, got "
-                                   f"{residual_tolerance!r}")
-    try:
-        tol = float(residual_tolerance)
-    except (TypeError, ValueError):
-        raise PlanningRequestError(f"residual_tolerance: expected a number of metres, got "
-                                   f"{residual_tolerance!r}") from None
+    tol = _tolerance_number(residual_tolerance)
     try:
         calm = float(duration) == 0.0
     except (TypeError, ValueError):
