@@ -44,8 +44,9 @@ import torch
 
 from flexarm_planner.physics import differentiable as dm
 from flexarm_planner.physics.arm import ArmParameters
-from flexarm_planner.planning.bpnn import FORMAT_VERSION, BpnnModel, MinMax
-from flexarm_planner.planning.qc import modal_phase as qc_modal_phase
+from flexarm_planner.physics.trajectory import rest_state
+from flexarm_planner.planning.bpnn import FORMAT_VERSION, BpnnModel, MinMax, general_input
+from flexarm_planner.planning.qc import motion_scale, request_features, x0_via_points
 from flexarm_planner.provenance import file_sha256
 from flexarm_planner.serialization import jsonable
 
@@ -455,19 +456,14 @@ def _export(arm: ArmParameters, settings: AmortizedSettings, norm: MinMax,
         start, goal = np.asarray(exemplars["start"], float), np.asarray(exemplars["goal"], float)
         dur = np.asarray(exemplars["duration"], float)
         via = np.asarray(exemplars["via_points"], float).reshape(len(dur), N, n, 3)
-        s, sd, sdd = _s_curve(N)
-        delta = goal - start
-        x0 = np.stack([start[:, None] + delta[:, None] * s[None, :, None],
-                       delta[:, None] * sd[None, :, None] / dur[:, None, None],
-                       delta[:, None] * sdd[None, :, None] / dur[:, None, None] ** 2], axis=-1)
-        scale = np.maximum(np.abs(delta).max(axis=1), 0.1)
-        unit = np.stack([np.ones_like(dur), 1 / dur, 1 / dur**2], axis=-1)
-        outs = ((via - x0) / (scale[:, None] * unit)[:, None, None, :]).reshape(len(dur), O)
-        raw = [start[:, 1:], delta, dur[:, None]]
-        if settings.phase_features:
-            phi = qc_modal_phase(arm, start, goal, dur)
-            raw += [np.sin(phi), np.cos(phi)]
-        keys = norm.forward(np.concatenate(raw, axis=1))
+        # the planner's own X0, motion scale and inputs (planning.qc, planning.bpnn)
+        rests = [(rest_state(a), rest_state(b), float(T)) for a, b, T in zip(start, goal, dur)]
+        x0 = np.stack([x0_via_points(a, b, T, N) for a, b, T in rests])
+        scale = np.stack([motion_scale(a, b, T, N) for a, b, T in rests])
+        outs = ((via - x0) / scale).reshape(len(dur), O)
+        keys = norm.forward(np.stack([
+            general_input(request_features(a, b, T), arm if settings.phase_features else None)
+            for a, b, T in rests]))
         size = len(dur)
     training = {"kind": "amortized", "objective": "mean J/J_qc (paper model) + limit penalties",
                 "settings": dataclasses.asdict(settings),
