@@ -46,6 +46,7 @@ import numpy as np  # noqa: E402
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
+from flexarm_planner.errors import PlanningRequestError  # noqa: E402
 from flexarm_planner.evaluation.protocol import evaluation_goals  # noqa: E402
 from flexarm_planner.physics.arm import default_arm  # noqa: E402
 from flexarm_planner.physics.trajectory import rest_state  # noqa: E402
@@ -89,13 +90,19 @@ def overrun_in_process(planner: Planner, goals: np.ndarray, durations, allowance
           "minus the allowance)")
     rows = {}
     for method in ("qc", "pso", "bpnn"):
-        over, cut, negligible, worst, late = [], 0, 0, None, []
+        over, cut, negligible, worst, late, refused = [], 0, 0, None, [], 0
         for T in durations:
             for allowed in (allowances if method != "qc" else allowances[:1]):
                 for i, g in enumerate(goals):
                     t, c = time.perf_counter(), time.thread_time()
-                    r = planner.plan(np.zeros(3), g, T, method, seed=i,
-                                     allowed_planning_time=allowed)
+                    try:
+                        r = planner.plan(np.zeros(3), g, T, method, seed=i,
+                                         allowed_planning_time=allowed)
+                    except PlanningRequestError:
+                        # refused (e.g. the quintic breaks the motor limits): answered at
+                        # once, not a plan; counted apart
+                        refused += 1
+                        continue
                     wall, cpu = time.perf_counter() - t, time.thread_time() - c
                     o = 1e3 * (wall - allowed)
                     over.append(o)
@@ -107,7 +114,7 @@ def overrun_in_process(planner: Planner, goals: np.ndarray, durations, allowance
                     if worst is None or o > worst[0]:
                         worst = (o, T, allowed, r.planning_time)
         rows[method] = over
-        print(f"  {method:4s}: {len(over):3d} requests, {cut:3d} cut by the deadline, "
+        print(f"  {method:4s}: {len(over):3d} planned ({refused} refused), {cut:3d} cut by the deadline, "
               f"{negligible:3d} negligible (QC at once); overrun {_dist(over)}; worst at "
               f"T = {worst[1]:g} s, allowance {worst[2]:g} s")
         for line in late:
@@ -253,15 +260,20 @@ def negligible_share(arm, count: int) -> None:
     planner = Planner(arm)
     goals = np.random.default_rng(DEV_SEED).uniform(arm.lower, arm.upper, size=(count, arm.n))
     for T in (0.5, 1.0, 2.0, 5.0, 10.0, 20.0, 60.0):
-        ratios = []
+        ratios, refused = [], 0
         for g in goals:
-            r = planner.plan(np.zeros(arm.n), g, T, "qc")
+            try:
+                r = planner.plan(np.zeros(arm.n), g, T, "qc")
+            except PlanningRequestError:  # the quintic breaks the motor limits
+                refused += 1
+                continue
             s, e = rest_state(np.zeros(arm.n)), rest_state(g)
             ratios.append(relative_vibration(
                 r.objective_qc, motion_energy(arm.stiffness, s, e, x0_via_points(s, e, T))))
         ratios = np.asarray(ratios)
         print(f"  T = {T:4g} s: min {ratios.min():.1e}  median {np.median(ratios):.1e}  max "
-              f"{ratios.max():.1e}; negligible {np.mean(ratios <= NEGLIGIBLE_VIBRATION):6.1%}")
+              f"{ratios.max():.1e}; negligible {np.mean(ratios <= NEGLIGIBLE_VIBRATION):6.1%} "
+              f"({len(ratios)} goals; {refused} refused by the motor limits)")
 
 
 def main() -> int:
