@@ -207,9 +207,9 @@ def test_bad_trajectories_rejected_motion_rate_and_reset_unaffected(sim_system):
 
 
 def test_200000_points_rejected_before_deserializing(sim_system):
-    """Refused from the serialized header in O(1).  While Fast DDS transfers the 12.8 MB
-    message the node's rate dips on this loaded 2-core machine (the transport's cost, not the
-    node's: docs/robustness.md); once it is refused the rate is nominal again at once."""
+    """Refused from the serialized header in O(1), and joint_states within 5 % of the
+    undisturbed rate in every window from the publish on: while Fast DDS transfers the
+    12.8 MB message (about 0.1 s on a quiet machine) and after it is refused."""
     sim, client = sim_system
     pub = _publisher(client)
     huge = _huge(200_000)
@@ -218,14 +218,14 @@ def test_200000_points_rejected_before_deserializing(sim_system):
         time.sleep(0.5)
         baseline = _baseline(client)
         before = _count(sim, "ignored trajectory")
+        t0 = time.monotonic()
         pub.publish(huge)
         _wait_count(sim, "ignored trajectory", before + 1, timeout=120)
-        t0 = time.monotonic()
         assert "200000 points, more than max_trajectory_points (1000)" in _last_rejection(sim)
         assert client.reset(timeout=5.0).success
         time.sleep(2 * WINDOW + 0.5)
         assert _count(sim, "ignored trajectory") == before + 1
-        _check_windows(client, t0, time.monotonic(), "after the 200,000-point trajectory",
+        _check_windows(client, t0, time.monotonic(), "from the 200,000-point trajectory on",
                        baseline)
     finally:
         client.node.destroy_publisher(pub)
