@@ -29,6 +29,7 @@ from flexarm_planner.planning.pso import PsoSettings
 from flexarm_planner.planning.request import METHODS
 from flexarm_planner.resources import default_arm_file
 from flexarm_planner.ros.qos import SERVICE_DEPTH
+from flexarm_planner.ros.request_log import REQUEST_LOG_MODES
 
 __all__ = ["PLANNER", "SIM", "ACTION_PREFIX", "ParameterKind", "ParameterSpec", "PARAMETERS",
            "DEFAULT_ALLOWED_PLANNING_TIME", "parameters_of", "descriptor", "declare_parameters",
@@ -188,6 +189,13 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
                   (1, 100000)),
     ParameterSpec("executor_threads", PLANNER, ParameterKind.INTEGER, 6,
                   "threads of the MultiThreadedExecutor (used by main())", (2, 64)),
+    ParameterSpec("request_log", PLANNER, ParameterKind.STRING, REQUEST_LOG_MODES[0],
+                  "notable: routine qc/bpnn answers at DEBUG, the rest (pso, fallbacks, warnings, "
+                  "deadline cuts, executed plans) at INFO; all: every answer at INFO (an rclpy "
+                  "log line costs ~0.17 ms of the node's CPU)", choices=REQUEST_LOG_MODES),
+    ParameterSpec("log_summary_period", PLANNER, ParameterKind.DOUBLE, 10.0,
+                  "every this many seconds one INFO line sums up the answers since the last one "
+                  "(none when there were none) [s]; 0 = no summary", (0.0, 3600.0)),
     # ---------------------------------------------------------------- simulator node
     ParameterSpec("arm_file", SIM, ParameterKind.STRING, default_arm_file,
                   "arm parameters YAML of the simulated arm; empty = built-in paper arm",

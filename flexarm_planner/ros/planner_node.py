@@ -67,6 +67,7 @@ from flexarm_planner.ros.conversions import (calm_result_to_response, error_to_r
                                              result_to_response, trajectory_to_msg)
 from flexarm_planner.ros.params import PLANNER, declare_parameters, load_arm_parameter, parameters_of
 from flexarm_planner.ros.qos import service_qos
+from flexarm_planner.ros.request_log import FAILED, REFUSED, RequestLog, is_notable
 
 __all__ = ["PlannerNode", "PlannerStartError", "main"]
 
@@ -139,6 +140,8 @@ class PlannerNode(Node):
             raise PlannerStartError(f"bad calm.* parameter: {exc}") from None
         self._pso_running = 0
         self._lock = threading.Lock()
+        self.request_log = p("request_log").value
+        self.requests = RequestLog()
         self._warm_up()
 
         self._group = ReentrantCallbackGroup()
@@ -162,6 +165,22 @@ class PlannerNode(Node):
             f"residual tolerance {self.default_residual_tolerance:g} m "
             f"({self.calm.model} model{'s' if self.calm.model == 'both' else ''}), "
             f"service history depth {self.service_depth}")
+        period = float(p("log_summary_period").value)
+        if period > 0:
+            self.create_timer(period, lambda: self._log_summary(period))
+
+    def _log_summary(self, period: float) -> None:
+        line = self.requests.summary(period)
+        if line is not None:
+            self.get_logger().info(line)
+
+    def _log_answer(self, response, notable: bool) -> None:
+        """A successful answer's line: INFO if notable or request_log is 'all', else DEBUG
+        (docs/robustness.md: an rclpy log line costs about 0.17 ms)."""
+        if notable or self.request_log == "all":
+            self.get_logger().info(response.message)
+        else:
+            self.get_logger().debug(response.message)
 
     # ------------------------------------------------------------------ parameters
     def _declare_parameters(self) -> None:
@@ -193,8 +212,10 @@ class PlannerNode(Node):
         try:
             return self._plan(request, response)
         except FlexarmError as exc:
+            self.requests.add(REFUSED)
             return self._refuse(response, exc)
         except Exception as exc:  # noqa: BLE001 - the node keeps serving
+            self.requests.add(FAILED)
             error_to_response(ErrorCode.INTERNAL_ERROR,
                               f"internal planner error: {type(exc).__name__}: {exc}", response)
             self.get_logger().error(response.message)
@@ -241,7 +262,9 @@ class PlannerNode(Node):
         result_to_response(result, response, msg)
         if request.execute:
             response.message += "; " + self._execute(result.trajectory, response.message)
-        self.get_logger().info(response.message)
+        self.requests.add(req.method, result.planning_time)
+        self._log_answer(response, is_notable(req.method, result.fallback, result.warnings,
+                                              result.deadline_reached, request.execute))
         return response
 
     def _plan_calm(self, request, response):
@@ -264,7 +287,8 @@ class PlannerNode(Node):
         calm_result_to_response(result, response, msg)
         if request.execute:
             response.message += "; " + self._execute(plan.trajectory, response.message)
-        self.get_logger().info(response.message)
+        self.requests.add("calm " + args["method"], result.planning_time)
+        self._log_answer(response, notable=True)  # a search over durations: rare and slow
         return response
 
     def _execute(self, trajectory, planned: str) -> str:

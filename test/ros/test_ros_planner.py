@@ -3,7 +3,9 @@
 The node runs in its own process (``flexarm planner``); the client is in the pytest process.
 """
 import math
+import re
 import threading
+import time
 
 import numpy as np
 import pytest
@@ -380,3 +382,30 @@ def test_the_shipped_config_declares_the_calm_parameters_at_the_core_defaults():
                               "residual_model": core.model, "window": core.window,
                               "growth": core.growth, "resolution": core.resolution,
                               "max_duration": core.max_duration}
+
+
+def test_routine_answers_are_summed_up_and_notable_ones_logged_each():
+    """request_log notable (default): qc answers leave no INFO line of their own, a refusal
+    its WARNING, and the summary every log_summary_period s counts them; request_log all logs
+    each answer at INFO."""
+    with _planner_in("/flexarm_log", "--model", "none", "--ros-args", "-p",
+                     "log_summary_period:=0.5") as (node, client):
+        for _ in range(3):
+            assert client.plan(_req(method="qc")).success
+        assert not client.plan(_req(method="qc", duration=-1.0)).success
+        # the four may fall into two periods: add up the summaries' counts
+        counts = {"qc": 0, "refused": 0}
+        deadline = time.monotonic() + 10
+        while sum(counts.values()) < 4:
+            assert time.monotonic() < deadline, node.output
+            time.sleep(0.1)
+            counts = {k: sum(int(m) for m in re.findall(rf"\b{k} (\d+)\b", "\n".join(
+                ln for ln in node.lines if "in the last 0.5 s (" in ln))) for k in counts}
+        assert counts == {"qc": 3, "refused": 1}
+        assert "planning time p50" in node.output
+        assert "planned with qc" not in node.output
+        assert "refused request: " in node.output
+    with _planner_in("/flexarm_logall", "--model", "none", "--ros-args", "-p",
+                     "request_log:=all", "-p", "log_summary_period:=0.0") as (node, client):
+        assert client.plan(_req(method="qc")).success
+        node.wait_for_line("planned with qc", timeout=10)
