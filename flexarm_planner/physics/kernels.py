@@ -554,9 +554,10 @@ def score_kernel(start, goal, x0, via_sets, times, h, steps, tau, arm, J, excurs
                  coeffs):
     """The online planner's scoring in one call: J (C+1,) (eq. 53, paper's model, ``steps``
     steps of h) of X0 (entry 0) and of the C via-point sets via_sets (C, N, n, 3) between start
-    and goal (n, 3); the joint-limit excursion (C,) of each set at the local times tau; and
+    and goal (n, 3); the joint-limit excursion (C+1,) of each at the local times tau; and
     their knots (C+1, N+2, n, 3) and quintic coefficients (C+1, N+1, n, 6; eq. 49-50) over
-    the knot times ``times`` (N+2,)."""
+    the knot times ``times`` (N+2,).  (Any via-point set can stand in entry 0's place: the
+    refinement scores its C+1 steps without QC.)"""
     C, N = via_sets.shape[0], x0.shape[0]
     for b in range(C + 1):
         knots[b, 0] = start
@@ -568,8 +569,7 @@ def score_kernel(start, goal, x0, via_sets, times, h, steps, tau, arm, J, excurs
         seg[s] = times[s + 1] - times[s]  # np.diff(times), as Trajectory computes it
     quintic_kernel(seg, knots, coeffs)
     paper_objective_kernel(times, coeffs, times[0], h, steps, arm, J)
-    if C > 0:
-        excursion_kernel(coeffs[1:], tau, arm, excursion)
+    excursion_kernel(coeffs, tau, arm, excursion)
 
 
 # ---------------------------------------------------------------------------- motor limits

@@ -260,7 +260,12 @@ class BpnnModel:
         """The normalised exemplar coordinates (K,) of a request's Q (n, 8)."""
         q = (general_input(features, self.phase_arm) if self.inputs == "general"
              else features.ravel())
-        return self.input_norm.forward_subset(q[self._key_index], self._key_index)
+        return self._query_of(q)
+
+    def _query_of(self, raw: np.ndarray) -> np.ndarray:
+        """The exemplar coordinates (K,) from the raw network input (or, for a ``paper``
+        model, its first part Q: the key features index into it)."""
+        return self.input_norm.forward_subset(raw[self._key_index], self._key_index)
 
     def via_points(self, start: np.ndarray, goal: np.ndarray, duration: float) -> np.ndarray:
         """OU (N, n, 3) for the (n, 3) states ``start``, ``goal`` and ``duration`` s
@@ -281,8 +286,21 @@ class BpnnModel:
         planner scores it like the network's and keeps the better."""
         if self.exemplar_keys is None or k <= 0:
             return np.empty((0,) + x0.shape)
+        return self._nearest_to(self._exemplar_query(features), x0, scale, k, radius)
+
+    def proposals(self, features: np.ndarray, x0: np.ndarray, scale: np.ndarray, k: int,
+                  radius: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`predict_via_points` and :meth:`nearest_via_points` of one request, the
+        network input computed once (the planner's online path): (N, n, 3), (k', N, n, 3)."""
+        raw = self.network_input(features, x0)
+        via = x0 + self.predict_adjustment(raw).reshape(x0.shape) * scale
+        if self.exemplar_keys is None or k <= 0:
+            return via, np.empty((0,) + x0.shape)
+        return via, self._nearest_to(self._query_of(raw), x0, scale, k, radius)
+
+    def _nearest_to(self, query: np.ndarray, x0: np.ndarray, scale: np.ndarray, k: int,
+                    radius: float | None) -> np.ndarray:
         near = np.empty(min(int(k), self.n_exemplars), dtype=np.int64)
-        query = self._exemplar_query(features)
         _nearest(self.exemplar_keys, query, near)
         if radius is not None:
             dist = np.sqrt(np.sum((self.exemplar_keys[near] - query) ** 2, axis=1))

@@ -323,24 +323,38 @@ class Planner:
                                                         polish_iterations=20)
         self.dt = dt
 
-    def _score(self, req: PlanRequest, via_sets: np.ndarray
+    def _score(self, req: PlanRequest, via_sets: np.ndarray, with_qc: bool = True
                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """J (paper model) of QC (entry 0, via X0) and of each via-point set (C, N, n, 3);
         whether each set stays inside the joint limits, (C,); and the knots (C+1, N+2, n, 3)
-        and quintic coefficients (C+1, N+1, n, 6) of the C+1 trajectories.
+        and quintic coefficients (C+1, N+1, n, 6) of the C+1 trajectories.  ``with_qc=False``:
+        the sets alone (C >= 1), every array with C entries (the refinement knows QC's J).
 
         One compiled call (:func:`~flexarm_planner.physics.kernels.score_kernel`) doing what ``via_point_coefficients``,
         ``objective_batch`` and ``limit_violation`` do, bit for bit: an online plan is a
         handful of such small steps, and right after other work (a simulation) every
         separate numpy call costs several times its warm time."""
-        x0 = req.x0
+        sets = np.ascontiguousarray(via_sets, dtype=float)
+        x0, sets = (req.x0, sets) if with_qc else (np.ascontiguousarray(sets[0]), sets[1:])
         times, h, steps, tau = _duration_constants(req.duration, x0.shape[0], self._dt(req))
-        C, (N, n) = len(via_sets), x0.shape[:2]
-        J, excursion = np.empty(C + 1), np.empty(C)
+        C, (N, n) = len(sets), x0.shape[:2]
+        J, excursion = np.empty(C + 1), np.empty(C + 1)
         knots, coeffs = np.empty((C + 1, N + 2, n, 3)), np.empty((C + 1, N + 1, n, 6))
-        score_kernel(req.start, req.goal, x0, np.ascontiguousarray(via_sets, dtype=float), times,
-                     h, steps, tau, self.arm.arrays(), J, excursion, knots, coeffs)
-        return J, excursion == 0.0, knots, coeffs
+        score_kernel(req.start, req.goal, x0, sets, times, h, steps, tau, self.arm.arrays(), J,
+                     excursion, knots, coeffs)
+        inside = excursion == 0.0
+        return J, inside[1:] if with_qc else inside, knots, coeffs
+
+    def _first_within_limits(self, order: np.ndarray, times: np.ndarray,
+                             coeffs: np.ndarray) -> int | None:
+        """The first index of ``order`` whose trajectory (coeffs[i]) keeps the motor limits
+        (:func:`~flexarm_planner.physics.limits.limit_ratio` <= 1), checked one by one in that
+        order (the dense check costs about as much as scoring: only the best candidates
+        that keep the joint limits are checked); None if none does."""
+        for i in order:
+            if limit_ratio(self.arm, times, coeffs[i:i + 1])[0] <= 1.0:
+                return int(i)
+        return None
 
     def warm_up(self, methods: Sequence[str] = ("qc", "pso", "bpnn")) -> None:
         """Load (or compile) the kernels that plans of ``methods`` use, so that the first real
@@ -461,8 +475,8 @@ class Planner:
                          deadline: float | None) -> Proposal:
         """The network's proposal; outside the model's domain (``reasons``, from
         ``domain_violations``) the seeded short PSO's."""
-        via = self.model.predict_via_points(req.features, req.x0, req.scale)
         if reasons:
+            via = self.model.predict_via_points(req.features, req.x0, req.scale)
             res = pso_search(self.arm, req.start, req.goal, req.duration, self.fallback_pso,
                              seed=req.seed, initial=via, deadline=deadline)
             warnings = ("request outside the model's training domain (" + "; ".join(reasons)
@@ -475,8 +489,8 @@ class Planner:
                             warnings, "bpnn (PSO fallback)", res.deadline_reached)
         # a general model's exemplars (the paper's slice) only where they are near the request
         radius = EXEMPLAR_RADIUS if self.model.inputs == "general" else None
-        exemplars = self.model.nearest_via_points(req.features, req.x0, req.scale, self.exemplars,
-                                                  radius)
+        via, exemplars = self.model.proposals(req.features, req.x0, req.scale, self.exemplars,
+                                              radius)
         return Proposal(via, CandidateSource.NETWORK, exemplars, False, (), "bpnn")
 
     # ------------------------------------------------------------------ refinement
@@ -500,14 +514,14 @@ class Planner:
             if not np.all(np.isfinite(step)):
                 break
             cands = np.stack([via + f * step for f in REFINE_FACTORS])
-            Js, feasible, knots, coeffs = self._score(req, cands)
-            feasible = feasible & (limit_ratio(self.arm, times, coeffs[1:]) <= 1.0)
-            ok = feasible & (Js[1:] < J_best)
-            if not ok.any():
+            Js, inside, knots, coeffs = self._score(req, cands, with_qc=False)
+            ok = inside & (Js < J_best)
+            i = self._first_within_limits(np.flatnonzero(ok)[np.argsort(Js[ok], kind="stable")],
+                                          times, coeffs)
+            if i is None:
                 break
-            i = int(np.argmin(np.where(ok, Js[1:], np.inf)))
             via = cands[i]
-            J_best, knots_b, coeffs_b = float(Js[1 + i]), knots[1 + i], coeffs[1 + i]
+            J_best, knots_b, coeffs_b = float(Js[i]), knots[i], coeffs[i]
             label = dataclasses.replace(label, refined=k + 1)
         return J_best, label, knots_b, coeffs_b, via
 
@@ -535,11 +549,11 @@ class Planner:
             if (r == 0 and proposal.source is CandidateSource.NETWORK
                     and self._is_negligible(req, J_qc)):  # (a search checked before it began)
                 return self._negligible_result(req, J_qc, t0)
-            feasible = feasible & (limit_ratio(self.arm, times, coeffs[1:]) <= 1.0)
             ok = feasible & (Js[1:] <= J_qc)
+            i = self._first_within_limits(
+                np.flatnonzero(ok)[np.argsort(Js[1:][ok], kind="stable")], times, coeffs[1:])
             refine = r == 0 and proposal.source is CandidateSource.NETWORK and self.refine
-            if ok.any():
-                i = int(np.argmin(np.where(ok, Js[1:], np.inf)))
+            if i is not None:
                 if r > 0:
                     warnings.append(f"{proposal.label} plan was worse than the quintic or left "
                                     f"the joint or motor limits: its via-point correction was "
@@ -552,7 +566,7 @@ class Planner:
             if refine:
                 best = self._refine(req, best, t0)
             J_best, label, knots_b, coeffs_b, _ = best
-            if not ok.any() and not label.refined:  # the refinement did not beat QC either
+            if i is None and not label.refined:  # the refinement did not beat QC either
                 continue
             # the scored trajectory itself (what via_point_trajectory would build, tested)
             traj = Trajectory.from_coefficients(times, knots_b, coeffs_b, req.joint_names)

@@ -68,3 +68,25 @@ def test_requests_outside_the_domain_fall_back_with_a_warning(planner, case):
     res = planner.plan(start, [0.8, -0.2, 0.5], duration, "bpnn")
     assert res.fallback
     assert any("outside the model's training domain" in w for w in res.warnings)
+
+
+@pytest.mark.parametrize("start, goal, duration", [
+    ([0.0, 0.0, 0.0], [1.0, -0.5, 0.8], 1.0),    # the paper's slice: exemplars within reach
+    ([0.4, -1.0, 0.7], [-1.2, 0.3, 1.5], 1.8),   # elsewhere: none within EXEMPLAR_RADIUS
+])
+def test_the_planners_proposals_are_the_network_and_exemplar_calls_of_one_input(start, goal,
+                                                                               duration):
+    """BpnnModel.proposals (the network input computed once) answers exactly what
+    predict_via_points and nearest_via_points answer on their own."""
+    from flexarm_planner.planning.bpnn import BpnnModel
+    from flexarm_planner.planning.planner import EXEMPLAR_RADIUS
+    from flexarm_planner.resources import default_model_path
+
+    model = BpnnModel.load(default_model_path(), ARM)
+    req = Planner(ARM, model=model).request(start, goal, duration, "bpnn")
+    via, ex = model.proposals(req.features, req.x0, req.scale, 2, EXEMPLAR_RADIUS)
+    np.testing.assert_array_equal(via, model.predict_via_points(req.features, req.x0, req.scale))
+    np.testing.assert_array_equal(ex, model.nearest_via_points(req.features, req.x0, req.scale, 2,
+                                                               EXEMPLAR_RADIUS))
+    assert via.shape == req.x0.shape and ex.shape[1:] == req.x0.shape
+    assert (len(ex) > 0) == (start == [0.0, 0.0, 0.0])  # the exemplars are the paper's slice

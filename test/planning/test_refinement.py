@@ -106,3 +106,23 @@ def test_bad_refinement_counts_are_refused(text):
 def test_bad_refine_setting_is_refused():
     with pytest.raises(ValueError, match="refine must be >= 0"):
         Planner(ARM, refine=-1)
+
+
+def test_scoring_the_refinement_steps_without_qc_is_the_same_scoring():
+    """The refinement scores its steps without QC again (``_score(with_qc=False)``): J, the
+    joint-limit flags, knots and coefficients of each set equal those of the scoring with QC;
+    a set beyond the joint limits is flagged in either."""
+    planner = Planner(ARM)
+    req = planner.request([0.2, 0.5, -0.3], [1.0, -0.4, 0.9], 1.3, "pso")
+    rng = np.random.default_rng(3)
+    sets = req.x0 + 0.05 * rng.standard_normal((3,) + req.x0.shape)
+    sets[2, 1, 0, 0] = ARM.upper[0] + 0.2  # a via-point beyond joint 1's upper limit
+    J, inside, knots, coeffs = planner._score(req, sets)
+    J2, inside2, knots2, coeffs2 = planner._score(req, sets, with_qc=False)
+    assert J2.shape == (3,) and inside2.shape == (3,)
+    np.testing.assert_array_equal(J2, J[1:])
+    np.testing.assert_array_equal(inside2, inside)
+    np.testing.assert_array_equal(knots2, knots[1:])
+    np.testing.assert_array_equal(coeffs2, coeffs[1:])
+    assert inside.tolist() == [True, True, False]
+    np.testing.assert_allclose(J2, _J(req.start, req.goal, sets, 1.3), rtol=2e-3)
