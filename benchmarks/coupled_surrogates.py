@@ -5,6 +5,16 @@ against the coupled model's (RK4 at 0.2 ms), the mean suppression each model pre
 how well its per-request suppression correlates with the coupled model's.
 
     PYTHONPATH=. .venv/bin/python benchmarks/coupled_surrogates.py [--requests 12] [--seed 2020]
+        [--selection 40]
+
+With ``--selection N`` also part 2, an experiment on N requests: the refinement's iterates
+(the planner with 0, 1, 2 Gauss-Newton steps) and QC, one chosen per request by each policy:
+``gn2`` / ``gn3`` (today's answer: the last step), ``oracle`` (least blended cost 0.6 J/J_qc
+paper + 0.4 J/J_qc coupled among the iterates no worse than QC under both; the coupled J at
+0.2 ms, an upper bound of any selection), ``linear`` (the same with the full linearisation at
+1 ms for the coupled J), ``linear guard`` (the last iterate no worse than QC under the full
+linearisation); mean suppression under the paper model (1 ms) and the coupled one (0.2 ms), and
+how many answers are worse than QC on the coupled model.
 
 Models: ``paper`` (the planner's: the fast stepper at 1 ms), ``rk4@4ms`` (the coupled model at
 the PSO polish's 4 ms step), and the linearisations of physics/linearized.py (``mass``: full
@@ -49,6 +59,8 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--requests", type=int, default=12)
     ap.add_argument("--seed", type=int, default=2020)
+    ap.add_argument("--selection", type=int, default=0, metavar="N",
+                    help="also part 2 on N requests (0: skip)")
     args = ap.parse_args()
     check_seed(args.seed, "development")
     arm = default_arm()
@@ -76,7 +88,42 @@ def main() -> int:
         print(f"{name:>8} {np.median(err):19.3f} {np.percentile(err, 90):7.3f} {err.max():7.3f} "
               f"{100 * supp[:, m].mean():16.1f}% {corr:18.3f}")
     print(f"({time.perf_counter() - t0:.0f} s)")
+    if args.selection:
+        selection(arm, args.selection, args.seed)
     return 0
+
+
+def selection(arm, count: int, seed: int, paper_weight: float = 0.6) -> None:
+    """Part 2 (module docstring): choosing among the refinement's iterates."""
+    starts, goals, durations = general_requests(arm, count, seed)
+    planners = [Planner(arm, model=default_model_path(), refine=k) for k in (0, 1, 2, 3)]
+    picked = {k: [] for k in ("gn2", "gn3", "oracle", "linear", "linear guard")}
+    for s, g, d in zip(starts, goals, durations):
+        trs = [qc_trajectory(rest_state(s), rest_state(g), d)]
+        trs += [p.plan(s, g, d, "bpnn").trajectory for p in planners]  # QC, gn0..gn3
+        P = np.array([objective_batch(arm, t.knot_times, t.coefficients[None], 1e-3)[0]
+                      for t in trs])
+        C = np.array([coupled_objective_batch(arm, t.knot_times, t.coefficients[None], 2e-4)[0]
+                      for t in trs])
+        L = np.array([linearized_objective(arm, t, "full", 1e-3) for t in trs])
+
+        def blend(Jc):
+            ok = [i for i in (1, 2, 3) if Jc[i] <= Jc[0] and P[i] <= P[0]]
+            if not ok:
+                return 0
+            return ok[int(np.argmin([paper_weight * P[i] / P[0]
+                                     + (1 - paper_weight) * Jc[i] / Jc[0] for i in ok]))]
+
+        guard = next((i for i in (3, 2, 1) if L[i] <= L[0]), 0)
+        for name, i in (("gn2", 3), ("gn3", 4), ("oracle", blend(C)), ("linear", blend(L)),
+                        ("linear guard", guard)):
+            picked[name].append((1 - P[i] / P[0], 1 - C[i] / C[0]))
+    print(f"\n2. choosing among the refinement's iterates, {count} requests (seed {seed} stream 2)")
+    print(f"{'policy':>13} {'paper':>7} {'coupled':>8} {'worse than QC (coupled)':>24}")
+    for name, v in picked.items():
+        v = np.array(v)
+        print(f"{name:>13} {100 * v[:, 0].mean():6.1f}% {100 * v[:, 1].mean():7.1f}% "
+              f"{int(np.sum(v[:, 1] < 0)):24d}")
 
 
 if __name__ == "__main__":
