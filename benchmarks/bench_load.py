@@ -315,6 +315,10 @@ def main(argv=None) -> int:
                 planner.wait(10)
             except subprocess.TimeoutExpired:
                 planner.kill()
+        if planner is not None:  # the node's own view: its periodic summaries (request_log)
+            summaries = [ln.strip() for ln in (tmp / "planner.log").read_text().splitlines()
+                         if "requests in the last" in ln]
+            print("planner's summaries:" + "".join(f"\n  {ln}" for ln in summaries), flush=True)
         shutil.rmtree(tmp, ignore_errors=True)
     if not records:
         print("bench_load: no records (the client processes failed)", flush=True)
