@@ -192,7 +192,7 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec("request_log", PLANNER, ParameterKind.STRING, REQUEST_LOG_MODES[0],
                   "notable: routine qc/bpnn answers at DEBUG, the rest (pso, fallbacks, warnings, "
                   "deadline cuts, executed plans) at INFO; all: every answer at INFO (an rclpy "
-                  "log line costs ~0.17 ms of the node's CPU)", choices=REQUEST_LOG_MODES),
+                  "log line costs ~0.2 ms of the node's CPU)", choices=REQUEST_LOG_MODES),
     ParameterSpec("log_summary_period", PLANNER, ParameterKind.DOUBLE, 10.0,
                   "every this many seconds one INFO line sums up the answers since the last one "
                   "(none when there were none) [s]; 0 = no summary", (0.0, 3600.0)),
