@@ -16,6 +16,14 @@ paper + 0.4 J/J_qc coupled among the iterates no worse than QC under both; the c
 linearisation); mean suppression under the paper model (1 ms) and the coupled one (0.2 ms), and
 how many answers are worse than QC on the coupled model.
 
+With ``--optimise N`` also part 3, an experiment on N requests: from the shipped planner's bpnn
+plan, L-BFGS-B (forward-difference gradients, ``--iterations`` iterations; variables the
+correction divided by the motion scale; joint limits as a penalty 1e4 x excursion^2) on the
+paper model's J/J_qc alone and on the blended cost 0.6 paper + 0.4 full linearisation (1 ms),
+against the default PSO's plan of the same request: mean suppression under the paper model and
+the coupled model (0.2 ms), and how many results break the motor limits.  What optimising the
+surrogate would be worth, before building it into the planner.
+
 Models: ``paper`` (the planner's: the fast stepper at 1 ms), ``rk4@4ms`` (the coupled model at
 the PSO polish's 4 ms step), and the linearisations of physics/linearized.py (``mass``: full
 mass matrix; ``full``: with G_theta, G_omega), RK4 at 0.2 ms.  Development sets only (never the
@@ -29,17 +37,19 @@ import time
 from pathlib import Path
 
 import numpy as np
+from scipy.optimize import minimize
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from flexarm_planner.evaluation.protocol import check_seed, general_requests  # noqa: E402
 from flexarm_planner.physics.arm import default_arm  # noqa: E402
 from flexarm_planner.physics.coupled import coupled_objective_batch  # noqa: E402
+from flexarm_planner.physics.limits import limit_ratio  # noqa: E402
 from flexarm_planner.physics.linearized import linearized_objective  # noqa: E402
-from flexarm_planner.physics.trajectory import rest_state  # noqa: E402
+from flexarm_planner.physics.trajectory import limit_violation, rest_state  # noqa: E402
 from flexarm_planner.physics.vibration import objective_batch  # noqa: E402
 from flexarm_planner.planning.planner import Planner  # noqa: E402
-from flexarm_planner.planning.qc import qc_trajectory  # noqa: E402
+from flexarm_planner.planning.qc import qc_trajectory, via_point_trajectory  # noqa: E402
 from flexarm_planner.resources import default_model_path  # noqa: E402
 
 MODELS = ("coupled", "paper", "rk4@4ms", "mass", "full")
@@ -61,6 +71,9 @@ def main() -> int:
     ap.add_argument("--seed", type=int, default=2020)
     ap.add_argument("--selection", type=int, default=0, metavar="N",
                     help="also part 2 on N requests (0: skip)")
+    ap.add_argument("--optimise", type=int, default=0, metavar="N",
+                    help="also part 3 on N requests (0: skip)")
+    ap.add_argument("--iterations", type=int, default=15, help="L-BFGS-B iterations of part 3")
     args = ap.parse_args()
     check_seed(args.seed, "development")
     arm = default_arm()
@@ -90,7 +103,61 @@ def main() -> int:
     print(f"({time.perf_counter() - t0:.0f} s)")
     if args.selection:
         selection(arm, args.selection, args.seed)
+    if args.optimise:
+        optimise(arm, args.optimise, args.seed, args.iterations)
     return 0
+
+
+def optimise(arm, count: int, seed: int, iterations: int, paper_weight: float = 0.6) -> None:
+    """Part 3 (module docstring): optimising the paper model against the blended surrogate."""
+    starts, goals, durations = general_requests(arm, count, seed)
+    planner = Planner(arm, model=default_model_path())
+    rows = {k: [] for k in ("bpnn (shipped)", "+ L-BFGS-B, paper", "+ L-BFGS-B, blend", "pso")}
+    t0 = time.perf_counter()
+    for r, (s, g, d) in enumerate(zip(starts, goals, durations)):
+        s3, g3 = rest_state(s), rest_state(g)
+        qc = qc_trajectory(s3, g3, d)
+        Pq = objective_batch(arm, qc.knot_times, qc.coefficients[None], 1e-3)[0]
+        Cq = coupled_objective_batch(arm, qc.knot_times, qc.coefficients[None], 2e-4)[0]
+        Lq = linearized_objective(arm, qc, "full", 1e-3)
+        req = planner.request(s, g, d, "bpnn")
+        x0, scale = np.asarray(req.x0), np.asarray(req.scale)
+        shipped = planner.plan(s, g, d, "bpnn").trajectory
+        via = shipped.via_points if len(shipped.via_points) else x0  # QC answered: from X0
+        start_x = ((via - x0) / scale).ravel()
+
+        def trajectory(x):
+            return via_point_trajectory(s3, g3, x0 + x.reshape(x0.shape) * scale, d)
+
+        def cost(x, blend):
+            tr = trajectory(x)
+            c = tr.coefficients[None]
+            f = objective_batch(arm, tr.knot_times, c, 1e-3)[0] / Pq
+            if blend:
+                f = paper_weight * f + (1 - paper_weight) * linearized_objective(
+                    arm, tr, "full", 1e-3) / Lq
+            return f + 1e4 * limit_violation(arm, tr.coefficients, d)[()] ** 2
+
+        def measure(tr):
+            c = tr.coefficients[None]
+            return (1 - objective_batch(arm, tr.knot_times, c, 1e-3)[0] / Pq,
+                    1 - coupled_objective_batch(arm, tr.knot_times, c, 2e-4)[0] / Cq,
+                    bool(limit_ratio(arm, tr.knot_times, c)[0] > 1.0))
+
+        rows["bpnn (shipped)"].append(measure(shipped))
+        for name, blend in (("+ L-BFGS-B, paper", False), ("+ L-BFGS-B, blend", True)):
+            res = minimize(cost, start_x, args=(blend,), method="L-BFGS-B",
+                           options=dict(maxiter=iterations, eps=1e-4))
+            rows[name].append(measure(trajectory(res.x)))
+        rows["pso"].append(measure(planner.plan(s, g, d, "pso", seed=r).trajectory))
+        print(f"  request {r + 1}/{count} ({time.perf_counter() - t0:.0f} s)", flush=True)
+    print(f"\n3. optimising from the bpnn plan, {count} requests (seed {seed} stream 2), "
+          f"{iterations} L-BFGS-B iterations")
+    print(f"{'plan':>18} {'paper':>7} {'coupled':>8} {'beyond the motor limits':>24}")
+    for name, v in rows.items():
+        v = np.array(v, dtype=float)
+        print(f"{name:>18} {100 * v[:, 0].mean():6.1f}% {100 * v[:, 1].mean():7.1f}% "
+              f"{int(v[:, 2].sum()):24d}")
 
 
 def selection(arm, count: int, seed: int, paper_weight: float = 0.6) -> None:
