@@ -33,7 +33,8 @@ def main() -> int:
     ap.add_argument("--requests", type=int, default=40)
     ap.add_argument("--seed", type=int, default=2020)
     ap.add_argument("--variants", default="0:0.1,1:0.1,2:0.1,3:0.1,2:0.001",
-                    help="comma-separated STEPS:DAMPING")
+                    help="comma-separated STEPS:DAMPING[:MODEL], MODEL one of "
+                         "planner.REFINE_MODELS (default paper)")
     args = ap.parse_args()
     check_seed(args.seed, "development")
     arm = default_arm()
@@ -49,12 +50,14 @@ def main() -> int:
            zip(starts, goals, durations)]
     jq = [(J(q, False), J(q, True)) for q in qcs]
     print(f"general development requests: {args.requests}, seed {args.seed} stream 2")
-    print(f"{'steps':>5} {'damping':>8} {'paper':>7} {'coupled':>8} {'median':>8} {'p99':>8}")
+    print(f"{'steps':>5} {'damping':>8} {'model':>10} {'paper':>7} {'coupled':>8} "
+          f"{'worse (coupled)':>15} {'median':>8} {'p99':>8}")
     default_damping = planner_module.REFINE_DAMPING
     for item in args.variants.split(","):
-        steps, damping = item.split(":")
+        steps, damping, *model = item.split(":")
+        model = model[0] if model else "paper"
         planner_module.REFINE_DAMPING = float(damping)
-        p = Planner(arm, model=default_model_path(), refine=int(steps))
+        p = Planner(arm, model=default_model_path(), refine=int(steps), refine_model=model)
         p.plan(starts[0], goals[0], durations[0], "bpnn")
         sp, sc, ts = [], [], []
         for (s, g, d), (a, b) in zip(zip(starts, goals, durations), jq):
@@ -63,7 +66,8 @@ def main() -> int:
             ts.append(time.perf_counter() - t)
             sp.append(1 - J(r.trajectory, False) / a)
             sc.append(1 - J(r.trajectory, True) / b)
-        print(f"{steps:>5} {float(damping):>8g} {100 * np.mean(sp):6.1f}% {100 * np.mean(sc):7.1f}% "
+        print(f"{steps:>5} {float(damping):>8g} {model:>10} {100 * np.mean(sp):6.1f}% "
+              f"{100 * np.mean(sc):7.1f}% {sum(x < 0 for x in sc):15d} "
               f"{1e3 * np.median(ts):6.2f}ms {1e3 * np.percentile(ts, 99):6.2f}ms", flush=True)
     planner_module.REFINE_DAMPING = default_damping
     return 0

@@ -628,9 +628,19 @@ def gauss_newton_kernel(start, goal, via, duration, per_segment, arm, damping, s
     plus V(tf)), so J(via + d) ~ sum w (r + G d)^2, minimised by (A + damping diag A) d = -b,
     A = sum w G^T G, b = sum w G^T r.  The mean's rows are taken every ``stride`` steps (weight
     times stride), V(tf) at the end exactly."""
+    P = via.shape[0] * via.shape[1] * 3
+    A = np.zeros((P, P))
+    b = np.zeros(P)
+    _paper_normal_equations(start, goal, via, duration, per_segment, arm, stride, A, b)
+    _lm_solve(A, b, damping, out)
+
+
+@njit(cache=True, nogil=True)
+def _seed_quintics(start, goal, via, duration):
+    """The seed trajectory's coefficients (1, K, n, 6) over K = N + 1 equal segments and the
+    unit quintics of one segment (6, 1, 1, 6): a unit end value (rows 0-2) or start value
+    (rows 3-5) of position, velocity or acceleration, everything else 0."""
     N, n = via.shape[0], via.shape[1]
-    P = N * n * 3
-    l, m, lg, k = arm.l, arm.m, arm.lg, arm.k
     K = N + 1
     hs = duration / K  # segment length
     knots = np.empty((1, N + 2, n, 3))
@@ -641,18 +651,25 @@ def gauss_newton_kernel(start, goal, via, duration, per_segment, arm, damping, s
     seg = np.full(K, hs)
     coeffs = np.empty((1, K, n, 6))
     quintic_kernel(seg, knots, coeffs)
-    # unit quintics on one segment: a unit end value (bend[c]) or start value (bstart[c]) of
-    # component c, everything else 0
     unit = np.zeros((6, 2, 1, 3))
     for c in range(3):
         unit[c, 1, 0, c] = 1.0
         unit[3 + c, 0, 0, c] = 1.0
     ucoef = np.empty((6, 1, 1, 6))
     quintic_kernel(seg[:1], unit, ucoef)
+    return coeffs, ucoef
+
+
+@njit(cache=True, nogil=True)
+def _paper_normal_equations(start, goal, via, duration, per_segment, arm, stride, A, b):
+    """A (P, P, upper triangle) and b (P,) of :func:`gauss_newton_kernel`'s system, added."""
+    N, n = via.shape[0], via.shape[1]
+    P = N * n * 3
+    l, m, lg, k = arm.l, arm.m, arm.lg, arm.k
+    K = N + 1
+    coeffs, ucoef = _seed_quintics(start, goal, via, duration)
     steps = per_segment * K
     h = duration / steps
-    A = np.zeros((P, P))
-    b = np.zeros(P)
     d = np.zeros(n)
     dv = np.zeros(n)
     Dd = np.zeros((n, P))
@@ -753,6 +770,13 @@ def gauss_newton_kernel(start, goal, via, duration, per_segment, arm, damping, s
                     gp = gd[p]
                     for p2 in range(p, P):
                         A[p, p2] += gp * row[p2]
+
+
+@njit(cache=True, nogil=True)
+def _lm_solve(A, b, damping, out):
+    """out (any shape of P values) = the solution of (A + damping diag A) x = -b for A (P, P)
+    given in its upper triangle (overwritten), b (P,); 0 where it breaks down."""
+    P = b.shape[0]
     # (A + damping diag A) x = -b, Cholesky (A is symmetric positive semi-definite)
     x = out.reshape(P)
     ridge = 0.0
@@ -766,3 +790,250 @@ def gauss_newton_kernel(start, goal, via, duration, per_segment, arm, damping, s
         A[i, i] = A[i, i] * (1.0 + damping) + ridge
     if not _cholesky_solve(A, x):  # no motion, or a numerical breakdown: no step
         x[:] = 0.0
+
+
+# ---------------------------------------------------------------------------- linearised coupled model
+
+@njit(cache=True, nogil=True)
+def _linear_stage(knot_times, coeffs, t, l, m, lg, k, pos, vel, acc, M, tau, Minv, Kx, Cx,
+                  Mp, tp, chol, e, work):
+    """The linearised coupled model (:mod:`.linearized`, terms ``full``) at time t of the
+    commanded motion (knot_times (K+1,), coeffs (K, n, 6)): pos, vel, acc, M (n, n), tau (n,),
+    Minv = M^-1, Kx = K + G_theta, Cx = G_omega (forward differences, step 1e-6)."""
+    n = pos.shape[0]
+    trajectory_state(knot_times, coeffs, t, pos, vel, acc)
+    _rigid(pos, vel, acc, l, m, lg, M, tau, work)
+    eps = 1e-6
+    for j in range(n):
+        pos[j] += eps
+        _rigid(pos, vel, acc, l, m, lg, Mp, tp, work)
+        pos[j] -= eps
+        for i in range(n):
+            Kx[i, j] = (tp[i] - tau[i]) / eps + (k[i] if i == j else 0.0)
+        vel[j] += eps
+        _rigid(pos, vel, acc, l, m, lg, Mp, tp, work)
+        vel[j] -= eps
+        for i in range(n):
+            Cx[i, j] = (tp[i] - tau[i]) / eps
+    for j in range(n):  # Minv column by column (n Cholesky solves of the SPD mass matrix)
+        for i in range(n):
+            e[i] = 1.0 if i == j else 0.0
+            for q in range(n):
+                chol[i, q] = M[i, q]
+        _cholesky_solve(chol, e)
+        for i in range(n):
+            Minv[i, j] = e[i]
+
+
+@njit(cache=True, nogil=True)
+def _linear_accel(Minv, Kx, Cx, F, D, V, out, u):
+    """out (n, C) = Minv (F - Kx D - Cx V) for the C columns of D, V, F (n, C)."""
+    n, C = D.shape[0], D.shape[1]
+    for c in range(C):
+        for i in range(n):
+            s = F[i, c]
+            for j in range(n):
+                s -= Kx[i, j] * D[j, c] + Cx[i, j] * V[j, c]
+            u[i] = s
+        for i in range(n):
+            s = 0.0
+            for j in range(n):
+                s += Minv[i, j] * u[j]
+            out[i, c] = s
+
+
+@njit(cache=True, nogil=True)
+def _linear_forcing(tau, M, Kx, Cx, k, t, hs, K, ucoef, F):
+    """Column 0 of F (n, 1 + P) = -tau; column 1 + p = -dtau/dp, the forcing's tangent with
+    respect to via-point value p = (v, j, c) (as :func:`gauss_newton_kernel`: G_theta, G_omega
+    and M times the unit quintic that p adds to segments v, v + 1; G_theta = Kx - K)."""
+    n = tau.shape[0]
+    P = F.shape[1] - 1
+    for i in range(n):
+        F[i, 0] = -tau[i]
+    sg = min(int(t / hs), K - 1)
+    loc = t - sg * hs
+    for p in range(P):
+        v = p // (3 * n)
+        j = (p // 3) % n
+        c = p % 3
+        if sg == v:
+            b0, b1, b2 = segment_state(ucoef[c, 0, 0], loc)
+        elif sg == v + 1:
+            b0, b1, b2 = segment_state(ucoef[3 + c, 0, 0], loc)
+        else:
+            b0 = b1 = b2 = 0.0
+        for i in range(n):
+            g = Kx[i, j] - (k[i] if i == j else 0.0)
+            F[i, 1 + p] = -(g * b0 + Cx[i, j] * b1 + M[i, j] * b2)
+
+
+@njit(cache=True, nogil=True)
+def _linear_stage_at(knot_times, coeffs, t0, t, l, m, lg, k, hs, K, ucoef, P, M, Minv, Kx, Cx,
+                     F, scratch):
+    """:func:`_linear_stage` at t0 + t and the forcing columns F (n, 1 + P) there."""
+    pos, vel, acc, tau, Mp, tp, chol, e, work = scratch
+    _linear_stage(knot_times, coeffs, t0 + t, l, m, lg, k, pos, vel, acc, M, tau, Minv, Kx, Cx,
+                  Mp, tp, chol, e, work)
+    if P > 0:
+        _linear_forcing(tau, M, Kx, Cx, k, t, hs, K, ucoef, F)
+    else:
+        for i in range(tau.shape[0]):
+            F[i, 0] = -tau[i]
+
+
+@njit(cache=True, nogil=True)
+def _linear_run(knot_times, coeffs, ucoef, hs, h, steps, stride, arm, A, b):
+    """RK4 at h for ``steps`` steps of the linearised model from delta = 0 along coeffs (K, n,
+    6); with ``ucoef`` (the unit quintics, :func:`_seed_quintics`; an empty array: none) also the
+    tangents of the P via-point values, and then the Gauss-Newton rows of V (every ``stride``
+    steps with weight stride h / T, and V(tf) with weight 1) added into A (P, P upper) and b.
+    Returns J (eq. 53 with V of eq. 43-45, M_ii of the commanded configuration, trapezoid)."""
+    l, m, lg, k = arm.l, arm.m, arm.lg, arm.k
+    K, n = coeffs.shape[0], coeffs.shape[1]
+    P = b.shape[0] if ucoef.shape[0] > 0 else 0
+    C = 1 + P
+    T = steps * h
+    pos = np.empty(n)
+    vel = np.empty(n)
+    acc = np.empty(n)
+    tp = np.empty(n)
+    e = np.empty(n)
+    u = np.empty(n)
+    tau = np.empty(n)
+    work = np.empty((6, n))
+    Mp = np.empty((n, n))
+    chol = np.empty((n, n))
+    # stage matrices at t (0), t + h/2 (1), t + h (2)
+    Ms = np.empty((3, n, n))
+    Mi = np.empty((3, n, n))
+    Kxs = np.empty((3, n, n))
+    Cxs = np.empty((3, n, n))
+    Fs = np.empty((3, n, C))
+    D = np.zeros((n, C))
+    V = np.zeros((n, C))
+    kd = np.empty((4, n, C))
+    kv = np.empty((4, n, C))
+    Dt = np.empty((n, C))
+    Vt = np.empty((n, C))
+    gd = np.empty(max(P, 1))
+    t0 = knot_times[0]
+    scratch = (pos, vel, acc, tau, Mp, tp, chol, e, work)
+    _linear_stage_at(knot_times, coeffs, t0, 0.0, l, m, lg, k, hs, K, ucoef, P, Ms[0], Mi[0],
+                     Kxs[0], Cxs[0], Fs[0], scratch)
+    Vsum = 0.0
+    integral = 0.0
+    for s in range(steps):
+        t = s * h
+        _linear_stage_at(knot_times, coeffs, t0, t + 0.5 * h, l, m, lg, k, hs, K, ucoef, P,
+                         Ms[1], Mi[1], Kxs[1], Cxs[1], Fs[1], scratch)
+        _linear_stage_at(knot_times, coeffs, t0, t + h, l, m, lg, k, hs, K, ucoef, P, Ms[2],
+                         Mi[2], Kxs[2], Cxs[2], Fs[2], scratch)
+        # classical RK4 on (D, V): D' = V, V' = Minv (F - Kx D - Cx V)
+        for st in range(4):
+            q = 0 if st == 0 else (1 if st < 3 else 2)
+            f = 0.0 if st == 0 else (0.5 * h if st < 3 else h)
+            if st == 0:
+                for i in range(n):
+                    for c in range(C):
+                        Dt[i, c] = D[i, c]
+                        Vt[i, c] = V[i, c]
+            else:
+                for i in range(n):
+                    for c in range(C):
+                        Dt[i, c] = D[i, c] + f * kd[st - 1, i, c]
+                        Vt[i, c] = V[i, c] + f * kv[st - 1, i, c]
+            for i in range(n):
+                for c in range(C):
+                    kd[st, i, c] = Vt[i, c]
+            _linear_accel(Mi[q], Kxs[q], Cxs[q], Fs[q], Dt, Vt, kv[st], u)
+        for i in range(n):
+            for c in range(C):
+                D[i, c] += h / 6.0 * (kd[0, i, c] + 2.0 * kd[1, i, c] + 2.0 * kd[2, i, c]
+                                      + kd[3, i, c])
+                V[i, c] += h / 6.0 * (kv[0, i, c] + 2.0 * kv[1, i, c] + 2.0 * kv[2, i, c]
+                                      + kv[3, i, c])
+        Vnew = 0.0
+        for i in range(n):
+            Vnew += 0.5 * k[i] * D[i, 0] * D[i, 0] + 0.5 * Ms[2, i, i] * V[i, 0] * V[i, 0]
+        integral += 0.5 * h * (Vsum + Vnew)
+        Vsum = Vnew
+        if P > 0 and ((s + 1) % stride == 0 or s == steps - 1):
+            wgt = (stride * h / T if (s + 1) % stride == 0 else 0.0) + (1.0 if s == steps - 1
+                                                                          else 0.0)
+            for i in range(n):
+                for qq in range(2):
+                    if qq == 0:
+                        r, fw = D[i, 0], 0.5 * wgt * k[i]
+                    else:
+                        r, fw = V[i, 0], 0.5 * wgt * Ms[2, i, i]
+                    for p in range(P):
+                        g = (D[i, 1 + p] if qq == 0 else V[i, 1 + p])
+                        gd[p] = fw * g
+                        b[p] += gd[p] * r
+                    for p in range(P):
+                        gp = gd[p]
+                        for p2 in range(p, P):
+                            A[p, p2] += gp * (D[i, 1 + p2] if qq == 0 else V[i, 1 + p2])
+        # the end of this step is the start of the next
+        for i in range(n):
+            for j in range(n):
+                Ms[0, i, j] = Ms[2, i, j]
+                Mi[0, i, j] = Mi[2, i, j]
+                Kxs[0, i, j] = Kxs[2, i, j]
+                Cxs[0, i, j] = Cxs[2, i, j]
+            for c in range(C):
+                Fs[0, i, c] = Fs[2, i, c]
+    return Vsum + integral / T
+
+
+@njit(cache=True, nogil=True)
+def linear_objective_kernel(knot_times, coeffs, h, steps, arm, J):
+    """J (B,) of the linearised coupled model (:mod:`.linearized`, terms ``full``) for the B
+    trajectories coeffs (B, K, n, 6) over knot_times (K+1,): RK4 with step h for ``steps``
+    steps from delta = 0 (the compiled form of ``linearized_objective``, tested against it)."""
+    none = np.empty((0, 1, 1, 6))
+    A = np.empty((1, 1))
+    b = np.empty(0)
+    for q in range(coeffs.shape[0]):
+        J[q] = _linear_run(knot_times, coeffs[q], none, 1.0, h, steps, 1, arm, A, b)
+
+
+@njit(cache=True, nogil=True)
+def blended_gauss_newton_kernel(start, goal, via, duration, per_segment, arm, damping, stride,
+                                paper_weight, J_paper_qc, linear_h, linear_stride, J_linear_qc,
+                                out):
+    """One damped Gauss-Newton step, as :func:`gauss_newton_kernel`, on the blended cost
+    w J/J_qc (paper model) + (1 - w) J_lin/J_lin,qc (the linearised coupled model,
+    :mod:`.linearized`; w = ``paper_weight``): the paper part's system as there, the
+    linearised part's from RK4 at the step nearest ``linear_h`` with the tangents of all P
+    via-point values propagated through the same linear system (its matrices those of the
+    seed: the approximation of the step), rows every ``linear_stride`` steps.  Writes the step
+    into ``out`` (N, n, 3)."""
+    N, n = via.shape[0], via.shape[1]
+    P = N * n * 3
+    A = np.zeros((P, P))
+    b = np.zeros(P)
+    if paper_weight > 0.0:
+        _paper_normal_equations(start, goal, via, duration, per_segment, arm, stride, A, b)
+        for i in range(P):
+            b[i] *= paper_weight / J_paper_qc
+            for j in range(i, P):
+                A[i, j] *= paper_weight / J_paper_qc
+    if paper_weight < 1.0:
+        Al = np.zeros((P, P))
+        bl = np.zeros(P)
+        coeffs, ucoef = _seed_quintics(start, goal, via, duration)
+        K = N + 1
+        steps = max(1, int(round(duration / linear_h)))
+        knot_times = np.empty(K + 1)
+        for s in range(K + 1):
+            knot_times[s] = duration * s / K
+        _linear_run(knot_times, coeffs[0], ucoef, duration / K, duration / steps, steps,
+                    linear_stride, arm, Al, bl)
+        wl = (1.0 - paper_weight) / J_linear_qc
+        for i in range(P):
+            b[i] += wl * bl[i]
+            for j in range(i, P):
+                A[i, j] += wl * Al[i, j]
+    _lm_solve(A, b, damping, out)

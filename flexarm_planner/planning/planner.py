@@ -54,7 +54,8 @@ import numpy as np
 from flexarm_planner.errors import NoModelError
 from flexarm_planner.physics.arm import ArmParameters
 from flexarm_planner.physics.cost import suppression
-from flexarm_planner.physics.kernels import gauss_newton_kernel, score_kernel
+from flexarm_planner.physics.kernels import (blended_gauss_newton_kernel, gauss_newton_kernel,
+                                             linear_objective_kernel, score_kernel)
 from flexarm_planner.physics.limits import limit_ratio
 from flexarm_planner.physics.trajectory import Trajectory, limit_check_times, via_point_times
 from flexarm_planner.physics.vibration import n_steps, objective_step
@@ -86,6 +87,17 @@ REFINE_FACTORS = (1.0, 0.5)
 #: development sets: nearest distance of 100 paper-slice goals, seed 2020: median 0.20, max
 #: 0.80; of 200 general requests, seed 2020 stream 2: min 0.73, 5 % below 1.13).
 EXEMPLAR_RADIUS = 0.75
+#: What the refinement's Gauss-Newton steps minimise (``Planner(refine_model=...)``, node
+#: parameter ``bpnn_refine_model``): ``"paper"``, J of the paper's model (fast, the default);
+#: ``"linearized"``, the blended cost w J/J_qc (paper) + (1 - w) J/J_qc of the coupled model
+#: linearised about the commanded motion (:mod:`flexarm_planner.physics.linearized`; w =
+#: ``PsoSettings.paper_weight``), which tracks the coupled arm far better than the paper's
+#: model and costs tens of milliseconds per plan (figures: docs/planning.md).  A step is kept
+#: only if it lowers the blended cost and stays no worse than QC under both models.
+REFINE_MODELS = ("paper", "linearized")
+#: RK4 step of the linearised model, s, and its Gauss-Newton rows (every LINEAR_STRIDE steps)
+LINEAR_STEP = 1e-3
+LINEAR_STRIDE = 4
 
 
 class CandidateSource(str, enum.Enum):
@@ -288,9 +300,10 @@ class Planner:
             (:data:`~flexarm_planner.planning.qc.NEGLIGIBLE_VIBRATION`).
         refine: Gauss-Newton steps refining a ``bpnn`` plan inside the model's domain
             (:data:`REFINE_STEPS`; 0: the first round's best as it is).
+        refine_model: what those steps minimise, one of :data:`REFINE_MODELS`.
 
-    Raises ValueError for ``exemplars`` < 0, ``resolution_duration`` <= 0 or
-    ``negligible_vibration`` < 0, and ModelFileError for a model that cannot be used
+    Raises ValueError for ``exemplars`` < 0, ``resolution_duration`` <= 0,
+    ``negligible_vibration`` < 0 or an unknown ``refine_model``, and ModelFileError for a model that cannot be used
     (missing, corrupt, or for another arm).
     """
 
@@ -298,7 +311,11 @@ class Planner:
                  pso: PsoSettings | None = None, fallback_pso: PsoSettings | None = None,
                  dt: float = 4e-3, exemplars: int = 2, resolution_duration: float | None = 2.0,
                  negligible_vibration: float = NEGLIGIBLE_VIBRATION,
-                 refine: int = REFINE_STEPS):
+                 refine: int = REFINE_STEPS, refine_model: str = REFINE_MODELS[0]):
+        if refine_model not in REFINE_MODELS:
+            raise ValueError(f"refine_model must be one of {', '.join(REFINE_MODELS)}, got "
+                             f"{refine_model!r}")
+        self.refine_model = refine_model
         if int(exemplars) < 0:
             raise ValueError(f"exemplars must be >= 0, got {exemplars}")
         if int(refine) < 0:
@@ -371,7 +388,8 @@ class Planner:
                                                         iterations=1, polish_iterations=1),
                        dt=self.dt, exemplars=self.exemplars,
                        resolution_duration=self.resolution_duration,
-                       negligible_vibration=self.negligible_vibration, refine=self.refine)
+                       negligible_vibration=self.negligible_vibration, refine=self.refine,
+                       refine_model=self.refine_model)
         z = np.zeros(self.arm.n)
         g = np.full(self.arm.n, 0.1)
         tiny.plan(z, g, 1.0, "qc")
@@ -494,7 +512,26 @@ class Planner:
         return Proposal(via, CandidateSource.NETWORK, exemplars, False, (), "bpnn")
 
     # ------------------------------------------------------------------ refinement
-    def _refine(self, req: PlanRequest, best: tuple, t0: float) -> tuple:
+    def _linear_J(self, req: PlanRequest, times: np.ndarray, coeffs: np.ndarray) -> np.ndarray:
+        """J of the linearised coupled model (RK4 at about LINEAR_STEP) of trajectories coeffs
+        (B, K, n, 6) over ``times``, (B,)."""
+        steps = max(1, int(round(req.duration / LINEAR_STEP)))
+        J = np.empty(len(coeffs))
+        linear_objective_kernel(times, np.ascontiguousarray(coeffs), req.duration / steps, steps,
+                                self.arm.arrays(), J)
+        return J
+
+    def _refine(self, req: PlanRequest, best: tuple, t0: float, J_qc: float,
+                coeffs_qc: np.ndarray) -> tuple:
+        """The paper model's steps (:meth:`_refine_steps`), then, for ``refine_model``
+        ``linearized``, as many steps on the blended cost from their result."""
+        best = self._refine_steps(req, best, t0, J_qc, coeffs_qc, linear=False)
+        if self.refine_model == "linearized":
+            best = self._refine_steps(req, best, t0, J_qc, coeffs_qc, linear=True)
+        return best
+
+    def _refine_steps(self, req: PlanRequest, best: tuple, t0: float, J_qc: float,
+                      coeffs_qc: np.ndarray, linear: bool) -> tuple:
         """Up to ``refine`` Gauss-Newton steps from ``best`` = (J, candidate, knots, coeffs,
         via (N, n, 3)); a step is kept only if one of its lengths (:data:`REFINE_FACTORS`)
         keeps the joint and motor limits and lowers J (so the plan never gets worse).  Stops
@@ -504,25 +541,49 @@ class Planner:
         step = np.empty_like(via)
         start = np.ascontiguousarray(req.start)
         goal = np.ascontiguousarray(req.goal)
+        linear = linear and J_qc > 0.0
+        first = best[1].refined  # steps already taken (the paper model's, before the blended)
+        if linear:  # the blended cost of QC (1 by definition) and of the start
+            w = self.pso.paper_weight
+            Jl_qc, Jl_best = self._linear_J(req, times, np.stack([coeffs_qc, coeffs_b]))
+            if not Jl_qc > 0.0:
+                linear = False
+            else:
+                cost_best = w * J_best / J_qc + (1.0 - w) * Jl_best / Jl_qc
         for k in range(self.refine):
             if (req.allowed_planning_time is not None and time.perf_counter() - t0
                     > req.allowed_planning_time - 2 * SELECTION_RESERVE):
                 break
-            gauss_newton_kernel(start, goal, np.ascontiguousarray(via), float(req.duration),
-                                REFINE_PER_SEGMENT, self.arm.arrays(), REFINE_DAMPING,
-                                REFINE_STRIDE, step)
+            if linear:
+                blended_gauss_newton_kernel(start, goal, np.ascontiguousarray(via),
+                                            float(req.duration), REFINE_PER_SEGMENT,
+                                            self.arm.arrays(), REFINE_DAMPING, REFINE_STRIDE, w,
+                                            J_qc, LINEAR_STEP, LINEAR_STRIDE, Jl_qc, step)
+            else:
+                gauss_newton_kernel(start, goal, np.ascontiguousarray(via), float(req.duration),
+                                    REFINE_PER_SEGMENT, self.arm.arrays(), REFINE_DAMPING,
+                                    REFINE_STRIDE, step)
             if not np.all(np.isfinite(step)):
                 break
             cands = np.stack([via + f * step for f in REFINE_FACTORS])
             Js, inside, knots, coeffs = self._score(req, cands, with_qc=False)
-            ok = inside & (Js < J_best)
-            i = self._first_within_limits(np.flatnonzero(ok)[np.argsort(Js[ok], kind="stable")],
+            if linear:  # lower blended cost, no worse than QC under either model
+                Jl = self._linear_J(req, times, coeffs)
+                cost = w * Js / J_qc + (1.0 - w) * Jl / Jl_qc
+                ok = inside & (cost < cost_best) & (Js <= J_qc) & (Jl <= Jl_qc)
+                rank = cost
+            else:
+                ok = inside & (Js < J_best)
+                rank = Js
+            i = self._first_within_limits(np.flatnonzero(ok)[np.argsort(rank[ok], kind="stable")],
                                           times, coeffs)
             if i is None:
                 break
             via = cands[i]
             J_best, knots_b, coeffs_b = float(Js[i]), knots[i], coeffs[i]
-            label = dataclasses.replace(label, refined=k + 1)
+            if linear:
+                cost_best = float(cost[i])
+            label = dataclasses.replace(label, refined=first + k + 1)
         return J_best, label, knots_b, coeffs_b, via
 
     # ------------------------------------------------------------------ selection
@@ -564,7 +625,7 @@ class Planner:
             else:
                 continue
             if refine:
-                best = self._refine(req, best, t0)
+                best = self._refine(req, best, t0, J_qc, coeffs[0])
             J_best, label, knots_b, coeffs_b, _ = best
             if i is None and not label.refined:  # the refinement did not beat QC either
                 continue
