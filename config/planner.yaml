@@ -9,6 +9,7 @@
     default_method: bpnn      # qc | pso | bpnn, used when a request's method is empty
     bpnn_exemplars: 2         # nearest database exemplars a bpnn plan also scores (0 = network alone)
     bpnn_refine: 2            # Gauss-Newton steps refining a bpnn plan online (0 = none)
+    bpnn_refine_model: paper  # paper (~1.5 ms) | linearized (then as many steps on paper + the linearised coupled model, tens of ms)
     pso:
       particles: 99
       iterations: 80

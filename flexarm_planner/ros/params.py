@@ -24,7 +24,7 @@ from rclpy.parameter import Parameter
 
 from flexarm_planner.physics.arm import ArmParameterError, ArmParameters, default_arm, load_arm
 from flexarm_planner.planning.calm import DEFAULT_RESIDUAL_TOLERANCE, RESIDUAL_MODELS, CalmSettings
-from flexarm_planner.planning.planner import REFINE_STEPS
+from flexarm_planner.planning.planner import REFINE_MODELS, REFINE_STEPS
 from flexarm_planner.planning.pso import PsoSettings
 from flexarm_planner.planning.request import METHODS
 from flexarm_planner.resources import default_arm_file
@@ -142,6 +142,11 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec("bpnn_refine", PLANNER, ParameterKind.INTEGER, REFINE_STEPS,
                   "Gauss-Newton steps refining a bpnn plan online, each kept only if it lowers "
                   "J (0 = the network's and exemplars' best as it is)", (0, 10)),
+    ParameterSpec("bpnn_refine_model", PLANNER, ParameterKind.STRING, REFINE_MODELS[0],
+                  "what the refinement minimises: paper (J of the paper's model, ~1.5 ms per "
+                  "plan) or linearized (after the paper steps as many on 0.6 paper + 0.4 the "
+                  "coupled model linearised about the motion: far less vibration on the coupled "
+                  "arm, tens of ms per plan)", choices=REFINE_MODELS),
     ParameterSpec("pso.particles", PLANNER, ParameterKind.INTEGER, _PSO.particles,
                   "PSO swarm size (paper: 99)", (1, 10000)),
     ParameterSpec("pso.iterations", PLANNER, ParameterKind.INTEGER, _PSO.iterations,

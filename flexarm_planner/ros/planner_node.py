@@ -116,7 +116,8 @@ class PlannerNode(Node):
         try:
             self.planner = Planner(self.arm, model=model, pso=pso,
                                    exemplars=int(p("bpnn_exemplars").value),
-                                   refine=int(p("bpnn_refine").value))
+                                   refine=int(p("bpnn_refine").value),
+                                   refine_model=p("bpnn_refine_model").value)
         except ModelFileError as exc:
             self.get_logger().error(f"cannot use model {model}: {exc}")
             raise PlannerStartError(f"cannot use model {model}: {exc}") from None
@@ -157,7 +158,9 @@ class PlannerNode(Node):
             f"({self.arm.n} joints {list(self.arm.joint_names)}), model "
             f"{model if model else 'none'} "
             f"({self.planner.model.n_exemplars if self.planner.model else 0} exemplars, "
-            f"{self.planner.exemplars} scored per bpnn plan), default method "
+            f"{self.planner.exemplars} scored per bpnn plan, refinement "
+            f"{self.planner.refine} steps on the {self.planner.refine_model} model), default "
+            f"method "
             f"{self.default_method}, "
             f"pso {pso.particles} particles x {pso.iterations} iterations "
             f"(+{pso.polish_iterations} polish), default allowed planning time "

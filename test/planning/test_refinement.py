@@ -126,3 +126,86 @@ def test_scoring_the_refinement_steps_without_qc_is_the_same_scoring():
     np.testing.assert_array_equal(coeffs2, coeffs[1:])
     assert inside.tolist() == [True, True, False]
     np.testing.assert_allclose(J2, _J(req.start, req.goal, sets, 1.3), rtol=2e-3)
+
+
+# ---------------------------------------------------------------- refinement on the linearised model
+
+def _linear_J(tr):
+    from flexarm_planner.physics.kernels import linear_objective_kernel
+
+    steps = int(round(tr.duration / 1e-3))
+    J = np.empty(1)
+    linear_objective_kernel(tr.knot_times, tr.coefficients[None], tr.duration / steps, steps,
+                            ARM.arrays(), J)
+    return J[0]
+
+
+def test_the_compiled_linearised_objective_is_the_numpy_one():
+    """linear_objective_kernel against physics/linearized.py (independent code, same model)."""
+    from flexarm_planner.physics.linearized import linearized_objective
+
+    starts, goals, durations = general_requests(ARM, 3, 2020)
+    for s, g, T in zip(starts, goals, durations):
+        tr = Planner(ARM, model=default_model_path()).plan(s, g, T, "bpnn").trajectory
+        assert _linear_J(tr) == pytest.approx(linearized_objective(ARM, tr, "full", 1e-3),
+                                              rel=1e-8)
+
+
+@pytest.mark.parametrize("index", range(3))
+def test_the_blended_step_is_a_descent_direction_of_the_blended_cost(index):
+    """Central differences of 0.6 J/J_qc (paper) + 0.4 J/J_qc (linearised) along the step of
+    blended_gauss_newton_kernel from X0 are negative, and the step or its half lowers it."""
+    from flexarm_planner.physics.kernels import blended_gauss_newton_kernel
+    from flexarm_planner.planning.qc import via_point_trajectory
+
+    starts, goals, durations = general_requests(ARM, 3, 2021)
+    s, g, T = rest_state(starts[index]), rest_state(goals[index]), float(durations[index])
+    x0 = x0_via_points(s, g, T)
+
+    def cost(via):
+        tr = via_point_trajectory(s, g, via, T)
+        return 0.6 * _J(s, g, via[None], T)[0] / Jp + 0.4 * _linear_J(tr) / Jl
+
+    Jp = _J(s, g, x0[None], T)[0]
+    Jl = _linear_J(via_point_trajectory(s, g, x0, T))
+    step = np.empty_like(x0)
+    blended_gauss_newton_kernel(np.ascontiguousarray(s), np.ascontiguousarray(g),
+                                np.ascontiguousarray(x0), T, REFINE_PER_SEGMENT, ARM.arrays(),
+                                REFINE_DAMPING, REFINE_STRIDE, 0.6, Jp, 1e-3, 4, Jl, step)
+    e = 1e-4
+    assert (cost(x0 + e * step) - cost(x0 - e * step)) / (2 * e) < 0.0
+    assert min(cost(x0 + step), cost(x0 + 0.5 * step)) < 0.9 * cost(x0)
+
+
+def test_the_linearised_refinement_lowers_the_coupled_vibration_and_never_loses_to_qc():
+    """refine_model='linearized' on 4 general requests: each plan no worse than QC under the
+    paper model and the linearised one, inside the limits, and on average far less vibration
+    on the coupled model (RK4 at 0.5 ms, an independent computation) than the paper model's
+    refinement."""
+    from flexarm_planner.physics.coupled import coupled_objective_batch
+    from flexarm_planner.planning.qc import qc_trajectory
+
+    paper = Planner(ARM, model=default_model_path())
+    linear = Planner(ARM, model=default_model_path(), refine_model="linearized")
+    starts, goals, durations = general_requests(ARM, 4, 2020)
+
+    def coupled(tr):
+        return coupled_objective_batch(ARM, tr.knot_times, tr.coefficients[None], 5e-4)[0]
+
+    ratios = {"paper": [], "linearized": []}
+    for s, g, T in zip(starts, goals, durations):
+        qc = qc_trajectory(rest_state(s), rest_state(g), T)
+        for name, planner in (("paper", paper), ("linearized", linear)):
+            res = planner.plan(s, g, T, "bpnn")
+            tr = res.trajectory
+            assert res.objective <= res.objective_qc
+            assert limit_ratio(ARM, tr.knot_times, tr.coefficients) <= 1.0
+            if name == "linearized":
+                assert _linear_J(tr) <= _linear_J(qc) * (1 + 1e-9)
+            ratios[name].append(coupled(tr) / coupled(qc))
+    assert np.mean(ratios["linearized"]) < 0.8 * np.mean(ratios["paper"])
+
+
+def test_an_unknown_refine_model_is_refused():
+    with pytest.raises(ValueError, match="refine_model must be one of paper, linearized"):
+        Planner(ARM, refine_model="coupled")

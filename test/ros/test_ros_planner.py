@@ -409,3 +409,21 @@ def test_routine_answers_are_summed_up_and_notable_ones_logged_each():
                      "request_log:=all", "-p", "log_summary_period:=0.0") as (node, client):
         assert client.plan(_req(method="qc")).success
         node.wait_for_line("planned with qc", timeout=10)
+
+
+def test_bpnn_refine_model_parameter_reaches_the_planner():
+    """-p bpnn_refine_model:=linearized: the node refines on the blended cost, as the core
+    does with Planner(refine_model='linearized')."""
+    from flexarm_planner.physics.arm import default_arm
+    from flexarm_planner.planning.planner import Planner
+    from flexarm_planner.resources import default_model_path
+
+    with _planner_in(RUN_NAMESPACE + "_linref", "--ros-args", "-p",
+                     "bpnn_refine_model:=linearized") as (node, client):
+        assert "refinement 2 steps on the linearized model" in node.output
+        goal = [1.0, -0.5, 0.8]
+        resp = client.plan(_req(method="bpnn", goal=goal, duration=1.4))
+        expected = Planner(default_arm(), model=default_model_path(),
+                           refine_model="linearized").plan([0.0, 0.0, 0.0], goal, 1.4, "bpnn")
+        assert resp.success and resp.candidate == str(expected.candidate)
+        assert resp.objective == expected.objective
