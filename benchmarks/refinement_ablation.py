@@ -1,8 +1,10 @@
-"""Online refinement ablation (issue 13): bpnn plans with 0-3 Gauss-Newton steps (and the
-damping), on general development requests; prints mean suppression under the paper model (1 ms)
-and the coupled model (RK4 at 0.5 ms), and the plan time (median, p99) in process.
+"""Online refinement ablation (issue 13): bpnn plans with 0-3 Gauss-Newton steps (their
+damping, and what they minimise: planner.REFINE_MODELS), on general development requests;
+prints mean suppression under the paper model (1 ms) and the coupled model (RK4 at 0.5 ms), the
+requests worse than QC on the coupled model, and the plan time (median, p99) in process.
 
     PYTHONPATH=. .venv/bin/python benchmarks/refinement_ablation.py [--requests 40] [--seed 2020]
+        [--variants 2:0.1,2:0.1:linearized,pso]   (pso: the default PSO, for reference)
 
 Development set only (never the final seed: docs/evaluation.md).
 """
@@ -54,6 +56,19 @@ def main() -> int:
           f"{'worse (coupled)':>15} {'median':>8} {'p99':>8}")
     default_damping = planner_module.REFINE_DAMPING
     for item in args.variants.split(","):
+        if item == "pso":  # the reference: the default PSO on the same requests
+            p = Planner(arm, model=default_model_path())
+            sp, sc, ts = [], [], []
+            for i, ((s, g, d), (a, b)) in enumerate(zip(zip(starts, goals, durations), jq)):
+                t = time.perf_counter()
+                r = p.plan(s, g, d, "pso", seed=i)
+                ts.append(time.perf_counter() - t)
+                sp.append(1 - J(r.trajectory, False) / a)
+                sc.append(1 - J(r.trajectory, True) / b)
+            print(f"{'pso':>5} {'-':>8} {'-':>10} {100 * np.mean(sp):6.1f}% "
+                  f"{100 * np.mean(sc):7.1f}% {sum(x < 0 for x in sc):15d} "
+                  f"{np.median(ts):6.2f} s {np.percentile(ts, 99):6.2f} s", flush=True)
+            continue
         steps, damping, *model = item.split(":")
         model = model[0] if model else "paper"
         planner_module.REFINE_DAMPING = float(damping)

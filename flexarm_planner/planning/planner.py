@@ -29,7 +29,10 @@ from the first round's best candidate (or from X0 when none beats QC) damped Gau
 on the paper model's J (:func:`~flexarm_planner.physics.kernels.gauss_newton_kernel`: the fast
 stepper with the tangents of the deflection with respect to the 27 via-point values), each
 scored at full and half length with the same checks, kept only when it lowers J; the kept
-candidate counts its steps (``Candidate.refined``, ``"network x0.75 +gn2"``).
+candidate counts its steps (``Candidate.refined``, ``"network x0.75 +gn2"``).  With
+``refine_model="linearized"`` as many steps follow on the blended cost with the coupled model
+linearised about the motion (:data:`REFINE_MODELS`), each kept only when it lowers that cost
+and stays no worse than QC under both models (the count includes them).
 
 Bounded planning time (``allowed_planning_time``, s; None: no limit): the searches (``pso``,
 and ``bpnn``'s fallback) are anytime and stop in time for the selection to finish within it,
