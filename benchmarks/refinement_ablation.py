@@ -54,35 +54,32 @@ def main() -> int:
     print(f"general development requests: {args.requests}, seed {args.seed} stream 2")
     print(f"{'steps':>5} {'damping':>8} {'model':>10} {'paper':>7} {'coupled':>8} "
           f"{'worse (coupled)':>15} {'median':>8} {'p99':>8}")
+    def run(p, method):
+        """Mean suppressions, coupled losses and plan times of ``p`` on every request."""
+        sp, sc, ts = [], [], []
+        for i, ((s, g, d), (a, b)) in enumerate(zip(zip(starts, goals, durations), jq)):
+            t = time.perf_counter()
+            r = p.plan(s, g, d, method, seed=i)
+            ts.append(time.perf_counter() - t)
+            sp.append(1 - J(r.trajectory, False) / a)
+            sc.append(1 - J(r.trajectory, True) / b)
+        return (f"{100 * np.mean(sp):6.1f}% {100 * np.mean(sc):7.1f}% "
+                f"{sum(x < 0 for x in sc):15d}"), np.asarray(ts)
+
     default_damping = planner_module.REFINE_DAMPING
     for item in args.variants.split(","):
         if item == "pso":  # the reference: the default PSO on the same requests
-            p = Planner(arm, model=default_model_path())
-            sp, sc, ts = [], [], []
-            for i, ((s, g, d), (a, b)) in enumerate(zip(zip(starts, goals, durations), jq)):
-                t = time.perf_counter()
-                r = p.plan(s, g, d, "pso", seed=i)
-                ts.append(time.perf_counter() - t)
-                sp.append(1 - J(r.trajectory, False) / a)
-                sc.append(1 - J(r.trajectory, True) / b)
-            print(f"{'pso':>5} {'-':>8} {'-':>10} {100 * np.mean(sp):6.1f}% "
-                  f"{100 * np.mean(sc):7.1f}% {sum(x < 0 for x in sc):15d} "
-                  f"{np.median(ts):6.2f} s {np.percentile(ts, 99):6.2f} s", flush=True)
+            figures, ts = run(Planner(arm, model=default_model_path()), "pso")
+            print(f"{'pso':>5} {'-':>8} {'-':>10} {figures} {np.median(ts):6.2f} s "
+                  f"{np.percentile(ts, 99):6.2f} s", flush=True)
             continue
         steps, damping, *model = item.split(":")
         model = model[0] if model else "paper"
         planner_module.REFINE_DAMPING = float(damping)
         p = Planner(arm, model=default_model_path(), refine=int(steps), refine_model=model)
         p.plan(starts[0], goals[0], durations[0], "bpnn")
-        sp, sc, ts = [], [], []
-        for (s, g, d), (a, b) in zip(zip(starts, goals, durations), jq):
-            t = time.perf_counter()
-            r = p.plan(s, g, d, "bpnn")
-            ts.append(time.perf_counter() - t)
-            sp.append(1 - J(r.trajectory, False) / a)
-            sc.append(1 - J(r.trajectory, True) / b)
-        print(f"{steps:>5} {float(damping):>8g} {model:>10} {100 * np.mean(sp):6.1f}% "
-              f"{100 * np.mean(sc):7.1f}% {sum(x < 0 for x in sc):15d} "
+        figures, ts = run(p, "bpnn")
+        print(f"{steps:>5} {float(damping):>8g} {model:>10} {figures} "
               f"{1e3 * np.median(ts):6.2f}ms {1e3 * np.percentile(ts, 99):6.2f}ms", flush=True)
     planner_module.REFINE_DAMPING = default_damping
     return 0

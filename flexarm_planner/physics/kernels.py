@@ -661,6 +661,26 @@ def _seed_quintics(start, goal, via, duration):
 
 
 @njit(cache=True, nogil=True)
+def _forcing_tangent(Gth, Gom, M, sg, loc, ucoef, out):
+    """out (n, P) = dtau/dp at local time ``loc`` of segment ``sg``: via-point value p =
+    (v, j, c) moves joint j by the unit quintic ``ucoef`` on segments v (its end) and v + 1 (its
+    start), so dtau = G_theta dtheta + G_omega domega + M dalpha."""
+    n, P = out.shape[0], out.shape[1]
+    for p in range(P):
+        v = p // (3 * n)
+        j = (p // 3) % n
+        c = p % 3
+        if sg == v:
+            b0, b1, b2 = segment_state(ucoef[c, 0, 0], loc)
+        elif sg == v + 1:
+            b0, b1, b2 = segment_state(ucoef[3 + c, 0, 0], loc)
+        else:
+            b0 = b1 = b2 = 0.0
+        for i in range(n):
+            out[i, p] = Gth[i, j] * b0 + Gom[i, j] * b1 + M[i, j] * b2
+
+
+@njit(cache=True, nogil=True)
 def _paper_normal_equations(start, goal, via, duration, per_segment, arm, stride, A, b):
     """A (P, P, upper triangle) and b (P,) of :func:`gauss_newton_kernel`'s system, added."""
     N, n = via.shape[0], via.shape[1]
@@ -710,19 +730,7 @@ def _paper_normal_equations(start, goal, via, duration, per_segment, arm, stride
             vel[j] -= eps
             for i in range(n):
                 Gom[i, j] = (tp[i] - tau[i]) / eps
-        # the forcing's tangent: parameter p = (v, j, c) moves joint j on segments v, v + 1
-        for p in range(P):
-            v = p // (3 * n)
-            j = (p // 3) % n
-            c = p % 3
-            if sg == v:
-                b0, b1, b2 = segment_state(ucoef[c, 0, 0], loc)
-            elif sg == v + 1:
-                b0, b1, b2 = segment_state(ucoef[3 + c, 0, 0], loc)
-            else:
-                b0 = b1 = b2 = 0.0
-            for i in range(n):
-                Dtau[i, p] = Gth[i, j] * b0 + Gom[i, j] * b1 + M[i, j] * b2
+        _forcing_tangent(Gth, Gom, M, sg, loc, ucoef, Dtau)
         if s == 0:
             for i in range(n):
                 Mprev[i] = M[i, i]
@@ -845,27 +853,19 @@ def _linear_accel(Minv, Kx, Cx, F, D, V, out, u):
 @njit(cache=True, nogil=True)
 def _linear_forcing(tau, M, Kx, Cx, k, t, hs, K, ucoef, F):
     """Column 0 of F (n, 1 + P) = -tau; column 1 + p = -dtau/dp, the forcing's tangent with
-    respect to via-point value p = (v, j, c) (as :func:`gauss_newton_kernel`: G_theta, G_omega
-    and M times the unit quintic that p adds to segments v, v + 1; G_theta = Kx - K)."""
+    respect to via-point value p (:func:`_forcing_tangent`, G_theta = Kx - K)."""
     n = tau.shape[0]
-    P = F.shape[1] - 1
     for i in range(n):
         F[i, 0] = -tau[i]
+    G = Kx.copy()
+    for i in range(n):
+        G[i, i] -= k[i]
     sg = min(int(t / hs), K - 1)
-    loc = t - sg * hs
-    for p in range(P):
-        v = p // (3 * n)
-        j = (p // 3) % n
-        c = p % 3
-        if sg == v:
-            b0, b1, b2 = segment_state(ucoef[c, 0, 0], loc)
-        elif sg == v + 1:
-            b0, b1, b2 = segment_state(ucoef[3 + c, 0, 0], loc)
-        else:
-            b0 = b1 = b2 = 0.0
-        for i in range(n):
-            g = Kx[i, j] - (k[i] if i == j else 0.0)
-            F[i, 1 + p] = -(g * b0 + Cx[i, j] * b1 + M[i, j] * b2)
+    tangent = F[:, 1:]
+    _forcing_tangent(G, Cx, M, sg, t - sg * hs, ucoef, tangent)
+    for i in range(n):
+        for p in range(tangent.shape[1]):
+            tangent[i, p] = -tangent[i, p]
 
 
 @njit(cache=True, nogil=True)
