@@ -885,7 +885,7 @@ def _linear_stage_at(knot_times, coeffs, t0, t, l, m, lg, k, hs, K, ucoef, P, M,
 @njit(cache=True, nogil=True)
 def _linear_run(knot_times, coeffs, ucoef, hs, h, steps, stride, arm, A, b):
     """RK4 at h for ``steps`` steps of the linearised model from delta = 0 along coeffs (K, n,
-    6); with ``ucoef`` (the unit quintics, :func:`_seed_quintics`; an empty array: none) also the
+    6), its matrices and forcing evaluated at the step ends (the half step takes their mean); with ``ucoef`` (the unit quintics, :func:`_seed_quintics`; an empty array: none) also the
     tangents of the P via-point values, and then the Gauss-Newton rows of V (every ``stride``
     steps with weight stride h / T, and V(tf) with weight 1) added into A (P, P upper) and b.
     Returns J (eq. 53 with V of eq. 43-45, M_ii of the commanded configuration, trapezoid)."""
@@ -925,10 +925,18 @@ def _linear_run(knot_times, coeffs, ucoef, hs, h, steps, stride, arm, A, b):
     integral = 0.0
     for s in range(steps):
         t = s * h
-        _linear_stage_at(knot_times, coeffs, t0, t + 0.5 * h, l, m, lg, k, hs, K, ucoef, P,
-                         Ms[1], Mi[1], Kxs[1], Cxs[1], Fs[1], scratch)
         _linear_stage_at(knot_times, coeffs, t0, t + h, l, m, lg, k, hs, K, ucoef, P, Ms[2],
                          Mi[2], Kxs[2], Cxs[2], Fs[2], scratch)
+        # the half step's matrices and forcing: the mean of the step's ends (second order in
+        # h like the rest; the model varies on the motion's time scale, h is 1 ms)
+        for i in range(n):
+            for j in range(n):
+                Ms[1, i, j] = 0.5 * (Ms[0, i, j] + Ms[2, i, j])
+                Mi[1, i, j] = 0.5 * (Mi[0, i, j] + Mi[2, i, j])
+                Kxs[1, i, j] = 0.5 * (Kxs[0, i, j] + Kxs[2, i, j])
+                Cxs[1, i, j] = 0.5 * (Cxs[0, i, j] + Cxs[2, i, j])
+            for c in range(C):
+                Fs[1, i, c] = 0.5 * (Fs[0, i, c] + Fs[2, i, c])
         # classical RK4 on (D, V): D' = V, V' = Minv (F - Kx D - Cx V)
         for st in range(4):
             q = 0 if st == 0 else (1 if st < 3 else 2)
@@ -991,7 +999,8 @@ def _linear_run(knot_times, coeffs, ucoef, hs, h, steps, stride, arm, A, b):
 def linear_objective_kernel(knot_times, coeffs, h, steps, arm, J):
     """J (B,) of the linearised coupled model (:mod:`.linearized`, terms ``full``) for the B
     trajectories coeffs (B, K, n, 6) over knot_times (K+1,): RK4 with step h for ``steps``
-    steps from delta = 0 (the compiled form of ``linearized_objective``, tested against it)."""
+    steps from delta = 0 (the compiled form of ``linearized_objective``, tested against it;
+    the half step's matrices are the mean of the step's ends, :func:`_linear_run`)."""
     none = np.empty((0, 1, 1, 6))
     A = np.empty((1, 1))
     b = np.empty(0)
