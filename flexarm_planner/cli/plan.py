@@ -63,6 +63,11 @@ EXIT_HELP = """exit status:
   9  --execute: planned, but no simulator action accepted the plan (EXECUTION_FAILED)"""
 
 
+#: planner.REFINE_MODELS, spelled out: this module imports the planner only when it plans
+#: (a fast --help); test/cli/test_cli_plan.py checks the two agree
+REFINE_MODEL_CHOICES = ("paper", "linearized")
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.epilog = EXIT_HELP
     parser.formatter_class = argparse.RawDescriptionHelpFormatter
@@ -97,6 +102,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="have the planner publish the plan to the simulator (service only)")
     parser.add_argument("--arm", metavar="FILE", help="--local: arm parameters YAML")
     parser.add_argument("--model", metavar="FILE", help="--local: BPNN model file")
+    parser.add_argument("--refine-model", choices=REFINE_MODEL_CHOICES, default="paper",
+                        help="--local: what a bpnn plan's refinement minimises: paper (the "
+                             "default, ~1.5 ms) or linearized (then as many steps on the "
+                             "coupled model linearised about the motion: calmer on the coupled "
+                             "arm, tens of ms; the node's parameter bpnn_refine_model)")
     parser.add_argument("--service", default=SERVICE, help=f"service name (default {SERVICE})")
     parser.add_argument("--timeout", type=float, default=10.0, metavar="S",
                         help="seconds to wait for the planner service (default 10)")
@@ -126,7 +136,7 @@ def _plan_local(args: argparse.Namespace) -> dict:
     model = args.model
     if model is None and default_model_path().is_file():
         model = str(default_model_path())
-    planner = Planner(arm, model=model)
+    planner = Planner(arm, model=model, refine_model=args.refine_model)
     method = args.method or ("bpnn" if planner.model is not None else "qc")
     if args.method is None and planner.model is None:
         print("flexarm plan: no model available, planning with qc", file=sys.stderr)

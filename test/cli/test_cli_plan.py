@@ -155,3 +155,24 @@ def test_service_json_same_keys_and_plan_as_local():
             local["duration"], local["residual_amplitude"], 0.1)
     finally:
         node.stop()
+
+
+def test_local_refine_model_linearized_plans_on_the_blended_cost():
+    """--refine-model linearized: the plan the core's Planner(refine_model='linearized') makes,
+    the CLI's choices being the planner's."""
+    from flexarm_planner.cli.plan import REFINE_MODEL_CHOICES
+    from flexarm_planner.physics.arm import default_arm
+    from flexarm_planner.planning.planner import REFINE_MODELS, Planner
+    from flexarm_planner.resources import default_model_path
+
+    assert REFINE_MODEL_CHOICES == REFINE_MODELS
+    goal = [1.0, -0.5, 0.8]
+    r = _plan("--local", "--json", "--method", "bpnn", "--refine-model", "linearized",
+              "--duration", "1.4", "--goal", *map(str, goal))
+    assert r.returncode == 0, r.stderr
+    d = json.loads(r.stdout)
+    expected = Planner(default_arm(), model=default_model_path(),
+                       refine_model="linearized").plan([0.0, 0.0, 0.0], goal, 1.4, "bpnn")
+    assert d["candidate"] == str(expected.candidate) and d["objective"] == expected.objective
+    bad = _plan("--local", "--refine-model", "coupled", "--goal", *map(str, goal))
+    assert bad.returncode == 2 and "invalid choice: 'coupled'" in bad.stderr
