@@ -56,7 +56,7 @@ import numpy as np
 
 from flexarm_planner.errors import NoModelError
 from flexarm_planner.physics.arm import ArmParameters
-from flexarm_planner.physics.cost import suppression
+from flexarm_planner.physics.cost import blended_cost, suppression
 from flexarm_planner.physics.kernels import (blended_gauss_newton_kernel, gauss_newton_kernel,
                                              linear_objective_kernel, score_kernel)
 from flexarm_planner.physics.limits import limit_ratio
@@ -365,13 +365,14 @@ class Planner:
         inside = excursion == 0.0
         return J, inside[1:] if with_qc else inside, knots, coeffs
 
-    def _first_within_limits(self, order: np.ndarray, times: np.ndarray,
+    def _first_within_limits(self, ok: np.ndarray, rank: np.ndarray, times: np.ndarray,
                              coeffs: np.ndarray) -> int | None:
-        """The first index of ``order`` whose trajectory (coeffs[i]) keeps the motor limits
-        (:func:`~flexarm_planner.physics.limits.limit_ratio` <= 1), checked one by one in that
-        order (the dense check costs about as much as scoring: only the best candidates
-        that keep the joint limits are checked); None if none does."""
-        for i in order:
+        """The index of the lowest ``rank`` (C,) among the candidates ``ok`` (C,) whose
+        trajectory (coeffs[i]) keeps the motor limits
+        (:func:`~flexarm_planner.physics.limits.limit_ratio` <= 1), checked one by one in rank
+        order, ties by index (the dense check costs about as much as scoring: only the best
+        candidates that keep the joint limits are checked); None if none does."""
+        for i in np.flatnonzero(ok)[np.argsort(rank[ok], kind="stable")]:
             if limit_ratio(self.arm, times, coeffs[i:i + 1])[0] <= 1.0:
                 return int(i)
         return None
@@ -552,7 +553,8 @@ class Planner:
             if not Jl_qc > 0.0:
                 linear = False
             else:
-                cost_best = w * J_best / J_qc + (1.0 - w) * Jl_best / Jl_qc
+                cost_best = float(blended_cost(w, np.array([J_best]), J_qc, np.array([Jl_best]),
+                                               Jl_qc, np.zeros(1), 0.0, 1)[0])
         for k in range(self.refine):
             if (req.allowed_planning_time is not None and time.perf_counter() - t0
                     > req.allowed_planning_time - 2 * SELECTION_RESERVE):
@@ -572,14 +574,13 @@ class Planner:
             Js, inside, knots, coeffs = self._score(req, cands, with_qc=False)
             if linear:  # lower blended cost, no worse than QC under either model
                 Jl = self._linear_J(req, times, coeffs)
-                cost = w * Js / J_qc + (1.0 - w) * Jl / Jl_qc
+                cost = blended_cost(w, Js, J_qc, Jl, Jl_qc, np.zeros(len(Js)), 0.0, 1)
                 ok = inside & (cost < cost_best) & (Js <= J_qc) & (Jl <= Jl_qc)
                 rank = cost
             else:
                 ok = inside & (Js < J_best)
                 rank = Js
-            i = self._first_within_limits(np.flatnonzero(ok)[np.argsort(rank[ok], kind="stable")],
-                                          times, coeffs)
+            i = self._first_within_limits(ok, rank, times, coeffs)
             if i is None:
                 break
             via = cands[i]
@@ -614,8 +615,7 @@ class Planner:
                     and self._is_negligible(req, J_qc)):  # (a search checked before it began)
                 return self._negligible_result(req, J_qc, t0)
             ok = feasible & (Js[1:] <= J_qc)
-            i = self._first_within_limits(
-                np.flatnonzero(ok)[np.argsort(Js[1:][ok], kind="stable")], times, coeffs[1:])
+            i = self._first_within_limits(ok, Js[1:], times, coeffs[1:])
             refine = r == 0 and proposal.source is CandidateSource.NETWORK and self.refine
             if i is not None:
                 if r > 0:
