@@ -25,8 +25,10 @@ the coupled model (0.2 ms), and how many results break the motor limits.  What o
 surrogate would be worth, before building it into the planner.
 
 Models: ``paper`` (the planner's: the fast stepper at 1 ms), ``rk4@4ms`` (the coupled model at
-the PSO polish's 4 ms step), and the linearisations of physics/linearized.py (``mass``: full
-mass matrix; ``full``: with G_theta, G_omega), RK4 at 0.2 ms.  Development sets only (never the
+the PSO polish's 4 ms step), the linearisations of physics/linearized.py (``mass``: full
+mass matrix; ``full``: with G_theta, G_omega), RK4 at 0.2 ms, and ``full`` as the planner
+computes it (``ex@10ms``, ``ex@5ms``: linear_objective_kernel, exact steps with the matrices
+frozen per step, at most 10 or 5 ms; the last column is the error against ``full``).  Development sets only (never the
 final seed: docs/evaluation.md).  About 15 s per request.
 """
 from __future__ import annotations
@@ -44,6 +46,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from flexarm_planner.evaluation.protocol import check_seed, general_requests  # noqa: E402
 from flexarm_planner.physics.arm import default_arm  # noqa: E402
 from flexarm_planner.physics.coupled import coupled_objective_batch  # noqa: E402
+from flexarm_planner.physics.kernels import linear_objective_kernel  # noqa: E402
 from flexarm_planner.physics.limits import limit_ratio  # noqa: E402
 from flexarm_planner.physics.linearized import linearized_objective  # noqa: E402
 from flexarm_planner.physics.trajectory import limit_violation, rest_state  # noqa: E402
@@ -52,7 +55,10 @@ from flexarm_planner.planning.planner import Planner  # noqa: E402
 from flexarm_planner.planning.qc import qc_trajectory, via_point_trajectory  # noqa: E402
 from flexarm_planner.resources import default_model_path  # noqa: E402
 
-MODELS = ("coupled", "paper", "rk4@4ms", "mass", "full")
+MODELS = ("coupled", "paper", "rk4@4ms", "mass", "full", "ex@10ms", "ex@5ms")
+#: the compiled linearisation the planner's linearised refinement uses, at these longest
+#: exact steps, s (planner.LINEAR_STEP)
+EXACT_STEPS = (1e-2, 5e-3)
 
 
 def objectives(arm, tr) -> list[float]:
@@ -62,7 +68,19 @@ def objectives(arm, tr) -> list[float]:
             objective_batch(arm, tr.knot_times, c, 1e-3)[0],
             coupled_objective_batch(arm, tr.knot_times, c, 4e-3)[0],
             linearized_objective(arm, tr, "mass", 2e-4),
-            linearized_objective(arm, tr, "full", 2e-4)]
+            linearized_objective(arm, tr, "full", 2e-4)] + [
+                exact_linear(arm, tr, dt) for dt in EXACT_STEPS]
+
+
+def exact_linear(arm, tr, dt: float) -> float:
+    """J of the full linearisation by linear_objective_kernel (frozen matrices per step,
+    exact steps), a whole number of steps of at most ``dt`` s per segment."""
+    K = len(tr.knot_times) - 1
+    steps = K * max(1, int(np.ceil(tr.duration / (K * dt) - 1e-9)))
+    J = np.empty(1)
+    linear_objective_kernel(tr.knot_times, tr.coefficients[None], tr.duration / steps, steps,
+                            arm.arrays(), J)
+    return float(J[0])
 
 
 def main() -> int:
@@ -94,12 +112,13 @@ def main() -> int:
     R = np.array(rows)  # (requests, QC|plan, models)
     supp = 1 - R[:, 1] / R[:, 0]
     print(f"\n{'model':>8} {'|J/J_c - 1| median':>19} {'p90':>7} {'max':>7} "
-          f"{'mean suppression':>17} {'corr with coupled':>18}")
+          f"{'mean suppression':>17} {'corr with coupled':>18} {'|J/J_full - 1| max':>19}")
     for m, name in enumerate(MODELS):
         err = np.abs(R[:, :, m] / R[:, :, 0] - 1).ravel()
         corr = np.corrcoef(supp[:, m], supp[:, 0])[0, 1]
+        full = np.abs(R[:, :, m] / R[:, :, MODELS.index("full")] - 1).max()
         print(f"{name:>8} {np.median(err):19.3f} {np.percentile(err, 90):7.3f} {err.max():7.3f} "
-              f"{100 * supp[:, m].mean():16.1f}% {corr:18.3f}")
+              f"{100 * supp[:, m].mean():16.1f}% {corr:18.3f} {full:19.4f}")
     print(f"({time.perf_counter() - t0:.0f} s)")
     if args.selection:
         selection(arm, args.selection, args.seed)

@@ -17,7 +17,11 @@ requests each with its own duration:
   the whole motion is an inclusive scan of affine maps (log2 S vectorised levels instead of S
   sequential steps: this is what makes the objective cheap in torch);
 * :func:`coupled_objective`: the coupled model, classical RK4, as
-  :func:`~flexarm_planner.physics.kernels.coupled_objective_kernel` (sequential in time).
+  :func:`~flexarm_planner.physics.kernels.coupled_objective_kernel` (sequential in time);
+* :func:`linearized_objective`: the coupled model linearised about the commanded motion
+  (:mod:`.linearized`), exact steps with the matrices frozen per step, as
+  :func:`~flexarm_planner.physics.kernels.linear_objective_kernel` (an inclusive scan of
+  affine maps of (delta, delta') again).
 
 Both agree with the compiled kernels at the same step to rounding (tests in
 test/physics/test_differentiable.py, also the gradient against finite differences).
@@ -34,7 +38,7 @@ import torch
 from flexarm_planner.physics.arm import ArmParameters
 
 __all__ = ["TorchArm", "quintic_coefficients", "sample_motion", "rigid", "paper_objective",
-           "coupled_objective", "motion_peaks", "Motion"]
+           "coupled_objective", "linearized_objective", "motion_peaks", "Motion"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -192,6 +196,92 @@ def paper_objective(arm: TorchArm, motion: Motion) -> torch.Tensor:
     b2 = -w * s * f0 / k + c * slope / k - slope / k
     d, v = _scan_affine(c, s / w, -w * s, c, b1, b2)  # (B, S, n): the states at s = 1..S
     V = 0.5 * torch.sum(k * d * d + Mdiag[:, 1:] * v * v, dim=-1)  # (B, S)
+    integral = motion.h * (torch.sum(V[:, :-1], dim=1) + 0.5 * V[:, -1])  # V(0) = 0
+    return V[:, -1] + integral / motion.duration
+
+
+def _scan_affine_matrix(Phi: torch.Tensor, c: torch.Tensor) -> torch.Tensor:
+    """States x_1..x_S (B, S, m) of x_{s+1} = Phi_s x_s + c_s from x_0 = 0 for Phi (B, S, m,
+    m), c (B, S, m): the inclusive scan of the maps (Hillis-Steele doubling, as
+    :func:`_scan_affine`)."""
+    S = Phi.shape[1]
+    off = 1
+    while off < S:
+        # map s after map s - off: Phi_s Phi_{s-off}, Phi_s c_{s-off} + c_s
+        later, earlier = Phi[:, off:], Phi[:, :-off]
+        c_new = (later @ c[:, :-off, :, None])[..., 0] + c[:, off:]
+        Phi = torch.cat([Phi[:, :off], later @ earlier], dim=1)
+        c = torch.cat([c[:, :off], c_new], dim=1)
+        off *= 2
+    return c
+
+
+def _expm(X: torch.Tensor) -> torch.Tensor:
+    """exp(X) for a batch X (..., m, m) by the kernel's algorithm
+    (:func:`~flexarm_planner.physics.kernels._expm`): each matrix scaled by 2^-s to a 1-norm of
+    at most 1/2, Taylor of degree 8, squared s times; about 2.5 times cheaper than
+    torch.linalg.matrix_exp with its gradient on 6 x 6 batches."""
+    norm = X.detach().abs().sum(dim=-2).amax(dim=-1)        # (...,) 1-norms
+    sq = torch.clamp(torch.ceil(torch.log2(torch.clamp(norm, min=1e-300) / 0.5)), min=0.0)
+    Y = X * torch.pow(0.5, sq)[..., None, None]
+    eye = torch.eye(X.shape[-1], dtype=X.dtype).expand_as(X)
+    E = eye
+    for d in range(8, 0, -1):
+        E = eye + (Y @ E) / d
+    for r in range(int(sq.max().item()) if sq.numel() else 0):
+        E = torch.where((sq > r)[..., None, None], E @ E, E)
+    return E
+
+
+def linearized_objective(arm: TorchArm, motion: Motion, eps: float = 1e-6) -> torch.Tensor:
+    """J (eq. 53; V of eq. 43-45 with M_ii of the commanded configuration) of the coupled
+    model linearised about ``motion``, M delta'' + G_omega delta' + (K + G_theta) delta =
+    -tau (:mod:`.linearized`, terms ``full``; G by forward differences of step ``eps``), (B,):
+    per grid step the exact step of the model with its matrices frozen at the mean of the
+    step's ends and the forcing u = M^-1 (-tau) linear between them, from delta = delta' = 0,
+    the equations of :func:`~flexarm_planner.physics.kernels.linear_objective_kernel`
+    (x(h) = Phi x(0) + P u0 + Q (u1 - u0) / h, Phi = exp(A h) of the balanced A, P = A^-1
+    (Phi - I) E, Q = A^-1 (P - h E))."""
+    th, om, al = motion.theta, motion.omega, motion.alpha  # (B, G, n)
+    n = arm.n
+    M, tau = rigid(arm, th, om, al)                        # (B, G, n, n), (B, G, n)
+    eye = torch.eye(n, dtype=th.dtype)
+    Gth, Gom = [], []
+    for j in range(n):
+        e = eps * eye[j]
+        Gth.append((rigid(arm, th + e, om, al)[1] - tau) / eps)
+        Gom.append((rigid(arm, th, om + e, al)[1] - tau) / eps)
+    Kx = torch.diag_embed(arm.k.expand_as(tau)) + torch.stack(Gth, dim=-1)  # [i, j] = d tau_i / d theta_j
+    Cx = torch.stack(Gom, dim=-1)
+    u = torch.linalg.solve(M, -tau[..., None])[..., 0]    # (B, G, n)
+    Mm, Km, Cm = (0.5 * (x[:, :-1] + x[:, 1:]) for x in (M, Kx, Cx))  # (B, S, n, n)
+    h = motion.h[:, None, None, None]                      # (B, 1, 1, 1)
+    Bm = torch.linalg.solve(Mm, Km)
+    Cc = torch.linalg.solve(Mm, Cm)
+    # balance with sigma^2 = max B_ii (the similarity leaves exp's value unchanged)
+    sigma = torch.sqrt(torch.diagonal(Bm, dim1=-2, dim2=-1).abs().amax(dim=-1)).detach()
+    sg = sigma[..., None, None]
+    Z = torch.zeros_like(Bm)
+    I = eye.expand_as(Bm)
+    X = torch.cat([torch.cat([Z, sg * h * I], dim=-1),
+                   torch.cat([-Bm * h / sg, -Cc * h], dim=-1)], dim=-2)
+    E = _expm(X)
+    Pdd, Pdv, Pvd, Pvv = E[..., :n, :n], E[..., :n, n:] / sg, E[..., n:, :n] * sg, E[..., n:, n:]
+    Phi = torch.cat([torch.cat([Pdd, Pdv], dim=-1), torch.cat([Pvd, Pvv], dim=-1)], dim=-2)
+
+    def a_inverse(rd, rv):  # A^-1 [rd; rv] = [-B^-1 (rv + C rd); rd], B^-1 = Kx^-1 M
+        return -torch.linalg.solve(Km, Mm @ (rv + Cc @ rd)), rd
+
+    Pd, Pv = a_inverse(Pdv, Pvv - I)
+    Qd, Qv = a_inverse(Pd, Pv - h * I)
+    P = torch.cat([Pd, Pv], dim=-2)                         # (B, S, 2n, n)
+    Q = torch.cat([Qd, Qv], dim=-2)
+    u0, u1 = u[:, :-1, :, None], u[:, 1:, :, None]
+    c = (P @ u0 + Q @ ((u1 - u0) / h))[..., 0]             # (B, S, 2n)
+    x = _scan_affine_matrix(Phi, c)                        # (B, S, 2n): states at s = 1..S
+    d, v = x[..., :n], x[..., n:]
+    Mdiag = torch.diagonal(M[:, 1:], dim1=-2, dim2=-1)
+    V = 0.5 * torch.sum(arm.k * d * d + Mdiag * v * v, dim=-1)  # (B, S)
     integral = motion.h * (torch.sum(V[:, :-1], dim=1) + 0.5 * V[:, -1])  # V(0) = 0
     return V[:, -1] + integral / motion.duration
 

@@ -834,32 +834,15 @@ def _linear_stage(knot_times, coeffs, t, l, m, lg, k, pos, vel, acc, M, tau, Min
 
 
 @njit(cache=True, nogil=True)
-def _linear_accel(Minv, Kx, Cx, F, D, V, out, u):
-    """out (n, C) = Minv (F - Kx D - Cx V) for the C columns of D, V, F (n, C)."""
-    n, C = D.shape[0], D.shape[1]
-    for c in range(C):
-        for i in range(n):
-            s = F[i, c]
-            for j in range(n):
-                s -= Kx[i, j] * D[j, c] + Cx[i, j] * V[j, c]
-            u[i] = s
-        for i in range(n):
-            s = 0.0
-            for j in range(n):
-                s += Minv[i, j] * u[j]
-            out[i, c] = s
-
-
-@njit(cache=True, nogil=True)
-def _linear_forcing(tau, M, Kx, Cx, k, t, hs, K, ucoef, F):
+def _linear_forcing(tau, M, Kx, Cx, k, t, hs, K, ucoef, G, F):
     """Column 0 of F (n, 1 + P) = -tau; column 1 + p = -dtau/dp, the forcing's tangent with
-    respect to via-point value p (:func:`_forcing_tangent`, G_theta = Kx - K)."""
+    respect to via-point value p (:func:`_forcing_tangent`, G_theta = Kx - K, written into the
+    scratch G (n, n))."""
     n = tau.shape[0]
     for i in range(n):
         F[i, 0] = -tau[i]
-    G = Kx.copy()
-    for i in range(n):
-        G[i, i] -= k[i]
+        for j in range(n):
+            G[i, j] = Kx[i, j] - (k[i] if i == j else 0.0)
     sg = min(int(t / hs), K - 1)
     tangent = F[:, 1:]
     _forcing_tangent(G, Cx, M, sg, t - sg * hs, ucoef, tangent)
@@ -872,23 +855,179 @@ def _linear_forcing(tau, M, Kx, Cx, k, t, hs, K, ucoef, F):
 def _linear_stage_at(knot_times, coeffs, t0, t, l, m, lg, k, hs, K, ucoef, P, M, Minv, Kx, Cx,
                      F, scratch):
     """:func:`_linear_stage` at t0 + t and the forcing columns F (n, 1 + P) there."""
-    pos, vel, acc, tau, Mp, tp, chol, e, work = scratch
+    pos, vel, acc, tau, Mp, tp, chol, e, work, G = scratch
     _linear_stage(knot_times, coeffs, t0 + t, l, m, lg, k, pos, vel, acc, M, tau, Minv, Kx, Cx,
                   Mp, tp, chol, e, work)
     if P > 0:
-        _linear_forcing(tau, M, Kx, Cx, k, t, hs, K, ucoef, F)
+        _linear_forcing(tau, M, Kx, Cx, k, t, hs, K, ucoef, G, F)
     else:
         for i in range(tau.shape[0]):
             F[i, 0] = -tau[i]
 
 
 @njit(cache=True, nogil=True)
+def _matmul(X, Y, out):
+    """out = X Y for X (a, b), Y (b, c); out must not be X or Y."""
+    for i in range(X.shape[0]):
+        for j in range(Y.shape[1]):
+            s = 0.0
+            for q in range(X.shape[1]):
+                s += X[i, q] * Y[q, j]
+            out[i, j] = s
+
+
+@njit(cache=True, nogil=True)
+def _expm(X, out, T1):
+    """out = exp(X) for X (m, m): scaling and squaring, Taylor of degree 8 on X / 2^s with
+    ||X / 2^s||_1 <= 1/2 (truncation below 6e-9 relative, far below the frozen-matrix step's
+    own error); T1 (m, m) is scratch."""
+    m = X.shape[0]
+    norm = 0.0
+    for j in range(m):
+        c = 0.0
+        for i in range(m):
+            c += abs(X[i, j])
+        norm = max(norm, c)
+    sq = 0
+    while norm > 0.5 and sq < 60:
+        norm *= 0.5
+        sq += 1
+    scale = 0.5 ** sq
+    # Horner: exp(Y) ~ I + Y (I + Y/2 (I + Y/3 (... (I + Y/8))))
+    for i in range(m):
+        for j in range(m):
+            out[i, j] = (1.0 if i == j else 0.0)
+    for d in range(8, 0, -1):
+        _matmul(X, out, T1)
+        f = scale / d
+        for i in range(m):
+            for j in range(m):
+                out[i, j] = (1.0 if i == j else 0.0) + f * T1[i, j]
+    for _ in range(sq):
+        _matmul(out, out, T1)
+        for i in range(m):
+            for j in range(m):
+                out[i, j] = T1[i, j]
+
+
+@njit(cache=True, nogil=True)
+def _solve_general(A, X):
+    """X (n, c) := A^-1 X for a general A (n, n) (overwritten) by Gaussian elimination with
+    partial pivoting; returns False for a singular A."""
+    n, c = X.shape[0], X.shape[1]
+    for j in range(n):
+        piv = j
+        for i in range(j + 1, n):
+            if abs(A[i, j]) > abs(A[piv, j]):
+                piv = i
+        if not abs(A[piv, j]) > 0.0:
+            return False
+        if piv != j:
+            for q in range(n):
+                A[j, q], A[piv, q] = A[piv, q], A[j, q]
+            for q in range(c):
+                X[j, q], X[piv, q] = X[piv, q], X[j, q]
+        for i in range(j + 1, n):
+            f = A[i, j] / A[j, j]
+            for q in range(j, n):
+                A[i, q] -= f * A[j, q]
+            for q in range(c):
+                X[i, q] -= f * X[j, q]
+    for j in range(n - 1, -1, -1):
+        for q in range(c):
+            s = X[j, q]
+            for p in range(j + 1, n):
+                s -= A[j, p] * X[p, q]
+            X[j, q] = s / A[j, j]
+    return True
+
+
+@njit(cache=True, nogil=True)
+def _linear_step_maps(M, Kx, Cx, h, Phi, Pm, Qm, sc):
+    """The exact step over h of x' = A x + [0; u(s)], x = (delta, delta'), with the matrices
+    frozen (M, Kx = K + G_theta, Cx = G_omega (n, n): the step's means) and u linear in s from
+    u0 to u1: x(h) = Phi x(0) + Pm u0 + Qm (u1 - u0) / h, Phi (2n, 2n) = exp(A h), Pm = A^-1
+    (Phi - I) E, Qm = A^-1 (Pm - h E) (2n, n), E = [0; I], A = [[0, I], [-B, -C]], B = M^-1 Kx,
+    C = M^-1 Cx.  exp is taken of the balanced D A D^-1, D = diag(sigma I, I), sigma^2 = max
+    B_ii (the stiffest mode's scale), so that its norm is of the order omega_max h.  Returns
+    False when Kx or M is singular.  sc: the scratch tuple of :func:`_linear_run`."""
+    n = M.shape[0]
+    Bm, Cm, Mc, Kc, X, E2, T1, T2 = sc
+    for i in range(n):
+        for j in range(n):
+            Bm[i, j] = Kx[i, j]
+            Cm[i, j] = Cx[i, j]
+            Mc[i, j] = M[i, j]
+    if not _solve_general(Mc, Bm):  # B = M^-1 Kx
+        return False
+    for i in range(n):
+        for j in range(n):
+            Mc[i, j] = M[i, j]
+    _solve_general(Mc, Cm)          # C = M^-1 Cx
+    sigma2 = 0.0
+    for i in range(n):
+        sigma2 = max(sigma2, abs(Bm[i, i]))
+    sigma = math.sqrt(sigma2) if sigma2 > 0.0 else 1.0
+    for i in range(n):
+        for j in range(n):
+            X[i, j] = 0.0
+            X[i, n + j] = (sigma * h if i == j else 0.0)
+            X[n + i, j] = -Bm[i, j] / sigma * h
+            X[n + i, n + j] = -Cm[i, j] * h
+    _expm(X, E2, T1)
+    for i in range(n):
+        for j in range(n):
+            Phi[i, j] = E2[i, j]
+            Phi[i, n + j] = E2[i, n + j] / sigma
+            Phi[n + i, j] = E2[n + i, j] * sigma
+            Phi[n + i, n + j] = E2[n + i, n + j]
+    # A^-1 [r_d; r_v] = [-B^-1 (r_v + C r_d); r_d], B^-1 = Kx^-1 M
+    for i in range(n):
+        for j in range(n):
+            Pm[n + i, j] = Phi[i, n + j]
+            s = Phi[n + i, n + j] - (1.0 if i == j else 0.0)
+            for q in range(n):
+                s += Cm[i, q] * Phi[q, n + j]
+            T2[i, j] = s
+    _matmul(M, T2[:n, :n], T1[:n, :n])
+    for i in range(n):
+        for j in range(n):
+            Kc[i, j] = Kx[i, j]
+    if not _solve_general(Kc, T1[:n, :n]):
+        return False
+    for i in range(n):
+        for j in range(n):
+            Pm[i, j] = -T1[i, j]
+    for i in range(n):
+        for j in range(n):
+            Qm[n + i, j] = Pm[i, j]
+            s = Pm[n + i, j] - (h if i == j else 0.0)
+            for q in range(n):
+                s += Cm[i, q] * Pm[q, j]
+            T2[i, j] = s
+    _matmul(M, T2[:n, :n], T1[:n, :n])
+    for i in range(n):
+        for j in range(n):
+            Kc[i, j] = Kx[i, j]
+    _solve_general(Kc, T1[:n, :n])
+    for i in range(n):
+        for j in range(n):
+            Qm[i, j] = -T1[i, j]
+    return True
+
+
+@njit(cache=True, nogil=True)
 def _linear_run(knot_times, coeffs, ucoef, hs, h, steps, stride, arm, A, b):
-    """RK4 at h for ``steps`` steps of the linearised model from delta = 0 along coeffs (K, n,
-    6), its matrices and forcing evaluated at the step ends (the half step takes their mean); with ``ucoef`` (the unit quintics, :func:`_seed_quintics`; an empty array: none) also the
-    tangents of the P via-point values, and then the Gauss-Newton rows of V (every ``stride``
-    steps with weight stride h / T, and V(tf) with weight 1) added into A (P, P upper) and b.
-    Returns J (eq. 53 with V of eq. 43-45, M_ii of the commanded configuration, trapezoid)."""
+    """The linearised model over ``steps`` exact steps of h from delta = 0 along coeffs (K, n,
+    6): per step, the matrices are the mean of those at its ends and the forcing u = M^-1 F
+    is linear between its ends' values (:func:`_linear_step_maps`: exact for a frozen model,
+    so the step need not resolve the stiff modes; steps of at most 10 ms keep J within 8 % of
+    RK4 at 0.2 ms on bpnn plans, 5 ms within 3 %: docs/planning.md).  With ``ucoef`` (the unit quintics,
+    :func:`_seed_quintics`; an empty array: none) also the tangents of the P via-point values
+    through the same maps, and the Gauss-Newton rows of V (every ``stride`` steps with weight
+    stride h / T, and V(tf) with weight 1) added into A (P, P upper) and b.  Returns J (eq. 53
+    with V of eq. 43-45, M_ii of the commanded configuration, trapezoid); NaN when the
+    linearised stiffness or the mass is singular."""
     l, m, lg, k = arm.l, arm.m, arm.lg, arm.k
     K, n = coeffs.shape[0], coeffs.shape[1]
     P = b.shape[0] if ucoef.shape[0] > 0 else 0
@@ -899,71 +1038,69 @@ def _linear_run(knot_times, coeffs, ucoef, hs, h, steps, stride, arm, A, b):
     acc = np.empty(n)
     tp = np.empty(n)
     e = np.empty(n)
-    u = np.empty(n)
     tau = np.empty(n)
     work = np.empty((6, n))
     Mp = np.empty((n, n))
     chol = np.empty((n, n))
-    # stage matrices at t (0), t + h/2 (1), t + h (2)
-    Ms = np.empty((3, n, n))
-    Mi = np.empty((3, n, n))
-    Kxs = np.empty((3, n, n))
-    Cxs = np.empty((3, n, n))
-    Fs = np.empty((3, n, C))
-    D = np.zeros((n, C))
-    V = np.zeros((n, C))
-    kd = np.empty((4, n, C))
-    kv = np.empty((4, n, C))
-    Dt = np.empty((n, C))
-    Vt = np.empty((n, C))
+    G = np.empty((n, n))
+    # matrices at the step's start (0) and end (1), their means (m)
+    Ms = np.empty((2, n, n))
+    Mi = np.empty((2, n, n))
+    Kxs = np.empty((2, n, n))
+    Cxs = np.empty((2, n, n))
+    Fs = np.empty((2, n, C))
+    Us = np.empty((2, n, C))
+    Mm = np.empty((n, n))
+    Km = np.empty((n, n))
+    Cm = np.empty((n, n))
+    Phi = np.empty((2 * n, 2 * n))
+    Pm = np.empty((2 * n, n))
+    Qm = np.empty((2 * n, n))
+    sc = (np.empty((n, n)), np.empty((n, n)), np.empty((n, n)), np.empty((n, n)),
+          np.empty((2 * n, 2 * n)), np.empty((2 * n, 2 * n)), np.empty((2 * n, 2 * n)),
+          np.empty((2 * n, 2 * n)))
+    X = np.zeros((2 * n, C))
+    Xn = np.empty((2 * n, C))
+    du = np.empty((n, C))
     gd = np.empty(max(P, 1))
     t0 = knot_times[0]
-    scratch = (pos, vel, acc, tau, Mp, tp, chol, e, work)
+    scratch = (pos, vel, acc, tau, Mp, tp, chol, e, work, G)
     _linear_stage_at(knot_times, coeffs, t0, 0.0, l, m, lg, k, hs, K, ucoef, P, Ms[0], Mi[0],
                      Kxs[0], Cxs[0], Fs[0], scratch)
+    _matmul(Mi[0], Fs[0], Us[0])
     Vsum = 0.0
     integral = 0.0
     for s in range(steps):
-        t = s * h
-        _linear_stage_at(knot_times, coeffs, t0, t + h, l, m, lg, k, hs, K, ucoef, P, Ms[2],
-                         Mi[2], Kxs[2], Cxs[2], Fs[2], scratch)
-        # the half step's matrices and forcing: the mean of the step's ends (second order in
-        # h like the rest; the model varies on the motion's time scale, h is 1 ms)
+        _linear_stage_at(knot_times, coeffs, t0, (s + 1) * h, l, m, lg, k, hs, K, ucoef, P,
+                         Ms[1], Mi[1], Kxs[1], Cxs[1], Fs[1], scratch)
+        _matmul(Mi[1], Fs[1], Us[1])
         for i in range(n):
             for j in range(n):
-                Ms[1, i, j] = 0.5 * (Ms[0, i, j] + Ms[2, i, j])
-                Mi[1, i, j] = 0.5 * (Mi[0, i, j] + Mi[2, i, j])
-                Kxs[1, i, j] = 0.5 * (Kxs[0, i, j] + Kxs[2, i, j])
-                Cxs[1, i, j] = 0.5 * (Cxs[0, i, j] + Cxs[2, i, j])
-            for c in range(C):
-                Fs[1, i, c] = 0.5 * (Fs[0, i, c] + Fs[2, i, c])
-        # classical RK4 on (D, V): D' = V, V' = Minv (F - Kx D - Cx V)
-        for st in range(4):
-            q = 0 if st == 0 else (1 if st < 3 else 2)
-            f = 0.0 if st == 0 else (0.5 * h if st < 3 else h)
-            if st == 0:
-                for i in range(n):
-                    for c in range(C):
-                        Dt[i, c] = D[i, c]
-                        Vt[i, c] = V[i, c]
-            else:
-                for i in range(n):
-                    for c in range(C):
-                        Dt[i, c] = D[i, c] + f * kd[st - 1, i, c]
-                        Vt[i, c] = V[i, c] + f * kv[st - 1, i, c]
-            for i in range(n):
-                for c in range(C):
-                    kd[st, i, c] = Vt[i, c]
-            _linear_accel(Mi[q], Kxs[q], Cxs[q], Fs[q], Dt, Vt, kv[st], u)
+                Mm[i, j] = 0.5 * (Ms[0, i, j] + Ms[1, i, j])
+                Km[i, j] = 0.5 * (Kxs[0, i, j] + Kxs[1, i, j])
+                Cm[i, j] = 0.5 * (Cxs[0, i, j] + Cxs[1, i, j])
+        if not _linear_step_maps(Mm, Km, Cm, h, Phi, Pm, Qm, sc):
+            return np.nan
+        # X <- Phi X + Pm u0 + Qm (u1 - u0) / h, all C columns
         for i in range(n):
             for c in range(C):
-                D[i, c] += h / 6.0 * (kd[0, i, c] + 2.0 * kd[1, i, c] + 2.0 * kd[2, i, c]
-                                      + kd[3, i, c])
-                V[i, c] += h / 6.0 * (kv[0, i, c] + 2.0 * kv[1, i, c] + 2.0 * kv[2, i, c]
-                                      + kv[3, i, c])
+                du[i, c] = (Us[1, i, c] - Us[0, i, c]) / h
+        for i in range(2 * n):  # inner loops over the C columns: contiguous
+            for c in range(C):
+                Xn[i, c] = 0.0
+            for q in range(2 * n):
+                f = Phi[i, q]
+                for c in range(C):
+                    Xn[i, c] += f * X[q, c]
+            for q in range(n):
+                f0 = Pm[i, q]
+                f1 = Qm[i, q]
+                for c in range(C):
+                    Xn[i, c] += f0 * Us[0, q, c] + f1 * du[q, c]
+        X, Xn = Xn, X
         Vnew = 0.0
         for i in range(n):
-            Vnew += 0.5 * k[i] * D[i, 0] * D[i, 0] + 0.5 * Ms[2, i, i] * V[i, 0] * V[i, 0]
+            Vnew += 0.5 * k[i] * X[i, 0] * X[i, 0] + 0.5 * Ms[1, i, i] * X[n + i, 0] ** 2
         integral += 0.5 * h * (Vsum + Vnew)
         Vsum = Vnew
         if P > 0 and ((s + 1) % stride == 0 or s == steps - 1):
@@ -971,36 +1108,35 @@ def _linear_run(knot_times, coeffs, ucoef, hs, h, steps, stride, arm, A, b):
                                                                           else 0.0)
             for i in range(n):
                 for qq in range(2):
-                    if qq == 0:
-                        r, fw = D[i, 0], 0.5 * wgt * k[i]
-                    else:
-                        r, fw = V[i, 0], 0.5 * wgt * Ms[2, i, i]
+                    row = i + qq * n
+                    r = X[row, 0]
+                    fw = 0.5 * wgt * (k[i] if qq == 0 else Ms[1, i, i])
                     for p in range(P):
-                        g = (D[i, 1 + p] if qq == 0 else V[i, 1 + p])
-                        gd[p] = fw * g
+                        gd[p] = fw * X[row, 1 + p]
                         b[p] += gd[p] * r
                     for p in range(P):
                         gp = gd[p]
                         for p2 in range(p, P):
-                            A[p, p2] += gp * (D[i, 1 + p2] if qq == 0 else V[i, 1 + p2])
+                            A[p, p2] += gp * X[row, 1 + p2]
         # the end of this step is the start of the next
         for i in range(n):
             for j in range(n):
-                Ms[0, i, j] = Ms[2, i, j]
-                Mi[0, i, j] = Mi[2, i, j]
-                Kxs[0, i, j] = Kxs[2, i, j]
-                Cxs[0, i, j] = Cxs[2, i, j]
+                Ms[0, i, j] = Ms[1, i, j]
+                Mi[0, i, j] = Mi[1, i, j]
+                Kxs[0, i, j] = Kxs[1, i, j]
+                Cxs[0, i, j] = Cxs[1, i, j]
             for c in range(C):
-                Fs[0, i, c] = Fs[2, i, c]
+                Fs[0, i, c] = Fs[1, i, c]
+                Us[0, i, c] = Us[1, i, c]
     return Vsum + integral / T
 
 
 @njit(cache=True, nogil=True)
 def linear_objective_kernel(knot_times, coeffs, h, steps, arm, J):
     """J (B,) of the linearised coupled model (:mod:`.linearized`, terms ``full``) for the B
-    trajectories coeffs (B, K, n, 6) over knot_times (K+1,): RK4 with step h for ``steps``
-    steps from delta = 0 (the compiled form of ``linearized_objective``, tested against it;
-    the half step's matrices are the mean of the step's ends, :func:`_linear_run`)."""
+    trajectories coeffs (B, K, n, 6) over knot_times (K+1,): ``steps`` exact steps of h with
+    frozen matrices from delta = 0 (:func:`_linear_run`; tested against RK4 at 0.2 ms of
+    ``linearized_objective``)."""
     none = np.empty((0, 1, 1, 6))
     A = np.empty((1, 1))
     b = np.empty(0)
@@ -1010,14 +1146,15 @@ def linear_objective_kernel(knot_times, coeffs, h, steps, arm, J):
 
 @njit(cache=True, nogil=True)
 def blended_gauss_newton_kernel(start, goal, via, duration, per_segment, arm, damping, stride,
-                                paper_weight, J_paper_qc, linear_h, linear_stride, J_linear_qc,
-                                out):
+                                paper_weight, J_paper_qc, linear_per_segment, linear_stride,
+                                J_linear_qc, out):
     """One damped Gauss-Newton step, as :func:`gauss_newton_kernel`, on the blended cost
     w J/J_qc (paper model) + (1 - w) J_lin/J_lin,qc (the linearised coupled model,
     :mod:`.linearized`; w = ``paper_weight``): the paper part's system as there, the
-    linearised part's from RK4 at the step nearest ``linear_h`` with the tangents of all P
-    via-point values propagated through the same linear system (its matrices those of the
-    seed: the approximation of the step), rows every ``linear_stride`` steps.  Writes the step
+    linearised part's from :func:`_linear_run` (``linear_per_segment`` exact steps per
+    segment) with the tangents of all P via-point values propagated through the same maps
+    (its matrices those of the seed: the approximation of the step), rows every
+    ``linear_stride`` steps.  Writes the step
     into ``out`` (N, n, 3)."""
     N, n = via.shape[0], via.shape[1]
     P = N * n * 3
@@ -1034,7 +1171,7 @@ def blended_gauss_newton_kernel(start, goal, via, duration, per_segment, arm, da
         bl = np.zeros(P)
         coeffs, ucoef = _seed_quintics(start, goal, via, duration)
         K = N + 1
-        steps = max(1, int(round(duration / linear_h)))
+        steps = linear_per_segment * K
         knot_times = np.empty(K + 1)
         for s in range(K + 1):
             knot_times[s] = duration * s / K

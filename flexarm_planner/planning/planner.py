@@ -48,6 +48,7 @@ from __future__ import annotations
 import dataclasses
 import enum
 import functools
+import math
 import time
 from pathlib import Path
 from typing import Sequence
@@ -68,7 +69,8 @@ from flexarm_planner.planning.qc import (NEGLIGIBLE_VIBRATION, motion_energy, qc
                                          relative_vibration)
 from flexarm_planner.planning.request import PlanRequest, validate_request
 
-__all__ = ["CandidateSource", "Candidate", "PlanResult", "Planner", "SELECTION_RESERVE"]
+__all__ = ["CandidateSource", "Candidate", "PlanResult", "Planner", "SELECTION_RESERVE",
+           "linear_per_segment"]
 
 #: Seconds a search leaves of the allowed planning time for the selection step (scoring the
 #: result and QC, building the trajectory: well under 1 ms; docs/planning.md).
@@ -98,9 +100,17 @@ EXEMPLAR_RADIUS = 0.75
 #: model and costs tens of milliseconds per plan (figures: docs/planning.md).  A step is kept
 #: only if it lowers the blended cost and stays no worse than QC under both models.
 REFINE_MODELS = ("paper", "linearized")
-#: RK4 step of the linearised model, s, and its Gauss-Newton rows (every LINEAR_STRIDE steps)
-LINEAR_STEP = 1e-3
-LINEAR_STRIDE = 4
+#: Longest exact step of the linearised model, s (frozen matrices per step,
+#: :func:`~flexarm_planner.physics.kernels.linear_objective_kernel`; a whole number of steps per
+#: segment, :func:`linear_per_segment`; J within a few per cent of RK4 at 0.2 ms on bpnn plans,
+#: 0.1-0.3 % at 5 ms: docs/planning.md), and its Gauss-Newton rows (every LINEAR_STRIDE steps)
+LINEAR_STEP = 1e-2
+LINEAR_STRIDE = 1
+
+
+def linear_per_segment(duration: float, segments: int) -> int:
+    """Exact steps per segment of the linearised model: the fewest with steps <= LINEAR_STEP."""
+    return max(1, math.ceil(duration / (segments * LINEAR_STEP) - 1e-9))
 
 
 class CandidateSource(str, enum.Enum):
@@ -517,13 +527,30 @@ class Planner:
 
     # ------------------------------------------------------------------ refinement
     def _linear_J(self, req: PlanRequest, times: np.ndarray, coeffs: np.ndarray) -> np.ndarray:
-        """J of the linearised coupled model (RK4 at about LINEAR_STEP) of trajectories coeffs
-        (B, K, n, 6) over ``times``, (B,)."""
-        steps = max(1, int(round(req.duration / LINEAR_STEP)))
+        """J of the linearised coupled model (exact steps of at most LINEAR_STEP) of
+        trajectories coeffs (B, K, n, 6) over ``times``, (B,)."""
+        steps = linear_per_segment(req.duration, coeffs.shape[1]) * coeffs.shape[1]
         J = np.empty(len(coeffs))
         linear_objective_kernel(times, np.ascontiguousarray(coeffs), req.duration / steps, steps,
                                 self.arm.arrays(), J)
         return J
+
+    def _first_blended(self, req: PlanRequest, times: np.ndarray, Js: np.ndarray,
+                       inside: np.ndarray, coeffs: np.ndarray, w: float, J_qc: float,
+                       Jl_qc: float, cost_best: float) -> tuple[int | None, float]:
+        """The first of the step's candidates (in :data:`REFINE_FACTORS` order: the full step
+        first) that keeps the joint limits, is no worse than QC under the paper model (J ``Js``)
+        and the linearised one, lowers the blended cost below ``cost_best`` and keeps the motor
+        limits, and its blended cost; (None, cost_best) if none does.  The linearised J is
+        computed only for the candidates that get that far (it costs as much as the rest of
+        the step)."""
+        for i in np.flatnonzero(inside & (Js <= J_qc)):
+            Jl = self._linear_J(req, times, coeffs[i:i + 1])
+            cost = float(blended_cost(w, Js[i:i + 1], J_qc, Jl, Jl_qc, np.zeros(1), 0.0, 1)[0])
+            if (cost < cost_best and Jl[0] <= Jl_qc
+                    and limit_ratio(self.arm, times, coeffs[i:i + 1])[0] <= 1.0):
+                return int(i), cost
+        return None, cost_best
 
     def _refine(self, req: PlanRequest, best: tuple, t0: float, J_qc: float,
                 coeffs_qc: np.ndarray) -> tuple:
@@ -563,7 +590,8 @@ class Planner:
                 blended_gauss_newton_kernel(start, goal, np.ascontiguousarray(via),
                                             float(req.duration), REFINE_PER_SEGMENT,
                                             self.arm.arrays(), REFINE_DAMPING, REFINE_STRIDE, w,
-                                            J_qc, LINEAR_STEP, LINEAR_STRIDE, Jl_qc, step)
+                                            J_qc, linear_per_segment(req.duration, len(via) + 1),
+                                            LINEAR_STRIDE, Jl_qc, step)
             else:
                 gauss_newton_kernel(start, goal, np.ascontiguousarray(via), float(req.duration),
                                     REFINE_PER_SEGMENT, self.arm.arrays(), REFINE_DAMPING,
@@ -572,21 +600,17 @@ class Planner:
                 break
             cands = np.stack([via + f * step for f in REFINE_FACTORS])
             Js, inside, knots, coeffs = self._score(req, cands, with_qc=False)
-            if linear:  # lower blended cost, no worse than QC under either model
-                Jl = self._linear_J(req, times, coeffs)
-                cost = blended_cost(w, Js, J_qc, Jl, Jl_qc, np.zeros(len(Js)), 0.0, 1)
-                ok = inside & (cost < cost_best) & (Js <= J_qc) & (Jl <= Jl_qc)
-                rank = cost
+            if linear:
+                i, cost_i = self._first_blended(req, times, Js, inside, coeffs, w, J_qc, Jl_qc,
+                                                cost_best)
             else:
-                ok = inside & (Js < J_best)
-                rank = Js
-            i = self._first_within_limits(ok, rank, times, coeffs)
+                i = self._first_within_limits(inside & (Js < J_best), Js, times, coeffs)
             if i is None:
                 break
             via = cands[i]
             J_best, knots_b, coeffs_b = float(Js[i]), knots[i], coeffs[i]
             if linear:
-                cost_best = float(cost[i])
+                cost_best = cost_i
             label = dataclasses.replace(label, refined=first + k + 1)
         return J_best, label, knots_b, coeffs_b, via
 

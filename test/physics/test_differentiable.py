@@ -10,6 +10,7 @@ from flexarm_planner.physics import differentiable as dm
 from flexarm_planner.physics.arm import default_arm
 from flexarm_planner.physics.coupled import coupled_objective_batch
 from flexarm_planner.physics.dynamics import inverse_dynamics, mass_matrix
+from flexarm_planner.physics.kernels import linear_objective_kernel
 from flexarm_planner.physics.limits import motion_peaks
 from flexarm_planner.physics.trajectory import rest_state
 from flexarm_planner.physics.vibration import objective_batch
@@ -107,6 +108,70 @@ def test_gradient_of_J_agrees_with_finite_differences_of_the_compiled_objective(
     fd = (Js[:D] - Js[D:]) / (2 * h)
     big = np.abs(fd) > 1e-3 * np.abs(fd).max()
     np.testing.assert_allclose(grad[big], fd[big], rtol=2e-4)
+    np.testing.assert_allclose(grad, fd, atol=1e-4 * np.abs(fd).max())
+
+
+LINEAR_STEPS = 60  # the planner's 15 exact steps per segment
+
+
+def _linear_kernel_J(arm, times, coeffs, T):
+    J = np.empty(len(coeffs))
+    linear_objective_kernel(times, np.ascontiguousarray(coeffs), T / LINEAR_STEPS, LINEAR_STEPS,
+                            arm.arrays(), J)
+    return J
+
+
+def _torch_linear_J(tarm, knots, T):
+    dur = torch.tensor([T] * knots.shape[0], dtype=torch.float64)
+    coeffs = dm.quintic_coefficients(dur / 4, knots)
+    return dm.linearized_objective(tarm, dm.sample_motion(coeffs, dur, LINEAR_STEPS))
+
+
+def test_linearized_objective_matches_the_compiled_exact_steps(arm, tarm):
+    """The scan of 6 x 6 affine maps is linear_objective_kernel's recurrence: same J to 1e-7."""
+    for s, g, T, via in _requests():
+        times, coeffs = via_point_coefficients(s, g, via[None], T)
+        knots = torch.tensor(np.concatenate([s[None], via, g[None]])[None])
+        assert _torch_linear_J(tarm, knots, T).item() == pytest.approx(
+            _linear_kernel_J(arm, times, coeffs, T)[0], rel=1e-7)
+
+
+def test_the_matrix_exponential_is_scipys():
+    """differentiable._expm (scaling and squaring, Taylor degree 8) against scipy's expm on
+    matrices of 1-norm 1e-3 to 1e3, and its gradient against torch.linalg.matrix_exp's."""
+    from scipy.linalg import expm
+
+    rng = np.random.default_rng(4)
+    X = rng.normal(size=(6, 6, 6)) * np.logspace(-3, 2, 6)[:, None, None]
+    got = dm._expm(torch.tensor(X)).numpy()
+    for x, e in zip(X, got):
+        ref = expm(x)
+        np.testing.assert_allclose(e, ref, rtol=1e-7, atol=1e-9 * np.abs(ref).max())
+    Xt = torch.tensor(X[:4], requires_grad=True)
+    W = torch.tensor(rng.normal(size=(4, 6, 6)))
+    (g1,) = torch.autograd.grad((dm._expm(Xt) * W).sum(), Xt)
+    (g2,) = torch.autograd.grad((torch.linalg.matrix_exp(Xt) * W).sum(), Xt)
+    np.testing.assert_allclose(g1.numpy(), g2.numpy(), rtol=1e-6, atol=1e-9 * g2.abs().max().item())
+
+
+def test_gradient_of_the_linearized_J_agrees_with_finite_differences_of_the_kernel(arm, tarm):
+    """dJ_lin/d(via-points) by autograd (through matrix_exp, the solves and the forward
+    differences of G_theta, G_omega) against central differences of the numba kernel."""
+    s, g, T, via = _requests(seed=12, count=1)[0]
+    v = torch.tensor(via, requires_grad=True)
+    knots = torch.cat([torch.tensor(s)[None], v, torch.tensor(g)[None]])[None]
+    (grad,) = torch.autograd.grad(_torch_linear_J(tarm, knots, T).sum(), v)
+    grad = grad.numpy().ravel()
+    scale = np.broadcast_to(np.array([1.0, 1 / T, 1 / T**2]), via.shape).ravel()
+    h = 1e-5 * scale
+    D = via.size
+    sets = np.concatenate([via.ravel() + np.diag(h), via.ravel() - np.diag(h)]).reshape(
+        2 * D, *via.shape)
+    times, coeffs = via_point_coefficients(s, g, sets, T)
+    Js = _linear_kernel_J(arm, times, coeffs, T)
+    fd = (Js[:D] - Js[D:]) / (2 * h)
+    big = np.abs(fd) > 1e-3 * np.abs(fd).max()
+    np.testing.assert_allclose(grad[big], fd[big], rtol=1e-3)
     np.testing.assert_allclose(grad, fd, atol=1e-4 * np.abs(fd).max())
 
 

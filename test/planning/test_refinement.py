@@ -15,8 +15,9 @@ from flexarm_planner.physics.kernels import gauss_newton_kernel
 from flexarm_planner.physics.limits import limit_ratio
 from flexarm_planner.physics.trajectory import rest_state
 from flexarm_planner.physics.vibration import objective_batch
-from flexarm_planner.planning.planner import (REFINE_DAMPING, REFINE_PER_SEGMENT, REFINE_STRIDE,
-                                              Candidate, CandidateSource, Planner)
+from flexarm_planner.planning.planner import (LINEAR_STRIDE, REFINE_DAMPING, REFINE_PER_SEGMENT,
+                                              REFINE_STRIDE, Candidate, CandidateSource, Planner,
+                                              linear_per_segment)
 from flexarm_planner.planning.qc import via_point_coefficients, x0_via_points
 from flexarm_planner.resources import default_model_path
 
@@ -130,27 +131,54 @@ def test_scoring_the_refinement_steps_without_qc_is_the_same_scoring():
 
 # ---------------------------------------------------------------- refinement on the linearised model
 
-def _linear_J(tr):
+def _linear_J(tr, per_segment=None):
     from flexarm_planner.physics.kernels import linear_objective_kernel
 
-    steps = int(round(tr.duration / 1e-3))
+    K = len(tr.knot_times) - 1
+    steps = (per_segment or linear_per_segment(tr.duration, K)) * K
     J = np.empty(1)
     linear_objective_kernel(tr.knot_times, tr.coefficients[None], tr.duration / steps, steps,
                             ARM.arrays(), J)
     return J[0]
 
 
-def test_the_compiled_linearised_objective_is_the_numpy_one():
-    """linear_objective_kernel against physics/linearized.py (independent code, same model;
-    the kernel takes the half steps' matrices as the mean of the steps' ends: second order in
-    the 1 ms step, 1.5e-4 relative on 10 development requests)."""
+def _bpnn_plans(count, seed):
+    planner = Planner(ARM, model=default_model_path())
+    return [planner.plan(s, g, T, "bpnn").trajectory
+            for s, g, T in zip(*general_requests(ARM, count, seed))]
+
+
+def test_the_compiled_linearised_objective_converges_to_rk4_of_the_numpy_model():
+    """linear_objective_kernel (exact steps of the model with its matrices frozen per step)
+    against physics/linearized.py (independent code, RK4 at 0.2 ms) on bpnn plans: within 8 %
+    at the planner's steps (at most LINEAR_STEP) and within 0.5 % at a quarter of them
+    (measured: 7.4 % and 0.1 % at most), so the difference is the frozen matrices' error and
+    falls with the step."""
     from flexarm_planner.physics.linearized import linearized_objective
 
-    starts, goals, durations = general_requests(ARM, 3, 2020)
-    for s, g, T in zip(starts, goals, durations):
-        tr = Planner(ARM, model=default_model_path()).plan(s, g, T, "bpnn").trajectory
-        assert _linear_J(tr) == pytest.approx(linearized_objective(ARM, tr, "full", 1e-3),
-                                              rel=5e-4)
+    for tr in _bpnn_plans(3, 2020):
+        ref = linearized_objective(ARM, tr, "full", 2e-4)
+        per = linear_per_segment(tr.duration, len(tr.knot_times) - 1)
+        assert _linear_J(tr) == pytest.approx(ref, rel=8e-2)
+        assert _linear_J(tr, 4 * per) == pytest.approx(ref, rel=5e-3)
+
+
+def test_the_exact_linearised_step_needs_not_resolve_the_stiff_mode():
+    """QC motions of 0.6-2.2 s in 20 steps (30-110 ms: omega h of 16 and more for the arm's
+    stiffest mode, 529 rad/s, far past RK4's stability limit of 2.8): RK4 on the same model
+    (physics/linearized.py at that step) blows up, the exact step stays within a factor 2 of
+    the RK4 reference at 0.2 ms, because it is exact for the frozen model and its error is that
+    of the frozen matrices, not of the oscillation."""
+    from flexarm_planner.physics.linearized import linearized_objective
+    from flexarm_planner.planning.qc import qc_trajectory
+
+    for s, g, T in zip(*general_requests(ARM, 6, 2021)):
+        tr = qc_trajectory(rest_state(s), rest_state(g), T)
+        ref = linearized_objective(ARM, tr, "full", 2e-4)
+        with np.errstate(over="ignore", invalid="ignore"):
+            rk4 = linearized_objective(ARM, tr, "full", T / 20)
+        assert not rk4 < 1e3 * ref  # nan or huge
+        assert 0.5 < _linear_J(tr, 20) / ref < 2.0
 
 
 @pytest.mark.parametrize("index", range(3))
@@ -173,7 +201,8 @@ def test_the_blended_step_is_a_descent_direction_of_the_blended_cost(index):
     step = np.empty_like(x0)
     blended_gauss_newton_kernel(np.ascontiguousarray(s), np.ascontiguousarray(g),
                                 np.ascontiguousarray(x0), T, REFINE_PER_SEGMENT, ARM.arrays(),
-                                REFINE_DAMPING, REFINE_STRIDE, 0.6, Jp, 1e-3, 4, Jl, step)
+                                REFINE_DAMPING, REFINE_STRIDE, 0.6, Jp,
+                                linear_per_segment(T, len(x0) + 1), LINEAR_STRIDE, Jl, step)
     e = 1e-4
     assert (cost(x0 + e * step) - cost(x0 - e * step)) / (2 * e) < 0.0
     assert min(cost(x0 + step), cost(x0 + 0.5 * step)) < 0.9 * cost(x0)
