@@ -5,6 +5,7 @@ requests worse than QC on the coupled model, and the plan time (median, p99) in 
 
     PYTHONPATH=. .venv/bin/python benchmarks/refinement_ablation.py [--requests 40] [--seed 2020]
         [--variants 2:0.1,2:0.1:linearized,pso]   (pso: the default PSO, for reference)
+        [--model FILE]   (another general model for the bpnn variants; default: the shipped one)
 
 Development set only (never the final seed: docs/evaluation.md).
 """
@@ -37,8 +38,12 @@ def main() -> int:
     ap.add_argument("--variants", default="0:0.1,1:0.1,2:0.1,3:0.1,2:0.001",
                     help="comma-separated STEPS:DAMPING[:MODEL], MODEL one of "
                          "planner.REFINE_MODELS (default paper)")
+    ap.add_argument("--model", default=None, metavar="FILE",
+                    help="model file of the bpnn variants (default: the shipped model)")
     args = ap.parse_args()
     check_seed(args.seed, "development")
+    model_file = args.model or default_model_path()
+    print(f"model: {model_file}")
     arm = default_arm()
     starts, goals, durations = general_requests(arm, args.requests, args.seed)
 
@@ -76,7 +81,7 @@ def main() -> int:
         steps, damping, *model = item.split(":")
         model = model[0] if model else "paper"
         planner_module.REFINE_DAMPING = float(damping)
-        p = Planner(arm, model=default_model_path(), refine=int(steps), refine_model=model)
+        p = Planner(arm, model=model_file, refine=int(steps), refine_model=model)
         p.plan(starts[0], goals[0], durations[0], "bpnn")
         figures, ts = run(p, "bpnn")
         print(f"{steps:>5} {float(damping):>8g} {model:>10} {figures} "

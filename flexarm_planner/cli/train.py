@@ -166,6 +166,12 @@ def _add_general_options(p: argparse.ArgumentParser) -> None:
                    help="grid steps per motion of the paper objective (default: 160)")
     g.add_argument("--paper-slice", type=float, default=None, metavar="FRACTION",
                    help="share of each batch from rest at 0 in 1 s (default: 0.2)")
+    g.add_argument("--coupled-weight", type=float, default=None, metavar="C",
+                   help="weight of the linearised coupled model in the fit term, (1 - C) "
+                        "J/J_qc (paper) + C J_lin/J_lin,qc (default: 0, the paper model "
+                        "alone; 0.4 is the planner's blend)")
+    g.add_argument("--linear-step", type=float, default=None, metavar="S",
+                   help="longest exact step of the linearised model, s (default: 0.01)")
     g.add_argument("--seed", type=int, default=None, help="seed of the requests and weights (default: 0)")
     g = p.add_argument_group("execution (not part of the model's identity)")
     g.add_argument("--exemplars", default=DEFAULT_FIT_DB, metavar="DB",
@@ -339,7 +345,8 @@ def _general(args: argparse.Namespace, command: str) -> int:
     overrides = {"steps": args.steps, "batch_size": args.batch_size,
                  "learning_rate": args.learning_rate, "hidden": args.hidden, "loss": args.loss,
                  "objective_steps": args.objective_steps,
-                 "paper_slice_fraction": args.paper_slice, "seed": args.seed}
+                 "paper_slice_fraction": args.paper_slice, "seed": args.seed,
+                 "coupled_weight": args.coupled_weight, "linear_step": args.linear_step}
     settings = AmortizedSettings(**{k: v for k, v in overrides.items() if v is not None})
     if args.threads:
         torch.set_num_threads(args.threads)

@@ -452,8 +452,11 @@ def _polish(cost: Callable[[np.ndarray], np.ndarray], x: np.ndarray, fx: float, 
         h = np.where(z + eps <= 1.0, eps, -eps)
         P = np.vstack([xc, xc + np.diag(h * width)])
         f = cost(P)
-        # infeasible probes (joint limits) get a large finite cost so the gradient stays finite
-        f = np.where(np.isfinite(f), f, 1e3 * max(abs(fx), 1.0))
+        # infeasible probes (joint limits) get a large finite cost so the gradient stays
+        # finite, and so do absurd ones (a coupled RK4 step that diverged: J ~ 1e300 made
+        # the difference quotient overflow to inf)
+        big = 1e3 * max(abs(fx), 1.0)
+        f = np.where(np.isfinite(f) & (np.abs(f) < 1e100 * big), f, big)
         count[0] += D + 1
         if f[0] < best[0]:
             best[0], best[1] = float(f[0]), xc.copy()

@@ -13,6 +13,10 @@ and descends the mean of
         + limit_weight * sum_q,j relu(peak_qj / limit_qj - 1)^2     (motor limits)
         + position_weight * sum_j>=2 (excess of the joint limits, rad)^2
 
+(with ``loss`` ``log`` the first term is its logarithm; with ``coupled_weight`` c > 0 it is
+the planner's blended cost (1 - c) J/J_qc (paper) + c J_lin/J_lin,qc of the coupled model
+linearised about the plan, :func:`~flexarm_planner.physics.differentiable.linearized_objective`)
+
 through the differentiable models of :mod:`flexarm_planner.physics.differentiable`
 (torch autograd; the gradient is checked against finite differences in the tests).  The
 mean of J / J_qc is one minus the mean suppression, the figure the evaluation reports.
@@ -81,6 +85,11 @@ class AmortizedSettings:
             ``ratio`` (J/J_qc itself).
         phase_features: the network also reads sin and cos of each joint's modal phase over
             the motion (:func:`~flexarm_planner.planning.qc.modal_phase`).
+        coupled_weight: weight c of the linearised coupled model in the fit term, (1 - c)
+            J/J_qc (paper) + c J_lin/J_lin,qc (0: the paper model alone, as the shipped model;
+            0.4: the planner's blend, 1 - ``PsoSettings.paper_weight``); in [0, 1].
+        linear_step: longest exact step of the linearised model, s (a whole number per
+            segment for the batch's longest motion; the planner's ``LINEAR_STEP`` is 0.01).
     """
 
     hidden: int = 256
@@ -100,6 +109,8 @@ class AmortizedSettings:
     n_via: int = 3
     loss: str = "log"
     phase_features: bool = True
+    coupled_weight: float = 0.0
+    linear_step: float = 1e-2
 
     def __post_init__(self) -> None:
         if self.loss not in ("ratio", "log"):
@@ -111,6 +122,10 @@ class AmortizedSettings:
             raise ValueError("need 0 < duration_lower < duration_upper")
         if not 0.0 <= self.paper_slice_fraction <= 1.0:
             raise ValueError("paper_slice_fraction must lie in [0, 1]")
+        if not 0.0 <= self.coupled_weight <= 1.0:
+            raise ValueError(f"coupled_weight must lie in [0, 1], got {self.coupled_weight}")
+        if not self.linear_step > 0.0:
+            raise ValueError(f"linear_step must be positive, got {self.linear_step}")
         for name in ("hidden", "steps", "batch_size", "validation_size", "validate_every",
                      "checkpoint_every"):
             if int(getattr(self, name)) < 1:
@@ -273,8 +288,9 @@ def plan_cost(net: GeneralNetwork, arm: ArmParameters, tarm: dm.TorchArm, norm: 
               batch: RequestBatch, settings: AmortizedSettings
               ) -> tuple[torch.Tensor, dict[str, np.ndarray]]:
     """C (see the module docstring) of the network's plans for ``batch``, (B,), and the parts
-    of it (numpy, (B,)): ``ratio`` J / J_qc, ``limit`` the largest motor-limit ratio,
-    ``position`` the joint-limit excess of joints 2..n, rad."""
+    of it (numpy, (B,)): ``ratio`` J / J_qc (paper model), ``linear_ratio`` J_lin / J_lin,qc
+    (with ``coupled_weight`` > 0), ``limit`` the largest motor-limit ratio, ``position`` the
+    joint-limit excess of joints 2..n, rad."""
     N = settings.n_via
     start = torch.as_tensor(batch.start)
     goal = torch.as_tensor(batch.goal)
@@ -288,6 +304,18 @@ def plan_cost(net: GeneralNetwork, arm: ArmParameters, tarm: dm.TorchArm, norm: 
     B = len(batch)
     J_plan, J_qc = J[:B], J[B:].detach()
     ratio = J_plan / torch.clamp(J_qc, min=1e-12)
+    fit = ratio
+    parts = {}
+    if settings.coupled_weight > 0.0:
+        K = N + 1
+        steps = K * max(1, int(np.ceil(float(T.max()) / (K * settings.linear_step) - 1e-9)))
+        with torch.no_grad():  # QC's is a constant of the request
+            Jl_qc = dm.linearized_objective(tarm, dm.sample_motion(coeffs[B:], T, steps))
+        Jl = dm.linearized_objective(tarm, dm.sample_motion(coeffs[:B], T, steps))
+        linear_ratio = Jl / torch.clamp(Jl_qc, min=1e-12)
+        c = settings.coupled_weight
+        fit = (1.0 - c) * ratio + c * linear_ratio
+        parts["linear_ratio"] = linear_ratio.detach().numpy()
     plan = dm.Motion(*(a[:B] for a in (motion.theta, motion.omega, motion.alpha)),
                      motion.h[:B], motion.duration[:B])
     peaks = dm.motion_peaks(tarm, plan) / tarm.motion_limits  # (B, 3, n)
@@ -295,12 +323,13 @@ def plan_cost(net: GeneralNetwork, arm: ArmParameters, tarm: dm.TorchArm, norm: 
     pos = plan.theta[:, :, 1:]
     over = torch.relu(pos - tarm.upper[1:]) + torch.relu(tarm.lower[1:] - pos)
     position_excess = over.amax(dim=1)
-    fit = ratio if settings.loss == "ratio" else torch.log(torch.clamp(ratio, min=1e-9))
+    if settings.loss == "log":
+        fit = torch.log(torch.clamp(fit, min=1e-9))
     cost = (fit + settings.limit_weight * limit_excess
             + settings.position_weight * torch.sum(position_excess**2, dim=1))
-    parts = {"ratio": ratio.detach().numpy(),
-             "limit": torch.amax(peaks, dim=(1, 2)).detach().numpy(),
-             "position": position_excess.detach().amax(dim=1).numpy()}
+    parts.update(ratio=ratio.detach().numpy(),
+                 limit=torch.amax(peaks, dim=(1, 2)).detach().numpy(),
+                 position=position_excess.detach().amax(dim=1).numpy())
     return cost, parts
 
 
@@ -418,6 +447,9 @@ def train_general(arm: ArmParameters, model_path: str | Path,
             history["val_cost"].append(vc)
             history["val_ratio"].append(figures["val_ratio"])
             history["val_limit_ok"].append(float(np.mean(vparts["limit"] <= 1.0)))
+            if "linear_ratio" in vparts:
+                figures["val_linear_ratio"] = float(np.mean(vparts["linear_ratio"]))
+                history.setdefault("val_linear_ratio", []).append(figures["val_linear_ratio"])
             # the figure the selection sees: a plan worse than QC is answered by QC
             history.setdefault("val_clipped", []).append(float(np.mean(np.minimum(vparts["ratio"], 1.0))))
             figures["val_clipped"] = history["val_clipped"][-1]
@@ -465,7 +497,11 @@ def _export(arm: ArmParameters, settings: AmortizedSettings, norm: MinMax,
             general_input(request_features(a, b, T), arm if settings.phase_features else None)
             for a, b, T in rests]))
         size = len(dur)
-    training = {"kind": "amortized", "objective": "mean J/J_qc (paper model) + limit penalties",
+    c = settings.coupled_weight
+    objective = ("mean J/J_qc (paper model) + limit penalties" if c == 0.0 else
+                 f"mean of {1.0 - c:g} J/J_qc (paper model) + {c:g} J/J_qc (coupled model "
+                 "linearised about the plan) + limit penalties")
+    training = {"kind": "amortized", "objective": objective,
                 "settings": dataclasses.asdict(settings),
                 "best_step": info["best_step"], "best_val_cost": info["best_val_cost"],
                 "final_val_ratio": info["history"]["val_ratio"][-1],
@@ -493,13 +529,18 @@ def write_general_outputs(model_path: str | Path, model: BpnnModel, info: dict[s
     csv, png, md = (p.with_name(stem + suffix) for suffix in ("_loss.csv", "_loss.png",
                                                               "_training.md"))
     h = info["history"]
-    val = dict(zip(h["val_step"], zip(h["val_cost"], h["val_ratio"], h["val_clipped"])))
+    columns = ["val_cost", "val_ratio", "val_clipped"]
+    header = "step,cost,ratio,val_cost,val_ratio,val_clipped_ratio"
+    if h.get("val_linear_ratio"):  # trained on the blended cost (coupled_weight > 0)
+        columns.append("val_linear_ratio")
+        header += ",val_linear_ratio"
+    val = dict(zip(h["val_step"], zip(*(h[c] for c in columns))))
     with open(csv, "w") as fh:
-        fh.write("step,cost,ratio,val_cost,val_ratio,val_clipped_ratio\n")
+        fh.write(header + "\n")
         for step, c, r in zip(h["step"], h["cost"], h["ratio"]):
             v = val.get(step)
             fh.write(f"{step},{c:.6e},{r:.6e}," + (",".join(f"{x:.6e}" for x in v) if v
-                                                    else ",,") + "\n")
+                                                    else "," * (len(columns) - 1)) + "\n")
     plotted = _plot(png, h)
     t = model.training
     lines = [f"model: {p} (general, {model.n_joints} joints, hidden {model.W1.shape[1]}, "
@@ -508,7 +549,8 @@ def write_general_outputs(model_path: str | Path, model: BpnnModel, info: dict[s
              f"validation step {t['best_step']}",
              f"validation (its own {t['settings']['validation_size']} requests): mean J/J_qc "
              f"{h['val_ratio'][-1]:.4f} (last), mean min(J/J_qc, 1) {min(h['val_clipped']):.4f} "
-             "(best)",
+             "(best)" + (f"; linearised coupled model: mean J/J_qc {h['val_linear_ratio'][-1]:.4f}"
+                         " (last)" if h.get("val_linear_ratio") else ""),
              f"wall time {t['wall_time']:.0f} s, CPU time {t['cpu_time']:.0f} s, "
              f"{t['threads']} torch threads",
              f"learning curve: {csv}" + (f", {png}" if plotted else "")]
@@ -528,8 +570,11 @@ def _plot(path: Path, h: dict[str, list]) -> bool:
     fig, ax = plt.subplots(figsize=(6.4, 4.0), dpi=100)
     ax.plot(h["val_step"], h["val_ratio"], label="validation mean J/J_qc")
     ax.plot(h["val_step"], h["val_clipped"], label="validation mean min(J/J_qc, 1)")
+    if h.get("val_linear_ratio"):
+        ax.plot(h["val_step"], h["val_linear_ratio"],
+                label="validation mean J/J_qc, linearised coupled model")
     ax.set_xlabel("step")
-    ax.set_ylabel("J / J_qc (paper model)")
+    ax.set_ylabel("J / J_qc (paper model unless labelled)")
     ax.set_ylim(0, 1.2)
     ax.grid(True, alpha=0.3)
     ax.legend()

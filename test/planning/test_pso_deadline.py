@@ -60,3 +60,25 @@ def test_a_deadline_already_passed_answers_x0_the_quintic():
     assert np.array_equal(res.via_points, res.x0)
     assert res.objective == res.objective_qc > 0
 
+
+
+def test_the_polish_survives_a_diverged_probe():
+    """A probe whose cost is absurd (a coupled RK4 step that diverged: J ~ 1e305) counts as
+    infeasible: the difference quotient stays finite (it overflowed to inf, with a warning,
+    before) and the polish still descends the quadratic beside the wall."""
+    import warnings
+
+    from flexarm_planner.planning.pso import _polish
+
+    lo, hi = np.zeros(3), np.ones(3)
+
+    def cost(P):
+        f = np.sum((P - 0.3) ** 2, axis=1)
+        return np.where(P[:, 0] > 0.85, 1e305, f)
+
+    x = np.array([0.85 - 5e-8, 0.8, 0.8])  # the first difference probe lands beyond 0.85
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        best, f, count, completed = _polish(cost, x, float(cost(x[None])[0]), lo, hi, 20)
+    assert completed and np.isfinite(f)
+    assert f < 0.8 * float(cost(x[None])[0])

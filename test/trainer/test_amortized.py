@@ -135,3 +135,57 @@ def test_settings_are_checked():
         am.AmortizedSettings(objective_steps=150)
     with pytest.raises(ValueError, match="loss must be"):
         am.AmortizedSettings(loss="mse")
+    with pytest.raises(ValueError, match="coupled_weight must lie in"):
+        am.AmortizedSettings(coupled_weight=1.5)
+    with pytest.raises(ValueError, match="linear_step must be positive"):
+        am.AmortizedSettings(linear_step=0.0)
+
+
+def test_the_blended_training_cost_is_the_planners_blend_of_both_models(arm):
+    """With coupled_weight c the fit term is (1 - c) J/J_qc (paper) + c J_lin/J_lin,qc, the
+    linearised ratio that of the compiled kernel (physics.kernels.linear_objective_kernel)
+    on the same plans; c = 0 is the paper model alone, and the gradient reaches the weights."""
+    from flexarm_planner.physics.kernels import linear_objective_kernel
+    from flexarm_planner.planning.qc import via_point_coefficients
+
+    tarm = dm.TorchArm.from_arm(arm)
+    ratio_only = dataclasses.replace(TINY, loss="ratio", limit_weight=0.0, position_weight=0.0)
+    blended = dataclasses.replace(ratio_only, coupled_weight=0.4)
+    norm = am.input_normalisation(arm, TINY)
+    batch = am.sample_requests(arm, np.random.default_rng(5), 3, TINY)
+    torch.manual_seed(1)
+    net = am.GeneralNetwork(3, 3, TINY.hidden, TINY.phase_features)
+    torch.nn.init.normal_(net.W2, std=0.05)
+    paper_cost, paper_parts = am.plan_cost(net, arm, tarm, norm, batch, ratio_only)
+    cost, parts = am.plan_cost(net, arm, tarm, norm, batch, blended)
+    np.testing.assert_allclose(paper_cost.detach().numpy(), paper_parts["ratio"], rtol=1e-12)
+    np.testing.assert_allclose(cost.detach().numpy(),
+                               0.6 * parts["ratio"] + 0.4 * parts["linear_ratio"], rtol=1e-12)
+    with torch.no_grad():
+        via, x0 = am.network_via_points(net, norm, batch, 3, tarm)
+    K = 4
+    steps = K * int(np.ceil(batch.duration.max() / (K * blended.linear_step) - 1e-9))
+    for i in range(3):
+        s, g, T = rest_state(batch.start[i]), rest_state(batch.goal[i]), float(batch.duration[i])
+        J = np.empty(2)
+        times, coeffs = via_point_coefficients(s, g, np.stack([via[i].numpy(), x0[i].numpy()]), T)
+        linear_objective_kernel(times, coeffs, T / steps, steps, arm.arrays(), J)
+        assert parts["linear_ratio"][i] == pytest.approx(J[0] / J[1], rel=1e-7)
+    cost.sum().backward()
+    assert float(net.W2.grad.abs().sum()) > 0.0
+
+
+def test_a_blended_training_records_the_coupled_figure(arm, tmp_path):
+    """A (tiny) training on the blended cost: the model's meta names the objective, and the
+    learning curve and report carry the validation J/J_qc of the linearised coupled model."""
+    settings = dataclasses.replace(TINY, steps=2, batch_size=4, validation_size=4,
+                                   coupled_weight=0.4, linear_step=0.05)
+    path = tmp_path / "blend.npz"
+    model, info = am.train_general(arm, path, settings, resume=False)
+    assert "0.4 J/J_qc (coupled model linearised" in model.training["objective"]
+    lines = am.write_general_outputs(path, model, info)
+    rows = (tmp_path / "blend_loss.csv").read_text().splitlines()
+    assert rows[0].endswith(",val_linear_ratio") and len(rows) == 3
+    last = rows[-1].split(",")
+    assert len(last) == 7 and 0.0 < float(last[-1]) < 10.0
+    assert any("linearised coupled model: mean J/J_qc" in x for x in lines)
