@@ -56,7 +56,7 @@ from flexarm_planner.serialization import jsonable
 
 __all__ = ["AmortizedSettings", "general_domain", "sample_requests", "GeneralNetwork",
            "RequestBatch", "plan_cost", "train_general", "CHECKPOINT_VERSION",
-           "write_general_outputs", "input_normalisation", "network_via_points"]
+           "write_general_outputs", "input_normalisation", "network_via_points", "load_weights"]
 
 CHECKPOINT_VERSION = 1
 
@@ -186,6 +186,20 @@ class GeneralNetwork(torch.nn.Module):
         za = x[:, :a] @ self.W1[:a]
         zt = x[:, a:] @ self.W1[a:] + self.b1
         return 0.5 * (torch.tanh(zt + za) - torch.tanh(zt - za)) @ self.W2
+
+
+def load_weights(net: GeneralNetwork, model: BpnnModel, settings: AmortizedSettings,
+                 name: str = "model") -> None:
+    """Copy the weights of the general ``model`` into ``net`` (the inverse of the export);
+    raises ValueError when it is not a general model of net's size and ``settings``' inputs."""
+    if (model.inputs != "general" or model.W1.shape != tuple(net.W1.shape)
+            or (model.phase_arm is not None) != settings.phase_features):
+        raise ValueError(f"{name}: not a general model of this size and these inputs "
+                         f"(its weights {model.W1.shape}, inputs {model.inputs})")
+    with torch.no_grad():
+        net.W1.copy_(torch.as_tensor(model.W1))
+        net.b1.copy_(torch.as_tensor(model.b1))
+        net.W2.copy_(torch.as_tensor(model.W2))
 
 
 def input_normalisation(arm: ArmParameters, settings: AmortizedSettings) -> MinMax:
@@ -386,15 +400,7 @@ def train_general(arm: ArmParameters, model_path: str | Path,
     identity = {"settings": dataclasses.asdict(settings), "arm": arm.fingerprint(),
                 "version": CHECKPOINT_VERSION}
     if init is not None:
-        start_model = BpnnModel.load(init, arm)
-        if (start_model.inputs != "general" or start_model.W1.shape != tuple(net.W1.shape)
-                or (start_model.phase_arm is not None) != settings.phase_features):
-            raise ValueError(f"{init}: not a general model of this size and these inputs "
-                             f"(its weights {start_model.W1.shape}, inputs {start_model.inputs})")
-        with torch.no_grad():
-            net.W1.copy_(torch.as_tensor(start_model.W1))
-            net.b1.copy_(torch.as_tensor(start_model.b1))
-            net.W2.copy_(torch.as_tensor(start_model.W2))
+        load_weights(net, BpnnModel.load(init, arm), settings, str(init))
         identity["init_sha256"] = file_sha256(init)
     step = 0
     history: dict[str, list] = {"step": [], "cost": [], "ratio": [], "val_step": [],

@@ -189,3 +189,16 @@ def test_a_blended_training_records_the_coupled_figure(arm, tmp_path):
     last = rows[-1].split(",")
     assert len(last) == 7 and 0.0 < float(last[-1]) < 10.0
     assert any("linearised coupled model: mean J/J_qc" in x for x in lines)
+
+
+def test_a_second_stage_starts_from_the_given_models_weights(arm, tmp_path, trained):
+    """--init: at a vanishing learning rate the second stage ends where the first did (its
+    weights were loaded, not drawn afresh); a model of another size is refused."""
+    path = tmp_path / "second.npz"
+    still = dataclasses.replace(TINY, steps=2, learning_rate=1e-15)
+    model, _ = am.train_general(arm, path, still, resume=False, init=trained[0])
+    np.testing.assert_allclose(model.W1, trained[1].W1, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(model.W2, trained[1].W2, rtol=0, atol=1e-12)
+    with pytest.raises(ValueError, match="not a general model of this size"):
+        am.train_general(arm, tmp_path / "other.npz", dataclasses.replace(still, hidden=9),
+                         resume=False, init=trained[0])
