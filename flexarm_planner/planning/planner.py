@@ -32,7 +32,8 @@ scored at full and half length with the same checks, kept only when it lowers J;
 candidate counts its steps (``Candidate.refined``, ``"network x0.75 +gn2"``).  With
 ``refine_model="linearized"`` as many steps follow on the blended cost with the coupled model
 linearised about the motion (:data:`REFINE_MODELS`), each kept only when it lowers that cost
-and stays no worse than QC under both models (the count includes them).
+and stays no worse than QC under both models (the full step tried first, the half only if it
+fails; the count includes them).
 
 Bounded planning time (``allowed_planning_time``, s; None: no limit): the searches (``pso``,
 and ``bpnn``'s fallback) are anytime and stop in time for the selection to finish within it,
@@ -102,8 +103,9 @@ EXEMPLAR_RADIUS = 0.75
 REFINE_MODELS = ("paper", "linearized")
 #: Longest exact step of the linearised model, s (frozen matrices per step,
 #: :func:`~flexarm_planner.physics.kernels.linear_objective_kernel`; a whole number of steps per
-#: segment, :func:`linear_per_segment`; J within a few per cent of RK4 at 0.2 ms on bpnn plans,
-#: 0.1-0.3 % at 5 ms: docs/planning.md), and its Gauss-Newton rows (every LINEAR_STRIDE steps)
+#: segment, :func:`linear_per_segment`; J within 7.4 % of RK4 at 0.2 ms on the bpnn plans and QC
+#: of 12 development requests, 3.2 % at 5 ms: docs/planning.md), and its Gauss-Newton rows
+#: (every LINEAR_STRIDE steps)
 LINEAR_STEP = 1e-2
 LINEAR_STRIDE = 1
 
