@@ -28,8 +28,8 @@ Models: ``paper`` (the planner's: the fast stepper at 1 ms), ``rk4@4ms`` (the co
 the PSO polish's 4 ms step), the linearisations of physics/linearized.py (``mass``: full
 mass matrix; ``full``: with G_theta, G_omega), RK4 at 0.2 ms, and ``full`` as the planner
 computes it (``ex@10ms``, ``ex@5ms``: linear_objective_kernel, exact steps with the matrices
-frozen per step, at most 10 or 5 ms; the last column is the error against ``full``).  Development sets only (never the
-final seed: docs/evaluation.md).  About 15 s per request.
+frozen per step, at most 10 or 5 ms; the last column is the error against ``full``).
+Development sets only (never the final seed: docs/evaluation.md).  About 15 s per request.
 """
 from __future__ import annotations
 

@@ -251,7 +251,8 @@ def linearized_objective(arm: TorchArm, motion: Motion, eps: float = 1e-6) -> to
         e = eps * eye[j]
         Gth.append((rigid(arm, th + e, om, al)[1] - tau) / eps)
         Gom.append((rigid(arm, th, om + e, al)[1] - tau) / eps)
-    Kx = torch.diag_embed(arm.k.expand_as(tau)) + torch.stack(Gth, dim=-1)  # [i, j] = d tau_i / d theta_j
+    # [i, j] = d tau_i / d theta_j (+ k_i on the diagonal)
+    Kx = torch.diag_embed(arm.k.expand_as(tau)) + torch.stack(Gth, dim=-1)
     Cx = torch.stack(Gom, dim=-1)
     u = torch.linalg.solve(M, -tau[..., None])[..., 0]    # (B, G, n)
     Mm, Km, Cm = (0.5 * (x[:, :-1] + x[:, 1:]) for x in (M, Kx, Cx))  # (B, S, n, n)

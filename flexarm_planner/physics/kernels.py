@@ -1022,10 +1022,10 @@ def _linear_run(knot_times, coeffs, ucoef, hs, h, steps, stride, arm, A, b):
     6): per step, the matrices are the mean of those at its ends and the forcing u = M^-1 F
     is linear between its ends' values (:func:`_linear_step_maps`: exact for a frozen model,
     so the step need not resolve the stiff modes; steps of at most 10 ms keep J within 8 % of
-    RK4 at 0.2 ms on bpnn plans, 5 ms within 3 %: docs/planning.md).  With ``ucoef`` (the unit quintics,
-    :func:`_seed_quintics`; an empty array: none) also the tangents of the P via-point values
-    through the same maps, and the Gauss-Newton rows of V (every ``stride`` steps with weight
-    stride h / T, and V(tf) with weight 1) added into A (P, P upper) and b.  Returns J (eq. 53
+    RK4 at 0.2 ms on bpnn plans, 5 ms within 3 %: docs/planning.md).  With ``ucoef`` (the unit
+    quintics, :func:`_seed_quintics`; an empty array: none) also the tangents of the P
+    via-point values through the same maps, and the Gauss-Newton rows of V (every ``stride``
+    steps with weight stride h / T, and V(tf) with weight 1) added into A (P, P upper) and b.  Returns J (eq. 53
     with V of eq. 43-45, M_ii of the commanded configuration, trapezoid); NaN when the
     linearised stiffness or the mass is singular."""
     l, m, lg, k = arm.l, arm.m, arm.lg, arm.k
