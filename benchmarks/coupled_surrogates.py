@@ -51,7 +51,7 @@ from flexarm_planner.physics.limits import limit_ratio  # noqa: E402
 from flexarm_planner.physics.linearized import linearized_objective  # noqa: E402
 from flexarm_planner.physics.trajectory import limit_violation, rest_state  # noqa: E402
 from flexarm_planner.physics.vibration import objective_batch  # noqa: E402
-from flexarm_planner.planning.planner import Planner  # noqa: E402
+from flexarm_planner.planning.planner import Planner, linear_per_segment  # noqa: E402
 from flexarm_planner.planning.qc import qc_trajectory, via_point_trajectory  # noqa: E402
 from flexarm_planner.resources import default_model_path  # noqa: E402
 
@@ -76,7 +76,7 @@ def exact_linear(arm, tr, dt: float) -> float:
     """J of the full linearisation by linear_objective_kernel (frozen matrices per step,
     exact steps), a whole number of steps of at most ``dt`` s per segment."""
     K = len(tr.knot_times) - 1
-    steps = K * max(1, int(np.ceil(tr.duration / (K * dt) - 1e-9)))
+    steps = K * linear_per_segment(tr.duration, K, dt)
     J = np.empty(1)
     linear_objective_kernel(tr.knot_times, tr.coefficients[None], tr.duration / steps, steps,
                             arm.arrays(), J)

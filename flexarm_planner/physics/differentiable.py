@@ -257,8 +257,8 @@ def linearized_objective(arm: TorchArm, motion: Motion, eps: float = 1e-6) -> to
     u = torch.linalg.solve(M, -tau[..., None])[..., 0]    # (B, G, n)
     Mm, Km, Cm = (0.5 * (x[:, :-1] + x[:, 1:]) for x in (M, Kx, Cx))  # (B, S, n, n)
     h = motion.h[:, None, None, None]                      # (B, 1, 1, 1)
-    Bm = torch.linalg.solve(Mm, Km)
-    Cc = torch.linalg.solve(Mm, Cm)
+    BC = torch.linalg.solve(Mm, torch.cat([Km, Cm], dim=-1))  # [B | C] = M^-1 [Kx | Cx]
+    Bm, Cc = BC[..., :n], BC[..., n:]
     # balance with sigma^2 = max B_ii (the similarity leaves exp's value unchanged)
     sigma = torch.sqrt(torch.diagonal(Bm, dim1=-2, dim2=-1).abs().amax(dim=-1)).detach()
     sg = sigma[..., None, None]
@@ -270,8 +270,10 @@ def linearized_objective(arm: TorchArm, motion: Motion, eps: float = 1e-6) -> to
     Pdd, Pdv, Pvd, Pvv = E[..., :n, :n], E[..., :n, n:] / sg, E[..., n:, :n] * sg, E[..., n:, n:]
     Phi = torch.cat([torch.cat([Pdd, Pdv], dim=-1), torch.cat([Pvd, Pvv], dim=-1)], dim=-2)
 
-    def a_inverse(rd, rv):  # A^-1 [rd; rv] = [-B^-1 (rv + C rd); rd], B^-1 = Kx^-1 M
-        return -torch.linalg.solve(Km, Mm @ (rv + Cc @ rd)), rd
+    Binv = torch.linalg.solve(Km, Mm)                      # B^-1 = Kx^-1 M, once
+
+    def a_inverse(rd, rv):  # A^-1 [rd; rv] = [-B^-1 (rv + C rd); rd]
+        return -Binv @ (rv + Cc @ rd), rd
 
     Pd, Pv = a_inverse(Pdv, Pvv - I)
     Qd, Qv = a_inverse(Pd, Pv - h * I)

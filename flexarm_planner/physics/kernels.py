@@ -953,17 +953,18 @@ def _linear_step_maps(M, Kx, Cx, h, Phi, Pm, Qm, sc):
     False when Kx or M is singular.  sc: the scratch tuple of :func:`_linear_run`."""
     n = M.shape[0]
     Bm, Cm, Mc, Kc, X, E2, T1, T2 = sc
+    W = T2[:n]  # [B | C] = M^-1 [Kx | Cx], one elimination
     for i in range(n):
         for j in range(n):
-            Bm[i, j] = Kx[i, j]
-            Cm[i, j] = Cx[i, j]
+            W[i, j] = Kx[i, j]
+            W[i, n + j] = Cx[i, j]
             Mc[i, j] = M[i, j]
-    if not _solve_general(Mc, Bm):  # B = M^-1 Kx
+    if not _solve_general(Mc, W):
         return False
     for i in range(n):
         for j in range(n):
-            Mc[i, j] = M[i, j]
-    _solve_general(Mc, Cm)          # C = M^-1 Cx
+            Bm[i, j] = W[i, j]
+            Cm[i, j] = W[i, n + j]
     sigma2 = 0.0
     for i in range(n):
         sigma2 = max(sigma2, abs(Bm[i, i]))
@@ -981,39 +982,38 @@ def _linear_step_maps(M, Kx, Cx, h, Phi, Pm, Qm, sc):
             Phi[i, n + j] = E2[i, n + j] / sigma
             Phi[n + i, j] = E2[n + i, j] * sigma
             Phi[n + i, n + j] = E2[n + i, n + j]
-    # A^-1 [r_d; r_v] = [-B^-1 (r_v + C r_d); r_d], B^-1 = Kx^-1 M
-    for i in range(n):
-        for j in range(n):
-            Pm[n + i, j] = Phi[i, n + j]
-            s = Phi[n + i, n + j] - (1.0 if i == j else 0.0)
-            for q in range(n):
-                s += Cm[i, q] * Phi[q, n + j]
-            T2[i, j] = s
-    _matmul(M, T2[:n, :n], T1[:n, :n])
+    # A^-1 [r_d; r_v] = [-B^-1 (r_v + C r_d); r_d] with B^-1 = Kx^-1 M, factorised once
     for i in range(n):
         for j in range(n):
             Kc[i, j] = Kx[i, j]
-    if not _solve_general(Kc, T1[:n, :n]):
+            Mc[i, j] = M[i, j]
+    if not _solve_general(Kc, Mc):  # Mc := B^-1
         return False
-    for i in range(n):
-        for j in range(n):
-            Pm[i, j] = -T1[i, j]
-    for i in range(n):
-        for j in range(n):
-            Qm[n + i, j] = Pm[i, j]
-            s = Pm[n + i, j] - (h if i == j else 0.0)
-            for q in range(n):
-                s += Cm[i, q] * Pm[q, j]
-            T2[i, j] = s
-    _matmul(M, T2[:n, :n], T1[:n, :n])
-    for i in range(n):
-        for j in range(n):
-            Kc[i, j] = Kx[i, j]
-    _solve_general(Kc, T1[:n, :n])
-    for i in range(n):
-        for j in range(n):
-            Qm[i, j] = -T1[i, j]
+    # Pm = A^-1 (Phi - I) E: r_d = Phi_dv, r_v = Phi_vv - I
+    _a_inverse(Mc, Cm, Phi[:n, n:], Phi[n:, n:], 1.0, Pm, T2)
+    # Qm = A^-1 (Pm - h E): r_d = Pm_d, r_v = Pm_v - h I
+    _a_inverse(Mc, Cm, Pm[:n], Pm[n:], h, Qm, T2)
     return True
+
+
+@njit(cache=True, nogil=True)
+def _a_inverse(Binv, C, rd, rv, shift, out, T):
+    """out (2n, n) = A^-1 [rd; rv - shift I] = [-B^-1 (rv - shift I + C rd); rd] for A =
+    [[0, I], [-B, -C]] and rd, rv (n, n); T (>= n, >= n) is scratch."""
+    n = rd.shape[0]
+    for i in range(n):
+        for j in range(n):
+            s = rv[i, j] - (shift if i == j else 0.0)
+            for q in range(n):
+                s += C[i, q] * rd[q, j]
+            T[i, j] = s
+    for i in range(n):
+        for j in range(n):
+            s = 0.0
+            for q in range(n):
+                s -= Binv[i, q] * T[q, j]
+            out[i, j] = s
+            out[n + i, j] = rd[i, j]
 
 
 @njit(cache=True, nogil=True)
@@ -1025,9 +1025,9 @@ def _linear_run(knot_times, coeffs, ucoef, hs, h, steps, stride, arm, A, b):
     RK4 at 0.2 ms on bpnn plans, 5 ms within 3 %: docs/planning.md).  With ``ucoef`` (the unit
     quintics, :func:`_seed_quintics`; an empty array: none) also the tangents of the P
     via-point values through the same maps, and the Gauss-Newton rows of V (every ``stride``
-    steps with weight stride h / T, and V(tf) with weight 1) added into A (P, P upper) and b.  Returns J (eq. 53
-    with V of eq. 43-45, M_ii of the commanded configuration, trapezoid); NaN when the
-    linearised stiffness or the mass is singular."""
+    steps with weight stride h / T, and V(tf) with weight 1) added into A (P, P upper) and b.
+    Returns J (eq. 53 with V of eq. 43-45, M_ii of the commanded configuration, trapezoid);
+    NaN when the linearised stiffness or the mass is singular."""
     l, m, lg, k = arm.l, arm.m, arm.lg, arm.k
     K, n = coeffs.shape[0], coeffs.shape[1]
     P = b.shape[0] if ucoef.shape[0] > 0 else 0
@@ -1043,12 +1043,13 @@ def _linear_run(knot_times, coeffs, ucoef, hs, h, steps, stride, arm, A, b):
     Mp = np.empty((n, n))
     chol = np.empty((n, n))
     G = np.empty((n, n))
-    # matrices at the step's start (0) and end (1), their means (m)
+    # matrices at the step's start (0) and end (1), their means (m); M^-1 and the forcing
+    # columns F only at the end (they make the forcing u = M^-1 F at once)
     Ms = np.empty((2, n, n))
-    Mi = np.empty((2, n, n))
     Kxs = np.empty((2, n, n))
     Cxs = np.empty((2, n, n))
-    Fs = np.empty((2, n, C))
+    Mi = np.empty((n, n))
+    F = np.empty((n, C))
     Us = np.empty((2, n, C))
     Mm = np.empty((n, n))
     Km = np.empty((n, n))
@@ -1065,15 +1066,15 @@ def _linear_run(knot_times, coeffs, ucoef, hs, h, steps, stride, arm, A, b):
     gd = np.empty(max(P, 1))
     t0 = knot_times[0]
     scratch = (pos, vel, acc, tau, Mp, tp, chol, e, work, G)
-    _linear_stage_at(knot_times, coeffs, t0, 0.0, l, m, lg, k, hs, K, ucoef, P, Ms[0], Mi[0],
-                     Kxs[0], Cxs[0], Fs[0], scratch)
-    _matmul(Mi[0], Fs[0], Us[0])
+    _linear_stage_at(knot_times, coeffs, t0, 0.0, l, m, lg, k, hs, K, ucoef, P, Ms[0], Mi,
+                     Kxs[0], Cxs[0], F, scratch)
+    _matmul(Mi, F, Us[0])
     Vsum = 0.0
     integral = 0.0
     for s in range(steps):
         _linear_stage_at(knot_times, coeffs, t0, (s + 1) * h, l, m, lg, k, hs, K, ucoef, P,
-                         Ms[1], Mi[1], Kxs[1], Cxs[1], Fs[1], scratch)
-        _matmul(Mi[1], Fs[1], Us[1])
+                         Ms[1], Mi, Kxs[1], Cxs[1], F, scratch)
+        _matmul(Mi, F, Us[1])
         for i in range(n):
             for j in range(n):
                 Mm[i, j] = 0.5 * (Ms[0, i, j] + Ms[1, i, j])
@@ -1122,11 +1123,9 @@ def _linear_run(knot_times, coeffs, ucoef, hs, h, steps, stride, arm, A, b):
         for i in range(n):
             for j in range(n):
                 Ms[0, i, j] = Ms[1, i, j]
-                Mi[0, i, j] = Mi[1, i, j]
                 Kxs[0, i, j] = Kxs[1, i, j]
                 Cxs[0, i, j] = Cxs[1, i, j]
             for c in range(C):
-                Fs[0, i, c] = Fs[1, i, c]
                 Us[0, i, c] = Us[1, i, c]
     return Vsum + integral / T
 

@@ -110,9 +110,10 @@ LINEAR_STEP = 1e-2
 LINEAR_STRIDE = 1
 
 
-def linear_per_segment(duration: float, segments: int) -> int:
-    """Exact steps per segment of the linearised model: the fewest with steps <= LINEAR_STEP."""
-    return max(1, math.ceil(duration / (segments * LINEAR_STEP) - 1e-9))
+def linear_per_segment(duration: float, segments: int, step: float = LINEAR_STEP) -> int:
+    """Exact steps per segment of the linearised model over ``segments`` equal segments of
+    ``duration`` s: the fewest whose steps are at most ``step`` s long."""
+    return max(1, math.ceil(duration / (segments * step) - 1e-9))
 
 
 class CandidateSource(str, enum.Enum):

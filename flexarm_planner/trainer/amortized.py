@@ -50,6 +50,7 @@ from flexarm_planner.physics import differentiable as dm
 from flexarm_planner.physics.arm import ArmParameters
 from flexarm_planner.physics.trajectory import rest_state
 from flexarm_planner.planning.bpnn import FORMAT_VERSION, BpnnModel, MinMax, general_input
+from flexarm_planner.planning.planner import linear_per_segment
 from flexarm_planner.planning.qc import motion_scale, request_features, x0_via_points
 from flexarm_planner.provenance import file_sha256
 from flexarm_planner.serialization import jsonable
@@ -321,13 +322,14 @@ def plan_cost(net: GeneralNetwork, arm: ArmParameters, tarm: dm.TorchArm, norm: 
     fit = ratio
     parts = {}
     if settings.coupled_weight > 0.0:
-        K = N + 1
-        steps = K * max(1, int(np.ceil(float(T.max()) / (K * settings.linear_step) - 1e-9)))
+        K = N + 1  # one step count for the batch: that of its longest motion
+        steps = K * linear_per_segment(float(T.max()), K, settings.linear_step)
         with torch.no_grad():  # QC's is a constant of the request
-            Jl_qc = dm.linearized_objective(tarm, dm.sample_motion(coeffs[B:], T, steps))
+            Jl_qc = torch.clamp(dm.linearized_objective(
+                tarm, dm.sample_motion(coeffs[B:], T, steps)), min=1e-12)
         Jl = dm.linearized_objective(tarm, dm.sample_motion(coeffs[:B], T, steps))
-        linear_ratio = Jl / torch.clamp(Jl_qc, min=1e-12)
-        c = settings.coupled_weight
+        linear_ratio = Jl / Jl_qc
+        c = settings.coupled_weight  # physics.cost.blended_cost's weighting, per request
         fit = (1.0 - c) * ratio + c * linear_ratio
         parts["linear_ratio"] = linear_ratio.detach().numpy()
     plan = dm.Motion(*(a[:B] for a in (motion.theta, motion.omega, motion.alpha)),
