@@ -20,6 +20,7 @@ in-domain ``bpnn``, ``qc`` and invalid requests (10 kinds of bad field), and pri
     .venv/bin/python benchmarks/bench_load.py --clients 8 --requests 125 --depth 10 \
         --client-depth 10 --mix bpnn=1 --executor single           # the issue's set-up, ROS QoS
     .venv/bin/python benchmarks/bench_load.py --json out.json      # also write the figures
+    .venv/bin/python benchmarks/bench_load.py --param bpnn_refine_model:=linearized
 
 Exit status 0 when the targets hold (0 lost, 0 internal, 0 failed, 0 accepted), 1 otherwise.
 """
@@ -250,6 +251,9 @@ def main(argv=None) -> int:
                          "SingleThreadedExecutor (one Python iteration per response of any "
                          "client: the clients fall behind, docs/robustness.md)")
     ap.add_argument("--no-planner", action="store_true", help="use a planner already running")
+    ap.add_argument("--param", action="append", default=[], metavar="NAME:=VALUE",
+                    help="a further planner parameter (repeatable), e.g. "
+                         "bpnn_refine_model:=linearized")
     ap.add_argument("--json", metavar="FILE", help="also write the figures as JSON")
     ap.add_argument("--worker", type=int, help=argparse.SUPPRESS)
     ap.add_argument("--ready-dir", help=argparse.SUPPRESS)
@@ -271,15 +275,17 @@ def main(argv=None) -> int:
     print(f"bench_load: {args.clients} clients x {args.requests} requests, mix {mix}, attempt "
           f"timeout {args.timeout:g} s, retries {args.retries}, client depth "
           f"{args.client_depth}, planner depth {args.depth or 'default (1000)'}, client executor "
-          f"{args.executor}, "
+          f"{args.executor}, planner parameters {args.param or 'the shipped config'}, "
           f"ROS_DOMAIN_ID={os.environ['ROS_DOMAIN_ID']}, {os.cpu_count()} CPUs, load average "
           f"{os.getloadavg()[0]:.2f}", flush=True)
     try:
         if not args.no_planner:
             log = tmp / "planner.log"
             cmd = [sys.executable, "-m", "flexarm_planner.cli", "planner"]
-            if args.depth is not None:
-                cmd += ["--ros-args", "-p", f"service_depth:={args.depth}"]
+            params = ([f"service_depth:={args.depth}"] if args.depth is not None else [])
+            params += args.param
+            if params:
+                cmd += ["--ros-args"] + [a for p in params for a in ("-p", p)]
             planner = subprocess.Popen(cmd, env=env, stdout=open(log, "w"),
                                        stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
             _wait_line(log, planner, "planner ready", 120)
