@@ -5,6 +5,7 @@
 #   2. pip install -r requirements.txt           (only when requirements.txt changed)
 #   3. build flexarm_interfaces with CMake into the venv prefix (only when it changed)
 #   4. pip install -e . --no-deps + share/ links (only when setup.py/setup.cfg/package.xml changed)
+#   5. tools/compile_kernels.py: the numba kernels into their cache (when the sources changed)
 #
 # Each step records the hash of its inputs in .venv/.flexarm-stamps/; with nothing changed the
 # whole script only hashes a few files (well under a second).
@@ -86,6 +87,15 @@ if ! stamp_ok project "$H_PROJ" || [[ ! -x $VENV/bin/flexarm ]]; then
     ln -sfn "$ROOT/$item" "$PREFIX/share/flexarm/$item"
   done
   stamp_set project "$H_PROJ"
+fi
+
+# 5. the numba kernels, compiled into their on-disk cache once here rather than by the first
+#    plan, node start or test (tools/compile_kernels.py; redone when the Python sources change)
+H_KERN=$(hash_files flexarm_planner flexarm_sim tools/compile_kernels.py)
+if ! stamp_ok kernels "$H_KERN"; then
+  log "compiling the numba kernels (tools/compile_kernels.py)"
+  "$VPY" tools/compile_kernels.py || { log "compiling the kernels failed"; exit 1; }
+  stamp_set kernels "$H_KERN"
 fi
 
 T1=$(date +%s.%N)

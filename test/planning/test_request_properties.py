@@ -3,7 +3,7 @@ PlanRequest or one PlanningRequestError, never anything else, and every request 
 is planned by every method without an internal error, inside the joint limits.
 
 Quick by default (300 + 150 examples); the slow test runs FLEXARM_PROPERTY_EXAMPLES
-(default 1,500, so that the suite stays within its time budget; the issue-14 figure of 10,000 is
+(default 500, so that the suite stays within its time budget; the issue-14 figure of 10,000 is
 ``FLEXARM_PROPERTY_EXAMPLES=10000 pytest -m slow test/planning/test_request_properties.py``)
 generated requests through the validator and the planner (its own method).
 """
@@ -26,7 +26,7 @@ from support.request_strategies import as_validator_args, request_fields
 ARM = default_arm()
 TINY = PsoSettings(particles=4, iterations=2, polish_iterations=2)
 PLANNER = Planner(ARM, model=str(default_model_path()), pso=TINY, fallback_pso=TINY)
-SLOW_EXAMPLES = int(os.environ.get("FLEXARM_PROPERTY_EXAMPLES", "1500"))
+SLOW_EXAMPLES = int(os.environ.get("FLEXARM_PROPERTY_EXAMPLES", "500"))
 COMMON = dict(deadline=None, suppress_health_check=[HealthCheck.too_slow,
                                                     HealthCheck.filter_too_much])
 

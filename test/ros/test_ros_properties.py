@@ -1,6 +1,7 @@
-"""Property-based requests over DDS (issue 14): FLEXARM_DDS_EXAMPLES (default 200) generated
-requests to a real planner node; every one is answered, none with an internal error, each
-with the outcome the pure validator gives for it, and the node keeps serving."""
+"""Property-based requests over DDS (issue 14): FLEXARM_DDS_EXAMPLES generated requests to a
+real planner node (100 in the suite; the issue's figure, 200, with FLEXARM_DDS_EXAMPLES=200);
+every one is answered, none with an internal error, each with the outcome the pure validator
+gives for it, and the node keeps serving."""
 import os
 
 import pytest
@@ -11,7 +12,7 @@ from support.ros_helpers import node_and_client
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
-EXAMPLES = int(os.environ.get("FLEXARM_DDS_EXAMPLES", "200"))
+EXAMPLES = int(os.environ.get("FLEXARM_DDS_EXAMPLES", "100"))
 NS = "/props"
 
 

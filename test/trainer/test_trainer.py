@@ -212,7 +212,9 @@ def test_fit_writes_a_model_that_loads_and_plans(reference_db, tmp_path):
 
     model = tmp_path / "tiny.npz"
     rc = cli.main(["train", "fit", "--db", str(reference_db), "--model", str(model),
-                   "--epochs", "30", "--hidden", "16", "--log-every", "10"])
+                   "--epochs", "30", "--hidden", "16", "--log-every", "10",
+                   # a short fine-tune: its effect is test_finetuning_lowers_the_cost_where_it_can's
+                   "--finetune-steps", "2", "--finetune-batch", "4"])
     assert rc == 0
     arm = default_arm()
     m = BpnnModel.load(model, arm)
@@ -227,7 +229,8 @@ def test_fit_writes_a_model_that_loads_and_plans(reference_db, tmp_path):
     assert m.n_exemplars == m.training["exemplars"] == 6 + m.training["mirror_samples"]
     assert "database exemplars stored in the model" in (tmp_path / "tiny_training.md").read_text()
     rc = cli.main(["train", "fit", "--db", str(reference_db), "--model", str(tmp_path / "bare.npz"),
-                   "--epochs", "2", "--hidden", "8", "--log-every", "0", "--no-exemplars"])
+                   "--epochs", "2", "--hidden", "8", "--log-every", "0", "--no-exemplars",
+                   "--finetune-steps", "0"])
     assert rc == 0 and BpnnModel.load(tmp_path / "bare.npz", arm).n_exemplars == 0
     goals = load_database(reference_db)["goals"][:, :, 0]
     goal = goals.mean(axis=0)  # inside the training domain
