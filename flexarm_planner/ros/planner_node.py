@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import sys
 import threading
+import time
 from pathlib import Path
 from typing import Optional
 
@@ -73,6 +74,10 @@ __all__ = ["PlannerNode", "PlannerStartError", "main"]
 
 NODE_NAME = "planner"
 NAMESPACE = "flexarm"
+
+
+#: Warm-up time (s) above which the node says the kernels were compiled, not loaded.
+WARM_UP_NOTICE = 10.0
 
 
 class PlannerStartError(ConfigurationError, RuntimeError):
@@ -203,10 +208,17 @@ class PlannerNode(Node):
     def _warm_up(self) -> None:
         """Compile/load the numba kernels before the first request (cache=True makes it quick),
         the PSO's too: the first search would otherwise spend its allowed time there."""
+        t0 = time.perf_counter()
         try:
             self.planner.warm_up()
         except Exception as exc:  # noqa: BLE001 - warm-up is best effort
             self.get_logger().warning(f"warm-up plan failed: {exc}")
+        took = time.perf_counter() - t0
+        if took > WARM_UP_NOTICE:  # a copy of the sources numba has not compiled yet
+            self.get_logger().info(
+                f"numba kernels compiled in {took:.0f} s: the first start of this install "
+                "(`make venv` compiles them for the source tree; a colcon install compiles its "
+                "copy here, once); later starts load them from the cache in about a second")
 
     # ------------------------------------------------------------------ service
     def _on_plan(self, request, response):

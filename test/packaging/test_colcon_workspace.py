@@ -394,7 +394,9 @@ def test_installed_planner_node_plans_over_dds(workspace, launched, tmp_path):
     cmd = node_command(install, launched["flexarm_planner_node"], tmp_path)
     node = NodeProcess(cmd, env=env, cwd=tmp_path, interpreter=None)  # through its shebang
     try:
-        ready = node.wait_for_line("planner ready", timeout=90)
+        # the installed copy compiles its own numba kernels at start-up (the cache lives beside
+        # each source file): about 60-70 s on a slow 2-core machine, hence the long wait
+        ready = node.wait_for_line("planner ready", timeout=180)
         share = install / "flexarm" / "share" / "flexarm"
         assert f"model {share / 'models' / 'default.npz'}" in ready, ready
         assert "/flexarm/plan_trajectory" in ready, ready

@@ -342,10 +342,16 @@ def test_fastest_calm_move_meets_its_tolerance_on_the_coupled_simulator(planner,
 
 
 @pytest.mark.slow
-def test_fastest_calm_pso_move_meets_its_tolerance_on_the_coupled_simulator(planner):
-    _, client = planner
-    resp = client.plan(_req(method="pso", seed=4, duration=0.0, residual_tolerance=0.15,
-                            allowed_planning_time=600.0))
+def test_fastest_calm_pso_move_meets_its_tolerance_on_the_coupled_simulator(tiny_model):
+    # A planner of its own with a small swarm: the calm search runs one PSO per duration it
+    # tries, and at the module's 99 x 80 this test took two minutes of the suite (2026-12-16).
+    # What it checks (the tolerance over the service, met on the simulator) needs no better PSO.
+    with node_and_client("planner", "--model", str(tiny_model), "--pso-particles", "20",
+                         "--pso-iterations", "10", "--pso-polish", "0",
+                         namespace=f"{RUN_NAMESPACE}/calm_pso",
+                         client_name="test_calm_pso_client") as (_, client):
+        resp = client.plan(_req(method="pso", seed=4, duration=0.0, residual_tolerance=0.15,
+                                allowed_planning_time=600.0))
     assert resp.success, resp.message
     assert resp.method == "pso" and resp.residual_amplitude <= 0.15
     assert _calm_on_the_simulator(resp, 0.15) <= 0.15 * (1 + CALM_MARGIN)
