@@ -46,9 +46,14 @@ def main() -> int:
               flush=True)
 
     model = default_model_path()
-    for refine_model in REFINE_MODELS:
+    if not Path(model).is_file():  # a tree without the shipped model: no bpnn paths to warm
+        print(f"[compile_kernels] no model at {model}: bpnn kernels left to their first use",
+              file=sys.stderr)
+        model = None
+    for refine_model in REFINE_MODELS if model is not None else REFINE_MODELS[:1]:
         planner = Planner(arm, model=model, refine_model=refine_model)
-        methods = ("qc", "pso", "bpnn") if refine_model == REFINE_MODELS[0] else ("bpnn",)
+        methods = (("qc", "pso") + (("bpnn",) if model is not None else ())
+                   if refine_model == REFINE_MODELS[0] else ("bpnn",))
         timed(f"planner warm-up {', '.join(methods)} (refinement: {refine_model})",
               lambda: planner.warm_up(methods))
     qc = qc_trajectory(rest_state(np.zeros(arm.n)), rest_state(np.full(arm.n, 0.2)), 0.5)
