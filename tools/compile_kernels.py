@@ -29,7 +29,7 @@ import numpy as np  # noqa: E402
 from flexarm_planner.physics.arm import default_arm  # noqa: E402
 from flexarm_planner.physics.coupled import simulate  # noqa: E402
 from flexarm_planner.physics.trajectory import rest_state  # noqa: E402
-from flexarm_planner.planning.planner import REFINE_MODELS, Planner  # noqa: E402
+from flexarm_planner.planning.planner import Planner  # noqa: E402
 from flexarm_planner.planning.qc import qc_trajectory  # noqa: E402
 from flexarm_planner.resources import default_model_path  # noqa: E402
 from flexarm_sim.simulator import CoupledSimulator  # noqa: E402
@@ -50,12 +50,11 @@ def main() -> int:
         print(f"[compile_kernels] no model at {model}: bpnn kernels left to their first use",
               file=sys.stderr)
         model = None
-    for refine_model in REFINE_MODELS if model is not None else REFINE_MODELS[:1]:
-        planner = Planner(arm, model=model, refine_model=refine_model)
-        methods = (("qc", "pso") + (("bpnn",) if model is not None else ())
-                   if refine_model == REFINE_MODELS[0] else ("bpnn",))
-        timed(f"planner warm-up {', '.join(methods)} (refinement: {refine_model})",
-              lambda: planner.warm_up(methods))
+    planner = Planner(arm, model=model)  # warm_up leaves bpnn out when there is no model
+    timed("planner warm-up (paper refinement)", planner.warm_up)
+    if model is not None:  # the other refinement's kernels serve bpnn plans only
+        linear = Planner(arm, model=model, refine_model="linearized")
+        timed("planner warm-up bpnn (linearised refinement)", lambda: linear.warm_up(["bpnn"]))
     qc = qc_trajectory(rest_state(np.zeros(arm.n)), rest_state(np.full(arm.n, 0.2)), 0.5)
     timed("coupled simulation (recorded)", lambda: simulate(arm, qc, t_after=0.1))
 
