@@ -1,8 +1,9 @@
-"""Plans are bit-identical to those recorded before the package restructuring (issue 12).
+"""Plans match those recorded before the package restructuring (issue 12).
 
 The recorded file comes from ``test/support/golden_plans.py`` run on the commit before the
-move; every float of every knot, J and J_qc, the method, the kept candidate, the fallback flag
-and the warnings must match.  One edit since, no number touched: the structured outcome
+move; the method, the kept candidate, the fallback flag and the warnings must match exactly,
+every float of every knot, J and J_qc to float rounding (bit for bit on the recording CPU; on
+another, numba's code for its instruction set rounds differently: ``plan_differences``).  One edit since, no number touched: the structured outcome
 (issue 12) reports the request's method ("bpnn", not "bpnn+pso" or "qc" when a bpnn request
 fell back) and a ``fallback`` key (true for the two fallbacks and the scaled-down correction).
 Issue 18, no number touched either: the keys allowed_planning_time (null), deadline_reached
@@ -14,7 +15,8 @@ import json
 
 import pytest
 
-from support.golden_plans import FALLBACK, GOLDEN, PSO, REQUESTS, ROOT, plan_all
+from support.golden_plans import (FALLBACK, GOLDEN, PSO, REQUESTS, ROOT, plan_all,
+                                  plan_differences)
 from flexarm_planner.physics.arm import load_arm
 from flexarm_planner.planning.planner import Planner
 from flexarm_planner.planning.pso import PsoSettings
@@ -29,7 +31,23 @@ def replanned():
 
 
 @pytest.mark.parametrize("index", range(len(REQUESTS)))
-def test_plan_is_bit_identical_to_the_recorded_one(replanned, index):
+def test_plan_matches_the_recorded_one(replanned, index):
     recorded = json.loads(GOLDEN.read_text())
     assert len(recorded) == len(REQUESTS)
-    assert replanned[index] == recorded[index], REQUESTS[index]
+    assert plan_differences(replanned[index], recorded[index]) == [], REQUESTS[index]
+
+
+def test_a_changed_plan_is_told_apart_from_rounding():
+    recorded = json.loads(GOLDEN.read_text())[8]          # the pso plan
+    rounded = json.loads(json.dumps(recorded))
+    rounded["objective"] *= 1 + 1e-9
+    rounded["points"][1]["positions"][0] += 4e-9
+    assert plan_differences(rounded, recorded) == []
+    moved = json.loads(json.dumps(recorded))
+    moved["points"][1]["positions"][0] += 1e-5             # far below any real step
+    assert plan_differences(moved, recorded) == ["plan.points[1].positions[0]: "
+                                                 f"{moved['points'][1]['positions'][0]!r} != "
+                                                 f"{recorded['points'][1]['positions'][0]!r}"]
+    relabelled = dict(recorded, candidate="qc")
+    assert plan_differences(relabelled, recorded) == [f"plan.candidate: 'qc' != "
+                                                      f"{recorded['candidate']!r}"]
