@@ -675,10 +675,12 @@ def build_database(path: str | Path, arm, plan: SamplePlan | None = None, pso=No
                 new += _store(conn, row, run_id, t0)
                 walls.append(row["wall_time"])
                 cpus.append(row["cpu_time"])
-                supp.append(suppression(row["j_pso"], row["j_qc"]))
+                s = suppression(row["j_pso"], row["j_qc"])
+                if math.isfinite(s):  # as database_summary: a sample whose QC breaks the
+                    supp.append(s)    # motor limits has J = inf, no suppression
                 bar.update(1)
-                if np.isfinite(supp).any():
-                    bar.set_postfix_str(f"mean suppression {100 * np.nanmean(supp):.1f} %",
+                if supp:
+                    bar.set_postfix_str(f"mean suppression {100 * np.mean(supp):.1f} %",
                                         refresh=False)
             status = "failed" if failed else "finished"
         finally:

@@ -58,6 +58,20 @@ def reference_db(tmp_path_factory) -> Path:
     return db
 
 
+def test_the_progress_bar_skips_samples_whose_quintic_breaks_the_motor_limits(tmp_path, capsys):
+    """Sample 1 of this plan (anywhere to anywhere in 0.5 s) has no feasible plan (J = inf):
+    the bar's running mean is that of the other two, as the summary's, not -inf."""
+    arm = default_arm()
+    plan = SamplePlan(grid_points=0, random_goals=3, duration_min=0.5, duration_max=0.5,
+                      start_lower=tuple(arm.lower), start_upper=tuple(arm.upper), seed=3)
+    s = build_database(tmp_path / "db.sqlite", arm, plan, TINY_PSO, workers=1, progress=True)
+    rows = load_database(tmp_path / "db.sqlite")
+    assert math.isinf(rows["j_pso"][1]) and np.isfinite(rows["j_pso"][[0, 2]]).all()
+    err = capsys.readouterr().err
+    assert "inf" not in err
+    assert f"mean suppression {100 * s.mean_suppression:.1f} %" in err
+
+
 def test_plan_is_deterministic_and_paper_sized():
     arm = default_arm()
     plan = SamplePlan()
