@@ -36,8 +36,9 @@ def main() -> int:
     ap.add_argument("--requests", type=int, default=40)
     ap.add_argument("--seed", type=int, default=2020)
     ap.add_argument("--variants", default="0:0.1,1:0.1,2:0.1,3:0.1,2:0.001",
-                    help="comma-separated STEPS:DAMPING[:MODEL], MODEL one of "
-                         "planner.REFINE_MODELS (default paper)")
+                    help="comma-separated STEPS:DAMPING[:MODEL][:noguard], MODEL one of "
+                         "planner.REFINE_MODELS (default paper); noguard: without the "
+                         "planner's coupled guard")
     ap.add_argument("--model", default=None, metavar="FILE",
                     help="model file of the bpnn variants (default: the shipped model)")
     args = ap.parse_args()
@@ -57,7 +58,7 @@ def main() -> int:
            zip(starts, goals, durations)]
     jq = [(J(q, False), J(q, True)) for q in qcs]
     print(f"general development requests: {args.requests}, seed {args.seed} stream 2")
-    print(f"{'steps':>5} {'damping':>8} {'model':>10} {'paper':>7} {'coupled':>8} "
+    print(f"{'steps':>5} {'damping':>8} {'model':>18} {'paper':>7} {'coupled':>8} "
           f"{'worse (coupled)':>15} {'median':>8} {'p99':>8}")
     def run(p, method):
         """Mean suppressions, coupled losses and plan times of ``p`` on every request."""
@@ -78,13 +79,17 @@ def main() -> int:
             print(f"{'pso':>5} {'-':>8} {'-':>10} {figures} {np.median(ts):6.2f} s "
                   f"{np.percentile(ts, 99):6.2f} s", flush=True)
             continue
-        steps, damping, *model = item.split(":")
-        model = model[0] if model else "paper"
+        steps, damping, *rest = item.split(":")
+        guard = "noguard" not in rest
+        rest = [r for r in rest if r != "noguard"]
+        model = rest[0] if rest else "paper"
         planner_module.REFINE_DAMPING = float(damping)
-        p = Planner(arm, model=model_file, refine=int(steps), refine_model=model)
+        p = Planner(arm, model=model_file, refine=int(steps), refine_model=model,
+                    coupled_guard=guard)
+        model += "" if guard else " noguard"
         p.plan(starts[0], goals[0], durations[0], "bpnn")
         figures, ts = run(p, "bpnn")
-        print(f"{steps:>5} {float(damping):>8g} {model:>10} {figures} "
+        print(f"{steps:>5} {float(damping):>8g} {model:>18} {figures} "
               f"{1e3 * np.median(ts):6.2f}ms {1e3 * np.percentile(ts, 99):6.2f}ms", flush=True)
     planner_module.REFINE_DAMPING = default_damping
     return 0

@@ -10,6 +10,7 @@
     bpnn_exemplars: 2         # nearest database exemplars a bpnn plan also scores (0 = network alone)
     bpnn_refine: 2            # Gauss-Newton steps refining a bpnn plan online (0 = none)
     bpnn_refine_model: paper  # paper (~1.5 ms) | linearized (then as many steps on paper + the linearised coupled model, tens of ms)
+    bpnn_coupled_guard: true  # paper refinement: a plan predicted to ring more than its quintic on the coupled arm is refined on the coupled model instead
     pso:
       particles: 99
       iterations: 80

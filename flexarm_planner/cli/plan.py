@@ -107,6 +107,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "default, ~1.5 ms) or linearized (then as many steps on the "
                              "coupled model linearised about the motion: calmer on the coupled "
                              "arm, tens of ms; the node's parameter bpnn_refine_model)")
+    parser.add_argument("--no-coupled-guard", action="store_true",
+                        help="--local: without the coupled guard (a bpnn plan predicted to ring "
+                             "more than its quintic on the coupled arm is refined on the coupled "
+                             "model instead; the node's parameter bpnn_coupled_guard)")
     parser.add_argument("--service", default=SERVICE, help=f"service name (default {SERVICE})")
     parser.add_argument("--timeout", type=float, default=10.0, metavar="S",
                         help="seconds to wait for the planner service (default 10)")
@@ -136,7 +140,8 @@ def _plan_local(args: argparse.Namespace) -> dict:
     model = args.model
     if model is None and default_model_path().is_file():
         model = str(default_model_path())
-    planner = Planner(arm, model=model, refine_model=args.refine_model)
+    planner = Planner(arm, model=model, refine_model=args.refine_model,
+                      coupled_guard=not args.no_coupled_guard)
     method = args.method or ("bpnn" if planner.model is not None else "qc")
     if args.method is None and planner.model is None:
         print("flexarm plan: no model available, planning with qc", file=sys.stderr)

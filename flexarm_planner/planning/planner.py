@@ -108,6 +108,12 @@ REFINE_MODELS = ("paper", "linearized")
 #: (every LINEAR_STRIDE steps)
 LINEAR_STEP = 1e-2
 LINEAR_STRIDE = 1
+#: Longest exact step of the linearised coupled model in the coupled guard
+#: (``Planner(coupled_guard=True)``): coarser than :data:`LINEAR_STEP` (0.4 ms per trajectory
+#: against 0.9 ms), enough to tell a plan that rings more than its quintic on the coupled arm
+#: (on 200 development requests it flagged 18 default plans, 14 of them truly worse than QC
+#: under the coupled model, RK4 at 0.5 ms; docs/planning.md)
+GUARD_STEP = 2e-2
 
 
 def linear_per_segment(duration: float, segments: int, step: float = LINEAR_STEP) -> int:
@@ -317,6 +323,15 @@ class Planner:
         refine: Gauss-Newton steps refining a ``bpnn`` plan inside the model's domain
             (:data:`REFINE_STEPS`; 0: the first round's best as it is).
         refine_model: what those steps minimise, one of :data:`REFINE_MODELS`.
+        coupled_guard: with ``refine_model`` ``paper``, check every ``bpnn`` plan of the
+            network path under the coupled model linearised about it (exact steps of at most
+            :data:`GUARD_STEP`); one predicted to ring more than its quintic is refined on the
+            blended cost instead (``linearized``'s steps), else answered by its unrefined
+            candidate or by QC; ``PlanResult.note`` says so (no warning, no fallback: the
+            answer is still the network path's).  The paper model is the one the steps
+            optimise and it drops the coupling: without the guard 10 % of 200 general
+            development requests rang more than QC on the coupled model, with it 2.5 %
+            (docs/planning.md).
 
     Raises ValueError for ``exemplars`` < 0, ``resolution_duration`` <= 0,
     ``negligible_vibration`` < 0 or an unknown ``refine_model``, and ModelFileError for a model that cannot be used
@@ -327,11 +342,13 @@ class Planner:
                  pso: PsoSettings | None = None, fallback_pso: PsoSettings | None = None,
                  dt: float = 4e-3, exemplars: int = 2, resolution_duration: float | None = 2.0,
                  negligible_vibration: float = NEGLIGIBLE_VIBRATION,
-                 refine: int = REFINE_STEPS, refine_model: str = REFINE_MODELS[0]):
+                 refine: int = REFINE_STEPS, refine_model: str = REFINE_MODELS[0],
+                 coupled_guard: bool = True):
         if refine_model not in REFINE_MODELS:
             raise ValueError(f"refine_model must be one of {', '.join(REFINE_MODELS)}, got "
                              f"{refine_model!r}")
         self.refine_model = refine_model
+        self.coupled_guard = bool(coupled_guard)
         if int(exemplars) < 0:
             raise ValueError(f"exemplars must be >= 0, got {exemplars}")
         if int(refine) < 0:
@@ -406,7 +423,7 @@ class Planner:
                        dt=self.dt, exemplars=self.exemplars,
                        resolution_duration=self.resolution_duration,
                        negligible_vibration=self.negligible_vibration, refine=self.refine,
-                       refine_model=self.refine_model)
+                       refine_model=self.refine_model, coupled_guard=self.coupled_guard)
         z = np.zeros(self.arm.n)
         g = np.full(self.arm.n, 0.1)
         tiny.plan(z, g, 1.0, "qc")
@@ -419,6 +436,11 @@ class Planner:
             moving = np.zeros((self.arm.n, 3))
             moving[:, 1] = 0.1
             tiny.plan(moving, -g, 1.0, "bpnn", allowed_planning_time=60.0)
+            if self.coupled_guard and self.refine_model == "paper" and self.refine:
+                # the guard's rescue takes the linearised refinement's steps
+                Planner(self.arm, model=self.model, dt=self.dt, exemplars=self.exemplars,
+                        resolution_duration=self.resolution_duration, refine=self.refine,
+                        refine_model="linearized").plan(z, g, 1.0, "bpnn")
 
     def _dt(self, req: PlanRequest) -> float:
         """The step at which this planner scores ``req``'s trajectories."""
@@ -529,10 +551,11 @@ class Planner:
         return Proposal(via, CandidateSource.NETWORK, exemplars, False, (), "bpnn")
 
     # ------------------------------------------------------------------ refinement
-    def _linear_J(self, req: PlanRequest, times: np.ndarray, coeffs: np.ndarray) -> np.ndarray:
-        """J of the linearised coupled model (exact steps of at most LINEAR_STEP) of
+    def _linear_J(self, req: PlanRequest, times: np.ndarray, coeffs: np.ndarray,
+                  step: float = LINEAR_STEP) -> np.ndarray:
+        """J of the linearised coupled model (exact steps of at most ``step`` s) of
         trajectories coeffs (B, K, n, 6) over ``times``, (B,)."""
-        steps = linear_per_segment(req.duration, coeffs.shape[1]) * coeffs.shape[1]
+        steps = linear_per_segment(req.duration, coeffs.shape[1], step) * coeffs.shape[1]
         J = np.empty(len(coeffs))
         linear_objective_kernel(times, np.ascontiguousarray(coeffs), req.duration / steps, steps,
                                 self.arm.arrays(), J)
@@ -617,6 +640,35 @@ class Planner:
             label = dataclasses.replace(label, refined=first + k + 1)
         return J_best, label, knots_b, coeffs_b, via
 
+    def _coupled_guard(self, req: PlanRequest, times: np.ndarray, best: tuple,
+                       unrefined: tuple | None, t0: float, J_qc: float, coeffs_qc: np.ndarray
+                       ) -> tuple[tuple | None, str]:
+        """The plan ``best`` unless the linearised coupled model (exact steps of at most
+        :data:`GUARD_STEP`) predicts that it rings more than the quintic on the coupled arm.
+        Then, in this order: ``best`` refined by Gauss-Newton steps on the blended cost (as
+        ``refine_model`` ``linearized`` does, each step kept only if no worse than QC under
+        the linearised model at :data:`LINEAR_STEP`); its ``unrefined`` first-round candidate
+        if that one does not ring more than QC; else None (QC).  Returns (plan or None, note:
+        "" when ``best`` stands)."""
+        label = best[1]
+        Jl_qc, Jl = self._linear_J(req, times, np.stack([coeffs_qc, best[3]]), GUARD_STEP)
+        if not Jl > Jl_qc:  # (also when the model is not finite: nothing to judge by)
+            return best, ""
+        why = (f"the coupled guard: the linearised coupled model predicts that the {label} plan "
+               f"rings more than the quintic on the arm (J {Jl / Jl_qc:.3f} x the quintic's)")
+        if self.refine:
+            rescued = self._refine_steps(req, best, t0, J_qc, coeffs_qc, linear=True)
+            if rescued[1].refined > label.refined:
+                return rescued, (f"{why}: refined on the blended cost with the linearised model "
+                                 f"instead ({rescued[1].refined - label.refined} steps)")
+        if (unrefined is not None and unrefined[1].source is not CandidateSource.QC
+                and label.refined):
+            Jl_u = self._linear_J(req, times, unrefined[3][None], GUARD_STEP)[0]
+            if Jl_u <= Jl_qc:
+                return unrefined, (f"{why}: answered with the unrefined {unrefined[1]} plan "
+                                   f"({Jl_u / Jl_qc:.3f} x)")
+        return None, f"{why}: answered with the quintic (qc)"
+
     # ------------------------------------------------------------------ selection
     def _select(self, req: PlanRequest, proposal: Proposal, t0: float) -> PlanResult:
         """Keep the best feasible candidate no worse than QC, round by round (:data:`ROUNDS`);
@@ -654,17 +706,27 @@ class Planner:
                 best = (J_qc, QC_CANDIDATE, knots[0], coeffs[0], x0.copy())
             else:
                 continue
+            note = ""
             if refine:
+                unrefined = best
                 best = self._refine(req, best, t0, J_qc, coeffs[0])
             J_best, label, knots_b, coeffs_b, _ = best
             if i is None and not label.refined:  # the refinement did not beat QC either
                 continue
+            if (r == 0 and proposal.source is CandidateSource.NETWORK and self.coupled_guard
+                    and self.refine_model == "paper"):  # (linearized: its steps check it)
+                best, note = self._coupled_guard(req, times, best,
+                                                 unrefined if refine else None, t0, J_qc,
+                                                 coeffs[0])
+                if best is None:
+                    return self._qc_result(req, J_qc, t0, warnings, note=note)
+                J_best, label, knots_b, coeffs_b, _ = best
             # the scored trajectory itself (what via_point_trajectory would build, tested)
             traj = Trajectory.from_coefficients(times, knots_b, coeffs_b, req.joint_names)
             return PlanResult(traj, J_best, J_qc, req.method, time.perf_counter() - t0,
                               warnings, label, fallback=proposal.fallback or r > 0,
                               allowed_planning_time=req.allowed_planning_time,
-                              deadline_reached=proposal.deadline_reached)
+                              deadline_reached=proposal.deadline_reached, note=note)
         warnings.append(f"{proposal.label} plan was worse than the quintic (QC) or left the joint "
                         "or motor limits, also with its correction scaled down: answered with the "
                         "QC trajectory")

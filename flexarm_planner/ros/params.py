@@ -51,6 +51,7 @@ class ParameterKind(enum.Enum):
     STRING = (RosParameterType.PARAMETER_STRING, str)
     INTEGER = (RosParameterType.PARAMETER_INTEGER, int)
     DOUBLE = (RosParameterType.PARAMETER_DOUBLE, float)
+    BOOL = (RosParameterType.PARAMETER_BOOL, bool)
     STRING_ARRAY = (RosParameterType.PARAMETER_STRING_ARRAY, str)
     DOUBLE_ARRAY = (RosParameterType.PARAMETER_DOUBLE_ARRAY, float)
 
@@ -64,12 +65,14 @@ class ParameterKind(enum.Enum):
 
     def accepts(self, value: Any) -> bool:
         """Whether ``value`` (as a parameter file gives it) has this type: an int is no double
-        (rclpy refuses ``100`` for a double parameter) and a bool no integer."""
+        (rclpy refuses ``100`` for a double parameter), a bool no integer and an integer no
+        bool."""
         item = self.value[1]
         values = value if self.is_array else [value]
         if self.is_array and not isinstance(value, list):
             return False
-        return all(isinstance(v, item) and not isinstance(v, bool) for v in values)
+        return all(isinstance(v, item) and (item is bool or not isinstance(v, bool))
+                   for v in values)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -147,6 +150,11 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
                   "plan) or linearized (after the paper steps as many on 0.6 paper + 0.4 the "
                   "coupled model linearised about the motion: far less vibration on the coupled "
                   "arm, tens of ms per plan)", choices=REFINE_MODELS),
+    ParameterSpec("bpnn_coupled_guard", PLANNER, ParameterKind.BOOL, True,
+                  "with bpnn_refine_model paper: a bpnn plan that the coupled model linearised "
+                  "about the motion predicts to ring more than its quintic is refined on the "
+                  "blended cost instead (else its unrefined candidate or the quintic answers, "
+                  "with a note); about 0.8 ms per plan, a few ms for the ~10 % it catches"),
     ParameterSpec("pso.particles", PLANNER, ParameterKind.INTEGER, _PSO.particles,
                   "PSO swarm size (paper: 99)", (1, 10000)),
     ParameterSpec("pso.iterations", PLANNER, ParameterKind.INTEGER, _PSO.iterations,

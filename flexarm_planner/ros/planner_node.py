@@ -122,7 +122,8 @@ class PlannerNode(Node):
             self.planner = Planner(self.arm, model=model, pso=pso,
                                    exemplars=int(p("bpnn_exemplars").value),
                                    refine=int(p("bpnn_refine").value),
-                                   refine_model=p("bpnn_refine_model").value)
+                                   refine_model=p("bpnn_refine_model").value,
+                                   coupled_guard=bool(p("bpnn_coupled_guard").value))
         except ModelFileError as exc:
             self.get_logger().error(f"cannot use model {model}: {exc}")
             raise PlannerStartError(f"cannot use model {model}: {exc}") from None
@@ -164,7 +165,8 @@ class PlannerNode(Node):
             f"{model if model else 'none'} "
             f"({self.planner.model.n_exemplars if self.planner.model else 0} exemplars, "
             f"{self.planner.exemplars} scored per bpnn plan, refinement "
-            f"{self.planner.refine} steps on the {self.planner.refine_model} model), default "
+            f"{self.planner.refine} steps on the {self.planner.refine_model} model, coupled "
+            f"guard {'on' if self.planner.coupled_guard else 'off'}), default "
             f"method "
             f"{self.default_method}, "
             f"pso {pso.particles} particles x {pso.iterations} iterations "
@@ -274,6 +276,8 @@ class PlannerNode(Node):
             if result.deadline_reached:
                 msg += (f"; the allowed planning time of {result.allowed_planning_time:g} s cut "
                         "the search (see warnings)")
+            if result.note:
+                msg += f"; {result.note}"
         result_to_response(result, response, msg)
         if request.execute:
             response.message += "; " + self._execute(result.trajectory, response.message)

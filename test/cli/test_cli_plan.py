@@ -157,6 +157,28 @@ def test_service_json_same_keys_and_plan_as_local():
         node.stop()
 
 
+def test_local_coupled_guard_notes_its_answer_and_can_be_turned_off():
+    """By default a plan the guard replaced says so (the summary prints its note; the JSON
+    keeps PlanResult.to_dict()'s keys); --no-coupled-guard plans as
+    Planner(coupled_guard=False)."""
+    from flexarm_planner.physics.arm import default_arm
+    from flexarm_planner.planning.planner import Planner
+    from flexarm_planner.resources import default_model_path
+
+    start, goal, T = [-1.0503, 1.9595, -0.2941], [0.1442, 0.5576, -2.017], 1.707
+    args = ["--local", "--method", "bpnn", "--duration", str(T),
+            "--start", *map(str, start), "--goal", *map(str, goal)]
+    for flag, guard in (([], True), (["--no-coupled-guard"], False)):
+        r = _plan(*args, "--json", *flag)
+        assert r.returncode == 0, r.stderr
+        d = json.loads(r.stdout)
+        expected = Planner(default_arm(), model=default_model_path(),
+                           coupled_guard=guard).plan(start, goal, T, "bpnn")
+        assert d["candidate"] == str(expected.candidate) and d["objective"] == expected.objective
+    summary = _plan(*args)
+    assert summary.returncode == 0 and "the coupled guard: the linearised" in summary.stdout
+
+
 def test_local_refine_model_linearized_plans_on_the_blended_cost():
     """--refine-model linearized: the plan the core's Planner(refine_model='linearized') makes,
     the CLI's choices being the planner's."""

@@ -41,9 +41,11 @@ def test_rest_to_rest_requests_of_the_domain_take_the_network_path(planner, star
     res = planner.plan(start, goal, duration, "bpnn")
     assert res.candidate.source is not CandidateSource.PSO
     assert not any("training domain" in w for w in res.warnings)
-    # QC answers as a fallback only when neither the network nor a refinement step beat it
+    # QC answers as a fallback only when neither the network nor a refinement step beat it;
+    # without one when the coupled guard replaced the plan (its note says so)
+    guarded = "the coupled guard" in res.note
     assert res.fallback == (res.candidate.source is CandidateSource.QC
-                            and res.candidate.refined == 0)
+                            and res.candidate.refined == 0 and not guarded)
     assert res.objective <= res.objective_qc  # never worse than QC (paper model, planner's dt)
 
 

@@ -212,11 +212,12 @@ def test_the_linearised_refinement_lowers_the_coupled_vibration_and_never_loses_
     """refine_model='linearized' on 4 general requests: each plan no worse than QC under the
     paper model and the linearised one, inside the limits, and on average far less vibration
     on the coupled model (RK4 at 0.5 ms, an independent computation) than the paper model's
-    refinement."""
+    refinement alone (without the coupled guard, which takes the same steps where it
+    catches a plan: test_coupled_guard.py)."""
     from flexarm_planner.physics.coupled import coupled_objective_batch
     from flexarm_planner.planning.qc import qc_trajectory
 
-    paper = Planner(ARM, model=default_model_path())
+    paper = Planner(ARM, model=default_model_path(), coupled_guard=False)
     linear = Planner(ARM, model=default_model_path(), refine_model="linearized")
     starts, goals, durations = general_requests(ARM, 4, 2020)
 

@@ -417,6 +417,29 @@ def test_routine_answers_are_summed_up_and_notable_ones_logged_each():
         node.wait_for_line("planned with qc", timeout=10)
 
 
+def test_bpnn_coupled_guard_parameter_reaches_the_planner():
+    """The shipped default guards bpnn plans (the response's message carries the guard's note);
+    -p bpnn_coupled_guard:=false answers as the core does with Planner(coupled_guard=False)."""
+    from flexarm_planner.physics.arm import default_arm
+    from flexarm_planner.planning.planner import Planner
+    from flexarm_planner.resources import default_model_path
+
+    # a 1.7 s move whose paper-refined plan rings on the coupled arm (test_coupled_guard.py)
+    start, goal, T = [-1.0503, 1.9595, -0.2941], [0.1442, 0.5576, -2.017], 1.707
+    core = {guard: Planner(default_arm(), model=default_model_path(),
+                           coupled_guard=guard).plan(start, goal, T, "bpnn")
+            for guard in (True, False)}
+    assert core[True].candidate != core[False].candidate
+    for guard in (True, False):
+        with _planner_in(RUN_NAMESPACE + f"_guard_{guard}".lower(), "--ros-args", "-p",
+                         f"bpnn_coupled_guard:={str(guard).lower()}") as (node, client):
+            assert f"coupled guard {'on' if guard else 'off'}" in node.output
+            resp = client.plan(_req(method="bpnn", start=start, goal=goal, duration=T))
+            assert resp.success and resp.candidate == str(core[guard].candidate)
+            assert resp.objective == core[guard].objective
+            assert ("the coupled guard" in resp.message) is guard
+
+
 def test_bpnn_refine_model_parameter_reaches_the_planner():
     """-p bpnn_refine_model:=linearized: the node refines on the blended cost, as the core
     does with Planner(refine_model='linearized')."""

@@ -1,0 +1,135 @@
+"""The coupled guard (issue 13: "never worse than QC on any request"): the paper model's
+refinement steps can make a plan that the paper model calls calm ring more than its quintic on
+the coupled arm.  The guard checks each bpnn plan under the coupled model linearised about it
+and replaces the ones it catches.  Judged here by an independent computation: the coupled
+model's own RK4 (0.5 ms), which the simulator integrates, not the linearisation the guard uses.
+
+The requests are general development requests of seed 2020 (`general_requests(arm, 200,
+2020)`, indices in the names), written out."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from flexarm_planner.physics.arm import default_arm
+from flexarm_planner.physics.coupled import coupled_objective_batch
+from flexarm_planner.physics.trajectory import rest_state
+from flexarm_planner.planning import planner as planner_module
+from flexarm_planner.planning.planner import CandidateSource, Planner
+from flexarm_planner.planning.qc import qc_trajectory
+from flexarm_planner.resources import default_model_path
+
+ARM = default_arm()
+#: a 1.7 s move that rings 2.7 x more than its quintic on the coupled model without the guard
+RINGING = ([-1.0503, 1.9595, -0.2941], [0.1442, 0.5576, -2.017], 1.707)      # request 44
+#: a fast one (0.71 s) the guard's blended steps rescue
+RESCUED = ([2.2936, 0.8777, -2.2451], [-0.0864, 1.539, 0.6082], 0.71)        # request 184
+#: 0.57 s: the linearisation's steps find no calm plan near it, the quintic answers
+TO_QC = ([-1.8449, -0.6887, -1.6875], [-0.9548, 1.9734, -1.1511], 0.567)     # request 35
+#: 1.5 s, 3.5 x QC's coupled J without the guard; its first-round candidate is calm
+UNREFINED = ([1.3004, 1.7851, 1.548], [1.2146, -2.1737, 0.7997], 1.544)      # request 72
+#: the guard's check passes: the plan stands as it is
+CALM = ([0.6491, -1.5979, 1.0884], [2.3184, 1.8788, -1.3771], 1.185)         # request 0
+
+
+@pytest.fixture(scope="module")
+def planners():
+    model = default_model_path()
+    return Planner(ARM, model=model), Planner(ARM, model=model, coupled_guard=False)
+
+
+def _coupled_J(traj) -> float:
+    return float(coupled_objective_batch(ARM, traj.knot_times, traj.coefficients[None],
+                                         dt=5e-4)[0])
+
+
+def _coupled_J_qc(request) -> float:
+    start, goal, T = request
+    return _coupled_J(qc_trajectory(rest_state(start), rest_state(goal), T))
+
+
+@pytest.mark.parametrize("request_", [RINGING, RESCUED], ids=["ringing", "rescued"])
+def test_a_plan_that_rings_more_than_qc_on_the_coupled_arm_is_replaced_by_a_calmer_one(
+        planners, request_):
+    guarded, unguarded = planners
+    J_qc = _coupled_J_qc(request_)
+    before = unguarded.plan(*request_, "bpnn")
+    assert _coupled_J(before.trajectory) > J_qc          # what the guard is for
+    res = guarded.plan(*request_, "bpnn")
+    assert _coupled_J(res.trajectory) < J_qc
+    assert res.objective <= res.objective_qc                # and no worse under the paper model
+    assert "the coupled guard" in res.note and "refined on the blended cost" in res.note
+    assert res.candidate.refined > before.candidate.refined  # the blended steps came on top
+    assert res.method == "bpnn" and not res.warnings and not res.fallback
+
+
+def test_with_no_calm_plan_near_it_the_quintic_answers_with_a_note(planners):
+    """The guard is as right as the linearisation: on this large fast move the linearised
+    model, even at 2.5 ms steps, calls the plan 1.02 x QC where the coupled model has 0.52 x:
+    a false alarm that costs this request its suppression (2 of 200, docs/planning.md)."""
+    guarded, unguarded = planners
+    assert _coupled_J(unguarded.plan(*TO_QC, "bpnn").trajectory) < _coupled_J_qc(TO_QC)
+    res = guarded.plan(*TO_QC, "bpnn")
+    start, goal, T = TO_QC
+    assert res.trajectory == qc_trajectory(rest_state(start), rest_state(goal), T)
+    assert res.candidate.source is CandidateSource.QC and res.objective == res.objective_qc
+    assert res.note.endswith("answered with the quintic (qc)")
+    assert not res.warnings and not res.fallback
+
+
+def test_without_the_blended_steps_the_unrefined_candidate_answers_when_it_is_calm(
+        planners, monkeypatch):
+    """If the rescue finds no step, the first-round candidate the paper steps started from
+    answers, when the linearisation calls it calmer than QC (the paper steps made it ring)."""
+    guarded, unguarded = planners
+    original = Planner._refine_steps
+
+    def paper_steps_only(self, req, best, t0, J_qc, coeffs_qc, linear):
+        return best if linear else original(self, req, best, t0, J_qc, coeffs_qc, linear)
+
+    monkeypatch.setattr(Planner, "_refine_steps", paper_steps_only)
+    before = unguarded.plan(*UNREFINED, "bpnn")
+    assert _coupled_J(before.trajectory) > _coupled_J_qc(UNREFINED)
+    res = guarded.plan(*UNREFINED, "bpnn")
+    assert res.candidate.refined == 0 and before.candidate.refined > 0
+    assert res.candidate.source is before.candidate.source is CandidateSource.NETWORK
+    assert f"answered with the unrefined {res.candidate} plan" in res.note
+    assert _coupled_J(res.trajectory) < _coupled_J_qc(UNREFINED)
+    assert not res.warnings and not res.fallback
+
+
+def test_a_calm_plan_passes_the_guard_unchanged(planners):
+    guarded, unguarded = planners
+    res, before = guarded.plan(*CALM, "bpnn"), unguarded.plan(*CALM, "bpnn")
+    assert res.note == "" and res.trajectory == before.trajectory
+    assert res.candidate == before.candidate and res.objective == before.objective
+
+
+def test_the_linearised_refinement_needs_no_guard(monkeypatch):
+    """refine_model linearized: its own steps check the linearised model; the guard is not run
+    (and the plan is the one the blended steps make)."""
+    def forbidden(*args, **kwargs):
+        raise AssertionError("the guard ran")
+
+    monkeypatch.setattr(Planner, "_coupled_guard", forbidden)
+    res = Planner(ARM, model=default_model_path(), refine_model="linearized").plan(
+        *RINGING, "bpnn")
+    assert res.note == "" and _coupled_J(res.trajectory) < _coupled_J_qc(RINGING)
+
+
+def test_the_guard_costs_one_coarse_linearised_run_of_plan_and_quintic(planners, monkeypatch):
+    """A calm plan costs the guard one kernel call of two trajectories at GUARD_STEP."""
+    guarded, _ = planners
+    calls = []
+    original = Planner._linear_J
+
+    def counting(self, req, times, coeffs, step=planner_module.LINEAR_STEP):
+        calls.append((len(coeffs), step))
+        return original(self, req, times, coeffs, step)
+
+    monkeypatch.setattr(Planner, "_linear_J", counting)
+    guarded.plan(*CALM, "bpnn")
+    assert calls == [(2, planner_module.GUARD_STEP)]
+    assert planner_module.GUARD_STEP > planner_module.LINEAR_STEP
+    np.testing.assert_equal(planner_module.linear_per_segment(1.185, 4,
+                                                              planner_module.GUARD_STEP), 15)
