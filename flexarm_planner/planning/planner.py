@@ -33,7 +33,10 @@ candidate counts its steps (``Candidate.refined``, ``"network x0.75 +gn2"``).  W
 ``refine_model="linearized"`` as many steps follow on the blended cost with the coupled model
 linearised about the motion (:data:`REFINE_MODELS`), each kept only when it lowers that cost
 and stays no worse than QC under both models (the full step tried first, the half only if it
-fails; the count includes them).
+fails; the count includes them).  The coupled guard (``coupled_guard``, with the paper
+refinement) checks the chosen plan under the linearised coupled model and, if it predicts more
+vibration than QC's, takes those blended steps from it, else answers the unrefined candidate
+or QC, with a ``note``.
 
 Bounded planning time (``allowed_planning_time``, s; None: no limit): the searches (``pso``,
 and ``bpnn``'s fallback) are anytime and stop in time for the selection to finish within it,
@@ -109,11 +112,14 @@ REFINE_MODELS = ("paper", "linearized")
 LINEAR_STEP = 1e-2
 LINEAR_STRIDE = 1
 #: Longest exact step of the linearised coupled model in the coupled guard
-#: (``Planner(coupled_guard=True)``): coarser than :data:`LINEAR_STEP` (0.4 ms per trajectory
-#: against 0.9 ms), enough to tell a plan that rings more than its quintic on the coupled arm
-#: (on 200 development requests it flagged 18 default plans, 14 of them truly worse than QC
-#: under the coupled model, RK4 at 0.5 ms; docs/planning.md)
-GUARD_STEP = 2e-2
+#: (``Planner(coupled_guard=True)``): far coarser than :data:`LINEAR_STEP` (0.2 ms per
+#: trajectory against 0.9 ms), still enough to tell most plans that ring more than their
+#: quintic on the coupled arm (on 200 development requests it flagged 21 default plans, 15
+#: of them truly worse than QC under the coupled model, RK4 at 0.5 ms, and missed 5; at 10 ms
+#: 20, 16 and 4: docs/planning.md)
+GUARD_STEP = 4e-2
+#: Blended Gauss-Newton steps the guard takes from a plan it catches (at most; None: ``refine``)
+GUARD_RESCUE_STEPS = 1
 
 
 def linear_per_segment(duration: float, segments: int, step: float = LINEAR_STEP) -> int:
@@ -588,8 +594,8 @@ class Planner:
         return best
 
     def _refine_steps(self, req: PlanRequest, best: tuple, t0: float, J_qc: float,
-                      coeffs_qc: np.ndarray, linear: bool) -> tuple:
-        """Up to ``refine`` Gauss-Newton steps from ``best`` = (J, candidate, knots, coeffs,
+                      coeffs_qc: np.ndarray, linear: bool, steps: int | None = None) -> tuple:
+        """Up to ``steps`` (default ``refine``) Gauss-Newton steps from ``best`` = (J, candidate, knots, coeffs,
         via (N, n, 3)); a step is kept only if one of its lengths (:data:`REFINE_FACTORS`)
         keeps the joint and motor limits and lowers J (so the plan never gets worse).  Stops
         early when a step does not help, or when the allowed planning time would run out."""
@@ -608,7 +614,7 @@ class Planner:
             else:
                 cost_best = float(blended_cost(w, np.array([J_best]), J_qc, np.array([Jl_best]),
                                                Jl_qc, np.zeros(1), 0.0, 1)[0])
-        for k in range(self.refine):
+        for k in range(self.refine if steps is None else steps):
             if (req.allowed_planning_time is not None and time.perf_counter() - t0
                     > req.allowed_planning_time - 2 * SELECTION_RESERVE):
                 break
@@ -657,7 +663,8 @@ class Planner:
         why = (f"the coupled guard: the linearised coupled model predicts that the {label} plan "
                f"rings more than the quintic on the arm (J {Jl / Jl_qc:.3f} x the quintic's)")
         if self.refine:
-            rescued = self._refine_steps(req, best, t0, J_qc, coeffs_qc, linear=True)
+            rescued = self._refine_steps(req, best, t0, J_qc, coeffs_qc, linear=True,
+                                         steps=GUARD_RESCUE_STEPS)
             if rescued[1].refined > label.refined:
                 return rescued, (f"{why}: refined on the blended cost with the linearised model "
                                  f"instead ({rescued[1].refined - label.refined} steps)")

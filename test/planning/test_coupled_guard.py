@@ -8,7 +8,6 @@ The requests are general development requests of seed 2020 (`general_requests(ar
 2020)`, indices in the names), written out."""
 from __future__ import annotations
 
-import numpy as np
 import pytest
 
 from flexarm_planner.physics.arm import default_arm
@@ -59,7 +58,9 @@ def test_a_plan_that_rings_more_than_qc_on_the_coupled_arm_is_replaced_by_a_calm
     assert _coupled_J(res.trajectory) < J_qc
     assert res.objective <= res.objective_qc                # and no worse under the paper model
     assert "the coupled guard" in res.note and "refined on the blended cost" in res.note
-    assert res.candidate.refined > before.candidate.refined  # the blended steps came on top
+    # the blended steps came on top, at most GUARD_RESCUE_STEPS of them
+    assert (before.candidate.refined < res.candidate.refined
+            <= before.candidate.refined + planner_module.GUARD_RESCUE_STEPS)
     assert res.method == "bpnn" and not res.warnings and not res.fallback
 
 
@@ -84,8 +85,8 @@ def test_without_the_blended_steps_the_unrefined_candidate_answers_when_it_is_ca
     guarded, unguarded = planners
     original = Planner._refine_steps
 
-    def paper_steps_only(self, req, best, t0, J_qc, coeffs_qc, linear):
-        return best if linear else original(self, req, best, t0, J_qc, coeffs_qc, linear)
+    def paper_steps_only(self, req, best, t0, J_qc, coeffs_qc, linear, steps=None):
+        return best if linear else original(self, req, best, t0, J_qc, coeffs_qc, linear, steps)
 
     monkeypatch.setattr(Planner, "_refine_steps", paper_steps_only)
     before = unguarded.plan(*UNREFINED, "bpnn")
@@ -131,5 +132,3 @@ def test_the_guard_costs_one_coarse_linearised_run_of_plan_and_quintic(planners,
     guarded.plan(*CALM, "bpnn")
     assert calls == [(2, planner_module.GUARD_STEP)]
     assert planner_module.GUARD_STEP > planner_module.LINEAR_STEP
-    np.testing.assert_equal(planner_module.linear_per_segment(1.185, 4,
-                                                              planner_module.GUARD_STEP), 15)

@@ -12,8 +12,8 @@ at once as a negligible request: no false "worse than the quintic" warning, fall
 (its trajectory, J and candidate unchanged).
 Issue 13's coupled guard (2026-12-21) changed one plan: request 3 (bpnn to [-0.7, 1.3, 0.4] in
 1 s), whose two paper-model steps the coupled model linearised about the motion predicts to
-ring more than the quintic, takes two blended steps on top ("network x0.5 +gn4", J 11.19 ->
-14.09 under the paper model); with ``Planner(coupled_guard=False)`` all 9 match the record
+ring more than the quintic, takes one blended step on top ("network x0.5 +gn3", J 11.19 ->
+14.26 under the paper model); with ``Planner(coupled_guard=False)`` all 9 match the record
 before it.
 """
 import json
