@@ -595,10 +595,11 @@ class Planner:
 
     def _refine_steps(self, req: PlanRequest, best: tuple, t0: float, J_qc: float,
                       coeffs_qc: np.ndarray, linear: bool, steps: int | None = None) -> tuple:
-        """Up to ``steps`` (default ``refine``) Gauss-Newton steps from ``best`` = (J, candidate, knots, coeffs,
-        via (N, n, 3)); a step is kept only if one of its lengths (:data:`REFINE_FACTORS`)
-        keeps the joint and motor limits and lowers J (so the plan never gets worse).  Stops
-        early when a step does not help, or when the allowed planning time would run out."""
+        """Up to ``steps`` (None: ``refine``) Gauss-Newton steps from ``best`` = (J, candidate,
+        knots, coeffs, via (N, n, 3)); a step is kept only if one of its lengths
+        (:data:`REFINE_FACTORS`) keeps the joint and motor limits and lowers J (so the plan
+        never gets worse).  Stops early when a step does not help, or when the allowed
+        planning time would run out."""
         J_best, label, knots_b, coeffs_b, via = best
         times = _duration_constants(req.duration, req.x0.shape[0], self._dt(req))[0]
         step = np.empty_like(via)
@@ -651,11 +652,11 @@ class Planner:
                        ) -> tuple[tuple | None, str]:
         """The plan ``best`` unless the linearised coupled model (exact steps of at most
         :data:`GUARD_STEP`) predicts that it rings more than the quintic on the coupled arm.
-        Then, in this order: ``best`` refined by Gauss-Newton steps on the blended cost (as
-        ``refine_model`` ``linearized`` does, each step kept only if no worse than QC under
-        the linearised model at :data:`LINEAR_STEP`); its ``unrefined`` first-round candidate
-        if that one does not ring more than QC; else None (QC).  Returns (plan or None, note:
-        "" when ``best`` stands)."""
+        Then, in this order: ``best`` refined by up to :data:`GUARD_RESCUE_STEPS` Gauss-Newton
+        steps on the blended cost (as ``refine_model`` ``linearized`` takes them, each kept
+        only if no worse than QC under the linearised model at :data:`LINEAR_STEP`); its
+        ``unrefined`` first-round candidate if that one does not ring more than QC; else None
+        (QC).  Returns (plan or None, note: "" when ``best`` stands)."""
         label = best[1]
         Jl_qc, Jl = self._linear_J(req, times, np.stack([coeffs_qc, best[3]]), GUARD_STEP)
         if not Jl > Jl_qc:  # (also when the model is not finite: nothing to judge by)
@@ -665,9 +666,10 @@ class Planner:
         if self.refine:
             rescued = self._refine_steps(req, best, t0, J_qc, coeffs_qc, linear=True,
                                          steps=GUARD_RESCUE_STEPS)
-            if rescued[1].refined > label.refined:
+            taken = rescued[1].refined - label.refined
+            if taken:
                 return rescued, (f"{why}: refined on the blended cost with the linearised model "
-                                 f"instead ({rescued[1].refined - label.refined} steps)")
+                                 f"instead ({taken} step{'s' if taken > 1 else ''})")
         if (unrefined is not None and unrefined[1].source is not CandidateSource.QC
                 and label.refined):
             Jl_u = self._linear_J(req, times, unrefined[3][None], GUARD_STEP)[0]
