@@ -329,7 +329,8 @@ class Planner:
         refine: Gauss-Newton steps refining a ``bpnn`` plan inside the model's domain
             (:data:`REFINE_STEPS`; 0: the first round's best as it is).
         refine_model: what those steps minimise, one of :data:`REFINE_MODELS`.
-        coupled_guard: with ``refine_model`` ``paper``, check every ``bpnn`` plan of the
+        coupled_guard: with ``refine_model`` ``paper`` (the attribute is False otherwise:
+            the linearised steps check the same), check every ``bpnn`` plan of the
             network path under the coupled model linearised about it (exact steps of at most
             :data:`GUARD_STEP`); one predicted to ring more than its quintic is refined on the
             blended cost instead (``linearized``'s steps), else answered by its unrefined
@@ -354,7 +355,8 @@ class Planner:
             raise ValueError(f"refine_model must be one of {', '.join(REFINE_MODELS)}, got "
                              f"{refine_model!r}")
         self.refine_model = refine_model
-        self.coupled_guard = bool(coupled_guard)
+        # whether the guard runs: the linearised refinement's own steps check the same
+        self.coupled_guard = bool(coupled_guard) and refine_model == "paper"
         if int(exemplars) < 0:
             raise ValueError(f"exemplars must be >= 0, got {exemplars}")
         if int(refine) < 0:
@@ -442,7 +444,7 @@ class Planner:
             moving = np.zeros((self.arm.n, 3))
             moving[:, 1] = 0.1
             tiny.plan(moving, -g, 1.0, "bpnn", allowed_planning_time=60.0)
-            if self.coupled_guard and self.refine_model == "paper" and self.refine:
+            if self.coupled_guard and self.refine:
                 # the guard's rescue takes the linearised refinement's steps
                 Planner(self.arm, model=self.model, dt=self.dt, exemplars=self.exemplars,
                         resolution_duration=self.resolution_duration, refine=self.refine,
@@ -722,8 +724,7 @@ class Planner:
             J_best, label, knots_b, coeffs_b, _ = best
             if i is None and not label.refined:  # the refinement did not beat QC either
                 continue
-            if (r == 0 and proposal.source is CandidateSource.NETWORK and self.coupled_guard
-                    and self.refine_model == "paper"):  # (linearized: its steps check it)
+            if r == 0 and proposal.source is CandidateSource.NETWORK and self.coupled_guard:
                 best, note = self._coupled_guard(req, times, best,
                                                  unrefined if refine else None, t0, J_qc,
                                                  coeffs[0])

@@ -113,8 +113,9 @@ def test_the_linearised_refinement_needs_no_guard(monkeypatch):
         raise AssertionError("the guard ran")
 
     monkeypatch.setattr(Planner, "_coupled_guard", forbidden)
-    res = Planner(ARM, model=default_model_path(), refine_model="linearized").plan(
-        *RINGING, "bpnn")
+    linear = Planner(ARM, model=default_model_path(), refine_model="linearized")
+    assert not linear.coupled_guard  # (the node's ready line says "coupled guard off")
+    res = linear.plan(*RINGING, "bpnn")
     assert res.note == "" and _coupled_J(res.trajectory) < _coupled_J_qc(RINGING)
 
 
