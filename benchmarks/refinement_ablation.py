@@ -1,10 +1,15 @@
 """Online refinement ablation (issue 13): bpnn plans with 0-3 Gauss-Newton steps (their
-damping, and what they minimise: planner.REFINE_MODELS), on general development requests;
+damping, what they minimise: planner.REFINE_MODELS, the blended steps and the linearised
+model's step), on general development requests;
 prints mean suppression under the paper model (1 ms) and the coupled model (RK4 at 0.5 ms), the
 requests worse than QC on the coupled model, and the plan time (median, p99) in process.
 
     PYTHONPATH=. .venv/bin/python benchmarks/refinement_ablation.py [--requests 40] [--seed 2020]
-        [--variants 2:0.1,2:0.1:linearized,pso]   (pso: the default PSO, for reference)
+        [--variants 2:0.1:paper,2:0.1,2:0.1:linearized:b2:h0.01,pso]
+        (STEPS:DAMPING[:MODEL][:bB][:hH][:noguard]: STEPS paper-model steps, then, with MODEL
+        linearized (the default), B blended steps (default planner.BLENDED_STEPS) at exact steps
+        of at most H s (default planner.LINEAR_STEP); noguard: paper without the coupled guard;
+        pso: the default PSO, for reference)
         [--model FILE]   (another general model for the bpnn variants; default: the shipped one)
 
 Development set only (never the final seed: docs/evaluation.md).
@@ -35,10 +40,11 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--requests", type=int, default=40)
     ap.add_argument("--seed", type=int, default=2020)
-    ap.add_argument("--variants", default="0:0.1,1:0.1,2:0.1,3:0.1,2:0.001",
-                    help="comma-separated STEPS:DAMPING[:MODEL][:noguard], MODEL one of "
-                         "planner.REFINE_MODELS (default paper); noguard: without the "
-                         "planner's coupled guard")
+    ap.add_argument("--variants", default="0:0.1:b0,2:0.1:paper,2:0.1,2:0.1:b2:h0.01",
+                    help="comma-separated STEPS:DAMPING[:MODEL][:bB][:hH][:noguard], MODEL one "
+                         "of planner.REFINE_MODELS (default planner.REFINE_MODEL), B blended "
+                         "steps, H the linearised model's step (s); noguard: without the "
+                         "planner's coupled guard (paper)")
     ap.add_argument("--model", default=None, metavar="FILE",
                     help="model file of the bpnn variants (default: the shipped model)")
     args = ap.parse_args()
@@ -58,7 +64,7 @@ def main() -> int:
            zip(starts, goals, durations)]
     jq = [(J(q, False), J(q, True)) for q in qcs]
     print(f"general development requests: {args.requests}, seed {args.seed} stream 2")
-    print(f"{'steps':>5} {'damping':>8} {'model':>18} {'paper':>7} {'coupled':>8} "
+    print(f"{'steps':>5} {'damping':>8} {'model':>22} {'paper':>7} {'coupled':>8} "
           f"{'worse (coupled)':>15} {'median':>8} {'p99':>8}")
     def run(p, method):
         """Mean suppressions, coupled losses and plan times of ``p`` on every request."""
@@ -76,20 +82,25 @@ def main() -> int:
     for item in args.variants.split(","):
         if item == "pso":  # the reference: the default PSO on the same requests
             figures, ts = run(Planner(arm, model=default_model_path()), "pso")
-            print(f"{'pso':>5} {'-':>8} {'-':>10} {figures} {np.median(ts):6.2f} s "
+            print(f"{'pso':>5} {'-':>8} {'-':>22} {figures} {np.median(ts):6.2f} s "
                   f"{np.percentile(ts, 99):6.2f} s", flush=True)
             continue
         steps, damping, *rest = item.split(":")
         guard = "noguard" not in rest
-        rest = [r for r in rest if r != "noguard"]
-        model = rest[0] if rest else "paper"
+        blended = next((int(r[1:]) for r in rest if r.startswith("b")),
+                       planner_module.BLENDED_STEPS)
+        linear_step = next((float(r[1:]) for r in rest if r.startswith("h")),
+                           planner_module.LINEAR_STEP)
+        rest = [r for r in rest if r != "noguard" and r[0] not in "bh"]
+        model = rest[0] if rest else planner_module.REFINE_MODEL
         planner_module.REFINE_DAMPING = float(damping)
         p = Planner(arm, model=model_file, refine=int(steps), refine_model=model,
-                    coupled_guard=guard)
-        model += "" if guard else " noguard"
+                    coupled_guard=guard, blended_steps=blended, linear_step=linear_step)
+        model = (f"{model} +{p.blended_steps}@{1e3 * linear_step:g}ms" if p.blended_steps
+                 else model) + ("" if guard or model != "paper" else " noguard")
         p.plan(starts[0], goals[0], durations[0], "bpnn")
         figures, ts = run(p, "bpnn")
-        print(f"{steps:>5} {float(damping):>8g} {model:>18} {figures} "
+        print(f"{steps:>5} {float(damping):>8g} {model:>22} {figures} "
               f"{1e3 * np.median(ts):6.2f}ms {1e3 * np.percentile(ts, 99):6.2f}ms", flush=True)
     planner_module.REFINE_DAMPING = default_damping
     return 0

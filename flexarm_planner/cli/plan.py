@@ -102,15 +102,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="have the planner publish the plan to the simulator (service only)")
     parser.add_argument("--arm", metavar="FILE", help="--local: arm parameters YAML")
     parser.add_argument("--model", metavar="FILE", help="--local: BPNN model file")
-    parser.add_argument("--refine-model", choices=REFINE_MODEL_CHOICES, default="paper",
-                        help="--local: what a bpnn plan's refinement minimises: paper (the "
-                             "default, ~1.5 ms) or linearized (then as many steps on the "
-                             "coupled model linearised about the motion: calmer on the coupled "
-                             "arm, tens of ms; the node's parameter bpnn_refine_model)")
+    parser.add_argument("--refine-model", choices=REFINE_MODEL_CHOICES, default="linearized",
+                        help="--local: what a bpnn plan's refinement minimises: linearized (the "
+                             "default: after the paper model's steps one on the blended cost "
+                             "with the coupled model linearised about the motion, calmer on the "
+                             "coupled arm) or paper (its steps alone, checked by the coupled "
+                             "guard; about 1 ms less); the node's parameter bpnn_refine_model")
     parser.add_argument("--no-coupled-guard", action="store_true",
-                        help="--local: without the coupled guard (a bpnn plan predicted to ring "
-                             "more than its quintic on the coupled arm is refined on the coupled "
-                             "model instead; the node's parameter bpnn_coupled_guard)")
+                        help="--local, with --refine-model paper: without the coupled guard (a "
+                             "bpnn plan predicted to ring more than its quintic on the coupled "
+                             "arm is refined on the coupled model instead; the node's parameter "
+                             "bpnn_coupled_guard)")
     parser.add_argument("--service", default=SERVICE, help=f"service name (default {SERVICE})")
     parser.add_argument("--timeout", type=float, default=10.0, metavar="S",
                         help="seconds to wait for the planner service (default 10)")

@@ -30,13 +30,15 @@ on the paper model's J (:func:`~flexarm_planner.physics.kernels.gauss_newton_ker
 stepper with the tangents of the deflection with respect to the 27 via-point values), each
 scored at full and half length with the same checks, kept only when it lowers J; the kept
 candidate counts its steps (``Candidate.refined``, ``"network x0.75 +gn2"``).  With
-``refine_model="linearized"`` as many steps follow on the blended cost with the coupled model
-linearised about the motion (:data:`REFINE_MODELS`), each kept only when it lowers that cost
-and stays no worse than QC under both models (the full step tried first, the half only if it
-fails; the count includes them).  The coupled guard (``coupled_guard``, with the paper
-refinement) checks the chosen plan under the linearised coupled model and, if it predicts more
-vibration than QC's, takes those blended steps from it, else answers the unrefined candidate
-or QC, with a ``note``.
+``refine_model="linearized"`` (the default) ``blended_steps`` steps (default
+:data:`BLENDED_STEPS`) follow on the blended cost with the coupled model linearised about the
+motion (:data:`REFINE_MODELS`; exact steps of at most ``linear_step``, :data:`LINEAR_STEP`),
+each kept only when it lowers that cost and stays no worse than QC under both models (the full
+step tried first, the half only if it fails; the count includes them).  With
+``refine_model="paper"`` the paper model's steps alone are taken and the coupled guard
+(``coupled_guard``) checks the chosen plan under the linearised coupled model and, if it
+predicts more vibration than QC's, takes a blended step from it, else answers the unrefined
+candidate or QC, with a ``note``.
 
 Bounded planning time (``allowed_planning_time``, s; None: no limit): the searches (``pso``,
 and ``bpnn``'s fallback) are anytime and stop in time for the selection to finish within it,
@@ -97,29 +99,46 @@ REFINE_FACTORS = (1.0, 0.5)
 #: 0.80; of 200 general requests, seed 2020 stream 2: min 0.73, 5 % below 1.13).
 EXEMPLAR_RADIUS = 0.75
 #: What the refinement's Gauss-Newton steps minimise (``Planner(refine_model=...)``, node
-#: parameter ``bpnn_refine_model``): ``"paper"``, J of the paper's model (fast, the default);
-#: ``"linearized"``, the blended cost w J/J_qc (paper) + (1 - w) J/J_qc of the coupled model
-#: linearised about the commanded motion (:mod:`flexarm_planner.physics.linearized`; w =
-#: ``PsoSettings.paper_weight``), which tracks the coupled arm far better than the paper's
-#: model and costs tens of milliseconds per plan (figures: docs/planning.md).  A step is kept
-#: only if it lowers the blended cost and stays no worse than QC under both models.
+#: parameter ``bpnn_refine_model``): ``"paper"``, J of the paper's model alone (``refine``
+#: steps; then the coupled guard checks the plan); ``"linearized"`` (the default,
+#: :data:`REFINE_MODEL`), those steps followed by ``blended_steps`` steps on the blended cost
+#: w J/J_qc (paper) + (1 - w) J/J_qc of the coupled model linearised about the commanded motion
+#: (:mod:`flexarm_planner.physics.linearized`; w = ``PsoSettings.paper_weight``), which tracks
+#: the coupled arm far better than the paper's model.  A blended step is kept only if it lowers
+#: the blended cost and stays no worse than QC under both models.
 REFINE_MODELS = ("paper", "linearized")
-#: Longest exact step of the linearised model, s (frozen matrices per step,
+REFINE_MODEL = "linearized"
+#: Blended Gauss-Newton steps after the paper model's under ``refine_model`` ``linearized``
+#: (``Planner(blended_steps=...)``, node parameter ``bpnn_blended_steps``).  On 200 general
+#: development requests (seed 2020 stream 2; coupled model: RK4 at 0.5 ms), 2 paper steps and
+#: 1 blended step at 30 ms: paper / coupled mean suppression 62.7 / 67.3 %, none worse than
+#: QC on the coupled model, median 2.87 ms; 2 paper steps and the coupled guard (the default
+#: until 2026-12-21): 61.3 / 54.6 %, 5 worse, 1.95 ms; 2 + 2 at 10 ms: 62.9 / 67.9 %, 0,
+#: 8.64 ms (docs/planning.md).
+BLENDED_STEPS = 1
+#: Longest exact step of the linearised model in the refinement, s (``Planner(linear_step=
+#: ...)``, node parameter ``bpnn_linear_step``; frozen matrices per step,
 #: :func:`~flexarm_planner.physics.kernels.linear_objective_kernel`; a whole number of steps per
-#: segment, :func:`linear_per_segment`; J within 7.4 % of RK4 at 0.2 ms on the bpnn plans and QC
-#: of 12 development requests, 3.2 % at 5 ms: docs/planning.md), and its Gauss-Newton rows
-#: (every LINEAR_STRIDE steps)
-LINEAR_STEP = 1e-2
+#: segment, :func:`linear_per_segment`), and its Gauss-Newton rows (every LINEAR_STRIDE steps).
+#: Chosen for the plans, not for J: at 10 ms J is within 7.4 % of RK4 at 0.2 ms on the bpnn
+#: plans and QC of 12 development requests (3.2 % at 5 ms), at 30 ms it is far coarser, yet
+#: the plans its steps make are as calm under RK4 of the coupled model (200 development
+#: requests, 1 + 1 steps: 65.2 % at 20 ms, 65.9 % at 30 ms, 63.8 % and 2 worse than QC at 40 ms)
+#: at about a third of the cost of 10 ms (docs/planning.md).
+LINEAR_STEP = 3e-2
 LINEAR_STRIDE = 1
 #: Longest exact step of the linearised coupled model in the coupled guard
-#: (``Planner(coupled_guard=True)``): far coarser than :data:`LINEAR_STEP` (0.2 ms per
-#: trajectory against 0.9 ms), still enough to tell most plans that ring more than their
-#: quintic on the coupled arm (on 200 development requests it flagged 21 default plans, 15
-#: of them truly worse than QC under the coupled model, RK4 at 0.5 ms, and missed 5; at 10 ms
-#: 20, 16 and 4: docs/planning.md)
+#: (``Planner(coupled_guard=True)``, ``refine_model`` ``paper``): 0.2 ms per trajectory
+#: against 0.9 ms at 10 ms, still enough to tell most plans that ring more than their quintic
+#: on the coupled arm (on 200 development requests it flagged 21 default plans, 15 of them
+#: truly worse than QC under the coupled model, RK4 at 0.5 ms, and missed 5; at 10 ms 20, 16
+#: and 4: docs/planning.md)
 GUARD_STEP = 4e-2
-#: Blended Gauss-Newton steps the guard takes from a plan it catches (at most; None: ``refine``)
+#: Blended Gauss-Newton steps the guard takes from a plan it catches (at most), and the
+#: linearised model's step in them and in their check against QC, s (as tuned in 2026-12-21's
+#: first session)
 GUARD_RESCUE_STEPS = 1
+GUARD_RESCUE_STEP = 1e-2
 
 
 def linear_per_segment(duration: float, segments: int, step: float = LINEAR_STEP) -> int:
@@ -326,11 +345,19 @@ class Planner:
         negligible_vibration: J_qc / motion_energy at or below which a ``pso`` or ``bpnn``
             request is answered with QC at once
             (:data:`~flexarm_planner.planning.qc.NEGLIGIBLE_VIBRATION`).
-        refine: Gauss-Newton steps refining a ``bpnn`` plan inside the model's domain
-            (:data:`REFINE_STEPS`; 0: the first round's best as it is).
-        refine_model: what those steps minimise, one of :data:`REFINE_MODELS`.
+        refine: Gauss-Newton steps on the paper model's J refining a ``bpnn`` plan inside
+            the model's domain (:data:`REFINE_STEPS`; 0: none).
+        refine_model: one of :data:`REFINE_MODELS` (default :data:`REFINE_MODEL`):
+            ``linearized``, the ``refine`` steps followed by ``blended_steps`` steps on the
+            blended cost with the coupled model linearised about the motion; ``paper``, the
+            ``refine`` steps alone, checked by the coupled guard.
+        blended_steps: the blended steps under ``linearized`` (:data:`BLENDED_STEPS`; the
+            attribute is 0 under ``paper``).  ``refine`` = ``blended_steps`` = 0: the first
+            round's best as it is.
+        linear_step: longest exact step of the linearised model in those steps and in their
+            checks against QC, s (:data:`LINEAR_STEP`).
         coupled_guard: with ``refine_model`` ``paper`` (the attribute is False otherwise:
-            the linearised steps check the same), check every ``bpnn`` plan of the
+            the blended steps check the same), check every ``bpnn`` plan of the
             network path under the coupled model linearised about it (exact steps of at most
             :data:`GUARD_STEP`); one predicted to ring more than its quintic is refined on the
             blended cost instead (``linearized``'s steps), else answered by its unrefined
@@ -340,8 +367,9 @@ class Planner:
             development requests rang more than QC on the coupled model, with it 2.5 %
             (docs/planning.md).
 
-    Raises ValueError for ``exemplars`` < 0, ``resolution_duration`` <= 0,
-    ``negligible_vibration`` < 0 or an unknown ``refine_model``, and ModelFileError for a model that cannot be used
+    Raises ValueError for ``exemplars``, ``refine`` or ``blended_steps`` < 0,
+    ``resolution_duration`` <= 0, ``negligible_vibration`` < 0, ``linear_step`` not a positive
+    number or an unknown ``refine_model``, and ModelFileError for a model that cannot be used
     (missing, corrupt, or for another arm).
     """
 
@@ -349,8 +377,9 @@ class Planner:
                  pso: PsoSettings | None = None, fallback_pso: PsoSettings | None = None,
                  dt: float = 4e-3, exemplars: int = 2, resolution_duration: float | None = 2.0,
                  negligible_vibration: float = NEGLIGIBLE_VIBRATION,
-                 refine: int = REFINE_STEPS, refine_model: str = REFINE_MODELS[0],
-                 coupled_guard: bool = True):
+                 refine: int = REFINE_STEPS, refine_model: str = REFINE_MODEL,
+                 coupled_guard: bool = True, blended_steps: int = BLENDED_STEPS,
+                 linear_step: float = LINEAR_STEP):
         if refine_model not in REFINE_MODELS:
             raise ValueError(f"refine_model must be one of {', '.join(REFINE_MODELS)}, got "
                              f"{refine_model!r}")
@@ -362,6 +391,14 @@ class Planner:
         if int(refine) < 0:
             raise ValueError(f"refine must be >= 0, got {refine}")
         self.refine = int(refine)
+        if int(blended_steps) < 0:
+            raise ValueError(f"blended_steps must be >= 0, got {blended_steps}")
+        # the blended steps are taken under the linearised refinement only
+        self.blended_steps = int(blended_steps) if refine_model == "linearized" else 0
+        if not (math.isfinite(linear_step) and linear_step > 0):
+            raise ValueError(f"linear_step must be a positive number of seconds, got "
+                             f"{linear_step}")
+        self.linear_step = float(linear_step)
         if resolution_duration is not None and not resolution_duration > 0:
             raise ValueError(f"resolution_duration must be positive or None, got "
                              f"{resolution_duration}")
@@ -431,7 +468,8 @@ class Planner:
                        dt=self.dt, exemplars=self.exemplars,
                        resolution_duration=self.resolution_duration,
                        negligible_vibration=self.negligible_vibration, refine=self.refine,
-                       refine_model=self.refine_model, coupled_guard=self.coupled_guard)
+                       refine_model=self.refine_model, coupled_guard=self.coupled_guard,
+                       blended_steps=self.blended_steps, linear_step=self.linear_step)
         z = np.zeros(self.arm.n)
         g = np.full(self.arm.n, 0.1)
         tiny.plan(z, g, 1.0, "qc")
@@ -560,7 +598,7 @@ class Planner:
 
     # ------------------------------------------------------------------ refinement
     def _linear_J(self, req: PlanRequest, times: np.ndarray, coeffs: np.ndarray,
-                  step: float = LINEAR_STEP) -> np.ndarray:
+                  step: float) -> np.ndarray:
         """J of the linearised coupled model (exact steps of at most ``step`` s) of
         trajectories coeffs (B, K, n, 6) over ``times``, (B,)."""
         steps = linear_per_segment(req.duration, coeffs.shape[1], step) * coeffs.shape[1]
@@ -571,15 +609,16 @@ class Planner:
 
     def _first_blended(self, req: PlanRequest, times: np.ndarray, Js: np.ndarray,
                        inside: np.ndarray, coeffs: np.ndarray, w: float, J_qc: float,
-                       Jl_qc: float, cost_best: float) -> tuple[int | None, float]:
+                       Jl_qc: float, cost_best: float, step: float
+                       ) -> tuple[int | None, float]:
         """The first of the step's candidates (in :data:`REFINE_FACTORS` order: the full step
         first) that keeps the joint limits, is no worse than QC under the paper model (J ``Js``)
         and the linearised one, lowers the blended cost below ``cost_best`` and keeps the motor
-        limits, and its blended cost; (None, cost_best) if none does.  The linearised J is
-        computed only for the candidates that get that far (it costs as much as the rest of
-        the step)."""
+        limits, and its blended cost; (None, cost_best) if none does.  The linearised J (exact
+        steps of at most ``step`` s) is computed only for the candidates that get that far (it
+        costs as much as the rest of the step)."""
         for i in np.flatnonzero(inside & (Js <= J_qc)):
-            Jl = self._linear_J(req, times, coeffs[i:i + 1])
+            Jl = self._linear_J(req, times, coeffs[i:i + 1], step)
             cost = float(blended_cost(w, Js[i:i + 1], J_qc, Jl, Jl_qc, np.zeros(1), 0.0, 1)[0])
             if (cost < cost_best and Jl[0] <= Jl_qc
                     and limit_ratio(self.arm, times, coeffs[i:i + 1])[0] <= 1.0):
@@ -588,17 +627,22 @@ class Planner:
 
     def _refine(self, req: PlanRequest, best: tuple, t0: float, J_qc: float,
                 coeffs_qc: np.ndarray) -> tuple:
-        """The paper model's steps (:meth:`_refine_steps`), then, for ``refine_model``
-        ``linearized``, as many steps on the blended cost from their result."""
+        """The paper model's ``refine`` steps (:meth:`_refine_steps`), then ``blended_steps``
+        steps on the blended cost from their result (none unless ``refine_model`` is
+        ``linearized``)."""
         best = self._refine_steps(req, best, t0, J_qc, coeffs_qc, linear=False)
-        if self.refine_model == "linearized":
-            best = self._refine_steps(req, best, t0, J_qc, coeffs_qc, linear=True)
+        if self.blended_steps:
+            best = self._refine_steps(req, best, t0, J_qc, coeffs_qc, linear=True,
+                                      steps=self.blended_steps)
         return best
 
     def _refine_steps(self, req: PlanRequest, best: tuple, t0: float, J_qc: float,
-                      coeffs_qc: np.ndarray, linear: bool, steps: int | None = None) -> tuple:
+                      coeffs_qc: np.ndarray, linear: bool, steps: int | None = None,
+                      linear_step: float | None = None) -> tuple:
         """Up to ``steps`` (None: ``refine``) Gauss-Newton steps from ``best`` = (J, candidate,
-        knots, coeffs, via (N, n, 3)); a step is kept only if one of its lengths
+        knots, coeffs, via (N, n, 3)), on the paper model or (``linear``) on the blended cost
+        with the linearised model at exact steps of at most ``linear_step`` s (None:
+        ``self.linear_step``); a step is kept only if one of its lengths
         (:data:`REFINE_FACTORS`) keeps the joint and motor limits and lowers J (so the plan
         never gets worse).  Stops early when a step does not help, or when the allowed
         planning time would run out."""
@@ -609,9 +653,10 @@ class Planner:
         goal = np.ascontiguousarray(req.goal)
         linear = linear and J_qc > 0.0
         first = best[1].refined  # steps already taken (the paper model's, before the blended)
+        h_lin = self.linear_step if linear_step is None else linear_step
         if linear:  # the blended cost of QC (1 by definition) and of the start
             w = self.pso.paper_weight
-            Jl_qc, Jl_best = self._linear_J(req, times, np.stack([coeffs_qc, coeffs_b]))
+            Jl_qc, Jl_best = self._linear_J(req, times, np.stack([coeffs_qc, coeffs_b]), h_lin)
             if not Jl_qc > 0.0:
                 linear = False
             else:
@@ -625,7 +670,8 @@ class Planner:
                 blended_gauss_newton_kernel(start, goal, np.ascontiguousarray(via),
                                             float(req.duration), REFINE_PER_SEGMENT,
                                             self.arm.arrays(), REFINE_DAMPING, REFINE_STRIDE, w,
-                                            J_qc, linear_per_segment(req.duration, len(via) + 1),
+                                            J_qc,
+                                            linear_per_segment(req.duration, len(via) + 1, h_lin),
                                             LINEAR_STRIDE, Jl_qc, step)
             else:
                 gauss_newton_kernel(start, goal, np.ascontiguousarray(via), float(req.duration),
@@ -637,7 +683,7 @@ class Planner:
             Js, inside, knots, coeffs = self._score(req, cands, with_qc=False)
             if linear:
                 i, cost_i = self._first_blended(req, times, Js, inside, coeffs, w, J_qc, Jl_qc,
-                                                cost_best)
+                                                cost_best, h_lin)
             else:
                 i = self._first_within_limits(inside & (Js < J_best), Js, times, coeffs)
             if i is None:
@@ -656,7 +702,7 @@ class Planner:
         :data:`GUARD_STEP`) predicts that it rings more than the quintic on the coupled arm.
         Then, in this order: ``best`` refined by up to :data:`GUARD_RESCUE_STEPS` Gauss-Newton
         steps on the blended cost (as ``refine_model`` ``linearized`` takes them, each kept
-        only if no worse than QC under the linearised model at :data:`LINEAR_STEP`); its
+        only if no worse than QC under the linearised model at :data:`GUARD_RESCUE_STEP`); its
         ``unrefined`` first-round candidate if that one does not ring more than QC; else None
         (QC).  Returns (plan or None, note: "" when ``best`` stands)."""
         label = best[1]
@@ -667,7 +713,8 @@ class Planner:
                f"rings more than the quintic on the arm (J {Jl / Jl_qc:.3f} x the quintic's)")
         if self.refine:
             rescued = self._refine_steps(req, best, t0, J_qc, coeffs_qc, linear=True,
-                                         steps=GUARD_RESCUE_STEPS)
+                                         steps=GUARD_RESCUE_STEPS,
+                                         linear_step=GUARD_RESCUE_STEP)
             taken = rescued[1].refined - label.refined
             if taken:
                 return rescued, (f"{why}: refined on the blended cost with the linearised model "
@@ -706,7 +753,8 @@ class Planner:
                 return self._negligible_result(req, J_qc, t0)
             ok = feasible & (Js[1:] <= J_qc)
             i = self._first_within_limits(ok, Js[1:], times, coeffs[1:])
-            refine = r == 0 and proposal.source is CandidateSource.NETWORK and self.refine
+            refine = (r == 0 and proposal.source is CandidateSource.NETWORK
+                      and (self.refine or self.blended_steps))
             if i is not None:
                 if r > 0:
                     warnings.append(f"{proposal.label} plan was worse than the quintic or left "

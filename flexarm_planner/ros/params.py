@@ -24,7 +24,8 @@ from rclpy.parameter import Parameter
 
 from flexarm_planner.physics.arm import ArmParameterError, ArmParameters, default_arm, load_arm
 from flexarm_planner.planning.calm import DEFAULT_RESIDUAL_TOLERANCE, RESIDUAL_MODELS, CalmSettings
-from flexarm_planner.planning.planner import REFINE_MODELS, REFINE_STEPS
+from flexarm_planner.planning.planner import (BLENDED_STEPS, LINEAR_STEP, REFINE_MODEL,
+                                             REFINE_MODELS, REFINE_STEPS)
 from flexarm_planner.planning.pso import PsoSettings
 from flexarm_planner.planning.request import METHODS
 from flexarm_planner.resources import default_arm_file
@@ -143,13 +144,20 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
                   "database exemplars (nearest training requests stored in the model) whose "
                   "corrections a bpnn plan also scores; 0 = the network alone", (0, 64)),
     ParameterSpec("bpnn_refine", PLANNER, ParameterKind.INTEGER, REFINE_STEPS,
-                  "Gauss-Newton steps refining a bpnn plan online, each kept only if it lowers "
-                  "J (0 = the network's and exemplars' best as it is)", (0, 10)),
-    ParameterSpec("bpnn_refine_model", PLANNER, ParameterKind.STRING, REFINE_MODELS[0],
-                  "what the refinement minimises: paper (J of the paper's model, ~1.5 ms per "
-                  "plan) or linearized (after the paper steps as many on 0.6 paper + 0.4 the "
-                  "coupled model linearised about the motion: far less vibration on the coupled "
-                  "arm, tens of ms per plan)", choices=REFINE_MODELS),
+                  "Gauss-Newton steps on the paper model's J refining a bpnn plan online, each "
+                  "kept only if it lowers J (0 = none)", (0, 10)),
+    ParameterSpec("bpnn_refine_model", PLANNER, ParameterKind.STRING, REFINE_MODEL,
+                  "linearized (the default): after the paper steps, bpnn_blended_steps steps on "
+                  "0.6 paper + 0.4 the coupled model linearised about the motion (far less "
+                  "vibration on the coupled arm, about 1 ms more per plan); paper: the paper "
+                  "steps alone, checked by bpnn_coupled_guard", choices=REFINE_MODELS),
+    ParameterSpec("bpnn_blended_steps", PLANNER, ParameterKind.INTEGER, BLENDED_STEPS,
+                  "with bpnn_refine_model linearized: Gauss-Newton steps on the blended cost "
+                  "after the paper steps, each kept only if it lowers that cost and is no worse "
+                  "than QC under both models (0 = none)", (0, 10)),
+    ParameterSpec("bpnn_linear_step", PLANNER, ParameterKind.DOUBLE, LINEAR_STEP,
+                  "s, longest exact step of the linearised coupled model in the blended steps "
+                  "(shorter: closer to the coupled model's J, slower)", (1e-3, 0.1)),
     ParameterSpec("bpnn_coupled_guard", PLANNER, ParameterKind.BOOL, True,
                   "with bpnn_refine_model paper: a bpnn plan that the coupled model linearised "
                   "about the motion predicts to ring more than its quintic is refined on the "

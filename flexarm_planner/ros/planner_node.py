@@ -123,7 +123,9 @@ class PlannerNode(Node):
                                    exemplars=int(p("bpnn_exemplars").value),
                                    refine=int(p("bpnn_refine").value),
                                    refine_model=p("bpnn_refine_model").value,
-                                   coupled_guard=bool(p("bpnn_coupled_guard").value))
+                                   coupled_guard=bool(p("bpnn_coupled_guard").value),
+                                   blended_steps=int(p("bpnn_blended_steps").value),
+                                   linear_step=float(p("bpnn_linear_step").value))
         except ModelFileError as exc:
             self.get_logger().error(f"cannot use model {model}: {exc}")
             raise PlannerStartError(f"cannot use model {model}: {exc}") from None
@@ -165,7 +167,9 @@ class PlannerNode(Node):
             f"{model if model else 'none'} "
             f"({self.planner.model.n_exemplars if self.planner.model else 0} exemplars, "
             f"{self.planner.exemplars} scored per bpnn plan, refinement "
-            f"{self.planner.refine} steps on the {self.planner.refine_model} model, coupled "
+            f"{self.planner.refine} steps on the paper model + {self.planner.blended_steps} "
+            f"blended ({self.planner.refine_model}, linearised step "
+            f"{1e3 * self.planner.linear_step:g} ms), coupled "
             f"guard {'on' if self.planner.coupled_guard else 'off'}), default "
             f"method "
             f"{self.default_method}, "

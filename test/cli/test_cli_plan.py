@@ -158,43 +158,44 @@ def test_service_json_same_keys_and_plan_as_local():
 
 
 def test_local_coupled_guard_notes_its_answer_and_can_be_turned_off():
-    """By default a plan the guard replaced says so (the summary prints its note; the JSON
-    keeps PlanResult.to_dict()'s keys); --no-coupled-guard plans as
-    Planner(coupled_guard=False)."""
+    """With --refine-model paper a plan the guard replaced says so (the summary prints its
+    note; the JSON keeps PlanResult.to_dict()'s keys); --no-coupled-guard plans as
+    Planner(refine_model='paper', coupled_guard=False)."""
     from flexarm_planner.physics.arm import default_arm
     from flexarm_planner.planning.planner import Planner
     from flexarm_planner.resources import default_model_path
 
     start, goal, T = [-1.0503, 1.9595, -0.2941], [0.1442, 0.5576, -2.017], 1.707
-    args = ["--local", "--method", "bpnn", "--duration", str(T),
+    args = ["--local", "--method", "bpnn", "--refine-model", "paper", "--duration", str(T),
             "--start", *map(str, start), "--goal", *map(str, goal)]
     for flag, guard in (([], True), (["--no-coupled-guard"], False)):
         r = _plan(*args, "--json", *flag)
         assert r.returncode == 0, r.stderr
         d = json.loads(r.stdout)
-        expected = Planner(default_arm(), model=default_model_path(),
+        expected = Planner(default_arm(), model=default_model_path(), refine_model="paper",
                            coupled_guard=guard).plan(start, goal, T, "bpnn")
         assert d["candidate"] == str(expected.candidate) and d["objective"] == expected.objective
     summary = _plan(*args)
     assert summary.returncode == 0 and "the coupled guard: the linearised" in summary.stdout
 
 
-def test_local_refine_model_linearized_plans_on_the_blended_cost():
-    """--refine-model linearized: the plan the core's Planner(refine_model='linearized') makes,
-    the CLI's choices being the planner's."""
+def test_local_refine_model_is_the_planners_and_defaults_to_linearized():
+    """--refine-model: the plan the core's Planner(refine_model=...) makes, the CLI's choices
+    and default being the planner's (linearized: the blended step after the paper steps)."""
     from flexarm_planner.cli.plan import REFINE_MODEL_CHOICES
     from flexarm_planner.physics.arm import default_arm
-    from flexarm_planner.planning.planner import REFINE_MODELS, Planner
+    from flexarm_planner.planning.planner import REFINE_MODEL, REFINE_MODELS, Planner
     from flexarm_planner.resources import default_model_path
 
-    assert REFINE_MODEL_CHOICES == REFINE_MODELS
+    assert REFINE_MODEL_CHOICES == REFINE_MODELS and REFINE_MODEL == "linearized"
     goal = [1.0, -0.5, 0.8]
-    r = _plan("--local", "--json", "--method", "bpnn", "--refine-model", "linearized",
-              "--duration", "1.4", "--goal", *map(str, goal))
-    assert r.returncode == 0, r.stderr
-    d = json.loads(r.stdout)
-    expected = Planner(default_arm(), model=default_model_path(),
-                       refine_model="linearized").plan([0.0, 0.0, 0.0], goal, 1.4, "bpnn")
-    assert d["candidate"] == str(expected.candidate) and d["objective"] == expected.objective
+    for flag, model in (([], "linearized"), (["--refine-model", "paper"], "paper")):
+        r = _plan("--local", "--json", "--method", "bpnn", *flag, "--duration", "1.4",
+                  "--goal", *map(str, goal))
+        assert r.returncode == 0, r.stderr
+        d = json.loads(r.stdout)
+        expected = Planner(default_arm(), model=default_model_path(),
+                           refine_model=model).plan([0.0, 0.0, 0.0], goal, 1.4, "bpnn")
+        assert d["candidate"] == str(expected.candidate) and d["objective"] == expected.objective
     bad = _plan("--local", "--refine-model", "coupled", "--goal", *map(str, goal))
     assert bad.returncode == 2 and "invalid choice: 'coupled'" in bad.stderr

@@ -34,7 +34,8 @@ CALM = ([0.6491, -1.5979, 1.0884], [2.3184, 1.8788, -1.3771], 1.185)         # r
 @pytest.fixture(scope="module")
 def planners():
     model = default_model_path()
-    return Planner(ARM, model=model), Planner(ARM, model=model, coupled_guard=False)
+    return (Planner(ARM, model=model, refine_model="paper"),
+            Planner(ARM, model=model, refine_model="paper", coupled_guard=False))
 
 
 def _coupled_J(traj) -> float:
@@ -85,8 +86,10 @@ def test_without_the_blended_steps_the_unrefined_candidate_answers_when_it_is_ca
     guarded, unguarded = planners
     original = Planner._refine_steps
 
-    def paper_steps_only(self, req, best, t0, J_qc, coeffs_qc, linear, steps=None):
-        return best if linear else original(self, req, best, t0, J_qc, coeffs_qc, linear, steps)
+    def paper_steps_only(self, req, best, t0, J_qc, coeffs_qc, linear, steps=None,
+                         linear_step=None):
+        return best if linear else original(self, req, best, t0, J_qc, coeffs_qc, linear, steps,
+                                            linear_step)
 
     monkeypatch.setattr(Planner, "_refine_steps", paper_steps_only)
     before = unguarded.plan(*UNREFINED, "bpnn")
@@ -125,11 +128,12 @@ def test_the_guard_costs_one_coarse_linearised_run_of_plan_and_quintic(planners,
     calls = []
     original = Planner._linear_J
 
-    def counting(self, req, times, coeffs, step=planner_module.LINEAR_STEP):
+    def counting(self, req, times, coeffs, step):
         calls.append((len(coeffs), step))
         return original(self, req, times, coeffs, step)
 
     monkeypatch.setattr(Planner, "_linear_J", counting)
     guarded.plan(*CALM, "bpnn")
     assert calls == [(2, planner_module.GUARD_STEP)]
-    assert planner_module.GUARD_STEP > planner_module.LINEAR_STEP
+    assert planner_module.GUARD_STEP > max(planner_module.LINEAR_STEP,
+                                           planner_module.GUARD_RESCUE_STEP)

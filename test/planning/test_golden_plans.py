@@ -15,6 +15,11 @@ Issue 13's coupled guard (2026-12-21) changed one plan: request 3 (bpnn to [-0.7
 ring more than the quintic, takes one blended step on top ("network x0.5 +gn3", J 11.19 ->
 14.26 under the paper model); with ``Planner(coupled_guard=False)`` all 9 match the record
 before it.
+The blended step by default (2026-12-21, evening: ``refine_model`` ``linearized``, 2 paper
+steps + 1 blended step at 30 ms) changed requests 2, 3, 4 and 6, each now one step more
+("+gn3"; paper J 1706.5 -> 1839.1, 14.26 -> 14.09, 7518.5 -> 7409.5, 767.3 -> 784.8: the
+blended step trades paper J for the coupled model's); with ``Planner(refine_model="paper")``
+all 9 matched the record before it.
 """
 import json
 

@@ -15,6 +15,7 @@ from flexarm_planner.physics.kernels import gauss_newton_kernel
 from flexarm_planner.physics.limits import limit_ratio
 from flexarm_planner.physics.trajectory import rest_state
 from flexarm_planner.physics.vibration import objective_batch
+from flexarm_planner.planning import planner as planner_module
 from flexarm_planner.planning.planner import (LINEAR_STRIDE, REFINE_DAMPING, REFINE_PER_SEGMENT,
                                               REFINE_STRIDE, Candidate, CandidateSource, Planner,
                                               linear_per_segment)
@@ -58,8 +59,11 @@ def test_no_motion_gives_no_step():
 
 @pytest.fixture(scope="module")
 def planners():
-    return (Planner(ARM, model=default_model_path(), refine=0),
-            Planner(ARM, model=default_model_path()))
+    """The first round alone, and the paper model's refinement alone (the default's blended
+    step after it trades paper J for the coupled model's: tested further down)."""
+    return (Planner(ARM, model=default_model_path(), refine=0, blended_steps=0),
+            Planner(ARM, model=default_model_path(), refine_model="paper",
+                    coupled_guard=False))
 
 
 def test_refined_plans_are_never_worse_and_keep_the_limits(planners):
@@ -132,6 +136,8 @@ def test_scoring_the_refinement_steps_without_qc_is_the_same_scoring():
 # ---------------------------------------------------------------- refinement on the linearised model
 
 def _linear_J(tr, per_segment=None):
+    """J of the compiled linearised model at ``per_segment`` steps per segment (None: the
+    planner's, steps of at most LINEAR_STEP)."""
     from flexarm_planner.physics.kernels import linear_objective_kernel
 
     K = len(tr.knot_times) - 1
@@ -151,15 +157,16 @@ def _bpnn_plans(count, seed):
 def test_the_compiled_linearised_objective_converges_to_rk4_of_the_numpy_model():
     """linear_objective_kernel (exact steps of the model with its matrices frozen per step)
     against physics/linearized.py (independent code, RK4 at 0.2 ms) on bpnn plans: within 8 %
-    at the planner's steps (at most LINEAR_STEP) and within 0.5 % at a quarter of them
+    at steps of at most 10 ms (the planner's until 2026-12-21; its LINEAR_STEP of 30 ms is
+    chosen for the plans its steps make, not for J) and within 0.5 % at a quarter of them
     (measured: 7.4 % and 0.1 % at most), so the difference is the frozen matrices' error and
     falls with the step."""
     from flexarm_planner.physics.linearized import linearized_objective
 
     for tr in _bpnn_plans(3, 2020):
         ref = linearized_objective(ARM, tr, "full", 2e-4)
-        per = linear_per_segment(tr.duration, len(tr.knot_times) - 1)
-        assert _linear_J(tr) == pytest.approx(ref, rel=8e-2)
+        per = linear_per_segment(tr.duration, len(tr.knot_times) - 1, 1e-2)
+        assert _linear_J(tr, per) == pytest.approx(ref, rel=8e-2)
         assert _linear_J(tr, 4 * per) == pytest.approx(ref, rel=5e-3)
 
 
@@ -217,8 +224,10 @@ def test_the_linearised_refinement_lowers_the_coupled_vibration_and_never_loses_
     from flexarm_planner.physics.coupled import coupled_objective_batch
     from flexarm_planner.planning.qc import qc_trajectory
 
-    paper = Planner(ARM, model=default_model_path(), coupled_guard=False)
+    paper = Planner(ARM, model=default_model_path(), refine_model="paper", coupled_guard=False)
     linear = Planner(ARM, model=default_model_path(), refine_model="linearized")
+    assert linear.refine == planner_module.REFINE_STEPS
+    assert linear.blended_steps == planner_module.BLENDED_STEPS
     starts, goals, durations = general_requests(ARM, 4, 2020)
 
     def coupled(tr):

@@ -418,20 +418,22 @@ def test_routine_answers_are_summed_up_and_notable_ones_logged_each():
 
 
 def test_bpnn_coupled_guard_parameter_reaches_the_planner():
-    """The shipped default guards bpnn plans (the response's message carries the guard's note);
-    -p bpnn_coupled_guard:=false answers as the core does with Planner(coupled_guard=False)."""
+    """Under -p bpnn_refine_model:=paper the node guards bpnn plans (the response's message
+    carries the guard's note); -p bpnn_coupled_guard:=false answers as the core does with
+    Planner(refine_model='paper', coupled_guard=False)."""
     from flexarm_planner.physics.arm import default_arm
     from flexarm_planner.planning.planner import Planner
     from flexarm_planner.resources import default_model_path
 
     # a 1.7 s move whose paper-refined plan rings on the coupled arm (test_coupled_guard.py)
     start, goal, T = [-1.0503, 1.9595, -0.2941], [0.1442, 0.5576, -2.017], 1.707
-    core = {guard: Planner(default_arm(), model=default_model_path(),
+    core = {guard: Planner(default_arm(), model=default_model_path(), refine_model="paper",
                            coupled_guard=guard).plan(start, goal, T, "bpnn")
             for guard in (True, False)}
     assert core[True].candidate != core[False].candidate
     for guard in (True, False):
         with _planner_in(RUN_NAMESPACE + f"_guard_{guard}".lower(), "--ros-args", "-p",
+                         "bpnn_refine_model:=paper", "-p",
                          f"bpnn_coupled_guard:={str(guard).lower()}") as (node, client):
             assert f"coupled guard {'on' if guard else 'off'}" in node.output
             resp = client.plan(_req(method="bpnn", start=start, goal=goal, duration=T))
@@ -440,19 +442,24 @@ def test_bpnn_coupled_guard_parameter_reaches_the_planner():
             assert ("the coupled guard" in resp.message) is guard
 
 
-def test_bpnn_refine_model_parameter_reaches_the_planner():
-    """-p bpnn_refine_model:=linearized: the node refines on the blended cost, as the core
-    does with Planner(refine_model='linearized')."""
+def test_bpnn_blended_refinement_parameters_reach_the_planner():
+    """-p bpnn_blended_steps:=2 -p bpnn_linear_step:=0.02 (the default refine model,
+    linearized): the node takes that many blended steps at that step, as the core does with
+    Planner(blended_steps=2, linear_step=0.02), and its ready line says so."""
     from flexarm_planner.physics.arm import default_arm
     from flexarm_planner.planning.planner import Planner
     from flexarm_planner.resources import default_model_path
 
-    with _planner_in(RUN_NAMESPACE + "_linref", "--ros-args", "-p",
-                     "bpnn_refine_model:=linearized") as (node, client):
-        assert "refinement 2 steps on the linearized model" in node.output
+    with _planner_in(RUN_NAMESPACE + "_linref", "--ros-args", "-p", "bpnn_blended_steps:=2",
+                     "-p", "bpnn_linear_step:=0.02") as (node, client):
+        assert ("refinement 2 steps on the paper model + 2 blended (linearized, linearised "
+                "step 20 ms), coupled guard off") in node.output
         goal = [1.0, -0.5, 0.8]
         resp = client.plan(_req(method="bpnn", goal=goal, duration=1.4))
-        expected = Planner(default_arm(), model=default_model_path(),
-                           refine_model="linearized").plan([0.0, 0.0, 0.0], goal, 1.4, "bpnn")
+        expected = Planner(default_arm(), model=default_model_path(), blended_steps=2,
+                           linear_step=0.02).plan([0.0, 0.0, 0.0], goal, 1.4, "bpnn")
+        default = Planner(default_arm(), model=default_model_path()).plan(
+            [0.0, 0.0, 0.0], goal, 1.4, "bpnn")
+        assert expected.objective != default.objective  # (the parameters change the plan)
         assert resp.success and resp.candidate == str(expected.candidate)
         assert resp.objective == expected.objective
