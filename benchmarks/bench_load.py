@@ -20,7 +20,7 @@ in-domain ``bpnn``, ``qc`` and invalid requests (10 kinds of bad field), and pri
     .venv/bin/python benchmarks/bench_load.py --clients 8 --requests 125 --depth 10 \
         --client-depth 10 --mix bpnn=1 --executor single           # the issue's set-up, ROS QoS
     .venv/bin/python benchmarks/bench_load.py --json out.json      # also write the figures
-    .venv/bin/python benchmarks/bench_load.py --param bpnn_refine_model:=linearized
+    .venv/bin/python benchmarks/bench_load.py --param bpnn_refine_model:=paper   # the old default
 
 Exit status 0 when the targets hold (0 lost, 0 internal, 0 failed, 0 accepted), 1 otherwise.
 """
@@ -253,7 +253,7 @@ def main(argv=None) -> int:
     ap.add_argument("--no-planner", action="store_true", help="use a planner already running")
     ap.add_argument("--param", action="append", default=[], metavar="NAME:=VALUE",
                     help="a further planner parameter (repeatable), e.g. "
-                         "bpnn_refine_model:=linearized")
+                         "bpnn_refine_model:=paper")
     ap.add_argument("--json", metavar="FILE", help="also write the figures as JSON")
     ap.add_argument("--worker", type=int, help=argparse.SUPPRESS)
     ap.add_argument("--ready-dir", help=argparse.SUPPRESS)

@@ -51,10 +51,11 @@ def main() -> int:
               file=sys.stderr)
         model = None
     planner = Planner(arm, model=model)  # warm_up leaves bpnn out when there is no model
-    timed("planner warm-up (paper refinement)", planner.warm_up)
+    timed("planner warm-up (linearised refinement, the default)", planner.warm_up)
     if model is not None:  # the other refinement's kernels serve bpnn plans only
-        linear = Planner(arm, model=model, refine_model="linearized")
-        timed("planner warm-up bpnn (linearised refinement)", lambda: linear.warm_up(["bpnn"]))
+        paper = Planner(arm, model=model, refine_model="paper")
+        timed("planner warm-up bpnn (paper refinement and coupled guard)",
+              lambda: paper.warm_up(["bpnn"]))
     qc = qc_trajectory(rest_state(np.zeros(arm.n)), rest_state(np.full(arm.n, 0.2)), 0.5)
     timed("coupled simulation (recorded)", lambda: simulate(arm, qc, t_after=0.1))
 

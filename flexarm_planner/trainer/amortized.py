@@ -90,7 +90,8 @@ class AmortizedSettings:
             J/J_qc (paper) + c J_lin/J_lin,qc (0: the paper model alone, as the shipped model;
             0.4: the planner's blend, 1 - ``PsoSettings.paper_weight``); in [0, 1].
         linear_step: longest exact step of the linearised model, s (a whole number per
-            segment for the batch's longest motion; the planner's ``LINEAR_STEP`` is 0.01).
+            segment for the batch's longest motion; the planner's ``LINEAR_STEP`` was 0.01 until
+            2026-12-21 and is 0.03 since, chosen for its plans, not for J).
     """
 
     hidden: int = 256
