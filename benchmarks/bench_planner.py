@@ -1,6 +1,7 @@
 """Planner benchmark (issue 7): prints a table, asserts nothing.
 
     PYTHONPATH=. .venv/bin/python benchmarks/bench_planner.py [--quick] [--goals 20] [--model PATH]
+        [--refine-model linearized|paper]   (the bpnn planner's refinement; default the planner's)
 
 Pinned to one core with one thread; compiled kernels are warmed up first.
   1. One PSO search, paper settings (99 particles x 80 iterations) at 1 ms, with the planner's
@@ -47,7 +48,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from flexarm_planner.physics.arm import default_arm  # noqa: E402
 from flexarm_planner.evaluation.protocol import (DEVELOPMENT_SEED, evaluation_goals,  # noqa: E402
                                                  general_requests)
-from flexarm_planner.planning.planner import Planner  # noqa: E402
+from flexarm_planner.planning.planner import REFINE_MODEL, REFINE_MODELS, Planner  # noqa: E402
 from flexarm_planner.resources import default_model_path  # noqa: E402
 from flexarm_planner.planning.pso import PsoSettings, pso_search  # noqa: E402
 from flexarm_planner.planning.qc import qc_trajectory, via_point_trajectory  # noqa: E402
@@ -85,6 +86,9 @@ def main() -> int:
     ap.add_argument("--model", default=None, help="BPNN model (default models/default.npz)")
     ap.add_argument("--general-goals", type=int, default=None,
                     help="general requests for the suppression figure of part 6 (20; 0: skip)")
+    ap.add_argument("--refine-model", choices=REFINE_MODELS, default=REFINE_MODEL,
+                    help="refinement of the bpnn plans (parts 3-6; default: the planner's, "
+                         f"{REFINE_MODEL}), to compare with the other in one session")
     ap.add_argument("--skip-paper", action="store_true",
                     help="skip parts 1-2 (the paper-domain PSO figures, several minutes)")
     args = ap.parse_args()
@@ -170,7 +174,7 @@ def _bpnn_parts(arm, args, goals, reps_bpnn) -> list:
         tmp = tempfile.TemporaryDirectory()
         path = _tiny_model(arm, Path(tmp.name) / "tiny.npz")
         note = "no models/default.npz: a TINY model trained here (timing only)"
-    bp = Planner(arm, model=path)
+    bp = Planner(arm, model=path, refine_model=args.refine_model)
     g = goals[0]
     bp.plan(np.zeros(3), g, 1.0, "bpnn")
     ts, inner = [], []
@@ -197,7 +201,7 @@ t0 = time.perf_counter()
 from flexarm_planner.physics.arm import default_arm
 from flexarm_planner.planning.planner import Planner
 t1 = time.perf_counter()
-p = Planner(default_arm(), model=sys.argv[1])
+p = Planner(default_arm(), model=sys.argv[1], refine_model=sys.argv[2])
 r = p.plan([0.3, 0.5, -0.3], [1.0, -0.4, 0.9], 1.3, "bpnn")
 t2 = time.perf_counter()
 print(t1 - t0, t2 - t1, r.planning_time, int(r.fallback))
@@ -228,7 +232,7 @@ def _general_parts(arm, bp, path, args, reps) -> list:
               fallbacks == 0)]
     # 5. fresh process
     env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[1]))
-    out = subprocess.run([sys.executable, "-c", FRESH_PROCESS, str(path)], capture_output=True,
+    out = subprocess.run([sys.executable, "-c", FRESH_PROCESS, str(path), args.refine_model], capture_output=True,
                          text=True, env=env, check=True).stdout.split()
     imp, first = float(out[0]), float(out[1])
     rows += [("first plan of a fresh process beyond the import (load + plan)",
