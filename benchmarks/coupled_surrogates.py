@@ -182,7 +182,9 @@ def optimise(arm, count: int, seed: int, iterations: int, paper_weight: float = 
 def selection(arm, count: int, seed: int, paper_weight: float = 0.6) -> None:
     """Part 2 (module docstring): choosing among the refinement's iterates."""
     starts, goals, durations = general_requests(arm, count, seed)
-    planners = [Planner(arm, model=default_model_path(), refine=k) for k in (0, 1, 2, 3)]
+    # the paper model's iterates gn0..gn3 (no blended step, no guard: what is chosen among)
+    planners = [Planner(arm, model=default_model_path(), refine=k, refine_model="paper",
+                        coupled_guard=False) for k in (0, 1, 2, 3)]
     picked = {k: [] for k in ("gn2", "gn3", "oracle", "linear", "linear guard")}
     for s, g, d in zip(starts, goals, durations):
         trs = [qc_trajectory(rest_state(s), rest_state(g), d)]

@@ -139,14 +139,26 @@ def test_bpnn_beats_qc_on_goals_it_has_not_seen(small_model):
 
 @pytest.mark.slow
 def test_the_default_scoring_step_picks_the_plan_a_fine_step_picks(small_model):
-    """The planner scores its candidates at 4 ms (speed); at 0.1 ms it chooses the same one."""
+    """The planner scores its candidates at 4 ms (speed); at 0.1 ms it chooses the same one:
+    with the paper refinement the very same trajectory; with the default's blended step the
+    same candidate and steps, the step itself weighted by J and J_qc at the scoring step, so
+    the via-points agree to a fraction of a milliradian."""
     path, *_ = small_model
-    fast, fine = Planner(ARM, model=path), Planner(ARM, model=path, dt=1e-4)
     rng = np.random.default_rng(5)
-    for g in rng.uniform([0.4, -1.1, 0.4], [1.4, -0.3, 1.4], size=(4, 3)):
-        a, b = fast.plan(REST, g, 1.0, "bpnn"), fine.plan(REST, g, 1.0, "bpnn")
-        assert a.trajectory == b.trajectory
-        assert a.objective == pytest.approx(b.objective, rel=3e-3)
+    goals = rng.uniform([0.4, -1.1, 0.4], [1.4, -0.3, 1.4], size=(4, 3))
+    for model in ("paper", "linearized"):
+        fast = Planner(ARM, model=path, refine_model=model)
+        fine = Planner(ARM, model=path, dt=1e-4, refine_model=model)
+        for g in goals:
+            a, b = fast.plan(REST, g, 1.0, "bpnn"), fine.plan(REST, g, 1.0, "bpnn")
+            assert a.candidate == b.candidate
+            if model == "paper":
+                assert a.trajectory == b.trajectory
+            else:
+                t = np.linspace(0.0, 1.0, 101)
+                gap = np.abs(a.trajectory.at_time(t)[0] - b.trajectory.at_time(t)[0]).max()
+                assert gap < 1e-4  # (measured: at most 1.6e-6 rad)
+            assert a.objective == pytest.approx(b.objective, rel=3e-3)
 
 
 def test_the_planners_compiled_scoring_matches_the_objective_and_limit_check_bit_for_bit():
@@ -226,8 +238,8 @@ def test_the_exemplar_of_a_training_request_is_its_own_pso_correction(small_mode
 def test_exemplars_never_make_a_plan_worse_than_the_network_alone(small_model):
     path, *_ = small_model
     # the first round only: the refinement starts from each one's best, so it is not monotone
-    with_ex = Planner(ARM, model=path, refine=0)
-    alone = Planner(ARM, model=path, exemplars=0, refine=0)
+    with_ex = Planner(ARM, model=path, refine=0, blended_steps=0)
+    alone = Planner(ARM, model=path, exemplars=0, refine=0, blended_steps=0)
     rng = np.random.default_rng(3)
     chosen = set()
     for g in rng.uniform([0.4, -1.1, 0.4], [1.4, -0.3, 1.4], size=(8, 3)):

@@ -50,7 +50,7 @@ def test_a_request_beyond_the_limits_is_refused_with_the_shortest_feasible_durat
 
 
 def test_a_violating_network_plan_is_scaled_down_or_replaced_by_qc():
-    free = Planner(default_arm(), model=MODEL, refine=0)
+    free = Planner(default_arm(), model=MODEL, refine=0, blended_steps=0)
     plain = free.plan(REST, GOAL, 1.0, method="bpnn")
     tight = _tight_arm(1.2)
     # without the tight limits the network's plan breaks them
@@ -58,7 +58,8 @@ def test_a_violating_network_plan_is_scaled_down_or_replaced_by_qc():
     # the first round alone (no online refinement): the violating plan itself is never
     # answered; a scaled-down correction (3/4 or 1/2 in the first round, 1/4 after it with a
     # warning) or QC is
-    res = Planner(tight, model=MODEL, refine=0).plan(REST, GOAL, 1.0, method="bpnn")
+    res = Planner(tight, model=MODEL, refine=0, blended_steps=0).plan(REST, GOAL, 1.0,
+                                                                      method="bpnn")
     assert check_trajectory(tight, res.trajectory) is None
     assert res.candidate != plain.candidate or not np.allclose(res.trajectory.knots,
                                                                plain.trajectory.knots)
@@ -66,10 +67,16 @@ def test_a_violating_network_plan_is_scaled_down_or_replaced_by_qc():
         assert "joint or motor limits" in res.warnings[-1]
     if res.candidate.source is CandidateSource.QC:
         assert res.objective == res.objective_qc
-    # with the refinement its steps keep the tight limits too, and never lose to QC
+    # with the refinement its steps keep the tight limits too and never lose to QC; the paper
+    # model's steps alone never lose to the first round either (the default's blended step
+    # may trade paper J for the coupled model's)
     refined = Planner(tight, model=MODEL).plan(REST, GOAL, 1.0, method="bpnn")
     assert check_trajectory(tight, refined.trajectory) is None
-    assert refined.objective <= res.objective
+    assert refined.objective <= refined.objective_qc
+    paper = Planner(tight, model=MODEL, refine_model="paper", coupled_guard=False).plan(
+        REST, GOAL, 1.0, method="bpnn")
+    assert check_trajectory(tight, paper.trajectory) is None
+    assert paper.objective <= res.objective
 
 
 def test_every_answer_keeps_the_limits_on_random_goals():
