@@ -1146,15 +1146,16 @@ def linear_objective_kernel(knot_times, coeffs, h, steps, arm, J):
 @njit(cache=True, nogil=True)
 def blended_gauss_newton_kernel(start, goal, via, duration, per_segment, arm, damping, stride,
                                 paper_weight, J_paper_qc, linear_per_segment, linear_stride,
-                                J_linear_qc, out):
+                                J_linear_qc, out, J_linear_seed):
     """One damped Gauss-Newton step, as :func:`gauss_newton_kernel`, on the blended cost
     w J/J_qc (paper model) + (1 - w) J_lin/J_lin,qc (the linearised coupled model,
     :mod:`.linearized`; w = ``paper_weight``): the paper part's system as there, the
     linearised part's from :func:`_linear_run` (``linear_per_segment`` exact steps per
     segment) with the tangents of all P via-point values propagated through the same maps
     (its matrices those of the seed: the approximation of the step), rows every
-    ``linear_stride`` steps.  Writes the step
-    into ``out`` (N, n, 3)."""
+    ``linear_stride`` steps.  Writes the step into ``out`` (N, n, 3) and the seed's own J of
+    the linearised model (the same run, as :func:`linear_objective_kernel` gives it) into
+    ``J_linear_seed`` (1,) (NaN for ``paper_weight`` 1, where the model is not run)."""
     N, n = via.shape[0], via.shape[1]
     P = N * n * 3
     A = np.zeros((P, P))
@@ -1165,6 +1166,7 @@ def blended_gauss_newton_kernel(start, goal, via, duration, per_segment, arm, da
             b[i] *= paper_weight / J_paper_qc
             for j in range(i, P):
                 A[i, j] *= paper_weight / J_paper_qc
+    J_linear_seed[0] = np.nan
     if paper_weight < 1.0:
         Al = np.zeros((P, P))
         bl = np.zeros(P)
@@ -1174,8 +1176,8 @@ def blended_gauss_newton_kernel(start, goal, via, duration, per_segment, arm, da
         knot_times = np.empty(K + 1)
         for s in range(K + 1):
             knot_times[s] = duration * s / K
-        _linear_run(knot_times, coeffs[0], ucoef, duration / K, duration / steps, steps,
-                    linear_stride, arm, Al, bl)
+        J_linear_seed[0] = _linear_run(knot_times, coeffs[0], ucoef, duration / K,
+                                       duration / steps, steps, linear_stride, arm, Al, bl)
         wl = (1.0 - paper_weight) / J_linear_qc
         for i in range(P):
             b[i] += wl * bl[i]

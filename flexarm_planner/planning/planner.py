@@ -654,14 +654,11 @@ class Planner:
         linear = linear and J_qc > 0.0
         first = best[1].refined  # steps already taken (the paper model's, before the blended)
         h_lin = self.linear_step if linear_step is None else linear_step
-        if linear:  # the blended cost of QC (1 by definition) and of the start
+        if linear:  # QC's linearised J (its blended cost is 1 by definition)
             w = self.pso.paper_weight
-            Jl_qc, Jl_best = self._linear_J(req, times, np.stack([coeffs_qc, coeffs_b]), h_lin)
-            if not Jl_qc > 0.0:
-                linear = False
-            else:
-                cost_best = float(blended_cost(w, np.array([J_best]), J_qc, np.array([Jl_best]),
-                                               Jl_qc, np.zeros(1), 0.0, 1)[0])
+            Jl_qc = float(self._linear_J(req, times, coeffs_qc[None], h_lin)[0])
+            linear = Jl_qc > 0.0
+            Jl_seed = np.empty(1)  # the start's, from the first step's own run of the model
         for k in range(self.refine if steps is None else steps):
             if (req.allowed_planning_time is not None and time.perf_counter() - t0
                     > req.allowed_planning_time - 2 * SELECTION_RESERVE):
@@ -672,7 +669,12 @@ class Planner:
                                             self.arm.arrays(), REFINE_DAMPING, REFINE_STRIDE, w,
                                             J_qc,
                                             linear_per_segment(req.duration, len(via) + 1, h_lin),
-                                            LINEAR_STRIDE, Jl_qc, step)
+                                            LINEAR_STRIDE, Jl_qc, step, Jl_seed)
+                if k == 0:  # the blended cost of the start
+                    if not np.isfinite(Jl_seed[0]):
+                        Jl_seed = self._linear_J(req, times, coeffs_b[None], h_lin)
+                    cost_best = float(blended_cost(w, np.array([J_best]), J_qc, Jl_seed, Jl_qc,
+                                                   np.zeros(1), 0.0, 1)[0])
             else:
                 gauss_newton_kernel(start, goal, np.ascontiguousarray(via), float(req.duration),
                                     REFINE_PER_SEGMENT, self.arm.arrays(), REFINE_DAMPING,

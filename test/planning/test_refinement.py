@@ -205,14 +205,24 @@ def test_the_blended_step_is_a_descent_direction_of_the_blended_cost(index):
 
     Jp = _J(s, g, x0[None], T)[0]
     Jl = _linear_J(via_point_trajectory(s, g, x0, T))
-    step = np.empty_like(x0)
+    step, seed = np.empty_like(x0), np.empty(1)
     blended_gauss_newton_kernel(np.ascontiguousarray(s), np.ascontiguousarray(g),
                                 np.ascontiguousarray(x0), T, REFINE_PER_SEGMENT, ARM.arrays(),
                                 REFINE_DAMPING, REFINE_STRIDE, 0.6, Jp,
-                                linear_per_segment(T, len(x0) + 1), LINEAR_STRIDE, Jl, step)
+                                linear_per_segment(T, len(x0) + 1), LINEAR_STRIDE, Jl, step,
+                                seed)
     e = 1e-4
     assert (cost(x0 + e * step) - cost(x0 - e * step)) / (2 * e) < 0.0
     assert min(cost(x0 + step), cost(x0 + 0.5 * step)) < 0.9 * cost(x0)
+    # the seed's linearised J from the step's own run is linear_objective_kernel's (the planner
+    # takes it instead of a run of its own); with the paper model alone there is none
+    assert seed[0] == pytest.approx(Jl, rel=1e-9)
+    blended_gauss_newton_kernel(np.ascontiguousarray(s), np.ascontiguousarray(g),
+                                np.ascontiguousarray(x0), T, REFINE_PER_SEGMENT, ARM.arrays(),
+                                REFINE_DAMPING, REFINE_STRIDE, 1.0, Jp,
+                                linear_per_segment(T, len(x0) + 1), LINEAR_STRIDE, Jl, step,
+                                seed)
+    assert np.isnan(seed[0])
 
 
 def test_the_linearised_refinement_lowers_the_coupled_vibration_and_never_loses_to_qc():
