@@ -96,8 +96,12 @@ def main() -> int:
         planner_module.REFINE_DAMPING = float(damping)
         p = Planner(arm, model=model_file, refine=int(steps), refine_model=model,
                     coupled_guard=guard, blended_steps=blended, linear_step=linear_step)
-        model = (f"{model} +{p.blended_steps}@{1e3 * linear_step:g}ms" if p.blended_steps
-                 else model) + ("" if guard or model != "paper" else " noguard")
+        # the label from what the planner derived (blended steps only under linearized, the
+        # guard only under paper)
+        if p.blended_steps:
+            model += f" +{p.blended_steps}@{1e3 * linear_step:g}ms"
+        if p.refine_model == "paper" and not p.coupled_guard:
+            model += " noguard"
         p.plan(starts[0], goals[0], durations[0], "bpnn")
         figures, ts = run(p, "bpnn")
         print(f"{steps:>5} {float(damping):>8g} {model:>22} {figures} "
