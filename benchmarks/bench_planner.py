@@ -21,7 +21,9 @@ Pinned to one core with one thread; compiled kernels are warmed up first.
      requests, median and p99; how many left the network path (fallbacks; target 0).
      Targets: median <= 1 ms, p99 <= 3 ms.
   5. The first plan of a fresh process (a subprocess: import, then load the model and plan
-     one general request, as the CLI does); target < 50 ms beyond the import.
+     one general request, as the CLI does); target < 50 ms beyond the import.  Median of 3
+     processes, and of 3 with FLEXARM_PRECOMPILED=0 (numba's copies of the kernels only, the
+     baseline: physics/precompiled.py), alternating.
   6. Suppression on general requests (``--general-goals``, default 20): BPNN against PSO on
      the same requests, paper model (1 ms) and coupled simulator (1e-4 s); target: BPNN's mean
      >= 95 % of PSO's under both (the held-out figure is ``flexarm evaluate``'s).
@@ -204,7 +206,8 @@ t1 = time.perf_counter()
 p = Planner(default_arm(), model=sys.argv[1], refine_model=sys.argv[2])
 r = p.plan([0.3, 0.5, -0.3], [1.0, -0.4, 0.9], 1.3, "bpnn")
 t2 = time.perf_counter()
-print(t1 - t0, t2 - t1, r.planning_time, int(r.fallback))
+from flexarm_planner.physics import precompiled
+print(t1 - t0, t2 - t1, r.planning_time, int(r.fallback), precompiled.STATUS.value)
 """
 
 
@@ -231,12 +234,24 @@ def _general_parts(arm, bp, path, args, reps) -> list:
              ("  plans that left the network path (fallbacks)", f"{fallbacks:8d}", "0",
               fallbacks == 0)]
     # 5. fresh process
-    env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[1]))
-    out = subprocess.run([sys.executable, "-c", FRESH_PROCESS, str(path), args.refine_model], capture_output=True,
-                         text=True, env=env, check=True).stdout.split()
-    imp, first = float(out[0]), float(out[1])
-    rows += [("first plan of a fresh process beyond the import (load + plan)",
+    runs = {"1": [], "0": []}
+    status = {}
+    for _ in range(3):
+        for flag in runs:
+            env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[1]),
+                       FLEXARM_PRECOMPILED=flag)
+            out = subprocess.run([sys.executable, "-c", FRESH_PROCESS, str(path),
+                                  args.refine_model], capture_output=True, text=True, env=env,
+                                 check=True).stdout.split()
+            runs[flag].append((float(out[0]), float(out[1])))
+            status[flag] = out[4]
+    imp, first = np.median(runs["1"], axis=0)
+    first_jit = float(np.median([r[1] for r in runs["0"]]))
+    rows += [(f"first plan of a fresh process beyond the import (load + plan), median of 3",
               f"{first * 1e3:8.1f} ms", "< 50 ms", first < 0.05),
+             (f"  kernels: ahead-of-time extension {status['1']}", "", "", None),
+             ("  baseline, numba's copies only (FLEXARM_PRECOMPILED=0)",
+              f"{first_jit * 1e3:8.1f} ms", f"x{first_jit / first:.0f}", None),
              ("  the import itself", f"{imp * 1e3:8.1f} ms", "(info)", None)]
     # 6. suppression against PSO on general requests
     n = 20 if args.general_goals is None else args.general_goals

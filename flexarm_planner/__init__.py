@@ -8,7 +8,7 @@ The public API, importable from the package itself::
     result = planner.plan([0, 0, 0], [1.0, 0.5, -1.0], duration=1.0, method="bpnn")
 
 Subpackages, each importing only from those before it: :mod:`.physics` (arm, kernels,
-trajectory, dynamics, vibration, coupled, cost), :mod:`.planning` (qc, request, pso, bpnn,
+precompiled, trajectory, dynamics, vibration, coupled, cost), :mod:`.planning` (qc, request, pso, bpnn,
 shapers, planner), :mod:`.trainer` and :mod:`.evaluation`, :mod:`.ros`, :mod:`.cli`; below
 them :mod:`.errors`, :mod:`.serialization` and :mod:`.resources`.  No ROS imports outside
 :mod:`.ros` and :mod:`.cli`.

@@ -11,22 +11,40 @@ argument types, read-only arrays included):
 - the planner's own warm-up (qc, pso, bpnn; the paper and the linearised refinement);
 - the coupled model: the simulator's RK4 step and the evaluation's recorded simulation.
 
+Then it compiles the kernels a plan calls (``physics.precompiled.ONLINE_KERNELS``) once more,
+ahead of time, for exactly the argument types that warm-up passed them, into one CPython
+extension in numba's cache folder with its manifest (``physics/precompiled.py`` says why: a
+fresh process plans without loading numba's compiler). The wrappers release the GIL, as the
+kernels' ``nogil`` does.
+
     .venv/bin/python tools/compile_kernels.py      # prints what it compiled and how long
+    .venv/bin/python tools/compile_kernels.py --no-extension   # numba's cache only
 
 A kernel whose source changed since is recompiled by numba itself on its next call; this
-script only moves that cost earlier.
+script only moves that cost earlier. An extension built from other sources is not used (its
+manifest's hash differs) until this script runs again.
 """
 from __future__ import annotations
 
+import argparse
+import json
+import os
+import shutil
 import sys
+import tempfile
 import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+# The warm-up below must record numba's own signatures, not run a previous extension's copies.
+os.environ["FLEXARM_PRECOMPILED"] = "0"
+
+import llvmlite.binding  # noqa: E402
 
 import numpy as np  # noqa: E402
 
 from flexarm_planner.physics.arm import default_arm  # noqa: E402
+from flexarm_planner.physics import kernels, precompiled  # noqa: E402
 from flexarm_planner.physics.coupled import simulate  # noqa: E402
 from flexarm_planner.physics.trajectory import rest_state  # noqa: E402
 from flexarm_planner.planning.planner import Planner  # noqa: E402
@@ -35,7 +53,71 @@ from flexarm_planner.resources import default_model_path  # noqa: E402
 from flexarm_sim.simulator import CoupledSimulator  # noqa: E402
 
 
-def main() -> int:
+def covered(specs, others) -> bool:
+    """Whether another signature in ``others`` serves every call ``specs`` would: the same
+    argument types, read-only wherever ``specs`` is (numba types a read-only array apart, but
+    code compiled for a read-only argument never writes it, so it serves a writable one too)."""
+    def serves(a, b):
+        return all(x._replace(writable=False) == y._replace(writable=False)
+                   and (y.writable or not x.writable) for x, y in zip(a, b))
+
+    return any(o != specs and len(o) == len(specs) and serves(o, specs) for o in others)
+
+
+def build_extension() -> int:
+    """Compile ``precompiled.ONLINE_KERNELS`` for the signatures numba holds for them now (after
+    the warm-up) into the extension; returns how many signatures it compiled."""
+    import warnings
+
+    with warnings.catch_warnings():  # numba.pycc is deprecated (no replacement yet in 0.68)
+        warnings.simplefilter("ignore")
+        from numba.pycc import CC, compiler as pycc_compiler
+
+    class ReleaseGilFlags(pycc_compiler.Flags):  # pycc's wrappers keep the GIL by default
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            self.release_gil = True
+
+    pycc_compiler.Flags = ReleaseGilFlags
+    exports = []
+    cc = CC(precompiled.EXTENSION_NAME)
+    cc.target_cpu = llvmlite.binding.get_host_cpu_name()  # built where it runs, as numba's JIT
+    cc.verbose = False
+    for name in precompiled.ONLINE_KERNELS:
+        dispatcher = getattr(kernels, name)
+        specs = {}
+        for sig in dispatcher.nopython_signatures:
+            try:
+                specs[sig] = [precompiled.ArgSpec.of(t) for t in sig.args]
+            except ValueError as exc:
+                print(f"[compile_kernels] {name}: not ahead of time ({exc})", file=sys.stderr)
+        for i, sig in enumerate(s for s in specs if not covered(specs[s], specs.values())):
+            args = specs[sig]
+            symbol = f"{name}_{i}"
+            cc.export(symbol, sig)(dispatcher.py_func)
+            exports.append({"kernel": name, "symbol": symbol, "args": [list(a) for a in args],
+                            "signature": str(sig)})
+    target = precompiled.extension_path()
+    with tempfile.TemporaryDirectory() as tmp:
+        cc.output_dir = tmp
+        cc.compile()
+        built = Path(tmp) / target.name
+        target.parent.mkdir(parents=True, exist_ok=True)
+        precompiled.manifest_path().unlink(missing_ok=True)  # no manifest: never half-used
+        shutil.move(built, target)
+    manifest = {"source_hash": precompiled.source_hash(), "target_cpu": cc.target_cpu,
+                "exports": exports}
+    tmp_manifest = precompiled.manifest_path().with_suffix(".json.tmp")
+    tmp_manifest.write_text(json.dumps(manifest, indent=1))
+    tmp_manifest.replace(precompiled.manifest_path())
+    return len(exports)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--no-extension", action="store_true",
+                        help="fill numba's cache only; do not build the ahead-of-time extension")
+    args = parser.parse_args(argv)
     arm = default_arm()
     t_all = time.perf_counter()
 
@@ -65,6 +147,12 @@ def main() -> int:
         sim.step(10)
 
     timed("simulator steps", simulator_steps)
+    if not args.no_extension:
+        count = []
+        timed("ahead-of-time extension of the online kernels",
+              lambda: count.append(build_extension()))
+        print(f"[compile_kernels] {count[0]} signatures in {precompiled.extension_path()}",
+              file=sys.stderr)
     print(f"[compile_kernels] kernels compiled or loaded in {time.perf_counter() - t_all:.1f} s",
           file=sys.stderr)
     return 0

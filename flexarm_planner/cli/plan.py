@@ -132,6 +132,7 @@ def _fail(msg: str, status: int) -> int:
 def _plan_local(args: argparse.Namespace) -> dict:
     # imported here, not at the top: numpy and the compiled kernels load only when planning
     # in process (``flexarm plan --help`` and the service path stay light)
+    from flexarm_planner.physics import precompiled
     from flexarm_planner.physics.arm import default_arm, load_arm
     from flexarm_planner.planning.calm import (DEFAULT_RESIDUAL_TOLERANCE, calm_requested,
                                                fastest_calm_move)
@@ -148,9 +149,13 @@ def _plan_local(args: argparse.Namespace) -> dict:
     if args.method is None and planner.model is None:
         print("flexarm plan: no model available, planning with qc", file=sys.stderr)
     start = args.start if args.start is not None else [0.0] * arm.n
-    planner.warm_up([method])  # kernels loaded first: planning_time (and the allowance) is planning
     allowed = args.allowed_planning_time or None
+    # What would load during the plan is loaded first, so that planning_time (and the
+    # allowance) is planning: numba's kernels unless the ahead-of-time copies are in use
+    # (physics/precompiled.py), and a search's own start-up (scipy's polish).
+    kernels_loaded = precompiled.STATUS is precompiled.ExtensionStatus.LOADED
     if calm_requested(args.duration, args.residual_tolerance):
+        planner.warm_up([method])
         calm = fastest_calm_move(planner, start, args.goal, method,
                                  args.residual_tolerance or DEFAULT_RESIDUAL_TOLERANCE,
                                  seed=args.seed, allowed_planning_time=allowed)
@@ -161,8 +166,11 @@ def _plan_local(args: argparse.Namespace) -> dict:
                  duration=calm.duration, residual_amplitude=calm.residual,
                  residual_tolerance=calm.tolerance, message=calm.message)
         return d
-    result = planner.plan(start, args.goal, args.duration, method, seed=args.seed,
+    req = planner.request(start, args.goal, args.duration, method, seed=args.seed,
                           allowed_planning_time=allowed)
+    if planner.searches(req) or not kernels_loaded:
+        planner.warm_up([method])
+    result = planner.plan_request(req)
     d = result.to_dict()
     if result.note:
         d["message"] = result.note

@@ -31,7 +31,7 @@ __all__ = [
     "rigid_kernel", "rigid_batch_kernel", "joint_positions_kernel", "positions_batch_kernel",
     "exact_step", "paper_objective_kernel", "paper_record_kernel",
     "coupled_acceleration", "rk4_step", "rk4_advance", "rk4_record", "coupled_objective_kernel",
-    "score_kernel", "motion_peaks_kernel",
+    "score_kernel", "motion_peaks_kernel", "nearest_rows_kernel",
 ]
 
 
@@ -1184,3 +1184,27 @@ def blended_gauss_newton_kernel(start, goal, via, duration, per_segment, arm, da
             for j in range(i, P):
                 A[i, j] += wl * Al[i, j]
     _lm_solve(A, b, damping, out)
+
+
+# ---------------------------------------------------------------------------- exemplars
+
+@njit(cache=True, nogil=True)
+def nearest_rows_kernel(keys, q, out):
+    """Indices of the len(out) rows of ``keys`` (E, K) nearest to ``q`` (K,) (Euclidean),
+    nearest first, the lower index first on ties (the planner's exemplars, one query per
+    request); keys float32 or float64, q float64, out int64."""
+    k = out.shape[0]
+    best = np.full(k, np.inf)
+    for e in range(keys.shape[0]):
+        d = 0.0
+        for j in range(keys.shape[1]):
+            diff = keys[e, j] - q[j]
+            d += diff * diff
+        if d < best[k - 1]:
+            i = k - 1
+            while i > 0 and best[i - 1] > d:  # insertion into the sorted short list
+                best[i] = best[i - 1]
+                out[i] = out[i - 1]
+                i -= 1
+            best[i] = d
+            out[i] = e

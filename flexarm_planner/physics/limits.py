@@ -26,7 +26,7 @@ import math
 import numpy as np
 
 from flexarm_planner.physics.arm import ArmParameters
-from flexarm_planner.physics.kernels import motion_peaks_kernel
+from flexarm_planner.physics.precompiled import motion_peaks_kernel
 from flexarm_planner.physics.trajectory import Trajectory, quintic_coefficients
 
 __all__ = [

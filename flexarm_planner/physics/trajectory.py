@@ -28,7 +28,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from flexarm_planner.physics.arm import ArmParameters
-from flexarm_planner.physics.kernels import excursion_kernel, quintic_kernel, sample_kernel
+from flexarm_planner.physics.precompiled import excursion_kernel, quintic_kernel, sample_kernel
 
 __all__ = [
     "quintic_coefficients",

@@ -38,10 +38,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numba import njit
 
 from flexarm_planner.errors import ConfigurationError
 from flexarm_planner.physics.arm import ArmParameters
+from flexarm_planner.physics.precompiled import nearest_rows_kernel
 from flexarm_planner.planning.qc import (modal_phase, motion_scale, request_features,
                                          x0_via_points)
 from flexarm_planner.serialization import jsonable
@@ -304,7 +304,7 @@ class BpnnModel:
     def _nearest_to(self, query: np.ndarray, x0: np.ndarray, scale: np.ndarray, k: int,
                     radius: float | None) -> np.ndarray:
         near = np.empty(min(int(k), self.n_exemplars), dtype=np.int64)
-        _nearest(self.exemplar_keys, query, near)
+        nearest_rows_kernel(self.exemplar_keys, query, near)
         if radius is not None:
             dist = np.sqrt(np.sum((self.exemplar_keys[near] - query) ** 2, axis=1))
             near = near[dist <= radius]
@@ -422,26 +422,3 @@ class BpnnModel:
         if arm is not None:
             model.check_arm(arm)
         return model
-
-
-@njit(cache=True, nogil=True)
-def _nearest(keys, q, out):
-    """Indices of the len(out) rows of ``keys`` (E, K) nearest to ``q`` (K,) (Euclidean),
-    nearest first, the lower index first on ties; compiled: it runs on every request."""
-    k = out.shape[0]
-    best = np.full(k, np.inf)
-    for e in range(keys.shape[0]):
-        d = 0.0
-        for j in range(keys.shape[1]):
-            diff = keys[e, j] - q[j]
-            d += diff * diff
-        if d < best[k - 1]:
-            i = k - 1
-            while i > 0 and best[i - 1] > d:  # insertion into the sorted short list
-                best[i] = best[i - 1]
-                out[i] = out[i - 1]
-                i -= 1
-            best[i] = d
-            out[i] = e
-
-

@@ -64,8 +64,8 @@ import numpy as np
 from flexarm_planner.errors import NoModelError
 from flexarm_planner.physics.arm import ArmParameters
 from flexarm_planner.physics.cost import blended_cost, suppression
-from flexarm_planner.physics.kernels import (blended_gauss_newton_kernel, gauss_newton_kernel,
-                                             linear_objective_kernel, score_kernel)
+from flexarm_planner.physics.precompiled import (blended_gauss_newton_kernel, gauss_newton_kernel,
+                                                 linear_objective_kernel, score_kernel)
 from flexarm_planner.physics.limits import limit_ratio
 from flexarm_planner.physics.trajectory import Trajectory, limit_check_times, via_point_times
 from flexarm_planner.physics.vibration import n_steps, objective_step
@@ -528,8 +528,7 @@ class Planner:
         deadline = (None if req.allowed_planning_time is None
                     else t0 + req.allowed_planning_time - SELECTION_RESERVE)
         # the domain check first: it decides whether a bpnn request starts a search
-        reasons = self.model.domain_violations(req.start, req.goal, req.duration) \
-            if req.method == "bpnn" else []
+        reasons = self._domain_reasons(req)
         if req.method == "pso" or reasons:  # a search would start: not for a negligible QC
             J_qc = float(self._score(req, req.x0[None][:0])[0][0])
             if self._is_negligible(req, J_qc):
@@ -537,6 +536,19 @@ class Planner:
         proposal = (self._pso_candidates(req, deadline) if req.method == "pso"
                     else self._bpnn_candidates(req, reasons, deadline))
         return self._select(req, proposal, t0)
+
+    def _domain_reasons(self, req: PlanRequest) -> list[str]:
+        """Why a ``bpnn`` request is outside the model's domain ([] inside it, and for other
+        methods)."""
+        if req.method != "bpnn":
+            return []
+        return self.model.domain_violations(req.start, req.goal, req.duration)
+
+    def searches(self, req: PlanRequest) -> bool:
+        """Whether planning ``req`` (from :meth:`request`) starts a PSO search: ``pso``, or
+        ``bpnn`` outside the model's domain (the seeded short search).  What a caller planning
+        once warms up for (:meth:`warm_up`): a search's polish imports scipy.optimize."""
+        return req.method == "pso" or bool(self._domain_reasons(req))
 
     # ------------------------------------------------------------------ negligible vibration
     def _is_negligible(self, req: PlanRequest, J_qc: float) -> bool:

@@ -14,7 +14,7 @@ import numpy as np
 
 from flexarm_planner.physics.arm import ArmParameters
 from flexarm_planner.physics.dynamics import mass_matrix
-from flexarm_planner.physics.kernels import x0_kernel
+from flexarm_planner.physics.precompiled import x0_kernel
 from flexarm_planner.physics.trajectory import Trajectory, quintic_coefficients, via_point_times
 
 __all__ = ["qc_trajectory", "x0_via_points", "via_point_trajectory", "via_point_coefficients",

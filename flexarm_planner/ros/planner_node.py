@@ -55,6 +55,7 @@ from flexarm_interfaces.srv import PlanTrajectory
 
 from flexarm_planner.errors import (BusyError, ExecutionError, ConfigurationError, ErrorCode, FlexarmError,
                                     PlanningRequestError, error_code)
+from flexarm_planner.physics import precompiled
 from flexarm_planner.physics.arm import ArmParameterError
 from flexarm_planner.physics.cost import format_suppression
 from flexarm_planner.planning.bpnn import ModelFileError
@@ -220,6 +221,7 @@ class PlannerNode(Node):
         except Exception as exc:  # noqa: BLE001 - warm-up is best effort
             self.get_logger().warning(f"warm-up plan failed: {exc}")
         took = time.perf_counter() - t0
+        self.get_logger().info(f"warm-up {took:.2f} s; {precompiled.summary()}")
         if took > WARM_UP_NOTICE:  # a copy of the sources numba has not compiled yet
             self.get_logger().info(
                 f"numba kernels compiled in {took:.0f} s: the first start of this install "

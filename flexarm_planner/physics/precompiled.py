@@ -1,0 +1,271 @@
+"""The planner's kernels, ahead-of-time compiled, so that a fresh process plans at once.
+
+A numba kernel with ``cache=True`` is compiled once per machine, but every new process still
+pays to load it: the first cached kernel sets up numba's compiler context (its type registries,
+the BLAS check that imports scipy.linalg: about 0.4-0.6 s on the 2-core development machine),
+and every further one unpickles its machine code (about 25 ms each).  A first plan in a fresh
+process (``flexarm plan --local``) took 0.56-0.83 s beyond the import for that reason alone.
+
+The setup (``tools/compile_kernels.py``) therefore also compiles the kernels an online plan
+calls, with numba's ahead-of-time compiler, into one CPython extension beside numba's cache
+(``physics/__pycache__/online_kernels.*.so``, with a manifest ``online_kernels.json`` of the
+compiled argument types and the hash of the sources it was built from).  The source is the same:
+:mod:`.kernels` stays the one implementation of every equation; this module only chooses, per
+call, which compiled copy runs.
+
+Each name exported here is an :class:`OnlineKernel`: called with arguments of exactly the
+types one of its compiled signatures was built for (dtype, number of dimensions, C order,
+writable where the kernel writes; float64 and int64 scalars; the arm's :class:`ArmArrays`),
+it runs the extension's copy (which releases the GIL, as ``nogil`` does); called with anything
+else it hands the call to the numba dispatcher, which compiles or loads a copy for those types
+as before.  The check matters: the extension does not check types itself, and a mismatched
+array would be read as the wrong memory.
+
+When the extension is missing (a setup without a C compiler, a colcon install), stale (the
+manifest's source hash differs from the sources') or built by another numba, every call goes
+to numba, and :data:`STATUS` says why.  Results are the same either way (test:
+test/physics/test_precompiled.py compares both copies on the planner's inputs).
+
+No ROS imports; imports nothing of the project but :mod:`.kernels` and :class:`ArmArrays`.
+"""
+from __future__ import annotations
+
+import enum
+import hashlib
+import importlib.machinery
+import importlib.util
+import json
+import os
+import sys
+from pathlib import Path
+from typing import Any, Callable, NamedTuple, Sequence
+
+import numba
+import numpy as np
+
+from flexarm_planner.physics import kernels
+from flexarm_planner.physics.arm import ArmArrays
+
+__all__ = [
+    "ExtensionStatus", "OnlineKernel", "ArgSpec", "STATUS", "STATUS_DETAIL", "EXTENSION_NAME",
+    "DISABLE_ENV",
+    "extension_path", "manifest_path", "source_hash", "summary", "load_extension",
+    "signature_matcher", "ONLINE_KERNELS",
+    "quintic_kernel", "sample_kernel", "x0_kernel", "excursion_kernel", "rigid_batch_kernel",
+    "paper_objective_kernel", "coupled_objective_kernel", "score_kernel",
+    "motion_peaks_kernel", "gauss_newton_kernel", "linear_objective_kernel",
+    "blended_gauss_newton_kernel", "nearest_rows_kernel",
+]
+
+#: Set to "0" in the environment, every kernel call goes to numba (to compare, or to rule the
+#: extension out); the build sets it so that its warm-up records numba's own signatures.
+DISABLE_ENV = "FLEXARM_PRECOMPILED"
+
+#: The extension module's name (its ``PyInit_`` symbol); its file sits in numba's cache folder.
+EXTENSION_NAME = "online_kernels"
+
+#: The kernels a plan calls (qc, pso, bpnn under both refinements): the ones compiled ahead of
+#: time, for the argument types the planner's own warm-up passes them.
+ONLINE_KERNELS = (
+    "quintic_kernel", "sample_kernel", "x0_kernel", "excursion_kernel", "rigid_batch_kernel",
+    "paper_objective_kernel", "coupled_objective_kernel", "score_kernel",
+    "motion_peaks_kernel", "gauss_newton_kernel", "linear_objective_kernel",
+    "blended_gauss_newton_kernel", "nearest_rows_kernel",
+)
+
+_SOURCES = (Path(kernels.__file__), Path(sys.modules[ArmArrays.__module__].__file__))
+
+
+class ExtensionStatus(enum.Enum):
+    """Whether the ahead-of-time copies are in use (:data:`STATUS`)."""
+
+    LOADED = "loaded"
+    MISSING = "missing"    # never built here (no setup step, no C compiler)
+    STALE = "stale"        # built from other sources, or by another numba
+    BROKEN = "broken"      # present but did not import, or its manifest does not parse
+    DISABLED = "disabled"  # FLEXARM_PRECOMPILED=0 in the environment (and while building it)
+
+
+def extension_path() -> Path:
+    """Where the setup writes the extension: numba's cache folder of :mod:`.kernels`."""
+    suffix = importlib.machinery.EXTENSION_SUFFIXES[0]
+    return Path(kernels.__file__).parent / "__pycache__" / (EXTENSION_NAME + suffix)
+
+
+def manifest_path() -> Path:
+    """The extension's manifest (JSON: sources hash, numba version, compiled signatures)."""
+    return extension_path().with_name(EXTENSION_NAME + ".json")
+
+
+def source_hash() -> str:
+    """sha256 over the kernels' sources and numba's version: what the extension must match."""
+    h = hashlib.sha256(numba.__version__.encode())
+    for p in _SOURCES:
+        h.update(p.read_bytes())
+    return h.hexdigest()
+
+
+class ArgSpec(NamedTuple):
+    """One argument of a compiled signature, in the form the call check reads.
+
+    kind: "array", "float" (float64), "int" (int64) or "arm" (:class:`ArmArrays`); for arrays
+    ``dtype`` (numpy name), ``ndim`` and ``writable`` (the kernel may write it)."""
+
+    kind: str
+    dtype: str = ""
+    ndim: int = 0
+    writable: bool = False
+
+    @classmethod
+    def of(cls, numba_type) -> "ArgSpec":
+        """The spec of one argument type of a numba signature; raises ValueError for a type
+        the check cannot verify (then that signature is not compiled ahead of time)."""
+        if isinstance(numba_type, numba.types.Array):
+            if numba_type.layout != "C":
+                raise ValueError(f"only C-contiguous arrays are compiled ahead: {numba_type}")
+            return cls("array", str(numba.np.numpy_support.as_dtype(numba_type.dtype)),
+                       numba_type.ndim, bool(numba_type.mutable))
+        if numba_type == numba.types.float64:
+            return cls("float")
+        if numba_type == numba.types.int64:
+            return cls("int")
+        if isinstance(numba_type, numba.types.BaseNamedTuple) and \
+                numba_type.instance_class is ArmArrays:
+            return cls("arm")
+        raise ValueError(f"argument type {numba_type} is not compiled ahead of time")
+
+
+_FLOATS = (float, np.float64)
+_INTS = (int, np.int64)
+
+
+def _arm_ok(a: Any) -> bool:
+    return type(a) is ArmArrays and all(
+        type(x) is np.ndarray and x.dtype == np.float64 and x.ndim == 1
+        and x.flags.c_contiguous for x in a)
+
+
+def signature_matcher(specs: Sequence[ArgSpec]) -> Callable[[tuple], bool]:
+    """A check that a call's positional arguments (a tuple) have exactly the types of
+    ``specs``: what a compiled copy may be called with."""
+    checks = []
+    for s in specs:
+        if s.kind == "array":
+            checks.append(("array", np.dtype(s.dtype), s.ndim, s.writable))
+        else:
+            checks.append((s.kind, None, 0, False))
+    checks = tuple(checks)
+    verified_arms: list = []  # ArmArrays are immutable (read-only arrays): verify each once
+
+    def matches(args: tuple) -> bool:
+        if len(args) != len(checks):
+            return False
+        for a, (kind, dtype, ndim, writable) in zip(args, checks):
+            if kind == "array":
+                if type(a) is not np.ndarray or a.ndim != ndim or a.dtype != dtype:
+                    return False
+                flags = a.flags
+                if not flags.c_contiguous or (writable and not flags.writeable):
+                    return False
+            elif kind == "float":
+                if type(a) not in _FLOATS:
+                    return False
+            elif kind == "int":
+                if type(a) not in _INTS:
+                    return False
+            elif not any(a is v for v in verified_arms):
+                if not _arm_ok(a):
+                    return False
+                verified_arms.append(a)
+                del verified_arms[:-4]
+        return True
+
+    return matches
+
+
+class OnlineKernel:
+    """A kernel of :mod:`.kernels` with its ahead-of-time copies: ``kernel(*args)`` runs the
+    copy compiled for the arguments' types when there is one, else the numba dispatcher.
+
+    ``jit`` is the dispatcher; ``compiled`` the number of ahead-of-time signatures in use."""
+
+    __slots__ = ("name", "jit", "_variants")
+
+    def __init__(self, name: str, jit, variants: Sequence[tuple[Callable, Callable]] = ()):
+        self.name, self.jit = name, jit
+        self._variants = tuple(variants)
+
+    @property
+    def compiled(self) -> int:
+        return len(self._variants)
+
+    @property
+    def variants(self) -> tuple[tuple[Callable, Callable], ...]:
+        """(matcher, compiled function) per ahead-of-time signature, in the manifest's order."""
+        return self._variants
+
+    def __call__(self, *args):
+        for matches, fn in self._variants:
+            if matches(args):
+                return fn(*args)
+        return self.jit(*args)
+
+    def __repr__(self) -> str:
+        return f"OnlineKernel({self.name!r}, {self.compiled} ahead-of-time signatures)"
+
+
+def load_extension(so: Path, manifest: Path) -> tuple[ExtensionStatus, str, dict[str, list]]:
+    """Import the extension ``so`` if its ``manifest`` matches these sources (and numba):
+    (status, a line saying why, {kernel name: [(matcher, compiled function), ...]}); the
+    mapping is empty unless the status is LOADED.  Never raises for a missing, stale or broken
+    extension: then every call goes to numba."""
+    if os.environ.get(DISABLE_ENV) == "0":
+        return ExtensionStatus.DISABLED, f"{DISABLE_ENV}=0", {}
+    if not so.is_file() or not manifest.is_file():
+        return ExtensionStatus.MISSING, f"no {so.name} (tools/compile_kernels.py builds it)", {}
+    try:
+        meta = json.loads(manifest.read_text())
+        if meta.get("source_hash") != source_hash():
+            return ExtensionStatus.STALE, "built from other kernel sources or another numba", {}
+        loader = importlib.machinery.ExtensionFileLoader(EXTENSION_NAME, str(so))
+        spec = importlib.util.spec_from_file_location(EXTENSION_NAME, so, loader=loader)
+        module = importlib.util.module_from_spec(spec)
+        loader.exec_module(module)
+        variants: dict[str, list] = {}
+        for entry in meta["exports"]:
+            specs = [ArgSpec(*a) for a in entry["args"]]
+            variants.setdefault(entry["kernel"], []).append(
+                (signature_matcher(specs), getattr(module, entry["symbol"])))
+    except (OSError, ImportError, ValueError, KeyError, TypeError, AttributeError) as exc:
+        return ExtensionStatus.BROKEN, f"{so.name}: {exc}", {}
+    return ExtensionStatus.LOADED, f"{sum(map(len, variants.values()))} signatures", variants
+
+
+#: The ahead-of-time copies' state in this process, and a line saying why.
+STATUS, STATUS_DETAIL, _VARIANTS = load_extension(extension_path(), manifest_path())
+
+
+def summary() -> str:
+    """One line for logs: whether a plan runs the ahead-of-time copies, and if not why."""
+    if STATUS is ExtensionStatus.LOADED:
+        return f"ahead-of-time kernels loaded ({STATUS_DETAIL})"
+    return f"numba kernels only: the ahead-of-time extension is {STATUS.value} ({STATUS_DETAIL})"
+
+
+def _online(name: str) -> OnlineKernel:
+    return OnlineKernel(name, getattr(kernels, name), _VARIANTS.get(name, ()))
+
+
+quintic_kernel = _online("quintic_kernel")
+sample_kernel = _online("sample_kernel")
+x0_kernel = _online("x0_kernel")
+excursion_kernel = _online("excursion_kernel")
+rigid_batch_kernel = _online("rigid_batch_kernel")
+paper_objective_kernel = _online("paper_objective_kernel")
+coupled_objective_kernel = _online("coupled_objective_kernel")
+score_kernel = _online("score_kernel")
+motion_peaks_kernel = _online("motion_peaks_kernel")
+gauss_newton_kernel = _online("gauss_newton_kernel")
+linear_objective_kernel = _online("linear_objective_kernel")
+blended_gauss_newton_kernel = _online("blended_gauss_newton_kernel")
+nearest_rows_kernel = _online("nearest_rows_kernel")

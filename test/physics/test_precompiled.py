@@ -1,0 +1,243 @@
+"""The ahead-of-time copies of the online kernels (flexarm_planner.physics.precompiled): the
+setup builds them for these sources, they compute what numba's copies compute on the planner's
+own calls, a call of any other type goes to numba, a stale or broken extension is not used,
+and the copies release the GIL as ``nogil`` does."""
+import json
+import shutil
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from flexarm_planner.physics import kernels, precompiled
+from flexarm_planner.physics.arm import default_arm
+from flexarm_planner.physics.precompiled import (ArgSpec, ExtensionStatus, OnlineKernel,
+                                                 load_extension, signature_matcher)
+from flexarm_planner.physics.trajectory import rest_state
+from flexarm_planner.planning.planner import Planner
+from flexarm_planner.planning.pso import PsoSettings
+from flexarm_planner.planning.qc import qc_trajectory
+from flexarm_planner.physics.vibration import objective_batch
+from flexarm_planner.resources import default_model_path
+
+ARM = default_arm()
+
+
+def test_the_setup_built_the_extension_for_these_sources():
+    """`make venv` (tools/compile_kernels.py) builds it; a plan of this checkout runs it."""
+    assert precompiled.STATUS is ExtensionStatus.LOADED, precompiled.summary()
+    for name in precompiled.ONLINE_KERNELS:
+        k = getattr(precompiled, name)
+        assert isinstance(k, OnlineKernel) and k.jit is getattr(kernels, name)
+        assert k.compiled >= 1, f"{name} has no ahead-of-time signature"
+
+
+@pytest.fixture(scope="module")
+def recorded_calls():
+    """Every online kernel call a few plans make (qc; bpnn inside and outside the model's
+    domain, both refinements; pso), with copies of the arguments as they went in."""
+    calls = []
+    original = OnlineKernel.__call__
+
+    def recording(self, *args):
+        calls.append((self, tuple(a.copy() if isinstance(a, np.ndarray) else a for a in args)))
+        return original(self, *args)
+
+    OnlineKernel.__call__ = recording
+    try:
+        tiny = PsoSettings(particles=4, iterations=2, polish_iterations=2)
+        for refine_model in ("linearized", "paper"):
+            p = Planner(ARM, model=default_model_path(), pso=tiny, fallback_pso=tiny,
+                        refine_model=refine_model)
+            p.plan([0.3, 0.5, -0.3], [1.0, -0.4, 0.9], 1.3, "bpnn")
+            p.plan([0.0, 0.0, 0.0], [1.0, 0.5, -1.0], 1.0, "bpnn")
+            p.plan([0.0, 0.0, 0.0], [1.0, 0.5, -1.0], 3.0, "bpnn", seed=1)  # outside: short PSO
+        p.plan([0.2, 0.1, 0.0], [0.9, -0.6, 0.4], 1.1, "qc")
+        p.plan([0.0, 0.0, 0.0], [0.7, 0.2, -0.5], 0.8, "pso", seed=2)
+    finally:
+        OnlineKernel.__call__ = original
+    return calls
+
+
+def test_each_compiled_copy_computes_what_numba_computes(recorded_calls):
+    """Every ahead-of-time signature is exercised by the plans and writes the same outputs as
+    the numba dispatcher given the same inputs (bit for bit on the development machine; the
+    bound allows for a last-bit difference of code generation)."""
+    exercised = set()
+    for kernel, args in recorded_calls:
+        for i, (matches, fn) in enumerate(kernel.variants):
+            if not matches(args):
+                continue
+            exercised.add((kernel.name, i))
+            a_aot = [a.copy() if isinstance(a, np.ndarray) else a for a in args]
+            a_jit = [a.copy() if isinstance(a, np.ndarray) else a for a in args]
+            fn(*[_as_recorded(a, r) for a, r in zip(a_aot, args)])
+            kernel.jit(*[_as_recorded(a, r) for a, r in zip(a_jit, args)])
+            for x, y in zip(a_aot, a_jit):
+                if isinstance(x, np.ndarray):
+                    np.testing.assert_allclose(x, y, rtol=1e-12, atol=1e-300,
+                                               err_msg=f"{kernel.name} signature {i}")
+            break
+    compiled = {(name, i) for name in precompiled.ONLINE_KERNELS
+                for i in range(getattr(precompiled, name).compiled)}
+    assert compiled - exercised == set(), "signatures no recorded plan call matched"
+
+
+def _as_recorded(copy, original):
+    """``copy`` with the read-only flag of the recorded argument (numba types it)."""
+    if isinstance(copy, np.ndarray) and not original.flags.writeable:
+        copy.flags.writeable = False
+    return copy
+
+
+def test_the_planners_calls_run_the_compiled_copies(recorded_calls):
+    """No call of the recorded plans falls through to numba: a fresh process never loads
+    numba's compiler for a plan."""
+    missed = {k.name for k, args in recorded_calls
+              if not any(m(args) for m, _ in k.variants)}
+    assert missed == set()
+
+
+def _spy_kernel(specs):
+    seen = []
+    k = OnlineKernel("spy", lambda *a: seen.append("jit"),
+                     [(signature_matcher(specs), lambda *a: seen.append("aot"))])
+    return k, seen
+
+
+ARRAY_2D = ArgSpec("array", "float64", 2, True)
+
+
+@pytest.mark.parametrize("arg, route", [
+    (np.zeros((2, 3)), "aot"),
+    (np.zeros((2, 3), dtype=np.float32), "jit"),          # another dtype
+    (np.zeros(6), "jit"),                                 # another number of dimensions
+    (np.zeros((3, 2)).T, "jit"),                          # not C-contiguous
+    (np.zeros((2, 3))[:, ::2], "jit"),                    # strided
+    ([[0.0, 0.0]], "jit"),                                # not an array
+])
+def test_an_array_of_another_type_goes_to_numba(arg, route):
+    k, seen = _spy_kernel([ARRAY_2D, ArgSpec("float"), ArgSpec("int")])
+    k(arg, 1.0, 2)
+    assert seen == [route]
+
+
+def test_an_output_must_be_writable_an_input_need_not():
+    ro = np.zeros((2, 3))
+    ro.flags.writeable = False
+    k, seen = _spy_kernel([ARRAY_2D])
+    k(ro)
+    assert seen == ["jit"]
+    k, seen = _spy_kernel([ArgSpec("array", "float64", 2, False)])
+    k(ro)
+    k(np.zeros((2, 3)))
+    assert seen == ["aot", "aot"]
+
+
+@pytest.mark.parametrize("args, route", [
+    ((1.0, 2), "aot"), ((np.float64(1.0), np.int64(2)), "aot"),
+    ((1, 2), "jit"),            # an int where float64 is compiled: numba types it int64
+    ((1.0, 2.0), "jit"),        # a float where int64 is compiled
+    ((np.float32(1.0), 2), "jit"), ((1.0, True), "jit"),
+    ((1.0,), "jit"), ((1.0, 2, 3), "jit"),
+])
+def test_scalars_must_have_the_compiled_type_and_count(args, route):
+    k, seen = _spy_kernel([ArgSpec("float"), ArgSpec("int")])
+    k(*args)
+    assert seen == [route]
+
+
+def test_the_arm_must_be_the_arms_arrays():
+    k, seen = _spy_kernel([ArgSpec("arm")])
+    k(ARM.arrays())
+    k(ARM.arrays())  # verified once, then by identity
+    k(tuple(ARM.arrays()))
+    k(ARM.arrays()._replace(l=np.asarray(ARM.lengths, dtype=np.float32)))
+    assert seen == ["aot", "aot", "jit", "jit"]
+
+
+def test_argspec_of_numba_types():
+    import numba
+
+    assert ArgSpec.of(numba.typeof(np.zeros((2, 3)))) == ArgSpec("array", "float64", 2, True)
+    assert ArgSpec.of(numba.typeof(1.0)) == ArgSpec("float")
+    assert ArgSpec.of(numba.typeof(3)) == ArgSpec("int")
+    assert ArgSpec.of(numba.typeof(ARM.arrays())) == ArgSpec("arm")
+    with pytest.raises(ValueError, match="only C-contiguous"):
+        ArgSpec.of(numba.typeof(np.zeros((3, 2)).T))
+    with pytest.raises(ValueError, match="not compiled ahead of time"):
+        ArgSpec.of(numba.typeof(1j))
+
+
+@pytest.fixture
+def copied_extension(tmp_path):
+    so = tmp_path / precompiled.extension_path().name
+    manifest = tmp_path / precompiled.manifest_path().name
+    shutil.copy(precompiled.extension_path(), so)
+    shutil.copy(precompiled.manifest_path(), manifest)
+    return so, manifest
+
+
+def test_a_stale_extension_is_not_used(copied_extension):
+    so, manifest = copied_extension
+    meta = json.loads(manifest.read_text())
+    meta["source_hash"] = "0" * 64  # built from other sources
+    manifest.write_text(json.dumps(meta))
+    status, detail, variants = load_extension(so, manifest)
+    assert status is ExtensionStatus.STALE and variants == {}
+    assert "other kernel sources" in detail
+
+
+def test_a_missing_or_broken_extension_is_not_used(copied_extension, tmp_path):
+    so, manifest = copied_extension
+    status, detail, variants = load_extension(tmp_path / "none.so", manifest)
+    assert status is ExtensionStatus.MISSING and variants == {}
+    assert "compile_kernels.py builds it" in detail
+    manifest.write_text("{not json")
+    assert load_extension(so, manifest)[0] is ExtensionStatus.BROKEN
+    # a manifest naming a function the extension lacks (the extension of this process:
+    # importing it again from its path gives the module already loaded)
+    manifest.write_text(json.dumps({"source_hash": precompiled.source_hash(),
+                                    "exports": [{"kernel": "x0_kernel", "symbol": "nothing",
+                                                 "args": [["float", "", 0, False]]}]}))
+    status, detail, variants = load_extension(precompiled.extension_path(), manifest)
+    assert status is ExtensionStatus.BROKEN and "nothing" in detail and variants == {}
+    # not a shared library at all
+    junk = tmp_path / so.name
+    junk.write_bytes(b"not an ELF file")
+    status, detail, _ = load_extension(junk, manifest)
+    assert status is ExtensionStatus.BROKEN and so.name in detail
+
+
+def test_the_environment_switch_turns_it_off(copied_extension, monkeypatch):
+    monkeypatch.setenv(precompiled.DISABLE_ENV, "0")
+    status, detail, variants = load_extension(*copied_extension)
+    assert status is ExtensionStatus.DISABLED and variants == {}
+    assert detail == "FLEXARM_PRECOMPILED=0"
+
+
+def test_the_compiled_copies_release_the_gil():
+    """While a thread runs a long compiled objective (a big PSO-like batch through the
+    ahead-of-time copy), this thread keeps running: its longest pause is far below the
+    kernel's duration (a copy that held the GIL would stop it for all of it)."""
+    q = qc_trajectory(rest_state([0.0, 0.0, 0.0]), rest_state([1.0, 0.5, -1.0]), 1.0)
+    batch = np.repeat(q.coefficients[None], 3000, axis=0)
+    t = time.perf_counter()
+    objective_batch(ARM, q.knot_times, batch, 1e-3)
+    alone = time.perf_counter() - t
+    assert alone > 0.05, "the batch is too short to tell"
+    done = threading.Event()
+
+    def run():
+        objective_batch(ARM, q.knot_times, batch, 1e-3)
+        done.set()
+
+    worker = threading.Thread(target=run)
+    last, longest = time.perf_counter(), 0.0
+    worker.start()
+    while not done.is_set():
+        now = time.perf_counter()
+        longest, last = max(longest, now - last), now
+    worker.join()
+    assert longest < 0.5 * alone, f"paused {longest:.3f} s of a {alone:.3f} s kernel"
