@@ -247,7 +247,7 @@ def _general_parts(arm, bp, path, args, reps) -> list:
             status[flag] = out[4]
     imp, first = np.median(runs["1"], axis=0)
     first_jit = float(np.median([r[1] for r in runs["0"]]))
-    rows += [(f"first plan of a fresh process beyond the import (load + plan), median of 3",
+    rows += [("first plan of a fresh process beyond the import (load + plan), median of 3",
               f"{first * 1e3:8.1f} ms", "< 50 ms", first < 0.05),
              (f"  kernels: ahead-of-time extension {status['1']}", "", "", None),
              ("  baseline, numba's copies only (FLEXARM_PRECOMPILED=0)",

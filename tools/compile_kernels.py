@@ -149,10 +149,16 @@ def main(argv=None) -> int:
     timed("simulator steps", simulator_steps)
     if not args.no_extension:
         count = []
-        timed("ahead-of-time extension of the online kernels",
-              lambda: count.append(build_extension()))
-        print(f"[compile_kernels] {count[0]} signatures in {precompiled.extension_path()}",
-              file=sys.stderr)
+        try:
+            timed("ahead-of-time extension of the online kernels",
+                  lambda: count.append(build_extension()))
+        except Exception as exc:  # noqa: BLE001 - numba's copies serve every call without it
+            print(f"[compile_kernels] the ahead-of-time extension was not built ({exc!r}): "
+                  "plans use numba's copies, a fresh process's first plan loads them (about "
+                  "a second)", file=sys.stderr)
+        else:
+            print(f"[compile_kernels] {count[0]} signatures in {precompiled.extension_path()}",
+                  file=sys.stderr)
     print(f"[compile_kernels] kernels compiled or loaded in {time.perf_counter() - t_all:.1f} s",
           file=sys.stderr)
     return 0
