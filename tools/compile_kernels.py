@@ -19,6 +19,7 @@ kernels' ``nogil`` does.
 
     .venv/bin/python tools/compile_kernels.py      # prints what it compiled and how long
     .venv/bin/python tools/compile_kernels.py --no-extension   # numba's cache only
+    .venv/bin/python tools/compile_kernels.py --force-extension  # rebuild it even if current
 
 A kernel whose source changed since is recompiled by numba itself on its next call; this
 script only moves that cost earlier. An extension built from other sources is not used (its
@@ -53,20 +54,29 @@ from flexarm_planner.resources import default_model_path  # noqa: E402
 from flexarm_sim.simulator import CoupledSimulator  # noqa: E402
 
 
-def covered(specs, others) -> bool:
-    """Whether another signature in ``others`` serves every call ``specs`` would: the same
-    argument types, read-only wherever ``specs`` is (numba types a read-only array apart, but
-    code compiled for a read-only argument never writes it, so it serves a writable one too)."""
-    def serves(a, b):
-        return all(x._replace(writable=False) == y._replace(writable=False)
-                   and (y.writable or not x.writable) for x, y in zip(a, b))
+def _same_exports(a: list, b: list) -> bool:
+    def key(exports):
+        return sorted((e["kernel"], json.dumps(e["args"])) for e in exports)
 
-    return any(o != specs and len(o) == len(specs) and serves(o, specs) for o in others)
+    return key(a) == key(b)
 
 
-def build_extension() -> int:
+def up_to_date(manifest: dict) -> bool:
+    """Whether the extension on disk was built from these sources for these signatures."""
+    try:
+        old = json.loads(precompiled.manifest_path().read_text())
+    except (OSError, ValueError):
+        return False
+    return (precompiled.extension_path().is_file()
+            and old.get("source_hash") == manifest["source_hash"]
+            and old.get("target_cpu") == manifest["target_cpu"]
+            and _same_exports(old.get("exports", []), manifest["exports"]))
+
+
+def build_extension(force: bool = False) -> tuple[int, bool]:
     """Compile ``precompiled.ONLINE_KERNELS`` for the signatures numba holds for them now (after
-    the warm-up) into the extension; returns how many signatures it compiled."""
+    the warm-up) into the extension, unless the one on disk is up to date (same sources, CPU
+    and signatures) and not ``force``: (signatures, whether it compiled)."""
     import warnings
 
     with warnings.catch_warnings():  # numba.pycc is deprecated (no replacement yet in 0.68)
@@ -91,12 +101,16 @@ def build_extension() -> int:
                 specs[sig] = [precompiled.ArgSpec.of(t) for t in sig.args]
             except ValueError as exc:
                 print(f"[compile_kernels] {name}: not ahead of time ({exc})", file=sys.stderr)
-        for i, sig in enumerate(s for s in specs if not covered(specs[s], specs.values())):
+        for i, sig in enumerate(s for s in specs if not precompiled.redundant(specs[s], specs.values())):
             args = specs[sig]
             symbol = f"{name}_{i}"
             cc.export(symbol, sig)(dispatcher.py_func)
             exports.append({"kernel": name, "symbol": symbol, "args": [list(a) for a in args],
                             "signature": str(sig)})
+    manifest = {"source_hash": precompiled.source_hash(), "target_cpu": cc.target_cpu,
+                "exports": exports}
+    if not force and up_to_date(manifest):
+        return len(exports), False
     target = precompiled.extension_path()
     with tempfile.TemporaryDirectory() as tmp:
         cc.output_dir = tmp
@@ -105,18 +119,18 @@ def build_extension() -> int:
         target.parent.mkdir(parents=True, exist_ok=True)
         precompiled.manifest_path().unlink(missing_ok=True)  # no manifest: never half-used
         shutil.move(built, target)
-    manifest = {"source_hash": precompiled.source_hash(), "target_cpu": cc.target_cpu,
-                "exports": exports}
     tmp_manifest = precompiled.manifest_path().with_suffix(".json.tmp")
     tmp_manifest.write_text(json.dumps(manifest, indent=1))
     tmp_manifest.replace(precompiled.manifest_path())
-    return len(exports)
+    return len(exports), True
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--no-extension", action="store_true",
                         help="fill numba's cache only; do not build the ahead-of-time extension")
+    parser.add_argument("--force-extension", action="store_true",
+                        help="rebuild the extension even when it is up to date")
     args = parser.parse_args(argv)
     arm = default_arm()
     t_all = time.perf_counter()
@@ -151,14 +165,15 @@ def main(argv=None) -> int:
         count = []
         try:
             timed("ahead-of-time extension of the online kernels",
-                  lambda: count.append(build_extension()))
+                  lambda: count.append(build_extension(args.force_extension)))
         except Exception as exc:  # noqa: BLE001 - numba's copies serve every call without it
             print(f"[compile_kernels] the ahead-of-time extension was not built ({exc!r}): "
                   "plans use numba's copies, a fresh process's first plan loads them (about "
                   "a second)", file=sys.stderr)
         else:
-            print(f"[compile_kernels] {count[0]} signatures in {precompiled.extension_path()}",
-                  file=sys.stderr)
+            done = "compiled" if count[0][1] else "up to date (same sources and signatures)"
+            print(f"[compile_kernels] {count[0][0]} signatures {done}: "
+                  f"{precompiled.extension_path()}", file=sys.stderr)
     print(f"[compile_kernels] kernels compiled or loaded in {time.perf_counter() - t_all:.1f} s",
           file=sys.stderr)
     return 0

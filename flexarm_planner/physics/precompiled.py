@@ -50,7 +50,7 @@ __all__ = [
     "ExtensionStatus", "OnlineKernel", "ArgSpec", "STATUS", "STATUS_DETAIL", "EXTENSION_NAME",
     "DISABLE_ENV",
     "extension_path", "manifest_path", "source_hash", "summary", "load_extension",
-    "signature_matcher", "ONLINE_KERNELS",
+    "signature_matcher", "redundant", "ONLINE_KERNELS",
     "quintic_kernel", "sample_kernel", "x0_kernel", "excursion_kernel", "rigid_batch_kernel",
     "paper_objective_kernel", "coupled_objective_kernel", "score_kernel",
     "motion_peaks_kernel", "gauss_newton_kernel", "linear_objective_kernel",
@@ -133,6 +133,19 @@ class ArgSpec(NamedTuple):
                 numba_type.instance_class is ArmArrays:
             return cls("arm")
         raise ValueError(f"argument type {numba_type} is not compiled ahead of time")
+
+
+def redundant(specs: Sequence[ArgSpec], others) -> bool:
+    """Whether another signature among ``others`` serves every call that ``specs`` would: the
+    same argument types, read-only wherever ``specs`` is.  numba types a read-only array
+    apart from a writable one, but code compiled for a read-only argument never writes it, so
+    it serves a writable one too; the build compiles only the signatures not redundant."""
+    def serves(a, b):
+        return all(x._replace(writable=False) == y._replace(writable=False)
+                   and (y.writable or not x.writable) for x, y in zip(a, b))
+
+    return any(list(o) != list(specs) and len(o) == len(specs) and serves(o, specs)
+               for o in others)
 
 
 _FLOATS = (float, np.float64)

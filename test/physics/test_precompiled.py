@@ -13,7 +13,7 @@ import pytest
 from flexarm_planner.physics import kernels, precompiled
 from flexarm_planner.physics.arm import default_arm
 from flexarm_planner.physics.precompiled import (ArgSpec, ExtensionStatus, OnlineKernel,
-                                                 load_extension, signature_matcher)
+                                                 load_extension, redundant, signature_matcher)
 from flexarm_planner.physics.trajectory import rest_state
 from flexarm_planner.planning.planner import Planner
 from flexarm_planner.planning.pso import PsoSettings
@@ -168,6 +168,18 @@ def test_argspec_of_numba_types():
         ArgSpec.of(numba.typeof(np.zeros((3, 2)).T))
     with pytest.raises(ValueError, match="not compiled ahead of time"):
         ArgSpec.of(numba.typeof(1j))
+
+
+def test_a_signature_served_by_a_more_read_only_one_is_not_compiled():
+    """(read-only in, writable out) serves (writable in, writable out); not the reverse, and
+    not a signature of another dtype or dimension."""
+    ro, rw = ArgSpec("array", "float64", 2, False), ArgSpec("array", "float64", 2, True)
+    f32 = ArgSpec("array", "float32", 2, False)
+    assert redundant([rw, rw], [[ro, rw], [rw, rw]])
+    assert not redundant([ro, rw], [[ro, rw], [rw, rw]])
+    assert not redundant([rw, rw], [[f32, rw], [rw, rw]])
+    assert not redundant([rw, rw], [[ro], [rw, rw]])
+    assert not redundant([ro, ro], [[ro, rw], [rw, ro]])  # neither serves a read-only output
 
 
 @pytest.fixture
