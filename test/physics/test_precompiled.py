@@ -253,3 +253,25 @@ def test_the_compiled_copies_release_the_gil():
         longest, last = max(longest, now - last), now
     worker.join()
     assert longest < 0.5 * alone, f"paused {longest:.3f} s of a {alone:.3f} s kernel"
+
+
+def test_plans_in_parallel_threads_equal_the_sequential_ones():
+    """The node plans in several threads at once; the copies release the GIL and share
+    nothing (each call allocates its own scratch), so 4 threads planning 24 general requests
+    give the plans one thread gives, bit for bit."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from flexarm_planner.evaluation.protocol import DEVELOPMENT_SEED, general_requests
+
+    planner = Planner(ARM, model=default_model_path())
+    starts, goals, durations = general_requests(ARM, 24, DEVELOPMENT_SEED)
+    requests = list(zip(starts, goals, durations))
+
+    def plan(r):
+        return planner.plan(r[0], r[1], r[2], "bpnn").trajectory.knots
+
+    sequential = [plan(r) for r in requests]
+    with ThreadPoolExecutor(4) as pool:
+        parallel = list(pool.map(plan, requests * 2))
+    for i, knots in enumerate(parallel):
+        np.testing.assert_array_equal(knots, sequential[i % len(requests)])
