@@ -148,52 +148,49 @@ def redundant(specs: Sequence[ArgSpec], others) -> bool:
                for o in others)
 
 
-_FLOATS = (float, np.float64)
-_INTS = (int, np.int64)
-
-
 def _arm_ok(a: Any) -> bool:
     return type(a) is ArmArrays and all(
         type(x) is np.ndarray and x.dtype == np.float64 and x.ndim == 1
-        and x.flags.c_contiguous for x in a)
+        and x.flags.c_contiguous and x.flags.aligned for x in a)
 
 
 def signature_matcher(specs: Sequence[ArgSpec]) -> Callable[[tuple], bool]:
     """A check that a call's positional arguments (a tuple) have exactly the types of
-    ``specs``: what a compiled copy may be called with."""
-    checks = []
-    for s in specs:
+    ``specs``: what a compiled copy may be called with.
+
+    Arrays: exactly np.ndarray, the dtype (the canonical dtype object; an equal one of other
+    identity goes to numba, which is safe), the number of dimensions, C-contiguous and aligned,
+    writable where the kernel writes; scalars: Python or numpy float64 / int64 (bool is not an
+    int here, as for numba); the arm: :class:`ArmArrays` of such 1-D float64 arrays, verified
+    once per object (its arrays are read-only).  Generated as one expression per signature:
+    a plan makes about 20 kernel calls, and a loop over the arguments cost twice as much."""
+    names = [f"a{i}" for i in range(len(specs))]
+    env: dict[str, Any] = {"ndarray": np.ndarray, "ArmArrays": ArmArrays, "arm_ok": _arm_ok,
+                           "verified": [], "float64": np.float64, "int64": np.int64}
+    terms = []
+    for i, (a, s) in enumerate(zip(names, specs)):
         if s.kind == "array":
-            checks.append(("array", np.dtype(s.dtype), s.ndim, s.writable))
+            env[f"d{i}"] = np.dtype(s.dtype)
+            flags = (f"{a}.flags.carray" if s.writable
+                     else f"({a}.flags.c_contiguous and {a}.flags.aligned)")
+            terms.append(f"type({a}) is ndarray and {a}.ndim == {s.ndim} and {a}.dtype is d{i} "
+                         f"and {flags}")
+        elif s.kind == "float":
+            terms.append(f"(type({a}) is float or type({a}) is float64)")
+        elif s.kind == "int":
+            terms.append(f"(type({a}) is int or type({a}) is int64)")
+        elif s.kind == "arm":  # ArmArrays are immutable: verify each once, keep the last 4
+            terms.append(f"(any({a} is v for v in verified) or (arm_ok({a}) and "
+                         f"(verified.append({a}) or verified.__delitem__(slice(None, -4)) "
+                         f"or True)))")
         else:
-            checks.append((s.kind, None, 0, False))
-    checks = tuple(checks)
-    verified_arms: list = []  # ArmArrays are immutable (read-only arrays): verify each once
-
-    def matches(args: tuple) -> bool:
-        if len(args) != len(checks):
-            return False
-        for a, (kind, dtype, ndim, writable) in zip(args, checks):
-            if kind == "array":
-                if type(a) is not np.ndarray or a.ndim != ndim or a.dtype != dtype:
-                    return False
-                flags = a.flags
-                if not flags.c_contiguous or (writable and not flags.writeable):
-                    return False
-            elif kind == "float":
-                if type(a) not in _FLOATS:
-                    return False
-            elif kind == "int":
-                if type(a) not in _INTS:
-                    return False
-            elif not any(a is v for v in verified_arms):
-                if not _arm_ok(a):
-                    return False
-                verified_arms.append(a)
-                del verified_arms[:-4]
-        return True
-
-    return matches
+            raise ValueError(f"unknown argument kind {s.kind!r}")
+    body = " and ".join(f"({t})" for t in terms) or "True"
+    unpack = f"    {', '.join(names)}, = args\n" if names else ""
+    source = (f"def matches(args):\n    if len(args) != {len(names)}:\n        return False\n"
+              f"{unpack}    return bool({body})\n")
+    exec(compile(source, f"<signature_matcher {len(names)} args>", "exec"), env)
+    return env["matches"]
 
 
 class OnlineKernel:

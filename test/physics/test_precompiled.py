@@ -116,6 +116,9 @@ ARRAY_2D = ArgSpec("array", "float64", 2, True)
     (np.zeros((3, 2)).T, "jit"),                          # not C-contiguous
     (np.zeros((2, 3))[:, ::2], "jit"),                    # strided
     ([[0.0, 0.0]], "jit"),                                # not an array
+    (np.frombuffer(bytearray(56), np.float64, 6, 1).reshape(2, 3), "jit"),  # misaligned
+    (np.zeros((2, 3)).view(np.matrix), "jit"),            # a subclass
+    (np.zeros((2, 3), dtype=">f8"), "jit"),               # another byte order
 ])
 def test_an_array_of_another_type_goes_to_numba(arg, route):
     k, seen = _spy_kernel([ARRAY_2D, ArgSpec("float"), ArgSpec("int")])
