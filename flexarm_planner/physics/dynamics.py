@@ -20,8 +20,7 @@ from __future__ import annotations
 import numpy as np
 
 from flexarm_planner.physics.arm import ArmParameters
-from flexarm_planner.physics.kernels import positions_batch_kernel
-from flexarm_planner.physics.precompiled import rigid_batch_kernel
+from flexarm_planner.physics.precompiled import positions_batch_kernel, rigid_batch_kernel
 
 __all__ = [
     "forward_kinematics",

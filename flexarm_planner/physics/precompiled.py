@@ -26,7 +26,14 @@ manifest's source hash differs from the sources') or built by another numba, eve
 to numba, and :data:`STATUS` says why.  Results are the same either way (test:
 test/physics/test_precompiled.py compares both copies on the planner's inputs).
 
-No ROS imports; imports nothing of the project but :mod:`.kernels` and :class:`ArmArrays`.
+numba itself is imported only when a call goes to numba's copy (then :mod:`.kernels` is
+imported, once) or when the build asks for :meth:`ArgSpec.of`: a process whose plans all run
+the extension never loads numba, whose import alone takes 0.25-0.4 s on the 2-core machine.
+So the rest of the package calls every kernel through this module, also the ones never
+compiled ahead of time (:data:`NUMBA_ONLY_KERNELS`).
+
+No ROS imports; imports nothing of the project but :mod:`.kernels` (on first use) and
+:class:`ArmArrays`.
 """
 from __future__ import annotations
 
@@ -40,10 +47,8 @@ import sys
 from pathlib import Path
 from typing import Any, Callable, NamedTuple, Sequence
 
-import numba
 import numpy as np
 
-from flexarm_planner.physics import kernels
 from flexarm_planner.physics.arm import ArmArrays
 
 __all__ = [
@@ -54,7 +59,8 @@ __all__ = [
     "quintic_kernel", "sample_kernel", "x0_kernel", "excursion_kernel", "rigid_batch_kernel",
     "paper_objective_kernel", "coupled_objective_kernel", "score_kernel",
     "motion_peaks_kernel", "gauss_newton_kernel", "linear_objective_kernel",
-    "blended_gauss_newton_kernel", "nearest_rows_kernel",
+    "blended_gauss_newton_kernel", "nearest_rows_kernel", "NUMBA_ONLY_KERNELS",
+    "KERNELS_MODULE", "paper_record_kernel", "positions_batch_kernel", "rk4_record",
 ]
 
 #: Set to "0" in the environment, every kernel call goes to numba (to compare, or to rule the
@@ -73,7 +79,16 @@ ONLINE_KERNELS = (
     "blended_gauss_newton_kernel", "nearest_rows_kernel",
 )
 
-_SOURCES = (Path(kernels.__file__), Path(sys.modules[ArmArrays.__module__].__file__))
+#: The kernels the package calls that are never compiled ahead of time (recording and
+#: simulation kernels: not on a plan's path); through here so that importing the modules that
+#: call them does not import numba.
+NUMBA_ONLY_KERNELS = ("paper_record_kernel", "positions_batch_kernel", "rk4_record")
+
+#: The module of numba's copies (imported on the first call that needs one).
+KERNELS_MODULE = "flexarm_planner.physics.kernels"
+
+_KERNELS_FILE = Path(__file__).with_name("kernels.py")
+_SOURCES = (_KERNELS_FILE, Path(sys.modules[ArmArrays.__module__].__file__))
 
 
 class ExtensionStatus(enum.Enum):
@@ -89,7 +104,7 @@ class ExtensionStatus(enum.Enum):
 def extension_path() -> Path:
     """Where the setup writes the extension: numba's cache folder of :mod:`.kernels`."""
     suffix = importlib.machinery.EXTENSION_SUFFIXES[0]
-    return Path(kernels.__file__).parent / "__pycache__" / (EXTENSION_NAME + suffix)
+    return _KERNELS_FILE.parent / "__pycache__" / (EXTENSION_NAME + suffix)
 
 
 def manifest_path() -> Path:
@@ -98,9 +113,13 @@ def manifest_path() -> Path:
 
 
 def source_hash() -> str:
-    """sha256 over the kernels' sources and numba's version: what the extension must match."""
-    h = hashlib.sha256(numba.__version__.encode())
-    for p in _SOURCES:
+    """sha256 over the kernels' sources and numba's version file (found, not imported):
+    what the extension must match."""
+    spec = importlib.util.find_spec("numba")
+    if spec is None or spec.origin is None:
+        raise ImportError("numba is not installed")
+    h = hashlib.sha256()
+    for p in (Path(spec.origin).with_name("_version.py"),) + _SOURCES:
         h.update(p.read_bytes())
     return h.hexdigest()
 
@@ -120,10 +139,14 @@ class ArgSpec(NamedTuple):
     def of(cls, numba_type) -> "ArgSpec":
         """The spec of one argument type of a numba signature; raises ValueError for a type
         the check cannot verify (then that signature is not compiled ahead of time)."""
+        # imported here: only the build reads numba's types (see the module docstring)
+        import numba
+        from numba.np import numpy_support
+
         if isinstance(numba_type, numba.types.Array):
             if numba_type.layout != "C":
                 raise ValueError(f"only C-contiguous arrays are compiled ahead: {numba_type}")
-            return cls("array", str(numba.np.numpy_support.as_dtype(numba_type.dtype)),
+            return cls("array", str(numpy_support.as_dtype(numba_type.dtype)),
                        numba_type.ndim, bool(numba_type.mutable))
         if numba_type == numba.types.float64:
             return cls("float")
@@ -195,15 +218,23 @@ def signature_matcher(specs: Sequence[ArgSpec]) -> Callable[[tuple], bool]:
 
 class OnlineKernel:
     """A kernel of :mod:`.kernels` with its ahead-of-time copies: ``kernel(*args)`` runs the
-    copy compiled for the arguments' types when there is one, else the numba dispatcher.
+    copy compiled for the arguments' types when there is one, else numba's dispatcher
+    (``jit``, imported on first use).  ``compiled``: the number of ahead-of-time signatures."""
 
-    ``jit`` is the dispatcher; ``compiled`` the number of ahead-of-time signatures in use."""
+    __slots__ = ("name", "_jit", "_variants")
 
-    __slots__ = ("name", "jit", "_variants")
-
-    def __init__(self, name: str, jit, variants: Sequence[tuple[Callable, Callable]] = ()):
-        self.name, self.jit = name, jit
+    def __init__(self, name: str, variants: Sequence[tuple[Callable, Callable]] = (),
+                 jit: Callable | None = None):
+        self.name, self._jit = name, jit
         self._variants = tuple(variants)
+
+    @property
+    def jit(self) -> Callable:
+        """numba's dispatcher of this kernel (importing numba and :mod:`.kernels` the first
+        time any kernel needs it)."""
+        if self._jit is None:
+            self._jit = getattr(importlib.import_module(KERNELS_MODULE), self.name)
+        return self._jit
 
     @property
     def compiled(self) -> int:
@@ -263,7 +294,7 @@ def summary() -> str:
 
 
 def _online(name: str) -> OnlineKernel:
-    return OnlineKernel(name, getattr(kernels, name), _VARIANTS.get(name, ()))
+    return OnlineKernel(name, _VARIANTS.get(name, ()))
 
 
 quintic_kernel = _online("quintic_kernel")
@@ -279,3 +310,6 @@ gauss_newton_kernel = _online("gauss_newton_kernel")
 linear_objective_kernel = _online("linear_objective_kernel")
 blended_gauss_newton_kernel = _online("blended_gauss_newton_kernel")
 nearest_rows_kernel = _online("nearest_rows_kernel")
+paper_record_kernel = _online("paper_record_kernel")
+positions_batch_kernel = _online("positions_batch_kernel")
+rk4_record = _online("rk4_record")

@@ -33,8 +33,7 @@ import numpy as np
 
 from flexarm_planner.physics.arm import ArmParameters
 from flexarm_planner.physics.dynamics import end_effector, inverse_dynamics, mass_matrix
-from flexarm_planner.physics.kernels import paper_record_kernel
-from flexarm_planner.physics.precompiled import paper_objective_kernel
+from flexarm_planner.physics.precompiled import paper_objective_kernel, paper_record_kernel
 from flexarm_planner.physics.trajectory import Trajectory
 
 __all__ = [

@@ -3,9 +3,13 @@ setup builds them for these sources, they compute what numba's copies compute on
 own calls, a call of any other type goes to numba, a stale or broken extension is not used,
 and the copies release the GIL as ``nogil`` does."""
 import json
+import os
 import shutil
+import subprocess
+import sys
 import threading
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -22,6 +26,7 @@ from flexarm_planner.physics.vibration import objective_batch
 from flexarm_planner.resources import default_model_path
 
 ARM = default_arm()
+REPO = Path(__file__).resolve().parents[2]
 
 
 def test_the_setup_built_the_extension_for_these_sources():
@@ -101,8 +106,8 @@ def test_the_planners_calls_run_the_compiled_copies(recorded_calls):
 
 def _spy_kernel(specs):
     seen = []
-    k = OnlineKernel("spy", lambda *a: seen.append("jit"),
-                     [(signature_matcher(specs), lambda *a: seen.append("aot"))])
+    k = OnlineKernel("spy", [(signature_matcher(specs), lambda *a: seen.append("aot"))],
+                     jit=lambda *a: seen.append("jit"))
     return k, seen
 
 
@@ -278,3 +283,31 @@ def test_plans_in_parallel_threads_equal_the_sequential_ones():
         parallel = list(pool.map(plan, requests * 2))
     for i, knots in enumerate(parallel):
         np.testing.assert_array_equal(knots, sequential[i % len(requests)])
+
+
+def test_a_plan_in_a_fresh_process_never_imports_numba():
+    """With the extension, planning (bpnn, general request) needs neither numba nor its
+    compiler: the process never imports it (its import alone is 0.25-0.4 s)."""
+    code = ("import sys\n"
+            "from flexarm_planner.physics.arm import default_arm\n"
+            "from flexarm_planner.planning.planner import Planner\n"
+            "from flexarm_planner.resources import default_model_path\n"
+            "p = Planner(default_arm(), model=default_model_path())\n"
+            "r = p.plan([0.3, 0.5, -0.3], [1.0, -0.4, 0.9], 1.3, 'bpnn')\n"
+            "q = p.plan([0.3, 0.5, -0.3], [1.0, -0.4, 0.9], 1.3, 'qc')\n"
+            "print(int(r.fallback), 'numba' in sys.modules, 'numba.core' in sys.modules)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, cwd=REPO, env=dict(os.environ, PYTHONPATH=str(REPO)))
+    assert out.stdout.split() == ["0", "False", "False"], out.stdout + out.stderr
+
+
+def test_a_kernel_numba_must_serve_imports_it_on_first_use():
+    """A call no compiled copy serves (float64 exemplar keys; the model's are float32, the
+    type compiled ahead) goes to numba's copy and gives the compiled copy's answer."""
+    keys = np.random.default_rng(0).normal(size=(50, 4))
+    q = keys[7] + 1e-3
+    out_aot, out_jit = np.empty(3, dtype=np.int64), np.empty(3, dtype=np.int64)
+    precompiled.nearest_rows_kernel(keys.astype(np.float32), q, out_aot)
+    precompiled.nearest_rows_kernel(keys, q, out_jit)  # float64 keys: numba's copy
+    assert out_aot[0] == out_jit[0] == 7
+    np.testing.assert_array_equal(out_aot, out_jit)
