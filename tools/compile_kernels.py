@@ -69,7 +69,7 @@ def up_to_date(manifest: dict) -> bool:
         return False
     return (precompiled.extension_path().is_file()
             and old.get("source_hash") == manifest["source_hash"]
-            and old.get("target_cpu") == manifest["target_cpu"]
+            and old.get("cpu") == manifest["cpu"]
             and _same_exports(old.get("exports", []), manifest["exports"]))
 
 
@@ -108,7 +108,7 @@ def build_extension(force: bool = False) -> tuple[int, bool]:
             exports.append({"kernel": name, "symbol": symbol, "args": [list(a) for a in args],
                             "signature": str(sig)})
     manifest = {"source_hash": precompiled.source_hash(), "target_cpu": cc.target_cpu,
-                "exports": exports}
+                "cpu": precompiled.cpu_signature(), "exports": exports}
     if not force and up_to_date(manifest):
         return len(exports), False
     target = precompiled.extension_path()

@@ -54,7 +54,8 @@ from flexarm_planner.physics.arm import ArmArrays
 __all__ = [
     "ExtensionStatus", "OnlineKernel", "ArgSpec", "STATUS", "STATUS_DETAIL", "EXTENSION_NAME",
     "DISABLE_ENV",
-    "extension_path", "manifest_path", "source_hash", "summary", "load_extension",
+    "extension_path", "manifest_path", "source_hash", "cpu_signature", "summary",
+    "load_extension",
     "signature_matcher", "redundant", "ONLINE_KERNELS",
     "quintic_kernel", "sample_kernel", "x0_kernel", "excursion_kernel", "rigid_batch_kernel",
     "paper_objective_kernel", "coupled_objective_kernel", "score_kernel",
@@ -96,7 +97,7 @@ class ExtensionStatus(enum.Enum):
 
     LOADED = "loaded"
     MISSING = "missing"    # never built here (no setup step, no C compiler)
-    STALE = "stale"        # built from other sources, or by another numba
+    STALE = "stale"        # built from other sources, by another numba, or for another CPU
     BROKEN = "broken"      # present but did not import, or its manifest does not parse
     DISABLED = "disabled"  # FLEXARM_PRECOMPILED=0 in the environment (and while building it)
 
@@ -122,6 +123,32 @@ def source_hash() -> str:
     for p in (Path(spec.origin).with_name("_version.py"),) + _SOURCES:
         h.update(p.read_bytes())
     return h.hexdigest()
+
+
+def cpu_signature() -> str:
+    """A hash naming this machine's CPU model and instruction-set flags: the extension is
+    compiled for the host CPU (as numba's JIT is), so a tree copied to another machine (an
+    image built on a workstation, run on the robot's computer) must not run it.  From the
+    first ``model name`` and ``flags`` lines of /proc/cpuinfo (about a millisecond); where
+    there is none, from LLVM's host CPU name and features (llvmlite: about 70 ms)."""
+    lines: dict[str, str] = {}
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8", errors="replace") as f:
+            for line in f:
+                key = line.split(":", 1)[0].strip()
+                if key in ("model name", "flags") and key not in lines:
+                    lines[key] = line.strip()
+                if len(lines) == 2:
+                    break
+    except OSError:
+        pass
+    if len(lines) == 2:
+        text = "cpuinfo\n" + lines["model name"] + "\n" + lines["flags"]
+    else:
+        import llvmlite.binding as llvm  # only where /proc/cpuinfo says nothing
+
+        text = "llvm\n" + llvm.get_host_cpu_name() + "\n" + llvm.get_host_cpu_features().flatten()
+    return hashlib.sha256(text.encode()).hexdigest()
 
 
 class ArgSpec(NamedTuple):
@@ -245,7 +272,9 @@ class OnlineKernel:
         """(matcher, compiled function) per ahead-of-time signature, in the manifest's order."""
         return self._variants
 
-    def __call__(self, *args):
+    def __call__(self, *args, **kwargs):
+        if kwargs:  # the compiled copies take positional arguments only
+            return self.jit(*args, **kwargs)
         for matches, fn in self._variants:
             if matches(args):
                 return fn(*args)
@@ -268,6 +297,8 @@ def load_extension(so: Path, manifest: Path) -> tuple[ExtensionStatus, str, dict
         meta = json.loads(manifest.read_text())
         if meta.get("source_hash") != source_hash():
             return ExtensionStatus.STALE, "built from other kernel sources or another numba", {}
+        if meta.get("cpu") != cpu_signature():
+            return ExtensionStatus.STALE, "built on a machine with another CPU", {}
         loader = importlib.machinery.ExtensionFileLoader(EXTENSION_NAME, str(so))
         spec = importlib.util.spec_from_file_location(EXTENSION_NAME, so, loader=loader)
         module = importlib.util.module_from_spec(spec)

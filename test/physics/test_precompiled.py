@@ -209,6 +209,19 @@ def test_a_stale_extension_is_not_used(copied_extension):
     assert "other kernel sources" in detail
 
 
+def test_an_extension_built_for_another_cpu_is_not_used(copied_extension):
+    """Compiled for the host CPU: a tree copied to another machine falls back to numba
+    instead of risking an illegal instruction."""
+    so, manifest = copied_extension
+    meta = json.loads(manifest.read_text())
+    assert meta["cpu"] == precompiled.cpu_signature()
+    meta["cpu"] = "f" * 64
+    manifest.write_text(json.dumps(meta))
+    status, detail, variants = load_extension(so, manifest)
+    assert status is ExtensionStatus.STALE and variants == {}
+    assert "another CPU" in detail
+
+
 def test_a_missing_or_broken_extension_is_not_used(copied_extension, tmp_path):
     so, manifest = copied_extension
     status, detail, variants = load_extension(tmp_path / "none.so", manifest)
@@ -219,6 +232,7 @@ def test_a_missing_or_broken_extension_is_not_used(copied_extension, tmp_path):
     # a manifest naming a function the extension lacks (the extension of this process:
     # importing it again from its path gives the module already loaded)
     manifest.write_text(json.dumps({"source_hash": precompiled.source_hash(),
+                                    "cpu": precompiled.cpu_signature(),
                                     "exports": [{"kernel": "x0_kernel", "symbol": "nothing",
                                                  "args": [["float", "", 0, False]]}]}))
     status, detail, variants = load_extension(precompiled.extension_path(), manifest)
