@@ -490,3 +490,15 @@ def test_the_package_exports_the_public_api_without_loading_it_at_import():
     code = "import sys, flexarm_planner; print('numba' in sys.modules, 'numpy' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.stdout.split() == ["False", "False"], out.stderr
+
+
+def test_searches_says_which_requests_start_a_pso_search():
+    """pso always; bpnn only outside the model's domain (here: a 3 s move, the shipped model
+    covers 0.5-2.5 s); qc and bpnn inside the domain never (the CLI warms up for a search)."""
+    p = Planner(ARM, model=default_model_path())
+    z, g = [0.0, 0.0, 0.0], [1.0, 0.5, -1.0]
+    assert p.searches(p.request(z, g, 1.0, "pso"))
+    assert p.searches(p.request(z, g, 3.0, "bpnn"))
+    assert not p.searches(p.request(z, g, 1.0, "bpnn"))
+    assert not p.searches(p.request([0.3, 0.5, -0.3], [1.0, -0.4, 0.9], 1.3, "bpnn"))
+    assert not p.searches(p.request(z, g, 3.0, "qc"))
