@@ -83,12 +83,22 @@ def build_extension(force: bool = False) -> tuple[int, bool]:
         warnings.simplefilter("ignore")
         from numba.pycc import CC, compiler as pycc_compiler
 
-    class ReleaseGilFlags(pycc_compiler.Flags):  # pycc's wrappers keep the GIL by default
+    # pycc compiles every export with one default Flags (its wrappers keep the GIL, its error
+    # model is numba's default): give them the kernels' own njit options, parsed as numba's JIT
+    # parses them (nogil -> release_gil, ...), which requires the kernels to share them.
+    dispatchers = [getattr(kernels, name) for name in precompiled.ONLINE_KERNELS]
+    options = dispatchers[0].targetoptions
+    differing = [d.__name__ for d in dispatchers if d.targetoptions != options]
+    if differing:
+        raise RuntimeError(f"kernels {differing} have other njit options than {options}: one "
+                           "extension compiles them all with the same")
+
+    class KernelFlags(pycc_compiler.Flags):
         def __init__(self, *args, **kwargs):
             super().__init__(*args, **kwargs)
-            self.release_gil = True
+            dispatchers[0].targetdescr.options.parse_as_flags(self, options)
 
-    pycc_compiler.Flags = ReleaseGilFlags
+    pycc_compiler.Flags = KernelFlags
     exports = []
     cc = CC(precompiled.EXTENSION_NAME)
     cc.target_cpu = llvmlite.binding.get_host_cpu_name()  # built where it runs, as numba's JIT
