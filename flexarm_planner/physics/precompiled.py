@@ -129,8 +129,8 @@ def cpu_signature() -> str:
     """A hash naming this machine's CPU model and instruction-set flags: the extension is
     compiled for the host CPU (as numba's JIT is), so a tree copied to another machine (an
     image built on a workstation, run on the robot's computer) must not run it.  From the
-    first ``model name`` and ``flags`` lines of /proc/cpuinfo (about a millisecond); where
-    there is none, from LLVM's host CPU name and features (llvmlite: about 70 ms)."""
+    first ``model name`` and ``flags`` lines of /proc/cpuinfo (about 0.1 ms); "" where there is
+    none (not Linux): then no extension is ever used, numba's copies serve every call."""
     lines: dict[str, str] = {}
     try:
         with open("/proc/cpuinfo", encoding="utf-8", errors="replace") as f:
@@ -141,14 +141,10 @@ def cpu_signature() -> str:
                 if len(lines) == 2:
                     break
     except OSError:
-        pass
-    if len(lines) == 2:
-        text = "cpuinfo\n" + lines["model name"] + "\n" + lines["flags"]
-    else:
-        import llvmlite.binding as llvm  # only where /proc/cpuinfo says nothing
-
-        text = "llvm\n" + llvm.get_host_cpu_name() + "\n" + llvm.get_host_cpu_features().flatten()
-    return hashlib.sha256(text.encode()).hexdigest()
+        return ""
+    if len(lines) < 2:
+        return ""
+    return hashlib.sha256(("\n".join((lines["model name"], lines["flags"]))).encode()).hexdigest()
 
 
 class ArgSpec(NamedTuple):
@@ -297,7 +293,10 @@ def load_extension(so: Path, manifest: Path) -> tuple[ExtensionStatus, str, dict
         meta = json.loads(manifest.read_text())
         if meta.get("source_hash") != source_hash():
             return ExtensionStatus.STALE, "built from other kernel sources or another numba", {}
-        if meta.get("cpu") != cpu_signature():
+        cpu = cpu_signature()
+        if not cpu:
+            return ExtensionStatus.STALE, "this machine's CPU is unknown (no /proc/cpuinfo)", {}
+        if meta.get("cpu") != cpu:
             return ExtensionStatus.STALE, "built on a machine with another CPU", {}
         loader = importlib.machinery.ExtensionFileLoader(EXTENSION_NAME, str(so))
         spec = importlib.util.spec_from_file_location(EXTENSION_NAME, so, loader=loader)
