@@ -2,10 +2,7 @@
 
 Every loop that runs per time step, per swarm particle or per online request is here, compiled
 with numba (``cache=True``: compiled once per machine, then loaded; ``nogil``: callable from
-threads in parallel; ``error_model="numpy"``: a division by zero gives inf or nan, as in
-numpy, instead of raising, so the inner loops carry no check per division: 0.79 x the plan
-time, median of seven alternating process pairs, plans bit-identical; the callers test
-finiteness where it matters, e.g. the refinement's step).  The numpy-facing API around them lives in :mod:`.trajectory`,
+threads in parallel).  The numpy-facing API around them lives in :mod:`.trajectory`,
 :mod:`.dynamics`, :mod:`.vibration` and :mod:`.coupled`; this module is public inside the
 package, and its signatures are the contract:
 
@@ -40,7 +37,7 @@ __all__ = [
 
 # ---------------------------------------------------------------------------- quintics
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True)
 def quintic_kernel(h, knots, out):
     """Quintics joining consecutive knots (eq. 49-50 solved in closed form).
 
@@ -62,7 +59,7 @@ def quintic_kernel(h, knots, out):
                 c[5] = (12 * dp - 6 * (v1 + v0) * hk - (a0 - a1) * hk**2) / (2 * hk**5)
 
 
-@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def segment_state(c, tau):
     """(position, velocity, acceleration) of one quintic c (6,) at local time tau."""
     p = c[0] + tau * (c[1] + tau * (c[2] + tau * (c[3] + tau * (c[4] + tau * c[5]))))
@@ -71,7 +68,7 @@ def segment_state(c, tau):
     return p, v, a
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True)
 def trajectory_state(knot_times, coeffs, t, pos, vel, acc):
     """Commanded state at time t of the piecewise quintic knot_times (K+1,), coeffs (K, n, 6),
     written into pos, vel, acc (n,).  Before the first knot the start state is held; after
@@ -113,14 +110,14 @@ def trajectory_state(knot_times, coeffs, t, pos, vel, acc):
         acc[j] = a
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True)
 def sample_kernel(knot_times, coeffs, times, pos, vel, acc):
     """:func:`trajectory_state` at each of the times (S,): rows of pos, vel, acc (S, n)."""
     for i in range(times.shape[0]):
         trajectory_state(knot_times, coeffs, times[i], pos[i], vel[i], acc[i])
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True)
 def x0_kernel(start, goal, duration, out):
     """X0 (eq. 51-52): the state of the quintic from start to goal (n, 3) over ``duration``
     at the N via-point times duration * (v + 1) / (N + 1), into out (N, n, 3)."""
@@ -141,7 +138,7 @@ def x0_kernel(start, goal, duration, out):
             out[v, j, 2] = acc
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True)
 def excursion_kernel(coeffs, tau, arm, out):
     """Joint-limit check: out[b] (B,) = max(0, largest position excursion, rad, beyond
     [arm.lower, arm.upper] of trajectory b (coeffs (B, K, n, 6)) at the local times tau (S,)
@@ -160,7 +157,7 @@ def excursion_kernel(coeffs, tau, arm, out):
 
 # ---------------------------------------------------------------------------- rigid dynamics
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True)
 def rigid_kernel(theta, omega, alpha, arm, M, tau, work):
     """One configuration of the rigid chain (see :mod:`.dynamics` for the equations): writes
     the mass matrix M (n, n) and the inverse dynamics tau = M(theta) alpha + c(theta, omega)
@@ -169,7 +166,7 @@ def rigid_kernel(theta, omega, alpha, arm, M, tau, work):
     _rigid(theta, omega, alpha, arm.l, arm.m, arm.lg, M, tau, work)
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True)
 def _rigid(theta, omega, alpha, l, m, lg, M, tau, work):
     # rigid_kernel on the three arrays it reads.  The per-step loops below unpack ArmArrays
     # once and call this: every read of a field of the tuple inside a loop costs a reference
@@ -220,7 +217,7 @@ def _rigid(theta, omega, alpha, l, m, lg, M, tau, work):
             M[j, i] = s2
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True)
 def rigid_batch_kernel(theta, omega, alpha, arm, M, tau):
     """:func:`rigid_kernel` for B configurations: theta, omega, alpha, tau (B, n), M (B, n, n)."""
     work = np.empty((6, theta.shape[1]))
@@ -228,7 +225,7 @@ def rigid_batch_kernel(theta, omega, alpha, arm, M, tau):
         rigid_kernel(theta[b], omega[b], alpha[b], arm, M[b], tau[b], work)
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True)
 def joint_positions_kernel(theta, arm, joints, centroids):
     """Joint origins O_1..O_n and the tip into joints (n+1, 2), the link centroids into
     centroids (n, 2), m, for the relative joint angles theta (n,)."""
@@ -251,7 +248,7 @@ def joint_positions_kernel(theta, arm, joints, centroids):
     joints[n, 1] = py
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True)
 def positions_batch_kernel(theta, arm, joints, centroids):
     """:func:`joint_positions_kernel` for B configurations: theta (B, n), joints
     (B, n+1, 2), centroids (B, n, 2)."""
@@ -261,7 +258,7 @@ def positions_batch_kernel(theta, arm, joints, centroids):
 
 # ---------------------------------------------------------------------------- paper's model
 
-@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def exact_step(d, v, mass, k, f0, f1, h):
     """Exact solution over one step h of mass d'' + k d = -f with f linear from f0 to f1:
     (d, d') at the end from (d, v) at the start."""
@@ -276,7 +273,7 @@ def exact_step(d, v, mass, k, f0, f1, h):
     return d_new, v_new
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True)
 def _paper_start(M, tau, Mprev, fprev, d, v):
     """The rest deflection (delta = delta' = 0) and the mass and forcing of the first step."""
     for i in range(d.shape[0]):
@@ -286,7 +283,7 @@ def _paper_start(M, tau, Mprev, fprev, d, v):
         fprev[i] = tau[i]
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True)
 def _paper_step(h, k, M, tau, Mprev, fprev, d, v):
     """One step h of the paper's model (Theorem 1) per joint, (d, v) in place, given the mass
     matrix M and torque tau at the step's end and Mprev, fprev at its start (then updated):
@@ -304,7 +301,7 @@ def _paper_step(h, k, M, tau, Mprev, fprev, d, v):
     return Vnew
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True)
 def paper_objective_kernel(knot_times, coeffs, t0, h, steps, arm, J):
     """J (eq. 53) of the paper's model into J (B,) for the B trajectories coeffs (B, K, n, 6)
     over ``steps`` steps of h from t0 (trapezoid rule on V)."""
@@ -339,7 +336,7 @@ def paper_objective_kernel(knot_times, coeffs, t0, h, steps, arm, J):
         J[b] = V + integral / T
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True)
 def paper_record_kernel(knot_times, coeffs, t0, h, steps, arm, hist_t, hist_theta, hist_omega,
                         hist_d, hist_v):
     """The paper's model along one trajectory coeffs (K, n, 6) for ``steps`` steps of h from
@@ -375,14 +372,14 @@ def paper_record_kernel(knot_times, coeffs, t0, h, steps, arm, hist_t, hist_thet
 
 # ---------------------------------------------------------------------------- coupled model
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True)
 def coupled_acceleration(phi, phid, theta, arm, M, c, zeros, work, out):
     """phi'' = M(phi)^-1 (-c(phi, phi') - K (phi - theta)) into out (n,), Cholesky solve (M is
     SPD).  Scratch: M (n, n), c (n,), work (6, n); zeros (n,) all zero."""
     _coupled_acceleration(phi, phid, theta, arm.l, arm.m, arm.lg, arm.k, M, c, zeros, work, out)
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True)
 def _coupled_acceleration(phi, phid, theta, l, m, lg, k, M, c, zeros, work, out):
     # on the arrays: see _rigid
     n = phi.shape[0]
@@ -392,7 +389,7 @@ def _coupled_acceleration(phi, phid, theta, l, m, lg, k, M, c, zeros, work, out)
     _cholesky_solve(M, out)
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True)
 def _cholesky_solve(M, x):
     """Solve M z = x in place (z into x) for a symmetric positive definite M (n, n) by the
     in-place Cholesky factorisation M = L L^T (the lower triangle of M, the only part read, is
@@ -425,7 +422,7 @@ def _cholesky_solve(M, x):
     return ok
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True)
 def rk4_step(knot_times, coeffs, t, h, phi, phid, arm, M, c, zeros, work, pos, vel, acc, kv, kp,
              yp, yv):
     """One classical RK4 step of the coupled model from t to t + h, (phi, phid) (n,) in place,
@@ -437,7 +434,7 @@ def rk4_step(knot_times, coeffs, t, h, phi, phid, arm, M, c, zeros, work, pos, v
               work, pos, vel, acc, kv, kp, yp, yv)
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True)
 def _rk4_step(knot_times, coeffs, t, h, phi, phid, l, m, lg, k, M, c, zeros, work, pos, vel, acc,
               kv, kp, yp, yv):
     # on the arrays: see _rigid
@@ -461,14 +458,14 @@ def _rk4_step(knot_times, coeffs, t, h, phi, phid, l, m, lg, k, M, c, zeros, wor
         phid[i] += h / 6.0 * (kv[0, i] + 2.0 * kv[1, i] + 2.0 * kv[2, i] + kv[3, i])
 
 
-@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _rk4_scratch(n):
     return (np.empty((n, n)), np.empty(n), np.zeros(n), np.empty((6, n)), np.empty(n),
             np.empty(n), np.empty(n), np.empty((4, n)), np.empty((4, n)), np.empty(n),
             np.empty(n))
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True)
 def rk4_advance(knot_times, coeffs, t0, h, steps, phi, phid, arm):
     """Advance (phi, phid) (n,) in place by ``steps`` RK4 steps of h from t0 along
     knot_times (K+1,), coeffs (K, n, 6); records nothing (the real-time simulator)."""
@@ -479,7 +476,7 @@ def rk4_advance(knot_times, coeffs, t0, h, steps, phi, phid, arm):
                   pos, vel, acc, kv, kp, yp, yv)
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True)
 def rk4_record(knot_times, coeffs, t0, h, steps, phi, phid, arm, out_t, out_theta, out_omega,
                out_phi, out_phid, record_every):
     """:func:`rk4_advance`, writing the state at t0 and every ``record_every`` (>= 1) steps:
@@ -514,7 +511,7 @@ def rk4_record(knot_times, coeffs, t0, h, steps, phi, phid, arm, out_t, out_thet
     return r
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True)
 def coupled_objective_kernel(knot_times, coeffs, h, steps, arm, J):
     """J of the coupled model (the paper's V formula, eq. 43-45, and J, eq. 53, with M_ii of
     the commanded configuration) into J (B,) for the B trajectories coeffs (B, K, n, 6), RK4
@@ -552,7 +549,7 @@ def coupled_objective_kernel(knot_times, coeffs, h, steps, arm, J):
 
 # ---------------------------------------------------------------------------- planner scoring
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True)
 def score_kernel(start, goal, x0, via_sets, times, h, steps, tau, arm, J, excursion, knots,
                  coeffs):
     """The online planner's scoring in one call: J (C+1,) (eq. 53, paper's model, ``steps``
@@ -577,7 +574,7 @@ def score_kernel(start, goal, x0, via_sets, times, h, steps, tau, arm, J, excurs
 
 # ---------------------------------------------------------------------------- motor limits
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True)
 def motion_peaks_kernel(knot_times, coeffs, samples, arm, peaks, peak_times):
     """Motor-limit check (:mod:`.limits`): peaks[b, q, j] (B, 3, n) = max |quantity q of joint
     j| of trajectory b (coeffs (B, K, n, 6) over knot_times (K+1,)) at ``samples`` equally
@@ -614,7 +611,7 @@ def motion_peaks_kernel(knot_times, coeffs, samples, arm, peaks, peak_times):
 
 # ---------------------------------------------------------------------------- online refinement
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True)
 def gauss_newton_kernel(start, goal, via, duration, per_segment, arm, damping, stride, out):
     """One damped Gauss-Newton (Levenberg-Marquardt) step on J (eq. 53, paper's model) with
     respect to the via-points ``via`` (N, n, 3) between ``start`` and ``goal`` (n, 3) over
@@ -638,7 +635,7 @@ def gauss_newton_kernel(start, goal, via, duration, per_segment, arm, damping, s
     _lm_solve(A, b, damping, out)
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True)
 def _seed_quintics(start, goal, via, duration):
     """The seed trajectory's coefficients (1, K, n, 6) over K = N + 1 equal segments and the
     unit quintics of one segment (6, 1, 1, 6): a unit end value (rows 0-2) or start value
@@ -663,7 +660,7 @@ def _seed_quintics(start, goal, via, duration):
     return coeffs, ucoef
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True)
 def _forcing_tangent(Gth, Gom, M, sg, loc, ucoef, out):
     """out (n, P) = dtau/dp at local time ``loc`` of segment ``sg``: via-point value p =
     (v, j, c) moves joint j by the unit quintic ``ucoef`` on segments v (its end) and v + 1 (its
@@ -683,7 +680,7 @@ def _forcing_tangent(Gth, Gom, M, sg, loc, ucoef, out):
             out[i, p] = Gth[i, j] * b0 + Gom[i, j] * b1 + M[i, j] * b2
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True)
 def _paper_normal_equations(start, goal, via, duration, per_segment, arm, stride, A, b):
     """A (P, P, upper triangle) and b (P,) of :func:`gauss_newton_kernel`'s system, added."""
     N, n = via.shape[0], via.shape[1]
@@ -783,7 +780,7 @@ def _paper_normal_equations(start, goal, via, duration, per_segment, arm, stride
                         A[p, p2] += gp * row[p2]
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True)
 def _lm_solve(A, b, damping, out):
     """out (any shape of P values) = the solution of (A + damping diag A) x = -b for A (P, P)
     given in its upper triangle (overwritten), b (P,); 0 where it breaks down."""
@@ -805,7 +802,7 @@ def _lm_solve(A, b, damping, out):
 
 # ---------------------------------------------------------------------------- linearised coupled model
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True)
 def _linear_stage(knot_times, coeffs, t, l, m, lg, k, pos, vel, acc, M, tau, Minv, Kx, Cx,
                   Mp, tp, chol, e, work):
     """The linearised coupled model (:mod:`.linearized`, terms ``full``) at time t of the
@@ -836,7 +833,7 @@ def _linear_stage(knot_times, coeffs, t, l, m, lg, k, pos, vel, acc, M, tau, Min
             Minv[i, j] = e[i]
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True)
 def _linear_forcing(tau, M, Kx, Cx, k, t, hs, K, ucoef, G, F):
     """Column 0 of F (n, 1 + P) = -tau; column 1 + p = -dtau/dp, the forcing's tangent with
     respect to via-point value p (:func:`_forcing_tangent`, G_theta = Kx - K, written into the
@@ -854,7 +851,7 @@ def _linear_forcing(tau, M, Kx, Cx, k, t, hs, K, ucoef, G, F):
             tangent[i, p] = -tangent[i, p]
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True)
 def _linear_stage_at(knot_times, coeffs, t0, t, l, m, lg, k, hs, K, ucoef, P, M, Minv, Kx, Cx,
                      F, scratch):
     """:func:`_linear_stage` at t0 + t and the forcing columns F (n, 1 + P) there."""
@@ -868,7 +865,7 @@ def _linear_stage_at(knot_times, coeffs, t0, t, l, m, lg, k, hs, K, ucoef, P, M,
             F[i, 0] = -tau[i]
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True)
 def _matmul(X, Y, out):
     """out = X Y for X (a, b), Y (b, c); out must not be X or Y."""
     for i in range(X.shape[0]):
@@ -879,7 +876,7 @@ def _matmul(X, Y, out):
             out[i, j] = s
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True)
 def _expm(X, out, T1):
     """out = exp(X) for X (m, m): scaling and squaring, Taylor of degree 8 on X / 2^s with
     ||X / 2^s||_1 <= 1/2 (truncation below 6e-9 relative, far below the frozen-matrix step's
@@ -913,7 +910,7 @@ def _expm(X, out, T1):
                 out[i, j] = T1[i, j]
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True)
 def _solve_general(A, X):
     """X (n, c) := A^-1 X for a general A (n, n) (overwritten) by Gaussian elimination with
     partial pivoting; returns False for a singular A."""
@@ -945,7 +942,7 @@ def _solve_general(A, X):
     return True
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True)
 def _linear_step_maps(M, Kx, Cx, h, Phi, Pm, Qm, sc):
     """The exact step over h of x' = A x + [0; u(s)], x = (delta, delta'), with the matrices
     frozen (M, Kx = K + G_theta, Cx = G_omega (n, n): the step's means) and u linear in s from
@@ -999,7 +996,7 @@ def _linear_step_maps(M, Kx, Cx, h, Phi, Pm, Qm, sc):
     return True
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True)
 def _a_inverse(Binv, C, rd, rv, shift, out, T):
     """out (2n, n) = A^-1 [rd; rv - shift I] = [-B^-1 (rv - shift I + C rd); rd] for A =
     [[0, I], [-B, -C]] and rd, rv (n, n); T (>= n, >= n) is scratch."""
@@ -1019,7 +1016,7 @@ def _a_inverse(Binv, C, rd, rv, shift, out, T):
             out[n + i, j] = rd[i, j]
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True)
 def _linear_run(knot_times, coeffs, ucoef, hs, h, steps, stride, arm, A, b):
     """The linearised model over ``steps`` exact steps of h from delta = 0 along coeffs (K, n,
     6): per step, the matrices are the mean of those at its ends and the forcing u = M^-1 F
@@ -1133,7 +1130,7 @@ def _linear_run(knot_times, coeffs, ucoef, hs, h, steps, stride, arm, A, b):
     return Vsum + integral / T
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True)
 def linear_objective_kernel(knot_times, coeffs, h, steps, arm, J):
     """J (B,) of the linearised coupled model (:mod:`.linearized`, terms ``full``) for the B
     trajectories coeffs (B, K, n, 6) over knot_times (K+1,): ``steps`` exact steps of h with
@@ -1146,7 +1143,7 @@ def linear_objective_kernel(knot_times, coeffs, h, steps, arm, J):
         J[q] = _linear_run(knot_times, coeffs[q], none, 1.0, h, steps, 1, arm, A, b)
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True)
 def blended_gauss_newton_kernel(start, goal, via, duration, per_segment, arm, damping, stride,
                                 paper_weight, J_paper_qc, linear_per_segment, linear_stride,
                                 J_linear_qc, out, J_linear_seed):
@@ -1191,7 +1188,7 @@ def blended_gauss_newton_kernel(start, goal, via, duration, per_segment, arm, da
 
 # ---------------------------------------------------------------------------- exemplars
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True)
 def nearest_rows_kernel(keys, q, out):
     """Indices of the len(out) rows of ``keys`` (E, K) nearest to ``q`` (K,) (Euclidean),
     nearest first, the lower index first on ties (the planner's exemplars, one query per
