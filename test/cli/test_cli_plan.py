@@ -130,6 +130,8 @@ def test_service_json_same_keys_and_plan_as_local():
                            f"__ns:={RUN_NAMESPACE}"), ready="planner ready", timeout=60)
     service = ("--service", f"{RUN_NAMESPACE}/plan_trajectory")
     try:
+        # the node's warm-up says which copies of the kernels it runs: the setup built them
+        assert "ahead-of-time kernels loaded" in node.output, node.output
         r = _plan("--json", "--method", "qc", "--goal", *map(str, GOAL), *service)
         assert r.returncode == 0, r.stderr
         d = json.loads(r.stdout)
