@@ -30,7 +30,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import shutil
 import sys
 import tempfile
 import time
@@ -122,13 +121,14 @@ def build_extension(force: bool = False) -> tuple[int, bool]:
     if not force and up_to_date(manifest):
         return len(exports), False
     target = precompiled.extension_path()
-    with tempfile.TemporaryDirectory() as tmp:
+    target.parent.mkdir(parents=True, exist_ok=True)
+    # built beside the target and renamed over it: a process that has the old file loaded
+    # keeps its inode (copying over it would truncate a mapped library under that process)
+    with tempfile.TemporaryDirectory(dir=target.parent, prefix=".online_kernels-") as tmp:
         cc.output_dir = tmp
         cc.compile()
-        built = Path(tmp) / target.name
-        target.parent.mkdir(parents=True, exist_ok=True)
         precompiled.manifest_path().unlink(missing_ok=True)  # no manifest: never half-used
-        shutil.move(built, target)
+        os.replace(Path(tmp) / target.name, target)
     tmp_manifest = precompiled.manifest_path().with_suffix(".json.tmp")
     tmp_manifest.write_text(json.dumps(manifest, indent=1))
     tmp_manifest.replace(precompiled.manifest_path())
