@@ -325,3 +325,19 @@ def test_a_kernel_numba_must_serve_imports_it_on_first_use():
     precompiled.nearest_rows_kernel(keys, q, out_jit)  # float64 keys: numba's copy
     assert out_aot[0] == out_jit[0] == 7
     np.testing.assert_array_equal(out_aot, out_jit)
+
+
+def test_an_error_inside_a_compiled_copy_raises_as_numbas_does():
+    """X0 of a zero-length motion divides by zero: both copies raise ZeroDivisionError (the
+    extension's wrapper takes the GIL back to raise), and the process goes on."""
+    start, goal = np.zeros((3, 3)), np.ones((3, 3))
+    start.flags.writeable = goal.flags.writeable = False
+    kernel = precompiled.x0_kernel
+    matches, compiled = kernel.variants[0]
+    assert matches((start, goal, 0.0, np.empty((3, 3, 3))))
+    for fn in (compiled, kernel.jit):
+        with pytest.raises(ZeroDivisionError, match="division by zero"):
+            fn(start, goal, 0.0, np.empty((3, 3, 3)))
+    out = np.empty((3, 3, 3))
+    kernel(start, goal, 1.0, out)
+    assert np.all(np.isfinite(out))
