@@ -15,15 +15,17 @@ call, which compiled copy runs.
 
 Each name exported here is an :class:`OnlineKernel`: called with arguments of exactly the
 types one of its compiled signatures was built for (dtype, number of dimensions, C order,
-writable where the kernel writes; float64 and int64 scalars; the arm's :class:`ArmArrays`),
+alignment, writable where the kernel writes; float64 and int64 scalars; the arm's
+:class:`ArmArrays`),
 it runs the extension's copy (which releases the GIL, as ``nogil`` does); called with anything
 else it hands the call to the numba dispatcher, which compiles or loads a copy for those types
 as before.  The check matters: the extension does not check types itself, and a mismatched
 array would be read as the wrong memory.
 
 When the extension is missing (a setup without a C compiler, a colcon install), stale (the
-manifest's source hash differs from the sources') or built by another numba, every call goes
-to numba, and :data:`STATUS` says why.  Results are the same either way (test:
+manifest's source hash differs from the sources', it was built by another numba or on a
+machine with another CPU: :func:`cpu_signature`) or broken, or ``FLEXARM_PRECOMPILED=0`` is
+set, every call goes to numba, and :data:`STATUS` says why.  Results are the same either way (test:
 test/physics/test_precompiled.py compares both copies on the planner's inputs).
 
 numba itself is imported only when a call goes to numba's copy (then :mod:`.kernels` is
