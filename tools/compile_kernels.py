@@ -102,20 +102,19 @@ def build_extension(force: bool = False) -> tuple[int, bool]:
     cc = CC(precompiled.EXTENSION_NAME)
     cc.target_cpu = llvmlite.binding.get_host_cpu_name()  # built where it runs, as numba's JIT
     cc.verbose = False
-    for name in precompiled.ONLINE_KERNELS:
-        dispatcher = getattr(kernels, name)
+    for name, dispatcher in zip(precompiled.ONLINE_KERNELS, dispatchers):
         specs = {}
         for sig in dispatcher.nopython_signatures:
             try:
                 specs[sig] = [precompiled.ArgSpec.of(t) for t in sig.args]
             except ValueError as exc:
                 print(f"[compile_kernels] {name}: not ahead of time ({exc})", file=sys.stderr)
-        for i, sig in enumerate(s for s in specs if not precompiled.redundant(specs[s], specs.values())):
-            args = specs[sig]
+        needed = [sig for sig in specs if not precompiled.redundant(specs[sig], specs.values())]
+        for i, sig in enumerate(needed):
             symbol = f"{name}_{i}"
             cc.export(symbol, sig)(dispatcher.py_func)
-            exports.append({"kernel": name, "symbol": symbol, "args": [list(a) for a in args],
-                            "signature": str(sig)})
+            exports.append({"kernel": name, "symbol": symbol,
+                            "args": [list(a) for a in specs[sig]], "signature": str(sig)})
     manifest = {"source_hash": precompiled.source_hash(), "target_cpu": cc.target_cpu,
                 "cpu": precompiled.cpu_signature(), "exports": exports}
     if not force and up_to_date(manifest):
@@ -136,6 +135,8 @@ def build_extension(force: bool = False) -> tuple[int, bool]:
 
 
 def main(argv=None) -> int:
+    # the variable set at the top, before the project's modules loaded the extension
+    assert precompiled.STATUS is precompiled.ExtensionStatus.DISABLED, precompiled.summary()
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--no-extension", action="store_true",
                         help="fill numba's cache only; do not build the ahead-of-time extension")

@@ -111,7 +111,7 @@ def extension_path() -> Path:
 
 
 def manifest_path() -> Path:
-    """The extension's manifest (JSON: sources hash, numba version, compiled signatures)."""
+    """The extension's manifest (JSON: the sources' hash, the CPU's, the compiled signatures)."""
     return extension_path().with_name(EXTENSION_NAME + ".json")
 
 
@@ -196,12 +196,6 @@ def redundant(specs: Sequence[ArgSpec], others) -> bool:
                for o in others)
 
 
-def _arm_ok(a: Any) -> bool:
-    return type(a) is ArmArrays and all(
-        type(x) is np.ndarray and x.dtype == np.float64 and x.ndim == 1
-        and x.flags.c_contiguous and x.flags.aligned for x in a)
-
-
 def signature_matcher(specs: Sequence[ArgSpec]) -> Callable[[tuple], bool]:
     """A check that a call's positional arguments (a tuple) have exactly the types of
     ``specs``: what a compiled copy may be called with.
@@ -209,12 +203,12 @@ def signature_matcher(specs: Sequence[ArgSpec]) -> Callable[[tuple], bool]:
     Arrays: exactly np.ndarray, the dtype (the canonical dtype object; an equal one of other
     identity goes to numba, which is safe), the number of dimensions, C-contiguous and aligned,
     writable where the kernel writes; scalars: Python or numpy float64 / int64 (bool is not an
-    int here, as for numba); the arm: :class:`ArmArrays` of such 1-D float64 arrays, verified
-    once per object (its arrays are read-only).  Generated as one expression per signature:
-    a plan makes about 20 kernel calls, and a loop over the arguments cost twice as much."""
+    int here, as for numba); the arm: :class:`ArmArrays` whose fields pass the read-only 1-D
+    float64 array check, verified once per object (its arrays are read-only).  Generated as
+    one expression per signature: a plan makes about 20 kernel calls, and a loop over the
+    arguments cost twice as much."""
     names = [f"a{i}" for i in range(len(specs))]
-    env: dict[str, Any] = {"ndarray": np.ndarray, "ArmArrays": ArmArrays, "arm_ok": _arm_ok,
-                           "verified": [], "float64": np.float64, "int64": np.int64}
+    env: dict[str, Any] = {"ndarray": np.ndarray, "float64": np.float64, "int64": np.int64}
     terms = []
     for i, (a, s) in enumerate(zip(names, specs)):
         if s.kind == "array":
@@ -227,10 +221,9 @@ def signature_matcher(specs: Sequence[ArgSpec]) -> Callable[[tuple], bool]:
             terms.append(f"(type({a}) is float or type({a}) is float64)")
         elif s.kind == "int":
             terms.append(f"(type({a}) is int or type({a}) is int64)")
-        elif s.kind == "arm":  # ArmArrays are immutable: verify each once, keep the last 4
-            terms.append(f"(any({a} is v for v in verified) or (arm_ok({a}) and "
-                         f"(verified.append({a}) or verified.__delitem__(slice(None, -4)) "
-                         f"or True)))")
+        elif s.kind == "arm":
+            env["is_arm"] = _arm_check()
+            terms.append(f"is_arm({a})")
         else:
             raise ValueError(f"unknown argument kind {s.kind!r}")
     body = " and ".join(f"({t})" for t in terms) or "True"
@@ -239,6 +232,25 @@ def signature_matcher(specs: Sequence[ArgSpec]) -> Callable[[tuple], bool]:
               f"{unpack}    return bool({body})\n")
     exec(compile(source, f"<signature_matcher {len(names)} args>", "exec"), env)
     return env["matches"]
+
+
+def _arm_check() -> Callable[[Any], bool]:
+    """Whether an argument is an :class:`ArmArrays` of read-only-compatible 1-D float64 arrays
+    (the array check of :func:`signature_matcher`); the last 4 that passed are remembered by
+    identity (an ArmArrays is immutable, its arrays read-only), so an arm is checked once."""
+    fields = signature_matcher([ArgSpec("array", "float64", 1, False)] * len(ArmArrays._fields))
+    verified: list = []
+
+    def is_arm(a: Any) -> bool:
+        if any(a is v for v in verified):
+            return True
+        if type(a) is not ArmArrays or not fields(a):
+            return False
+        verified.append(a)
+        del verified[:-4]
+        return True
+
+    return is_arm
 
 
 class OnlineKernel:

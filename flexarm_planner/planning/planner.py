@@ -657,8 +657,8 @@ class Planner:
         ``self.linear_step``); a step is kept only if one of its lengths
         (:data:`REFINE_FACTORS`) keeps the joint and motor limits and lowers J (``linear``:
         lowers the blended cost and stays no worse than QC under both models,
-        :meth:`_first_blended`), so the plan never gets worse.  Stops early when a step does not help, or when the allowed
-        planning time would run out."""
+        :meth:`_first_blended`), so the plan never gets worse.  Stops early when a step does
+        not help, or when the allowed planning time would run out."""
         J_best, label, knots_b, coeffs_b, via = best
         times = _duration_constants(req.duration, req.x0.shape[0], self._dt(req))[0]
         step = np.empty_like(via)

@@ -46,7 +46,7 @@ def recorded_calls():
     original = OnlineKernel.__call__
 
     def recording(self, *args):
-        calls.append((self, tuple(a.copy() if isinstance(a, np.ndarray) else a for a in args)))
+        calls.append((self, tuple(_copy_like(a) for a in args)))
         return original(self, *args)
 
     OnlineKernel.__call__ = recording
@@ -75,10 +75,10 @@ def test_each_compiled_copy_computes_what_numba_computes(recorded_calls):
             if not matches(args):
                 continue
             exercised.add((kernel.name, i))
-            a_aot = [a.copy() if isinstance(a, np.ndarray) else a for a in args]
-            a_jit = [a.copy() if isinstance(a, np.ndarray) else a for a in args]
-            fn(*[_as_recorded(a, r) for a, r in zip(a_aot, args)])
-            kernel.jit(*[_as_recorded(a, r) for a, r in zip(a_jit, args)])
+            a_aot = [_copy_like(a) for a in args]
+            a_jit = [_copy_like(a) for a in args]
+            fn(*a_aot)
+            kernel.jit(*a_jit)
             for x, y in zip(a_aot, a_jit):
                 if isinstance(x, np.ndarray):
                     np.testing.assert_allclose(x, y, rtol=1e-12, atol=1e-300,
@@ -89,10 +89,13 @@ def test_each_compiled_copy_computes_what_numba_computes(recorded_calls):
     assert compiled - exercised == set(), "signatures no recorded plan call matched"
 
 
-def _as_recorded(copy, original):
-    """``copy`` with the read-only flag of the recorded argument (numba types it)."""
-    if isinstance(copy, np.ndarray) and not original.flags.writeable:
-        copy.flags.writeable = False
+def _copy_like(a):
+    """A copy of an array argument as it was passed, read-only flag included (numba types a
+    read-only array apart, and the call check reads the flag); other arguments as they are."""
+    if not isinstance(a, np.ndarray):
+        return a
+    copy = a.copy()
+    copy.flags.writeable = a.flags.writeable
     return copy
 
 
