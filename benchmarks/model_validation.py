@@ -47,7 +47,8 @@ def main() -> int:
     print(f"{'model':>40} {'paper':>7} {'clipped':>8} {'linear':>7} {'clipped':>8} {'cost':>8}")
     for path in args.models or [str(default_model_path())]:
         model = BpnnModel.load(path, arm)
-        net = am.GeneralNetwork(arm.n, settings.n_via, model.W1.shape[1], settings.phase_features)
+        net = am.GeneralNetwork(arm.n, settings.n_via, model.W1.shape[1], settings.phase_features,
+                                model.heads)
         am.load_weights(net, model, settings, path)
         with torch.no_grad():
             cost, parts = am.plan_cost(net, arm, tarm, norm, validation, settings)

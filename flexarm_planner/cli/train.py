@@ -172,6 +172,15 @@ def _add_general_options(p: argparse.ArgumentParser) -> None:
                         "alone; 0.4 is the planner's blend)")
     g.add_argument("--linear-step", type=float, default=None, metavar="S",
                    help="longest exact step of the linearised model, s (default: 0.01)")
+    g.add_argument("--heads", type=int, default=None, metavar="H",
+                   help="plans the network proposes per request, trained winner-takes-all; the "
+                        "planner scores each (default: 1; the shipped model: 6, from a one-head "
+                        "model with --init)")
+    g.add_argument("--head-epsilon", type=float, default=None, metavar="E",
+                   help="share of a request's cost carried by its losing heads (default: 0.05)")
+    g.add_argument("--head-spread", type=float, default=None, metavar="S",
+                   help="noise the heads beyond the first start with, in units of the first "
+                        "head's weight spread (default: 0.5)")
     g.add_argument("--seed", type=int, default=None, help="seed of the requests and weights (default: 0)")
     g = p.add_argument_group("execution (not part of the model's identity)")
     g.add_argument("--exemplars", default=DEFAULT_FIT_DB, metavar="DB",
@@ -346,7 +355,9 @@ def _general(args: argparse.Namespace, command: str) -> int:
                  "learning_rate": args.learning_rate, "hidden": args.hidden, "loss": args.loss,
                  "objective_steps": args.objective_steps,
                  "paper_slice_fraction": args.paper_slice, "seed": args.seed,
-                 "coupled_weight": args.coupled_weight, "linear_step": args.linear_step}
+                 "coupled_weight": args.coupled_weight, "linear_step": args.linear_step,
+                 "heads": args.heads, "head_epsilon": args.head_epsilon,
+                 "head_spread": args.head_spread}
     settings = AmortizedSettings(**{k: v for k, v in overrides.items() if v is not None})
     if args.threads:
         torch.set_num_threads(args.threads)

@@ -23,6 +23,12 @@ scored beside the network's own (:class:`flexarm_planner.planning.planner.Planne
 interpolates smoothly, the exemplars keep the database's sharp features (on two development
 sets of 100 goals, benchmarks/exemplar_ablation.py; docs/planning.md).
 
+Several heads (beyond the paper; ``BpnnModel.heads``, general models): the output layer holds
+H corrections per request, trained winner-takes-all (:mod:`flexarm_planner.trainer.amortized`),
+so that each head can stay smooth while together they cover the several basins the optimum
+jumps between across the domain; the planner scores every head and keeps the best (head 1 is
+the primary: the one :meth:`BpnnModel.predict_via_points` answers and the line search scales).
+
 Model file: a ``.npz`` (zip with CRC, so truncation is detected) holding the
 weights, the normalisation, the exemplars (optional) and a JSON ``meta`` entry: format
 version, arm fingerprint, stiffness formula, n_via, training domain, dataset size and
@@ -49,9 +55,10 @@ from flexarm_planner.serialization import jsonable
 __all__ = ["FORMAT_VERSION", "READABLE_VERSIONS", "ModelFileError", "BpnnModel", "network_input",
            "general_input", "INPUT_KINDS", "MinMax", "exemplar_key_index"]
 
-FORMAT_VERSION = 3  # 2: targets divided by motion_scale; 3: the input kind in the meta
-#: versions this flexarm reads (2: the paper's inputs, written before the input kinds)
-READABLE_VERSIONS = (2, 3)
+FORMAT_VERSION = 4  # 2: targets divided by motion_scale; 3: the input kind; 4: heads
+#: versions this flexarm reads (2: the paper's inputs, written before the input kinds; 3: one
+#: head, written before the heads)
+READABLE_VERSIONS = (2, 3, 4)
 
 #: The network inputs a model can take (``BpnnModel.inputs``):
 #: ``paper``: IN = [Q, X0] ((8 + 3 N) n values, eq. 56), the paper's network;
@@ -151,7 +158,8 @@ def exemplar_key_index(input_norm: MinMax, n_joints: int) -> np.ndarray:
 class BpnnModel:
     """Trained network and everything needed to use it safely.
 
-    Weights: W1 (I, H), b1 (H,), W2 (H, O), b2 (O,).  ``domain`` holds the
+    Weights: W1 (I, H), b1 (H,), W2 (H, heads * O), b2 (heads * O,) (head k's outputs are
+    columns k O .. (k + 1) O - 1).  ``domain`` holds the
     training domain: ``start_lower/upper`` (n, 3), ``goal_lower/upper`` (n, 3),
     ``duration_lower/upper`` (s)."""
 
@@ -183,8 +191,15 @@ class BpnnModel:
     #: for a general network with modal-phase inputs (:func:`general_input`): the arm they
     #: are computed for (stored in the model file; its fingerprint is the model's)
     phase_arm: ArmParameters | None = None
+    #: corrections per request (the output layer's blocks of O = 3 N n; ``general`` only for
+    #: more than one): the planner scores each, head 1 is the primary
+    heads: int = 1
 
     def __post_init__(self) -> None:
+        if int(self.heads) < 1 or (self.heads > 1 and self.inputs != "general"):
+            raise ValueError(f"heads must be >= 1 (more than one for a general network only), "
+                             f"got {self.heads}")
+        self.heads = int(self.heads)
         if self.phase_arm is not None and self.phase_arm.fingerprint() != self.arm_fingerprint:
             raise ValueError("the model's phase arm is not the arm it was trained for")
         if self.inputs not in INPUT_KINDS:
@@ -212,7 +227,7 @@ class BpnnModel:
             self.exemplar_outputs = np.ascontiguousarray(self.exemplar_outputs, dtype=np.float32)
             E = self.exemplar_keys.shape[0]
             K = self._key_index.size
-            O = self.W2.shape[1]
+            O = self.W2.shape[1] // self.heads
             if (self.exemplar_keys.shape != (E, K) or self.exemplar_outputs.shape != (E, O)
                     or E == 0):
                 raise ValueError(f"exemplars: keys {self.exemplar_keys.shape} and outputs "
@@ -224,7 +239,7 @@ class BpnnModel:
 
     # ------------------------------------------------------------------ inference
     def predict_normalised(self, features: np.ndarray) -> np.ndarray:
-        """ADN for normalised inputs (..., I) -> (..., O)."""
+        """ADN for normalised inputs (..., I) -> (..., heads * O) (every head's)."""
         if self.symmetric:
             a = self._angles
             za = features[..., :a] @ self.W1[:a]
@@ -233,8 +248,14 @@ class BpnnModel:
         return np.tanh(features @ self.W1 + self.b1) @ self.W2 + self.b2
 
     def predict_adjustment(self, features: np.ndarray) -> np.ndarray:
-        """AD / motion_scale for raw inputs (..., I) (IN, or :func:`general_input`) -> (..., O)."""
-        return self.output_norm.inverse(self.predict_normalised(self.input_norm.forward(features)))
+        """AD / motion_scale of the primary head for raw inputs (..., I) (IN, or
+        :func:`general_input`) -> (..., O)."""
+        return self._adjustments(features)[..., 0, :]
+
+    def _adjustments(self, features: np.ndarray) -> np.ndarray:
+        """AD / motion_scale of every head for raw inputs (..., I) -> (..., heads, O)."""
+        adn = self.predict_normalised(self.input_norm.forward(features))
+        return self.output_norm.inverse(adn.reshape(adn.shape[:-1] + (self.heads, -1)))
 
     def network_input(self, features: np.ndarray, x0: np.ndarray) -> np.ndarray:
         """This model's raw input for a request's Q (n, 8) and X0 (N, n, 3): IN = [Q, X0]
@@ -291,12 +312,19 @@ class BpnnModel:
             return np.empty((0,) + x0.shape)
         return self._nearest_to(self._exemplar_query(features), x0, scale, k, radius)
 
+    def head_via_points(self, features: np.ndarray, x0: np.ndarray,
+                        scale: np.ndarray) -> np.ndarray:
+        """OU = X0 + AD * scale of every head, (heads, N, n, 3), the primary first (arguments
+        as :meth:`predict_via_points`)."""
+        return x0 + self._adjustments(self.network_input(features, x0)).reshape(
+            (self.heads,) + x0.shape) * scale
+
     def proposals(self, features: np.ndarray, x0: np.ndarray, scale: np.ndarray, k: int,
                   radius: float | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`predict_via_points` and :meth:`nearest_via_points` of one request, the
-        network input computed once (the planner's online path): (N, n, 3), (k', N, n, 3)."""
+        """:meth:`head_via_points` and :meth:`nearest_via_points` of one request, the network
+        input computed once (the planner's online path): (heads, N, n, 3), (k', N, n, 3)."""
         raw = self.network_input(features, x0)
-        via = self._via_from_input(raw, x0, scale)
+        via = x0 + self._adjustments(raw).reshape((self.heads,) + x0.shape) * scale
         if self.exemplar_keys is None or k <= 0:
             return via, np.empty((0,) + x0.shape)
         return via, self._nearest_to(self._query_of(raw), x0, scale, k, radius)
@@ -350,13 +378,15 @@ class BpnnModel:
 
     # ------------------------------------------------------------------ file format
     def meta(self) -> dict[str, Any]:
-        return {"format": "flexarm-bpnn", "format_version": self.format_version,
+        """The file's JSON header; a model is always written in this version's format
+        (:data:`FORMAT_VERSION`), whatever version it was read from."""
+        return {"format": "flexarm-bpnn", "format_version": FORMAT_VERSION,
                 "arm_fingerprint": self.arm_fingerprint,
                 "stiffness_formula": self.stiffness_formula, "n_joints": self.n_joints,
                 "n_via": self.n_via, "hidden": int(self.W1.shape[1]),
                 "domain": jsonable(self.domain), "dataset": jsonable(self.dataset),
                 "training": jsonable(self.training), "inputs": self.inputs,
-                "symmetric": bool(self.symmetric),
+                "symmetric": bool(self.symmetric), "heads": self.heads,
                 "phase_arm": None if self.phase_arm is None else jsonable(self.phase_arm.to_dict())}
 
     def save(self, path: str | Path) -> None:
@@ -403,9 +433,14 @@ class BpnnModel:
                      else ArmParameters.from_dict(meta["phase_arm"]))
         expected_in = ((8 + 3 * n_via) * n_joints if inputs == "paper"
                        else (4 if phase_arm is not None else 2) * n_joints)
-        if W1.shape[0] != expected_in or W2.shape[1] != 3 * n_via * n_joints:
+        heads = meta.get("heads", 1)
+        if not isinstance(heads, int) or heads < 1:
+            raise ModelFileError(f"model file {path}: heads must be a positive integer, got "
+                                 f"{heads!r}")
+        if W1.shape[0] != expected_in or W2.shape[1] != 3 * n_via * n_joints * heads:
             raise ModelFileError(f"model file {path}: weight shapes {W1.shape}, {W2.shape} do not "
-                                 f"match a {n_joints}-joint arm with {n_via} via-points")
+                                 f"match a {n_joints}-joint arm with {n_via} via-points and "
+                                 f"{heads} head{'s' if heads > 1 else ''}")
         try:
             model = cls(W1=W1, b1=arrays["b1"], W2=W2, b2=arrays["b2"],
                         input_norm=MinMax(arrays["in_lo"], arrays["in_hi"]),
@@ -416,7 +451,8 @@ class BpnnModel:
                         training=meta.get("training", {}), format_version=meta["format_version"],
                         exemplar_keys=arrays.get("exemplar_keys"),
                         exemplar_outputs=arrays.get("exemplar_outputs"), inputs=inputs,
-                        symmetric=bool(meta.get("symmetric", False)), phase_arm=phase_arm)
+                        symmetric=bool(meta.get("symmetric", False)), phase_arm=phase_arm,
+                        heads=heads)
         except ValueError as exc:
             raise ModelFileError(f"model file {path}: {exc}") from None
         if arm is not None:

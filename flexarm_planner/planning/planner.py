@@ -19,7 +19,8 @@ refused by :func:`validate_request` before any candidate is made (:class:`MotorL
 which the quintic keeps them): the search is anchored at X0 and a via-point plan moves harder
 than its quintic (database medians of the peak acceleration: 2-3 x).  The candidates of the first round are scored in one compiled call together with QC
 and the best feasible one no worse than QC is kept; for the network these are its correction
-(via-points - X0), three quarters and half of it and the exemplars, for PSO its result.  If
+(via-points - X0), three quarters and half of it, the model's other heads (``BpnnModel.heads``)
+and the exemplars, for PSO its result.  If
 none qualifies, the correction is scaled towards X0 (``bpnn``: by 0.25; ``pso``: by 0.5, then
 0.25) and only then replaced by the QC trajectory, each time with a warning and
 ``fallback = True``.
@@ -170,15 +171,19 @@ class Candidate:
             QC and the exemplars.
         exemplar: for ``EXEMPLAR``, its rank among the nearest database requests (1 = the
             nearest); None otherwise.
+        head: for ``NETWORK``, which of the model's heads (``BpnnModel.heads``; 1 = the
+            primary, the one the line search scales); 1 otherwise.
 
     ``str()`` is the service's ``candidate`` string: ``qc``, ``pso``, ``network``, a scaled
-    one ``network x0.75``, ``exemplar 1``; :meth:`parse` reads it back."""
+    one ``network x0.75``, another head ``network head 3``, ``exemplar 1``; :meth:`parse`
+    reads it back."""
 
     source: CandidateSource
     scale: float = 1.0
     exemplar: int | None = None
     #: Gauss-Newton refinement steps applied to it online (:data:`REFINE_STEPS`); 0: none
     refined: int = 0
+    head: int = 1
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "source", CandidateSource(self.source))
@@ -188,6 +193,9 @@ class Candidate:
             raise ValueError("exemplar rank is given for, and only for, source 'exemplar'")
         if self.exemplar is not None and self.exemplar < 1:
             raise ValueError(f"exemplar rank counts from 1, got {self.exemplar}")
+        if int(self.head) < 1 or (self.head != 1 and self.source is not CandidateSource.NETWORK):
+            raise ValueError(f"head {self.head!r} is not valid for source {self.source.value} "
+                             "(heads count from 1, and only the network has several)")
         if not 0.0 < self.scale <= 1.0 or (self.scale != 1.0 and self.source in (
                 CandidateSource.QC, CandidateSource.EXEMPLAR)):
             raise ValueError(f"scale {self.scale!r} is not valid for source {self.source.value}")
@@ -196,9 +204,10 @@ class Candidate:
         gn = f" +gn{self.refined}" if self.refined else ""
         if self.source is CandidateSource.EXEMPLAR:
             return f"exemplar {self.exemplar}{gn}"
+        head = f" head {self.head}" if self.head != 1 else ""
         if self.scale == 1.0:
-            return self.source.value + gn
-        return f"{self.source.value} x{self.scale:g}{gn}"
+            return self.source.value + head + gn
+        return f"{self.source.value}{head} x{self.scale:g}{gn}"
 
     @classmethod
     def parse(cls, text: str) -> "Candidate":
@@ -216,11 +225,20 @@ class Candidate:
         try:
             if source == CandidateSource.EXEMPLAR.value:
                 return cls(CandidateSource.EXEMPLAR, exemplar=int(rest))
-            if rest:
-                if not rest.startswith("x"):
-                    raise ValueError(rest)
-                return cls(CandidateSource(source), scale=float(rest[1:]))
-            return cls(CandidateSource(source))
+            words = rest.split(" ") if rest else []
+            head = 1
+            if words[:1] == ["head"] and len(words) >= 2:
+                head = int(words[1])
+                if head < 2 or str(head) != words[1]:
+                    raise ValueError(words[1])
+                words = words[2:]
+            if len(words) > 1 or (words and not words[0].startswith("x")):
+                raise ValueError(rest)
+            candidate = cls(CandidateSource(source), scale=float(words[0][1:]) if words else 1.0,
+                            head=head)
+            if str(candidate) != text:  # one spelling per candidate (e.g. no "x1")
+                raise ValueError(text)
+            return candidate
         except ValueError:
             raise ValueError(f"not a candidate: {text!r}") from None
 
@@ -296,7 +314,8 @@ class Proposal:
     via: the proposed via-points (N, n, 3); source: PSO or NETWORK (picks :data:`ROUNDS`);
     exemplars: further candidates of the first round (E, N, n, 3); fallback: the generation
     itself was a fallback; warnings: its warnings; label: what the warnings call the plan;
-    deadline_reached: the allowed planning time stopped its search."""
+    deadline_reached: the allowed planning time stopped its search; heads: the network's
+    other heads (heads - 1, N, n, 3), scored in the first round as they are (None: none)."""
 
     via: np.ndarray
     source: CandidateSource
@@ -305,6 +324,7 @@ class Proposal:
     warnings: tuple[str, ...]
     label: str
     deadline_reached: bool = False
+    heads: np.ndarray | None = None
 
 
 @functools.lru_cache(maxsize=64)
@@ -604,9 +624,10 @@ class Planner:
                             warnings, "bpnn (PSO fallback)", res.deadline_reached)
         # a general model's exemplars (the paper's slice) only where they are near the request
         radius = EXEMPLAR_RADIUS if self.model.inputs == "general" else None
-        via, exemplars = self.model.proposals(req.features, req.x0, req.scale, self.exemplars,
-                                              radius)
-        return Proposal(via, CandidateSource.NETWORK, exemplars, False, (), "bpnn")
+        heads, exemplars = self.model.proposals(req.features, req.x0, req.scale,
+                                                self.exemplars, radius)
+        return Proposal(heads[0], CandidateSource.NETWORK, exemplars, False, (), "bpnn",
+                        heads=heads[1:])
 
     # ------------------------------------------------------------------ refinement
     def _linear_J(self, req: PlanRequest, times: np.ndarray, coeffs: np.ndarray,
@@ -753,14 +774,19 @@ class Planner:
         if clipped.any():
             via[..., 0] = np.clip(via[..., 0], self.arm.lower, self.arm.upper)
             warnings.append("via-point positions clipped to the joint limits")
-        extra = proposal.exemplars
+        # the first round also scores the other heads and the exemplars, as they are
+        heads = x0[None][:0] if proposal.heads is None else proposal.heads
+        extra = np.concatenate([heads, proposal.exemplars])
         times = _duration_constants(req.duration, x0.shape[0], self._dt(req))[0]
         for r, factors in enumerate(ROUNDS[proposal.source]):
             cands = np.concatenate([np.stack([x0 + f * (via - x0) for f in factors]),
                                     extra if r == 0 else extra[:0]])
             labels = [Candidate(proposal.source, scale=f) for f in factors]
+            if r == 0:
+                labels += [Candidate(CandidateSource.NETWORK, head=k + 2)
+                           for k in range(len(heads))]
             labels += [Candidate(CandidateSource.EXEMPLAR, exemplar=k + 1)
-                       for k in range(len(cands) - len(factors))]
+                       for k in range(len(cands) - len(labels))]
             Js, feasible, knots, coeffs = self._score(req, cands)
             J_qc = float(Js[0])
             if (r == 0 and proposal.source is CandidateSource.NETWORK

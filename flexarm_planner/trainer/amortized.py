@@ -17,6 +17,13 @@ and descends the mean of
 the planner's blended cost (1 - c) J/J_qc (paper) + c J_lin/J_lin,qc of the coupled model
 linearised about the plan, :func:`~flexarm_planner.physics.differentiable.linearized_objective`)
 
+With ``heads`` H > 1 the network proposes H plans per request and the request's cost is
+winner-takes-all, relaxed: (1 - eps) C of its best head + eps times the mean C of the others
+(``head_epsilon``).  The planner scores every head and keeps the best, so only the best has to
+be good: each head can stay a smooth function of the request while the heads together follow
+an optimum that jumps between basins (multiple-choice learning; the relaxation keeps the heads
+that lose everywhere from freezing).
+
 through the differentiable models of :mod:`flexarm_planner.physics.differentiable`
 (torch autograd; the gradient is checked against finite differences in the tests).  The
 mean of J / J_qc is one minus the mean suppression, the figure the evaluation reports.
@@ -92,6 +99,12 @@ class AmortizedSettings:
         linear_step: longest exact step of the linearised model, s (a whole number per
             segment for the batch's longest motion; the planner's ``LINEAR_STEP`` was 0.01 until
             2026-12-21 and is 0.03 since, chosen for its plans, not for J).
+        heads: plans the network proposes per request (its output layer's blocks).
+        head_epsilon: share of a request's cost carried by its losing heads (their mean), in
+            [0, 1); the best head carries the rest (0 with one head).
+        head_spread: the heads beyond the first start as the first plus Gaussian noise of this
+            many times the first's weight spread (at least 1 / sqrt(hidden)): from ``init``
+            (a one-head model) or from scratch.
     """
 
     hidden: int = 256
@@ -113,6 +126,9 @@ class AmortizedSettings:
     phase_features: bool = True
     coupled_weight: float = 0.0
     linear_step: float = 1e-2
+    heads: int = 1
+    head_epsilon: float = 0.05
+    head_spread: float = 0.5
 
     def __post_init__(self) -> None:
         if self.loss not in ("ratio", "log"):
@@ -128,7 +144,11 @@ class AmortizedSettings:
             raise ValueError(f"coupled_weight must lie in [0, 1], got {self.coupled_weight}")
         if not self.linear_step > 0.0:
             raise ValueError(f"linear_step must be positive, got {self.linear_step}")
-        for name in ("hidden", "steps", "batch_size", "validation_size", "validate_every",
+        if not 0.0 <= self.head_epsilon < 1.0:
+            raise ValueError(f"head_epsilon must lie in [0, 1), got {self.head_epsilon}")
+        if not self.head_spread >= 0.0:
+            raise ValueError(f"head_spread must be >= 0, got {self.head_spread}")
+        for name in ("heads", "hidden", "steps", "batch_size", "validation_size", "validate_every",
                      "checkpoint_every"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
@@ -167,21 +187,39 @@ def _s_curve(n_via: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 class GeneralNetwork(torch.nn.Module):
-    """The general network in torch: normalised input x (B, 2n) -> ADN (B, 3 N n), one tanh
-    layer, odd in the angle inputs (:attr:`BpnnModel.symmetric`).  The output layer starts at
-    zero, so the untrained network answers X0 (the quintic)."""
+    """The general network in torch: normalised input x (B, I) -> ADN (B, heads * 3 N n) (head
+    k's block k), one tanh layer, odd in the angle inputs (:attr:`BpnnModel.symmetric`).  The
+    first head's output layer starts at zero, so the untrained network answers X0 (the
+    quintic); further heads start from it plus noise (:meth:`spread_heads`)."""
 
-    def __init__(self, n_joints: int, n_via: int, hidden: int, phase_features: bool = False):
+    def __init__(self, n_joints: int, n_via: int, hidden: int, phase_features: bool = False,
+                 heads: int = 1, spread: float = 0.5):
         super().__init__()
         self.angles = 2 * n_joints - 1
+        self.heads = int(heads)
+        self.outputs = 3 * n_via * n_joints
         inputs = (4 if phase_features else 2) * n_joints
         self.W1 = torch.nn.Parameter(torch.empty(inputs, hidden, dtype=torch.float64))
         self.b1 = torch.nn.Parameter(torch.empty(hidden, dtype=torch.float64))
-        self.W2 = torch.nn.Parameter(torch.zeros(hidden, 3 * n_via * n_joints,
+        self.W2 = torch.nn.Parameter(torch.zeros(hidden, self.heads * self.outputs,
                                                  dtype=torch.float64))
         bound = 1.0 / np.sqrt(inputs)
         torch.nn.init.uniform_(self.W1, -bound, bound)
         torch.nn.init.uniform_(self.b1, -bound, bound)
+        self.spread_heads(spread)
+
+    def spread_heads(self, spread: float) -> None:
+        """Set heads 2.. to head 1's output weights plus N(0, s^2) noise, s = ``spread`` *
+        max(std of head 1's weights, 1 / sqrt(hidden)) (torch's generator: seeded by the
+        caller).  Identical heads would stay identical: the noise is what lets them part."""
+        if self.heads == 1:
+            return
+        with torch.no_grad():
+            first = self.W2[:, :self.outputs]
+            s = spread * max(float(first.std()), 1.0 / np.sqrt(first.shape[0]))
+            for k in range(1, self.heads):
+                self.W2[:, k * self.outputs:(k + 1) * self.outputs] = (
+                    first + s * torch.randn(first.shape, dtype=first.dtype))
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         a = self.angles
@@ -192,16 +230,22 @@ class GeneralNetwork(torch.nn.Module):
 
 def load_weights(net: GeneralNetwork, model: BpnnModel, settings: AmortizedSettings,
                  name: str = "model") -> None:
-    """Copy the weights of the general ``model`` into ``net`` (the inverse of the export);
-    raises ValueError when it is not a general model of net's size and ``settings``' inputs."""
+    """Copy the weights of the general ``model`` into ``net`` (the inverse of the export); a
+    one-head model into a net of several heads starts them all from it
+    (:meth:`GeneralNetwork.spread_heads` with ``settings.head_spread``); raises ValueError when
+    it is not a general model of net's size, heads (one or net's) and ``settings``' inputs."""
     if (model.inputs != "general" or model.W1.shape != tuple(net.W1.shape)
-            or (model.phase_arm is not None) != settings.phase_features):
-        raise ValueError(f"{name}: not a general model of this size and these inputs "
-                         f"(its weights {model.W1.shape}, inputs {model.inputs})")
+            or (model.phase_arm is not None) != settings.phase_features
+            or model.heads not in (1, net.heads)):
+        raise ValueError(f"{name}: not a general model of this size, heads and these inputs "
+                         f"(its weights {model.W1.shape}, {model.heads} head(s), inputs "
+                         f"{model.inputs}; the network: {tuple(net.W1.shape)}, {net.heads})")
     with torch.no_grad():
         net.W1.copy_(torch.as_tensor(model.W1))
         net.b1.copy_(torch.as_tensor(model.b1))
-        net.W2.copy_(torch.as_tensor(model.W2))
+        net.W2[:, :model.W2.shape[1]] = torch.as_tensor(model.W2)
+    if model.heads != net.heads:
+        net.spread_heads(settings.head_spread)
 
 
 def input_normalisation(arm: ArmParameters, settings: AmortizedSettings) -> MinMax:
@@ -277,9 +321,10 @@ def _rest_knots(start: torch.Tensor, goal: torch.Tensor, via: torch.Tensor | Non
 
 def network_via_points(net: GeneralNetwork, norm: MinMax, batch: RequestBatch, n_via: int,
                        tarm: dm.TorchArm | None = None) -> tuple[torch.Tensor, torch.Tensor]:
-    """The network's via-points OU = X0 + AD and X0 (eq. 51-52), each (B, N, n, 3), for the
-    rest-to-rest requests ``batch`` (what :meth:`BpnnModel.via_points` computes in numpy);
-    ``tarm``: the arm of the modal-phase inputs (None: the network has none)."""
+    """The network's via-points OU = X0 + AD of every head (B, heads, N, n, 3) and X0 (B, N,
+    n, 3) (eq. 51-52), for the rest-to-rest requests ``batch`` (what
+    :meth:`BpnnModel.head_via_points` computes in numpy); ``tarm``: the arm of the modal-phase
+    inputs (None: the network has none)."""
     start = torch.as_tensor(batch.start)
     goal = torch.as_tensor(batch.goal)
     T = torch.as_tensor(batch.duration)
@@ -296,29 +341,36 @@ def network_via_points(net: GeneralNetwork, norm: MinMax, batch: RequestBatch, n
                       delta[:, None] * sdd[None, :, None] / T[:, None, None] ** 2], dim=-1)
     scale = torch.clamp(delta.abs().amax(dim=1), min=0.1)  # motion_scale's s
     unit = torch.stack([torch.ones_like(T), 1.0 / T, 1.0 / T**2], dim=-1)  # (B, 3)
-    ad = net(x).reshape(x0.shape) * (scale[:, None] * unit)[:, None, None, :]
-    return x0 + ad, x0
+    B = x0.shape[0]
+    ad = (net(x).reshape((B, net.heads) + x0.shape[1:])
+          * (scale[:, None] * unit)[:, None, None, None, :])
+    return x0[:, None] + ad, x0
 
 
 def plan_cost(net: GeneralNetwork, arm: ArmParameters, tarm: dm.TorchArm, norm: MinMax,
-              batch: RequestBatch, settings: AmortizedSettings
-              ) -> tuple[torch.Tensor, dict[str, np.ndarray]]:
-    """C (see the module docstring) of the network's plans for ``batch``, (B,), and the parts
-    of it (numpy, (B,)): ``ratio`` J / J_qc (paper model), ``linear_ratio`` J_lin / J_lin,qc
-    (with ``coupled_weight`` > 0), ``limit`` the largest motor-limit ratio, ``position`` the
-    joint-limit excess of joints 2..n, rad."""
+              batch: RequestBatch, settings: AmortizedSettings,
+              epsilon: float | None = None) -> tuple[torch.Tensor, dict[str, np.ndarray]]:
+    """C (see the module docstring) of the network's plans for ``batch``, (B,): with several
+    heads (1 - eps) C of the request's best head + eps times the others' mean (``epsilon``, None:
+    ``settings.head_epsilon``; 0: the best head's C, what the planner's choice sees), and the
+    parts of the best head's (numpy, (B,)): ``ratio`` J / J_qc (paper model), ``linear_ratio``
+    J_lin / J_lin,qc (with ``coupled_weight`` > 0), ``limit`` the largest motor-limit ratio,
+    ``position`` the joint-limit excess of joints 2..n, rad, and ``head`` its index."""
     N = settings.n_via
     start = torch.as_tensor(batch.start)
     goal = torch.as_tensor(batch.goal)
     T = torch.as_tensor(batch.duration)
     via, x0 = network_via_points(net, norm, batch, N, tarm if settings.phase_features else None)
-    knots = torch.cat([_rest_knots(start, goal, via), _rest_knots(start, goal, x0)])
-    dur2 = torch.cat([T, T])
+    B, H = via.shape[:2]
+    # the heads' plans head after head (row h B + b), then the quintics
+    starts, goals, Ts = start.repeat(H, 1), goal.repeat(H, 1), T.repeat(H)
+    plans = via.transpose(0, 1).reshape((H * B,) + x0.shape[1:])
+    knots = torch.cat([_rest_knots(starts, goals, plans), _rest_knots(start, goal, x0)])
+    dur2 = torch.cat([Ts, T])
     coeffs = dm.quintic_coefficients(dur2 / (N + 1), knots)
     motion = dm.sample_motion(coeffs, dur2, settings.objective_steps)
     J = dm.paper_objective(tarm, motion)
-    B = len(batch)
-    J_plan, J_qc = J[:B], J[B:].detach()
+    J_plan, J_qc = J[:H * B], J[H * B:].detach().repeat(H)
     ratio = J_plan / torch.clamp(J_qc, min=1e-12)
     fit = ratio
     parts = {}
@@ -327,15 +379,15 @@ def plan_cost(net: GeneralNetwork, arm: ArmParameters, tarm: dm.TorchArm, norm: 
         steps = K * linear_per_segment(float(T.max()), K, settings.linear_step)
         with torch.no_grad():  # QC's is a constant of the request
             Jl_qc = torch.clamp(dm.linearized_objective(
-                tarm, dm.sample_motion(coeffs[B:], T, steps)), min=1e-12)
-        Jl = dm.linearized_objective(tarm, dm.sample_motion(coeffs[:B], T, steps))
+                tarm, dm.sample_motion(coeffs[H * B:], T, steps)), min=1e-12).repeat(H)
+        Jl = dm.linearized_objective(tarm, dm.sample_motion(coeffs[:H * B], Ts, steps))
         linear_ratio = Jl / Jl_qc
         c = settings.coupled_weight  # physics.cost.blended_cost's weighting, per request
         fit = (1.0 - c) * ratio + c * linear_ratio
-        parts["linear_ratio"] = linear_ratio.detach().numpy()
-    plan = dm.Motion(*(a[:B] for a in (motion.theta, motion.omega, motion.alpha)),
-                     motion.h[:B], motion.duration[:B])
-    peaks = dm.motion_peaks(tarm, plan) / tarm.motion_limits  # (B, 3, n)
+        parts["linear_ratio"] = linear_ratio.detach()
+    plan = dm.Motion(*(a[:H * B] for a in (motion.theta, motion.omega, motion.alpha)),
+                     motion.h[:H * B], motion.duration[:H * B])
+    peaks = dm.motion_peaks(tarm, plan) / tarm.motion_limits  # (H B, 3, n)
     limit_excess = torch.sum(torch.relu(peaks - 1.0) ** 2, dim=(1, 2))
     pos = plan.theta[:, :, 1:]
     over = torch.relu(pos - tarm.upper[1:]) + torch.relu(tarm.lower[1:] - pos)
@@ -343,10 +395,22 @@ def plan_cost(net: GeneralNetwork, arm: ArmParameters, tarm: dm.TorchArm, norm: 
     if settings.loss == "log":
         fit = torch.log(torch.clamp(fit, min=1e-9))
     cost = (fit + settings.limit_weight * limit_excess
-            + settings.position_weight * torch.sum(position_excess**2, dim=1))
-    parts.update(ratio=ratio.detach().numpy(),
-                 limit=torch.amax(peaks, dim=(1, 2)).detach().numpy(),
-                 position=position_excess.detach().amax(dim=1).numpy())
+            + settings.position_weight * torch.sum(position_excess**2, dim=1)).reshape(H, B)
+    best = torch.argmin(cost.detach(), dim=0)  # (B,)
+    rows = best * B + torch.arange(B)  # the best head's row of each request
+    if H > 1:
+        eps = settings.head_epsilon if epsilon is None else float(epsilon)
+        weight = torch.full_like(cost, eps / (H - 1))
+        weight[best, torch.arange(B)] = 1.0 - eps
+        cost = torch.sum(weight * cost, dim=0)
+    else:
+        cost = cost[0]
+    if "linear_ratio" in parts:
+        parts["linear_ratio"] = parts["linear_ratio"][rows].numpy()
+    parts.update(ratio=ratio.detach()[rows].numpy(),
+                 limit=torch.amax(peaks, dim=(1, 2)).detach()[rows].numpy(),
+                 position=position_excess.detach().amax(dim=1)[rows].numpy(),
+                 head=best.numpy())
     return cost, parts
 
 
@@ -393,7 +457,8 @@ def train_general(arm: ArmParameters, model_path: str | Path,
     tarm = dm.TorchArm.from_arm(arm)
     norm = input_normalisation(arm, settings)
     torch.manual_seed(settings.seed)
-    net = GeneralNetwork(arm.n, settings.n_via, settings.hidden, settings.phase_features)
+    net = GeneralNetwork(arm.n, settings.n_via, settings.hidden, settings.phase_features,
+                         settings.heads, settings.head_spread)
     opt = torch.optim.Adam(net.parameters(), lr=settings.learning_rate)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=settings.steps,
                                                        eta_min=settings.learning_rate * 0.01)
@@ -449,7 +514,8 @@ def train_general(arm: ArmParameters, model_path: str | Path,
         history["ratio"].append(figures["ratio"])
         if step % settings.validate_every == 0 or step == settings.steps:
             with torch.no_grad():
-                vcost, vparts = plan_cost(net, arm, tarm, norm, validation, settings)
+                # the best head's cost: what the planner's choice among the heads sees
+                vcost, vparts = plan_cost(net, arm, tarm, norm, validation, settings, epsilon=0.0)
             vc = float(vcost.mean())
             figures.update(val_cost=vc, val_ratio=float(np.mean(vparts["ratio"])))
             history["val_step"].append(step)
@@ -519,14 +585,15 @@ def _export(arm: ArmParameters, settings: AmortizedSettings, norm: MinMax,
                 "init_sha256": info.get("init")}
     return BpnnModel(
         W1=state["W1"].numpy().copy(), b1=state["b1"].numpy().copy(),
-        W2=state["W2"].numpy().copy(), b2=np.zeros(O), input_norm=norm, output_norm=out_norm,
+        W2=state["W2"].numpy().copy(), b2=np.zeros(settings.heads * O), input_norm=norm,
+        output_norm=out_norm,
         arm_fingerprint=arm.fingerprint(), stiffness_formula=arm.stiffness_formula,
         n_joints=n, n_via=N, domain=general_domain(arm, settings),
         dataset={"size": size, "exemplars": "PSO database" if size else "none",
                  "requests_seen": settings.steps * settings.batch_size},
         training=json.loads(json.dumps(jsonable(training))), format_version=FORMAT_VERSION,
         exemplar_keys=keys, exemplar_outputs=outs, inputs="general", symmetric=True,
-        phase_arm=arm if settings.phase_features else None)
+        phase_arm=arm if settings.phase_features else None, heads=settings.heads)
 
 
 def write_general_outputs(model_path: str | Path, model: BpnnModel, info: dict[str, Any]

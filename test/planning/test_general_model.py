@@ -79,16 +79,19 @@ def test_requests_outside_the_domain_fall_back_with_a_warning(planner, case):
 def test_the_planners_proposals_are_the_network_and_exemplar_calls_of_one_input(start, goal,
                                                                                duration):
     """BpnnModel.proposals (the network input computed once) answers exactly what
-    predict_via_points and nearest_via_points answer on their own."""
+    head_via_points (the primary head first: predict_via_points) and nearest_via_points
+    answer on their own."""
     from flexarm_planner.planning.bpnn import BpnnModel
     from flexarm_planner.planning.planner import EXEMPLAR_RADIUS
     from flexarm_planner.resources import default_model_path
 
     model = BpnnModel.load(default_model_path(), ARM)
     req = Planner(ARM, model=model).request(start, goal, duration, "bpnn")
-    via, ex = model.proposals(req.features, req.x0, req.scale, 2, EXEMPLAR_RADIUS)
-    np.testing.assert_array_equal(via, model.predict_via_points(req.features, req.x0, req.scale))
+    heads, ex = model.proposals(req.features, req.x0, req.scale, 2, EXEMPLAR_RADIUS)
+    np.testing.assert_array_equal(heads, model.head_via_points(req.features, req.x0, req.scale))
+    np.testing.assert_array_equal(heads[0], model.predict_via_points(req.features, req.x0,
+                                                                     req.scale))
     np.testing.assert_array_equal(ex, model.nearest_via_points(req.features, req.x0, req.scale, 2,
                                                                EXEMPLAR_RADIUS))
-    assert via.shape == req.x0.shape and ex.shape[1:] == req.x0.shape
+    assert heads.shape == (model.heads,) + req.x0.shape and ex.shape[1:] == req.x0.shape
     assert (len(ex) > 0) == (start == [0.0, 0.0, 0.0])  # the exemplars are the paper's slice

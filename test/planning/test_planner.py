@@ -430,6 +430,8 @@ def test_planner_request_uses_the_models_via_point_count():
     (Candidate(CandidateSource.NETWORK, scale=0.25), "network x0.25"),
     (Candidate(CandidateSource.EXEMPLAR, exemplar=1), "exemplar 1"),
     (Candidate(CandidateSource.EXEMPLAR, exemplar=12), "exemplar 12"),
+    (Candidate(CandidateSource.NETWORK, head=3), "network head 3"),
+    (Candidate(CandidateSource.NETWORK, head=2, scale=0.5), "network head 2 x0.5"),
 ])
 def test_candidate_strings_are_the_services_and_parse_back(candidate, text):
     assert str(candidate) == text
@@ -443,6 +445,8 @@ def test_candidate_strings_are_the_services_and_parse_back(candidate, text):
     (dict(source=CandidateSource.QC, scale=0.5), "not valid for source qc"),
     (dict(source=CandidateSource.NETWORK, scale=1.5), "not valid for source network"),
     (dict(source="magic"), "magic"),
+    (dict(source=CandidateSource.NETWORK, head=0), "heads count from 1"),
+    (dict(source=CandidateSource.PSO, head=2), "only the network has several"),
 ])
 def test_impossible_candidates_are_refused(kw, match):
     with pytest.raises(ValueError, match=match):
@@ -450,7 +454,9 @@ def test_impossible_candidates_are_refused(kw, match):
 
 
 @pytest.mark.parametrize("text", ["", "network x", "network 0.5", "exemplar", "exemplar one",
-                                  "rrt", "qc x0.5"])
+                                  "rrt", "qc x0.5", "network x1", "network head 1",
+                                  "network head", "network head x0.5", "pso head 2",
+                                  "network head 02", "network x0.5 head 2"])
 def test_candidate_parse_refuses_other_text(text):
     with pytest.raises(ValueError, match="not a candidate"):
         Candidate.parse(text)

@@ -95,6 +95,7 @@ def test_refinement_honours_the_allowed_planning_time(planners):
     (Candidate(CandidateSource.NETWORK, scale=0.5, refined=1), "network x0.5 +gn1"),
     (Candidate(CandidateSource.EXEMPLAR, exemplar=1, refined=2), "exemplar 1 +gn2"),
     (Candidate(CandidateSource.QC, refined=1), "qc +gn1"),
+    (Candidate(CandidateSource.NETWORK, head=4, refined=2), "network head 4 +gn2"),
 ])
 def test_refined_candidates_print_and_parse_back(candidate, text):
     assert str(candidate) == text

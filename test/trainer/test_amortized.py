@@ -13,7 +13,8 @@ from flexarm_planner.physics.arm import default_arm
 from flexarm_planner.physics.limits import limit_ratio
 from flexarm_planner.physics.trajectory import rest_state
 from flexarm_planner.planning.bpnn import BpnnModel
-from flexarm_planner.planning.qc import qc_trajectory
+from flexarm_planner.planning.qc import (motion_scale, qc_trajectory, request_features,
+                                         x0_via_points)
 from flexarm_planner.trainer import amortized as am
 
 #: torch and a (tiny) training or the compiled kernels' first load: seconds each
@@ -80,7 +81,7 @@ def test_the_exported_model_plans_what_the_trained_network_plans(arm, trained):
     for i in range(3):
         got = loaded.via_points(rest_state(batch.start[i]), rest_state(batch.goal[i]),
                                 float(batch.duration[i]))
-        np.testing.assert_allclose(got, via[i].numpy(), rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(got, via[i, 0].numpy(), rtol=1e-9, atol=1e-9)
 
 
 def test_the_model_gives_the_mirrored_request_the_mirrored_plan(arm, trained):
@@ -168,7 +169,8 @@ def test_the_blended_training_cost_is_the_planners_blend_of_both_models(arm):
     for i in range(3):
         s, g, T = rest_state(batch.start[i]), rest_state(batch.goal[i]), float(batch.duration[i])
         J = np.empty(2)
-        times, coeffs = via_point_coefficients(s, g, np.stack([via[i].numpy(), x0[i].numpy()]), T)
+        times, coeffs = via_point_coefficients(s, g, np.stack([via[i, 0].numpy(),
+                                                               x0[i].numpy()]), T)
         linear_objective_kernel(times, coeffs, T / steps, steps, arm.arrays(), J)
         assert parts["linear_ratio"][i] == pytest.approx(J[0] / J[1], rel=1e-7)
     cost.sum().backward()
@@ -202,3 +204,106 @@ def test_a_second_stage_starts_from_the_given_models_weights(arm, tmp_path, trai
     with pytest.raises(ValueError, match="not a general model of this size"):
         am.train_general(arm, tmp_path / "other.npz", dataclasses.replace(still, hidden=9),
                          resume=False, init=trained[0])
+
+
+# ---------------------------------------------------------------------- several heads
+HEADS = dataclasses.replace(TINY, heads=3)
+
+
+@pytest.fixture(scope="module")
+def trained_heads(arm, tmp_path_factory):
+    path = tmp_path_factory.mktemp("heads") / "heads.npz"
+    model, info = am.train_general(arm, path, HEADS, resume=False)
+    return path, model, info
+
+
+def _one_head(net: am.GeneralNetwork, k: int) -> am.GeneralNetwork:
+    """A one-head network with ``net``'s hidden layer and its head ``k``."""
+    one = am.GeneralNetwork(3, 3, net.W1.shape[1], True)
+    with torch.no_grad():
+        one.W1.copy_(net.W1)
+        one.b1.copy_(net.b1)
+        one.W2.copy_(net.W2[:, k * net.outputs:(k + 1) * net.outputs])
+    return one
+
+
+def test_a_request_costs_what_its_best_head_costs_relaxed_by_the_others(arm):
+    """Winner-takes-all: with epsilon 0 a request's cost is the least of its heads' costs (each
+    head's computed as a one-head network), with epsilon e it is (1 - e) that + e times the
+    mean of the other heads'; the parts are the best head's."""
+    tarm, norm = dm.TorchArm.from_arm(arm), am.input_normalisation(arm, HEADS)
+    batch = am.sample_requests(arm, np.random.default_rng(6), 5, HEADS)
+    torch.manual_seed(2)
+    net = am.GeneralNetwork(3, 3, HEADS.hidden, True, heads=3)
+    torch.nn.init.normal_(net.W2, std=0.05)
+    with torch.no_grad():
+        per_head = torch.stack([am.plan_cost(_one_head(net, k), arm, tarm, norm, batch,
+                                             TINY)[0] for k in range(3)])
+        ratios = np.stack([am.plan_cost(_one_head(net, k), arm, tarm, norm, batch, TINY)[1]
+                           ["ratio"] for k in range(3)])
+        best, parts = am.plan_cost(net, arm, tarm, norm, batch, HEADS, epsilon=0.0)
+        relaxed, _ = am.plan_cost(net, arm, tarm, norm, batch, HEADS, epsilon=0.2)
+    lowest, winner = per_head.min(dim=0)
+    torch.testing.assert_close(best, lowest, rtol=1e-10, atol=1e-12)
+    np.testing.assert_array_equal(parts["head"], winner.numpy())
+    np.testing.assert_allclose(parts["ratio"], ratios[winner.numpy(), np.arange(5)], rtol=1e-10)
+    others = (per_head.sum(dim=0) - lowest) / 2
+    torch.testing.assert_close(relaxed, 0.8 * lowest + 0.2 * others, rtol=1e-10, atol=1e-12)
+    assert len(set(winner.tolist())) > 1 or per_head.std(dim=0).min() > 0  # distinct heads
+
+
+def test_only_the_winning_head_learns_when_epsilon_is_zero(arm):
+    tarm, norm = dm.TorchArm.from_arm(arm), am.input_normalisation(arm, HEADS)
+    batch = am.sample_requests(arm, np.random.default_rng(8), 1, HEADS)
+    torch.manual_seed(3)
+    net = am.GeneralNetwork(3, 3, HEADS.hidden, True, heads=3)
+    torch.nn.init.normal_(net.W2, std=0.05)
+    cost, parts = am.plan_cost(net, arm, tarm, norm, batch, HEADS, epsilon=0.0)
+    cost.sum().backward()
+    O, k = net.outputs, int(parts["head"][0])
+    grads = [float(net.W2.grad[:, h * O:(h + 1) * O].abs().sum()) for h in range(3)]
+    assert grads[k] > 0.0 and all(g == 0.0 for h, g in enumerate(grads) if h != k)
+
+
+def test_a_one_head_model_starts_every_head_of_a_wider_network(arm, trained):
+    """--init with a one-head model: head 1 is its head, the others start from it plus noise
+    (head_spread; 0: copies), so that the winner-takes-all training can part them."""
+    model = trained[1]
+    O = model.W2.shape[1]
+    for spread in (0.5, 0.0):
+        settings = dataclasses.replace(HEADS, head_spread=spread)
+        net = am.GeneralNetwork(3, 3, TINY.hidden, True, heads=3)
+        am.load_weights(net, model, settings)
+        W2 = net.W2.detach().numpy()
+        np.testing.assert_array_equal(W2[:, :O], model.W2)
+        for k in (1, 2):
+            if spread:
+                assert not np.allclose(W2[:, k * O:(k + 1) * O], model.W2)
+            else:
+                np.testing.assert_array_equal(W2[:, k * O:(k + 1) * O], model.W2)
+    three = dataclasses.replace(model, W2=np.tile(model.W2, 3), b2=np.zeros(3 * O), heads=3)
+    with pytest.raises(ValueError, match="heads"):  # 3 heads do not fit a 2-head network
+        am.load_weights(am.GeneralNetwork(3, 3, TINY.hidden, True, heads=2), three, settings)
+
+
+def test_the_exported_heads_plan_what_the_trained_heads_plan(arm, trained_heads):
+    """Every head of the model file (BpnnModel.head_via_points, the primary first) is the
+    trained network's head, and every head is odd under the mirror."""
+    path, model, _ = trained_heads
+    loaded = BpnnModel.load(path, arm)
+    assert loaded.heads == 3 and loaded.W2.shape == (HEADS.hidden, 3 * 27)
+    state = torch.load(str(path) + ".ckpt", weights_only=False)["best_net"]
+    net = am.GeneralNetwork(3, 3, HEADS.hidden, True, heads=3)
+    net.load_state_dict(state)
+    batch = am.sample_requests(arm, np.random.default_rng(1), 3, HEADS)
+    with torch.no_grad():
+        via, _ = am.network_via_points(net, am.input_normalisation(arm, HEADS), batch, 3,
+                                       dm.TorchArm.from_arm(arm))
+    for i in range(3):
+        s, g, T = rest_state(batch.start[i]), rest_state(batch.goal[i]), float(batch.duration[i])
+        x0, scale = x0_via_points(s, g, T, 3), motion_scale(s, g, T, 3)
+        heads = loaded.head_via_points(request_features(s, g, T), x0, scale)
+        np.testing.assert_allclose(heads, via[i].numpy(), rtol=1e-9, atol=1e-9)
+        np.testing.assert_array_equal(heads[0], loaded.via_points(s, g, T))
+        mirrored = loaded.head_via_points(request_features(-s, -g, T), -x0, scale)
+        np.testing.assert_allclose(mirrored, -heads, atol=1e-12)
