@@ -87,8 +87,9 @@ SELECTION_RESERVE = 1e-3
 #: model) from the best first-round candidate (:func:`~flexarm_planner.physics.kernels.
 #: gauss_newton_kernel`), each scored at full and half length and kept only if it lowers J;
 #: REFINE_STEPS steps by default, at REFINE_PER_SEGMENT fast-stepper steps per segment, with
-#: Levenberg-Marquardt damping REFINE_DAMPING (figures: docs/planning.md).
-REFINE_STEPS = 2
+#: Levenberg-Marquardt damping REFINE_DAMPING (figures: docs/planning.md; 3 since the 8-head
+#: model of 2026-12-22, 2 before).
+REFINE_STEPS = 3
 REFINE_PER_SEGMENT = 15
 REFINE_STRIDE = 3
 REFINE_DAMPING = 0.1
@@ -115,8 +116,10 @@ REFINE_MODEL = "linearized"
 #: 1 blended step at 30 ms: paper / coupled mean suppression 62.7 / 67.3 %, none worse than
 #: QC on the coupled model, median 2.87 ms; 2 paper steps and the coupled guard (the default
 #: until 2026-12-21): 61.3 / 54.6 %, 5 worse, 1.95 ms; 2 + 2 at 10 ms: 62.9 / 67.9 %, 0,
-#: 8.64 ms (docs/planning.md).
-BLENDED_STEPS = 1
+#: 8.64 ms (docs/planning.md).  With the 8-head model (2026-12-22, same requests): 2 + 1
+#: 67.1 / 70.5 %, 3 + 2 68.7 / 72.2 % (the default since), 4 + 4 70.3 / 73.3 % at 1.7 x the
+#: time of 2 + 1, none worse than QC.
+BLENDED_STEPS = 2
 #: Longest exact step of the linearised model in the refinement, s (``Planner(linear_step=
 #: ...)``, node parameter ``bpnn_linear_step``; frozen matrices per step,
 #: :func:`~flexarm_planner.physics.kernels.linear_objective_kernel`; a whole number of steps per
@@ -250,6 +253,11 @@ QC_CANDIDATE = Candidate(CandidateSource.QC)
 #: requests; figures in docs/planning.md), a later one a fallback with a warning.
 ROUNDS = {CandidateSource.NETWORK: ((1.0, 0.75, 0.5), (0.25,)),
           CandidateSource.PSO: ((1.0,), (0.5, 0.25))}
+#: The network's rounds when the model has several heads: its heads are the first round's
+#: candidates, unscaled (on 200 general development requests, 8 heads, 3 + 2 refinement steps:
+#: 68.7 / 72.0 % paper / coupled and 1 plan worse than QC on the coupled model with the line
+#: search of the primary head, 68.7 / 72.2 % and none without it, two candidates fewer).
+HEAD_ROUNDS = ((1.0,), (0.25,))
 
 
 @dataclasses.dataclass
@@ -778,7 +786,8 @@ class Planner:
         heads = x0[None][:0] if proposal.heads is None else proposal.heads
         extra = np.concatenate([heads, proposal.exemplars])
         times = _duration_constants(req.duration, x0.shape[0], self._dt(req))[0]
-        for r, factors in enumerate(ROUNDS[proposal.source]):
+        rounds = HEAD_ROUNDS if len(heads) else ROUNDS[proposal.source]
+        for r, factors in enumerate(rounds):
             cands = np.concatenate([np.stack([x0 + f * (via - x0) for f in factors]),
                                     extra if r == 0 else extra[:0]])
             labels = [Candidate(proposal.source, scale=f) for f in factors]

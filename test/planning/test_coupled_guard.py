@@ -19,14 +19,16 @@ from flexarm_planner.planning.qc import qc_trajectory
 from flexarm_planner.resources import default_model_path
 
 ARM = default_arm()
-#: a 1.7 s move that rings 2.7 x more than its quintic on the coupled model without the guard
+#: a 1.7 s move that rings 3.1 x more than its quintic on the coupled model without the guard
 RINGING = ([-1.0503, 1.9595, -0.2941], [0.1442, 0.5576, -2.017], 1.707)      # request 44
-#: a fast one (0.71 s) the guard's blended steps rescue
-RESCUED = ([2.2936, 0.8777, -2.2451], [-0.0864, 1.539, 0.6082], 0.71)        # request 184
-#: 0.57 s: the linearisation's steps find no calm plan near it, the quintic answers
-TO_QC = ([-1.8449, -0.6887, -1.6875], [-0.9548, 1.9734, -1.1511], 0.567)     # request 35
-#: 1.5 s, 3.5 x QC's coupled J without the guard; its first-round candidate is calm
-UNREFINED = ([1.3004, 1.7851, 1.548], [1.2146, -2.1737, 0.7997], 1.544)      # request 72
+#: a fast one (0.81 s, 1.8 x) the guard's blended steps rescue
+RESCUED = ([-1.0868, 1.536, -1.7227], [0.8821, -0.0959, -0.1334], 0.812)     # request 118
+#: 0.51 s, 1.09 x: the linearisation's steps find no calm plan near it, the quintic answers
+TO_QC = ([-1.6494, 1.9125, -1.2863], [-0.1362, -0.6839, 0.2115], 0.508)      # request 142
+#: 1.5 s, 4.6 x QC's coupled J without the guard; its first-round candidate is calm
+UNREFINED = ([-0.7266, 1.8934, 0.1744], [-1.1815, -1.9027, 0.0442], 1.536)   # request 110
+#: (the requests were chosen for the 8-head model and 3 paper steps, 2026-12-22; those of the
+#: one-head model no longer show each case)
 #: the guard's check passes: the plan stands as it is
 CALM = ([0.6491, -1.5979, 1.0884], [2.3184, 1.8788, -1.3771], 1.185)         # request 0
 
@@ -66,11 +68,13 @@ def test_a_plan_that_rings_more_than_qc_on_the_coupled_arm_is_replaced_by_a_calm
 
 
 def test_with_no_calm_plan_near_it_the_quintic_answers_with_a_note(planners):
-    """The guard is as right as the linearisation: on this large fast move the linearised
-    model, even at 2.5 ms steps, calls the plan 1.02 x QC where the coupled model has 0.52 x:
-    a false alarm that costs this request its suppression (2 of 200, docs/planning.md)."""
+    """On this large fast move the network's plan (no paper step lowered its J) rings more
+    than the quintic on the coupled arm, the blended step finds nothing calmer and there is no
+    unrefined plan to go back to: the quintic answers.  (The guard is only as right as the
+    linearisation: with the one-head model 2 of 200 development requests were false alarms,
+    docs/planning.md.)"""
     guarded, unguarded = planners
-    assert _coupled_J(unguarded.plan(*TO_QC, "bpnn").trajectory) < _coupled_J_qc(TO_QC)
+    assert _coupled_J(unguarded.plan(*TO_QC, "bpnn").trajectory) > _coupled_J_qc(TO_QC)
     res = guarded.plan(*TO_QC, "bpnn")
     start, goal, T = TO_QC
     assert res.trajectory == qc_trajectory(rest_state(start), rest_state(goal), T)
