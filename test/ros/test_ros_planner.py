@@ -443,20 +443,20 @@ def test_bpnn_coupled_guard_parameter_reaches_the_planner():
 
 
 def test_bpnn_blended_refinement_parameters_reach_the_planner():
-    """-p bpnn_blended_steps:=2 -p bpnn_linear_step:=0.02 (the default refine model,
+    """-p bpnn_blended_steps:=1 -p bpnn_linear_step:=0.02 (the default refine model,
     linearized): the node takes that many blended steps at that step, as the core does with
-    Planner(blended_steps=2, linear_step=0.02), and its ready line says so."""
+    Planner(blended_steps=1, linear_step=0.02), and its ready line says so."""
     from flexarm_planner.physics.arm import default_arm
     from flexarm_planner.planning.planner import Planner
     from flexarm_planner.resources import default_model_path
 
-    with _planner_in(RUN_NAMESPACE + "_linref", "--ros-args", "-p", "bpnn_blended_steps:=2",
+    with _planner_in(RUN_NAMESPACE + "_linref", "--ros-args", "-p", "bpnn_blended_steps:=1",
                      "-p", "bpnn_linear_step:=0.02") as (node, client):
-        assert ("refinement 2 steps on the paper model + 2 blended (linearized, linearised "
+        assert ("refinement 3 steps on the paper model + 1 blended (linearized, linearised "
                 "step 20 ms), coupled guard off") in node.output
         goal = [1.0, -0.5, 0.8]
         resp = client.plan(_req(method="bpnn", goal=goal, duration=1.4))
-        expected = Planner(default_arm(), model=default_model_path(), blended_steps=2,
+        expected = Planner(default_arm(), model=default_model_path(), blended_steps=1,
                            linear_step=0.02).plan([0.0, 0.0, 0.0], goal, 1.4, "bpnn")
         default = Planner(default_arm(), model=default_model_path()).plan(
             [0.0, 0.0, 0.0], goal, 1.4, "bpnn")
