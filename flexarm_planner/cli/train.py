@@ -174,7 +174,7 @@ def _add_general_options(p: argparse.ArgumentParser) -> None:
                    help="longest exact step of the linearised model, s (default: 0.01)")
     g.add_argument("--heads", type=int, default=None, metavar="H",
                    help="plans the network proposes per request, trained winner-takes-all; the "
-                        "planner scores each (default: 1; the shipped model: 6, from a one-head "
+                        "planner scores each (default: 1; the shipped model: 8, from a one-head "
                         "model with --init)")
     g.add_argument("--head-epsilon", type=float, default=None, metavar="E",
                    help="share of a request's cost carried by its losing heads (default: 0.05)")

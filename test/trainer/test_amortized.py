@@ -67,17 +67,23 @@ def trained(arm, tmp_path_factory):
     return path, model, info
 
 
-def test_the_exported_model_plans_what_the_trained_network_plans(arm, trained):
-    path, model, _ = trained
+def _exported_and_trained(arm, path, settings):
+    """The model file at ``path``, 3 requests, and the via-points of every head (B, heads, N,
+    n, 3) that the trained network (its checkpoint's best weights) gives them in torch."""
     loaded = BpnnModel.load(path, arm)
-    assert loaded.inputs == "general" and loaded.symmetric
     state = torch.load(str(path) + ".ckpt", weights_only=False)["best_net"]
-    net = am.GeneralNetwork(3, 3, TINY.hidden, TINY.phase_features)
+    net = am.GeneralNetwork(3, 3, settings.hidden, settings.phase_features, heads=settings.heads)
     net.load_state_dict(state)
-    batch = am.sample_requests(arm, np.random.default_rng(1), 3, TINY)
+    batch = am.sample_requests(arm, np.random.default_rng(1), 3, settings)
     with torch.no_grad():
-        via, _ = am.network_via_points(net, am.input_normalisation(arm, TINY), batch, 3,
+        via, _ = am.network_via_points(net, am.input_normalisation(arm, settings), batch, 3,
                                        dm.TorchArm.from_arm(arm))
+    return loaded, batch, via
+
+
+def test_the_exported_model_plans_what_the_trained_network_plans(arm, trained):
+    loaded, batch, via = _exported_and_trained(arm, trained[0], TINY)
+    assert loaded.inputs == "general" and loaded.symmetric
     for i in range(3):
         got = loaded.via_points(rest_state(batch.start[i]), rest_state(batch.goal[i]),
                                 float(batch.duration[i]))
@@ -289,16 +295,8 @@ def test_a_one_head_model_starts_every_head_of_a_wider_network(arm, trained):
 def test_the_exported_heads_plan_what_the_trained_heads_plan(arm, trained_heads):
     """Every head of the model file (BpnnModel.head_via_points, the primary first) is the
     trained network's head, and every head is odd under the mirror."""
-    path, model, _ = trained_heads
-    loaded = BpnnModel.load(path, arm)
+    loaded, batch, via = _exported_and_trained(arm, trained_heads[0], HEADS)
     assert loaded.heads == 3 and loaded.W2.shape == (HEADS.hidden, 3 * 27)
-    state = torch.load(str(path) + ".ckpt", weights_only=False)["best_net"]
-    net = am.GeneralNetwork(3, 3, HEADS.hidden, True, heads=3)
-    net.load_state_dict(state)
-    batch = am.sample_requests(arm, np.random.default_rng(1), 3, HEADS)
-    with torch.no_grad():
-        via, _ = am.network_via_points(net, am.input_normalisation(arm, HEADS), batch, 3,
-                                       dm.TorchArm.from_arm(arm))
     for i in range(3):
         s, g, T = rest_state(batch.start[i]), rest_state(batch.goal[i]), float(batch.duration[i])
         x0, scale = x0_via_points(s, g, T, 3), motion_scale(s, g, T, 3)
