@@ -268,11 +268,12 @@ class BpnnModel:
                            scale: np.ndarray) -> np.ndarray:
         """OU = X0 + AD * scale, (N, n, 3), for one request (Fig. 13): its features Q (n, 8),
         X0 (N, n, 3) and motion scale (N, n, 3) (as :class:`PlanRequest` holds them)."""
-        return self._via_from_input(self.network_input(features, x0), x0, scale)
+        return self._heads_from_input(self.network_input(features, x0), x0, scale)[0]
 
-    def _via_from_input(self, raw: np.ndarray, x0: np.ndarray, scale: np.ndarray) -> np.ndarray:
-        """OU = X0 + AD * scale from the raw network input (I,)."""
-        return x0 + self.predict_adjustment(raw).reshape(x0.shape) * scale
+    def _heads_from_input(self, raw: np.ndarray, x0: np.ndarray,
+                          scale: np.ndarray) -> np.ndarray:
+        """OU = X0 + AD * scale of every head from the raw network input (I,), (heads, N, n, 3)."""
+        return x0 + self._adjustments(raw).reshape((self.heads,) + x0.shape) * scale
 
     def request_key(self, start: np.ndarray, goal: np.ndarray, duration: float) -> np.ndarray:
         """The request's coordinates in the exemplar search, (K,): its normalised request
@@ -316,15 +317,14 @@ class BpnnModel:
                         scale: np.ndarray) -> np.ndarray:
         """OU = X0 + AD * scale of every head, (heads, N, n, 3), the primary first (arguments
         as :meth:`predict_via_points`)."""
-        return x0 + self._adjustments(self.network_input(features, x0)).reshape(
-            (self.heads,) + x0.shape) * scale
+        return self._heads_from_input(self.network_input(features, x0), x0, scale)
 
     def proposals(self, features: np.ndarray, x0: np.ndarray, scale: np.ndarray, k: int,
                   radius: float | None = None) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`head_via_points` and :meth:`nearest_via_points` of one request, the network
         input computed once (the planner's online path): (heads, N, n, 3), (k', N, n, 3)."""
         raw = self.network_input(features, x0)
-        via = x0 + self._adjustments(raw).reshape((self.heads,) + x0.shape) * scale
+        via = self._heads_from_input(raw, x0, scale)
         if self.exemplar_keys is None or k <= 0:
             return via, np.empty((0,) + x0.shape)
         return via, self._nearest_to(self._query_of(raw), x0, scale, k, radius)

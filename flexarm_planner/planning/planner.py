@@ -231,9 +231,7 @@ class Candidate:
             words = rest.split(" ") if rest else []
             head = 1
             if words[:1] == ["head"] and len(words) >= 2:
-                head = int(words[1])
-                if head < 2 or str(head) != words[1]:
-                    raise ValueError(words[1])
+                head = int(words[1])  # (0, 1 and "02" fail the round trip below)
                 words = words[2:]
             if len(words) > 1 or (words and not words[0].startswith("x")):
                 raise ValueError(rest)

@@ -373,7 +373,7 @@ def plan_cost(net: GeneralNetwork, arm: ArmParameters, tarm: dm.TorchArm, norm: 
     J_plan, J_qc = J[:H * B], J[H * B:].detach().repeat(H)
     ratio = J_plan / torch.clamp(J_qc, min=1e-12)
     fit = ratio
-    parts = {}
+    linear_ratio = None
     if settings.coupled_weight > 0.0:
         K = N + 1  # one step count for the batch: that of its longest motion
         steps = K * linear_per_segment(float(T.max()), K, settings.linear_step)
@@ -384,7 +384,6 @@ def plan_cost(net: GeneralNetwork, arm: ArmParameters, tarm: dm.TorchArm, norm: 
         linear_ratio = Jl / Jl_qc
         c = settings.coupled_weight  # physics.cost.blended_cost's weighting, per request
         fit = (1.0 - c) * ratio + c * linear_ratio
-        parts["linear_ratio"] = linear_ratio.detach()
     plan = dm.Motion(*(a[:H * B] for a in (motion.theta, motion.omega, motion.alpha)),
                      motion.h[:H * B], motion.duration[:H * B])
     peaks = dm.motion_peaks(tarm, plan) / tarm.motion_limits  # (H B, 3, n)
@@ -405,12 +404,12 @@ def plan_cost(net: GeneralNetwork, arm: ArmParameters, tarm: dm.TorchArm, norm: 
         cost = torch.sum(weight * cost, dim=0)
     else:
         cost = cost[0]
-    if "linear_ratio" in parts:
-        parts["linear_ratio"] = parts["linear_ratio"][rows].numpy()
-    parts.update(ratio=ratio.detach()[rows].numpy(),
-                 limit=torch.amax(peaks, dim=(1, 2)).detach()[rows].numpy(),
-                 position=position_excess.detach().amax(dim=1)[rows].numpy(),
-                 head=best.numpy())
+    parts = {"ratio": ratio.detach()[rows].numpy(),
+             "limit": torch.amax(peaks, dim=(1, 2)).detach()[rows].numpy(),
+             "position": position_excess.detach().amax(dim=1)[rows].numpy(),
+             "head": best.numpy()}
+    if linear_ratio is not None:
+        parts["linear_ratio"] = linear_ratio.detach()[rows].numpy()
     return cost, parts
 
 
