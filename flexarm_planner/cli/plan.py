@@ -104,15 +104,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--model", metavar="FILE", help="--local: BPNN model file")
     parser.add_argument("--refine-model", choices=REFINE_MODEL_CHOICES, default="linearized",
                         help="--local: what a bpnn plan's refinement minimises: linearized (the "
-                             "default: after the paper model's steps one on the blended cost "
-                             "with the coupled model linearised about the motion, calmer on the "
-                             "coupled arm) or paper (its steps alone, checked by the coupled "
-                             "guard; about 1 ms less); the node's parameter bpnn_refine_model")
+                             "default: after the paper model's steps two on the blended cost "
+                             "with the coupled model linearised about the motion, then the "
+                             "coupled check; calmer on the coupled arm) or paper (its steps "
+                             "alone, checked by the coupled guard; about half the time); the "
+                             "node's parameter bpnn_refine_model")
     parser.add_argument("--no-coupled-guard", action="store_true",
                         help="--local, with --refine-model paper: without the coupled guard (a "
                              "bpnn plan predicted to ring more than its quintic on the coupled "
                              "arm is refined on the coupled model instead; the node's parameter "
                              "bpnn_coupled_guard)")
+    parser.add_argument("--no-coupled-check", action="store_true",
+                        help="--local, with --refine-model linearized: without the coupled "
+                             "check (a refined bpnn plan that rings more than its quintic on "
+                             "the coupled model, RK4 at 2 ms, is replaced by an earlier step or "
+                             "the quintic; the node's parameter bpnn_coupled_check)")
     parser.add_argument("--service", default=SERVICE, help=f"service name (default {SERVICE})")
     parser.add_argument("--timeout", type=float, default=10.0, metavar="S",
                         help="seconds to wait for the planner service (default 10)")
@@ -144,7 +150,8 @@ def _plan_local(args: argparse.Namespace) -> dict:
     if model is None and default_model_path().is_file():
         model = str(default_model_path())
     planner = Planner(arm, model=model, refine_model=args.refine_model,
-                      coupled_guard=not args.no_coupled_guard)
+                      coupled_guard=not args.no_coupled_guard,
+                      coupled_check=not args.no_coupled_check)
     method = args.method or ("bpnn" if planner.model is not None else "qc")
     if args.method is None and planner.model is None:
         print("flexarm plan: no model available, planning with qc", file=sys.stderr)

@@ -29,17 +29,21 @@ Online refinement (``bpnn`` inside the domain, ``refine`` steps, default :data:`
 from the first round's best candidate (or from X0 when none beats QC) damped Gauss-Newton steps
 on the paper model's J (:func:`~flexarm_planner.physics.kernels.gauss_newton_kernel`: the fast
 stepper with the tangents of the deflection with respect to the 27 via-point values), each
-scored at full and half length with the same checks, kept only when it lowers J; the kept
-candidate counts its steps (``Candidate.refined``, ``"network x0.75 +gn2"``).  With
-``refine_model="linearized"`` (the default) ``blended_steps`` steps (default
+tried at full length, then at half length if that fails, with the same checks, and kept only
+when it lowers J; the kept candidate counts its steps (``Candidate.refined``,
+``"network x0.75 +gn2"``).  With ``refine_model="linearized"`` (the default) the paper steps
+are less damped (:data:`LINEARIZED_REFINE_DAMPING`) and ``blended_steps`` steps (default
 :data:`BLENDED_STEPS`) follow on the blended cost with the coupled model linearised about the
 motion (:data:`REFINE_MODELS`; exact steps of at most ``linear_step``, :data:`LINEAR_STEP`),
-each kept only when it lowers that cost and stays no worse than QC under both models (the full
-step tried first, the half only if it fails; the count includes them).  With
-``refine_model="paper"`` the paper model's steps alone are taken and the coupled guard
-(``coupled_guard``) checks the chosen plan under the linearised coupled model and, if it
-predicts more vibration than QC's, takes a blended step from it, else answers the unrefined
-candidate or QC, with a ``note``.
+each kept when it lowers that cost and stays no worse than QC under the paper model (the full
+step tried first, the half only if it fails; the count includes them); the plan is the point
+of least blended cost that the linearised model puts no worse than QC (else the last one).
+The coupled check (``coupled_check``) then runs it and its quintic on the coupled model itself
+(RK4 at :data:`COUPLED_CHECK_STEP`) and, if it rings more, answers the last earlier step that
+does not, else QC, with a ``note``.  With ``refine_model="paper"`` the paper model's steps
+alone are taken and the coupled guard (``coupled_guard``) checks the chosen plan under the
+linearised coupled model and, if it predicts more vibration than QC's, takes a blended step
+from it, else answers the unrefined candidate or QC, with a ``note``.
 
 Bounded planning time (``allowed_planning_time``, s; None: no limit): the searches (``pso``,
 and ``bpnn``'s fallback) are anytime and stop in time for the selection to finish within it,
@@ -65,7 +69,8 @@ import numpy as np
 from flexarm_planner.errors import NoModelError
 from flexarm_planner.physics.arm import ArmParameters
 from flexarm_planner.physics.cost import blended_cost, suppression
-from flexarm_planner.physics.precompiled import (blended_gauss_newton_kernel, gauss_newton_kernel,
+from flexarm_planner.physics.precompiled import (blended_gauss_newton_kernel, coupled_objective_kernel,
+                                                 gauss_newton_kernel,
                                                  linear_objective_kernel, score_kernel)
 from flexarm_planner.physics.limits import limit_ratio
 from flexarm_planner.physics.trajectory import Trajectory, limit_check_times, via_point_times
@@ -85,14 +90,27 @@ SELECTION_RESERVE = 1e-3
 
 #: Online refinement of a ``bpnn`` plan (beyond the paper): Gauss-Newton steps on J (paper
 #: model) from the best first-round candidate (:func:`~flexarm_planner.physics.kernels.
-#: gauss_newton_kernel`), each scored at full and half length and kept only if it lowers J;
+#: gauss_newton_kernel`), each tried at full, then half length and kept only if it lowers J;
 #: REFINE_STEPS steps by default, at REFINE_PER_SEGMENT fast-stepper steps per segment, with
-#: Levenberg-Marquardt damping REFINE_DAMPING (figures: docs/planning.md; 3 since the 8-head
-#: model of 2026-12-22, 2 before).
-REFINE_STEPS = 3
+#: Levenberg-Marquardt damping REFINE_DAMPING when no blended steps follow (``refine_model``
+#: ``paper``, or ``blended_steps`` 0) and LINEARIZED_REFINE_DAMPING when they do (figures:
+#: docs/planning.md; 5 steps at 0.01 since 2026-12-22's second session, 3 at 0.1 before).
+#: Undamped, the paper model's steps find deep minima of its J that can ring on the coupled
+#: arm; the blended steps that follow pull the plan back and the coupled check
+#: (:data:`COUPLED_CHECK_STEP`) catches what they miss, so that they may go further.
+REFINE_STEPS = 5
 REFINE_PER_SEGMENT = 15
 REFINE_STRIDE = 3
 REFINE_DAMPING = 0.1
+LINEARIZED_REFINE_DAMPING = 0.01
+#: Damping of the blended steps (and of the coupled guard's rescue steps).
+BLENDED_DAMPING = 0.1
+#: RK4 step of the coupled check (``Planner(coupled_check=True)``, node parameter
+#: ``bpnn_coupled_check``), s: the refined plan and its quintic are run on the coupled model
+#: itself, the simulator's dynamics.  At 2 ms the ratio plan / QC is within 2e-4 (median) of
+#: RK4 at 0.2 ms on the refined plans of 200 development requests and told all 3 that ring
+#: more than QC; at 4 ms one was missed, at 3 ms another request's was (docs/planning.md).
+COUPLED_CHECK_STEP = 2e-3
 REFINE_FACTORS = (1.0, 0.5)
 #: A general model scores its stored exemplars (the PSO database of the paper's slice) only for
 #: requests at most this far from them in its normalised inputs: far away (another start, another
@@ -392,6 +410,14 @@ class Planner:
             optimise and it drops the coupling: without the guard 10 % of 200 general
             development requests rang more than QC on the coupled model, with it 2.5 %
             (docs/planning.md).
+        coupled_check: with ``refine_model`` ``linearized`` (the attribute is False
+            otherwise), run every refined ``bpnn`` plan and its quintic on the coupled model
+            itself (RK4 at :data:`COUPLED_CHECK_STEP`); one that rings more than the quintic
+            is replaced by the last refinement step before it that does not, else by the
+            quintic, and ``PlanResult.note`` says so.  The linearised model the blended steps
+            use misjudges some large, fast moves (on 200 development requests of seed 11, 3
+            refined plans it called calmer than QC rang 1.5-5 x more on the coupled arm).
+            About 1-2 ms per plan (docs/planning.md).
 
     Raises ValueError for ``exemplars``, ``refine`` or ``blended_steps`` < 0,
     ``resolution_duration`` <= 0, ``negligible_vibration`` < 0, ``linear_step`` not a positive
@@ -405,7 +431,7 @@ class Planner:
                  negligible_vibration: float = NEGLIGIBLE_VIBRATION,
                  refine: int = REFINE_STEPS, refine_model: str = REFINE_MODEL,
                  coupled_guard: bool = True, blended_steps: int = BLENDED_STEPS,
-                 linear_step: float = LINEAR_STEP):
+                 linear_step: float = LINEAR_STEP, coupled_check: bool = True):
         if refine_model not in REFINE_MODELS:
             raise ValueError(f"refine_model must be one of {', '.join(REFINE_MODELS)}, got "
                              f"{refine_model!r}")
@@ -421,6 +447,8 @@ class Planner:
             raise ValueError(f"blended_steps must be >= 0, got {blended_steps}")
         # the blended steps are taken under the linearised refinement only
         self.blended_steps = int(blended_steps) if refine_model == "linearized" else 0
+        # the coupled check judges the linearised refinement's plans (the guard the paper one's)
+        self.coupled_check = bool(coupled_check) and refine_model == "linearized"
         if not (math.isfinite(linear_step) and linear_step > 0):
             raise ValueError(f"linear_step must be a positive number of seconds, got "
                              f"{linear_step}")
@@ -495,7 +523,8 @@ class Planner:
                        resolution_duration=self.resolution_duration,
                        negligible_vibration=self.negligible_vibration, refine=self.refine,
                        refine_model=self.refine_model, coupled_guard=self.coupled_guard,
-                       blended_steps=self.blended_steps, linear_step=self.linear_step)
+                       blended_steps=self.blended_steps, linear_step=self.linear_step,
+                       coupled_check=self.coupled_check)
         z = np.zeros(self.arm.n)
         g = np.full(self.arm.n, 0.1)
         tiny.plan(z, g, 1.0, "qc")
@@ -649,56 +678,105 @@ class Planner:
     def _first_blended(self, req: PlanRequest, times: np.ndarray, Js: np.ndarray,
                        inside: np.ndarray, coeffs: np.ndarray, w: float, J_qc: float,
                        Jl_qc: float, cost_best: float, step: float
-                       ) -> tuple[int | None, float]:
+                       ) -> tuple[int | None, float, float]:
         """The first of the step's candidates (in :data:`REFINE_FACTORS` order: the full step
-        first) that keeps the joint limits, is no worse than QC under the paper model (J ``Js``)
-        and the linearised one, lowers the blended cost below ``cost_best`` and keeps the motor
-        limits, and its blended cost; (None, cost_best) if none does.  The linearised J (exact
-        steps of at most ``step`` s) is computed only for the candidates that get that far (it
-        costs as much as the rest of the step)."""
+        first) that keeps the joint limits, is no worse than QC under the paper model (J ``Js``),
+        lowers the blended cost below ``cost_best`` and keeps the motor limits; its blended cost
+        and its J of the linearised model (exact steps of at most ``step`` s); (None,
+        cost_best, nan) if none does.  The linearised J is computed only for the candidates
+        that get that far (it costs as much as the rest of the step).  Whether the candidate
+        is also no worse than QC under the linearised model is the caller's check (a step
+        may pass through a point that rings more than QC on the way to one that does not)."""
         for i in np.flatnonzero(inside & (Js <= J_qc)):
             Jl = self._linear_J(req, times, coeffs[i:i + 1], step)
             cost = float(blended_cost(w, Js[i:i + 1], J_qc, Jl, Jl_qc, np.zeros(1), 0.0, 1)[0])
-            if (cost < cost_best and Jl[0] <= Jl_qc
+            if (cost < cost_best
                     and limit_ratio(self.arm, times, coeffs[i:i + 1])[0] <= 1.0):
-                return int(i), cost
-        return None, cost_best
+                return int(i), cost, float(Jl[0])
+        return None, cost_best, math.nan
 
     def _refine(self, req: PlanRequest, best: tuple, t0: float, J_qc: float,
-                coeffs_qc: np.ndarray) -> tuple:
+                coeffs_qc: np.ndarray) -> tuple[tuple | None, str]:
         """The paper model's ``refine`` steps (:meth:`_refine_steps`), then ``blended_steps``
         steps on the blended cost from their result (none unless ``refine_model`` is
-        ``linearized``)."""
-        best = self._refine_steps(req, best, t0, J_qc, coeffs_qc, linear=False)
+        ``linearized``): the visited point of least blended cost that the linearised coupled
+        model puts no worse than QC, else the last one.  With ``coupled_check`` the answer is
+        then checked against QC under the coupled model itself (RK4 at
+        :data:`COUPLED_CHECK_STEP`); if it rings more, the visited points before it are, from
+        the last back to ``best`` itself, and the first that does not answers; if none, None
+        (QC).  The check is skipped when the allowed planning time would run out (as the steps
+        stop then).  Returns (plan or None, note: "" unless the check replaced the plan)."""
+        path = [best]
+        best = self._refine_steps(req, best, t0, J_qc, coeffs_qc, linear=False, path=path)[0]
         if self.blended_steps:
-            best = self._refine_steps(req, best, t0, J_qc, coeffs_qc, linear=True,
-                                      steps=self.blended_steps)
-        return best
+            last, certified = self._refine_steps(req, best, t0, J_qc, coeffs_qc, linear=True,
+                                                 steps=self.blended_steps, path=path)
+            if last is not None:
+                best = last if certified is None else certified
+        if not self.coupled_check or (
+                req.allowed_planning_time is not None and time.perf_counter() - t0
+                > req.allowed_planning_time - 2 * SELECTION_RESERVE):
+            return best, ""
+        times = _duration_constants(req.duration, req.x0.shape[0], self._dt(req))[0]
+        Jc = self._coupled_J(times, np.stack([coeffs_qc, best[3]]))
+        if Jc[1] <= Jc[0]:
+            return best, ""
+        why = (f"the coupled model (RK4 at {1e3 * COUPLED_CHECK_STEP:g} ms) predicts that the "
+               f"{best[1]} plan rings more than the quintic on the arm ({Jc[1] / Jc[0]:.3f} x)")
+        earlier = [p for p in path[::-1] if p[1].refined < best[1].refined]
+        if earlier:
+            Je = self._coupled_J(times, np.stack([p[3] for p in earlier]))
+            for p, J in zip(earlier, Je):
+                if J <= Jc[0]:
+                    return p, f"{why}: answered with the {p[1]} plan ({J / Jc[0]:.3f} x)"
+        return None, f"{why}, and so do the steps before it: answered with the quintic (qc)"
+
+    def _coupled_J(self, times: np.ndarray, coeffs: np.ndarray) -> np.ndarray:
+        """J of the coupled model (RK4 at about :data:`COUPLED_CHECK_STEP`) of trajectories
+        coeffs (B, K, n, 6) over ``times``, (B,)."""
+        duration = float(times[-1] - times[0])
+        steps = n_steps(duration, COUPLED_CHECK_STEP)
+        J = np.empty(len(coeffs))
+        coupled_objective_kernel(times, np.ascontiguousarray(coeffs), duration / steps, steps,
+                                 self.arm.arrays(), J)
+        return J
 
     def _refine_steps(self, req: PlanRequest, best: tuple, t0: float, J_qc: float,
                       coeffs_qc: np.ndarray, linear: bool, steps: int | None = None,
-                      linear_step: float | None = None) -> tuple:
+                      linear_step: float | None = None, path: list | None = None
+                      ) -> tuple[tuple | None, tuple | None]:
         """Up to ``steps`` (None: ``refine``) Gauss-Newton steps from ``best`` = (J, candidate,
         knots, coeffs, via (N, n, 3)), on the paper model or (``linear``) on the blended cost
         with the linearised model at exact steps of at most ``linear_step`` s (None:
         ``self.linear_step``); a step is kept only if one of its lengths
         (:data:`REFINE_FACTORS`) keeps the joint and motor limits and lowers J (``linear``:
-        lowers the blended cost and stays no worse than QC under both models,
+        lowers the blended cost and stays no worse than QC under the paper model,
         :meth:`_first_blended`), so the plan never gets worse.  Stops early when a step does
-        not help, or when the allowed planning time would run out."""
+        not help, or when the allowed planning time would run out.  Every kept point is
+        appended to ``path``.
+
+        Returns (the last point, the point of least blended cost no worse than QC under the
+        linearised model: ``linear`` only, else None; None if no visited point is).  ``linear``
+        with J_qc or the linearised QC J 0 (nothing to blend): (None, None) and no step."""
         J_best, label, knots_b, coeffs_b, via = best
         times = _duration_constants(req.duration, req.x0.shape[0], self._dt(req))[0]
         step = np.empty_like(via)
         start = np.ascontiguousarray(req.start)
         goal = np.ascontiguousarray(req.goal)
-        linear = linear and J_qc > 0.0
         first = best[1].refined  # steps already taken (the paper model's, before the blended)
         h_lin = self.linear_step if linear_step is None else linear_step
+        certified = None
+        checked = False  # whether the linearised model has judged the start
         if linear:  # QC's linearised J (its blended cost is 1 by definition)
+            if not J_qc > 0.0:
+                return None, None
             w = self.pso.paper_weight
             Jl_qc = float(self._linear_J(req, times, coeffs_qc[None], h_lin)[0])
-            linear = Jl_qc > 0.0
+            if not Jl_qc > 0.0:
+                return None, None
             Jl_seed = np.empty(1)  # the start's, from the first step's own run of the model
+        damping = (BLENDED_DAMPING if linear else
+                   LINEARIZED_REFINE_DAMPING if self.blended_steps else REFINE_DAMPING)
         for k in range(self.refine if steps is None else steps):
             if (req.allowed_planning_time is not None and time.perf_counter() - t0
                     > req.allowed_planning_time - 2 * SELECTION_RESERVE):
@@ -706,7 +784,7 @@ class Planner:
             if linear:
                 blended_gauss_newton_kernel(start, goal, np.ascontiguousarray(via),
                                             float(req.duration), REFINE_PER_SEGMENT,
-                                            self.arm.arrays(), REFINE_DAMPING, REFINE_STRIDE, w,
+                                            self.arm.arrays(), damping, REFINE_STRIDE, w,
                                             J_qc,
                                             linear_per_segment(req.duration, len(via) + 1, h_lin),
                                             LINEAR_STRIDE, Jl_qc, step, Jl_seed)
@@ -715,27 +793,40 @@ class Planner:
                         Jl_seed = self._linear_J(req, times, coeffs_b[None], h_lin)
                     cost_best = float(blended_cost(w, np.array([J_best]), J_qc, Jl_seed, Jl_qc,
                                                    np.zeros(1), 0.0, 1)[0])
+                    checked = True
+                    if Jl_seed[0] <= Jl_qc:
+                        certified = best
             else:
                 gauss_newton_kernel(start, goal, np.ascontiguousarray(via), float(req.duration),
-                                    REFINE_PER_SEGMENT, self.arm.arrays(), REFINE_DAMPING,
+                                    REFINE_PER_SEGMENT, self.arm.arrays(), damping,
                                     REFINE_STRIDE, step)
             if not np.all(np.isfinite(step)):
                 break
-            cands = np.stack([via + f * step for f in REFINE_FACTORS])
-            Js, inside, knots, coeffs = self._score(req, cands, with_qc=False)
-            if linear:
-                i, cost_i = self._first_blended(req, times, Js, inside, coeffs, w, J_qc, Jl_qc,
-                                                cost_best, h_lin)
-            else:
-                i = self._first_within_limits(inside & (Js < J_best), Js, times, coeffs)
+            i = None  # one length at a time, the full step first: most steps need only it
+            for f in REFINE_FACTORS:
+                cands = (via + f * step)[None]
+                Js, inside, knots, coeffs = self._score(req, cands, with_qc=False)
+                if linear:
+                    i, cost_i, Jl_i = self._first_blended(req, times, Js, inside, coeffs, w,
+                                                          J_qc, Jl_qc, cost_best, h_lin)
+                else:
+                    i = self._first_within_limits(inside & (Js < J_best), Js, times, coeffs)
+                if i is not None:
+                    break
             if i is None:
                 break
             via = cands[i]
             J_best, knots_b, coeffs_b = float(Js[i]), knots[i], coeffs[i]
+            label = dataclasses.replace(label, refined=first + k + 1)
             if linear:
                 cost_best = cost_i
-            label = dataclasses.replace(label, refined=first + k + 1)
-        return J_best, label, knots_b, coeffs_b, via
+                if Jl_i <= Jl_qc:
+                    certified = (J_best, label, knots_b, coeffs_b, via)
+            if path is not None:
+                path.append((J_best, label, knots_b, coeffs_b, via))
+        if linear and not checked:  # the allowed planning time ran out first: unchecked
+            certified = best
+        return (J_best, label, knots_b, coeffs_b, via), certified
 
     def _coupled_guard(self, req: PlanRequest, times: np.ndarray, best: tuple,
                        unrefined: tuple | None, t0: float, J_qc: float, coeffs_qc: np.ndarray
@@ -756,8 +847,8 @@ class Planner:
         if self.refine:
             rescued = self._refine_steps(req, best, t0, J_qc, coeffs_qc, linear=True,
                                          steps=GUARD_RESCUE_STEPS,
-                                         linear_step=GUARD_RESCUE_STEP)
-            taken = rescued[1].refined - label.refined
+                                         linear_step=GUARD_RESCUE_STEP)[1]
+            taken = 0 if rescued is None else rescued[1].refined - label.refined
             if taken:
                 return rescued, (f"{why}: refined on the blended cost with the linearised model "
                                  f"instead ({taken} step{'s' if taken > 1 else ''})")
@@ -816,7 +907,9 @@ class Planner:
             note = ""
             if refine:
                 unrefined = best
-                best = self._refine(req, best, t0, J_qc, coeffs[0])
+                best, note = self._refine(req, best, t0, J_qc, coeffs[0])
+                if best is None:
+                    return self._qc_result(req, J_qc, t0, warnings, note=note)
             J_best, label, knots_b, coeffs_b, _ = best
             if i is None and not label.refined:  # the refinement did not beat QC either
                 continue

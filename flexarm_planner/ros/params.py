@@ -154,7 +154,8 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec("bpnn_blended_steps", PLANNER, ParameterKind.INTEGER, BLENDED_STEPS,
                   "with bpnn_refine_model linearized: Gauss-Newton steps on the blended cost "
                   "after the paper steps, each kept only if it lowers that cost and is no worse "
-                  "than QC under both models (0 = none)", (0, 10)),
+                  "than QC under the paper model; the plan is the one of least cost that the "
+                  "linearised model puts no worse than QC (0 = none)", (0, 10)),
     ParameterSpec("bpnn_linear_step", PLANNER, ParameterKind.DOUBLE, LINEAR_STEP,
                   "s, longest exact step of the linearised coupled model in the blended steps "
                   "(shorter: closer to the coupled model's J, slower)", (1e-3, 0.1)),
@@ -163,6 +164,11 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
                   "about the motion predicts to ring more than its quintic is refined on the "
                   "blended cost instead (else its unrefined candidate or the quintic answers, "
                   "with a note); about 0.8 ms per plan, a few ms for the ~10 % it catches"),
+    ParameterSpec("bpnn_coupled_check", PLANNER, ParameterKind.BOOL, True,
+                  "with bpnn_refine_model linearized: every refined bpnn plan and its quintic "
+                  "are run on the coupled model itself (RK4 at 2 ms); one that rings more than "
+                  "the quintic is replaced by the last refinement step before it that does not, "
+                  "else by the quintic, with a note; about 1-2 ms per plan"),
     ParameterSpec("pso.particles", PLANNER, ParameterKind.INTEGER, _PSO.particles,
                   "PSO swarm size (paper: 99)", (1, 10000)),
     ParameterSpec("pso.iterations", PLANNER, ParameterKind.INTEGER, _PSO.iterations,

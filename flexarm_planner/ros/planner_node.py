@@ -126,7 +126,8 @@ class PlannerNode(Node):
                                    refine_model=p("bpnn_refine_model").value,
                                    coupled_guard=bool(p("bpnn_coupled_guard").value),
                                    blended_steps=int(p("bpnn_blended_steps").value),
-                                   linear_step=float(p("bpnn_linear_step").value))
+                                   linear_step=float(p("bpnn_linear_step").value),
+                                   coupled_check=bool(p("bpnn_coupled_check").value))
         except ModelFileError as exc:
             self.get_logger().error(f"cannot use model {model}: {exc}")
             raise PlannerStartError(f"cannot use model {model}: {exc}") from None
@@ -172,7 +173,8 @@ class PlannerNode(Node):
             f"{self.planner.refine} steps on the paper model + {self.planner.blended_steps} "
             f"blended ({self.planner.refine_model}, linearised step "
             f"{1e3 * self.planner.linear_step:g} ms), coupled "
-            f"guard {'on' if self.planner.coupled_guard else 'off'}), default "
+            f"guard {'on' if self.planner.coupled_guard else 'off'}, coupled check "
+            f"{'on' if self.planner.coupled_check else 'off'}), default "
             f"method "
             f"{self.default_method}, "
             f"pso {pso.particles} particles x {pso.iterations} iterations "

@@ -181,6 +181,29 @@ def test_local_coupled_guard_notes_its_answer_and_can_be_turned_off():
     assert summary.returncode == 0 and "the coupled guard: the linearised" in summary.stdout
 
 
+def test_local_coupled_check_notes_its_answer_and_can_be_turned_off():
+    """The default refinement's coupled check: a plan it replaced says so (the summary prints
+    its note); --no-coupled-check plans as Planner(coupled_check=False)."""
+    from flexarm_planner.physics.arm import default_arm
+    from flexarm_planner.planning.planner import Planner
+    from flexarm_planner.resources import default_model_path
+
+    # test_coupled_check.py's STEP_BACK: the refined plan rings more than QC on the coupled arm
+    start, goal, T = [1.196, -0.6684, -0.2345], [-2.1268, 0.6023, 0.2043], 0.91
+    args = ["--local", "--method", "bpnn", "--duration", str(T), "--start", *map(str, start),
+            "--goal", *map(str, goal)]
+    for flag, check in (([], True), (["--no-coupled-check"], False)):
+        r = _plan(*args, "--json", *flag)
+        assert r.returncode == 0, r.stderr
+        d = json.loads(r.stdout)
+        expected = Planner(default_arm(), model=default_model_path(),
+                           coupled_check=check).plan(start, goal, T, "bpnn")
+        assert d["candidate"] == str(expected.candidate) and d["objective"] == expected.objective
+        assert ("the coupled model (RK4 at 2 ms)" in d.get("message", "")) is check
+    summary = _plan(*args)
+    assert summary.returncode == 0 and "the coupled model (RK4 at 2 ms)" in summary.stdout
+
+
 def test_local_refine_model_is_the_planners_and_defaults_to_linearized():
     """--refine-model: the plan the core's Planner(refine_model=...) makes, the CLI's choices
     and default being the planner's (linearized: the blended step after the paper steps)."""

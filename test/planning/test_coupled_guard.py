@@ -25,10 +25,11 @@ RINGING = ([-1.0503, 1.9595, -0.2941], [0.1442, 0.5576, -2.017], 1.707)      # r
 RESCUED = ([-1.0868, 1.536, -1.7227], [0.8821, -0.0959, -0.1334], 0.812)     # request 118
 #: 0.51 s, 1.09 x: the linearisation's steps find no calm plan near it, the quintic answers
 TO_QC = ([-1.6494, 1.9125, -1.2863], [-0.1362, -0.6839, 0.2115], 0.508)      # request 142
-#: 1.5 s, 4.6 x QC's coupled J without the guard; its first-round candidate is calm
-UNREFINED = ([-0.7266, 1.8934, 0.1744], [-1.1815, -1.9027, 0.0442], 1.536)   # request 110
-#: (the requests were chosen for the 8-head model and 3 paper steps, 2026-12-22; those of the
-#: one-head model no longer show each case)
+#: 1.4 s, 3.0 x QC's coupled J without the guard; its first-round candidate is calm
+UNREFINED = ([-1.5421, -1.1658, -0.8036], [1.1234, 0.4717, -0.4636], 1.424)   # request 81
+#: (the requests were chosen for the 8-head model and 5 paper steps, each length tried in
+#: turn, 2026-12-22's second session; those of 3 steps and of the one-head model no longer
+#: show each case)
 #: the guard's check passes: the plan stands as it is
 CALM = ([0.6491, -1.5979, 1.0884], [2.3184, 1.8788, -1.3771], 1.185)         # request 0
 
@@ -91,9 +92,10 @@ def test_without_the_blended_steps_the_unrefined_candidate_answers_when_it_is_ca
     original = Planner._refine_steps
 
     def paper_steps_only(self, req, best, t0, J_qc, coeffs_qc, linear, steps=None,
-                         linear_step=None):
-        return best if linear else original(self, req, best, t0, J_qc, coeffs_qc, linear, steps,
-                                            linear_step)
+                         linear_step=None, path=None):
+        if linear:  # the rescue finds no step: the point it starts from, never calm
+            return best, None
+        return original(self, req, best, t0, J_qc, coeffs_qc, linear, steps, linear_step, path)
 
     monkeypatch.setattr(Planner, "_refine_steps", paper_steps_only)
     before = unguarded.plan(*UNREFINED, "bpnn")

@@ -452,8 +452,8 @@ def test_bpnn_blended_refinement_parameters_reach_the_planner():
 
     with _planner_in(RUN_NAMESPACE + "_linref", "--ros-args", "-p", "bpnn_blended_steps:=1",
                      "-p", "bpnn_linear_step:=0.02") as (node, client):
-        assert ("refinement 3 steps on the paper model + 1 blended (linearized, linearised "
-                "step 20 ms), coupled guard off") in node.output
+        assert ("refinement 5 steps on the paper model + 1 blended (linearized, linearised "
+                "step 20 ms), coupled guard off, coupled check on") in node.output
         goal = [1.0, -0.5, 0.8]
         resp = client.plan(_req(method="bpnn", goal=goal, duration=1.4))
         expected = Planner(default_arm(), model=default_model_path(), blended_steps=1,
@@ -463,3 +463,27 @@ def test_bpnn_blended_refinement_parameters_reach_the_planner():
         assert expected.objective != default.objective  # (the parameters change the plan)
         assert resp.success and resp.candidate == str(expected.candidate)
         assert resp.objective == expected.objective
+
+
+def test_bpnn_coupled_check_parameter_reaches_the_planner():
+    """-p bpnn_coupled_check:=false answers as the core does with Planner(coupled_check=False);
+    the default checks the plan on the coupled model and the response's message carries the
+    check's note when it replaced the plan (test_coupled_check.py)."""
+    from flexarm_planner.physics.arm import default_arm
+    from flexarm_planner.planning.planner import Planner
+    from flexarm_planner.resources import default_model_path
+
+    # 3.3 rad in 0.91 s: the refined plan rings on the coupled arm, an earlier step does not
+    start, goal, T = [1.196, -0.6684, -0.2345], [-2.1268, 0.6023, 0.2043], 0.91
+    core = {check: Planner(default_arm(), model=default_model_path(),
+                           coupled_check=check).plan(start, goal, T, "bpnn")
+            for check in (True, False)}
+    assert core[True].candidate != core[False].candidate
+    for check in (True, False):
+        with _planner_in(RUN_NAMESPACE + f"_check_{check}".lower(), "--ros-args", "-p",
+                         f"bpnn_coupled_check:={str(check).lower()}") as (node, client):
+            assert f"coupled check {'on' if check else 'off'}" in node.output
+            resp = client.plan(_req(method="bpnn", start=start, goal=goal, duration=T))
+            assert resp.success and resp.candidate == str(core[check].candidate)
+            assert resp.objective == core[check].objective
+            assert ("the coupled model (RK4 at 2 ms)" in resp.message) is check

@@ -1,0 +1,149 @@
+"""The coupled check (issue 13: "never worse than QC on any request", under the coupled model
+too): the linearised refinement's plans are run, with their quintic, on the coupled model itself
+(RK4 at COUPLED_CHECK_STEP) before they are answered.  The linearised model that the blended
+steps use misjudges some large, fast moves; a plan it calls calm can ring several times more
+than the quintic on the arm.  Judged here by an independent computation: RK4 at 0.5 ms (the
+check runs at 2 ms), and for the check's step itself against RK4 at 0.2 ms.
+
+The requests are general development requests of seed 11 (`general_requests(arm, 200, 11)`,
+indices in the names), written out (rounded to 1e-4 rad and 1 ms; chosen for the shipped
+8-head model and the default refinement of 2026-12-22's second session)."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from flexarm_planner.physics.arm import default_arm
+from flexarm_planner.physics.coupled import coupled_objective_batch
+from flexarm_planner.physics.trajectory import rest_state
+from flexarm_planner.planning import planner as planner_module
+from flexarm_planner.planning.planner import CandidateSource, Planner
+from flexarm_planner.planning.qc import qc_trajectory
+from flexarm_planner.resources import default_model_path
+
+ARM = default_arm()
+#: 3.3 rad of joint 1 in 0.91 s: the refined plan rings more than QC on the coupled arm; the
+#: step before the last does not
+STEP_BACK = ([1.196, -0.6684, -0.2345], [-2.1268, 0.6023, 0.2043], 0.91)      # request 73
+#: 0.53 s: the one refinement step made the plan ring; the unrefined head answers
+UNREFINED = ([0.6162, -0.6843, 1.2439], [0.8776, -1.6564, 0.8532], 0.529)     # request 188
+#: the check passes: the plan stands as it is
+CALM = ([1.8724, -0.4894, 0.4376], [-1.0302, 2.3151, -1.5611], 1.334)         # request 0
+
+
+@pytest.fixture(scope="module")
+def planners():
+    model = default_model_path()
+    return Planner(ARM, model=model), Planner(ARM, model=model, coupled_check=False)
+
+
+def _coupled_J(traj, dt: float = 5e-4) -> float:
+    return float(coupled_objective_batch(ARM, traj.knot_times, traj.coefficients[None],
+                                         dt=dt)[0])
+
+
+def _coupled_J_qc(request, dt: float = 5e-4) -> float:
+    start, goal, T = request
+    return _coupled_J(qc_trajectory(rest_state(start), rest_state(goal), T), dt)
+
+
+def test_the_check_is_on_by_default_and_only_for_the_linearised_refinement():
+    model = default_model_path()
+    assert Planner(ARM, model=model).coupled_check
+    assert not Planner(ARM, model=model, refine_model="paper").coupled_check  # (the guard's)
+
+
+@pytest.mark.parametrize("request_, refined_after", [(STEP_BACK, None), (UNREFINED, 0)],
+                         ids=["step-back", "unrefined"])
+def test_a_plan_that_rings_more_than_qc_on_the_coupled_arm_is_replaced_by_an_earlier_step(
+        planners, request_, refined_after):
+    checked, unchecked = planners
+    J_qc = _coupled_J_qc(request_)
+    before = unchecked.plan(*request_, "bpnn")
+    assert _coupled_J(before.trajectory) > J_qc            # what the check is for
+    res = checked.plan(*request_, "bpnn")
+    assert _coupled_J(res.trajectory) < J_qc
+    assert res.objective <= res.objective_qc               # and no worse under the paper model
+    # an earlier point of the same refinement: fewer steps, same first-round candidate
+    assert res.candidate.refined < before.candidate.refined
+    assert (res.candidate.source, res.candidate.head) == (before.candidate.source,
+                                                          before.candidate.head)
+    if refined_after is not None:
+        assert res.candidate.refined == refined_after
+    assert res.note.startswith(
+        f"the coupled model (RK4 at 2 ms) predicts that the {before.candidate} plan rings more "
+        "than the quintic on the arm")
+    assert f"answered with the {res.candidate} plan" in res.note
+    assert res.method == "bpnn" and not res.warnings and not res.fallback
+
+
+def test_the_check_step_tells_the_plans_apart_as_a_fine_integration_does(planners):
+    """RK4 at COUPLED_CHECK_STEP (2 ms) against RK4 at 0.2 ms, the ratio plan / QC: on the
+    same side of 1 for every plan above, checked or not, and within 3 % on the answered ones.
+    (On a plan that excites the arm's stiff mode, 529 rad/s, 2 ms is far off: the unchecked
+    plan of STEP_BACK is 1.41 x QC at 2 ms, 3.60 x at 1 ms, 3.91 x at 0.2 ms; still above 1.)"""
+    assert planner_module.COUPLED_CHECK_STEP == 2e-3
+    for request_ in (STEP_BACK, UNREFINED, CALM):
+        for k, p in enumerate(planners):
+            traj = p.plan(*request_, "bpnn").trajectory
+            coarse = _coupled_J(traj, 2e-3) / _coupled_J_qc(request_, 2e-3)
+            fine = _coupled_J(traj, 2e-4) / _coupled_J_qc(request_, 2e-4)
+            assert (coarse > 1) == (fine > 1)
+            if k == 0:
+                assert coarse == pytest.approx(fine, rel=3e-2)
+
+
+def test_a_calm_plan_passes_the_check_unchanged_at_the_cost_of_one_coupled_run(
+        planners, monkeypatch):
+    checked, unchecked = planners
+    calls = []
+    original = Planner._coupled_J
+
+    def counting(self, times, coeffs):
+        calls.append(len(coeffs))
+        return original(self, times, coeffs)
+
+    monkeypatch.setattr(Planner, "_coupled_J", counting)
+    res = checked.plan(*CALM, "bpnn")
+    before = unchecked.plan(*CALM, "bpnn")
+    assert calls == [2]                                     # the plan and its quintic, once
+    assert res.note == "" and res.trajectory == before.trajectory
+    assert res.candidate == before.candidate and res.objective == before.objective
+    assert _coupled_J(res.trajectory) < _coupled_J_qc(CALM)
+
+
+def test_when_every_step_rings_more_the_quintic_answers_with_a_note(planners, monkeypatch):
+    """The coupled model made to call every plan but the quintic (entry 0 of the first call)
+    ringing: the refinement's points are tried from the last back to the first-round
+    candidate, then the quintic answers."""
+    checked, _ = planners
+    original = Planner._coupled_J
+    seen = []
+
+    def every_plan_rings(self, times, coeffs):
+        J = original(self, times, coeffs)
+        seen.append(len(coeffs))
+        if len(seen) == 1:
+            J[1:] = 10 * J[0]
+            return J
+        return np.full(len(coeffs), np.inf)
+
+    monkeypatch.setattr(Planner, "_coupled_J", every_plan_rings)
+    res = checked.plan(*STEP_BACK, "bpnn")
+    start, goal, T = STEP_BACK
+    assert res.trajectory == qc_trajectory(rest_state(start), rest_state(goal), T)
+    assert res.candidate.source is CandidateSource.QC and res.objective == res.objective_qc
+    assert res.note.endswith("and so do the steps before it: answered with the quintic (qc)")
+    assert len(seen) == 2 and seen[1] >= 1                  # the earlier points in one run
+    assert not res.warnings and not res.fallback
+
+
+def test_an_exhausted_allowance_skips_the_check(planners, monkeypatch):
+    checked, _ = planners
+
+    def forbidden(*args, **kwargs):
+        raise AssertionError("the check ran")
+
+    monkeypatch.setattr(Planner, "_coupled_J", forbidden)
+    res = checked.plan(*CALM, "bpnn", allowed_planning_time=1e-6)
+    assert res.method == "bpnn"
