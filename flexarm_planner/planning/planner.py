@@ -727,6 +727,8 @@ class Planner:
         if earlier:
             Je = self._coupled_J(times, np.stack([p[3] for p in earlier]))
             for p, J in zip(earlier, Je):
+                if p[1] == QC_CANDIDATE:  # back at X0 (the refinement started from QC)
+                    break
                 if J <= Jc[0]:
                     return p, f"{why}: answered with the {p[1]} plan ({J / Jc[0]:.3f} x)"
         return None, f"{why}, and so do the steps before it: answered with the quintic (qc)"

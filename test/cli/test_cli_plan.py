@@ -183,7 +183,8 @@ def test_local_coupled_guard_notes_its_answer_and_can_be_turned_off():
 
 def test_local_coupled_check_notes_its_answer_and_can_be_turned_off():
     """The default refinement's coupled check: a plan it replaced says so (the summary prints
-    its note); --no-coupled-check plans as Planner(coupled_check=False)."""
+    its note; the JSON keeps PlanResult.to_dict()'s keys); --no-coupled-check plans as
+    Planner(coupled_check=False), without the note."""
     from flexarm_planner.physics.arm import default_arm
     from flexarm_planner.planning.planner import Planner
     from flexarm_planner.resources import default_model_path
@@ -199,9 +200,9 @@ def test_local_coupled_check_notes_its_answer_and_can_be_turned_off():
         expected = Planner(default_arm(), model=default_model_path(),
                            coupled_check=check).plan(start, goal, T, "bpnn")
         assert d["candidate"] == str(expected.candidate) and d["objective"] == expected.objective
-        assert ("the coupled model (RK4 at 2 ms)" in d.get("message", "")) is check
-    summary = _plan(*args)
-    assert summary.returncode == 0 and "the coupled model (RK4 at 2 ms)" in summary.stdout
+        summary = _plan(*args, *flag)
+        assert summary.returncode == 0
+        assert ("the coupled model (RK4 at 2 ms) predicts" in summary.stdout) is check
 
 
 def test_local_refine_model_is_the_planners_and_defaults_to_linearized():
