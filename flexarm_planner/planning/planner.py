@@ -135,8 +135,9 @@ REFINE_MODEL = "linearized"
 #: QC on the coupled model, median 2.87 ms; 2 paper steps and the coupled guard (the default
 #: until 2026-12-21): 61.3 / 54.6 %, 5 worse, 1.95 ms; 2 + 2 at 10 ms: 62.9 / 67.9 %, 0,
 #: 8.64 ms (docs/planning.md).  With the 8-head model (2026-12-22, same requests): 2 + 1
-#: 67.1 / 70.5 %, 3 + 2 68.7 / 72.2 % (the default since), 4 + 4 70.3 / 73.3 % at 1.7 x the
-#: time of 2 + 1, none worse than QC.
+#: 67.1 / 70.5 %, 3 + 2 68.7 / 72.2 %, 4 + 4 70.3 / 73.3 % at 1.7 x the time of 2 + 1, none
+#: worse than QC.  With the bolder paper steps and the coupled check (2026-12-22, second
+#: session): 5 + 2 76.1 / 76.5 % (the default), 3 + 1 74.2 / 73.8 %, 2 + 1 72.7 / 73.3 %.
 BLENDED_STEPS = 2
 #: Longest exact step of the linearised model in the refinement, s (``Planner(linear_step=
 #: ...)``, node parameter ``bpnn_linear_step``; frozen matrices per step,
