@@ -14,12 +14,12 @@ import numpy as np
 import pytest
 
 from flexarm_planner.physics.arm import default_arm
-from flexarm_planner.physics.coupled import coupled_objective_batch
 from flexarm_planner.physics.trajectory import rest_state
 from flexarm_planner.planning import planner as planner_module
 from flexarm_planner.planning.planner import CandidateSource, Planner
 from flexarm_planner.planning.qc import qc_trajectory
 from flexarm_planner.resources import default_model_path
+from support.coupled_judge import coupled_J, coupled_J_qc
 
 ARM = default_arm()
 #: 3.3 rad of joint 1 in 0.91 s: the refined plan rings more than QC on the coupled arm; the
@@ -37,16 +37,6 @@ def planners():
     return Planner(ARM, model=model), Planner(ARM, model=model, coupled_check=False)
 
 
-def _coupled_J(traj, dt: float = 5e-4) -> float:
-    return float(coupled_objective_batch(ARM, traj.knot_times, traj.coefficients[None],
-                                         dt=dt)[0])
-
-
-def _coupled_J_qc(request, dt: float = 5e-4) -> float:
-    start, goal, T = request
-    return _coupled_J(qc_trajectory(rest_state(start), rest_state(goal), T), dt)
-
-
 def test_the_check_is_on_by_default_and_only_for_the_linearised_refinement():
     model = default_model_path()
     assert Planner(ARM, model=model).coupled_check
@@ -58,11 +48,11 @@ def test_the_check_is_on_by_default_and_only_for_the_linearised_refinement():
 def test_a_plan_that_rings_more_than_qc_on_the_coupled_arm_is_replaced_by_an_earlier_step(
         planners, request_, refined_after):
     checked, unchecked = planners
-    J_qc = _coupled_J_qc(request_)
+    J_qc = coupled_J_qc(request_)
     before = unchecked.plan(*request_, "bpnn")
-    assert _coupled_J(before.trajectory) > J_qc            # what the check is for
+    assert coupled_J(before.trajectory) > J_qc            # what the check is for
     res = checked.plan(*request_, "bpnn")
-    assert _coupled_J(res.trajectory) < J_qc
+    assert coupled_J(res.trajectory) < J_qc
     assert res.objective <= res.objective_qc               # and no worse under the paper model
     # an earlier point of the same refinement: fewer steps, same first-round candidate
     assert res.candidate.refined < before.candidate.refined
@@ -86,8 +76,8 @@ def test_the_check_step_tells_the_plans_apart_as_a_fine_integration_does(planner
     for request_ in (STEP_BACK, UNREFINED, CALM):
         for k, p in enumerate(planners):
             traj = p.plan(*request_, "bpnn").trajectory
-            coarse = _coupled_J(traj, 2e-3) / _coupled_J_qc(request_, 2e-3)
-            fine = _coupled_J(traj, 2e-4) / _coupled_J_qc(request_, 2e-4)
+            coarse = coupled_J(traj, 2e-3) / coupled_J_qc(request_, 2e-3)
+            fine = coupled_J(traj, 2e-4) / coupled_J_qc(request_, 2e-4)
             assert (coarse > 1) == (fine > 1)
             if k == 0:
                 assert coarse == pytest.approx(fine, rel=3e-2)
@@ -109,7 +99,7 @@ def test_a_calm_plan_passes_the_check_unchanged_at_the_cost_of_one_coupled_run(
     assert calls == [2]                                     # the plan and its quintic, once
     assert res.note == "" and res.trajectory == before.trajectory
     assert res.candidate == before.candidate and res.objective == before.objective
-    assert _coupled_J(res.trajectory) < _coupled_J_qc(CALM)
+    assert coupled_J(res.trajectory) < coupled_J_qc(CALM)
 
 
 def test_when_every_step_rings_more_the_quintic_answers_with_a_note(planners, monkeypatch):

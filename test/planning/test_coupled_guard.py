@@ -11,12 +11,12 @@ from __future__ import annotations
 import pytest
 
 from flexarm_planner.physics.arm import default_arm
-from flexarm_planner.physics.coupled import coupled_objective_batch
 from flexarm_planner.physics.trajectory import rest_state
 from flexarm_planner.planning import planner as planner_module
 from flexarm_planner.planning.planner import CandidateSource, Planner
 from flexarm_planner.planning.qc import qc_trajectory
 from flexarm_planner.resources import default_model_path
+from support.coupled_judge import coupled_J, coupled_J_qc
 
 ARM = default_arm()
 #: a 1.7 s move that rings 3.1 x more than its quintic on the coupled model without the guard
@@ -41,25 +41,15 @@ def planners():
             Planner(ARM, model=model, refine_model="paper", coupled_guard=False))
 
 
-def _coupled_J(traj) -> float:
-    return float(coupled_objective_batch(ARM, traj.knot_times, traj.coefficients[None],
-                                         dt=5e-4)[0])
-
-
-def _coupled_J_qc(request) -> float:
-    start, goal, T = request
-    return _coupled_J(qc_trajectory(rest_state(start), rest_state(goal), T))
-
-
 @pytest.mark.parametrize("request_", [RINGING, RESCUED], ids=["ringing", "rescued"])
 def test_a_plan_that_rings_more_than_qc_on_the_coupled_arm_is_replaced_by_a_calmer_one(
         planners, request_):
     guarded, unguarded = planners
-    J_qc = _coupled_J_qc(request_)
+    J_qc = coupled_J_qc(request_)
     before = unguarded.plan(*request_, "bpnn")
-    assert _coupled_J(before.trajectory) > J_qc          # what the guard is for
+    assert coupled_J(before.trajectory) > J_qc          # what the guard is for
     res = guarded.plan(*request_, "bpnn")
-    assert _coupled_J(res.trajectory) < J_qc
+    assert coupled_J(res.trajectory) < J_qc
     assert res.objective <= res.objective_qc                # and no worse under the paper model
     assert "the coupled guard" in res.note and "refined on the blended cost" in res.note
     # the blended steps came on top, at most GUARD_RESCUE_STEPS of them
@@ -75,7 +65,7 @@ def test_with_no_calm_plan_near_it_the_quintic_answers_with_a_note(planners):
     linearisation: with the one-head model 2 of 200 development requests were false alarms,
     docs/planning.md.)"""
     guarded, unguarded = planners
-    assert _coupled_J(unguarded.plan(*TO_QC, "bpnn").trajectory) > _coupled_J_qc(TO_QC)
+    assert coupled_J(unguarded.plan(*TO_QC, "bpnn").trajectory) > coupled_J_qc(TO_QC)
     res = guarded.plan(*TO_QC, "bpnn")
     start, goal, T = TO_QC
     assert res.trajectory == qc_trajectory(rest_state(start), rest_state(goal), T)
@@ -99,12 +89,12 @@ def test_without_the_blended_steps_the_unrefined_candidate_answers_when_it_is_ca
 
     monkeypatch.setattr(Planner, "_refine_steps", paper_steps_only)
     before = unguarded.plan(*UNREFINED, "bpnn")
-    assert _coupled_J(before.trajectory) > _coupled_J_qc(UNREFINED)
+    assert coupled_J(before.trajectory) > coupled_J_qc(UNREFINED)
     res = guarded.plan(*UNREFINED, "bpnn")
     assert res.candidate.refined == 0 and before.candidate.refined > 0
     assert res.candidate.source is before.candidate.source is CandidateSource.NETWORK
     assert f"answered with the unrefined {res.candidate} plan" in res.note
-    assert _coupled_J(res.trajectory) < _coupled_J_qc(UNREFINED)
+    assert coupled_J(res.trajectory) < coupled_J_qc(UNREFINED)
     assert not res.warnings and not res.fallback
 
 
@@ -125,7 +115,7 @@ def test_the_linearised_refinement_needs_no_guard(monkeypatch):
     linear = Planner(ARM, model=default_model_path(), refine_model="linearized")
     assert not linear.coupled_guard  # (the node's ready line says "coupled guard off")
     res = linear.plan(*RINGING, "bpnn")
-    assert res.note == "" and _coupled_J(res.trajectory) < _coupled_J_qc(RINGING)
+    assert res.note == "" and coupled_J(res.trajectory) < coupled_J_qc(RINGING)
 
 
 def test_the_guard_costs_one_coarse_linearised_run_of_plan_and_quintic(planners, monkeypatch):

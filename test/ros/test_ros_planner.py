@@ -421,25 +421,10 @@ def test_bpnn_coupled_guard_parameter_reaches_the_planner():
     """Under -p bpnn_refine_model:=paper the node guards bpnn plans (the response's message
     carries the guard's note); -p bpnn_coupled_guard:=false answers as the core does with
     Planner(refine_model='paper', coupled_guard=False)."""
-    from flexarm_planner.physics.arm import default_arm
-    from flexarm_planner.planning.planner import Planner
-    from flexarm_planner.resources import default_model_path
-
     # a 1.7 s move whose paper-refined plan rings on the coupled arm (test_coupled_guard.py)
     start, goal, T = [-1.0503, 1.9595, -0.2941], [0.1442, 0.5576, -2.017], 1.707
-    core = {guard: Planner(default_arm(), model=default_model_path(), refine_model="paper",
-                           coupled_guard=guard).plan(start, goal, T, "bpnn")
-            for guard in (True, False)}
-    assert core[True].candidate != core[False].candidate
-    for guard in (True, False):
-        with _planner_in(RUN_NAMESPACE + f"_guard_{guard}".lower(), "--ros-args", "-p",
-                         "bpnn_refine_model:=paper", "-p",
-                         f"bpnn_coupled_guard:={str(guard).lower()}") as (node, client):
-            assert f"coupled guard {'on' if guard else 'off'}" in node.output
-            resp = client.plan(_req(method="bpnn", start=start, goal=goal, duration=T))
-            assert resp.success and resp.candidate == str(core[guard].candidate)
-            assert resp.objective == core[guard].objective
-            assert ("the coupled guard" in resp.message) is guard
+    _switch_reaches_the_planner("bpnn_coupled_guard", "coupled guard", "the coupled guard",
+                                (start, goal, T), refine_model="paper")
 
 
 def test_bpnn_blended_refinement_parameters_reach_the_planner():
@@ -469,21 +454,33 @@ def test_bpnn_coupled_check_parameter_reaches_the_planner():
     """-p bpnn_coupled_check:=false answers as the core does with Planner(coupled_check=False);
     the default checks the plan on the coupled model and the response's message carries the
     check's note when it replaced the plan (test_coupled_check.py)."""
+    # 3.3 rad in 0.91 s: the refined plan rings on the coupled arm, an earlier step does not
+    start, goal, T = [1.196, -0.6684, -0.2345], [-2.1268, 0.6023, 0.2043], 0.91
+    _switch_reaches_the_planner("bpnn_coupled_check", "coupled check",
+                                "the coupled model (RK4 at 2 ms)", (start, goal, T))
+
+
+def _switch_reaches_the_planner(param: str, ready: str, note: str, request, **planner_kwargs):
+    """A boolean planner parameter ``param`` (bpnn_<kwarg>), with ``planner_kwargs`` as node
+    parameters too: each value answers ``request`` = (start, goal, T) as the core's Planner
+    with it does, the ready line says "<ready> on|off", and the message carries ``note`` only
+    when the switch is on (the request is one where it matters)."""
     from flexarm_planner.physics.arm import default_arm
     from flexarm_planner.planning.planner import Planner
     from flexarm_planner.resources import default_model_path
 
-    # 3.3 rad in 0.91 s: the refined plan rings on the coupled arm, an earlier step does not
-    start, goal, T = [1.196, -0.6684, -0.2345], [-2.1268, 0.6023, 0.2043], 0.91
-    core = {check: Planner(default_arm(), model=default_model_path(),
-                           coupled_check=check).plan(start, goal, T, "bpnn")
-            for check in (True, False)}
+    start, goal, T = request
+    kwarg = param.removeprefix("bpnn_")
+    core = {on: Planner(default_arm(), model=default_model_path(), **planner_kwargs,
+                        **{kwarg: on}).plan(start, goal, T, "bpnn")
+            for on in (True, False)}
     assert core[True].candidate != core[False].candidate
-    for check in (True, False):
-        with _planner_in(RUN_NAMESPACE + f"_check_{check}".lower(), "--ros-args", "-p",
-                         f"bpnn_coupled_check:={str(check).lower()}") as (node, client):
-            assert f"coupled check {'on' if check else 'off'}" in node.output
+    extra = [a for k, v in planner_kwargs.items() for a in ("-p", f"bpnn_{k}:={v}")]
+    for on in (True, False):
+        with _planner_in(RUN_NAMESPACE + f"_{kwarg}_{on}".lower(), "--ros-args", *extra, "-p",
+                         f"{param}:={str(on).lower()}") as (node, client):
+            assert f"{ready} {'on' if on else 'off'}" in node.output
             resp = client.plan(_req(method="bpnn", start=start, goal=goal, duration=T))
-            assert resp.success and resp.candidate == str(core[check].candidate)
-            assert resp.objective == core[check].objective
-            assert ("the coupled model (RK4 at 2 ms)" in resp.message) is check
+            assert resp.success and resp.candidate == str(core[on].candidate)
+            assert resp.objective == core[on].objective
+            assert (note in resp.message) is on
