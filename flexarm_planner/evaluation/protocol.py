@@ -74,7 +74,8 @@ FINAL_SEED = 1530906949
 #: Seeds whose goals took part in decisions (development sets; refused as "final"):
 #: 7 and 11 chose the exemplar count and rejected the variants of docs/planning.md; 2020, the
 #: earlier report's set, judged the mirror images and the line search (and, with its stream 2
-#: of general requests, the refinement's damping and step count); 1210421149, the final set
+#: of general requests, the refinement's damping and step count; with the general streams of 11
+#: and 7, the bolder paper steps and the coupled check of 2026-12-22); 1210421149, the final set
 #: until the general model's first report showed the refinement's coupled-model outliers
 #: (docs/evaluation.md).
 DEVELOPMENT_SEEDS = (7, 11, 2020, 1210421149)
