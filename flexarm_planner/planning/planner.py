@@ -417,8 +417,8 @@ class Planner:
             is replaced by the last refinement step before it that does not, else by the
             quintic, and ``PlanResult.note`` says so.  The linearised model the blended steps
             use misjudges some large, fast moves (on 200 development requests of seed 11, 3
-            refined plans it called calmer than QC rang 1.5-5 x more on the coupled arm).
-            About 1-2 ms per plan (docs/planning.md).
+            refined plans rang 5.4, 22 and 38 x more than QC on the coupled arm without the
+            check). 2-4 ms per plan (docs/planning.md).
 
     Raises ValueError for ``exemplars``, ``refine`` or ``blended_steps`` < 0,
     ``resolution_duration`` <= 0, ``negligible_vibration`` < 0, ``linear_step`` not a positive

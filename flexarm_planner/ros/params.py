@@ -168,7 +168,7 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
                   "with bpnn_refine_model linearized: every refined bpnn plan and its quintic "
                   "are run on the coupled model itself (RK4 at 2 ms); one that rings more than "
                   "the quintic is replaced by the last refinement step before it that does not, "
-                  "else by the quintic, with a note; about 1-2 ms per plan"),
+                  "else by the quintic, with a note; 2-4 ms per plan"),
     ParameterSpec("pso.particles", PLANNER, ParameterKind.INTEGER, _PSO.particles,
                   "PSO swarm size (paper: 99)", (1, 10000)),
     ParameterSpec("pso.iterations", PLANNER, ParameterKind.INTEGER, _PSO.iterations,
