@@ -39,8 +39,9 @@ each kept when it lowers that cost and stays no worse than QC under the paper mo
 step tried first, the half only if it fails; the count includes them); the plan is the point
 of least blended cost that the linearised model puts no worse than QC (else the last one).
 The coupled check (``coupled_check``) then runs it and its quintic on the coupled model itself
-(RK4 at :data:`COUPLED_CHECK_STEP`) and, if it rings more, answers the last earlier step that
-does not, else QC, with a ``note``.  With ``refine_model="paper"`` the paper model's steps
+(RK4 at :data:`COUPLED_CHECK_STEP`, again at half the step when that puts the plan just below
+the quintic) and, if it rings more, answers the last earlier step that does not, else QC, with
+a ``note``.  With ``refine_model="paper"`` the paper model's steps
 alone are taken and the coupled guard (``coupled_guard``) checks the chosen plan under the
 linearised coupled model and, if it predicts more vibration than QC's, takes a blended step
 from it, else answers the unrefined candidate or QC, with a ``note``.
@@ -111,6 +112,11 @@ BLENDED_DAMPING = 0.1
 #: RK4 at 0.2 ms on the refined plans of 200 development requests and told all 3 that ring
 #: more than QC; at 4 ms one was missed, at 3 ms another request's was (docs/planning.md).
 COUPLED_CHECK_STEP = 2e-3
+#: A plan the check's step puts above this multiple of the quintic's coupled J, but not above
+#: it, is run again at half the step: at 2 ms the ratio is within 12 % of RK4 at 0.2 ms on 99 %
+#: of 200 development plans, and one plan of 400 (seed 1210421149) was 0.80 x at 2 ms and
+#: 1.02 x at 0.5 ms (docs/planning.md).
+COUPLED_CHECK_DOUBT = 0.8
 REFINE_FACTORS = (1.0, 0.5)
 #: A general model scores its stored exemplars (the PSO database of the paper's slice) only for
 #: requests at most this far from them in its normalised inputs: far away (another start, another
@@ -413,8 +419,9 @@ class Planner:
             (docs/planning.md).
         coupled_check: with ``refine_model`` ``linearized`` (the attribute is False
             otherwise), run every refined ``bpnn`` plan and its quintic on the coupled model
-            itself (RK4 at :data:`COUPLED_CHECK_STEP`); one that rings more than the quintic
-            is replaced by the last refinement step before it that does not, else by the
+            itself (RK4 at :data:`COUPLED_CHECK_STEP`, at half the step where that puts it
+            within :data:`COUPLED_CHECK_DOUBT` of the quintic); one that rings more than the
+            quintic is replaced by the last refinement step before it that does not, else by the
             quintic, and ``PlanResult.note`` says so.  The linearised model the blended steps
             use misjudges some large, fast moves (on 200 development requests of seed 11, 3
             refined plans rang 5.4, 22 and 38 x more than QC on the coupled arm without the
@@ -702,8 +709,8 @@ class Planner:
         steps on the blended cost from their result (none unless ``refine_model`` is
         ``linearized``): the visited point of least blended cost that the linearised coupled
         model puts no worse than QC, else the last one.  With ``coupled_check`` the answer is
-        then checked against QC under the coupled model itself (RK4 at
-        :data:`COUPLED_CHECK_STEP`); if it rings more, the visited points before it are, from
+        then checked against QC under the coupled model itself (:meth:`_coupled_ratios`); if
+        it rings more, the visited points before it are, from
         the last back to ``best`` itself, and the first that does not answers; if none, None
         (QC).  The check is skipped when the allowed planning time would run out (as the steps
         stop then).  Returns (plan or None, note: "" unless the check replaced the plan)."""
@@ -719,26 +726,46 @@ class Planner:
                 > req.allowed_planning_time - 2 * SELECTION_RESERVE):
             return best, ""
         times = _duration_constants(req.duration, req.x0.shape[0], self._dt(req))[0]
-        Jc = self._coupled_J(times, np.stack([coeffs_qc, best[3]]))
-        if Jc[1] <= Jc[0]:
+        ratios, steps = self._coupled_ratios(times, coeffs_qc, best[3][None])
+        if ratios[0] <= 1.0:
             return best, ""
-        why = (f"the coupled model (RK4 at {1e3 * COUPLED_CHECK_STEP:g} ms) predicts that the "
-               f"{best[1]} plan rings more than the quintic on the arm ({Jc[1] / Jc[0]:.3f} x)")
+        why = (f"the coupled model (RK4 at {1e3 * steps[0]:g} ms) predicts that the {best[1]} "
+               f"plan rings more than the quintic on the arm ({ratios[0]:.3f} x)")
         earlier = [p for p in path[::-1] if p[1].refined < best[1].refined]
         if earlier:
-            Je = self._coupled_J(times, np.stack([p[3] for p in earlier]))
-            for p, J in zip(earlier, Je):
+            ratios, steps = self._coupled_ratios(times, coeffs_qc,
+                                                 np.stack([p[3] for p in earlier]))
+            for p, r, h in zip(earlier, ratios, steps):
                 if p[1] == QC_CANDIDATE:  # back at X0 (the refinement started from QC)
                     break
-                if J <= Jc[0]:
-                    return p, f"{why}: answered with the {p[1]} plan ({J / Jc[0]:.3f} x)"
+                if r <= 1.0:
+                    return p, (f"{why}: answered with the {p[1]} plan ({r:.3f} x at "
+                               f"{1e3 * h:g} ms)")
         return None, f"{why}, and so do the steps before it: answered with the quintic (qc)"
 
-    def _coupled_J(self, times: np.ndarray, coeffs: np.ndarray) -> np.ndarray:
-        """J of the coupled model (RK4 at about :data:`COUPLED_CHECK_STEP`) of trajectories
-        coeffs (B, K, n, 6) over ``times``, (B,)."""
+    def _coupled_ratios(self, times: np.ndarray, coeffs_qc: np.ndarray, coeffs: np.ndarray
+                        ) -> tuple[np.ndarray, np.ndarray]:
+        """J of the coupled model of each trajectory coeffs (B, K, n, 6) over ``times`` as a
+        multiple of the quintic's (coeffs_qc (K, n, 6)), (B,): RK4 at :data:`COUPLED_CHECK_STEP`,
+        and where that puts a plan just below the quintic (above :data:`COUPLED_CHECK_DOUBT`,
+        within the step's error on such plans), again at half the step; and the step each
+        ratio was taken at, s (B,)."""
+        J = self._coupled_J(times, np.concatenate([coeffs_qc[None], coeffs]), COUPLED_CHECK_STEP)
+        ratios = J[1:] / J[0]
+        steps = np.full(len(ratios), COUPLED_CHECK_STEP)
+        doubt = (ratios > COUPLED_CHECK_DOUBT) & (ratios <= 1.0)
+        if doubt.any():
+            J = self._coupled_J(times, np.concatenate([coeffs_qc[None], coeffs[doubt]]),
+                                COUPLED_CHECK_STEP / 2)
+            ratios[doubt] = J[1:] / J[0]
+            steps[doubt] = COUPLED_CHECK_STEP / 2
+        return ratios, steps
+
+    def _coupled_J(self, times: np.ndarray, coeffs: np.ndarray, step: float) -> np.ndarray:
+        """J of the coupled model (RK4 at about ``step`` s) of trajectories coeffs (B, K, n, 6)
+        over ``times``, (B,)."""
         duration = float(times[-1] - times[0])
-        steps = n_steps(duration, COUPLED_CHECK_STEP)
+        steps = n_steps(duration, step)
         J = np.empty(len(coeffs))
         coupled_objective_kernel(times, np.ascontiguousarray(coeffs), duration / steps, steps,
                                  self.arm.arrays(), J)

@@ -27,6 +27,9 @@ ARM = default_arm()
 STEP_BACK = ([1.196, -0.6684, -0.2345], [-2.1268, 0.6023, 0.2043], 0.91)      # request 73
 #: 0.53 s: the one refinement step made the plan ring; the unrefined head answers
 UNREFINED = ([0.6162, -0.6843, 1.2439], [0.8776, -1.6564, 0.8532], 0.529)     # request 188
+#: 1.9 s: the refined plan is just calm at the check's step and rings at finer ones (request 73 of
+#: 400 of seed 1210421149)
+DOUBT = ([1.4804, 1.4522, -2.2803], [-0.476, 0.6442, 0.4671], 1.938)
 #: the check passes: the plan stands as it is
 CALM = ([1.8724, -0.4894, 0.4376], [-1.0302, 2.3151, -1.5611], 1.334)         # request 0
 
@@ -67,6 +70,21 @@ def test_a_plan_that_rings_more_than_qc_on_the_coupled_arm_is_replaced_by_an_ear
     assert res.method == "bpnn" and not res.warnings and not res.fallback
 
 
+def test_a_plan_the_check_step_calls_just_calm_is_caught_at_half_the_step(planners):
+    """DOUBT: 0.81 x QC's coupled J at 2 ms, 1.08 x at 0.5 ms; at 1 ms the check sees it ring
+    and steps back to a plan calm at every step."""
+    checked, unchecked = planners
+    before = unchecked.plan(*DOUBT, "bpnn")
+    coarse = coupled_J(before.trajectory, 2e-3) / coupled_J_qc(DOUBT, 2e-3)
+    assert planner_module.COUPLED_CHECK_DOUBT < coarse <= 1.0
+    assert coupled_J(before.trajectory) > coupled_J_qc(DOUBT)
+    res = checked.plan(*DOUBT, "bpnn")
+    assert res.note.startswith(f"the coupled model (RK4 at 1 ms) predicts that the "
+                               f"{before.candidate} plan rings more")
+    assert res.candidate.refined < before.candidate.refined
+    assert coupled_J(res.trajectory) < coupled_J_qc(DOUBT)
+
+
 def test_the_check_step_tells_the_plans_apart_as_a_fine_integration_does(planners):
     """RK4 at COUPLED_CHECK_STEP (2 ms) against RK4 at 0.2 ms, the ratio plan / QC: on the
     same side of 1 for every plan above, checked or not, and within 3 % on the answered ones.
@@ -89,43 +107,61 @@ def test_a_calm_plan_passes_the_check_unchanged_at_the_cost_of_one_coupled_run(
     calls = []
     original = Planner._coupled_J
 
-    def counting(self, times, coeffs):
-        calls.append(len(coeffs))
-        return original(self, times, coeffs)
+    def counting(self, times, coeffs, step):
+        calls.append((len(coeffs), step))
+        return original(self, times, coeffs, step)
 
     monkeypatch.setattr(Planner, "_coupled_J", counting)
     res = checked.plan(*CALM, "bpnn")
     before = unchecked.plan(*CALM, "bpnn")
-    assert calls == [2]                                     # the plan and its quintic, once
+    assert calls == [(2, 2e-3)]                             # the plan and its quintic, once
     assert res.note == "" and res.trajectory == before.trajectory
     assert res.candidate == before.candidate and res.objective == before.objective
     assert coupled_J(res.trajectory) < coupled_J_qc(CALM)
 
 
 def test_when_every_step_rings_more_the_quintic_answers_with_a_note(planners, monkeypatch):
-    """The coupled model made to call every plan but the quintic (entry 0 of the first call)
-    ringing: the refinement's points are tried from the last back to the first-round
-    candidate, then the quintic answers."""
+    """The coupled model made to call every plan ringing (10 x the quintic's J): the
+    refinement's points are tried from the last back to the first-round candidate, in one
+    run, then the quintic answers."""
     checked, _ = planners
-    original = Planner._coupled_J
     seen = []
 
-    def every_plan_rings(self, times, coeffs):
-        J = original(self, times, coeffs)
+    def every_plan_rings(self, times, coeffs_qc, coeffs):
         seen.append(len(coeffs))
-        if len(seen) == 1:
-            J[1:] = 10 * J[0]
-            return J
-        return np.full(len(coeffs), np.inf)
+        return np.full(len(coeffs), 10.0), np.full(len(coeffs), 2e-3)
 
-    monkeypatch.setattr(Planner, "_coupled_J", every_plan_rings)
+    monkeypatch.setattr(Planner, "_coupled_ratios", every_plan_rings)
     res = checked.plan(*STEP_BACK, "bpnn")
     start, goal, T = STEP_BACK
     assert res.trajectory == qc_trajectory(rest_state(start), rest_state(goal), T)
     assert res.candidate.source is CandidateSource.QC and res.objective == res.objective_qc
     assert res.note.endswith("and so do the steps before it: answered with the quintic (qc)")
-    assert len(seen) == 2 and seen[1] >= 1                  # the earlier points in one run
+    assert len(seen) == 2 and seen[0] == 1 and seen[1] >= 1   # the earlier points in one run
     assert not res.warnings and not res.fallback
+
+
+def test_a_plan_just_below_the_quintic_is_judged_again_at_half_the_step(planners, monkeypatch):
+    """Where the check's step puts the plan between COUPLED_CHECK_DOUBT and 1 x the quintic's
+    coupled J (within that step's error), the ratio is taken again at half the step, and that
+    one decides: here the coarse run is made to say 0.9 x, the fine one is the real one (the
+    calm plan: 0.07 x, kept)."""
+    checked, unchecked = planners
+    original = Planner._coupled_J
+    steps = []
+
+    def coarse_says_0_9(self, times, coeffs, step):
+        steps.append(step)
+        J = original(self, times, coeffs, step)
+        if step == planner_module.COUPLED_CHECK_STEP:
+            J[1:] = 0.9 * J[0]
+        return J
+
+    monkeypatch.setattr(Planner, "_coupled_J", coarse_says_0_9)
+    assert planner_module.COUPLED_CHECK_DOUBT < 0.9
+    res = checked.plan(*CALM, "bpnn")
+    assert steps == [2e-3, 1e-3]
+    assert res.note == "" and res.candidate == unchecked.plan(*CALM, "bpnn").candidate
 
 
 def test_an_exhausted_allowance_skips_the_check(planners, monkeypatch):
