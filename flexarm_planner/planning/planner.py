@@ -70,8 +70,8 @@ import numpy as np
 from flexarm_planner.errors import NoModelError
 from flexarm_planner.physics.arm import ArmParameters
 from flexarm_planner.physics.cost import blended_cost, suppression
-from flexarm_planner.physics.precompiled import (blended_gauss_newton_kernel, coupled_objective_kernel,
-                                                 gauss_newton_kernel,
+from flexarm_planner.physics.coupled import coupled_objective_batch
+from flexarm_planner.physics.precompiled import (blended_gauss_newton_kernel, gauss_newton_kernel,
                                                  linear_objective_kernel, score_kernel)
 from flexarm_planner.physics.limits import limit_ratio
 from flexarm_planner.physics.trajectory import Trajectory, limit_check_times, via_point_times
@@ -683,25 +683,24 @@ class Planner:
                                 self.arm.arrays(), J)
         return J
 
-    def _first_blended(self, req: PlanRequest, times: np.ndarray, Js: np.ndarray,
-                       inside: np.ndarray, coeffs: np.ndarray, w: float, J_qc: float,
-                       Jl_qc: float, cost_best: float, step: float
-                       ) -> tuple[int | None, float, float]:
-        """The first of the step's candidates (in :data:`REFINE_FACTORS` order: the full step
-        first) that keeps the joint limits, is no worse than QC under the paper model (J ``Js``),
-        lowers the blended cost below ``cost_best`` and keeps the motor limits; its blended cost
-        and its J of the linearised model (exact steps of at most ``step`` s); (None,
-        cost_best, nan) if none does.  The linearised J is computed only for the candidates
-        that get that far (it costs as much as the rest of the step).  Whether the candidate
-        is also no worse than QC under the linearised model is the caller's check (a step
-        may pass through a point that rings more than QC on the way to one that does not)."""
-        for i in np.flatnonzero(inside & (Js <= J_qc)):
-            Jl = self._linear_J(req, times, coeffs[i:i + 1], step)
-            cost = float(blended_cost(w, Js[i:i + 1], J_qc, Jl, Jl_qc, np.zeros(1), 0.0, 1)[0])
-            if (cost < cost_best
-                    and limit_ratio(self.arm, times, coeffs[i:i + 1])[0] <= 1.0):
-                return int(i), cost, float(Jl[0])
-        return None, cost_best, math.nan
+    def _blended_gain(self, req: PlanRequest, times: np.ndarray, J: float, inside: bool,
+                      coeffs: np.ndarray, w: float, J_qc: float, Jl_qc: float, cost_best: float,
+                      step: float) -> tuple[float, float] | None:
+        """(blended cost, J of the linearised model at exact steps of at most ``step`` s) of one
+        candidate of a blended step (coeffs (1, K, n, 6), paper-model J ``J``) that keeps the
+        joint limits (``inside``), is no worse than QC under the paper model, lowers the blended
+        cost below ``cost_best`` and keeps the motor limits; None if it does not.  The
+        linearised J is computed only for a candidate that gets that far (it costs as much as
+        the rest of the step).  Whether it is also no worse than QC under the linearised model
+        is the caller's check (a step may pass through a point that rings more than QC on the
+        way to one that does not)."""
+        if not (inside and J <= J_qc):
+            return None
+        Jl = self._linear_J(req, times, coeffs, step)
+        cost = float(blended_cost(w, np.array([J]), J_qc, Jl, Jl_qc, np.zeros(1), 0.0, 1)[0])
+        if cost < cost_best and limit_ratio(self.arm, times, coeffs)[0] <= 1.0:
+            return cost, float(Jl[0])
+        return None
 
     def _refine(self, req: PlanRequest, best: tuple, t0: float, J_qc: float,
                 coeffs_qc: np.ndarray) -> tuple[tuple | None, str]:
@@ -750,26 +749,18 @@ class Planner:
         and where that puts a plan just below the quintic (above :data:`COUPLED_CHECK_DOUBT`,
         within the step's error on such plans), again at half the step; and the step each
         ratio was taken at, s (B,)."""
-        J = self._coupled_J(times, np.concatenate([coeffs_qc[None], coeffs]), COUPLED_CHECK_STEP)
+        J = coupled_objective_batch(self.arm, times, np.concatenate([coeffs_qc[None], coeffs]),
+                                    COUPLED_CHECK_STEP)
         ratios = J[1:] / J[0]
         steps = np.full(len(ratios), COUPLED_CHECK_STEP)
         doubt = (ratios > COUPLED_CHECK_DOUBT) & (ratios <= 1.0)
         if doubt.any():
-            J = self._coupled_J(times, np.concatenate([coeffs_qc[None], coeffs[doubt]]),
-                                COUPLED_CHECK_STEP / 2)
+            J = coupled_objective_batch(self.arm, times,
+                                        np.concatenate([coeffs_qc[None], coeffs[doubt]]),
+                                        COUPLED_CHECK_STEP / 2)
             ratios[doubt] = J[1:] / J[0]
             steps[doubt] = COUPLED_CHECK_STEP / 2
         return ratios, steps
-
-    def _coupled_J(self, times: np.ndarray, coeffs: np.ndarray, step: float) -> np.ndarray:
-        """J of the coupled model (RK4 at about ``step`` s) of trajectories coeffs (B, K, n, 6)
-        over ``times``, (B,)."""
-        duration = float(times[-1] - times[0])
-        steps = n_steps(duration, step)
-        J = np.empty(len(coeffs))
-        coupled_objective_kernel(times, np.ascontiguousarray(coeffs), duration / steps, steps,
-                                 self.arm.arrays(), J)
-        return J
 
     def _refine_steps(self, req: PlanRequest, best: tuple, t0: float, J_qc: float,
                       coeffs_qc: np.ndarray, linear: bool, steps: int | None = None,
@@ -781,7 +772,7 @@ class Planner:
         ``self.linear_step``); a step is kept only if one of its lengths
         (:data:`REFINE_FACTORS`) keeps the joint and motor limits and lowers J (``linear``:
         lowers the blended cost and stays no worse than QC under the paper model,
-        :meth:`_first_blended`), so the plan never gets worse.  Stops early when a step does
+        :meth:`_blended_gain`), so the plan never gets worse.  Stops early when a step does
         not help, or when the allowed planning time would run out.  Every kept point is
         appended to ``path``.
 
@@ -795,8 +786,8 @@ class Planner:
         goal = np.ascontiguousarray(req.goal)
         first = best[1].refined  # steps already taken (the paper model's, before the blended)
         h_lin = self.linear_step if linear_step is None else linear_step
-        certified = None
-        checked = False  # whether the linearised model has judged the start
+        # an unjudged start (the allowed planning time ran out first) stands, unchecked
+        certified = best if linear else None
         if linear:  # QC's linearised J (its blended cost is 1 by definition)
             if not J_qc > 0.0:
                 return None, None
@@ -823,9 +814,8 @@ class Planner:
                         Jl_seed = self._linear_J(req, times, coeffs_b[None], h_lin)
                     cost_best = float(blended_cost(w, np.array([J_best]), J_qc, Jl_seed, Jl_qc,
                                                    np.zeros(1), 0.0, 1)[0])
-                    checked = True
-                    if Jl_seed[0] <= Jl_qc:
-                        certified = best
+                    if not Jl_seed[0] <= Jl_qc:
+                        certified = None
             else:
                 gauss_newton_kernel(start, goal, np.ascontiguousarray(via), float(req.duration),
                                     REFINE_PER_SEGMENT, self.arm.arrays(), damping,
@@ -837,8 +827,9 @@ class Planner:
                 cands = (via + f * step)[None]
                 Js, inside, knots, coeffs = self._score(req, cands, with_qc=False)
                 if linear:
-                    i, cost_i, Jl_i = self._first_blended(req, times, Js, inside, coeffs, w,
-                                                          J_qc, Jl_qc, cost_best, h_lin)
+                    gain = self._blended_gain(req, times, float(Js[0]), bool(inside[0]), coeffs,
+                                              w, J_qc, Jl_qc, cost_best, h_lin)
+                    i = None if gain is None else 0
                 else:
                     i = self._first_within_limits(inside & (Js < J_best), Js, times, coeffs)
                 if i is not None:
@@ -849,13 +840,11 @@ class Planner:
             J_best, knots_b, coeffs_b = float(Js[i]), knots[i], coeffs[i]
             label = dataclasses.replace(label, refined=first + k + 1)
             if linear:
-                cost_best = cost_i
+                cost_best, Jl_i = gain
                 if Jl_i <= Jl_qc:
                     certified = (J_best, label, knots_b, coeffs_b, via)
             if path is not None:
                 path.append((J_best, label, knots_b, coeffs_b, via))
-        if linear and not checked:  # the allowed planning time ran out first: unchecked
-            certified = best
         return (J_best, label, knots_b, coeffs_b, via), certified
 
     def _coupled_guard(self, req: PlanRequest, times: np.ndarray, best: tuple,

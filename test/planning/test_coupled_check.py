@@ -105,13 +105,13 @@ def test_a_calm_plan_passes_the_check_unchanged_at_the_cost_of_one_coupled_run(
         planners, monkeypatch):
     checked, unchecked = planners
     calls = []
-    original = Planner._coupled_J
+    original = planner_module.coupled_objective_batch
 
-    def counting(self, times, coeffs, step):
-        calls.append((len(coeffs), step))
-        return original(self, times, coeffs, step)
+    def counting(arm, times, coeffs, dt):
+        calls.append((len(coeffs), dt))
+        return original(arm, times, coeffs, dt)
 
-    monkeypatch.setattr(Planner, "_coupled_J", counting)
+    monkeypatch.setattr(planner_module, "coupled_objective_batch", counting)
     res = checked.plan(*CALM, "bpnn")
     before = unchecked.plan(*CALM, "bpnn")
     assert calls == [(2, 2e-3)]                             # the plan and its quintic, once
@@ -147,17 +147,17 @@ def test_a_plan_just_below_the_quintic_is_judged_again_at_half_the_step(planners
     one decides: here the coarse run is made to say 0.9 x, the fine one is the real one (the
     calm plan: 0.07 x, kept)."""
     checked, unchecked = planners
-    original = Planner._coupled_J
+    original = planner_module.coupled_objective_batch
     steps = []
 
-    def coarse_says_0_9(self, times, coeffs, step):
-        steps.append(step)
-        J = original(self, times, coeffs, step)
-        if step == planner_module.COUPLED_CHECK_STEP:
+    def coarse_says_0_9(arm, times, coeffs, dt):
+        steps.append(dt)
+        J = original(arm, times, coeffs, dt)
+        if dt == planner_module.COUPLED_CHECK_STEP:
             J[1:] = 0.9 * J[0]
         return J
 
-    monkeypatch.setattr(Planner, "_coupled_J", coarse_says_0_9)
+    monkeypatch.setattr(planner_module, "coupled_objective_batch", coarse_says_0_9)
     assert planner_module.COUPLED_CHECK_DOUBT < 0.9
     res = checked.plan(*CALM, "bpnn")
     assert steps == [2e-3, 1e-3]
@@ -170,6 +170,6 @@ def test_an_exhausted_allowance_skips_the_check(planners, monkeypatch):
     def forbidden(*args, **kwargs):
         raise AssertionError("the check ran")
 
-    monkeypatch.setattr(Planner, "_coupled_J", forbidden)
+    monkeypatch.setattr(planner_module, "coupled_objective_batch", forbidden)
     res = checked.plan(*CALM, "bpnn", allowed_planning_time=1e-6)
     assert res.method == "bpnn"
