@@ -113,10 +113,14 @@ BLENDED_DAMPING = 0.1
 #: more than QC; at 4 ms one was missed, at 3 ms another request's was (docs/planning.md).
 COUPLED_CHECK_STEP = 2e-3
 #: A plan the check's step puts above this multiple of the quintic's coupled J, but not above
-#: it, is run again at half the step: at 2 ms the ratio is within 12 % of RK4 at 0.2 ms on 99 %
-#: of 200 development plans, and one plan of 400 (seed 1210421149) was 0.80 x at 2 ms and
-#: 1.02 x at 0.5 ms (docs/planning.md).
-COUPLED_CHECK_DOUBT = 0.8
+#: it, is run again at half the step.  RK4 at 2 ms damps the arm's stiff mode (529 rad/s: by
+#: a factor |R(i w h)|^2 = 0.983 per step, so all but nothing of its energy is left after a
+#: second), so a plan whose vibration sits in that mode looks calmer than it is: of 24,000
+#: plans of random requests of the domain (docs/planning.md, "The check's blind spot"), 0.8
+#: let 13 that ring more than QC through (at 2 ms 0.53-0.85 x QC, 1.1-1.5 x at 0.5 ms), 0.5
+#: two of up to 1.3 % (at 1 ms as at every step: the same as running every plan at 1 ms) and
+#: runs 9 % of the plans again.
+COUPLED_CHECK_DOUBT = 0.5
 REFINE_FACTORS = (1.0, 0.5)
 #: A general model scores its stored exemplars (the PSO database of the paper's slice) only for
 #: requests at most this far from them in its normalised inputs: far away (another start, another
@@ -742,6 +746,20 @@ class Planner:
                                f"{1e3 * h:g} ms)")
         return None, f"{why}, and so do the steps before it: answered with the quintic (qc)"
 
+    def _rings_more(self, req: PlanRequest, t0: float, times: np.ndarray,
+                    coeffs_qc: np.ndarray, coeffs: np.ndarray) -> tuple[float, float] | None:
+        """(ratio, step s) where the coupled check (on: ``coupled_check`` with refinement
+        steps, and the allowed planning time not nearly out) finds that the plan coeffs (K, n, 6) rings more than the
+        quintic coeffs_qc (:meth:`_coupled_ratios`), else None: for a candidate of the
+        selection's later rounds, which no refinement step, and so no check of
+        :meth:`_refine`, has looked at."""
+        if not (self.coupled_check and (self.refine or self.blended_steps)) or (
+                req.allowed_planning_time is not None and time.perf_counter() - t0
+                > req.allowed_planning_time - 2 * SELECTION_RESERVE):
+            return None
+        ratios, steps = self._coupled_ratios(times, coeffs_qc, coeffs[None])
+        return (float(ratios[0]), float(steps[0])) if ratios[0] > 1.0 else None
+
     def _coupled_ratios(self, times: np.ndarray, coeffs_qc: np.ndarray, coeffs: np.ndarray
                         ) -> tuple[np.ndarray, np.ndarray]:
         """J of the coupled model of each trajectory coeffs (B, K, n, 6) over ``times`` as a
@@ -913,6 +931,19 @@ class Planner:
             i = self._first_within_limits(ok, Js[1:], times, coeffs[1:])
             refine = (r == 0 and proposal.source is CandidateSource.NETWORK
                       and (self.refine or self.blended_steps))
+            rings = (self._rings_more(req, t0, times, coeffs[0], coeffs[1 + i])
+                     if i is not None and r > 0 and proposal.source is CandidateSource.NETWORK
+                     else None)
+            if rings is not None:  # a scaled correction is never refined: judged as it is
+                note = (f"the coupled model (RK4 at {1e3 * rings[1]:g} ms) predicts that the "
+                        f"{labels[i]} plan (the network's correction scaled down) rings more "
+                        f"than the quintic on the arm ({rings[0]:.3f} x)")
+                warnings.append(f"{proposal.label} plan was worse than the quintic or left the "
+                                "joint or motor limits, and its correction scaled down rings "
+                                "more than the quintic on the coupled model: answered with the "
+                                "QC trajectory")
+                return self._qc_result(req, J_qc, t0, warnings, fallback=True, note=note,
+                                       deadline_reached=proposal.deadline_reached)
             if i is not None:
                 if r > 0:
                     warnings.append(f"{proposal.label} plan was worse than the quintic or left "

@@ -14,11 +14,14 @@ import numpy as np
 import pytest
 
 from flexarm_planner.physics.arm import default_arm
+from flexarm_planner.physics.coupled import coupled_energy
+from flexarm_planner.physics.dynamics import mass_matrix
 from flexarm_planner.physics.trajectory import rest_state
 from flexarm_planner.planning import planner as planner_module
 from flexarm_planner.planning.planner import CandidateSource, Planner
 from flexarm_planner.planning.qc import qc_trajectory
 from flexarm_planner.resources import default_model_path
+from flexarm_sim.simulator import CoupledSimulator
 from support.coupled_judge import coupled_J, coupled_J_qc
 
 ARM = default_arm()
@@ -32,6 +35,15 @@ UNREFINED = ([0.6162, -0.6843, 1.2439], [0.8776, -1.6564, 0.8532], 0.529)     # 
 DOUBT = ([1.4804, 1.4522, -2.2803], [-0.476, 0.6442, 0.4671], 1.938)
 #: the check passes: the plan stands as it is
 CALM = ([1.8724, -0.4894, 0.4376], [-1.0302, 2.3151, -1.5611], 1.334)         # request 0
+#: Two requests of the 24,000 random ones of docs/planning.md ("The check's blind spot"; drawn
+#: by the trainer's sampler from default_rng([0, 5, 1]), not a development or final set):
+#: 1.58 s, its refined plan vibrates in the arm's stiff mode, which RK4 at 2 ms damps away:
+#: 0.53 x QC's coupled J at 2 ms, 1.45 x at 1 ms, 1.48 x at 0.5 ms
+STIFF = ([-1.5841, 1.894, -1.9629], [1.1965, -0.2508, -0.1436], 1.581)        # 7463 of 24,000
+#: 0.75 s, 3.9 rad of joint 2: no first-round candidate and no refinement step beats QC, the
+#: network's correction at 1/4 (the selection's second round) does under the paper model and
+#: rings 1.5 x more than QC on the coupled arm
+SCALED = ([2.1268, 2.0069, 0.4591], [2.3328, -1.9225, 0.7203], 0.745)         # 19849 of 24,000
 
 
 @pytest.fixture(scope="module")
@@ -83,6 +95,63 @@ def test_a_plan_the_check_step_calls_just_calm_is_caught_at_half_the_step(planne
                                f"{before.candidate} plan rings more")
     assert res.candidate.refined < before.candidate.refined
     assert coupled_J(res.trajectory) < coupled_J_qc(DOUBT)
+
+
+def test_a_plan_that_rings_in_the_stiff_mode_is_caught_by_the_second_look(planners):
+    """STIFF: the 2 ms run puts the refined plan at half the quintic's coupled J (above
+    COUPLED_CHECK_DOUBT), the 1 ms run sees it ring, and an earlier step answers."""
+    checked, unchecked = planners
+    before = unchecked.plan(*STIFF, "bpnn")
+    coarse = coupled_J(before.trajectory, 2e-3) / coupled_J_qc(STIFF, 2e-3)
+    assert planner_module.COUPLED_CHECK_DOUBT < coarse < 0.6
+    assert coupled_J(before.trajectory) > 1.4 * coupled_J_qc(STIFF)
+    res = checked.plan(*STIFF, "bpnn")
+    assert res.note.startswith(f"the coupled model (RK4 at 1 ms) predicts that the "
+                               f"{before.candidate} plan rings more")
+    assert res.candidate.refined < before.candidate.refined
+    assert coupled_J(res.trajectory) < coupled_J_qc(STIFF)
+    assert res.objective <= res.objective_qc
+
+
+def test_rk4_at_the_check_step_damps_the_stiff_mode_that_half_the_step_keeps():
+    """Why the check looks twice (energy conservation as the independent judge): the arm at
+    rest, deflected along its stiff mode (529 rad/s) and let go, keeps its energy; RK4 at 2 ms
+    keeps under 1 % of it after 1 s, at 1 ms most of it (|R(i w h)|^2 = 0.983 and 0.9996 per
+    step), at the simulator's 0.1 ms all of it."""
+    theta0 = np.zeros(3)
+    w2, modes = np.linalg.eig(np.linalg.solve(mass_matrix(ARM, theta0), np.diag(ARM.stiffness)))
+    stiff = modes[:, np.argmax(w2.real)].real
+    assert np.sqrt(w2.real.max()) == pytest.approx(529.0, rel=2e-3)
+    kept = {}
+    for dt in (2e-3, 1e-3, 1e-4):
+        sim = CoupledSimulator(ARM, dt=dt, initial_positions=theta0)
+        sim.phi = theta0 + 0.01 * stiff / np.abs(stiff).max()
+        E0 = float(coupled_energy(ARM, sim.phi, sim.phi_rate, theta0))
+        sim.step(int(round(1.0 / dt)))
+        kept[dt] = float(coupled_energy(ARM, sim.phi, sim.phi_rate, theta0)) / E0
+    assert kept[2e-3] < 0.01
+    assert kept[1e-3] > 0.6
+    assert kept[1e-4] == pytest.approx(1.0, abs=1e-4)
+
+
+def test_a_scaled_down_correction_that_rings_more_is_not_answered(planners):
+    """SCALED: the selection's second round (the network's correction at 1/4, never refined)
+    is run on the coupled model too; it rings more than QC there, so QC answers, with the
+    warning of a fallback and the check's note."""
+    checked, unchecked = planners
+    before = unchecked.plan(*SCALED, "bpnn")
+    assert before.candidate.scale == 0.25 and before.fallback     # the second round answered
+    assert coupled_J(before.trajectory) > 1.4 * coupled_J_qc(SCALED)
+    res = checked.plan(*SCALED, "bpnn")
+    start, goal, T = SCALED
+    assert res.trajectory == qc_trajectory(rest_state(start), rest_state(goal), T)
+    assert res.candidate.source is CandidateSource.QC and res.fallback
+    assert res.note.startswith(f"the coupled model (RK4 at 2 ms) predicts that the "
+                               f"{before.candidate} plan (the network's correction scaled "
+                               "down) rings more than the quintic on the arm")
+    assert res.warnings[-1].endswith(
+        "its correction scaled down rings more than the quintic on the coupled model: "
+        "answered with the QC trajectory")
 
 
 def test_the_check_step_tells_the_plans_apart_as_a_fine_integration_does(planners):
