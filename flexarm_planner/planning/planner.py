@@ -39,9 +39,10 @@ each kept when it lowers that cost and stays no worse than QC under the paper mo
 step tried first, the half only if it fails; the count includes them); the plan is the point
 of least blended cost that the linearised model puts no worse than QC (else the last one).
 The coupled check (``coupled_check``) then runs it and its quintic on the coupled model itself
-(RK4 at :data:`COUPLED_CHECK_STEP`, again at half the step when that puts the plan just below
-the quintic) and, if it rings more, answers the last earlier step that does not, else QC, with
-a ``note``.  With ``refine_model="paper"`` the paper model's steps
+(RK4 at :data:`COUPLED_CHECK_STEP`, again at half the step when that puts the plan above
+:data:`COUPLED_CHECK_DOUBT` x the quintic's J, since that step damps the arm's stiff mode) and,
+if it rings more, answers the last earlier step that does not, else QC, with a ``note``; the
+selection's second round, which is never refined, is checked the same way.  With ``refine_model="paper"`` the paper model's steps
 alone are taken and the coupled guard (``coupled_guard``) checks the chosen plan under the
 linearised coupled model and, if it predicts more vibration than QC's, takes a blended step
 from it, else answers the unrefined candidate or QC, with a ``note``.
@@ -424,12 +425,14 @@ class Planner:
         coupled_check: with ``refine_model`` ``linearized`` (the attribute is False
             otherwise), run every refined ``bpnn`` plan and its quintic on the coupled model
             itself (RK4 at :data:`COUPLED_CHECK_STEP`, at half the step where that puts it
-            within :data:`COUPLED_CHECK_DOUBT` of the quintic); one that rings more than the
-            quintic is replaced by the last refinement step before it that does not, else by the
-            quintic, and ``PlanResult.note`` says so.  The linearised model the blended steps
-            use misjudges some large, fast moves (on 200 development requests of seed 11, 3
-            refined plans rang 5.4, 22 and 38 x more than QC on the coupled arm without the
-            check). 2-4 ms per plan (docs/planning.md).
+            above :data:`COUPLED_CHECK_DOUBT` x the quintic's J but not above it); one that
+            rings more than the quintic is replaced by the last refinement step before it that
+            does not, else by the quintic, and ``PlanResult.note`` says so.  The selection's
+            second round (the network's correction scaled down, when neither the first round
+            nor the refinement beat QC) is checked too, and QC answers one that rings more.  The
+            linearised model the blended steps use misjudges some large, fast moves (on 200
+            development requests of seed 11, 3 refined plans rang 5.4, 22 and 38 x more than QC
+            on the coupled arm without the check). 2-4 ms per plan (docs/planning.md).
 
     Raises ValueError for ``exemplars``, ``refine`` or ``blended_steps`` < 0,
     ``resolution_duration`` <= 0, ``negligible_vibration`` < 0, ``linear_step`` not a positive
@@ -764,8 +767,8 @@ class Planner:
                         ) -> tuple[np.ndarray, np.ndarray]:
         """J of the coupled model of each trajectory coeffs (B, K, n, 6) over ``times`` as a
         multiple of the quintic's (coeffs_qc (K, n, 6)), (B,): RK4 at :data:`COUPLED_CHECK_STEP`,
-        and where that puts a plan just below the quintic (above :data:`COUPLED_CHECK_DOUBT`,
-        within the step's error on such plans), again at half the step; and the step each
+        and where that puts a plan above :data:`COUPLED_CHECK_DOUBT` x the quintic but not above
+        it (that step damps the arm's stiff mode away), again at half the step; and the step each
         ratio was taken at, s (B,)."""
         J = coupled_objective_batch(self.arm, times, np.concatenate([coeffs_qc[None], coeffs]),
                                     COUPLED_CHECK_STEP)

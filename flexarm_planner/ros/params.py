@@ -166,9 +166,11 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
                   "with a note); about 0.8 ms per plan, a few ms for the ~10 % it catches"),
     ParameterSpec("bpnn_coupled_check", PLANNER, ParameterKind.BOOL, True,
                   "with bpnn_refine_model linearized: every refined bpnn plan and its quintic "
-                  "are run on the coupled model itself (RK4 at 2 ms, 1 ms when close); one that rings more than "
-                  "the quintic is replaced by the last refinement step before it that does not, "
-                  "else by the quintic, with a note; 2-4 ms per plan"),
+                  "are run on the coupled model itself (RK4 at 2 ms, again at 1 ms above 0.5 x "
+                  "the quintic's J); one that rings more than the quintic is replaced by the last "
+                  "refinement step before it that does not, else by the quintic, with a note (a "
+                  "scaled-down correction of the selection's second round: by the quintic); "
+                  "2-4 ms per plan"),
     ParameterSpec("pso.particles", PLANNER, ParameterKind.INTEGER, _PSO.particles,
                   "PSO swarm size (paper: 99)", (1, 10000)),
     ParameterSpec("pso.iterations", PLANNER, ParameterKind.INTEGER, _PSO.iterations,
