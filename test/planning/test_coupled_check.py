@@ -22,7 +22,7 @@ from flexarm_planner.planning.planner import CandidateSource, Planner
 from flexarm_planner.planning.qc import qc_trajectory
 from flexarm_planner.resources import default_model_path
 from flexarm_sim.simulator import CoupledSimulator
-from support.coupled_judge import coupled_J, coupled_J_qc
+from support.coupled_judge import calmed, coupled_J, coupled_J_qc
 
 ARM = default_arm()
 #: 3.3 rad of joint 1 in 0.91 s: the refined plan rings more than QC on the coupled arm; the
@@ -62,13 +62,7 @@ def test_the_check_is_on_by_default_and_only_for_the_linearised_refinement():
                          ids=["step-back", "unrefined"])
 def test_a_plan_that_rings_more_than_qc_on_the_coupled_arm_is_replaced_by_an_earlier_step(
         planners, request_, refined_after):
-    checked, unchecked = planners
-    J_qc = coupled_J_qc(request_)
-    before = unchecked.plan(*request_, "bpnn")
-    assert coupled_J(before.trajectory) > J_qc            # what the check is for
-    res = checked.plan(*request_, "bpnn")
-    assert coupled_J(res.trajectory) < J_qc
-    assert res.objective <= res.objective_qc               # and no worse under the paper model
+    before, res = calmed(*planners, request_)
     # an earlier point of the same refinement: fewer steps, same first-round candidate
     assert res.candidate.refined < before.candidate.refined
     assert (res.candidate.source, res.candidate.head) == (before.candidate.source,

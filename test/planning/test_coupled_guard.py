@@ -16,7 +16,7 @@ from flexarm_planner.planning import planner as planner_module
 from flexarm_planner.planning.planner import CandidateSource, Planner
 from flexarm_planner.planning.qc import qc_trajectory
 from flexarm_planner.resources import default_model_path
-from support.coupled_judge import coupled_J, coupled_J_qc
+from support.coupled_judge import calmed, coupled_J, coupled_J_qc
 
 ARM = default_arm()
 #: a 1.7 s move that rings 3.1 x more than its quintic on the coupled model without the guard
@@ -44,13 +44,7 @@ def planners():
 @pytest.mark.parametrize("request_", [RINGING, RESCUED], ids=["ringing", "rescued"])
 def test_a_plan_that_rings_more_than_qc_on_the_coupled_arm_is_replaced_by_a_calmer_one(
         planners, request_):
-    guarded, unguarded = planners
-    J_qc = coupled_J_qc(request_)
-    before = unguarded.plan(*request_, "bpnn")
-    assert coupled_J(before.trajectory) > J_qc          # what the guard is for
-    res = guarded.plan(*request_, "bpnn")
-    assert coupled_J(res.trajectory) < J_qc
-    assert res.objective <= res.objective_qc                # and no worse under the paper model
+    before, res = calmed(*planners, request_)              # what the guard is for
     assert "the coupled guard" in res.note and "refined on the blended cost" in res.note
     # the blended steps came on top, at most GUARD_RESCUE_STEPS of them
     assert (before.candidate.refined < res.candidate.refined
