@@ -26,7 +26,8 @@ PINNED = single_core()
 
 import numpy as np  # noqa: E402
 
-from flexarm_planner.evaluation.protocol import DEVELOPMENT_SEED, check_seed, general_requests  # noqa: E402
+from flexarm_planner.evaluation.protocol import (DEVELOPMENT_SEED, check_seed,  # noqa: E402
+                                                  general_requests)
 from flexarm_planner.physics import precompiled  # noqa: E402
 from flexarm_planner.physics.arm import default_arm  # noqa: E402
 from flexarm_planner.planning.planner import Planner  # noqa: E402

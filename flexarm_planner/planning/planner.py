@@ -42,10 +42,11 @@ The coupled check (``coupled_check``) then runs it and its quintic on the couple
 (RK4 at :data:`COUPLED_CHECK_STEP`, again at half the step when that puts the plan above
 :data:`COUPLED_CHECK_DOUBT` x the quintic's J, since that step damps the arm's stiff mode) and,
 if it rings more, answers the last earlier step that does not, else QC, with a ``note``; the
-selection's second round, which is never refined, is checked the same way.  With ``refine_model="paper"`` the paper model's steps
-alone are taken and the coupled guard (``coupled_guard``) checks the chosen plan under the
-linearised coupled model and, if it predicts more vibration than QC's, takes a blended step
-from it, else answers the unrefined candidate or QC, with a ``note``.
+selection's second round, which is never refined, is checked the same way.  With
+``refine_model="paper"`` the paper model's steps alone are taken and the coupled guard
+(``coupled_guard``) checks the chosen plan under the linearised coupled model and, if it
+predicts more vibration than QC's, takes a blended step from it, else answers the unrefined
+candidate or QC, with a ``note``.
 
 Bounded planning time (``allowed_planning_time``, s; None: no limit): the searches (``pso``,
 and ``bpnn``'s fallback) are anytime and stop in time for the selection to finish within it,
@@ -119,8 +120,8 @@ COUPLED_CHECK_STEP = 2e-3
 #: second), so a plan whose vibration sits in that mode looks calmer than it is: of 24,000
 #: plans of random requests of the domain (docs/planning.md, "The check's blind spot"), 0.8
 #: let 13 that ring more than QC through (at 2 ms 0.53-0.85 x QC, 1.1-1.5 x at 0.5 ms), 0.5
-#: two of up to 1.3 % (at 1 ms as at every step: the same as running every plan at 1 ms) and
-#: runs 9 % of the plans again.
+#: three of up to 7 % (wrong at 1 ms too: the same as running every plan at 1 ms) and runs 9 %
+#: of the plans again.
 COUPLED_CHECK_DOUBT = 0.5
 REFINE_FACTORS = (1.0, 0.5)
 #: A general model scores its stored exemplars (the PSO database of the paper's slice) only for
@@ -752,9 +753,9 @@ class Planner:
     def _rings_more(self, req: PlanRequest, t0: float, times: np.ndarray,
                     coeffs_qc: np.ndarray, coeffs: np.ndarray) -> tuple[float, float] | None:
         """(ratio, step s) where the coupled check (on: ``coupled_check`` with refinement
-        steps, and the allowed planning time not nearly out) finds that the plan coeffs (K, n, 6) rings more than the
-        quintic coeffs_qc (:meth:`_coupled_ratios`), else None: for a candidate of the
-        selection's later rounds, which no refinement step, and so no check of
+        steps, and the allowed planning time not nearly out) finds that the plan coeffs (K, n,
+        6) rings more than the quintic coeffs_qc (:meth:`_coupled_ratios`), else None: for a
+        candidate of the selection's later rounds, which no refinement step, and so no check of
         :meth:`_refine`, has looked at."""
         if not (self.coupled_check and (self.refine or self.blended_steps)) or (
                 req.allowed_planning_time is not None and time.perf_counter() - t0
