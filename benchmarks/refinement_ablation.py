@@ -13,8 +13,12 @@ requests worse than QC on the coupled model, and the plan time (median, p99) in 
         planner.LINEAR_STEP); noguard: paper without the coupled guard; nocheck: linearized
         without the coupled check; pso: the default PSO, for reference)
         [--model FILE]   (another general model for the bpnn variants; default: the shipped one)
+        [--plot FILE]    (mean suppression under both models against the median plan time, one
+                         point per variant; with the pso variant in the run, its level and 95 %
+                         of it, the issue's share target, as lines)
 
-Development set only (never the final seed: docs/evaluation.md).
+Pinned to one core with one thread (benchmarks/_common.py), as bench_planner.py.  Development
+set only (never the final seed: docs/evaluation.md).
 """
 from __future__ import annotations
 
@@ -23,7 +27,11 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
+from _common import cpu_name, single_core  # noqa: E402  (benchmarks/ is sys.path[0])
+
+PINNED = single_core()
+
+import numpy as np  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
@@ -50,6 +58,8 @@ def main() -> int:
                          "check (linearized)")
     ap.add_argument("--model", default=None, metavar="FILE",
                     help="model file of the bpnn variants (default: the shipped model)")
+    ap.add_argument("--plot", default=None, metavar="FILE",
+                    help="suppression against the median plan time, one point per variant")
     args = ap.parse_args()
     check_seed(args.seed, "development")
     model_file = args.model or default_model_path()
@@ -66,7 +76,8 @@ def main() -> int:
     qcs = [qc_trajectory(rest_state(s), rest_state(g), d) for s, g, d in
            zip(starts, goals, durations)]
     jq = [(J(q, False), J(q, True)) for q in qcs]
-    print(f"general development requests: {args.requests}, seed {args.seed} stream 2")
+    print(f"general development requests: {args.requests}, seed {args.seed} stream 2; CPU "
+          f"{cpu_name()}, pinned: {PINNED}")
     print(f"{'steps':>5} {'damping':>8} {'model':>30} {'paper':>7} {'coupled':>8} "
           f"{'worse (coupled)':>15} {'median':>8} {'p99':>8}")
     def run(p, method):
@@ -78,13 +89,17 @@ def main() -> int:
             ts.append(time.perf_counter() - t)
             sp.append(1 - J(r.trajectory, False) / a)
             sc.append(1 - J(r.trajectory, True) / b)
-        return (f"{100 * np.mean(sp):6.1f}% {100 * np.mean(sc):7.1f}% "
-                f"{sum(x < 0 for x in sc):15d}"), np.asarray(ts)
+        means = float(np.mean(sp)), float(np.mean(sc))
+        return (f"{100 * means[0]:6.1f}% {100 * means[1]:7.1f}% "
+                f"{sum(x < 0 for x in sc):15d}"), np.asarray(ts), means
+
+    points = []  # (label, median plan time s, mean paper suppression, mean coupled suppression)
+    reference = None  # PSO's means, when the pso variant is in the run
 
     default_damping = planner_module.REFINE_DAMPING, planner_module.LINEARIZED_REFINE_DAMPING
     for item in args.variants.split(","):
         if item == "pso":  # the reference: the default PSO on the same requests
-            figures, ts = run(Planner(arm, model=default_model_path()), "pso")
+            figures, ts, reference = run(Planner(arm, model=default_model_path()), "pso")
             print(f"{'pso':>5} {'-':>8} {'-':>30} {figures} {np.median(ts):6.2f} s "
                   f"{np.percentile(ts, 99):6.2f} s", flush=True)
             continue
@@ -111,11 +126,58 @@ def main() -> int:
         if p.refine_model == "linearized" and not p.coupled_check:
             model += " nocheck"
         p.plan(starts[0], goals[0], durations[0], "bpnn")
-        figures, ts = run(p, "bpnn")
+        figures, ts, means = run(p, "bpnn")
         print(f"{steps:>5} {float(damping):>8g} {model:>30} {figures} "
               f"{1e3 * np.median(ts):6.2f}ms {1e3 * np.percentile(ts, 99):6.2f}ms", flush=True)
+        label = ("the network's first round only" if not (p.refine or p.blended_steps) else
+                 f"{steps} paper + {p.blended_steps} blended steps"
+                 + ("" if p.coupled_check or not p.blended_steps else ", no check")
+                 if p.refine_model == "linearized" else f"{steps} paper steps ({model})")
+        points.append((label, float(np.median(ts)), *means))
     planner_module.REFINE_DAMPING, planner_module.LINEARIZED_REFINE_DAMPING = default_damping
+    if reference is not None:
+        print("share of PSO's mean suppression (paper / coupled): " + ", ".join(
+            f"{label}: {100 * a / reference[0]:.1f} / {100 * b / reference[1]:.1f} %"
+            for label, _, a, b in points))
+    if args.plot and points:
+        plot_trade(points, reference, args)
     return 0
+
+
+def plot_trade(points: list, reference: tuple[float, float] | None, args) -> None:
+    """The variants' mean suppression under both models against their median plan time (log
+    axis), the issue's time target, and PSO's level with 95 % of it when it was measured."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import matplotlib.ticker
+
+    fig, ax = plt.subplots(figsize=(7.5, 5.0))
+    t = np.array([p[1] for p in points]) * 1e3
+    for col, (name, marker) in enumerate((("paper model", "o"), ("coupled model", "s")), 2):
+        y = 100 * np.array([p[col] for p in points])
+        ax.semilogx(t, y, marker, color=f"C{col - 2}", label=f"bpnn variant, {name}")
+        if reference is not None:
+            ax.axhline(100 * reference[col - 2], color=f"C{col - 2}", lw=0.8,
+                       label=f"PSO, {name}")
+            ax.axhline(95 * reference[col - 2], color=f"C{col - 2}", lw=0.8, ls="--",
+                       label=f"95 % of PSO, {name}")
+    for (label, ms, a, b) in points:
+        ax.annotate(label, (ms * 1e3, 100 * max(a, b)), fontsize=7, xytext=(4, 4),
+                    textcoords="offset points")
+    ax.axvline(1.0, color="k", lw=0.8, ls=":", label="median target, 1 ms")
+    ax.xaxis.set_major_formatter(matplotlib.ticker.ScalarFormatter())
+    ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+    ax.set_xticks([1, 2, 3, 5, 10, 20])
+    ax.set_xlabel("median bpnn plan time, ms (one pinned core)")
+    ax.set_ylabel("mean J suppression vs QC, %")
+    ax.set_title(f"{args.requests} general development requests (seed {args.seed})")
+    ax.legend(fontsize=7, loc="lower right")
+    ax.grid(alpha=0.3, which="both")
+    fig.tight_layout()
+    fig.savefig(args.plot, dpi=110)
+    plt.close(fig)
+    print(f"plot: {args.plot}")
 
 
 if __name__ == "__main__":
