@@ -162,9 +162,14 @@ def plot_trade(points: list, reference: tuple[float, float] | None, args) -> Non
                        label=f"PSO, {name}")
             ax.axhline(95 * reference[col - 2], color=f"C{col - 2}", lw=0.8, ls="--",
                        label=f"95 % of PSO, {name}")
-    for (label, ms, a, b) in points:
-        ax.annotate(label, (ms * 1e3, 100 * max(a, b)), fontsize=7, xytext=(4, 4),
-                    textcoords="offset points")
+    # numbers at the points, their variants in a box: the labels of close points would overlap
+    for k, (_, ms, a, b) in enumerate(points, 1):
+        for y in (a, b):
+            ax.annotate(str(k), (ms * 1e3, 100 * y), fontsize=8, xytext=(5, -3),
+                        textcoords="offset points")
+    ax.text(0.02, 0.02, "\n".join(f"{k}: {p[0]}" for k, p in enumerate(points, 1)),
+            transform=ax.transAxes, fontsize=7, va="bottom",
+            bbox=dict(boxstyle="round", fc="white", alpha=0.8))
     ax.axvline(1.0, color="k", lw=0.8, ls=":", label="median target, 1 ms")
     ax.xaxis.set_major_formatter(matplotlib.ticker.ScalarFormatter())
     ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
