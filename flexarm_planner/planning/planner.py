@@ -710,6 +710,14 @@ class Planner:
             return cost, float(Jl[0])
         return None
 
+    @staticmethod
+    def _nearly_out_of_time(req: PlanRequest, t0: float) -> bool:
+        """Whether the allowed planning time of ``req`` (planning began at ``t0``,
+        perf_counter s) would run out before another refinement step or coupled check and the
+        selection: less than 2 x :data:`SELECTION_RESERVE` left.  False without a limit."""
+        return (req.allowed_planning_time is not None and time.perf_counter() - t0
+                > req.allowed_planning_time - 2 * SELECTION_RESERVE)
+
     def _refine(self, req: PlanRequest, best: tuple, t0: float, J_qc: float,
                 coeffs_qc: np.ndarray) -> tuple[tuple | None, str]:
         """The paper model's ``refine`` steps (:meth:`_refine_steps`), then ``blended_steps``
@@ -728,9 +736,7 @@ class Planner:
                                                  steps=self.blended_steps, path=path)
             if last is not None:
                 best = last if certified is None else certified
-        if not self.coupled_check or (
-                req.allowed_planning_time is not None and time.perf_counter() - t0
-                > req.allowed_planning_time - 2 * SELECTION_RESERVE):
+        if not self.coupled_check or self._nearly_out_of_time(req, t0):
             return best, ""
         times = _duration_constants(req.duration, req.x0.shape[0], self._dt(req))[0]
         ratios, steps = self._coupled_ratios(times, coeffs_qc, best[3][None])
@@ -757,9 +763,8 @@ class Planner:
         6) rings more than the quintic coeffs_qc (:meth:`_coupled_ratios`), else None: for a
         candidate of the selection's later rounds, which no refinement step, and so no check of
         :meth:`_refine`, has looked at."""
-        if not (self.coupled_check and (self.refine or self.blended_steps)) or (
-                req.allowed_planning_time is not None and time.perf_counter() - t0
-                > req.allowed_planning_time - 2 * SELECTION_RESERVE):
+        if (not (self.coupled_check and (self.refine or self.blended_steps))
+                or self._nearly_out_of_time(req, t0)):
             return None
         ratios, steps = self._coupled_ratios(times, coeffs_qc, coeffs[None])
         return (float(ratios[0]), float(steps[0])) if ratios[0] > 1.0 else None
@@ -821,8 +826,7 @@ class Planner:
         damping = (BLENDED_DAMPING if linear else
                    LINEARIZED_REFINE_DAMPING if self.blended_steps else REFINE_DAMPING)
         for k in range(self.refine if steps is None else steps):
-            if (req.allowed_planning_time is not None and time.perf_counter() - t0
-                    > req.allowed_planning_time - 2 * SELECTION_RESERVE):
+            if self._nearly_out_of_time(req, t0):
                 break
             if linear:
                 blended_gauss_newton_kernel(start, goal, np.ascontiguousarray(via),
