@@ -129,10 +129,13 @@ def main() -> int:
         figures, ts, means = run(p, "bpnn")
         print(f"{steps:>5} {float(damping):>8g} {model:>30} {figures} "
               f"{1e3 * np.median(ts):6.2f}ms {1e3 * np.percentile(ts, 99):6.2f}ms", flush=True)
-        label = ("the network's first round only" if not (p.refine or p.blended_steps) else
-                 f"{steps} paper + {p.blended_steps} blended steps"
-                 + ("" if p.coupled_check or not p.blended_steps else ", no check")
-                 if p.refine_model == "linearized" else f"{steps} paper steps ({model})")
+        if not (p.refine or p.blended_steps):  # (no step, so no coupled check either)
+            label = "the network's first round only"
+        elif p.refine_model == "linearized":
+            label = (f"{steps} paper + {p.blended_steps} blended steps"
+                     + ("" if p.coupled_check else ", no check"))
+        else:
+            label = f"{steps} paper steps ({model})"
         points.append((label, float(np.median(ts)), *means))
     planner_module.REFINE_DAMPING, planner_module.LINEARIZED_REFINE_DAMPING = default_damping
     if reference is not None:
