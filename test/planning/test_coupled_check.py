@@ -76,35 +76,23 @@ def test_a_plan_that_rings_more_than_qc_on_the_coupled_arm_is_replaced_by_an_ear
     assert res.method == "bpnn" and not res.warnings and not res.fallback
 
 
-def test_a_plan_the_check_step_calls_just_calm_is_caught_at_half_the_step(planners):
-    """DOUBT: 0.81 x QC's coupled J at 2 ms, 1.08 x at 0.5 ms; at 1 ms the check sees it ring
-    and steps back to a plan calm at every step."""
+@pytest.mark.parametrize("request_, coarse_below, rings_by", [
+    (DOUBT, 1.0, 1.0),  # 0.81 x QC's coupled J at 2 ms, 1.08 x at 0.5 ms: within the step's error
+    (STIFF, 0.6, 1.4),  # 0.53 x at 2 ms, 1.48 x at 0.5 ms: its vibration is in the stiff mode
+], ids=["doubt", "stiff"])
+def test_a_plan_the_check_step_calls_calm_wrongly_is_caught_at_half_the_step(
+        planners, request_, coarse_below, rings_by):
+    """The 2 ms run puts the refined plan between COUPLED_CHECK_DOUBT and ``coarse_below`` x
+    the quintic's coupled J, though it rings more than ``rings_by`` x QC; the 1 ms run sees it
+    ring, and an earlier step, calm on the arm, answers."""
     checked, unchecked = planners
-    before = unchecked.plan(*DOUBT, "bpnn")
-    coarse = coupled_J(before.trajectory, 2e-3) / coupled_J_qc(DOUBT, 2e-3)
-    assert planner_module.COUPLED_CHECK_DOUBT < coarse <= 1.0
-    assert coupled_J(before.trajectory) > coupled_J_qc(DOUBT)
-    res = checked.plan(*DOUBT, "bpnn")
+    before, res = calmed(checked, unchecked, request_)
+    coarse = coupled_J(before.trajectory, 2e-3) / coupled_J_qc(request_, 2e-3)
+    assert planner_module.COUPLED_CHECK_DOUBT < coarse < coarse_below
+    assert coupled_J(before.trajectory) > rings_by * coupled_J_qc(request_)
     assert res.note.startswith(f"the coupled model (RK4 at 1 ms) predicts that the "
                                f"{before.candidate} plan rings more")
     assert res.candidate.refined < before.candidate.refined
-    assert coupled_J(res.trajectory) < coupled_J_qc(DOUBT)
-
-
-def test_a_plan_that_rings_in_the_stiff_mode_is_caught_by_the_second_look(planners):
-    """STIFF: the 2 ms run puts the refined plan at half the quintic's coupled J (above
-    COUPLED_CHECK_DOUBT), the 1 ms run sees it ring, and an earlier step answers."""
-    checked, unchecked = planners
-    before = unchecked.plan(*STIFF, "bpnn")
-    coarse = coupled_J(before.trajectory, 2e-3) / coupled_J_qc(STIFF, 2e-3)
-    assert planner_module.COUPLED_CHECK_DOUBT < coarse < 0.6
-    assert coupled_J(before.trajectory) > 1.4 * coupled_J_qc(STIFF)
-    res = checked.plan(*STIFF, "bpnn")
-    assert res.note.startswith(f"the coupled model (RK4 at 1 ms) predicts that the "
-                               f"{before.candidate} plan rings more")
-    assert res.candidate.refined < before.candidate.refined
-    assert coupled_J(res.trajectory) < coupled_J_qc(STIFF)
-    assert res.objective <= res.objective_qc
 
 
 def test_rk4_at_the_check_step_damps_the_stiff_mode_that_half_the_step_keeps():
