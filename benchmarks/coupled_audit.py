@@ -123,7 +123,7 @@ def main() -> int:
           f"{1e3 * JUDGE_STEP:g} ms; CPU {cpu_name()}; wall {wall:.0f} s")
     print(f"mean suppression of J: coupled {1 - judge.mean():.2%}, paper model "
           f"{1 - d['paper'].mean():.2%}; plan time median {1e3 * np.median(d['plan_time']):.2f} "
-          f"ms (two workers at once)")
+          f"ms ({args.workers} worker{'s' if args.workers > 1 else ''} at once)")
     ring = judge > 1.0 + 1e-9  # (a QC answer is 1 to rounding)
     print(f"answers that ring more than QC on the coupled arm: {int(ring.sum())} "
           f"(> 1 %: {int((judge > 1.01).sum())}, > 20 %: {int((judge > 1.2).sum())})")
