@@ -53,7 +53,7 @@ from flexarm_planner.evaluation.protocol import (DEVELOPMENT_SEED, evaluation_go
 from flexarm_planner.planning.planner import REFINE_MODEL, REFINE_MODELS, Planner  # noqa: E402
 from flexarm_planner.resources import default_model_path  # noqa: E402
 from flexarm_planner.planning.pso import PsoSettings, pso_search  # noqa: E402
-from flexarm_planner.planning.qc import qc_trajectory, via_point_trajectory  # noqa: E402
+from flexarm_planner.planning.qc import qc_trajectory  # noqa: E402
 from flexarm_planner.physics.trajectory import rest_state  # noqa: E402
 from flexarm_planner.physics.vibration import paper_response  # noqa: E402
 from flexarm_planner.physics.coupled import simulate  # noqa: E402
@@ -135,7 +135,7 @@ def _paper_parts(arm, start, goal, reps_pso, goals, n_goals) -> list:
         med = float(np.median(times))
         rows.append((f"PSO search {label}, median of {reps_pso}", f"{med:8.2f} s", "<= 3 s",
                      med <= 3.0))
-        rows.append((f"  its suppression on [1.5, -1, 2] (median)", f"{100 * np.median(supp):8.1f} %",
+        rows.append(("  its suppression on [1.5, -1, 2] (median)", f"{100 * np.median(supp):8.1f} %",
                      "(info)", None))
 
     # 2. PSO suppression over the evaluation goals
@@ -156,7 +156,7 @@ def _paper_parts(arm, start, goal, reps_pso, goals, n_goals) -> list:
         (f"PSO (planner) mean suppression, paper model, {n_goals} goals",
          f"{100 * np.mean(sp):8.1f} %", ">= 80 %", np.mean(sp) >= 0.80),
         ("  median", f"{100 * np.median(sp):8.1f} %", "(info)", None),
-        (f"PSO (planner) mean suppression, coupled simulator", f"{100 * np.mean(sc):8.1f} %",
+        ("PSO (planner) mean suppression, coupled simulator", f"{100 * np.mean(sc):8.1f} %",
          "(info; issue: >= 80 %)", None),
         ("  goals answered with QC (plan left the joint limits)", f"{fallbacks:8d}", "(info)", None),
         ("raw pso_search mean suppression, paper model", f"{100 * np.mean(raw):8.1f} %",

@@ -441,7 +441,7 @@ def _markdown(result, methods, figures, skipped, command) -> str:
     cfg, summ, rob = result["config"], result["summary"], result["robustness"]
     n = len(result["samples"])
     pso = cfg["pso"]
-    L = [f"# flexarm evaluation report", ""]
+    L = ["# flexarm evaluation report", ""]
     L.append(f"Generated {result['created']} by `{command}`.")
     L.append("")
     L += _goal_set_lines(result)
