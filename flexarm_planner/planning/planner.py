@@ -725,10 +725,10 @@ class Planner:
         ``linearized``): the visited point of least blended cost that the linearised coupled
         model puts no worse than QC, else the last one.  With ``coupled_check`` the answer is
         then checked against QC under the coupled model itself (:meth:`_coupled_ratios`); if
-        it rings more, the visited points before it are, from
-        the last back to ``best`` itself, and the first that does not answers; if none, None
-        (QC).  The check is skipped when the allowed planning time would run out (as the steps
-        stop then).  Returns (plan or None, note: "" unless the check replaced the plan)."""
+        it rings more, the visited points before it are, from the last back to ``best`` itself
+        (X0 excepted), and the first that does not answers; if none, None (QC).  The check is
+        skipped when the answer is X0 itself (no step kept from the quintic), and when the
+        allowed planning time would run out (as the steps stop then).  Returns (plan or None, note: "" unless the check replaced the plan)."""
         path = [best]
         best = self._refine_steps(req, best, t0, J_qc, coeffs_qc, linear=False, path=path)[0]
         if self.blended_steps:
@@ -736,7 +736,9 @@ class Planner:
                                                  steps=self.blended_steps, path=path)
             if last is not None:
                 best = last if certified is None else certified
-        if not self.coupled_check or self._nearly_out_of_time(req, t0):
+        # X0 itself, no step kept: the quintic cannot ring more than itself
+        if (not self.coupled_check or best[1] == QC_CANDIDATE
+                or self._nearly_out_of_time(req, t0)):
             return best, ""
         times = _duration_constants(req.duration, req.x0.shape[0], self._dt(req))[0]
         ratios, steps = self._coupled_ratios(times, coeffs_qc, best[3][None])
@@ -744,13 +746,13 @@ class Planner:
             return best, ""
         why = (f"the coupled model (RK4 at {1e3 * steps[0]:g} ms) predicts that the {best[1]} "
                f"plan rings more than the quintic on the arm ({ratios[0]:.3f} x)")
-        earlier = [p for p in path[::-1] if p[1].refined < best[1].refined]
+        # the steps before it, last first; not X0 (the refinement started from QC): QC answers
+        earlier = [p for p in path[::-1]
+                   if p[1].refined < best[1].refined and p[1] != QC_CANDIDATE]
         if earlier:
             ratios, steps = self._coupled_ratios(times, coeffs_qc,
                                                  np.stack([p[3] for p in earlier]))
             for p, r, h in zip(earlier, ratios, steps):
-                if p[1] == QC_CANDIDATE:  # back at X0 (the refinement started from QC)
-                    break
                 if r <= 1.0:
                     return p, (f"{why}: answered with the {p[1]} plan ({r:.3f} x at "
                                f"{1e3 * h:g} ms)")

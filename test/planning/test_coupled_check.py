@@ -116,15 +116,25 @@ def test_rk4_at_the_check_step_damps_the_stiff_mode_that_half_the_step_keeps():
     assert kept[1e-4] == pytest.approx(1.0, abs=1e-4)
 
 
-def test_a_scaled_down_correction_that_rings_more_is_not_answered(planners):
+def test_a_scaled_down_correction_that_rings_more_is_not_answered(planners, monkeypatch):
     """SCALED: the selection's second round (the network's correction at 1/4, never refined)
     is run on the coupled model too; it rings more than QC there, so QC answers, with the
-    warning of a fallback and the check's note."""
+    warning of a fallback and the check's note.  The first round's refinement kept no step from
+    X0, so the check did not run the quintic against itself there: one coupled run in all."""
     checked, unchecked = planners
     before = unchecked.plan(*SCALED, "bpnn")
     assert before.candidate.scale == 0.25 and before.fallback     # the second round answered
     assert coupled_J(before.trajectory) > 1.4 * coupled_J_qc(SCALED)
+    original = planner_module.coupled_objective_batch
+    calls = []
+
+    def counting(arm, times, coeffs, dt):
+        calls.append((len(coeffs), dt, bool(np.array_equal(coeffs[0], coeffs[-1]))))
+        return original(arm, times, coeffs, dt)
+
+    monkeypatch.setattr(planner_module, "coupled_objective_batch", counting)
     res = checked.plan(*SCALED, "bpnn")
+    assert calls == [(2, 2e-3, False)]          # the scaled plan and its quintic, once
     start, goal, T = SCALED
     assert res.trajectory == qc_trajectory(rest_state(start), rest_state(goal), T)
     assert res.candidate.source is CandidateSource.QC and res.fallback
