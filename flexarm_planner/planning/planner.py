@@ -728,7 +728,8 @@ class Planner:
         it rings more, the visited points before it are, from the last back to ``best`` itself
         (X0 excepted), and the first that does not answers; if none, None (QC).  The check is
         skipped when the answer is X0 itself (no step kept from the quintic), and when the
-        allowed planning time would run out (as the steps stop then).  Returns (plan or None, note: "" unless the check replaced the plan)."""
+        allowed planning time would run out (as the steps stop then).  Returns (plan or None,
+        note: "" unless the check replaced the plan)."""
         path = [best]
         best = self._refine_steps(req, best, t0, J_qc, coeffs_qc, linear=False, path=path)[0]
         if self.blended_steps:
@@ -744,8 +745,7 @@ class Planner:
         ratios, steps = self._coupled_ratios(times, coeffs_qc, best[3][None])
         if ratios[0] <= 1.0:
             return best, ""
-        why = (f"the coupled model (RK4 at {1e3 * steps[0]:g} ms) predicts that the {best[1]} "
-               f"plan rings more than the quintic on the arm ({ratios[0]:.3f} x)")
+        why = _ringing_note(best[1], float(ratios[0]), float(steps[0]))
         # the steps before it, last first; not X0 (the refinement started from QC): QC answers
         earlier = [p for p in path[::-1]
                    if p[1].refined < best[1].refined and p[1] != QC_CANDIDATE]
@@ -945,9 +945,7 @@ class Planner:
                      if i is not None and r > 0 and proposal.source is CandidateSource.NETWORK
                      else None)
             if rings is not None:  # a scaled correction is never refined: judged as it is
-                note = (f"the coupled model (RK4 at {1e3 * rings[1]:g} ms) predicts that the "
-                        f"{labels[i]} plan (the network's correction scaled down) rings more "
-                        f"than the quintic on the arm ({rings[0]:.3f} x)")
+                note = _ringing_note(labels[i], *rings, " (the network's correction scaled down)")
                 warnings.append(f"{proposal.label} plan was worse than the quintic or left the "
                                 "joint or motor limits, and its correction scaled down rings "
                                 "more than the quintic on the coupled model: answered with the "
@@ -991,6 +989,13 @@ class Planner:
                         "QC trajectory")
         return self._qc_result(req, J_qc, t0, warnings, fallback=True,
                                deadline_reached=proposal.deadline_reached)
+
+
+def _ringing_note(candidate: Candidate, ratio: float, step: float, what: str = "") -> str:
+    """The coupled check's note on a plan that rings ``ratio`` x more than its quintic under
+    the coupled model at RK4 step ``step`` s (``what``: said of the plan after its label)."""
+    return (f"the coupled model (RK4 at {1e3 * step:g} ms) predicts that the {candidate} "
+            f"plan{what} rings more than the quintic on the arm ({ratio:.3f} x)")
 
 
 def _cut_warning(res: PsoResult, settings: PsoSettings, req: PlanRequest, search: str) -> str:
