@@ -51,9 +51,11 @@ from flexarm_planner.trainer.amortized import AmortizedSettings, sample_requests
 #: The stream of the training seed the audit draws from (the trainer's batches use
 #: default_rng(seed), its validation [seed, 1]).
 STREAM = 5
-#: The judge's RK4 step, s, and the check's steps beside it.
+#: The judge's RK4 step, s, and the check's steps beside it (its first run, its second look).
 JUDGE_STEP = 5e-4
-CHECK_STEPS = (2e-3, 1e-3)
+CHECK_STEPS = (planner_module.COUPLED_CHECK_STEP, planner_module.COUPLED_CHECK_STEP / 2)
+#: The check's steps as the printed lines and the plot name them.
+FIRST, SECOND = (f"{1e3 * h:g} ms" for h in CHECK_STEPS)
 #: Second-look thresholds whose effect is tabulated.
 BANDS = (0.8, 0.7, 0.6, 0.5, 0.4, 0.3)
 
@@ -100,7 +102,7 @@ def main() -> int:
     ap.add_argument("--requests", type=int, default=2000)
     ap.add_argument("--workers", type=int, default=2,
                     help="processes (each plans requests / workers of its own stream)")
-    ap.add_argument("--plot", default=None, metavar="PNG", help="scatter of the check's 2 ms "
+    ap.add_argument("--plot", default=None, metavar="PNG", help=f"scatter of the check's {FIRST} "
                     "ratio against the judge's (default: none)")
     ap.add_argument("--no-progress", action="store_true")
     args = ap.parse_args()
@@ -128,15 +130,16 @@ def main() -> int:
     print(f"answers that ring more than QC on the coupled arm: {int(ring.sum())} "
           f"(> 1 %: {int((judge > 1.01).sum())}, > 20 %: {int((judge > 1.2).sum())})")
     for i in np.argsort(judge)[::-1][:min(10, int(ring.sum()))]:
-        print(f"  {judge[i]:.3f} x QC (check's steps: {r2[i]:.3f} at 2 ms, {r1[i]:.3f} at 1 ms)  "
-              f"{d['candidate'][i]}, {d['duration'][i]:.2f} s")
-    print("the check at 2 ms with a second look at 1 ms above a threshold, on these answers:")
+        print(f"  {judge[i]:.3f} x QC (check's steps: {r2[i]:.3f} at {FIRST}, {r1[i]:.3f} at "
+              f"{SECOND})  {d['candidate'][i]}, {d['duration'][i]:.2f} s")
+    print(f"the check at {FIRST} with a second look at {SECOND} above a threshold, on these "
+          "answers:")
     print(f"  {'threshold':>9} {'looked at again':>15} {'ringing let through':>19}")
     for band in BANDS:
         again = (r2 > band) & (r2 <= 1.0)
         seen = np.where(again, r1, r2)
         print(f"  {band:>9.2f} {again.mean():>15.1%} {int((ring & (seen <= 1.0)).sum()):>19d}")
-    print(f"  {'1 ms only':>9} {'100.0%':>15} {int((ring & (r1 <= 1.0)).sum()):>19d}")
+    print(f"  {SECOND + ' only':>9} {'100.0%':>15} {int((ring & (r1 <= 1.0)).sum()):>19d}")
     if args.plot:
         import matplotlib
         matplotlib.use("Agg")
@@ -151,11 +154,11 @@ def main() -> int:
         lim = [max(1e-4, float(np.min(judge[ok]))), 3.0]
         ax.plot(lim, lim, "k-", lw=0.6)
         ax.axvline(1.0, color="C3", lw=0.8)
-        ax.axhline(1.0, color="k", lw=0.8, ls="--", label="check: rings more (2 ms)")
+        ax.axhline(1.0, color="k", lw=0.8, ls="--", label=f"check: rings more ({FIRST})")
         ax.axhline(planner_module.COUPLED_CHECK_DOUBT, color="C2", lw=0.8, ls=":",
-                   label="second look at 1 ms above")
+                   label=f"second look at {SECOND} above")
         ax.set_xlabel(f"J / J_qc, coupled model, RK4 at {1e3 * JUDGE_STEP:g} ms (the judge)")
-        ax.set_ylabel("J / J_qc, RK4 at 2 ms (the check's first run)")
+        ax.set_ylabel(f"J / J_qc, RK4 at {FIRST} (the check's first run)")
         ax.set_title(f"{args.requests} answers of the default planner")
         ax.legend(fontsize=8)
         ax.grid(alpha=0.3, which="both")
