@@ -12,6 +12,12 @@ The parameters file is a ROS 2 parameters YAML (``config/arm.yaml``)::
           joint_names: [joint1, joint2, joint3]
           lengths: [2.0, 1.0, 1.0]
           ...
+
+The springs are given either by the beam's Young's modulus and second moments of area
+(``youngs_modulus``, ``area_moments``, ``stiffness_formula``) or directly as ``stiffness``
+[N m/rad] (what ``flexarm identify`` writes).  ``payload`` [kg] is a point mass at the tip of
+the last link; ``damping_ratios`` is the structural damping of each spring (the simulated
+"true" arm only: the planner's models are undamped).  Examples: ``config/arms/``.
 """
 from __future__ import annotations
 
@@ -40,7 +46,12 @@ __all__ = [
     "load_arm",
     "save_arm",
     "default_arm",
+    "MAX_LINKS",
 ]
+
+#: The largest arm the planner takes (the kernels and the network are sized per arm; the
+#: tests cover n = 1 to 6).
+MAX_LINKS = 6
 
 
 class ArmParameterError(ConfigurationError):
@@ -59,6 +70,8 @@ class ArmArrays(NamedTuple):
     lg: np.ndarray
     #: joint stiffnesses k_i, N m/rad
     k: np.ndarray
+    # (with a tip payload, m[-1] and lg[-1] are those of the last link and the payload lumped
+    # into one point mass: ArmParameters.effective_masses)
     #: joint limits, rad
     lower: np.ndarray
     upper: np.ndarray
@@ -117,7 +130,19 @@ class ArmParameters:
             are not part of :meth:`fingerprint`.  None (or an arm file without them): no
             limit, +inf on every joint; :func:`default_arm` and ``config/arm.yaml`` carry the
             paper arm's derived defaults (``PAPER_*_LIMITS``).
-        stiffness_override: optional explicit k_i (N m/rad), replaces the formula when given.
+        stiffness_override: optional explicit k_i (N m/rad), replaces the formula when given
+            (the arm file's key ``stiffness``; then ``area_moments`` may be left out).
+        payload: point mass at the tip of the last link, kg (>= 0).  The model's links are
+            point masses without rotational inertia (the paper's); the payload and the last
+            link's mass are lumped into one point mass at their common centroid
+            (:attr:`effective_masses`), which leaves out the rotational inertia
+            m_n m_p (l_n - l_ng)^2 / (m_n + m_p) of the pair about it (zero when the
+            centroid is at the tip, as on the paper's arm).
+        damping_ratios: structural damping ratio zeta_i of each spring (>= 0, < 1), or None
+            (undamped).  Spring i's damping coefficient is c_i = 2 zeta_i sqrt(k_i M_ii(0)),
+            M(0) the mass matrix of the stretched arm (:meth:`damping_coefficients`).  Only
+            the simulator's true arm is damped (:mod:`flexarm_planner.physics.coupled`); the
+            planner's models are not, and it is not part of :meth:`fingerprint`.
     """
 
     lengths: tuple[float, ...] = (2.0, 1.0, 1.0)
@@ -133,11 +158,24 @@ class ArmParameters:
     velocity_limits: tuple[float, ...] | None = None
     acceleration_limits: tuple[float, ...] | None = None
     torque_limits: tuple[float, ...] | None = None
+    payload: float = 0.0
+    damping_ratios: tuple[float, ...] | None = None
 
     def __post_init__(self) -> None:
-        for name in ("lengths", "masses", "centroids", "area_moments",
-                     "joint_lower_limits", "joint_upper_limits"):
+        for name in ("lengths", "masses", "centroids", "joint_lower_limits",
+                     "joint_upper_limits"):
             object.__setattr__(self, name, _float_tuple(name, getattr(self, name)))
+        if self.area_moments is None:
+            if self.stiffness_override is None:
+                raise ArmParameterError("area_moments: needed unless the springs are given "
+                                        "directly as stiffness")
+        else:
+            object.__setattr__(self, "area_moments",
+                               _float_tuple("area_moments", self.area_moments))
+        object.__setattr__(self, "payload", _float_scalar("payload", self.payload))
+        if self.damping_ratios is not None:
+            object.__setattr__(self, "damping_ratios",
+                               _float_tuple("damping_ratios", self.damping_ratios))
         for name in MOTION_LIMIT_FIELDS:  # None: no limit on any joint
             value = getattr(self, name)
             value = (math.inf,) * len(self.lengths) if value is None else value
@@ -151,18 +189,24 @@ class ArmParameters:
     # ------------------------------------------------------------------ validation
     def _validate(self) -> None:
         n = len(self.lengths)
-        if n < 1:
-            raise ArmParameterError("lengths: the arm needs at least one link")
-        fields = ["masses", "centroids", "area_moments", "joint_lower_limits",
+        if not 1 <= n <= MAX_LINKS:
+            raise ArmParameterError(f"lengths: the arm has {n} links; flexarm plans arms of 1 "
+                                    f"to {MAX_LINKS} links")
+        fields = ["masses", "centroids", "joint_lower_limits",
                   "joint_upper_limits", "joint_names", *MOTION_LIMIT_FIELDS]
-        if self.stiffness_override is not None:
-            fields.append("stiffness_override")
+        for optional in ("area_moments", "stiffness_override", "damping_ratios"):
+            if getattr(self, optional) is not None:
+                fields.append(optional)
         for name in fields:
             if len(getattr(self, name)) != n:
+                hint = (" (or None: the springs are given as stiffness)"
+                        if name == "area_moments" and self.stiffness_override is not None else "")
                 raise ArmParameterError(
                     f"{name}: expected {n} values (one per link, as in lengths), "
-                    f"got {len(getattr(self, name))}")
+                    f"got {len(getattr(self, name))}{hint}")
         for name in ("lengths", "masses", "area_moments"):
+            if getattr(self, name) is None:
+                continue
             values = np.asarray(getattr(self, name))
             if np.any(values <= 0.0):
                 i = int(np.argmax(values <= 0.0))
@@ -178,8 +222,18 @@ class ArmParameters:
             raise ArmParameterError(
                 f"stiffness_formula = {self.stiffness_formula!r}: unknown, choose one of "
                 f"{sorted(STIFFNESS_FORMULAS)}")
-        if self.stiffness_override is not None and any(k <= 0 for k in self.stiffness_override):
-            raise ArmParameterError("stiffness_override: every k_i must be positive")
+        if self.stiffness_override is not None:
+            for i, k in enumerate(self.stiffness_override):
+                if not k > 0.0:
+                    raise ArmParameterError(f"stiffness[{i}] = {k}: every spring stiffness k_i "
+                                            "must be positive (N m/rad)")
+        if not self.payload >= 0.0:
+            raise ArmParameterError(f"payload = {self.payload}: the tip payload must be >= 0 kg")
+        if self.damping_ratios is not None:
+            for i, z in enumerate(self.damping_ratios):
+                if not 0.0 <= z < 1.0:
+                    raise ArmParameterError(f"damping_ratios[{i}] = {z}: a damping ratio lies "
+                                            "in [0, 1)")
         for i, (lo, hi) in enumerate(zip(self.joint_lower_limits, self.joint_upper_limits)):
             if not lo < hi:
                 raise ArmParameterError(
@@ -209,6 +263,36 @@ class ArmParameters:
             self.youngs_modulus, np.asarray(self.area_moments), np.asarray(self.lengths)))
 
     @functools.cached_property
+    def effective_masses(self) -> tuple[np.ndarray, np.ndarray]:
+        """(masses, centroids) (n,) each as the model sees them: the tip payload lumped with
+        the last link's point mass at their common centroid (see ``payload``)."""
+        m = np.array(self.masses, dtype=float)
+        lg = np.array(self.centroids, dtype=float)
+        if self.payload > 0.0:
+            total = m[-1] + self.payload
+            lg[-1] = (m[-1] * lg[-1] + self.payload * self.lengths[-1]) / total
+            m[-1] = total
+        return _read_only(m), _read_only(lg)
+
+    def damping_coefficients(self) -> np.ndarray:
+        """c_i = 2 zeta_i sqrt(k_i M_ii(0)), N m s/rad, shape (n,) (zeros when undamped).
+
+        M(0) is the point-mass chain's mass matrix of the stretched arm:
+        M_ii(0) = sum_{j >= i} m_j (x_j - x_i)^2 along the line of the links."""
+        if self.damping_ratios is None:
+            return np.zeros(self.n)
+        m, lg = self.effective_masses
+        origin = np.concatenate([[0.0], np.cumsum(self.lengths)[:-1]])  # joint i's x
+        centroid = origin + lg
+        mii = np.array([np.sum(m[i:] * (centroid[i:] - origin[i]) ** 2) for i in range(self.n)])
+        return 2.0 * np.asarray(self.damping_ratios) * np.sqrt(self.stiffness * mii)
+
+    @property
+    def damped(self) -> bool:
+        """Whether any spring has a damping ratio above 0."""
+        return self.damping_ratios is not None and any(z > 0.0 for z in self.damping_ratios)
+
+    @functools.cached_property
     def lower(self) -> np.ndarray:
         return _read_only(self.joint_lower_limits)
 
@@ -224,8 +308,8 @@ class ArmParameters:
 
     @functools.cached_property
     def _kernel_arrays(self) -> ArmArrays:
-        return ArmArrays(_read_only(self.lengths), _read_only(self.masses),
-                         _read_only(self.centroids), self.stiffness, self.lower, self.upper)
+        m, lg = self.effective_masses
+        return ArmArrays(_read_only(self.lengths), m, lg, self.stiffness, self.lower, self.upper)
 
     def arrays(self) -> ArmArrays:
         """The arm's arrays for the compiled kernels (lengths, masses, centroids, stiffness,
@@ -238,25 +322,44 @@ class ArmParameters:
             "lengths": list(self.lengths),
             "masses": list(self.masses),
             "centroids": list(self.centroids),
-            "area_moments": list(self.area_moments),
+            "area_moments": None if self.area_moments is None else list(self.area_moments),
             "youngs_modulus": float(self.youngs_modulus),
             "stiffness_formula": self.stiffness_formula,
             "joint_lower_limits": list(self.joint_lower_limits),
             "joint_upper_limits": list(self.joint_upper_limits),
         }
+        if self.area_moments is None:  # springs given as stiffness: E and I play no part
+            for name in ("area_moments", "youngs_modulus", "stiffness_formula"):
+                d.pop(name)
         for name in MOTION_LIMIT_FIELDS:
             d[name] = list(getattr(self, name))
         if self.stiffness_override is not None:
             d["stiffness_override"] = list(self.stiffness_override)
+        # written only when set, so that the fingerprint of an arm without them is unchanged
+        if self.payload != 0.0:
+            d["payload"] = float(self.payload)
+        if self.damping_ratios is not None:
+            d["damping_ratios"] = list(self.damping_ratios)
         return d
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> "ArmParameters":
+        data = dict(data)
+        if "stiffness" in data:  # the file's name for the springs given directly
+            if "stiffness_override" in data:
+                raise ArmParameterError("stiffness: give the springs once, as stiffness "
+                                        "(stiffness_override is its older name)")
+            data["stiffness_override"] = data.pop("stiffness")
         known = {f.name for f in dataclasses.fields(cls)}
-        unknown = set(data) - known
+        unknown = set(data) - known - {"stiffness_std", "payload_std", "identification"}
         if unknown:
             raise ArmParameterError(f"{sorted(unknown)[0]}: unknown arm parameter "
                                     f"(known: {sorted(known)})")
+        # what flexarm identify adds beside the fitted values (their standard errors, how they
+        # were found) is kept in the file for people, not read into the parameters
+        data = {k: v for k, v in data.items() if k in known}
+        if data.get("stiffness_override") is not None and "area_moments" not in data:
+            data["area_moments"] = None
         kwargs = {k: (tuple(v) if isinstance(v, (list, tuple)) else v) for k, v in data.items()}
         if "youngs_modulus" in kwargs:
             kwargs["youngs_modulus"] = _float_scalar("youngs_modulus", kwargs["youngs_modulus"])
@@ -272,6 +375,7 @@ class ArmParameters:
         d = self.to_dict()
         for name in ("joint_names", *MOTION_LIMIT_FIELDS):
             d.pop(name)
+        d.pop("damping_ratios", None)  # the planner's models are undamped
         d["stiffness"] = [float(f"{k:.12g}") for k in self.stiffness]
         canon = json.dumps({k: _round(v) for k, v in sorted(d.items())}, sort_keys=True)
         return hashlib.sha256(canon.encode()).hexdigest()[:16]

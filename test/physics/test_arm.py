@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
 from flexarm_planner.physics.arm import (STIFFNESS_FORMULAS, ArmParameterError, ArmParameters,
                                  default_arm, load_arm, save_arm)
@@ -66,7 +67,11 @@ def _bad(**changes):
     (dict(youngs_modulus=float("nan")), "youngs_modulus"),
     (dict(youngs_modulus=0.0), "youngs_modulus"),
     (dict(stiffness_formula="euler_bernoulli_magic"), "stiffness_formula"),
-    (dict(stiffness_override=(1.0, -2.0, 3.0)), "stiffness_override"),
+    (dict(stiffness_override=(1.0, -2.0, 3.0)), r"stiffness\[1\] = -2.0: every spring"),
+    (dict(payload=-0.5), "payload = -0.5"),
+    (dict(payload=float("nan")), "payload"),
+    (dict(damping_ratios=(0.01, 0.02)), "damping_ratios: expected 3"),
+    (dict(damping_ratios=(0.01, 1.5, 0.0)), r"damping_ratios\[1\] = 1.5"),
     (dict(joint_lower_limits=(1.0, -1.0, -1.0), joint_upper_limits=(0.5, 1.0, 1.0)),
      "joint_lower_limits"),
     (dict(masses=("heavy", 50.0, 250.0)), "masses"),
@@ -161,3 +166,94 @@ def test_fingerprint_stable_and_sensitive(tmp_path):
     # Float noise from a YAML round trip (below 12 significant digits) is ignored.
     noisy = dataclasses.replace(arm, lengths=(2.0 * (1 + 1e-15), 1.0, 1.0))
     assert noisy.fingerprint() == fp
+
+
+# ---------------------------------------------------------------- arms that are not the paper's
+EXAMPLE_ARMS = {2: "two_link_lab.yaml", 4: "four_link_boom.yaml"}
+
+
+def _stiffness_file(tmp_path, **fields):
+    arm = {"joint_names": ["a", "b"], "lengths": [0.6, 0.5], "masses": [1.5, 0.8],
+           "centroids": [0.3, 0.25], "stiffness": [450.0, 130.0],
+           "joint_lower_limits": [-2.0, -2.0], "joint_upper_limits": [2.0, 2.0]}
+    arm.update(fields)
+    path = tmp_path / "arm.yaml"
+    path.write_text(yaml.safe_dump({"/**": {"ros__parameters": {"arm": arm}}}))
+    return path
+
+
+@pytest.mark.parametrize("n, name", sorted(EXAMPLE_ARMS.items()))
+def test_example_arm_files_load(n, name):
+    arm = load_arm(REPO / "config" / "arms" / name)
+    assert arm.n == n
+    assert np.all(arm.stiffness > 0) and np.all(np.isfinite(arm.motion_limits))
+
+
+def test_springs_given_as_stiffness_need_no_area_moments(tmp_path):
+    arm = load_arm(_stiffness_file(tmp_path))
+    np.testing.assert_array_equal(arm.stiffness, [450.0, 130.0])
+    assert arm.area_moments is None
+    save_arm(arm, tmp_path / "again.yaml")
+    assert load_arm(tmp_path / "again.yaml") == arm
+
+
+def test_stiffness_and_its_old_name_together_are_refused(tmp_path):
+    with pytest.raises(ArmParameterError, match="give the springs once"):
+        load_arm(_stiffness_file(tmp_path, stiffness_override=[1.0, 2.0]))
+
+
+@pytest.mark.parametrize("fields, message", [
+    (dict(stiffness=[450.0, -1.0]), r"stiffness\[1\] = -1.0: every spring stiffness"),
+    (dict(stiffness=[450.0]), "stiffness_override: expected 2 values"),
+    (dict(masses=[1.5]), "masses: expected 2 values"),
+    (dict(centroids=[0.3, 0.6]), r"centroids\[1\] = 0.6: centroid must lie on the link"),
+    (dict(lengths=[], masses=[], centroids=[], stiffness=[], joint_names=[],
+          joint_lower_limits=[], joint_upper_limits=[]), "the arm has 0 links"),
+    (dict(lengths=[0.5] * 7, masses=[1.0] * 7, centroids=[0.2] * 7, stiffness=[100.0] * 7,
+          joint_names=list("abcdefg"), joint_lower_limits=[-1.0] * 7,
+          joint_upper_limits=[1.0] * 7), "the arm has 7 links; flexarm plans arms of 1 to 6"),
+    (dict(payload=-1.0), "payload = -1.0"),
+])
+def test_bad_arm_files_get_one_precise_message(tmp_path, fields, message):
+    with pytest.raises(ArmParameterError, match=message):
+        load_arm(_stiffness_file(tmp_path, **fields))
+
+
+def test_no_springs_at_all_is_refused():
+    with pytest.raises(ArmParameterError, match="area_moments: needed unless"):
+        ArmParameters(lengths=(1.0,), masses=(1.0,), centroids=(0.5,), area_moments=None,
+                      joint_names=("a",), joint_lower_limits=(-1.0,), joint_upper_limits=(1.0,))
+
+
+def test_tip_payload_is_a_point_mass_at_the_tip():
+    # A payload at the tip of a link whose centroid is at its tip adds its mass at the same
+    # point: the lumped model is exact there, M(theta) grows by m_p times the tip's terms.
+    from flexarm_planner.physics.dynamics import mass_matrix
+    arm = default_arm()                      # link 3's centroid is at its tip (1.0 of 1.0 m)
+    loaded = dataclasses.replace(arm, payload=50.0)
+    heavier = dataclasses.replace(arm, masses=(100.0, 50.0, 300.0))
+    theta = np.array([0.3, -0.7, 1.1])
+    np.testing.assert_allclose(mass_matrix(loaded, theta), mass_matrix(heavier, theta),
+                               rtol=1e-14)
+    # elsewhere the pair's common centroid: (m lg + m_p l) / (m + m_p)
+    two = load_arm(REPO / "config" / "arms" / "two_link_lab.yaml")
+    m, lg = dataclasses.replace(two, payload=0.4).effective_masses
+    assert m[-1] == pytest.approx(1.2)
+    assert lg[-1] == pytest.approx((0.8 * 0.25 + 0.4 * 0.5) / 1.2)
+    assert m[0] == 1.5 and lg[0] == 0.3
+
+
+def test_payload_changes_the_fingerprint_damping_does_not():
+    arm = default_arm()
+    assert dataclasses.replace(arm, payload=10.0).fingerprint() != arm.fingerprint()
+    assert dataclasses.replace(arm, damping_ratios=(0.01,) * 3).fingerprint() == arm.fingerprint()
+
+
+def test_damping_coefficient_of_one_link_is_two_zeta_sqrt_k_inertia():
+    arm = ArmParameters(lengths=(1.0,), masses=(2.0,), centroids=(0.5,), area_moments=None,
+                        stiffness_override=(800.0,), damping_ratios=(0.05,),
+                        joint_names=("a",), joint_lower_limits=(-1.0,), joint_upper_limits=(1.0,))
+    # one link: M_11 = m lg^2 = 0.5 kg m^2, c = 2 zeta sqrt(k M_11) = 0.1 * 20
+    np.testing.assert_allclose(arm.damping_coefficients(), [2.0], rtol=1e-14)
+    assert arm.damped
+    assert not default_arm().damped
