@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from flexarm_planner.physics.arm import ArmParameters
-from flexarm_planner.physics.kernels import rk4_advance
+from flexarm_planner.physics.kernels import damped_rk4_advance, rk4_advance
 from flexarm_planner.physics.trajectory import Trajectory, rest_state
 from flexarm_planner.physics.vibration import VibrationResponse
 
@@ -51,6 +51,9 @@ class CoupledSimulator:
         self.trajectory = hold_trajectory(p0)
         self.start_time = 0.0
         self._arrays = arm.arrays()
+        # the true arm's structural damping (ArmParameters.damping_ratios), None: undamped
+        self._damping = (np.ascontiguousarray(arm.damping_coefficients()) if arm.damped
+                         else None)
 
     def set_trajectory(self, trajectory: Trajectory, start_time: float | None = None) -> None:
         """Execute ``trajectory`` from ``start_time`` (default: now)."""
@@ -73,8 +76,13 @@ class CoupledSimulator:
         if steps <= 0:
             return
         tr = self.trajectory
-        rk4_advance(tr.knot_times, tr.coefficients, self.t - self.start_time, self.dt,
-                    int(steps), self.phi, self.phi_rate, self._arrays)
+        if self._damping is None:
+            rk4_advance(tr.knot_times, tr.coefficients, self.t - self.start_time, self.dt,
+                        int(steps), self.phi, self.phi_rate, self._arrays)
+        else:
+            damped_rk4_advance(tr.knot_times, tr.coefficients, self.t - self.start_time,
+                               self.dt, int(steps), self.phi, self.phi_rate, self._arrays,
+                               self._damping)
         self.t += steps * self.dt
 
 

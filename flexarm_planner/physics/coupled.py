@@ -21,6 +21,7 @@ import numpy as np
 
 from flexarm_planner.physics.arm import ArmParameters
 from flexarm_planner.physics.dynamics import bias_forces, mass_matrix
+from flexarm_planner.physics.kernels import damped_rk4_advance
 from flexarm_planner.physics.precompiled import coupled_objective_kernel, rk4_record
 from flexarm_planner.physics.trajectory import Trajectory
 from flexarm_planner.physics.vibration import VibrationResponse, batch_arguments, n_steps
@@ -31,13 +32,18 @@ __all__ = ["simulate", "simulate_reference", "coupled_energy", "coupled_objectiv
 def simulate(arm: ArmParameters, trajectory: Trajectory, dt: float = 1e-4,
              t_after: float = 0.0, record_every: int = 1) -> VibrationResponse:
     """Simulate ``trajectory`` on the coupled model from delta = 0 (phi = theta(0),
-    phi' = omega(0)) for its duration plus ``t_after`` seconds of holding the goal."""
+    phi' = omega(0)) for its duration plus ``t_after`` seconds of holding the goal.
+
+    A damped arm (``arm.damped``: the simulator's true arm) is stepped with the damping torque
+    of each spring (:func:`~flexarm_planner.physics.kernels.damped_rk4_advance`)."""
     steps_motion = n_steps(trajectory.duration, dt)
     h = trajectory.duration / steps_motion
     steps = steps_motion + int(round(t_after / h))
     n = trajectory.n_joints
     th0, om0, _ = trajectory.at_time(0.0)
     phi, phid = th0.copy(), om0.copy()
+    if arm.damped:
+        return _simulate_damped(arm, trajectory, h, steps, record_every, phi, phid)
     rows = steps // record_every + 1
     out_t = np.empty(rows)
     out = [np.empty((rows, n)) for _ in range(4)]
@@ -48,6 +54,26 @@ def simulate(arm: ArmParameters, trajectory: Trajectory, dt: float = 1e-4,
                                          t_end=trajectory.knot_times[-1])
 
 
+def _simulate_damped(arm: ArmParameters, trajectory: Trajectory, h: float, steps: int,
+                     record_every: int, phi: np.ndarray, phid: np.ndarray) -> VibrationResponse:
+    # the damped stepper records nothing itself: it is advanced a record interval at a time
+    damping = np.ascontiguousarray(arm.damping_coefficients())
+    arrays = arm.arrays()
+    kt, cf = trajectory.knot_times, trajectory.coefficients
+    rows = steps // record_every + 1
+    t0 = kt[0]
+    out_t = t0 + h * record_every * np.arange(rows)
+    ph, phd = np.empty((rows, arm.n)), np.empty((rows, arm.n))
+    ph[0], phd[0] = phi, phid
+    for r in range(1, rows):
+        damped_rk4_advance(kt, cf, t0 + (r - 1) * record_every * h, h, record_every, phi, phid,
+                           arrays, damping)
+        ph[r], phd[r] = phi, phid
+    th, om, _ = trajectory.at_time(out_t)
+    return VibrationResponse.from_states("coupled", arm, out_t, th, om, ph - th, phd - om,
+                                         t_end=kt[-1])
+
+
 def simulate_reference(arm: ArmParameters, trajectory: Trajectory, dt: float = 1e-3,
                        t_after: float = 0.0, rtol: float = 1e-11,
                        atol: float = 1e-12) -> VibrationResponse:
@@ -56,15 +82,17 @@ def simulate_reference(arm: ArmParameters, trajectory: Trajectory, dt: float = 1
 
     n = trajectory.n_joints
     k = arm.stiffness
+    damping = arm.damping_coefficients()
     t0 = trajectory.knot_times[0]
     tf = trajectory.knot_times[-1] + t_after
 
     def rhs(t, y):
         phi, phid = y[:n], y[n:]
-        th, _, _ = trajectory.at_time(t)
+        th, om, _ = trajectory.at_time(t)
         M = mass_matrix(arm, phi)
         c = bias_forces(arm, phi, phid)
-        return np.concatenate([phid, np.linalg.solve(M, -c - k * (phi - th))])
+        return np.concatenate([phid, np.linalg.solve(M, -c - k * (phi - th)
+                                                     - damping * (phid - om))])
 
     th0, om0, _ = trajectory.at_time(0.0)
     steps = n_steps(tf - t0, dt)

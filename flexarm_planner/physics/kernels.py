@@ -512,6 +512,52 @@ def rk4_record(knot_times, coeffs, t0, h, steps, phi, phid, arm, out_t, out_thet
 
 
 @njit(cache=True, nogil=True)
+def _damped_acceleration(phi, phid, theta, omega, arm, damping, scratch, out):
+    # phi'' = M^-1 (-c - K (phi - theta) - C (phi' - theta')), C = diag(damping): the coupled
+    # model with structural damping of each spring (the simulator's true arm only)
+    M, c, zeros, work = scratch[0], scratch[1], scratch[2], scratch[3]
+    _rigid(phi, phid, zeros, arm.l, arm.m, arm.lg, M, c, work)
+    k = arm.k
+    for i in range(phi.shape[0]):
+        out[i] = -c[i] - k[i] * (phi[i] - theta[i]) - damping[i] * (phid[i] - omega[i])
+    _cholesky_solve(M, out)
+
+
+@njit(cache=True, nogil=True)
+def _damped_rk4_step(knot_times, coeffs, t, h, phi, phid, arm, damping, scratch):
+    # _rk4_step's classical RK4 on _damped_acceleration; scratch is _rk4_scratch's tuple
+    pos, vel, acc, kv, kp, yp, yv = scratch[4:]
+    n = phi.shape[0]
+    trajectory_state(knot_times, coeffs, t, pos, vel, acc)
+    for i in range(n):
+        kp[0, i] = phid[i]
+    _damped_acceleration(phi, phid, pos, vel, arm, damping, scratch, kv[0])
+    trajectory_state(knot_times, coeffs, t + 0.5 * h, pos, vel, acc)
+    for stage in range(1, 4):
+        a = 0.5 * h if stage < 3 else h
+        if stage == 3:
+            trajectory_state(knot_times, coeffs, t + h, pos, vel, acc)
+        for i in range(n):
+            yp[i] = phi[i] + a * kp[stage - 1, i]
+            yv[i] = phid[i] + a * kv[stage - 1, i]
+            kp[stage, i] = yv[i]
+        _damped_acceleration(yp, yv, pos, vel, arm, damping, scratch, kv[stage])
+    for i in range(n):
+        phi[i] += h / 6.0 * (kp[0, i] + 2.0 * kp[1, i] + 2.0 * kp[2, i] + kp[3, i])
+        phid[i] += h / 6.0 * (kv[0, i] + 2.0 * kv[1, i] + 2.0 * kv[2, i] + kv[3, i])
+
+
+@njit(cache=True, nogil=True)
+def damped_rk4_advance(knot_times, coeffs, t0, h, steps, phi, phid, arm, damping):
+    """:func:`rk4_advance` of the coupled model with a damping torque
+    -c_i (phi_i' - theta_i') on each spring, damping (n,) N m s/rad (ArmParameters.
+    damping_coefficients); damping 0 gives rk4_advance's states bit for bit."""
+    scratch = _rk4_scratch(phi.shape[0])
+    for s in range(steps):
+        _damped_rk4_step(knot_times, coeffs, t0 + s * h, h, phi, phid, arm, damping, scratch)
+
+
+@njit(cache=True, nogil=True)
 def coupled_objective_kernel(knot_times, coeffs, h, steps, arm, J):
     """J of the coupled model (the paper's V formula, eq. 43-45, and J, eq. 53, with M_ii of
     the commanded configuration) into J (B,) for the B trajectories coeffs (B, K, n, 6), RK4

@@ -161,3 +161,60 @@ def test_coupled_objective_batch_matches_simulate():
     np.testing.assert_allclose(batch(arm, times, coeffs, dt=SIM_STEP), J_sim, rtol=1e-12)
     np.testing.assert_allclose(batch(arm, times, coeffs), J_sim, rtol=1e-3)
     assert J_sim[0] == pytest.approx(29378.0, rel=5e-3)
+
+
+# ---------------------------------------------------------------- the damped true arm
+def _damped(arm, zeta):
+    import dataclasses
+    return dataclasses.replace(arm, damping_ratios=(zeta,) * arm.n)
+
+
+@pytest.mark.parametrize("n", [2, 3])
+def test_damped_rk4_matches_dop853(n):
+    arm = _damped(ARMS[n], 0.03)
+    traj = qc_trajectory(rest_state([0.0] * n), rest_state(GOALS[n]), 1.0)
+    fast = simulate(arm, traj, dt=SIM_STEP, t_after=0.5, record_every=10)
+    ref = simulate_reference(arm, traj, dt=1e-3, t_after=0.5)
+    scale = np.abs(ref.delta).max()
+    np.testing.assert_allclose(fast.delta, ref.delta, atol=1e-7 * scale)
+    # and the damping did something: less residual deflection than the undamped arm's
+    undamped = simulate(ARMS[n], traj, dt=SIM_STEP, t_after=0.5, record_every=10)
+    late = fast.t > 1.2
+    assert np.abs(fast.delta[late]).max() < 0.9 * np.abs(undamped.delta[late]).max()
+
+
+def test_zero_damping_steps_as_the_undamped_simulator_bit_for_bit():
+    from flexarm_planner.physics.kernels import damped_rk4_advance, rk4_advance
+    arm = default_arm()
+    traj = qc_trajectory(rest_state([0.0] * 3), rest_state(GOALS[3]), 1.0)
+    states = []
+    for damped in (False, True):
+        phi, phid = np.zeros(3), np.zeros(3)
+        if damped:
+            damped_rk4_advance(traj.knot_times, traj.coefficients, 0.0, SIM_STEP, 5000, phi,
+                               phid, arm.arrays(), np.zeros(3))
+        else:
+            rk4_advance(traj.knot_times, traj.coefficients, 0.0, SIM_STEP, 5000, phi, phid,
+                        arm.arrays())
+        states.append(np.concatenate([phi, phid]))
+    np.testing.assert_array_equal(states[0], states[1])
+
+
+def test_damping_ratio_gives_the_logarithmic_decrement_of_one_spring():
+    # one link: m lg^2 delta'' + c delta' + k delta = 0, free vibration from a deflection;
+    # successive peaks shrink by exp(-2 pi zeta / sqrt(1 - zeta^2)).
+    zeta = 0.05
+    arm = ArmParameters(lengths=(1.0,), masses=(2.0,), centroids=(0.5,), area_moments=None,
+                        stiffness_override=(800.0,), damping_ratios=(zeta,),
+                        joint_names=("a",), joint_lower_limits=(-1.0,), joint_upper_limits=(1.0,))
+    sim = CoupledSimulator(arm, dt=1e-5)
+    sim.phi[:] = 0.01
+    trace = []
+    for _ in range(40000):  # 0.4 s, ~ 2.5 periods of 6.4 Hz
+        sim.step(1)
+        trace.append(sim.phi[0])
+    x = np.array(trace)
+    peaks = [x[i] for i in range(1, len(x) - 1) if x[i - 1] < x[i] > x[i + 1]]
+    ratio = peaks[1] / peaks[0]
+    assert ratio == pytest.approx(math.exp(-2 * math.pi * zeta / math.sqrt(1 - zeta ** 2)),
+                                  rel=1e-4)
