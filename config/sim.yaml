@@ -10,6 +10,8 @@
     sample_period: 0.001      # s, sampling of the measured J and deflections
     max_trajectory_points: 1000  # longer trajectories are ignored with an error (docs/robustness.md)
     frame_id: world
+    deflection_noise: 0.0       # rad, std of the noise on vibration.deflection (a strain gauge)
+    noise_seed: 0
     # follow_joint_trajectory action (docs/interfaces.md): defaults of goals that give 0
     action:
       path_position_tolerance: 0.0   # rad, |phi - theta| during the motion (0 = none)

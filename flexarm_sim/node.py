@@ -20,7 +20,9 @@ positions outside the joint limits or speeds/accelerations over the bounds of
 segment).
 Publishes at ``publish_rate``: ``joint_states`` (actual link angles phi and rates),
 ``commanded_joint_states`` (theta, omega), ``vibration`` (flexarm_interfaces/VibrationState),
-``markers`` (visualization_msgs/MarkerArray: commanded and actual arm as LINE_STRIPs); after
+``markers`` (visualization_msgs/MarkerArray: commanded and actual arm as LINE_STRIPs); the
+``arm_file`` is the true arm (it may be damped and carry a payload the planner does not know),
+and ``deflection_noise`` adds a strain gauge's noise to the published deflection; after
 each motion plus ``settle_time``: ``motion_summary`` (flexarm_interfaces/MotionSummary) and a
 log line.  Service ``reset`` (std_srvs/Trigger): the arm at rest at initial_positions.
 
@@ -150,6 +152,8 @@ class SimulatorNode(Node):
         self.sample_every = max(1, int(round(float(p("sample_period").value) / self.dt)))
         self.frame_id = p("frame_id").value
         self.max_points = int(p("max_trajectory_points").value)
+        self.deflection_noise = float(p("deflection_noise").value)
+        self._noise = np.random.default_rng(int(p("noise_seed").value))
         self.names = list(self.arm.joint_names)
         self.sim = CoupledSimulator(self.arm, dt=self.dt, initial_positions=init)
         self.sim.step(1)  # load the compiled kernels now, not during the first motion
@@ -362,7 +366,10 @@ class SimulatorNode(Node):
         v.header.stamp = stamp
         v.header.frame_id = self.frame_id
         v.joint_names = self.names
-        v.deflection = delta.tolist()
+        measured = delta
+        if self.deflection_noise > 0.0:  # what a strain gauge at each link root would read
+            measured = delta + self._noise.normal(0.0, self.deflection_noise, delta.shape)
+        v.deflection = measured.tolist()
         v.deflection_rate = delta_rate.tolist()
         v.residual_energy = float(residual_energy(self.arm, th, delta, delta_rate))
         v.end_effector_commanded = Point(x=float(pts_cmd[-1, 0]), y=float(pts_cmd[-1, 1]))

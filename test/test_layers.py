@@ -9,6 +9,7 @@ ROOT = Path(__file__).resolve().parents[1]
 #: rank of each part of flexarm_planner: a module may import only from ranks at or below its own
 #: (and, at equal rank, only as listed in SAME_RANK)
 RANK = {"errors": 0, "serialization": 0, "resources": 0, "provenance": 0, "physics": 1, "planning": 2,
+        "identification": 2,
         "trainer": 3, "evaluation": 3, "ros": 4, "cli": 5}
 SAME_RANK = {("evaluation", "trainer"),  # the evaluation's goals are disjoint from the trainer's
              ("provenance", "resources")}  # the commit of the source tree resources locates

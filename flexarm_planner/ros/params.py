@@ -253,6 +253,12 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
                   "seconds; the default 1000 bounds the stall to tens of ms)", (2, 1_000_000)),
     ParameterSpec("frame_id", SIM, ParameterKind.STRING, "world",
                   "frame of the vibration end-effector points and of the markers"),
+    ParameterSpec("deflection_noise", SIM, ParameterKind.DOUBLE, 0.0,
+                  "standard deviation of white noise added to the published deflection, as a "
+                  "strain gauge's [rad]; 0 = exact (the simulator standing in for a real arm)",
+                  (0.0, 1.0)),
+    ParameterSpec("noise_seed", SIM, ParameterKind.INTEGER, 0,
+                  "seed of the measurement noise's generator", (0, 2**31 - 1)),
     # ------------------------------------------ the simulator's follow_joint_trajectory action
     ParameterSpec("action.path_position_tolerance", SIM, ParameterKind.DOUBLE, 0.0,
                   "default path tolerance |phi - theta| per joint [rad] of "
