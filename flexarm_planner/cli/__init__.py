@@ -63,6 +63,11 @@ SUBCOMMANDS: dict[str, Subcommand] = {
         "build the PSO database and train the BPNN model",
         "flexarm_planner.cli.train", 5,
         "Offline training: PSO-optimised via-points for many motions, then BPNN fitting."),
+    "identify": Subcommand(
+        "measure the arm's springs from its response to an excitation motion",
+        "flexarm_planner.cli.identify", 31,
+        "Run an excitation motion on the arm, record its deflections and fit the stiffness and "
+        "damping of each spring; writes the identified arm file."),
     "evaluate": Subcommand(
         "evaluate planners against the quintic baseline and write a report",
         "flexarm_planner.cli.evaluate", 7,

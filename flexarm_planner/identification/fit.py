@@ -131,6 +131,8 @@ def free_vibration_windows(rec: Recording, widths: np.ndarray) -> tuple[_Windows
     the recording's total time of free vibration (s)."""
     rows: list[tuple] = []
     free = 0.0
+    # a window over a gap in the samples (messages lost on the way) is left out
+    gap = 3.0 * float(np.median(np.diff(rec.t))) if rec.t.size > 1 else np.inf
     for a, b in _holds(rec):
         t, d = rec.t[a:b + 1], rec.deflection[a:b + 1]
         free += t[-1] - t[0]
@@ -138,7 +140,7 @@ def free_vibration_windows(rec: Recording, widths: np.ndarray) -> tuple[_Windows
             for j in range(int((t[-1] - t[0]) // w)):
                 t0 = t[0] + j * w
                 sel = (t >= t0) & (t <= t0 + w)
-                if np.count_nonzero(sel) < 8:
+                if np.count_nonzero(sel) < 8 or np.max(np.diff(t[sel])) > gap:
                     continue
                 s = np.pi * (t[sel] - t0) / w
                 sn, cs = np.sin(s), np.cos(s)

@@ -15,6 +15,7 @@ import threading
 import time
 from typing import Callable, Optional
 
+import numpy as np
 import rclpy
 from rclpy.action import ActionClient
 from rclpy.context import Context
@@ -26,6 +27,9 @@ from flexarm_interfaces.srv import PlanTrajectory
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
+from flexarm_planner.identification.recording import Recording
+from flexarm_planner.physics.trajectory import Trajectory
+from flexarm_planner.ros.conversions import trajectory_to_msg
 from flexarm_planner.ros.qos import service_qos
 
 __all__ = ["SystemClient", "plan_request", "follow_goal", "GoalRejected", "Execution",
@@ -155,6 +159,35 @@ def plan_request(goal, start=None, duration=1.0, method="", seed=0, execute=Fals
     return req
 
 
+def _stamp_ns(msg) -> int:
+    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+
+
+def recording_from_messages(commanded: list, vibration: list, joint_names: list[str]
+                            ) -> Recording:
+    """A :class:`Recording` of the samples whose commanded joint state (sensor_msgs/JointState)
+    and vibration (VibrationState) carry the same stamp, in time order, columns in the order
+    of ``joint_names``.  Raises RuntimeError when fewer than 2 samples match."""
+    by_stamp = {}
+    for m in commanded:
+        order = [list(m.name).index(j) for j in joint_names]
+        by_stamp[_stamp_ns(m)] = np.asarray(m.position, float)[order]
+    rows = []
+    for v in vibration:
+        ns = _stamp_ns(v)
+        if ns in by_stamp:
+            order = [list(v.joint_names).index(j) for j in joint_names]
+            rows.append((ns, by_stamp[ns], np.asarray(v.deflection, float)[order]))
+    rows.sort(key=lambda r: r[0])
+    unique = [r for i, r in enumerate(rows) if i == 0 or r[0] != rows[i - 1][0]]
+    if len(unique) < 2:
+        raise RuntimeError(f"recorded {len(unique)} samples with both a commanded joint state "
+                           "and a vibration message: is the simulator publishing?")
+    t0 = unique[0][0]
+    return Recording(np.array([(r[0] - t0) * 1e-9 for r in unique]),
+                     np.stack([r[1] for r in unique]), np.stack([r[2] for r in unique]))
+
+
 class SystemClient:
     """Client of the planner and the simulator.  ``retries``: how often a planning request
     without a response is sent again (each retry logged as a warning of the client node)."""
@@ -181,6 +214,9 @@ class SystemClient:
         self.node.create_subscription(MotionSummary, f"{ns}/motion_summary", self._on_summary, 10)
         self.node.create_subscription(VibrationState, f"{ns}/vibration", self._on_vibration, 100)
         self.node.create_subscription(JointState, f"{ns}/joint_states", self._on_joint_state, 100)
+        self.commanded: list[JointState] = []  # recorded with record_vibration
+        self.node.create_subscription(JointState, f"{ns}/commanded_joint_states",
+                                      self._on_commanded, 100)
         self.executor = SingleThreadedExecutor(context=self.ctx)
         self.executor.add_node(self.node)
         self._thread = threading.Thread(target=self._spin, daemon=True)
@@ -201,6 +237,11 @@ class SystemClient:
         if self.record_vibration:
             with self._cond:
                 self.vibration.append(msg)
+
+    def _on_commanded(self, msg):
+        if self.record_vibration:
+            with self._cond:
+                self.commanded.append(msg)
 
     def _on_joint_state(self, msg):
         with self._cond:
@@ -307,6 +348,27 @@ class SystemClient:
         with self._cond:
             vib = list(self.vibration)
         return resp, result.summary, vib
+
+    def record_response(self, trajectory: Trajectory, settle_timeout: float = 30.0
+                        ) -> tuple[Recording, "FollowJointTrajectory.Result"]:
+        """Execute ``trajectory`` on the follow_joint_trajectory action and record what the
+        arm's sensors give meanwhile: the commanded joint states and the vibration topic's
+        deflection (a strain gauge per link), joined on their stamps (the arm's clock).
+
+        Raises RuntimeError if the execution fails or too little was recorded."""
+        with self._cond:
+            self.vibration, self.commanded = [], []
+        self.record_vibration = True
+        try:
+            execution = self.follow(follow_goal(trajectory_to_msg(trajectory)))
+            result = execution.result(trajectory.duration + settle_timeout)
+        finally:
+            self.record_vibration = False
+        if result.error_code != FollowJointTrajectory.Result.SUCCESSFUL:
+            raise RuntimeError(f"execution failed ({result.error_code}): {result.error_string}")
+        with self._cond:
+            vib, cmd = list(self.vibration), list(self.commanded)
+        return recording_from_messages(cmd, vib, list(trajectory.joint_names)), result
 
     def close(self) -> None:
         try:
