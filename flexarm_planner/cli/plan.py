@@ -101,7 +101,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--execute", action="store_true",
                         help="have the planner publish the plan to the simulator (service only)")
     parser.add_argument("--arm", metavar="FILE", help="--local: arm parameters YAML")
-    parser.add_argument("--model", metavar="FILE", help="--local: BPNN model file")
+    parser.add_argument("--model", metavar="FILE",
+                        help="--local: BPNN model file (default: the shipped model when it was "
+                             "trained for --arm's arm; none: no model, bpnn refused)")
     parser.add_argument("--refine-model", choices=REFINE_MODEL_CHOICES, default="linearized",
                         help="--local: what a bpnn plan's refinement minimises: linearized (the "
                              "default: after the paper model's steps two on the blended cost "
@@ -143,12 +145,19 @@ def _plan_local(args: argparse.Namespace) -> dict:
     from flexarm_planner.planning.calm import (DEFAULT_RESIDUAL_TOLERANCE, calm_requested,
                                                fastest_calm_move)
     from flexarm_planner.planning.planner import Planner
+    from flexarm_planner.planning.bpnn import shipped_model_for
     from flexarm_planner.resources import default_model_path
 
     arm = load_arm(args.arm) if args.arm else default_arm()
     model = args.model
-    if model is None and default_model_path().is_file():
-        model = str(default_model_path())
+    if model is not None and model.lower() == "none":
+        model = None
+    elif model is None and args.method in (None, "bpnn"):
+        # the shipped model, only where it could be used: it is for one arm, and qc and pso
+        # plan any arm without it
+        model, why = shipped_model_for(arm, default_model_path())
+        if model is None and args.method == "bpnn":
+            print(f"flexarm plan: {why}", file=sys.stderr)
     planner = Planner(arm, model=model, refine_model=args.refine_model,
                       coupled_guard=not args.no_coupled_guard,
                       coupled_check=not args.no_coupled_check)

@@ -66,6 +66,27 @@ READABLE_VERSIONS = (2, 3, 4)
 INPUT_KINDS = ("paper", "general")
 
 
+#: the command that trains a model for an arm, named where a model is refused for an arm
+TRAIN_COMMAND = "flexarm train general --arm ARM_FILE --model models/my_arm.npz"
+
+
+def shipped_model_for(arm: ArmParameters, path: str | Path) -> tuple["BpnnModel | None", str]:
+    """The shipped model at ``path`` if it was trained for ``arm``, else None and why (a
+    warning: the planner then plans qc and pso, and refuses bpnn).  A model file that is there
+    but unreadable raises ModelFileError."""
+    path = Path(path)
+    if not path.is_file():
+        return None, (f"no shipped model ({path} does not exist): method 'bpnn' is disabled "
+                      f"until one is trained (`{TRAIN_COMMAND}`) or given")
+    model = BpnnModel.load(path)
+    try:
+        model.check_arm(arm)
+    except ModelFileError as exc:
+        return None, f"the shipped model {path.name} is not for this arm ({exc}): method " \
+                     f"'bpnn' is disabled"
+    return model, ""
+
+
 class ModelFileError(ConfigurationError):
     """A model file that is missing, corrupt, of another format version, or for another arm."""
 
@@ -367,14 +388,16 @@ class BpnnModel:
         return out
 
     def check_arm(self, arm: ArmParameters) -> None:
-        """Raise ModelFileError unless the model was trained for ``arm``."""
+        """Raise ModelFileError unless the model was trained for ``arm`` (the message names
+        the command that trains one)."""
         if arm.n != self.n_joints:
-            raise ModelFileError(f"model is for a {self.n_joints}-joint arm, this arm has {arm.n}")
+            raise ModelFileError(f"model is for a {self.n_joints}-joint arm, this arm has "
+                                 f"{arm.n}; train a model for this arm with `{TRAIN_COMMAND}`")
         if arm.fingerprint() != self.arm_fingerprint:
             raise ModelFileError(
                 f"model was trained for arm {self.arm_fingerprint} (stiffness formula "
                 f"{self.stiffness_formula}), this arm is {arm.fingerprint()} (stiffness formula "
-                f"{arm.stiffness_formula}); retrain with `flexarm train` for this arm")
+                f"{arm.stiffness_formula}); train a model for this arm with `{TRAIN_COMMAND}`")
 
     # ------------------------------------------------------------------ file format
     def meta(self) -> dict[str, Any]:

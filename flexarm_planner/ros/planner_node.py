@@ -58,7 +58,7 @@ from flexarm_planner.errors import (BusyError, ExecutionError, ConfigurationErro
 from flexarm_planner.physics import precompiled
 from flexarm_planner.physics.arm import ArmParameterError
 from flexarm_planner.physics.cost import format_suppression
-from flexarm_planner.planning.bpnn import ModelFileError
+from flexarm_planner.planning.bpnn import ModelFileError, shipped_model_for
 from flexarm_planner.planning.calm import CalmSettings, calm_requested, fastest_calm_move
 from flexarm_planner.planning.planner import Planner
 from flexarm_planner.planning.pso import PsoSettings
@@ -105,16 +105,15 @@ class PlannerNode(Node):
                           social=p("pso.social").value,
                           polish_iterations=p("pso.polish_iterations").value)
         model_file = p("model_file").value
-        model: Optional[str] = None
+        model = None  # a file name, the shipped model (a BpnnModel) or None
         self.model_warning = ""
-        if model_file == "":
+        if model_file == "":  # the shipped model, if it is for this arm
             model_file = str(default_model_path())
-            if Path(model_file).is_file():
-                model = model_file
-            else:
-                self.model_warning = (f"no shipped model yet ({model_file} does not exist): "
-                                      "method 'bpnn' is disabled until one is trained "
-                                      "(`flexarm train`) or given with the model_file parameter")
+            try:
+                model, self.model_warning = shipped_model_for(self.arm, model_file)
+            except ModelFileError as exc:
+                self.get_logger().error(f"cannot use model {model_file}: {exc}")
+                raise PlannerStartError(f"cannot use model {model_file}: {exc}") from None
         elif model_file.lower() == "none":
             self.model_warning = "model_file is 'none': method 'bpnn' is disabled"
         else:
@@ -166,7 +165,7 @@ class PlannerNode(Node):
         self.get_logger().info(
             f"planner ready: service {self.resolve_service_name('plan_trajectory')}, arm {self.arm.fingerprint()} "
             f"({self.arm.n} joints {list(self.arm.joint_names)}), model "
-            f"{model if model else 'none'} "
+            f"{model_file if model is not None else 'none'} "
             f"({self.planner.model.heads if self.planner.model else 0} network heads, "
             f"{self.planner.model.n_exemplars if self.planner.model else 0} exemplars, "
             f"{self.planner.exemplars} scored per bpnn plan, refinement "

@@ -225,3 +225,40 @@ def test_local_refine_model_is_the_planners_and_defaults_to_linearized():
         assert d["candidate"] == str(expected.candidate) and d["objective"] == expected.objective
     bad = _plan("--local", "--refine-model", "coupled", "--goal", *map(str, goal))
     assert bad.returncode == 2 and "invalid choice: 'coupled'" in bad.stderr
+
+
+# ---------------------------------------------------------------- an arm that is not the paper's
+TWO_LINK = "config/arms/two_link_lab.yaml"
+TRAIN = "flexarm train general --arm ARM_FILE --model models/my_arm.npz"
+
+
+@pytest.mark.parametrize("method", ["qc", "pso"])
+def test_local_qc_and_pso_plan_another_arm_without_any_model(method):
+    # the shipped model is for the paper's 3-link arm: qc and pso do not need it
+    r = _plan("--local", "--json", "--method", method, "--arm", TWO_LINK, "--goal", "1.0", "-0.5",
+              "--allowed-planning-time", "3")
+    assert r.returncode == 0, r.stderr
+    d = json.loads(r.stdout)
+    assert d["joint_names"] == ["shoulder", "elbow"]
+    assert d["points"][-1]["positions"] == [1.0, -0.5]
+    if method == "pso":
+        assert d["objective"] < d["objective_qc"]
+
+
+def test_local_model_none_means_no_model():
+    r = _plan("--local", "--method", "bpnn", "--model", "none", "--goal", *map(str, GOAL))
+    assert r.returncode == 4, r.stderr
+    assert "needs a trained model" in r.stderr and "not found" not in r.stderr
+
+
+def test_local_model_of_another_arm_is_refused_naming_the_train_command():
+    r = _plan("--local", "--method", "qc", "--arm", TWO_LINK, "--model", "models/default.npz",
+              "--goal", "1.0", "-0.5")
+    assert r.returncode == 7, r.stderr
+    assert "model is for a 3-joint arm, this arm has 2" in r.stderr and TRAIN in r.stderr
+
+
+def test_local_bpnn_on_another_arm_says_the_shipped_model_is_not_for_it():
+    r = _plan("--local", "--method", "bpnn", "--arm", TWO_LINK, "--goal", "1.0", "-0.5")
+    assert r.returncode == 4, r.stderr
+    assert "the shipped model default.npz is not for this arm" in r.stderr and TRAIN in r.stderr
