@@ -248,6 +248,8 @@ class FollowJointTrajectoryServer:
             if after.any():
                 final = goal.trajectory.knots[-1, :, 0]
                 window = after & (t <= T + goal.goal_time + 1e-9)
+                if not window.any():  # no sample fell in [T, T + goal_time]: the first after T
+                    window = after & (t <= t[after][0])
                 ok = goal_reached(phi[window], phid[window], final, goal.goal)
                 if ok.any():
                     goal.outcome = (ExecutionCode.SUCCESSFUL, "trajectory executed; goal "

@@ -26,6 +26,7 @@ import dataclasses
 import enum
 
 import numpy as np
+from scipy.interpolate import CubicSpline
 from flexarm_planner.errors import ConfigurationError
 from flexarm_planner.identification.excitation import modal_frequencies
 from flexarm_planner.identification.recording import Recording
@@ -134,13 +135,20 @@ def free_vibration_windows(rec: Recording, widths: np.ndarray) -> tuple[_Windows
     # a window over a gap in the samples (messages lost on the way) is left out
     gap = 3.0 * float(np.median(np.diff(rec.t))) if rec.t.size > 1 else np.inf
     for a, b in _holds(rec):
-        t, d = rec.t[a:b + 1], rec.deflection[a:b + 1]
-        free += t[-1] - t[0]
+        raw_t, raw_d = rec.t[a:b + 1], rec.deflection[a:b + 1]
+        free += raw_t[-1] - raw_t[0]
+        # Samples that come over a network are not evenly spaced (a late timer, a lost
+        # message): the hold is resampled by a cubic spline onto an even grid at half the
+        # median spacing, so that the quadrature below does not depend on the spacing.
+        step = 0.5 * float(np.median(np.diff(raw_t)))
+        t = raw_t[0] + step * np.arange(int((raw_t[-1] - raw_t[0]) / step) + 1)
+        d = CubicSpline(raw_t, raw_d, axis=0)(t)
         for w in widths:
             for j in range(int((t[-1] - t[0]) // w)):
                 t0 = t[0] + j * w
                 sel = (t >= t0) & (t <= t0 + w)
-                if np.count_nonzero(sel) < 8 or np.max(np.diff(t[sel])) > gap:
+                inside = (raw_t >= t0) & (raw_t <= t0 + w)
+                if np.count_nonzero(inside) < 8 or np.max(np.diff(raw_t[inside])) > gap:
                     continue
                 s = np.pi * (t[sel] - t0) / w
                 sn, cs = np.sin(s), np.cos(s)

@@ -1,0 +1,80 @@
+"""Arms that are not the paper's over real DDS (issue 31, items 1-3): the planner node and the
+simulator node take a two-link and a four-link arm file, the service plans them without a
+model (and refuses bpnn naming why), and `flexarm identify` measures a simulated true arm's
+springs through the follow_joint_trajectory action and the vibration topic."""
+import dataclasses
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from conftest import RUN_NAMESPACE, ros_env
+from support.ros_helpers import node_and_client
+
+pytestmark = pytest.mark.ros
+
+TWO_LINK = "config/arms/two_link_lab.yaml"
+FOUR_LINK = "config/arms/four_link_boom.yaml"
+
+
+def _request(goal, method, **kw):
+    from flexarm_planner.ros.client import plan_request
+    return plan_request(goal, duration=1.0, method=method, **kw)
+
+
+@pytest.mark.parametrize("arm_file, goal", [(TWO_LINK, [1.0, -0.5]),
+                                            (FOUR_LINK, [0.8, -0.4, 0.3, 0.2])])
+def test_planner_node_plans_another_arm_and_says_why_bpnn_is_off(arm_file, goal):
+    from flexarm_planner.errors import ErrorCode
+    with node_and_client("planner", "--arm", arm_file, client_name="test_your_arm_planner"
+                         ) as (node, client):
+        qc = client.plan(_request(goal, "qc"))
+        assert qc.success, qc.message
+        assert len(qc.trajectory.joint_names) == len(goal)
+        assert list(qc.trajectory.points[-1].positions) == pytest.approx(goal)
+        pso = client.plan(_request(goal, "pso", allowed_planning_time=3.0))
+        assert pso.success and pso.objective < pso.objective_qc, pso.message
+        bpnn = client.plan(_request(goal, "bpnn"))
+        assert not bpnn.success and bpnn.error_code == ErrorCode.NO_MODEL
+    assert "is not for this arm" in node.output
+
+
+def test_simulator_executes_a_plan_on_the_four_link_arm():
+    from flexarm_interfaces.action import FollowJointTrajectory
+    from flexarm_planner.physics.arm import load_arm
+    from flexarm_planner.physics.trajectory import rest_state
+    from flexarm_planner.planning.qc import qc_trajectory
+    from flexarm_planner.ros.client import follow_goal
+    from flexarm_planner.ros.conversions import trajectory_to_msg
+    arm = load_arm(FOUR_LINK)
+    traj = qc_trajectory(rest_state(np.zeros(4)), rest_state([0.8, -0.4, 0.3, 0.2]), 1.0,
+                         arm.joint_names)
+    with node_and_client("sim", "--arm", FOUR_LINK, "--rate", "50", "--settle-time", "0.3",
+                         client_name="test_your_arm_sim") as (_, client):
+        result = client.follow(follow_goal(trajectory_to_msg(traj))).result(30.0)
+    assert result.error_code == FollowJointTrajectory.Result.SUCCESSFUL, result.error_string
+    assert result.summary.objective > 0 and result.summary.duration == pytest.approx(1.0)
+
+
+@pytest.mark.slow
+def test_identify_measures_a_true_arm_that_differs_from_the_nominal_one(tmp_path):
+    # the simulator stands in for the user's arm: springs 20 % softer / 15 % stiffer than the
+    # nominal file says, damped, with a strain gauge's noise on the deflection
+    from flexarm_planner.physics.arm import load_arm, save_arm
+    nominal = load_arm(TWO_LINK)
+    true = dataclasses.replace(nominal, stiffness_override=tuple(nominal.stiffness * [0.8, 1.15]),
+                               damping_ratios=(0.01, 0.015))
+    save_arm(true, tmp_path / "true.yaml")
+    with node_and_client("sim", "--arm", str(tmp_path / "true.yaml"), "--rate", "1000",
+                         "--settle-time", "0.2", "--ros-args", "-p", "deflection_noise:=2e-5",
+                         client_name="test_your_arm_identify"):
+        r = subprocess.run([sys.executable, "-m", "flexarm_planner.cli", "identify", "--arm",
+                            TWO_LINK, "--out", str(tmp_path / "identified.yaml"), "--plot",
+                            str(tmp_path / "identify.png"), "--namespace", RUN_NAMESPACE],
+                           capture_output=True, text=True, timeout=180, env=ros_env())
+    assert r.returncode == 0, r.stdout + r.stderr
+    identified = load_arm(tmp_path / "identified.yaml")
+    np.testing.assert_allclose(identified.stiffness, true.stiffness, rtol=0.02)
+    assert (tmp_path / "identify.png").stat().st_size > 10_000
+    assert "identified arm written" in r.stdout
