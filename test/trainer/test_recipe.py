@@ -1,0 +1,59 @@
+"""A model for your arm in one command (issue 31, item 4): `flexarm train general --arm` runs
+both stages of the shipped model's recipe, resumes after a stop, refuses a stage 1 of another
+arm, and the planner takes the model for that arm (and refuses it for another)."""
+import dataclasses
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from flexarm_planner.physics.arm import default_arm, load_arm
+from flexarm_planner.planning.bpnn import BpnnModel, ModelFileError
+from flexarm_planner.planning.planner import Planner
+
+REPO = Path(__file__).resolve().parents[2]
+TWO_LINK = REPO / "config" / "arms" / "two_link_lab.yaml"
+TINY = ["--steps", "12", "--stage2-steps", "8", "--batch-size", "16", "--threads", "1"]
+
+pytestmark = pytest.mark.slow
+
+
+def _train(*args):
+    return subprocess.run([sys.executable, "-m", "flexarm_planner.cli", "train", "--no-progress",
+                           "general", *args], capture_output=True, text=True, timeout=600)
+
+
+def test_recipe_trains_both_stages_for_another_arm(tmp_path):
+    out = tmp_path / "two.npz"
+    r = _train("--arm", str(TWO_LINK), "--model", str(out), *TINY)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "built for another arm; training without exemplars" in r.stdout
+    stage1 = BpnnModel.load(tmp_path / "two_stage1.npz")
+    model = BpnnModel.load(out, load_arm(TWO_LINK))
+    assert stage1.heads == 1 and model.heads == 8 and model.n_joints == 2
+    assert model.training["init_sha256"]  # stage 2 started from stage 1's weights
+    # the planner plans that arm with it, and refuses it for the paper's arm
+    res = Planner(load_arm(TWO_LINK), model=out).plan([0.0, 0.0], [1.0, -0.5], 1.0,
+                                                      method="bpnn")
+    assert res.objective <= res.objective_qc
+    with pytest.raises(ModelFileError, match="flexarm train general --arm ARM_FILE"):
+        Planner(default_arm(), model=out)
+    # a rerun finds both stages done; a stage 1 of another arm is refused, not reused
+    again = _train("--arm", str(TWO_LINK), "--model", str(out), *TINY)
+    assert again.returncode == 0 and "going on with stage 2" in again.stdout
+    other = dataclasses.replace(load_arm(TWO_LINK), stiffness_override=(500.0, 100.0))
+    from flexarm_planner.physics.arm import save_arm
+    save_arm(other, tmp_path / "other.yaml")
+    refused = _train("--arm", str(tmp_path / "other.yaml"), "--model", str(out), *TINY)
+    assert refused.returncode == 1 and "train a model for this arm" in refused.stderr
+
+
+def test_recipe_stops_at_its_budget_and_resumes(tmp_path):
+    out = tmp_path / "two.npz"
+    r = _train("--arm", str(TWO_LINK), "--model", str(out), "--max-minutes", "0", *TINY)
+    assert r.returncode == 0 and "rerun the same command to resume" in r.stdout
+    assert not out.exists()
+    r = _train("--arm", str(TWO_LINK), "--model", str(out), *TINY)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert out.is_file()
