@@ -77,7 +77,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
 
     from flexarm_planner.physics.arm import ArmParameterError, default_arm, load_arm
-    from flexarm_planner.planning.bpnn import BpnnModel, ModelFileError
+    from flexarm_planner.planning.bpnn import BpnnModel, ModelFileError, shipped_model_for
     from flexarm_planner.evaluation.protocol import (FINAL_SEED, EvaluationConfig, run_evaluation,
                                                      sample_histories)
     from flexarm_planner.provenance import command_line
@@ -95,19 +95,21 @@ def run(args: argparse.Namespace) -> int:
         return err(str(exc))
     methods = tuple(args.methods)
     model = None
-    if "bpnn" in methods:
-        path = Path(args.model) if args.model else default_model_path()
-        if path.is_file():
-            try:
-                BpnnModel.load(path, arm)
-            except ModelFileError as exc:
-                return err(str(exc))
-            model = str(path)
-        elif args.model:
-            return err(f"model file not found: {path}")
+    if "bpnn" in methods and args.model:
+        try:
+            BpnnModel.load(args.model, arm)
+        except ModelFileError as exc:
+            return err(str(exc))
+        model = str(args.model)
+    elif "bpnn" in methods:  # the shipped model, where it is for this arm
+        try:
+            shipped, why = shipped_model_for(arm, default_model_path())
+        except ModelFileError as exc:
+            return err(str(exc))
+        if shipped is None:
+            print(f"flexarm evaluate: {why}: bpnn is skipped", file=sys.stderr)
         else:
-            print(f"flexarm evaluate: no model at {path}: bpnn is skipped (train one with "
-                  "`flexarm train`)", file=sys.stderr)
+            model = str(default_model_path())
     pso_kw = {k: v for k, v in (("particles", args.pso_particles),
                                 ("iterations", args.pso_iterations),
                                 ("polish_iterations", args.pso_polish)) if v is not None}
