@@ -134,9 +134,10 @@ def main(argv=None) -> int:
             s = suppression_on(true, planners, requests)
             share = s["identified"] / s["true"]
             ok &= share >= 0.95
+            factors = np.round(true.stiffness / nominal.stiffness, 3).tolist()
             print(f"{n:>2} {100 * s['nominal']:8.1f}% {100 * s['identified']:10.1f}% "
-                  f"{100 * s['true']:6.1f}% {100 * share:10.1f}%   ({time.perf_counter() - t0:.0f} s)",
-                  flush=True)
+                  f"{100 * s['true']:6.1f}% {100 * share:10.1f}%   (true k / nominal k "
+                  f"{factors}; {time.perf_counter() - t0:.0f} s)", flush=True)
     return 0 if ok else 1
 
 

@@ -335,19 +335,25 @@ class SystemClient:
         resp = self.plan(request)
         if not resp.success:
             raise RuntimeError(f"planning failed: {resp.message}")
+        result, vib, _ = self._follow_recording(resp.trajectory,
+                                                request.duration + settle_timeout)
+        return resp, result.summary, vib
+
+    def _follow_recording(self, trajectory_msg, timeout: float):
+        """Execute a trajectory message as a goal, recording the vibration and commanded joint
+        states meanwhile; (result, vibration messages, commanded joint states).  Raises
+        RuntimeError if the execution fails."""
         with self._cond:
-            self.vibration = []
+            self.vibration, self.commanded = [], []
         self.record_vibration = True
         try:
-            execution = self.follow(follow_goal(resp.trajectory))
-            result = execution.result(request.duration + settle_timeout)
+            result = self.follow(follow_goal(trajectory_msg)).result(timeout)
         finally:
             self.record_vibration = False
         if result.error_code != FollowJointTrajectory.Result.SUCCESSFUL:
             raise RuntimeError(f"execution failed ({result.error_code}): {result.error_string}")
         with self._cond:
-            vib = list(self.vibration)
-        return resp, result.summary, vib
+            return result, list(self.vibration), list(self.commanded)
 
     def record_response(self, trajectory: Trajectory, settle_timeout: float = 30.0
                         ) -> tuple[Recording, "FollowJointTrajectory.Result"]:
@@ -356,18 +362,8 @@ class SystemClient:
         deflection (a strain gauge per link), joined on their stamps (the arm's clock).
 
         Raises RuntimeError if the execution fails or too little was recorded."""
-        with self._cond:
-            self.vibration, self.commanded = [], []
-        self.record_vibration = True
-        try:
-            execution = self.follow(follow_goal(trajectory_to_msg(trajectory)))
-            result = execution.result(trajectory.duration + settle_timeout)
-        finally:
-            self.record_vibration = False
-        if result.error_code != FollowJointTrajectory.Result.SUCCESSFUL:
-            raise RuntimeError(f"execution failed ({result.error_code}): {result.error_string}")
-        with self._cond:
-            vib, cmd = list(self.vibration), list(self.commanded)
+        result, vib, cmd = self._follow_recording(trajectory_to_msg(trajectory),
+                                                  trajectory.duration + settle_timeout)
         return recording_from_messages(cmd, vib, list(trajectory.joint_names)), result
 
     def close(self) -> None:

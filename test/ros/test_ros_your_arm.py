@@ -58,23 +58,40 @@ def test_simulator_executes_a_plan_on_the_four_link_arm():
 
 
 @pytest.mark.slow
-def test_identify_measures_a_true_arm_that_differs_from_the_nominal_one(tmp_path):
-    # the simulator stands in for the user's arm: springs 20 % softer / 15 % stiffer than the
-    # nominal file says, damped, with a strain gauge's noise on the deflection
+def test_the_whole_chain_on_a_two_link_arm(tmp_path):
+    """describe -> identify -> train -> plan -> execute and measure, each step its command,
+    with small budgets; the simulator stands in for a true arm whose springs are 20 % softer
+    and 15 % stiffer than the nominal file says, damped, with a strain gauge's noise."""
     from flexarm_planner.physics.arm import load_arm, save_arm
+    from flexarm_planner.planning.bpnn import BpnnModel
     nominal = load_arm(TWO_LINK)
     true = dataclasses.replace(nominal, stiffness_override=tuple(nominal.stiffness * [0.8, 1.15]),
                                damping_ratios=(0.01, 0.015))
     save_arm(true, tmp_path / "true.yaml")
+    identified_file, model_file = tmp_path / "identified.yaml", tmp_path / "two.npz"
     with node_and_client("sim", "--arm", str(tmp_path / "true.yaml"), "--rate", "1000",
-                         "--settle-time", "0.2", "--ros-args", "-p", "deflection_noise:=2e-5",
-                         client_name="test_your_arm_identify"):
+                         "--settle-time", "0.5", "--ros-args", "-p", "deflection_noise:=2e-5",
+                         client_name="test_your_arm_chain_sim"):
         r = subprocess.run([sys.executable, "-m", "flexarm_planner.cli", "identify", "--arm",
-                            TWO_LINK, "--out", str(tmp_path / "identified.yaml"), "--plot",
+                            TWO_LINK, "--out", str(identified_file), "--plot",
                             str(tmp_path / "identify.png"), "--namespace", RUN_NAMESPACE],
                            capture_output=True, text=True, timeout=180, env=ros_env())
-    assert r.returncode == 0, r.stdout + r.stderr
-    identified = load_arm(tmp_path / "identified.yaml")
-    np.testing.assert_allclose(identified.stiffness, true.stiffness, rtol=0.02)
-    assert (tmp_path / "identify.png").stat().st_size > 10_000
-    assert "identified arm written" in r.stdout
+        assert r.returncode == 0, r.stdout + r.stderr
+        assert "identified arm written" in r.stdout
+        identified = load_arm(identified_file)
+        np.testing.assert_allclose(identified.stiffness, true.stiffness, rtol=0.02)
+        assert (tmp_path / "identify.png").stat().st_size > 10_000
+        r = subprocess.run([sys.executable, "-m", "flexarm_planner.cli", "train", "--no-progress",
+                            "general", "--arm", str(identified_file), "--model", str(model_file),
+                            "--steps", "12", "--stage2-steps", "8", "--batch-size", "16",
+                            "--threads", "1"], capture_output=True, text=True, timeout=600)
+        assert r.returncode == 0, r.stdout + r.stderr
+        assert BpnnModel.load(model_file, identified).heads == 8
+        with node_and_client("planner", "--arm", str(identified_file), "--model",
+                             str(model_file), client_name="test_your_arm_chain_planner"
+                             ) as (_, client):
+            resp, summary, vibration = client.execute_and_measure(
+                _request([1.0, -0.5], "bpnn"))
+    assert resp.success and resp.objective <= resp.objective_qc, resp.message
+    assert summary.objective > 0 and vibration  # measured on the true arm
+    assert list(resp.trajectory.joint_names) == ["shoulder", "elbow"]
