@@ -21,8 +21,8 @@ import numpy as np
 
 from flexarm_planner.physics.arm import ArmParameters
 from flexarm_planner.physics.dynamics import bias_forces, mass_matrix
-from flexarm_planner.physics.kernels import damped_rk4_advance
-from flexarm_planner.physics.precompiled import coupled_objective_kernel, rk4_record
+from flexarm_planner.physics.precompiled import (coupled_objective_kernel, damped_rk4_advance,
+                                                rk4_record)
 from flexarm_planner.physics.trajectory import Trajectory
 from flexarm_planner.physics.vibration import VibrationResponse, batch_arguments, n_steps
 

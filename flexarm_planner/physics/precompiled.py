@@ -64,6 +64,7 @@ __all__ = [
     "motion_peaks_kernel", "gauss_newton_kernel", "linear_objective_kernel",
     "blended_gauss_newton_kernel", "nearest_rows_kernel", "NUMBA_ONLY_KERNELS",
     "KERNELS_MODULE", "paper_record_kernel", "positions_batch_kernel", "rk4_record",
+    "damped_rk4_advance",
 ]
 
 #: Set to "0" in the environment, every kernel call goes to numba (to compare, or to rule the
@@ -85,7 +86,8 @@ ONLINE_KERNELS = (
 #: The kernels the package calls that are never compiled ahead of time (recording and
 #: simulation kernels: not on a plan's path); through here so that importing the modules that
 #: call them does not import numba.
-NUMBA_ONLY_KERNELS = ("paper_record_kernel", "positions_batch_kernel", "rk4_record")
+NUMBA_ONLY_KERNELS = ("paper_record_kernel", "positions_batch_kernel", "rk4_record",
+                      "damped_rk4_advance")
 
 #: The module of numba's copies (imported on the first call that needs one).
 KERNELS_MODULE = "flexarm_planner.physics.kernels"
@@ -357,3 +359,4 @@ nearest_rows_kernel = _online("nearest_rows_kernel")
 paper_record_kernel = _online("paper_record_kernel")
 positions_batch_kernel = _online("positions_batch_kernel")
 rk4_record = _online("rk4_record")
+damped_rk4_advance = _online("damped_rk4_advance")

@@ -229,7 +229,7 @@ def test_model_for_another_arm_fails_start(tiny_model, tmp_path):
     finally:
         node.stop()
     assert rc == 1, node.output
-    assert "cannot use model" in node.output and "retrain" in node.output
+    assert "cannot use model" in node.output and "train a model for this arm" in node.output
     assert "Traceback" not in node.output
 
 

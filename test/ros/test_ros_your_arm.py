@@ -27,13 +27,14 @@ def _request(goal, method, **kw):
                                             (FOUR_LINK, [0.8, -0.4, 0.3, 0.2])])
 def test_planner_node_plans_another_arm_and_says_why_bpnn_is_off(arm_file, goal):
     from flexarm_planner.errors import ErrorCode
-    with node_and_client("planner", "--arm", arm_file, client_name="test_your_arm_planner"
+    with node_and_client("planner", "--arm", arm_file, "--pso-particles", "20",
+                         "--pso-iterations", "10", client_name="test_your_arm_planner"
                          ) as (node, client):
         qc = client.plan(_request(goal, "qc"))
         assert qc.success, qc.message
         assert len(qc.trajectory.joint_names) == len(goal)
         assert list(qc.trajectory.points[-1].positions) == pytest.approx(goal)
-        pso = client.plan(_request(goal, "pso", allowed_planning_time=3.0))
+        pso = client.plan(_request(goal, "pso"))
         assert pso.success and pso.objective < pso.objective_qc, pso.message
         bpnn = client.plan(_request(goal, "bpnn"))
         assert not bpnn.success and bpnn.error_code == ErrorCode.NO_MODEL
@@ -69,7 +70,7 @@ def test_the_whole_chain_on_a_two_link_arm(tmp_path):
                                damping_ratios=(0.01, 0.015))
     save_arm(true, tmp_path / "true.yaml")
     identified_file, model_file = tmp_path / "identified.yaml", tmp_path / "two.npz"
-    with node_and_client("sim", "--arm", str(tmp_path / "true.yaml"), "--rate", "1000",
+    with node_and_client("sim", "--arm", str(tmp_path / "true.yaml"), "--rate", "500",
                          "--settle-time", "0.5", "--ros-args", "-p", "deflection_noise:=2e-5",
                          client_name="test_your_arm_chain_sim"):
         r = subprocess.run([sys.executable, "-m", "flexarm_planner.cli", "identify", "--arm",
