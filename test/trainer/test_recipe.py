@@ -16,7 +16,7 @@ REPO = Path(__file__).resolve().parents[2]
 TWO_LINK = REPO / "config" / "arms" / "two_link_lab.yaml"
 TINY = ["--steps", "12", "--stage2-steps", "8", "--batch-size", "16", "--threads", "1"]
 
-pytestmark = pytest.mark.slow
+
 
 
 def _train(*args):
@@ -24,6 +24,7 @@ def _train(*args):
                            "general", *args], capture_output=True, text=True, timeout=600)
 
 
+@pytest.mark.slow
 def test_recipe_trains_both_stages_for_another_arm(tmp_path):
     out = tmp_path / "two.npz"
     r = _train("--arm", str(TWO_LINK), "--model", str(out), *TINY)
@@ -49,6 +50,7 @@ def test_recipe_trains_both_stages_for_another_arm(tmp_path):
     assert refused.returncode == 1 and "train a model for this arm" in refused.stderr
 
 
+@pytest.mark.slow
 def test_recipe_stops_at_its_budget_and_resumes(tmp_path):
     out = tmp_path / "two.npz"
     r = _train("--arm", str(TWO_LINK), "--model", str(out), "--max-minutes", "0", *TINY)
@@ -57,3 +59,14 @@ def test_recipe_stops_at_its_budget_and_resumes(tmp_path):
     r = _train("--arm", str(TWO_LINK), "--model", str(out), *TINY)
     assert r.returncode == 0, r.stdout + r.stderr
     assert out.is_file()
+
+
+def test_shipped_two_link_model_plans_its_arm_on_the_network_path():
+    # models/two_link_lab.npz, made by the recipe (models/two_link_lab_training.md)
+    arm = load_arm(TWO_LINK)
+    planner = Planner(arm, model=REPO / "models" / "two_link_lab.npz")
+    res = planner.plan([0.3, -0.4], [1.4, 0.6], 1.2, method="bpnn")
+    assert not res.fallback and not res.warnings
+    assert res.objective < 0.9 * res.objective_qc
+    with pytest.raises(ModelFileError, match="model is for a 2-joint arm, this arm has 3"):
+        Planner(default_arm(), model=REPO / "models" / "two_link_lab.npz")
