@@ -27,6 +27,10 @@ def _train(*args):
 @pytest.mark.slow
 def test_recipe_trains_both_stages_for_another_arm(tmp_path):
     out = tmp_path / "two.npz"
+    # a budget of 0 minutes stops at once, checkpointed; the same command resumes
+    r = _train("--arm", str(TWO_LINK), "--model", str(out), "--max-minutes", "0", *TINY)
+    assert r.returncode == 0 and "rerun the same command to resume" in r.stdout
+    assert not out.exists()
     r = _train("--arm", str(TWO_LINK), "--model", str(out), *TINY)
     assert r.returncode == 0, r.stdout + r.stderr
     assert "built for another arm; training without exemplars" in r.stdout
@@ -40,7 +44,7 @@ def test_recipe_trains_both_stages_for_another_arm(tmp_path):
     assert res.objective <= res.objective_qc
     with pytest.raises(ModelFileError, match="flexarm train general --arm ARM_FILE"):
         Planner(default_arm(), model=out)
-    # a rerun finds both stages done; a stage 1 of another arm is refused, not reused
+    # a rerun finds stage 1 done; a stage 1 of another arm is refused, not reused
     again = _train("--arm", str(TWO_LINK), "--model", str(out), *TINY)
     assert again.returncode == 0 and "going on with stage 2" in again.stdout
     other = dataclasses.replace(load_arm(TWO_LINK), stiffness_override=(500.0, 100.0))
@@ -48,17 +52,6 @@ def test_recipe_trains_both_stages_for_another_arm(tmp_path):
     save_arm(other, tmp_path / "other.yaml")
     refused = _train("--arm", str(tmp_path / "other.yaml"), "--model", str(out), *TINY)
     assert refused.returncode == 1 and "train a model for this arm" in refused.stderr
-
-
-@pytest.mark.slow
-def test_recipe_stops_at_its_budget_and_resumes(tmp_path):
-    out = tmp_path / "two.npz"
-    r = _train("--arm", str(TWO_LINK), "--model", str(out), "--max-minutes", "0", *TINY)
-    assert r.returncode == 0 and "rerun the same command to resume" in r.stdout
-    assert not out.exists()
-    r = _train("--arm", str(TWO_LINK), "--model", str(out), *TINY)
-    assert r.returncode == 0, r.stdout + r.stderr
-    assert out.is_file()
 
 
 def test_shipped_two_link_model_plans_its_arm_on_the_network_path():
