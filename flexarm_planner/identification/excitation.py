@@ -59,7 +59,7 @@ def modal_frequencies(arm: ArmParameters, theta: np.ndarray) -> np.ndarray:
 
 def _poses(arm: ArmParameters, start: np.ndarray, amplitude: float) -> list[np.ndarray]:
     # each joint out and back, then all joints together out and back: the holds see the arm
-    # in several shapes (M(theta) differs), which separates a payload from the springs
+    # in several shapes (M(theta) differs from hold to hold)
     poses = [start.copy()]
     room_up, room_down = arm.upper - start, start - arm.lower
     step = np.where(room_up >= room_down, 1.0, -1.0) * np.minimum(

@@ -1,4 +1,4 @@
-"""Fit the springs (and a tip payload and damping ratios) of the coupled model to a recording.
+"""Fit the springs (stiffness and damping ratio of each) of the coupled model to a recording.
 
 In a hold the commanded arm stands still at theta_h and the links vibrate freely.  Linearised
 about the pose (deflections are milliradians, so the neglected terms are of relative size
