@@ -192,7 +192,8 @@ def _solve(X: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, float]:
 
 def _check_sampling(nominal: ArmParameters, rec: Recording, settings: FitSettings) -> None:
     stiffer = nominal.scaled(stiffness_factor=1.5)
-    fastest = max(modal_frequencies(stiffer, th)[-1] for th in rec.theta[::max(1, len(rec.t) // 50)])
+    poses = rec.theta[::max(1, len(rec.t) // 50)]  # 50 poses along the recording
+    fastest = max(modal_frequencies(stiffer, th)[-1] for th in poses)
     need = settings.sample_rate_margin * fastest
     if rec.sample_rate < need:
         raise IdentificationError(
