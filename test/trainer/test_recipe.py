@@ -54,12 +54,16 @@ def test_recipe_trains_both_stages_for_another_arm(tmp_path):
     assert refused.returncode == 1 and "train a model for this arm" in refused.stderr
 
 
-def test_shipped_two_link_model_plans_its_arm_on_the_network_path():
-    # models/two_link_lab.npz, made by the recipe (models/two_link_lab_training.md)
-    arm = load_arm(TWO_LINK)
-    planner = Planner(arm, model=REPO / "models" / "two_link_lab.npz")
-    res = planner.plan([0.3, -0.4], [1.4, 0.6], 1.2, method="bpnn")
+@pytest.mark.parametrize("name, start, goal", [
+    ("two_link_lab", [0.3, -0.4], [1.4, 0.6]),
+    ("four_link_boom", [0.3, -0.4, 0.2, 0.0], [1.2, 0.5, -0.6, 0.8]),
+])
+def test_shipped_example_models_plan_their_arms_on_the_network_path(name, start, goal):
+    # models/<name>.npz, made by the recipe (models/<name>_training.md)
+    arm = load_arm(REPO / "config" / "arms" / f"{name}.yaml")
+    planner = Planner(arm, model=REPO / "models" / f"{name}.npz")
+    res = planner.plan(start, goal, 1.2, method="bpnn")
     assert not res.fallback and not res.warnings
     assert res.objective < 0.9 * res.objective_qc
-    with pytest.raises(ModelFileError, match="model is for a 2-joint arm, this arm has 3"):
-        Planner(default_arm(), model=REPO / "models" / "two_link_lab.npz")
+    with pytest.raises(ModelFileError, match=f"model is for a {arm.n}-joint arm, this arm has 3"):
+        Planner(default_arm(), model=REPO / "models" / f"{name}.npz")
