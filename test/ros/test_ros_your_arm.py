@@ -70,6 +70,7 @@ def test_the_whole_chain_on_a_two_link_arm(tmp_path):
                                damping_ratios=(0.01, 0.015))
     save_arm(true, tmp_path / "true.yaml")
     identified_file, model_file = tmp_path / "identified.yaml", tmp_path / "two.npz"
+    # identification wants the deflection sampled fast (the sensors' rate)
     with node_and_client("sim", "--arm", str(tmp_path / "true.yaml"), "--rate", "500",
                          "--settle-time", "0.5", "--ros-args", "-p", "deflection_noise:=2e-5",
                          client_name="test_your_arm_chain_sim"):
@@ -77,22 +78,23 @@ def test_the_whole_chain_on_a_two_link_arm(tmp_path):
                             TWO_LINK, "--out", str(identified_file), "--plot",
                             str(tmp_path / "identify.png"), "--namespace", RUN_NAMESPACE],
                            capture_output=True, text=True, timeout=180, env=ros_env())
-        assert r.returncode == 0, r.stdout + r.stderr
-        assert "identified arm written" in r.stdout
-        identified = load_arm(identified_file)
-        np.testing.assert_allclose(identified.stiffness, true.stiffness, rtol=0.02)
-        assert (tmp_path / "identify.png").stat().st_size > 10_000
-        r = subprocess.run([sys.executable, "-m", "flexarm_planner.cli", "train", "--no-progress",
-                            "general", "--arm", str(identified_file), "--model", str(model_file),
-                            "--steps", "12", "--stage2-steps", "8", "--batch-size", "16",
-                            "--threads", "1"], capture_output=True, text=True, timeout=600)
-        assert r.returncode == 0, r.stdout + r.stderr
-        assert BpnnModel.load(model_file, identified).heads == 8
-        with node_and_client("planner", "--arm", str(identified_file), "--model",
-                             str(model_file), client_name="test_your_arm_chain_planner"
-                             ) as (_, client):
-            resp, summary, vibration = client.execute_and_measure(
-                _request([1.0, -0.5], "bpnn"))
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "identified arm written" in r.stdout
+    identified = load_arm(identified_file)
+    np.testing.assert_allclose(identified.stiffness, true.stiffness, rtol=0.02)
+    assert (tmp_path / "identify.png").stat().st_size > 10_000
+    r = subprocess.run([sys.executable, "-m", "flexarm_planner.cli", "train", "--no-progress",
+                        "general", "--arm", str(identified_file), "--model", str(model_file),
+                        "--steps", "12", "--stage2-steps", "8", "--batch-size", "16",
+                        "--threads", "1"], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert BpnnModel.load(model_file, identified).heads == 8
+    # the same true arm executes the plan (at the default rate: execution needs no fast sensor)
+    with node_and_client("sim", "--arm", str(tmp_path / "true.yaml"), "--rate", "50",
+                         "--settle-time", "0.5", client_name="test_your_arm_chain_sim2"), \
+            node_and_client("planner", "--arm", str(identified_file), "--model", str(model_file),
+                            client_name="test_your_arm_chain_planner") as (_, client):
+        resp, summary, vibration = client.execute_and_measure(_request([1.0, -0.5], "bpnn"))
     assert resp.success and resp.objective <= resp.objective_qc, resp.message
     assert summary.objective > 0 and vibration  # measured on the true arm
     assert list(resp.trajectory.joint_names) == ["shoulder", "elbow"]
