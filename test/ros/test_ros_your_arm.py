@@ -94,6 +94,7 @@ def test_the_whole_chain_on_a_two_link_arm(tmp_path):
                          "--settle-time", "0.5", client_name="test_your_arm_chain_sim2"), \
             node_and_client("planner", "--arm", str(identified_file), "--model", str(model_file),
                             client_name="test_your_arm_chain_planner") as (_, client):
+        client.wait_for_system(30.0, planner=True, sim=True)  # this client: the sim's too
         resp, summary, vibration = client.execute_and_measure(_request([1.0, -0.5], "bpnn"))
     assert resp.success and resp.objective <= resp.objective_qc, resp.message
     assert summary.objective > 0 and vibration  # measured on the true arm
