@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from flexarm_planner.physics.arm import ArmParameters
+from flexarm_planner.physics.dynamics import damping_coefficients
 from flexarm_planner.physics.kernels import damped_rk4_advance, rk4_advance
 from flexarm_planner.physics.trajectory import Trajectory, rest_state
 from flexarm_planner.physics.vibration import VibrationResponse
@@ -52,7 +53,7 @@ class CoupledSimulator:
         self.start_time = 0.0
         self._arrays = arm.arrays()
         # the true arm's structural damping (ArmParameters.damping_ratios), None: undamped
-        self._damping = (np.ascontiguousarray(arm.damping_coefficients()) if arm.damped
+        self._damping = (np.ascontiguousarray(damping_coefficients(arm)) if arm.damped
                          else None)
 
     def set_trajectory(self, trajectory: Trajectory, start_time: float | None = None) -> None:

@@ -31,7 +31,7 @@ from flexarm_planner.errors import ConfigurationError
 from flexarm_planner.identification.excitation import modal_frequencies
 from flexarm_planner.identification.recording import Recording
 from flexarm_planner.physics.arm import ArmParameters
-from flexarm_planner.physics.dynamics import mass_matrix
+from flexarm_planner.physics.dynamics import damping_scale, mass_matrix
 
 __all__ = ["FitSettings", "IdentificationOutcome", "IdentificationError", "IdentificationResult",
            "identify", "free_vibration_windows"]
@@ -288,7 +288,7 @@ def identify(nominal: ArmParameters, recording: Recording,
                                  damping_ratios=None)
     zeta = zeta_std = None
     if settings.fit_damping:
-        unit = 2.0 * np.sqrt(k * _stretched_inertia(fitted))  # c = zeta * unit
+        unit = damping_scale(fitted)  # c = zeta * unit
         zeta = np.clip(c / unit, 0.0, 0.999)
         zeta_std = c_std / unit
         fitted = dataclasses.replace(fitted, damping_ratios=tuple(float(z) for z in zeta))
@@ -303,7 +303,3 @@ def identify(nominal: ArmParameters, recording: Recording,
     return IdentificationResult(fitted, k_std, zeta_std, residual,
                                 int(win.weight.size), float(free))
 
-
-def _stretched_inertia(arm: ArmParameters) -> np.ndarray:
-    # M_ii(0): c_i = 2 zeta_i sqrt(k_i M_ii(0)) (ArmParameters.damping_coefficients)
-    return np.diag(mass_matrix(arm, np.zeros(arm.n)))

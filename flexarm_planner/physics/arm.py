@@ -140,7 +140,8 @@ class ArmParameters:
             centroid is at the tip, as on the paper's arm).
         damping_ratios: structural damping ratio zeta_i of each spring (>= 0, < 1), or None
             (undamped).  Spring i's damping coefficient is c_i = 2 zeta_i sqrt(k_i M_ii(0)),
-            M(0) the mass matrix of the stretched arm (:meth:`damping_coefficients`).  Only
+            M(0) the mass matrix of the stretched arm
+            (:func:`flexarm_planner.physics.dynamics.damping_coefficients`).  Only
             the simulator's true arm is damped (:mod:`flexarm_planner.physics.coupled`); the
             planner's models are not, and it is not part of :meth:`fingerprint`.
     """
@@ -273,19 +274,6 @@ class ArmParameters:
             lg[-1] = (m[-1] * lg[-1] + self.payload * self.lengths[-1]) / total
             m[-1] = total
         return _read_only(m), _read_only(lg)
-
-    def damping_coefficients(self) -> np.ndarray:
-        """c_i = 2 zeta_i sqrt(k_i M_ii(0)), N m s/rad, shape (n,) (zeros when undamped).
-
-        M(0) is the point-mass chain's mass matrix of the stretched arm:
-        M_ii(0) = sum_{j >= i} m_j (x_j - x_i)^2 along the line of the links."""
-        if self.damping_ratios is None:
-            return np.zeros(self.n)
-        m, lg = self.effective_masses
-        origin = np.concatenate([[0.0], np.cumsum(self.lengths)[:-1]])  # joint i's x
-        centroid = origin + lg
-        mii = np.array([np.sum(m[i:] * (centroid[i:] - origin[i]) ** 2) for i in range(self.n)])
-        return 2.0 * np.asarray(self.damping_ratios) * np.sqrt(self.stiffness * mii)
 
     @property
     def damped(self) -> bool:

@@ -20,7 +20,7 @@ from __future__ import annotations
 import numpy as np
 
 from flexarm_planner.physics.arm import ArmParameters
-from flexarm_planner.physics.dynamics import bias_forces, mass_matrix
+from flexarm_planner.physics.dynamics import bias_forces, damping_coefficients, mass_matrix
 from flexarm_planner.physics.precompiled import (coupled_objective_kernel, damped_rk4_advance,
                                                 rk4_record)
 from flexarm_planner.physics.trajectory import Trajectory
@@ -57,7 +57,7 @@ def simulate(arm: ArmParameters, trajectory: Trajectory, dt: float = 1e-4,
 def _simulate_damped(arm: ArmParameters, trajectory: Trajectory, h: float, steps: int,
                      record_every: int, phi: np.ndarray, phid: np.ndarray) -> VibrationResponse:
     # the damped stepper records nothing itself: it is advanced a record interval at a time
-    damping = np.ascontiguousarray(arm.damping_coefficients())
+    damping = np.ascontiguousarray(damping_coefficients(arm))
     arrays = arm.arrays()
     kt, cf = trajectory.knot_times, trajectory.coefficients
     rows = steps // record_every + 1
@@ -82,7 +82,7 @@ def simulate_reference(arm: ArmParameters, trajectory: Trajectory, dt: float = 1
 
     n = trajectory.n_joints
     k = arm.stiffness
-    damping = arm.damping_coefficients()
+    damping = damping_coefficients(arm)
     t0 = trajectory.knot_times[0]
     tf = trajectory.knot_times[-1] + t_after
 

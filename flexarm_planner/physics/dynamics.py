@@ -29,6 +29,8 @@ __all__ = [
     "inverse_dynamics",
     "bias_forces",
     "kinetic_energy",
+    "damping_scale",
+    "damping_coefficients",
 ]
 
 
@@ -88,3 +90,18 @@ def kinetic_energy(arm: ArmParameters, theta, omega) -> np.ndarray:
     M = mass_matrix(arm, theta)
     om = np.asarray(omega, dtype=float)
     return 0.5 * np.einsum("...i,...ij,...j->...", om, M, om)
+
+
+def damping_scale(arm: ArmParameters) -> np.ndarray:
+    """2 sqrt(k_i M_ii(0)), N m s/rad, shape (n,): spring i's damping coefficient per unit
+    damping ratio, M(0) the mass matrix of the stretched arm (each spring as if it alone
+    carried the inertia outboard of it)."""
+    return 2.0 * np.sqrt(arm.stiffness * np.diag(mass_matrix(arm, np.zeros(arm.n))))
+
+
+def damping_coefficients(arm: ArmParameters) -> np.ndarray:
+    """c_i = zeta_i * :func:`damping_scale`, N m s/rad, shape (n,), of the arm's
+    ``damping_ratios`` (zeros when it has none)."""
+    if arm.damping_ratios is None:
+        return np.zeros(arm.n)
+    return np.asarray(arm.damping_ratios) * damping_scale(arm)

@@ -551,7 +551,7 @@ def _damped_rk4_step(knot_times, coeffs, t, h, phi, phid, arm, damping, scratch)
 def damped_rk4_advance(knot_times, coeffs, t0, h, steps, phi, phid, arm, damping):
     """:func:`rk4_advance` of the coupled model with a damping torque
     -c_i (phi_i' - theta_i') on each spring, damping (n,) N m s/rad (ArmParameters.
-    damping_coefficients); damping 0 gives rk4_advance's states bit for bit."""
+    dynamics.damping_coefficients); damping 0 gives rk4_advance's states bit for bit."""
     scratch = _rk4_scratch(phi.shape[0])
     for s in range(steps):
         _damped_rk4_step(knot_times, coeffs, t0 + s * h, h, phi, phid, arm, damping, scratch)

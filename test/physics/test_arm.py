@@ -254,6 +254,7 @@ def test_damping_coefficient_of_one_link_is_two_zeta_sqrt_k_inertia():
                         stiffness_override=(800.0,), damping_ratios=(0.05,),
                         joint_names=("a",), joint_lower_limits=(-1.0,), joint_upper_limits=(1.0,))
     # one link: M_11 = m lg^2 = 0.5 kg m^2, c = 2 zeta sqrt(k M_11) = 0.1 * 20
-    np.testing.assert_allclose(arm.damping_coefficients(), [2.0], rtol=1e-14)
+    from flexarm_planner.physics.dynamics import damping_coefficients
+    np.testing.assert_allclose(damping_coefficients(arm), [2.0], rtol=1e-14)
     assert arm.damped
     assert not default_arm().damped
