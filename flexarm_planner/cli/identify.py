@@ -106,14 +106,19 @@ def _current_position(client, arm):
     return np.array([msg.position[names.index(j)] for j in arm.joint_names])
 
 
-def _aligned_model(arm, traj, rec):
-    """The identified model's deflection at the recording's samples: the excitation's time
-    offset is found from the commanded joint angles (the arm's clock starts elsewhere)."""
+def _excitation_offset(traj, rec) -> float:
+    """The excitation's time at the recording's first sample, s (the arm's clock starts
+    elsewhere), from the commanded joint angles, to 1 ms."""
     import numpy as np
-    from flexarm_planner.physics.coupled import simulate
     grid = np.arange(-2.0, 2.0, 1e-3)
     cost = [np.sum((traj.at_time(rec.t + o)[0] - rec.theta) ** 2) for o in grid]
-    offset = grid[int(np.argmin(cost))]
+    return float(grid[int(np.argmin(cost))])
+
+
+def _aligned_model(arm, traj, rec, offset):
+    """The model ``arm``'s deflection along the excitation at the recording's samples."""
+    import numpy as np
+    from flexarm_planner.physics.coupled import simulate
     resp = simulate(arm, traj, dt=1e-4, t_after=max(0.0, rec.t[-1] + offset - traj.duration))
     model = np.stack([np.interp(rec.t + offset, resp.t, resp.delta[:, i])
                       for i in range(arm.n)], axis=1)
@@ -198,7 +203,8 @@ def run(args: argparse.Namespace) -> int:
         result = identify(nominal, rec, FitSettings(fit_damping=not args.no_damping))
     except IdentificationError as exc:
         return _fail(f"{exc.outcome.value}: {exc}", 10)
-    model = _aligned_model(result.arm, traj, rec)
+    offset = _excitation_offset(traj, rec)
+    model = _aligned_model(result.arm, traj, rec, offset)
     scale = float(np.sqrt(np.mean(rec.deflection ** 2)))
     output_residual = float(np.sqrt(np.mean((model - rec.deflection) ** 2))) / scale
     print(f"{'spring':>8} {'nominal k':>12} {'identified k':>13} {'std':>9} {'zeta':>7}")
@@ -212,7 +218,7 @@ def run(args: argparse.Namespace) -> int:
     _write(args.out, result, args.arm, rec, output_residual)
     print(f"identified arm written to {args.out}")
     if args.plot:
-        nominal_model = _aligned_model(nominal, traj, rec)
+        nominal_model = _aligned_model(nominal, traj, rec, offset)
         _plot(args.plot, rec, model, nominal, nominal_model)
         print(f"plot: {args.plot}")
     return 0

@@ -368,8 +368,6 @@ def _fit(args: argparse.Namespace, command: str) -> int:
 def _exemplars_for(args: argparse.Namespace, arm):
     """The exemplar database's samples (with their mirror images) when it was built for
     ``arm``, else None (said on stdout: a database of another arm cannot serve)."""
-    import json
-
     from flexarm_planner.trainer.database import load_database
     from flexarm_planner.trainer.train import mirror_augment
 
@@ -420,7 +418,6 @@ def _general_stage(args, arm, settings, model_path, init, exemplars, max_seconds
 
 
 def _general(args: argparse.Namespace, command: str) -> int:
-    import dataclasses
     import time
 
     import torch
