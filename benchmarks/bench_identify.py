@@ -5,11 +5,13 @@ arms, and what it buys the plans on the true arm.
 
 1. For each arm family (the two-link lab arm, the paper's three-link arm, the four-link boom of
    config/arms/), ``--arms`` seeded true arms: every spring's stiffness the nominal file's times
-   a factor uniform in [0.75, 1.25], a damping ratio in [0.002, 0.02] per spring; the excitation
+   a factor uniform in [0.75, 1.25], a damping ratio in [0.002, 0.02] per spring, a tip payload
+   uniform in [0.05, 0.5] masses of the last link (the nominal file has none); the excitation
    of `flexarm identify` run on the true arm (coupled model with damping, RK4 at 0.1 ms),
-   sampled at 1 kHz, with white noise of 2 % of each deflection channel's RMS; the fit against
-   the nominal arm.  Printed: the largest stiffness error of the family (target: every k_i
-   within 2 %), the arm time, the fit's standard errors beside the true errors.
+   sampled at 1 kHz, with white noise of 2 % of each deflection and joint-torque channel's RMS;
+   the fit against the nominal arm.  Printed: the largest stiffness error of the family
+   (target: every k_i within 2 %), the largest payload error relative to the true payload
+   (target: 5 %), the arm time, the fit's standard errors beside the true errors.
 2. With ``--plans N`` (0: skipped): for the first true arm of each family, N development
    requests of the general domain (seed evaluation.protocol.DEVELOPMENT_SEED) planned by the
    same short PSO with the nominal, the identified and the true parameters, each plan judged on
@@ -39,6 +41,7 @@ from flexarm_planner.identification.fit import identify  # noqa: E402
 from flexarm_planner.identification.recording import Recording  # noqa: E402
 from flexarm_planner.physics.arm import default_arm, load_arm  # noqa: E402
 from flexarm_planner.physics.coupled import simulate  # noqa: E402
+from flexarm_planner.physics.dynamics import joint_torques  # noqa: E402
 from flexarm_planner.planning.planner import Planner  # noqa: E402
 from flexarm_planner.planning.pso import PsoSettings  # noqa: E402
 
@@ -47,23 +50,28 @@ FAMILIES = {
     3: default_arm,
     4: lambda: load_arm(ROOT / "config" / "arms" / "four_link_boom.yaml"),
 }
-NOISE = 0.02        # of each deflection channel's RMS
+NOISE = 0.02        # of each deflection and joint-torque channel's RMS
 RATE = 1000.0       # Hz, the recording's sample rate
 SIM_STEP = 1e-4     # s
 TOLERANCE = 0.02    # every k_i within 2 % of the truth
+PAYLOAD_TOLERANCE = 0.05  # the payload within 5 % of the truth
 
 
 def true_arm(nominal, rng):
     factors = rng.uniform(0.75, 1.25, nominal.n)
     return dataclasses.replace(nominal, stiffness_override=tuple(nominal.stiffness * factors),
-                               damping_ratios=tuple(rng.uniform(0.002, 0.02, nominal.n)))
+                               damping_ratios=tuple(rng.uniform(0.002, 0.02, nominal.n)),
+                               payload=float(rng.uniform(0.05, 0.5) * nominal.masses[-1]))
 
 
 def measure(true, traj, rng) -> Recording:
     resp = simulate(true, traj, dt=SIM_STEP, record_every=int(round(1.0 / (RATE * SIM_STEP))))
-    d = resp.delta
-    d = d + rng.normal(size=d.shape) * NOISE * np.sqrt(np.mean(d ** 2, axis=0))
-    return Recording(resp.t, resp.theta, d)
+
+    def noisy(x):
+        return x + rng.normal(size=x.shape) * NOISE * np.sqrt(np.mean(x ** 2, axis=0))
+
+    return Recording(resp.t, resp.theta, noisy(resp.delta),
+                     noisy(joint_torques(true, resp.delta, resp.delta_rate)))
 
 
 def suppression_on(true, planners, requests, seed=1) -> dict[str, float]:
@@ -95,7 +103,7 @@ def main(argv=None) -> int:
     for n, make in FAMILIES.items():
         nominal = make()
         traj = excitation_trajectory(nominal)
-        errors, stds, fit_s = [], [], []
+        errors, stds, fit_s, payload_errors = [], [], [], []
         for i in range(args.arms):
             rng = np.random.default_rng([args.seed, n, i])
             true = true_arm(nominal, rng)
@@ -105,19 +113,24 @@ def main(argv=None) -> int:
             fit_s.append(time.perf_counter() - t0)
             errors.append(result.arm.stiffness / true.stiffness - 1.0)
             stds.append(result.stiffness_std / result.arm.stiffness)
+            payload_errors.append(abs(result.arm.payload / true.payload - 1.0))
             if i == 0:
                 first_true[n] = (nominal, true, result.arm)
         errors, stds = np.abs(np.array(errors)), np.array(stds)
         worst = float(errors.max())
-        ok &= worst <= TOLERANCE
+        worst_payload = float(max(payload_errors))
+        ok &= worst <= TOLERANCE and worst_payload <= PAYLOAD_TOLERANCE
+        inside = np.all(errors <= TOLERANCE, axis=1) & (np.array(payload_errors)
+                                                         <= PAYLOAD_TOLERANCE)
         rows.append((n, traj.duration, worst, float(errors.mean()), float(stds.mean()),
-                     float(np.median(fit_s)), int(np.sum(np.all(errors <= TOLERANCE, axis=1)))))
+                     worst_payload, float(np.median(fit_s)), int(np.sum(inside))))
     print(f"{'n':>2} {'arm time':>9} {'worst |dk/k|':>13} {'mean |dk/k|':>12} "
-          f"{'mean std/k':>11} {'fit':>7} {'arms in 2 %':>12}")
-    for n, dur, worst, mean, std, fit, inside in rows:
+          f"{'mean std/k':>11} {'worst |dm/m|':>13} {'fit':>7} {'arms in bounds':>15}")
+    for n, dur, worst, mean, std, worst_payload, fit, inside in rows:
         print(f"{n:>2} {dur:8.1f}s {100 * worst:12.2f}% {100 * mean:11.2f}% {100 * std:10.2f}% "
-              f"{fit:6.2f}s {inside:>6}/{args.arms}")
-    print(f"every k_i within {100 * TOLERANCE:g} % on every true arm: {'yes' if ok else 'NO'}")
+              f"{100 * worst_payload:12.2f}% {fit:6.2f}s {inside:>9}/{args.arms}")
+    print(f"every k_i within {100 * TOLERANCE:g} % and the payload within "
+          f"{100 * PAYLOAD_TOLERANCE:g} % on every true arm: {'yes' if ok else 'NO'}")
     if args.plans > 0:
         pso = PsoSettings(particles=30, iterations=20, polish_iterations=20)
         print(f"\nplans on the true arm: {args.plans} development requests (seed "

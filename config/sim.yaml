@@ -11,6 +11,7 @@
     max_trajectory_points: 1000  # longer trajectories are ignored with an error (docs/robustness.md)
     frame_id: world
     deflection_noise: 0.0       # rad, std of the noise on vibration.deflection (a strain gauge)
+    effort_noise: 0.0           # N m, std of the noise on JointState.effort (a motor current)
     noise_seed: 0
     # follow_joint_trajectory action (docs/interfaces.md): defaults of goals that give 0
     action:

@@ -19,10 +19,13 @@ positions outside the joint limits or speeds/accelerations over the bounds of
 :mod:`flexarm_planner.physics.bounds` (checked at the knots and at 8 points inside each
 segment).
 Publishes at ``publish_rate``: ``joint_states`` (actual link angles phi and rates),
-``commanded_joint_states`` (theta, omega), ``vibration`` (flexarm_interfaces/VibrationState),
+``commanded_joint_states`` (theta, omega), both with ``effort`` the joint torques
+K delta + C delta' the motors supply (:func:`flexarm_planner.physics.dynamics.joint_torques`),
+``vibration`` (flexarm_interfaces/VibrationState),
 ``markers`` (visualization_msgs/MarkerArray: commanded and actual arm as LINE_STRIPs); the
 ``arm_file`` is the true arm (it may be damped and carry a payload the planner does not know),
-and ``deflection_noise`` adds a strain gauge's noise to the published deflection; after
+``deflection_noise`` adds a strain gauge's noise to the published deflection and
+``effort_noise`` a motor current's to the efforts; after
 each motion plus ``settle_time``: ``motion_summary`` (flexarm_interfaces/MotionSummary) and a
 log line.  Service ``reset`` (std_srvs/Trigger): the arm at rest at initial_positions.
 
@@ -56,7 +59,7 @@ from flexarm_interfaces.msg import MotionSummary, VibrationState
 from flexarm_planner.errors import ConfigurationError
 from flexarm_planner.physics.arm import ArmParameterError
 from flexarm_planner.physics.bounds import MAX_TRAJECTORY_DURATION, state_bound_violation
-from flexarm_planner.physics.dynamics import forward_kinematics
+from flexarm_planner.physics.dynamics import forward_kinematics, joint_torques
 from flexarm_planner.ros.params import (ACTION_PREFIX, SIM, declare_parameters, load_arm_parameter,
                                         parameters_of)
 from flexarm_planner.ros.conversions import trajectory_from_msg
@@ -153,6 +156,7 @@ class SimulatorNode(Node):
         self.frame_id = p("frame_id").value
         self.max_points = int(p("max_trajectory_points").value)
         self.deflection_noise = float(p("deflection_noise").value)
+        self.effort_noise = float(p("effort_noise").value)
         self._noise = np.random.default_rng(int(p("noise_seed").value))
         self.names = list(self.arm.joint_names)
         self.sim = CoupledSimulator(self.arm, dt=self.dt, initial_positions=init)
@@ -353,13 +357,19 @@ class SimulatorNode(Node):
         stamp = self._stamp()
         th, om, _ = s.commanded()
         phi, phid = s.phi.copy(), s.phi_rate.copy()
-        js = JointState(name=self.names, position=phi.tolist(), velocity=phid.tolist())
+        delta, delta_rate = phi - th, phid - om
+        effort = joint_torques(self.arm, delta, delta_rate)
+        if self.effort_noise > 0.0:  # what the motors' currents would read
+            effort = effort + self._noise.normal(0.0, self.effort_noise, effort.shape)
+        effort = effort.tolist()
+        js = JointState(name=self.names, position=phi.tolist(), velocity=phid.tolist(),
+                        effort=effort)
         js.header.stamp = stamp
         self.pub_joint.publish(js)
-        cj = JointState(name=self.names, position=th.tolist(), velocity=om.tolist())
+        cj = JointState(name=self.names, position=th.tolist(), velocity=om.tolist(),
+                        effort=effort)
         cj.header.stamp = stamp
         self.pub_cmd.publish(cj)
-        delta, delta_rate = phi - th, phid - om
         pts_cmd = forward_kinematics(self.arm, th)[0]
         pts_act = forward_kinematics(self.arm, phi)[0]
         v = VibrationState()

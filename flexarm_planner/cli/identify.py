@@ -4,10 +4,11 @@
 
 Runs the excitation motion (:mod:`flexarm_planner.identification.excitation`) on the arm
 through its follow_joint_trajectory action (the simulator's, or a real arm's controller with
-the same interface), records the commanded joint states and each link's deflection from the
-``vibration`` topic (a strain gauge at each link root), fits each spring's stiffness and
-damping ratio (:mod:`flexarm_planner.identification.fit`) and writes the identified arm file
-with the fitted values and their standard errors.  ``--recording FILE`` fits a recording saved
+the same interface), records the commanded joint states (with the joint torques of their
+``effort``, where the arm reports them) and each link's deflection from the ``vibration`` topic
+(a strain gauge at each link root), fits each spring's stiffness and damping ratio and, from the
+joint torques, the tip payload (:mod:`flexarm_planner.identification.fit`) and writes the
+identified arm file with the fitted values and their standard errors.  ``--recording FILE`` fits a recording saved
 earlier (``--save-recording``) without ROS.
 """
 from __future__ import annotations
@@ -44,6 +45,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--save-recording", metavar="NPZ", help="keep the recording")
     parser.add_argument("--no-damping", action="store_true",
                         help="fit the stiffness only (no damping ratios)")
+    parser.add_argument("--payload", choices=("auto", "fit", "keep"), default="auto",
+                        help="the tip payload: fit it from the joint torques (fit: a recording "
+                             "without them is refused), keep the arm file's (keep), or fit "
+                             "it when the recording has joint torques (auto, the default)")
     parser.add_argument("--amplitude", type=float, default=None,
                         help="joint travel of each excitation move [rad] (default: "
                              "ExcitationSettings' amplitude, lowered until the deflections are "
@@ -150,6 +155,9 @@ def _write(path, result, nominal_path, rec, output_residual):
     d = result.arm.to_dict()
     d["stiffness"] = d.pop("stiffness_override")
     d["stiffness_std"] = [float(f"{v:.6g}") for v in result.stiffness_std]
+    if result.payload_std is not None:
+        d["payload"] = float(f"{result.arm.payload:.6g}")
+        d["payload_std"] = float(f"{result.payload_std:.3g}")
     d["identification"] = {
         "nominal_arm": str(nominal_path),
         "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
@@ -200,7 +208,9 @@ def run(args: argparse.Namespace) -> int:
     if args.save_recording:
         rec.save(args.save_recording)
     try:
-        result = identify(nominal, rec, FitSettings(fit_damping=not args.no_damping))
+        fit_payload = {"auto": None, "fit": True, "keep": False}[args.payload]
+        result = identify(nominal, rec, FitSettings(fit_damping=not args.no_damping,
+                                                    fit_payload=fit_payload))
     except IdentificationError as exc:
         return _fail(f"{exc.outcome.value}: {exc}", 10)
     offset = _excitation_offset(traj, rec)
@@ -212,6 +222,13 @@ def run(args: argparse.Namespace) -> int:
         zeta = result.arm.damping_ratios[i] if result.arm.damping_ratios else 0.0
         print(f"{name:>8} {nominal.stiffness[i]:12.6g} {result.arm.stiffness[i]:13.6g} "
               f"{result.stiffness_std[i]:9.3g} {zeta:7.4f}")
+    if result.payload_std is not None:
+        print(f"payload: {result.arm.payload:.6g} kg (std {result.payload_std:.3g}; nominal "
+              f"{nominal.payload:.6g} kg), fitted from the joint torques")
+    else:
+        why = ("the recording has no joint torques" if rec.effort is None
+               else "--payload keep")
+        print(f"payload: {result.arm.payload:.6g} kg, the arm file's (not fitted: {why})")
     print(f"fit residual: equation {result.residual:.3g}, measured against modelled deflection "
           f"{100 * output_residual:.2f} % RMS ({result.windows} windows, "
           f"{result.free_vibration:.1f} s of free vibration)")

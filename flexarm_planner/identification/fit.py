@@ -14,11 +14,19 @@ modulating-function method), so no measured signal is differentiated:
 
 Row i of each window involves only k_i and c_i: the equations are linear in (k, c) and
 decouple spring by spring (ordinary least squares per spring, standard errors from its
-residuals).  The masses, lengths, centroids and a tip payload are the nominal arm's: free
-vibration determines the springs relative to the inertia (scaling M and K together leaves the
-equations unchanged), so a payload is not fitted here (a forced-response fit during the moves
-would be needed).  What the fit reads and refuses is in :func:`identify`.  Pure: no ROS
-imports.
+residuals).  The masses, lengths and centroids are the nominal arm's: free vibration
+determines the springs relative to the inertia only (scaling M and K together leaves the
+equations unchanged).
+
+The payload.  When the recording carries the joint torques tau = K delta + C delta' (what the
+motors supply, ``JointState.effort``), the same windows give the inertia's absolute scale:
+
+    M(theta_h; m_p) int(psi'' delta) + int(psi tau) = 0                 (one per window)
+
+which involves no spring at all.  M is the mass matrix with a tip payload m_p lumped with the
+last link (:meth:`ArmParameters.effective_masses`); m_p is the one unknown, fitted by a bounded
+scalar least squares, its standard error from the residuals.  The springs are then fitted with
+that payload.  What the fit reads and refuses is in :func:`identify`.  Pure: no ROS imports.
 """
 from __future__ import annotations
 
@@ -27,6 +35,8 @@ import enum
 
 import numpy as np
 from scipy.interpolate import CubicSpline
+from scipy.optimize import minimize_scalar
+
 from flexarm_planner.errors import ConfigurationError
 from flexarm_planner.identification.excitation import modal_frequencies
 from flexarm_planner.identification.recording import Recording
@@ -63,6 +73,13 @@ class FitSettings:
 
     Attributes:
         fit_damping: fit a damping ratio per spring (else the damping is left out of the fit).
+        fit_payload: fit the tip payload from the joint torques: None (default) when the
+            recording carries them, True requires them (a recording without is refused),
+            False keeps the nominal arm's payload.
+        max_payload: the largest payload searched, in masses of the last link; a fit at this
+            bound is refused.
+        max_payload_error: a payload whose standard error exceeds this many masses of the
+            last link is not determined (the recording is refused).
         window_periods: width of the windows, in periods of each mode of the nominal arm.
         min_free_vibration_periods: free vibration needed, in periods of the slowest mode.
         min_windows: windows needed per fitted parameter of a spring.
@@ -74,6 +91,9 @@ class FitSettings:
             an arm up to 50 % stiffer than the nominal one.
     """
     fit_damping: bool = True
+    fit_payload: bool | None = None
+    max_payload: float = 5.0
+    max_payload_error: float = 0.01
     window_periods: float = 2.0
     min_free_vibration_periods: float = 10.0
     min_windows: int = 5
@@ -87,9 +107,11 @@ class IdentificationResult:
     """The identified arm and how well the recording determined it.
 
     Attributes:
-        arm: the nominal arm with the fitted stiffness (``stiffness``) and damping ratios.
+        arm: the nominal arm with the fitted stiffness (``stiffness``), damping ratios and
+            (when fitted) payload.
         stiffness_std: (n,) standard errors of k, N m/rad.
         damping_ratio_std: (n,) standard errors of the damping ratios (None: not fitted).
+        payload_std: standard error of the payload, kg (None: not fitted, the nominal arm's).
         residual: RMS of the weighted equation error relative to the RMS of its inertia term
             (0 = the linearised model explains the recording exactly).
         windows: windows used.
@@ -101,6 +123,7 @@ class IdentificationResult:
     residual: float
     windows: int
     free_vibration: float
+    payload_std: float | None = None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -110,6 +133,7 @@ class _Windows:
     rate: np.ndarray     # (W, n) int psi' delta
     stiff: np.ndarray    # (W, n) int psi delta
     weight: np.ndarray   # (W,) 1 / ||psi''||: the equations' noise is that of int psi'' delta
+    torque: np.ndarray | None = None  # (W, n) int psi tau (None: no efforts recorded)
 
 
 def _holds(rec: Recording, tol: float = 1e-9) -> list[tuple[int, int]]:
@@ -136,6 +160,8 @@ def free_vibration_windows(rec: Recording, widths: np.ndarray) -> tuple[_Windows
     gap = 3.0 * float(np.median(np.diff(rec.t))) if rec.t.size > 1 else np.inf
     for a, b in _holds(rec):
         raw_t, raw_d = rec.t[a:b + 1], rec.deflection[a:b + 1]
+        if rec.effort is not None:  # resampled with the deflections, as two more channels
+            raw_d = np.concatenate([raw_d, rec.effort[a:b + 1]], axis=1)
         free += raw_t[-1] - raw_t[0]
         # Samples that come over a network are not evenly spaced (a late timer, a lost
         # message): the hold is resampled by a cubic spline onto an even grid at half the
@@ -155,17 +181,51 @@ def free_vibration_windows(rec: Recording, widths: np.ndarray) -> tuple[_Windows
                 psi = sn ** 4
                 dpsi = 4.0 * sn ** 3 * cs * (np.pi / w)
                 ddpsi = (12.0 * sn ** 2 * cs ** 2 - 4.0 * sn ** 4) * (np.pi / w) ** 2
-                ts, ds = t[sel], d[sel]
+                n = rec.n_joints
+                ts, ds, es = t[sel], d[sel, :n], d[sel, n:]
                 rows.append((rec.theta[a], np.trapezoid(ddpsi[:, None] * ds, ts, axis=0),
                              np.trapezoid(dpsi[:, None] * ds, ts, axis=0),
                              np.trapezoid(psi[:, None] * ds, ts, axis=0),
-                             1.0 / np.sqrt(np.trapezoid(ddpsi ** 2, ts))))
+                             1.0 / np.sqrt(np.trapezoid(ddpsi ** 2, ts)),
+                             np.trapezoid(psi[:, None] * es, ts, axis=0)))
+    n = rec.n_joints
     if not rows:
-        n = rec.n_joints
         empty = np.empty((0, n))
-        return _Windows(empty, empty, empty, empty, np.empty(0)), free
+        return _Windows(empty, empty, empty, empty, np.empty(0),
+                        None if rec.effort is None else empty), free
     cols = [np.array(c) for c in zip(*rows)]
-    return _Windows(*cols), free
+    return _Windows(*cols[:5], torque=None if rec.effort is None else cols[5]), free
+
+
+def _fit_payload(nominal: ArmParameters, win: _Windows,
+                 settings: FitSettings) -> tuple[float, float]:
+    """The tip payload (kg) that best explains the joint torques of the windows, and its
+    standard error: least squares of M(theta_h; m_p) int(psi'' delta) + int(psi tau) = 0."""
+    poses, inverse = np.unique(win.pose, axis=0, return_inverse=True)
+    inverse = inverse.ravel()
+    # rows weighted as the stiffness fit's, by the nominal inertia: 1 / (||psi''|| M_ii)
+    wgt = win.weight[:, None] / np.einsum("wii->wi", mass_matrix(nominal, poses)[inverse])
+
+    def residual(payload: float) -> np.ndarray:
+        M = mass_matrix(dataclasses.replace(nominal, payload=payload), poses)[inverse]
+        return ((np.einsum("wij,wj->wi", M, win.inertia) + win.torque) * wgt).ravel()
+
+    upper = settings.max_payload * float(nominal.masses[-1])
+    best = minimize_scalar(lambda p: float(np.sum(residual(p) ** 2)), bounds=(0.0, upper),
+                           method="bounded", options={"xatol": 1e-6 * upper})
+    payload = float(best.x)
+    if payload > 0.999 * upper:
+        raise IdentificationError(
+            IdentificationOutcome.UNDETERMINED,
+            f"the payload fit went to its bound of {upper:.4g} kg ({settings.max_payload:g} "
+            f"masses of the last link): the joint torques do not match the arm file's masses "
+            f"(check its masses, or that effort is the joint torque in N m)")
+    r = residual(payload)
+    h = 1e-4 * float(nominal.masses[-1])
+    jac = (residual(payload + h) - r) / h
+    s2 = float(r @ r) / max(r.size - 1, 1)
+    std = float(np.sqrt(s2 / max(float(jac @ jac), 1e-300)))
+    return payload, std
 
 
 def _design(arm: ArmParameters, win: _Windows, fit_damping: bool):
@@ -267,6 +327,25 @@ def identify(nominal: ArmParameters, recording: Recording,
             f"the whole excitation, holds included")
     _check_modes(nominal, recording, settings)
 
+    payload_std = None
+    fit_payload = (recording.effort is not None if settings.fit_payload is None
+                   else settings.fit_payload)
+    if fit_payload:
+        if win.torque is None:
+            raise IdentificationError(
+                IdentificationOutcome.UNDETERMINED,
+                "the payload cannot be fitted: the recording has no joint torques (the "
+                "arm's JointState.effort); record them, or keep the arm file's payload")
+        payload, payload_std = _fit_payload(nominal, win, settings)
+        limit = settings.max_payload_error * float(nominal.masses[-1])
+        if payload_std > limit:
+            raise IdentificationError(
+                IdentificationOutcome.UNDETERMINED,
+                f"the payload is not determined: standard error {payload_std:.3g} kg (at "
+                f"most {limit:.3g} kg, {settings.max_payload_error:g} of the last link's "
+                f"mass); record longer holds or a larger excitation")
+        nominal = dataclasses.replace(nominal, payload=payload)
+
     X, y, inertia = _design(nominal, win, settings.fit_damping)
     params, rss = _solve(X, y)
     k = params[:, 0]
@@ -301,5 +380,5 @@ def identify(nominal: ArmParameters, recording: Recording,
             f"joint {i + 1} more (a larger amplitude) or record longer holds")
     residual = float(np.sqrt(rss / max(np.sum(inertia ** 2), 1e-300)))
     return IdentificationResult(fitted, k_std, zeta_std, residual,
-                                int(win.weight.size), float(free))
+                                int(win.weight.size), float(free), payload_std)
 

@@ -27,10 +27,15 @@ class Recording:
         theta: (N, n) commanded (motor-side) joint angles, rad: the joint states.
         deflection: (N, n) elastic deflection of each link at its root, rad: what a strain
             gauge at each link root reads, converted to an angle (phi - theta).
+        effort: (N, n) joint torque of each motor, N m (``JointState.effort`` of the
+            commanded joint states: what the motor current gives), or None when the arm does
+            not report it.  It fixes the inertia's absolute scale, so that a payload can be
+            fitted (:mod:`flexarm_planner.identification.fit`).
     """
     t: np.ndarray
     theta: np.ndarray
     deflection: np.ndarray
+    effort: np.ndarray | None = None
 
     def __post_init__(self):
         t = np.ascontiguousarray(self.t, dtype=float)
@@ -45,6 +50,14 @@ class Recording:
             raise RecordingError("recording: sample times must be strictly increasing")
         for name, v in (("t", t), ("theta", th), ("deflection", d)):
             object.__setattr__(self, name, v)
+        if self.effort is not None:
+            e = np.ascontiguousarray(self.effort, dtype=float)
+            if e.shape != th.shape:
+                raise RecordingError(f"recording: effort (N, n) = {th.shape} expected, got "
+                                     f"{e.shape}")
+            if not np.all(np.isfinite(e)):
+                raise RecordingError("recording: samples must be finite")
+            object.__setattr__(self, "effort", e)
 
     @property
     def n_joints(self) -> int:
@@ -60,14 +73,17 @@ class Recording:
         return float(1.0 / np.median(np.diff(self.t))) if self.t.size > 1 else 0.0
 
     def save(self, path: str | Path) -> None:
-        np.savez_compressed(path, t=self.t, theta=self.theta, deflection=self.deflection)
+        extra = {} if self.effort is None else {"effort": self.effort}
+        np.savez_compressed(path, t=self.t, theta=self.theta, deflection=self.deflection,
+                            **extra)
 
 
 def load_recording(path: str | Path) -> Recording:
     """Read a recording written by :meth:`Recording.save` (``flexarm identify --save``)."""
     try:
         with np.load(path) as f:
-            return Recording(f["t"], f["theta"], f["deflection"])
+            effort = f["effort"] if "effort" in f.files else None
+            return Recording(f["t"], f["theta"], f["deflection"], effort)
     except FileNotFoundError:
         raise RecordingError(f"recording not found: {path}") from None
     except (KeyError, ValueError, OSError) as exc:

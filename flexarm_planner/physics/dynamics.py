@@ -31,6 +31,7 @@ __all__ = [
     "kinetic_energy",
     "damping_scale",
     "damping_coefficients",
+    "joint_torques",
 ]
 
 
@@ -105,3 +106,12 @@ def damping_coefficients(arm: ArmParameters) -> np.ndarray:
     if arm.damping_ratios is None:
         return np.zeros(arm.n)
     return np.asarray(arm.damping_ratios) * damping_scale(arm)
+
+
+def joint_torques(arm: ArmParameters, delta, delta_rate) -> np.ndarray:
+    """tau = K delta + C delta', N m, shape of ``delta`` (..., n): the torque each joint's
+    spring and damper transmit, which the motor of an ideal position servo supplies (the
+    coupled model's generalised force on the links is -tau, :mod:`.coupled`); what a
+    motor's current reports as ``JointState.effort``."""
+    d = np.asarray(delta, dtype=float)
+    return arm.stiffness * d + damping_coefficients(arm) * np.asarray(delta_rate, dtype=float)

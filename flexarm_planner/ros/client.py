@@ -167,25 +167,32 @@ def recording_from_messages(commanded: list, vibration: list, joint_names: list[
                             ) -> Recording:
     """A :class:`Recording` of the samples whose commanded joint state (sensor_msgs/JointState)
     and vibration (VibrationState) carry the same stamp, in time order, columns in the order
-    of ``joint_names``.  Raises RuntimeError when fewer than 2 samples match."""
+    of ``joint_names``.  The joint torques (``effort``) are kept when every matched commanded
+    joint state carries one per joint.  Raises RuntimeError when fewer than 2 samples match."""
     by_stamp = {}
     for m in commanded:
         order = [list(m.name).index(j) for j in joint_names]
-        by_stamp[_stamp_ns(m)] = np.asarray(m.position, float)[order]
+        effort = (np.asarray(m.effort, float)[order] if len(m.effort) == len(m.name)
+                  else None)
+        by_stamp[_stamp_ns(m)] = (np.asarray(m.position, float)[order], effort)
     rows = []
     for v in vibration:
         ns = _stamp_ns(v)
         if ns in by_stamp:
             order = [list(v.joint_names).index(j) for j in joint_names]
-            rows.append((ns, by_stamp[ns], np.asarray(v.deflection, float)[order]))
+            theta, effort = by_stamp[ns]
+            rows.append((ns, theta, np.asarray(v.deflection, float)[order], effort))
     rows.sort(key=lambda r: r[0])
     unique = [r for i, r in enumerate(rows) if i == 0 or r[0] != rows[i - 1][0]]
     if len(unique) < 2:
         raise RuntimeError(f"recorded {len(unique)} samples with both a commanded joint state "
                            "and a vibration message: is the simulator publishing?")
     t0 = unique[0][0]
+    effort = (np.stack([r[3] for r in unique]) if all(r[3] is not None for r in unique)
+              else None)
     return Recording(np.array([(r[0] - t0) * 1e-9 for r in unique]),
-                     np.stack([r[1] for r in unique]), np.stack([r[2] for r in unique]))
+                     np.stack([r[1] for r in unique]), np.stack([r[2] for r in unique]),
+                     effort)
 
 
 class SystemClient:

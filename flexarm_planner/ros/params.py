@@ -257,6 +257,10 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
                   "standard deviation of white noise added to the published deflection, as a "
                   "strain gauge's [rad]; 0 = exact (the simulator standing in for a real arm)",
                   (0.0, 1.0)),
+    ParameterSpec("effort_noise", SIM, ParameterKind.DOUBLE, 0.0,
+                  "standard deviation of white noise added to the published joint torques "
+                  "(JointState.effort), as a motor current's [N m]; 0 = exact",
+                  (0.0, 1.0e6)),
     ParameterSpec("noise_seed", SIM, ParameterKind.INTEGER, 0,
                   "seed of the measurement noise's generator", (0, 2**31 - 1)),
     # ------------------------------------------ the simulator's follow_joint_trajectory action

@@ -10,12 +10,12 @@ import pytest
 
 from flexarm_planner.identification.excitation import (ExcitationSettings, excitation_trajectory,
                                                        modal_frequencies)
-from flexarm_planner.identification.fit import (IdentificationError, IdentificationOutcome,
-                                                identify)
+from flexarm_planner.identification.fit import (FitSettings, IdentificationError,
+                                                IdentificationOutcome, identify)
 from flexarm_planner.identification.recording import Recording, RecordingError, load_recording
 from flexarm_planner.physics.arm import default_arm, load_arm
 from flexarm_planner.physics.coupled import simulate
-from flexarm_planner.physics.dynamics import mass_matrix
+from flexarm_planner.physics.dynamics import joint_torques, mass_matrix
 from flexarm_planner.physics.limits import motion_peaks
 
 from pathlib import Path
@@ -30,13 +30,16 @@ def _true_arm(nominal, factors, zeta):
                                damping_ratios=tuple(zeta))
 
 
-def _record(true, traj, rate=1000.0, noise=0.0, seed=0):
+def _record(true, traj, rate=1000.0, noise=0.0, seed=0, effort=False):
     dt = 1e-4
     resp = simulate(true, traj, dt=dt, record_every=int(round(1.0 / (rate * dt))))
-    d = resp.delta
     rng = np.random.default_rng(seed)
-    d = d + rng.normal(size=d.shape) * noise * np.sqrt(np.mean(d ** 2, axis=0))
-    return Recording(resp.t, resp.theta, d)
+
+    def noisy(x):
+        return x + rng.normal(size=x.shape) * noise * np.sqrt(np.mean(x ** 2, axis=0))
+
+    tau = noisy(joint_torques(true, resp.delta, resp.delta_rate)) if effort else None
+    return Recording(resp.t, resp.theta, noisy(resp.delta), tau)
 
 
 @pytest.fixture(scope="module")
@@ -155,3 +158,74 @@ def test_recording_round_trip_and_bad_files(tmp_path, two_link):
         Recording([0.0, 0.0], np.zeros((2, 2)), np.zeros((2, 2)))
     with pytest.raises(RecordingError, match="finite"):
         Recording([0.0, 1.0], np.zeros((2, 2)), np.full((2, 2), np.nan))
+
+
+# ------------------------------------------------------------------ the payload (joint torques)
+
+def test_joint_torques_are_what_the_springs_and_dampers_transmit():
+    true = _true_arm(TWO, np.array([0.8, 1.2]), [0.01, 0.02])
+    tau = joint_torques(true, np.array([1e-3, -2e-3]), np.array([0.1, 0.0]))
+    c = np.asarray(true.damping_ratios) * 2.0 * np.sqrt(
+        true.stiffness * np.diag(mass_matrix(true, np.zeros(2))))
+    np.testing.assert_allclose(tau, true.stiffness * [1e-3, -2e-3] + c * [0.1, 0.0])
+
+
+@pytest.mark.parametrize("family", ["two_link", "four_link"])
+def test_payload_within_five_percent_from_noisy_joint_torques(family):
+    nominal = TWO if family == "two_link" else load_arm(REPO / "config" / "arms" /
+                                                        "four_link_boom.yaml")
+    factors = np.linspace(0.8, 1.2, nominal.n)
+    true = dataclasses.replace(_true_arm(nominal, factors, [0.01] * nominal.n),
+                               payload=0.3 * nominal.masses[-1])
+    rec = _record(true, excitation_trajectory(nominal), noise=0.02, seed=5, effort=True)
+    result = identify(nominal, rec)
+    assert result.payload_std is not None and result.payload_std > 0
+    assert result.arm.payload == pytest.approx(true.payload, rel=0.05)
+    # with the payload's inertia the springs come out as without one
+    np.testing.assert_allclose(result.arm.stiffness, true.stiffness, rtol=0.02)
+
+
+def test_without_the_payload_the_springs_absorb_its_inertia():
+    # the same recording fitted with the nominal arm's payload (none): the last spring comes
+    # out softer by about the payload's share of the inertia, outside the 2 % bound
+    true = dataclasses.replace(_true_arm(TWO, np.array([1.0, 1.0]), [0.01, 0.01]),
+                               payload=0.4 * TWO.masses[-1])
+    rec = _record(true, excitation_trajectory(TWO), effort=True)
+    kept = identify(TWO, rec, FitSettings(fit_payload=False))
+    fitted = identify(TWO, rec)
+    assert kept.payload_std is None and kept.arm.payload == 0.0
+    assert abs(kept.arm.stiffness[-1] / true.stiffness[-1] - 1.0) > 0.05
+    np.testing.assert_allclose(fitted.arm.stiffness, true.stiffness, rtol=5e-3)
+    assert fitted.arm.payload == pytest.approx(true.payload, rel=0.01)
+
+
+def test_no_payload_is_found_on_an_arm_without_one(two_link):
+    traj, true = two_link
+    result = identify(TWO, _record(true, traj, noise=0.02, seed=1, effort=True))
+    assert result.arm.payload < 0.01 * TWO.masses[-1]
+
+
+def test_payload_fit_without_joint_torques_is_refused(two_link):
+    traj, true = two_link
+    with pytest.raises(IdentificationError, match="no joint torques") as info:
+        identify(TWO, _record(true, traj), FitSettings(fit_payload=True))
+    assert info.value.outcome is IdentificationOutcome.UNDETERMINED
+
+
+def test_torques_that_no_payload_explains_are_refused(two_link):
+    # efforts in the wrong unit (a thousand times too large): the fit runs to its bound
+    traj, true = two_link
+    rec = _record(true, traj, effort=True)
+    wrong = Recording(rec.t, rec.theta, rec.deflection, 1e3 * rec.effort)
+    with pytest.raises(IdentificationError, match="payload fit went to its bound") as info:
+        identify(TWO, wrong)
+    assert info.value.outcome is IdentificationOutcome.UNDETERMINED
+
+
+def test_recording_with_efforts_round_trip(tmp_path, two_link):
+    traj, true = two_link
+    rec = _record(true, traj, rate=200.0, effort=True)
+    rec.save(tmp_path / "rec.npz")
+    np.testing.assert_array_equal(load_recording(tmp_path / "rec.npz").effort, rec.effort)
+    with pytest.raises(RecordingError, match=r"effort \(N, n\) = \(2, 2\) expected"):
+        Recording([0.0, 1.0], np.zeros((2, 2)), np.zeros((2, 2)), np.zeros((2, 3)))

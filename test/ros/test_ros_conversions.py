@@ -224,3 +224,33 @@ def test_the_calm_response_states_the_chosen_duration_and_residual():
                                settings=CalmSettings(max_duration=0.6))
     with pytest.raises(ValueError, match="needs a result that met its tolerance, got not_met"):
         calm_result_to_response(missed, PlanTrajectory.Response())
+
+
+def _joint_state(ns, names, position, effort=()):
+    from sensor_msgs.msg import JointState
+    m = JointState(name=list(names), position=list(position), effort=list(effort))
+    m.header.stamp.sec, m.header.stamp.nanosec = divmod(ns, 1_000_000_000)
+    return m
+
+
+def _vibration(ns, names, deflection):
+    from flexarm_interfaces.msg import VibrationState
+    v = VibrationState(joint_names=list(names), deflection=list(deflection))
+    v.header.stamp.sec, v.header.stamp.nanosec = divmod(ns, 1_000_000_000)
+    return v
+
+
+def test_recording_joins_stamps_reorders_joints_and_keeps_the_efforts():
+    from flexarm_planner.ros.client import recording_from_messages
+    # joints published in another order than the arm's; one vibration sample without a match
+    commanded = [_joint_state(k * 1_000_000, ["b", "a"], [k, -k], [2.0 * k, -2.0 * k])
+                 for k in range(3)]
+    vibration = [_vibration(k * 1_000_000, ["a", "b"], [0.1 * k, 0.2 * k]) for k in range(4)]
+    rec = recording_from_messages(commanded, vibration, ["a", "b"])
+    np.testing.assert_allclose(rec.t, [0.0, 1e-3, 2e-3])
+    np.testing.assert_allclose(rec.theta[:, 0], [0.0, -1.0, -2.0])
+    np.testing.assert_allclose(rec.deflection[2], [0.2, 0.4])
+    np.testing.assert_allclose(rec.effort[:, 0], [0.0, -2.0, -4.0])
+    # an arm that does not report effort (empty arrays): the recording has none
+    commanded = [_joint_state(k * 1_000_000, ["a", "b"], [k, k]) for k in range(3)]
+    assert recording_from_messages(commanded, vibration, ["a", "b"]).effort is None

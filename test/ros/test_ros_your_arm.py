@@ -67,13 +67,13 @@ def test_the_whole_chain_on_a_two_link_arm(tmp_path):
     from flexarm_planner.planning.bpnn import BpnnModel
     nominal = load_arm(TWO_LINK)
     true = dataclasses.replace(nominal, stiffness_override=tuple(nominal.stiffness * [0.8, 1.15]),
-                               damping_ratios=(0.01, 0.015))
+                               damping_ratios=(0.01, 0.015), payload=0.3)
     save_arm(true, tmp_path / "true.yaml")
     identified_file, model_file = tmp_path / "identified.yaml", tmp_path / "two.npz"
     # identification wants the deflection sampled fast (the sensors' rate)
     with node_and_client("sim", "--arm", str(tmp_path / "true.yaml"), "--rate", "500",
                          "--settle-time", "0.5", "--ros-args", "-p", "deflection_noise:=2e-5",
-                         client_name="test_your_arm_chain_sim"):
+                         "-p", "effort_noise:=0.005", client_name="test_your_arm_chain_sim"):
         r = subprocess.run([sys.executable, "-m", "flexarm_planner.cli", "identify", "--arm",
                             TWO_LINK, "--out", str(identified_file), "--plot",
                             str(tmp_path / "identify.png"), "--namespace", RUN_NAMESPACE],
@@ -82,6 +82,7 @@ def test_the_whole_chain_on_a_two_link_arm(tmp_path):
     assert "identified arm written" in r.stdout
     identified = load_arm(identified_file)
     np.testing.assert_allclose(identified.stiffness, true.stiffness, rtol=0.02)
+    assert identified.payload == pytest.approx(true.payload, rel=0.05)  # from the efforts
     assert (tmp_path / "identify.png").stat().st_size > 10_000
     r = subprocess.run([sys.executable, "-m", "flexarm_planner.cli", "train", "--no-progress",
                         "general", "--arm", str(identified_file), "--model", str(model_file),
