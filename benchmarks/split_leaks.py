@@ -16,8 +16,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from flexarm_planner.physics.arm import ArmParameters  # noqa: E402
-from flexarm_planner.planning.bpnn import validation_split  # noqa: E402
-from flexarm_planner.trainer.train import mirror_augment, mirror_groups
+from flexarm_planner.trainer.train import (mirror_augment, mirror_groups,  # noqa: E402
+                                           validation_split)
 from flexarm_planner.trainer.database import load_database  # noqa: E402
 
 
