@@ -2,8 +2,10 @@
 too): the linearised refinement's plans are run, with their quintic, on the coupled model itself
 (RK4 at COUPLED_CHECK_STEP) before they are answered.  The linearised model that the blended
 steps use misjudges some large, fast moves; a plan it calls calm can ring several times more
-than the quintic on the arm.  Judged here by an independent computation: RK4 at 0.5 ms (the
-check runs at 2 ms), and for the check's step itself against RK4 at 0.2 ms.
+than the quintic on the arm.  Judged here by an independent computation
+(support.coupled_judge.coupled_J: the coupled equations written out and integrated by scipy's
+DOP853, not the compiled RK4 that the check runs at 2 ms); the tests of the check's step itself
+compare that RK4 (``check_step_J``) with the judge.
 
 The requests are general development requests of seed 11 (`general_requests(arm, 200, 11)`,
 indices in the names), written out (rounded to 1e-4 rad and 1 ms; chosen for the shipped
@@ -22,7 +24,8 @@ from flexarm_planner.planning.planner import CandidateSource, Planner
 from flexarm_planner.planning.qc import qc_trajectory
 from flexarm_planner.resources import default_model_path
 from flexarm_sim.simulator import CoupledSimulator
-from support.coupled_judge import calmed, coupled_J, coupled_J_qc
+from support.coupled_judge import (calmed, check_step_J, check_step_J_qc, coupled_J,
+                                   coupled_J_qc)
 
 ARM = default_arm()
 #: 3.3 rad of joint 1 in 0.91 s: the refined plan rings more than QC on the coupled arm; the
@@ -52,6 +55,21 @@ def planners():
     return Planner(ARM, model=model), Planner(ARM, model=model, coupled_check=False)
 
 
+def test_the_judge_reproduces_the_spec_and_the_simulators_rk4():
+    """The judge's own chain and DOP853: M_11(0) = 4412.5 and the quintic's coupled J = 29378
+    (../shared/physics-spec.md, reference values, within 0.5 %); the compiled RK4 at the
+    simulator's 0.1 ms agrees with it to 1e-6."""
+    from support.coupled_judge import _chain, check_step_J
+
+    assert _chain(np.zeros(3))[0][0, 0] == pytest.approx(4412.5, rel=1e-12)
+    spec = ([0.0, 0.0, 0.0], [1.5, -1.0, 2.0], 1.0)
+    J = coupled_J_qc(spec)
+    assert J == pytest.approx(29378.0, rel=5e-3)
+    start, goal, T = spec
+    assert check_step_J(qc_trajectory(rest_state(start), rest_state(goal), T), 1e-4) == \
+        pytest.approx(J, rel=1e-6)
+
+
 def test_the_check_is_on_by_default_and_only_for_the_linearised_refinement():
     model = default_model_path()
     assert Planner(ARM, model=model).coupled_check
@@ -73,7 +91,7 @@ def test_a_plan_that_rings_more_than_qc_on_the_coupled_arm_is_replaced_by_an_ear
         f"the coupled model (RK4 at 2 ms) predicts that the {before.candidate} plan rings more "
         "than the quintic on the arm")
     assert f"answered with the {res.candidate} plan" in res.note
-    assert res.method == "bpnn" and not res.warnings and not res.fallback
+    assert not res.warnings and not res.fallback  # (calmed: not the quintic either)
 
 
 @pytest.mark.parametrize("request_, coarse_below, rings_by", [
@@ -87,7 +105,7 @@ def test_a_plan_the_check_step_calls_calm_wrongly_is_caught_at_half_the_step(
     ring, and an earlier step, calm on the arm, answers."""
     checked, unchecked = planners
     before, res = calmed(checked, unchecked, request_)
-    coarse = coupled_J(before.trajectory, 2e-3) / coupled_J_qc(request_, 2e-3)
+    coarse = check_step_J(before.trajectory, 2e-3) / check_step_J_qc(request_, 2e-3)
     assert planner_module.COUPLED_CHECK_DOUBT < coarse < coarse_below
     assert coupled_J(before.trajectory) > rings_by * coupled_J_qc(request_)
     assert res.note.startswith(f"the coupled model (RK4 at 1 ms) predicts that the "
@@ -147,16 +165,17 @@ def test_a_scaled_down_correction_that_rings_more_is_not_answered(planners, monk
 
 
 def test_the_check_step_tells_the_plans_apart_as_a_fine_integration_does(planners):
-    """RK4 at COUPLED_CHECK_STEP (2 ms) against RK4 at 0.2 ms, the ratio plan / QC: on the
-    same side of 1 for every plan above, checked or not, and within 3 % on the answered ones.
-    (On a plan that excites the arm's stiff mode, 529 rad/s, 2 ms is far off: the unchecked
-    plan of STEP_BACK is 1.41 x QC at 2 ms, 3.60 x at 1 ms, 3.91 x at 0.2 ms; still above 1.)"""
+    """RK4 at COUPLED_CHECK_STEP (2 ms) against the judge (DOP853), the ratio plan / QC: on
+    the same side of 1 for every plan above, checked or not, and within 3 % on the answered
+    ones.  (On a plan that excites the arm's stiff mode, 529 rad/s, 2 ms is far off: the
+    unchecked plan of STEP_BACK is 1.41 x QC at 2 ms, 3.60 x at 1 ms, 3.91 x at 0.2 ms; still
+    above 1.)"""
     assert planner_module.COUPLED_CHECK_STEP == 2e-3
     for request_ in (STEP_BACK, UNREFINED, CALM):
         for k, p in enumerate(planners):
             traj = p.plan(*request_, "bpnn").trajectory
-            coarse = coupled_J(traj, 2e-3) / coupled_J_qc(request_, 2e-3)
-            fine = coupled_J(traj, 2e-4) / coupled_J_qc(request_, 2e-4)
+            coarse = check_step_J(traj, 2e-3) / check_step_J_qc(request_, 2e-3)
+            fine = coupled_J(traj) / coupled_J_qc(request_)
             assert (coarse > 1) == (fine > 1)
             if k == 0:
                 assert coarse == pytest.approx(fine, rel=3e-2)
@@ -227,10 +246,14 @@ def test_a_plan_just_below_the_quintic_is_judged_again_at_half_the_step(planners
 
 def test_an_exhausted_allowance_skips_the_check(planners, monkeypatch):
     checked, _ = planners
+    full = checked.plan(*CALM, "bpnn")
 
     def forbidden(*args, **kwargs):
         raise AssertionError("the check ran")
 
     monkeypatch.setattr(planner_module, "coupled_objective_batch", forbidden)
     res = checked.plan(*CALM, "bpnn", allowed_planning_time=1e-6)
-    assert res.method == "bpnn"
+    # no time for refinement steps either: the network's first-round candidate as it is
+    assert res.candidate.source is CandidateSource.NETWORK and res.candidate.refined == 0
+    assert full.candidate.refined > 0 and res.objective > full.objective
+    assert res.note == "" and res.objective < res.objective_qc

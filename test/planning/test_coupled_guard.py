@@ -1,8 +1,9 @@
 """The coupled guard (issue 13: "never worse than QC on any request"): the paper model's
 refinement steps can make a plan that the paper model calls calm ring more than its quintic on
 the coupled arm.  The guard checks each bpnn plan under the coupled model linearised about it
-and replaces the ones it catches.  Judged here by an independent computation: the coupled
-model's own RK4 (0.5 ms), which the simulator integrates, not the linearisation the guard uses.
+and replaces the ones it catches.  Judged here by an independent computation
+(support.coupled_judge.coupled_J: the coupled model, which the simulator integrates, written out
+and integrated by scipy's DOP853), not the linearisation the guard uses.
 
 The requests are general development requests of seed 2020 (`general_requests(arm, 200,
 2020)`, indices in the names), written out."""
@@ -49,7 +50,7 @@ def test_a_plan_that_rings_more_than_qc_on_the_coupled_arm_is_replaced_by_a_calm
     # the blended steps came on top, at most GUARD_RESCUE_STEPS of them
     assert (before.candidate.refined < res.candidate.refined
             <= before.candidate.refined + planner_module.GUARD_RESCUE_STEPS)
-    assert res.method == "bpnn" and not res.warnings and not res.fallback
+    assert not res.warnings and not res.fallback  # (calmed: not the quintic either)
 
 
 def test_with_no_calm_plan_near_it_the_quintic_answers_with_a_note(planners):
