@@ -166,7 +166,18 @@ def test_metrics_consistent_with_histories(arm):
     d_end, v_end = r.delta[motion][-1], r.delta_rate[motion][-1]
     amplitude = np.sqrt(d_end**2 + Md * v_end**2 / k)
     np.testing.assert_allclose(m["residual_deflection"], amplitude, rtol=1e-3)
-    assert 1.0 - math.sqrt(1.0 - 0.77) == pytest.approx(0.52, abs=0.005)   # 77 % energy ~ 52 % amplitude
+    # So an energy suppression s of a joint is an amplitude suppression of 1 - sqrt(1 - s)
+    # (docs/physics.md): a calmer plan of the same goal (QC in 1.5 s), its residual energy per
+    # joint from its own end state, against the free vibration measured after each motion.
+    r2 = paper_response(arm, qc_trajectory(START3, GOAL3, 1.5), t_after=1.0)
+    motion2 = r2.t <= 1.5 + 1e-12
+    d2, v2 = r2.delta[motion2][-1], r2.delta_rate[motion2][-1]
+    s = 1.0 - (k * d2**2 + Md * v2**2) / (k * d_end**2 + Md * v_end**2)   # per-joint energy
+    assert np.all((s > 0.3) & (s < 1.0)), s                 # a real suppression on every joint
+    amplitude_suppression = 1.0 - np.array(r2.metrics()["residual_deflection"]) / np.array(
+        m["residual_deflection"])
+    np.testing.assert_allclose(amplitude_suppression, 1.0 - np.sqrt(1.0 - s), atol=1e-4)
+    assert np.all(amplitude_suppression < s)                # energy overstates amplitude
 
 
 def test_metrics_without_settling_time(arm):

@@ -19,6 +19,7 @@ from flexarm_planner.planning.qc import (qc_trajectory, via_point_coefficients, 
 from flexarm_planner.physics.trajectory import Trajectory, limit_violation, rest_state
 from flexarm_planner.physics.vibration import objective_batch, paper_response
 from flexarm_planner.resources import default_model_path
+from support.independent import assert_no_worse_than_qc
 
 ARM = default_arm()
 REST = rest_state([0.0, 0.0, 0.0])
@@ -43,7 +44,10 @@ def test_pso_never_returns_J_above_QC(seed):
                                                        polish_iterations=0), seed=seed)
     J_qc = paper_response(ARM, qc_trajectory(REST, goal, 1.0)).J
     assert res.objective_qc == pytest.approx(J_qc, rel=1e-9)
-    assert res.objective <= res.objective_qc
+    # the returned via-points' own J (not the search's bookkeeping), no worse than QC's (X0
+    # itself, the via-point quintics through the quintic, is within rounding of it)
+    J = paper_response(ARM, via_point_trajectory(REST, goal, res.via_points, 1.0)).J
+    assert J == pytest.approx(res.objective, rel=1e-9) and J <= J_qc * (1 + 1e-12)
     assert np.all(np.diff(res.history) <= 0.0)  # the best J never gets worse
 
 
@@ -131,8 +135,10 @@ def test_bpnn_beats_qc_on_goals_it_has_not_seen(small_model):
     sup = []
     for g in rng.uniform([0.4, -1.1, 0.4], [1.4, -0.3, 1.4], size=(6, 3)):
         res = planner.plan(REST, g, 1.0, "bpnn")
-        assert res.method == "bpnn" and not res.warnings
-        sup.append(res.suppression)
+        # the network answered (in its domain: no PSO fallback, no warning)
+        assert res.candidate.source is not CandidateSource.PSO
+        assert not res.fallback and not res.warnings
+        sup.append(1.0 - np.divide(*assert_no_worse_than_qc(ARM, res, REST, g)))
     assert np.mean(sup) > 0.3
     assert history["train"][-1] < history["train"][0]
 
@@ -277,11 +283,11 @@ def test_out_of_domain_bpnn_request_falls_back_to_seeded_pso_and_says_so(small_m
     planner = Planner(ARM, model=path, fallback_pso=PsoSettings(particles=8, iterations=3,
                                                                 polish_iterations=3))
     res = planner.plan(REST, [-2.0, 1.0, -2.0], 1.0, "bpnn")
-    assert res.method == "bpnn" and res.fallback
+    assert res.fallback
     assert res.candidate.source is CandidateSource.PSO
     assert any("outside the model's training domain" in w and "goal position of joint 1" in w
                for w in res.warnings)
-    assert res.objective <= res.objective_qc
+    assert_no_worse_than_qc(ARM, res, REST, [-2.0, 1.0, -2.0], strictly=True)
 
 
 def test_bpnn_without_model_is_refused():
@@ -342,7 +348,7 @@ def test_plan_accepts_full_states_with_velocity_and_acceleration():
     assert np.allclose(pos, start[:, 0]) and np.allclose(vel, start[:, 1])
     assert np.allclose(acc, start[:, 2])
     assert res.trajectory.duration == 1.5
-    assert res.objective <= res.objective_qc
+    assert_no_worse_than_qc(ARM, res, start, [1.0, 1.0, 1.0], strictly=True)
     # objective equals the J of the returned trajectory (no stale numbers)
     times, coeffs = res.trajectory.knot_times, res.trajectory.coefficients[None]
     planner_dt = Planner(ARM).dt
@@ -464,18 +470,18 @@ def test_candidate_parse_refuses_other_text(text):
 
 def test_fallback_is_set_exactly_when_a_fallback_answered():
     """In the domain the first round answers (no fallback, no warning); outside it the seeded
-    PSO (fallback, its warning); qc never falls back; the method is always the request's."""
+    PSO (fallback, its warning); qc never falls back; the method is always the request's, also
+    when the seeded PSO answered a bpnn request."""
     planner = Planner(ARM, model=default_model_path(),
                       fallback_pso=PsoSettings(particles=6, iterations=3, polish_iterations=2))
     inside = planner.plan(REST, [1.0, 0.5, -1.0], 1.0, "bpnn")
-    assert inside.method == "bpnn"
-    assert inside.fallback == bool(inside.warnings)
-    if not inside.fallback:
-        assert inside.candidate.source in (CandidateSource.NETWORK, CandidateSource.EXEMPLAR)
+    assert not inside.fallback and not inside.warnings
+    assert inside.candidate.source in (CandidateSource.NETWORK, CandidateSource.EXEMPLAR)
     moving = REST.copy()
     moving[0, 1] = 0.3  # the model knows rest-to-rest motions only
     outside = planner.plan(moving, [1.0, 0.5, -1.0], 1.2, "bpnn")
     assert outside.method == "bpnn" and outside.fallback
+    assert any("outside the model's training domain" in w for w in outside.warnings)
     assert outside.candidate.source in (CandidateSource.PSO, CandidateSource.QC)
     assert outside.to_dict()["fallback"] is True and outside.to_dict()["method"] == "bpnn"
     qc = planner.plan(REST, GOAL, 1.0, "qc")

@@ -12,6 +12,7 @@ import os
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from flexarm_planner.errors import FlexarmError, PlanningRequestError
 from flexarm_planner.physics.arm import default_arm
@@ -21,7 +22,7 @@ from flexarm_planner.planning.pso import PsoSettings
 from flexarm_planner.planning.request import (MAX_DURATION, METHODS, MIN_DURATION, PlanRequest,
                                               validate_request)
 from flexarm_planner.resources import default_model_path
-from support.request_strategies import as_validator_args, request_fields
+from support.request_strategies import LIMIT, as_validator_args, request_fields
 
 ARM = default_arm()
 TINY = PsoSettings(particles=4, iterations=2, polish_iterations=2)
@@ -65,35 +66,70 @@ def _plan(req: PlanRequest, methods=METHODS) -> None:
         np.testing.assert_array_equal(knots[-1], req.goal)
 
 
-def _property(fields, plan: str) -> None:
-    """plan: "" (validator only), "all" (every method), "own" (the request's method)."""
+def _property(fields, plan: str) -> str:
+    """plan: "" (validator only), "all" (every method), "own" (the request's method).
+    Returns "accepted" or "refused"."""
     args = as_validator_args(fields)
     out = _validate(args)
     if isinstance(out, PlanRequest):
         _check_accepted(out, args)
         if plan:
             _plan(out, METHODS if plan == "all" else (out.method,))
+        return "accepted"
+    return "refused"
 
 
-@settings(max_examples=300, **COMMON)
-@given(request_fields())
-def test_validator_refuses_precisely_or_accepts_a_sound_request(fields):
-    _property(fields, plan="")
+def _run(examples: int, plan: str) -> None:
+    """``examples`` generated requests through :func:`_property`, then the acceptance count:
+    a validator that refused every request (or accepted every one) would pass each example,
+    so at least a fifth of them must have been accepted, and planned, and a fifth refused."""
+    seen = {"accepted": 0, "refused": 0}
+
+    @settings(max_examples=examples, **COMMON)
+    @given(request_fields())
+    def one(fields):
+        seen[_property(fields, plan)] += 1
+
+    one()
+    assert seen["accepted"] >= 0.2 * examples and seen["refused"] >= 0.2 * examples, seen
 
 
-@settings(max_examples=150, **COMMON)
-@given(request_fields())
-def test_every_accepted_request_is_planned_by_every_method(fields):
-    _property(fields, plan="all")
+def test_validator_refuses_precisely_or_accepts_a_sound_request():
+    _run(300, plan="")
+
+
+def test_every_accepted_request_is_planned_by_every_method():
+    _run(150, plan="all")
 
 
 @pytest.mark.slow
-@settings(max_examples=SLOW_EXAMPLES, **COMMON)
-@given(request_fields())
-def test_many_generated_requests_validator_and_planner(fields):
+def test_many_generated_requests_validator_and_planner():
     """Each generated request through the validator, and each accepted one planned with its
     own method."""
-    _property(fields, plan="own")
+    _run(SLOW_EXAMPLES, plan="own")
+
+
+#: well inside every bound: positions within half the joint limits, at rest or slow, 1-5 s
+_SOUND_STATE = st.tuples(st.lists(st.floats(-0.5 * LIMIT, 0.5 * LIMIT), min_size=3, max_size=3),
+                         st.one_of(st.just([]),
+                                   st.lists(st.floats(-0.2, 0.2), min_size=3, max_size=3)),
+                         st.just([]))
+
+
+@settings(max_examples=100, **COMMON)
+@given(st.fixed_dictionaries({
+    "start": _SOUND_STATE, "goal": _SOUND_STATE, "duration": st.floats(1.0, 5.0),
+    "method": st.sampled_from(sorted(METHODS)), "seed": st.integers(0, 2**31 - 1),
+    "joint_names": st.sampled_from([[], list(ARM.joint_names)])}))
+def test_every_sound_request_is_accepted(fields):
+    """The other side of the refusals: a request with every field well inside its bounds is
+    always accepted, as asked (a validator that refused too much fails here)."""
+    args = as_validator_args(fields)
+    out = _validate(args)
+    assert isinstance(out, PlanRequest), out
+    _check_accepted(out, args)
+    np.testing.assert_allclose(out.goal[:, 0], fields["goal"][0])
+    assert out.duration == fields["duration"] and out.seed == fields["seed"]
 
 
 @pytest.mark.parametrize("change, message", [
