@@ -11,6 +11,7 @@ from flexarm_planner.physics.trajectory import rest_state
 from flexarm_planner.planning.planner import CandidateSource, Planner
 from flexarm_planner.planning.pso import PsoSettings
 from flexarm_planner.trainer.amortized import AmortizedSettings, train_general
+from support.independent import assert_no_worse_than_qc
 
 #: torch and a (tiny) training or the compiled kernels' first load: seconds each
 pytestmark = pytest.mark.slow
@@ -46,7 +47,9 @@ def test_rest_to_rest_requests_of_the_domain_take_the_network_path(planner, star
     guarded = "the coupled guard" in res.note
     assert res.fallback == (res.candidate.source is CandidateSource.QC
                             and res.candidate.refined == 0 and not guarded)
-    assert res.objective <= res.objective_qc  # never worse than QC (paper model, planner's dt)
+    # never worse than QC: both J recomputed from the answered and a fresh quintic trajectory
+    # (DOP853 of the paper model), the reported ones within the scoring step's error of them
+    assert_no_worse_than_qc(planner.arm, res, start, goal)
 
 
 def test_the_shift_of_joint_1_changes_nothing_but_the_angles(planner):

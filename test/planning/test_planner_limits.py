@@ -17,6 +17,7 @@ from flexarm_planner.physics.trajectory import rest_state
 from flexarm_planner.planning.planner import CandidateSource, Planner
 from flexarm_planner.planning.pso import PsoSettings, pso_search
 from flexarm_planner.planning.qc import qc_trajectory, via_point_coefficients
+from support.independent import assert_no_worse_than_qc
 
 MODEL = Path(__file__).resolve().parents[2] / "models" / "default.npz"
 GOAL = [1.0, 0.5, -1.0]
@@ -63,16 +64,18 @@ def test_a_violating_network_plan_is_scaled_down_or_replaced_by_qc():
     assert check_trajectory(tight, res.trajectory) is None
     assert res.candidate != plain.candidate or not np.allclose(res.trajectory.knots,
                                                                plain.trajectory.knots)
-    if res.fallback:
-        assert "joint or motor limits" in res.warnings[-1]
-    if res.candidate.source is CandidateSource.QC:
-        assert res.objective == res.objective_qc
+    # (with the shipped 8-head model a first-round candidate that keeps them answers: no
+    # fallback, no warning, and a real suppression; the two branches that were here, for a
+    # fallback or QC, were never taken)
+    assert not res.fallback and not res.warnings
+    assert res.candidate.source is CandidateSource.NETWORK
+    assert_no_worse_than_qc(tight, res, REST, GOAL, strictly=True)
     # with the refinement its steps keep the tight limits too and never lose to QC; the paper
     # model's steps alone never lose to the first round either (the default's blended step
     # may trade paper J for the coupled model's)
     refined = Planner(tight, model=MODEL).plan(REST, GOAL, 1.0, method="bpnn")
     assert check_trajectory(tight, refined.trajectory) is None
-    assert refined.objective <= refined.objective_qc
+    assert_no_worse_than_qc(tight, refined, REST, GOAL, strictly=True)
     paper = Planner(tight, model=MODEL, refine_model="paper", coupled_guard=False).plan(
         REST, GOAL, 1.0, method="bpnn")
     assert check_trajectory(tight, paper.trajectory) is None
