@@ -229,11 +229,14 @@ def test_the_blended_step_is_a_descent_direction_of_the_blended_cost(index):
 def test_the_linearised_refinement_lowers_the_coupled_vibration_and_never_loses_to_qc():
     """refine_model='linearized' on 4 general requests: each plan no worse than QC under the
     paper model and the linearised one, inside the limits, and on average far less vibration
-    on the coupled model (RK4 at 0.5 ms, an independent computation) than the paper model's
+    on the coupled model (support.coupled_judge: DOP853 of the coupled equations, not the
+    compiled RK4 that the linearised planner's coupled check runs) than the paper model's
     refinement alone (without the coupled guard, which takes the same steps where it
-    catches a plan: test_coupled_guard.py)."""
-    from flexarm_planner.physics.coupled import coupled_objective_batch
+    catches a plan: test_coupled_guard.py).  "No worse than QC under the paper model" is
+    judged by the paper model's DOP853 too (support.independent)."""
     from flexarm_planner.planning.qc import qc_trajectory
+    from support.coupled_judge import coupled_J
+    from support.independent import assert_no_worse_than_qc
 
     paper = Planner(ARM, model=default_model_path(), refine_model="paper", coupled_guard=False)
     linear = Planner(ARM, model=default_model_path(), refine_model="linearized")
@@ -241,20 +244,17 @@ def test_the_linearised_refinement_lowers_the_coupled_vibration_and_never_loses_
     assert linear.blended_steps == planner_module.BLENDED_STEPS
     starts, goals, durations = general_requests(ARM, 4, 2020)
 
-    def coupled(tr):
-        return coupled_objective_batch(ARM, tr.knot_times, tr.coefficients[None], 5e-4)[0]
-
     ratios = {"paper": [], "linearized": []}
     for s, g, T in zip(starts, goals, durations):
         qc = qc_trajectory(rest_state(s), rest_state(g), T)
         for name, planner in (("paper", paper), ("linearized", linear)):
             res = planner.plan(s, g, T, "bpnn")
             tr = res.trajectory
-            assert res.objective <= res.objective_qc
+            assert_no_worse_than_qc(ARM, res, s, g)
             assert limit_ratio(ARM, tr.knot_times, tr.coefficients) <= 1.0
             if name == "linearized":
                 assert _linear_J(tr) <= _linear_J(qc) * (1 + 1e-9)
-            ratios[name].append(coupled(tr) / coupled(qc))
+            ratios[name].append(coupled_J(tr) / coupled_J(qc))
     assert np.mean(ratios["linearized"]) < 0.8 * np.mean(ratios["paper"])
 
 
