@@ -80,7 +80,7 @@ def run(args: argparse.Namespace) -> int:
     from flexarm_planner.planning.bpnn import BpnnModel, ModelFileError, shipped_model_for
     from flexarm_planner.evaluation.protocol import (FINAL_SEED, EvaluationConfig, run_evaluation,
                                                      sample_histories)
-    from flexarm_planner.provenance import command_line
+    from flexarm_planner.provenance import command_line, git_commit
     from flexarm_planner.resources import default_model_path
     from flexarm_planner.planning.pso import PsoSettings
     from flexarm_planner.evaluation.report import write_general_report, write_report
@@ -128,9 +128,13 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as exc:
         return err(str(exc))
     command = command_line(getattr(args, "argv", None) or sys.argv[1:])
+    # the commit before anything is written: the reports below are tracked files (report/),
+    # so a commit read after the first one is written would say -dirty
+    commit = git_commit()
     try:
         result = run_evaluation(config, progress=not args.no_progress,
-                                log=lambda s: print(s, file=sys.stderr), command=command)
+                                log=lambda s: print(s, file=sys.stderr), command=command,
+                                commit=commit)
     except (ValueError, ModelFileError) as exc:
         return err(str(exc))
     held = result["held_out"]
@@ -152,7 +156,8 @@ def run(args: argparse.Namespace) -> int:
                                       robustness=False, sample=0)
         try:
             gres = run_evaluation(general, progress=not args.no_progress,
-                                  log=lambda s: print(s, file=sys.stderr), command=command)
+                                  log=lambda s: print(s, file=sys.stderr), command=command,
+                                  commit=commit)
         except (ValueError, ModelFileError) as exc:
             return err(str(exc))
         ginfo = write_general_report(gres, Path(args.out) / "general", command=command)

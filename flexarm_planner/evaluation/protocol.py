@@ -496,10 +496,12 @@ def summarise(samples: list[dict[str, Any]], methods: Sequence[str],
 
 def run_evaluation(config: EvaluationConfig, progress: bool = True,
                    log: Callable[[str], None] | None = None,
-                   command: str | None = None) -> dict[str, Any]:
+                   command: str | None = None, commit: str | None = None) -> dict[str, Any]:
     """Run the evaluation; returns a JSON-able dict (config, goals, held_out, provenance,
     samples, summary, robustness, notes).  ``progress`` shows a tqdm bar over the goals;
-    ``command`` is recorded in ``provenance`` (with the git commit and the model's sha256).
+    ``command`` is recorded in ``provenance`` with the model's sha256 and ``commit``, the git
+    commit of the code (default: :func:`~flexarm_planner.provenance.git_commit` now; a caller
+    that writes tracked files between runs takes it once before the first).
 
     Raises HeldOutError (a ValueError) when the goals are not held out (:func:`check_seed`,
     :func:`held_out_check`), ModelFileError for an unreadable model."""
@@ -518,7 +520,7 @@ def run_evaluation(config: EvaluationConfig, progress: bool = True,
     held_out = held_out_check(config.arm, goals, model, config.duration,
                               starts=starts if config.domain == "general" else None,
                               durations=durations if config.domain == "general" else None)
-    provenance = {"git_commit": git_commit(), "command": command,
+    provenance = {"git_commit": commit or git_commit(), "command": command,
                   "model_sha256": file_sha256(config.model) if config.model else None}
     cases = perturbations(config.factors) if config.robustness else []
     t0 = time.perf_counter()

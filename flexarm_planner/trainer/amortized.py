@@ -620,6 +620,7 @@ def write_general_outputs(model_path: str | Path, model: BpnnModel, info: dict[s
     t = model.training
     lines = [f"model: {p} (general, {model.n_joints} joints, hidden {model.W1.shape[1]}, "
              f"{model.n_exemplars} exemplars)",
+             f"sha256 `{file_sha256(p)}`",
              f"steps: {t['settings']['steps']} x {t['settings']['batch_size']} requests; best "
              f"validation step {t['best_step']}",
              f"validation (its own {t['settings']['validation_size']} requests): mean J/J_qc "
