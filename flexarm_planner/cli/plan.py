@@ -15,7 +15,8 @@ objective, objective_qc, method, planning_time, warnings, candidate, fallback,
 allowed_planning_time, deadline_reached, negligible_vibration), the same keys both ways.
 ``--allowed-planning-time S`` bounds the planning (a search answers its best so far at the
 deadline); 0 or absent: the node's ``default_allowed_planning_time`` (service), no limit
-(``--local``).  Exit status: one per outcome class (:data:`EXIT_STATUS`, printed by ``--help``);
+(``--local``).  ``--payload KG`` plans for the arm carrying that mass at its tip besides the
+arm file's payload (0 or absent: none).  Exit status: one per outcome class (:data:`EXIT_STATUS`, printed by ``--help``);
 the message is on stderr.
 
 Via the service, a request without a response within ``--response-timeout`` (default 10 s for
@@ -87,10 +88,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "--local: bpnn if a model is available, else qc). The shipped "
                              "model's domain: every rest-to-rest motion with start and goal "
                              "inside the joint limits and a duration in [0.5, 2.5] s (its "
-                             "quintic within the motor limits), answered by the network in "
-                             "about a millisecond; other requests (moving boundary states, "
+                             "quintic within the motor limits), answered by the network; "
+                             "other requests (moving boundary states, "
                              "other durations) get a short PSO search with a warning")
     parser.add_argument("--seed", type=int, default=0, help="seed of pso (0 = default)")
+    parser.add_argument("--payload", type=float, default=0.0, metavar="KG",
+                        help="mass carried at the tip for this motion [kg], besides the arm "
+                             "file's payload (0 = none): plan, quintic and motor limits are "
+                             "for the arm carrying it; bpnn outside the model's payload range "
+                             "falls back to a short PSO seeded by the network, with a warning")
     parser.add_argument("--allowed-planning-time", type=float, default=0.0, metavar="S",
                         help="longest planning time [s]: a search stops at it and answers its "
                              "best so far (0 = the planner node's default_allowed_planning_time; "
@@ -172,6 +178,7 @@ def _plan_local(args: argparse.Namespace) -> dict:
     kernels_loaded = precompiled.STATUS is precompiled.ExtensionStatus.LOADED
     if calm_requested(args.duration, args.residual_tolerance):
         planner.warm_up([method])
+        planner = planner.for_payload(args.payload)
         calm = fastest_calm_move(planner, start, args.goal, method,
                                  args.residual_tolerance or DEFAULT_RESIDUAL_TOLERANCE,
                                  seed=args.seed, allowed_planning_time=allowed)
@@ -183,7 +190,7 @@ def _plan_local(args: argparse.Namespace) -> dict:
                  residual_tolerance=calm.tolerance, message=calm.message)
         return d
     req = planner.request(start, args.goal, args.duration, method, seed=args.seed,
-                          allowed_planning_time=allowed)
+                          allowed_planning_time=allowed, payload=args.payload)
     if planner.searches(req) or not kernels_loaded:
         planner.warm_up([method])
     result = planner.plan_request(req)
@@ -264,6 +271,7 @@ def _plan_service(args: argparse.Namespace) -> dict:
     req.execute = bool(args.execute)
     req.allowed_planning_time = float(args.allowed_planning_time)
     req.residual_tolerance = float(args.residual_tolerance)
+    req.payload = float(args.payload)
     retries = args.retries if args.retries is not None else (0 if args.execute else None)
     if retries is not None and retries < 0:
         raise PlanRefused(ErrorCode.INVALID_REQUEST, f"--retries must be >= 0, got {retries}")

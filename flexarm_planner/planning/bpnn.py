@@ -182,7 +182,8 @@ class BpnnModel:
     Weights: W1 (I, H), b1 (H,), W2 (H, heads * O), b2 (heads * O,) (head k's outputs are
     columns k O .. (k + 1) O - 1).  ``domain`` holds the
     training domain: ``start_lower/upper`` (n, 3), ``goal_lower/upper`` (n, 3),
-    ``duration_lower/upper`` (s)."""
+    ``duration_lower/upper`` (s), and optionally ``payload_lower/upper`` (kg carried at the
+    tip besides the arm file's payload; absent: 0, the network knows the arm as trained)."""
 
     W1: np.ndarray
     b1: np.ndarray
@@ -369,9 +370,16 @@ class BpnnModel:
                                        motion_scale(start, goal, duration, self.n_via), k)
 
     # ------------------------------------------------------------------ domain
+    @property
+    def payload_range(self) -> tuple[float, float]:
+        """(lowest, highest) request payload the model was trained for, kg (0, 0: none)."""
+        d = self.domain
+        return float(d.get("payload_lower", 0.0)), float(d.get("payload_upper", 0.0))
+
     def domain_violations(self, start: np.ndarray, goal: np.ndarray, duration: float,
-                          tolerance: float = 1e-6) -> list[str]:
-        """Human-readable reasons why a request lies outside the training domain (empty: inside)."""
+                          tolerance: float = 1e-6, payload: float = 0.0) -> list[str]:
+        """Human-readable reasons why a request (with ``payload`` kg at the tip besides the
+        arm file's) lies outside the training domain (empty: inside)."""
         d = self.domain
         s_lo, s_hi, g_lo, g_hi = self._domain_box
         out = []
@@ -385,6 +393,10 @@ class BpnnModel:
         if not (d["duration_lower"] - tolerance <= duration <= d["duration_upper"] + tolerance):
             out.append(f"duration {duration:.6g} s is outside the training domain "
                        f"[{d['duration_lower']:.6g}, {d['duration_upper']:.6g}] s")
+        lo, hi = self.payload_range
+        if not lo - tolerance <= payload <= hi + tolerance:
+            out.append(f"payload {payload:.6g} kg is outside the model's payload range "
+                       f"[{lo:.6g}, {hi:.6g}] kg")
         return out
 
     def check_arm(self, arm: ArmParameters) -> None:

@@ -59,6 +59,7 @@ No ROS imports.
 """
 from __future__ import annotations
 
+import copy
 import dataclasses
 import enum
 import functools
@@ -82,7 +83,7 @@ from flexarm_planner.planning.bpnn import BpnnModel
 from flexarm_planner.planning.pso import PsoResult, PsoSettings, pso_search
 from flexarm_planner.planning.qc import (NEGLIGIBLE_VIBRATION, motion_energy, qc_trajectory,
                                          relative_vibration)
-from flexarm_planner.planning.request import PlanRequest, validate_request
+from flexarm_planner.planning.request import PlanRequest, check_payload, validate_request
 
 __all__ = ["CandidateSource", "Candidate", "PlanResult", "Planner", "SELECTION_RESERVE",
            "linear_per_segment"]
@@ -487,6 +488,9 @@ class Planner:
         self.fallback_pso = fallback_pso or PsoSettings(particles=30, iterations=20,
                                                         polish_iterations=20)
         self.dt = dt
+        #: kg this planner's arm carries besides the arm file's payload (:meth:`for_payload`)
+        self.extra_payload = 0.0
+        self._payload_planners: dict[float, Planner] = {}
 
     def _score(self, req: PlanRequest, via_sets: np.ndarray, with_qc: bool = True
                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -559,19 +563,53 @@ class Planner:
                         resolution_duration=self.resolution_duration, refine=self.refine,
                         refine_model="linearized").plan(z, g, 1.0, "bpnn")
 
+    #: planners kept per request payload (:meth:`for_payload`), the least recently made dropped
+    PAYLOAD_PLANNERS = 8
+
+    def for_payload(self, payload: float) -> "Planner":
+        """This planner (same settings and model) for the arm carrying ``payload`` kg at its tip
+        besides the arm file's payload: the physics, the quintic, the motor limits, PSO, the
+        refinement and the coupled check all see that arm.  ``payload`` 0 is this planner.  The
+        model was trained for the arm without it: a ``bpnn`` request whose payload is outside
+        the model's :attr:`~flexarm_planner.planning.bpnn.BpnnModel.payload_range` is outside
+        its domain (the short PSO seeded by the network answers, with a warning).  Kept per
+        payload (the last :data:`PAYLOAD_PLANNERS`).  Raises PlanningRequestError for a
+        negative or non-finite payload."""
+        p = check_payload(payload)
+        if p == self.extra_payload:
+            return self
+        if self.extra_payload != 0.0:
+            raise ValueError(f"this planner's arm carries {self.extra_payload:g} kg: ask the "
+                             f"planner of the arm file's arm for {p:g} kg")
+        clone = self._payload_planners.pop(p, None)
+        if clone is None:
+            clone = copy.copy(self)
+            clone.arm = dataclasses.replace(self.arm, payload=self.arm.payload + p)
+            clone.extra_payload = p
+            clone._payload_planners = {}
+            if len(self._payload_planners) >= self.PAYLOAD_PLANNERS:
+                self._payload_planners.pop(next(iter(self._payload_planners)))
+        self._payload_planners[p] = clone
+        return clone
+
     def _dt(self, req: PlanRequest) -> float:
         """The step at which this planner scores ``req``'s trajectories."""
         return objective_step(req.duration, self.dt, self.resolution_duration)
 
     def request(self, start, goal, duration: float = 1.0, method: str = "bpnn", seed: int = 0,
                 joint_names: Sequence[str] | None = None,
-                allowed_planning_time: float | None = None) -> PlanRequest:
-        """The checked request (:func:`validate_request`) with the via-point count this
-        planner uses for ``method``.  Raises PlanningRequestError, or NoModelError (a
-        PlanningRequestError with its own code) for ``bpnn`` without a model."""
+                allowed_planning_time: float | None = None,
+                payload: float | None = None) -> PlanRequest:
+        """The checked request (:func:`validate_request`) for the arm carrying ``payload`` kg
+        at its tip besides the arm file's (None: this planner's :attr:`extra_payload`; the arm
+        of :meth:`for_payload`), with the via-point count this planner uses for ``method``.
+        Raises PlanningRequestError, or NoModelError (a PlanningRequestError with its own
+        code) for ``bpnn`` without a model."""
+        planner = self if payload is None else self._carrying(payload)
         n_via = self.model.n_via if method == "bpnn" and self.model is not None else self.pso.n_via
-        req = validate_request(self.arm, start, goal, duration, method, joint_names, seed=seed,
-                               n_via=n_via, allowed_planning_time=allowed_planning_time)
+        req = validate_request(planner.arm, start, goal, duration, method, joint_names,
+                               seed=seed, n_via=n_via, allowed_planning_time=allowed_planning_time,
+                               payload=planner.extra_payload)
         if req.method == "bpnn" and self.model is None:
             raise NoModelError("method 'bpnn' needs a trained model; none is loaded "
                                "(train one with `flexarm train`)")
@@ -579,18 +617,26 @@ class Planner:
 
     def plan(self, start, goal, duration: float = 1.0, method: str = "bpnn", seed: int = 0,
              joint_names: Sequence[str] | None = None,
-             allowed_planning_time: float | None = None) -> PlanResult:
+             allowed_planning_time: float | None = None,
+             payload: float | None = None) -> PlanResult:
         """Plan from ``start`` to ``goal``: (n,) positions at rest or (n, 3) states;
-        ``duration`` s; ``allowed_planning_time`` s (None: no limit), counted from this call.
-        :meth:`request` then :meth:`plan_request`; raises as they do."""
+        ``duration`` s; ``allowed_planning_time`` s (None: no limit), counted from this call;
+        ``payload`` kg at the tip besides the arm file's (None: this planner's, 0 for one made
+        from an arm file; :meth:`for_payload`).  :meth:`request` then :meth:`plan_request`;
+        raises as they do."""
         t0 = time.perf_counter()
-        return self._plan(self.request(start, goal, duration, method, seed, joint_names,
-                                       allowed_planning_time), t0)
+        req = self.request(start, goal, duration, method, seed, joint_names,
+                           allowed_planning_time, payload)
+        return self._carrying(req.payload)._plan(req, t0)
 
     def plan_request(self, req: PlanRequest) -> PlanResult:
-        """Plan a request made by :meth:`request` (of this planner: its via-point count); its
-        allowed planning time counts from this call."""
-        return self._plan(req, time.perf_counter())
+        """Plan a request made by :meth:`request` (of this planner: its via-point count), for
+        the arm carrying its payload; its allowed planning time counts from this call."""
+        return self._carrying(req.payload)._plan(req, time.perf_counter())
+
+    def _carrying(self, payload: float) -> "Planner":
+        """This planner, or the one of :meth:`for_payload` for ``payload`` kg."""
+        return self if payload == self.extra_payload else self.for_payload(payload)
 
     def _plan(self, req: PlanRequest, t0: float) -> PlanResult:
         if req.method == "qc":
@@ -613,7 +659,8 @@ class Planner:
         methods)."""
         if req.method != "bpnn":
             return []
-        return self.model.domain_violations(req.start, req.goal, req.duration)
+        return self.model.domain_violations(req.start, req.goal, req.duration,
+                                            payload=req.payload)
 
     def searches(self, req: PlanRequest) -> bool:
         """Whether planning ``req`` (from :meth:`request`) starts a PSO search: ``pso``, or

@@ -25,7 +25,7 @@ from flexarm_planner.planning.qc import (motion_scale, qc_trajectory, request_fe
                                          x0_via_points)
 
 __all__ = ["METHODS", "MIN_DURATION", "MAX_DURATION", "PlanRequest", "PlanningRequestError",
-           "as_state", "validate_request"]
+           "as_state", "check_payload", "validate_request"]
 
 #: The planning methods a request may name.
 METHODS = ("qc", "pso", "bpnn")
@@ -38,6 +38,22 @@ _COMPONENTS = ("position", "velocity", "acceleration")
 _BOUNDS = ((1, MAX_JOINT_SPEED, "rad/s"), (2, MAX_JOINT_ACCELERATION, "rad/s^2"))
 #: samples of the QC quintic checked against the joint limits
 QC_LIMIT_SAMPLES = 257
+
+
+def check_payload(payload) -> float:
+    """A request's tip payload as kg (a float >= 0, finite); raises PlanningRequestError.
+    Whether the motors can move it is :func:`validate_request`'s check of the quintic."""
+    if isinstance(payload, bool):
+        raise PlanningRequestError(f"payload: expected a mass in kg, got {payload!r}")
+    try:
+        p = float(payload)
+    except (TypeError, ValueError):
+        raise PlanningRequestError(f"payload: expected a mass in kg, got {payload!r}") from None
+    if not math.isfinite(p):
+        raise PlanningRequestError(f"payload must be a finite mass in kg, got {payload}")
+    if p < 0.0:
+        raise PlanningRequestError(f"payload must be >= 0 kg (0: none), got {p:g} kg")
+    return p
 
 
 def as_state(value: Sequence[float] | np.ndarray, n: int, name: str) -> np.ndarray:
@@ -76,6 +92,8 @@ class PlanRequest:
         scale: the motion scale of the via-point correction (N, n, 3)
             (:func:`flexarm_planner.planning.qc.motion_scale`).
         features: Q (eq. 46), (n, 8).
+        payload: kg carried at the tip besides the arm file's payload (0: none); the arm the
+            request was checked for carries it.
     """
 
     start: np.ndarray
@@ -88,6 +106,7 @@ class PlanRequest:
     x0: np.ndarray
     scale: np.ndarray
     features: np.ndarray
+    payload: float = 0.0
 
     @property
     def n_via(self) -> int:
@@ -97,9 +116,12 @@ class PlanRequest:
 
 def validate_request(arm: ArmParameters, start, goal, duration, method: str,
                      joint_names: Sequence[str] | None = None, *, seed: int = 0,
-                     n_via: int = 3, allowed_planning_time: float | None = None) -> PlanRequest:
+                     n_via: int = 3, allowed_planning_time: float | None = None,
+                     payload: float = 0.0) -> PlanRequest:
     """Check a planning request for ``arm``; return it as a :class:`PlanRequest` with X0,
-    the motion scale and Q for ``n_via`` via-points.
+    the motion scale and Q for ``n_via`` via-points.  ``payload``: kg the request carries at
+    the tip besides the arm file's (:func:`check_payload`); ``arm`` is the arm carrying it
+    (:meth:`Planner.for_payload`), whose motor limits the quintic is checked against.
 
     ``start``/``goal``: (n,) positions at rest or (n, 3) states; ``duration`` s; empty or
     None ``joint_names`` mean the arm's order; ``allowed_planning_time`` s or None (no limit).
@@ -168,10 +190,11 @@ def validate_request(arm: ArmParameters, start, goal, duration, method: str,
         if not (math.isfinite(allowed) and allowed > 0):
             raise PlanningRequestError(f"allowed_planning_time must be a positive, finite number "
                                        f"of seconds, got {allowed_planning_time!r}")
+    p = check_payload(payload)
     x0 = x0_via_points(s, g, T, n_via)
     qc = qc_trajectory(s, g, T)
     _check_qc_inside_limits(arm, qc, x0)
-    _check_qc_motor_limits(arm, qc, s, g)
+    _check_qc_motor_limits(arm, qc, s, g, p)
     scale = motion_scale(s, g, T, n_via)
     features = request_features(s, g, T)
     for a in (s, g, x0, scale, features):
@@ -179,7 +202,7 @@ def validate_request(arm: ArmParameters, start, goal, duration, method: str,
     return PlanRequest(start=s, goal=g, duration=T, method=method,
                        joint_names=tuple(arm.joint_names), seed=int(seed),
                        allowed_planning_time=allowed, x0=x0, scale=scale,
-                       features=features)
+                       features=features, payload=p)
 
 
 def _check_qc_inside_limits(arm: ArmParameters, qc: Trajectory, x0: np.ndarray) -> None:
@@ -202,7 +225,7 @@ def _check_qc_inside_limits(arm: ArmParameters, qc: Trajectory, x0: np.ndarray) 
 
 
 def _check_qc_motor_limits(arm: ArmParameters, qc: Trajectory, start: np.ndarray,
-                           goal: np.ndarray) -> None:
+                           goal: np.ndarray, payload: float = 0.0) -> None:
     """Raise MotorLimitError (a PlanningRequestError carrying the shortest feasible duration)
     unless the request's QC quintic keeps the arm's velocity, acceleration and torque limits
     (:func:`flexarm_planner.physics.limits.check_trajectory`): every plan is anchored at X0 and
@@ -214,6 +237,7 @@ def _check_qc_motor_limits(arm: ArmParameters, qc: Trajectory, start: np.ndarray
     T = shortest_feasible_duration(arm, start, goal)
     shortest = (f"the shortest feasible duration is {T:.3f} s" if np.isfinite(T) else
                 "no duration up to 60 s keeps them")
-    raise MotorLimitError(f"a motion of {qc.duration:g} s from start to goal cannot keep the "
-                          f"arm's motor limits: its quintic's {violation.message}; "
+    carrying = f" carrying a payload of {payload:g} kg" if payload > 0.0 else ""
+    raise MotorLimitError(f"a motion of {qc.duration:g} s from start to goal{carrying} cannot "
+                          f"keep the arm's motor limits: its quintic's {violation.message}; "
                           f"{shortest}", T)

@@ -141,10 +141,11 @@ class Execution:
 
 def plan_request(goal, start=None, duration=1.0, method="", seed=0, execute=False,
                  joint_names=None, allowed_planning_time=0.0,
-                 residual_tolerance=0.0) -> PlanTrajectory.Request:
+                 residual_tolerance=0.0, payload=0.0) -> PlanTrajectory.Request:
     """A PlanTrajectory request from rest at ``start`` (default zeros) to rest at ``goal``;
     ``allowed_planning_time`` s, 0 = the node's default; ``duration`` 0 = the fastest calm
-    move with ``residual_tolerance`` m (0 = the node's default)."""
+    move with ``residual_tolerance`` m (0 = the node's default); ``payload`` kg at the tip
+    (0 = none)."""
     req = PlanTrajectory.Request()
     req.goal.positions = [float(x) for x in goal]
     req.start.positions = [float(x) for x in (start if start is not None else [0.0] * len(goal))]
@@ -154,6 +155,7 @@ def plan_request(goal, start=None, duration=1.0, method="", seed=0, execute=Fals
     req.execute = bool(execute)
     req.allowed_planning_time = float(allowed_planning_time)
     req.residual_tolerance = float(residual_tolerance)
+    req.payload = float(payload)
     if joint_names:
         req.joint_names = list(joint_names)
     return req

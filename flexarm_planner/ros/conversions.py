@@ -167,12 +167,14 @@ def point_to_state(point, name: str, n: int | None = None) -> np.ndarray:
 def request_to_plan_args(request, default_method: str,
                          default_allowed_planning_time: float | None = None) -> dict:
     """PlanTrajectory.Request -> keyword arguments of :meth:`Planner.request` (start, goal,
-    duration, method, seed, joint_names, allowed_planning_time).  Converts only (an empty
+    duration, method, seed, joint_names, allowed_planning_time) and the request's ``payload``
+    (kg, for :meth:`Planner.for_payload`).  Converts only (an empty
     method becomes ``default_method``, an allowed planning time of 0
     ``default_allowed_planning_time``, empty joint names None); :func:`validate_request`
     checks the rest (a negative or non-finite allowance is refused there)."""
     allowed = float(request.allowed_planning_time)
     return {
+        "payload": float(request.payload),
         "allowed_planning_time": default_allowed_planning_time if allowed == 0.0 else allowed,
         "start": point_to_state(request.start, "start"),
         "goal": point_to_state(request.goal, "goal"),

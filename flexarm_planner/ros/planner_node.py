@@ -300,9 +300,10 @@ class PlannerNode(Node):
         args = request_to_calm_args(request, self.default_method,
                                     self.default_allowed_planning_time,
                                     self.default_residual_tolerance)
+        planner = self.planner.for_payload(args.pop("payload"))
         counted = self._acquire_pso(args["method"])
         try:
-            result = fastest_calm_move(self.planner, settings=self.calm, **args)
+            result = fastest_calm_move(planner, settings=self.calm, **args)
         finally:
             self._release_pso(counted)
         if not result.met:

@@ -101,6 +101,11 @@ BAD = [
     ("unknown method", dict(method="rrt"), "method 'rrt' is unknown; choose one of qc, pso, bpnn"),
     ("negative allowed planning time", dict(allowed_planning_time=-1.0),
      "allowed_planning_time must be a positive, finite number of seconds, got -1.0"),
+    ("negative payload", dict(payload=-1.0), "payload must be >= 0 kg (0: none), got -1 kg"),
+    ("payload not a number", dict(payload=float("nan")),
+     "payload must be a finite mass in kg, got nan"),
+    ("payload too heavy", dict(payload=5000.0, duration=0.3),
+     "carrying a payload of 5000 kg cannot keep the arm's motor limits"),
 ]
 
 
@@ -278,6 +283,21 @@ def test_execute_without_a_simulator_fails_and_keeps_the_plan():
         assert "not executed: no simulator serves /flexarm_nosim/follow_joint_trajectory" in \
             resp.message
         assert len(resp.trajectory.points) == 2
+
+
+@pytest.mark.parametrize("method", ["qc", "bpnn"])
+def test_a_payload_is_planned_for_as_the_core_plans_it(planner, core, method):
+    # the request's payload reaches the core: the same plan, quintic baseline and fallback
+    _, client = planner
+    resp = client.plan(_req(method=method, payload=50.0))
+    assert resp.success, resp.message
+    ref = core.plan([0.0] * 3, GOAL, 1.0, method, payload=50.0)
+    assert resp.objective_qc == pytest.approx(ref.objective_qc, rel=1e-12)
+    assert resp.objective_qc != pytest.approx(core.plan([0.0] * 3, GOAL, 1.0, "qc").objective)
+    assert resp.objective == pytest.approx(ref.objective, rel=1e-9)
+    if method == "bpnn":  # the tiny model was trained without payloads
+        assert resp.fallback and any("payload 50 kg is outside the model's payload range"
+                                     in w for w in resp.warnings), resp.warnings
 
 
 def test_a_request_beyond_the_motor_limits_is_refused_with_the_shortest_duration(planner):
