@@ -72,6 +72,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "anywhere in the joint limits, 0.5-2.5 s; same set and seed, their "
                              "own random stream), reported in OUT/general/ (default 100; 0: none)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--look-log", default=None, metavar="MD",
+                        help="the log of looks at the final set that a final-set evaluation "
+                             "appends its row to (default: docs/evaluation.md of the source "
+                             "checkout, none for an installed package)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -168,7 +172,24 @@ def run(args: argparse.Namespace) -> int:
             print(f"BPNN / PSO mean suppression: {100 * share['paper']:.1f} % (paper), "
                   f"{100 * share['coupled']:.1f} % (coupled)")
         print(f"general report: {ginfo['readme']}")
+    if config.goal_set == "final":
+        _log_look(args, result, ginfo["figures"].get("bpnn_share_of_pso")
+                  if args.general > 0 else None)
     return 0
+
+
+def _log_look(args, result, share) -> None:
+    """Append this final-set evaluation to the log of looks (docs/evaluation.md)."""
+    from flexarm_planner.evaluation.looks import append_look, look_row
+    from flexarm_planner.resources import SOURCE_ROOT
+
+    log = Path(args.look_log) if args.look_log else SOURCE_ROOT / "docs" / "evaluation.md"
+    if not log.is_file():
+        print(f"flexarm evaluate: no log of looks at {log}: this look is not recorded",
+              file=sys.stderr)
+        return
+    append_look(log, look_row(result, share))
+    print(f"look at the final set recorded in {log}: write there what was decided after it")
 
 
 def _print_table(result, methods) -> None:

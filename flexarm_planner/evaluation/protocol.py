@@ -59,26 +59,28 @@ from flexarm_planner.planning.shapers import ShaperTooLongError, shaped_quintic
 from flexarm_planner.provenance import file_sha256, git_commit
 from flexarm_planner.trainer.database import SamplePlan
 
-__all__ = ["FINAL_SEED", "DEVELOPMENT_SEEDS", "DEVELOPMENT_SEED", "TRAINING_SEEDS", "GOAL_SETS",
+__all__ = ["FINAL_SEED", "RETIRED_FINAL_SEEDS", "DEVELOPMENT_SEEDS", "DEVELOPMENT_SEED", "TRAINING_SEEDS", "GOAL_SETS",
            "HELD_OUT_TOLERANCE", "HeldOutError", "ALL_METHODS", "DEFAULT_METHODS",
            "PLANNER_METHODS", "SHAPED_METHODS", "EvaluationConfig", "evaluation_goals",
            "training_goals", "held_out_check", "general_requests", "DOMAINS", "check_seed", "perturbations", "run_evaluation",
            "evaluate_goals",
            "sample_histories", "summarise"]
 
-#: The final set's seed: drawn on 2026-12-15 with
+#: The final set's seed: drawn on 2026-12-24 with
 #: ``python3 -c "import secrets; print(secrets.randbelow(2**31))"`` (docs/evaluation.md) and
 #: never used for a decision.  Once anything is decided after looking at its figures, it
 #: moves to DEVELOPMENT_SEEDS and a new one is drawn the same way.
-FINAL_SEED = 1530906949
+FINAL_SEED = 1369984144
+#: Earlier final seeds, development sets now (docs/evaluation.md, "Log of looks"): 1210421149
+#: until the general model's first report showed the refinement's coupled-model outliers;
+#: 1530906949 (2026-12-15 to 12-24) after nine looks with decisions between them.
+RETIRED_FINAL_SEEDS = (1210421149, 1530906949)
 #: Seeds whose goals took part in decisions (development sets; refused as "final"):
 #: 7 and 11 chose the exemplar count and rejected the variants of docs/planning.md; 2020, the
 #: earlier report's set, judged the mirror images and the line search (and, with its stream 2
 #: of general requests, the refinement's damping and step count; with the general streams of 11
-#: and 7, the bolder paper steps and the coupled check of 2026-12-22); 1210421149, the final set
-#: until the general model's first report showed the refinement's coupled-model outliers
-#: (docs/evaluation.md).
-DEVELOPMENT_SEEDS = (7, 11, 2020, 1210421149)
+#: and 7, the bolder paper steps and the coupled check of 2026-12-22); the retired final seeds.
+DEVELOPMENT_SEEDS = (7, 11, 2020) + RETIRED_FINAL_SEEDS
 #: The development set the benchmarks use.
 DEVELOPMENT_SEED = 2020
 #: Seeds of the trainer's random goals (the shipped database: 0; extra databases tried: 1).

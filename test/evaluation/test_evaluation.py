@@ -214,10 +214,13 @@ def test_targets_met_and_not_met():
 @pytest.mark.slow
 def test_evaluate_end_to_end(tmp_path, tiny_model, capsys):
     out = tmp_path / "report"
-    rc = cli.main(["evaluate", "--goals", "3", "--pso-particles", "10", "--pso-iterations", "5",
+    # a development set: a test never looks at the final set (test_a_final_look_is_logged
+    # below plans its first goal with qc alone, to check the log)
+    rc = cli.main(["evaluate", "--set", "development", "--seed", "7", "--goals", "3",
+                   "--pso-particles", "10", "--pso-iterations", "5",
                    "--pso-polish", "5", "--factors", "0.2", "--model", str(tiny_model),
                    "--methods", "qc,pso,bpnn,zv,zvd,zv_mm", "--workers", "2", "--out", str(out),
-                   "--no-progress", "--general", "2"])
+                   "--no-progress", "--general", "2", "--look-log", str(tmp_path / "none.md")])
     assert rc == 0, capsys.readouterr().err
     methods = ["qc", "pso", "bpnn", "zv", "zvd", "zv_mm"]
     names = figure_names(methods) + ["fig23_bpnn_loss.png"]
@@ -243,7 +246,8 @@ def test_evaluate_end_to_end(tmp_path, tiny_model, capsys):
         assert 0 < res["summary"][m]["planning_time"]["mean"] < 60
     assert res["summary"]["qc"]["paper"]["mean_suppression"] == 0.0
     # held out, measured; provenance of the result
-    assert res["config"]["goal_set"] == "final" and res["config"]["seed"] == FINAL_SEED
+    assert res["config"]["goal_set"] == "development" and res["config"]["seed"] == 7
+    assert not (tmp_path / "none.md").exists()  # a development set is not a look
     assert res["held_out"]["model"]["requests"] == 6
     assert res["held_out"]["model"]["min_distance"] > HELD_OUT_TOLERANCE
     assert res["provenance"]["model_sha256"] == file_sha256(tiny_model)
@@ -268,14 +272,14 @@ def test_evaluate_end_to_end(tmp_path, tiny_model, capsys):
     # the report prints what was measured
     pso_paper = 100 * res["summary"]["pso"]["paper"]["mean_suppression"]
     assert f"| PSO mean suppression, paper model >= 85 % | {pso_paper:.1f} % |" in readme
-    assert f"seed {FINAL_SEED}" in readme and "**final**" in readme
+    assert "seed 7" in readme and "**development**" in readme
     assert res["provenance"]["model_sha256"] in readme and "Robustness" in readme
     for name in names:
         assert f"({name})" in readme
     # the general section: its own requests, figures against duration and move size
     gen = json.loads((out / "general" / "results.json").read_text())
     assert gen["config"]["domain"] == "general" and len(gen["samples"]) == 2
-    starts, goals, durations = general_requests(default_arm(), 2, FINAL_SEED)
+    starts, goals, durations = general_requests(default_arm(), 2, 7)
     np.testing.assert_allclose(gen["starts"], starts)
     np.testing.assert_allclose(gen["durations"], durations)
     for s in gen["samples"]:
@@ -330,3 +334,32 @@ def test_cli_refuses_a_development_seed_as_final(tmp_path, capsys):
     assert rc == 2
     assert "seed 7 took part in decisions" in capsys.readouterr().err
     assert not (tmp_path / "results.json").exists()
+
+
+def test_a_final_look_is_logged(tmp_path, capsys):
+    # the final set's first goal, planned by the quintic alone (no planner or model figure):
+    # the run appends its row to the log of looks it is given
+    log = tmp_path / "evaluation.md"
+    log.write_text("# x\n\n## Log of looks at the final set\n\n| date | commit | command | a | b "
+                   "| decided |\n| --- | --- | --- | --- | --- | --- |\n| old | row | - | - | - | "
+                   "- |\n\n## Next\n")
+    rc = cli.main(["evaluate", "--goals", "1", "--methods", "qc", "--no-robustness",
+                   "--workers", "1", "--general", "0", "--no-progress", "--out",
+                   str(tmp_path / "report"), "--look-log", str(log)])
+    assert rc == 0, capsys.readouterr().err
+    lines = log.read_text().splitlines()
+    row = lines[lines.index("| old | row | - | - | - | - |") + 1]
+    assert f"(seed {FINAL_SEED}, 1 goals)" in row and "to record: what was decided" in row
+    assert lines[-1] == "## Next"
+    assert "look at the final set recorded in" in capsys.readouterr().out
+
+
+def test_a_log_without_its_table_is_refused(tmp_path):
+    from flexarm_planner.evaluation.looks import append_look
+    log = tmp_path / "evaluation.md"
+    log.write_text("# x\n\nno log here\n")
+    with pytest.raises(ValueError, match="has no '## Log of looks at the final set' section"):
+        append_look(log, "| row |")
+    log.write_text("## Log of looks at the final set\n\nno table\n")
+    with pytest.raises(ValueError, match="section has no table"):
+        append_look(log, "| row |")

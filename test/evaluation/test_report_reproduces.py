@@ -17,7 +17,8 @@ import re
 import numpy as np
 import pytest
 
-from flexarm_planner.evaluation.protocol import (FINAL_SEED, EvaluationConfig, evaluate_goals,
+from flexarm_planner.evaluation.protocol import (FINAL_SEED, RETIRED_FINAL_SEEDS,
+                                                 EvaluationConfig, evaluate_goals,
                                                  evaluation_goals, general_requests)
 from flexarm_planner.provenance import file_sha256
 from flexarm_planner.resources import SOURCE_ROOT, default_model_path
@@ -103,6 +104,11 @@ def test_the_quality_guard_table_is_this_report(development):
 def test_final_reports_are_final_set_reports_with_provenance(section):
     report = _load(FINAL[section])
     cfg, prov = report["config"], report["provenance"]
-    assert cfg["goal_set"] == "final" and cfg["seed"] == FINAL_SEED
+    assert cfg["goal_set"] == "final"
+    assert cfg["seed"] == FINAL_SEED or cfg["seed"] in RETIRED_FINAL_SEEDS
+    if cfg["seed"] != FINAL_SEED:  # a retired final set: the README must not call it held out
+        readme = (SOURCE_ROOT / "README.md").read_text()
+        assert f"seed\n{cfg['seed']} was the final set" in readme or \
+            f"seed {cfg['seed']} was the final set" in readme
     assert prov["command"].startswith("flexarm evaluate") and len(prov["git_commit"]) >= 40
     assert re.fullmatch(r"[0-9a-f]{64}", prov["model_sha256"])
