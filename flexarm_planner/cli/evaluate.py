@@ -71,6 +71,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="also N rest-to-rest requests of the general domain (start and goal "
                              "anywhere in the joint limits, 0.5-2.5 s; same set and seed, their "
                              "own random stream), reported in OUT/general/ (default 100; 0: none)")
+    parser.add_argument("--families", type=int, default=0, metavar="N",
+                        help="also N requests of each request family of the general domain "
+                             "besides the uniform one (goals or starts at and near a joint "
+                             "limit, short moves, single-joint moves, short and long "
+                             "durations; evaluation.families), each family from its own stream "
+                             "of the same set and seed, reported in OUT/families/FAMILY/ and "
+                             "summed up in one table (default 0: none)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--look-log", default=None, metavar="MD",
                         help="the log of looks at the final set that a final-set evaluation "
@@ -172,9 +179,61 @@ def run(args: argparse.Namespace) -> int:
             print(f"BPNN / PSO mean suppression: {100 * share['paper']:.1f} % (paper), "
                   f"{100 * share['coupled']:.1f} % (coupled)")
         print(f"general report: {ginfo['readme']}")
+    if args.families > 0:
+        rc = _families(args, config, command, commit)
+        if rc:
+            return rc
     if config.goal_set == "final":
         _log_look(args, result, ginfo["figures"].get("bpnn_share_of_pso")
                   if args.general > 0 else None)
+    return 0
+
+
+def _families(args, config, command, commit) -> int:
+    """The general planner per request family (issue 34): one general report per family and
+    a table of them."""
+    from flexarm_planner.evaluation.families import RequestFamily
+    from flexarm_planner.evaluation.protocol import run_evaluation
+    from flexarm_planner.evaluation.report import write_general_report
+    from flexarm_planner.planning.bpnn import ModelFileError
+
+    rows = []
+    for family in RequestFamily:
+        if family is RequestFamily.UNIFORM:
+            continue
+        cfg = dataclasses.replace(config, domain="general", family=family.value,
+                                  goals=args.families, robustness=False, sample=0)
+        try:
+            res = run_evaluation(cfg, progress=not args.no_progress,
+                                 log=lambda s: print(s, file=sys.stderr), command=command,
+                                 commit=commit)
+        except (ValueError, ModelFileError) as exc:
+            print(f"flexarm evaluate: family {family.value}: {exc}", file=sys.stderr)
+            return 2
+        info = write_general_report(res, Path(args.out) / "families" / family.value,
+                                    command=command)
+        rows.append((family.value, res, info["figures"].get("bpnn_share_of_pso")))
+    methods = [m for m in ("pso", "bpnn") if m in config.methods]
+    print(f"request families ({args.families} requests each, seed {config.seed}; mean "
+          "suppression paper / coupled; worse: plans worse than QC under either model; "
+          "clipped: answers with a clipping warning):")
+    head = "".join(f" {m + ' (paper / coupled)':>22}" for m in methods)
+    print(f"{'family':<16}{head} {'BPNN / PSO':>18} {'worse':>6} {'clipped':>8}")
+    for name, res, share in rows:
+        cells = "".join(
+            f" {100 * res['summary'][m]['paper']['mean_suppression']:9.1f} / "
+            f"{100 * res['summary'][m]['coupled']['mean_suppression']:5.1f} %" for m in methods)
+        share_text = (f"{100 * share['paper']:6.1f} / {100 * share['coupled']:5.1f} %" if share
+                      else f"{'-':>16}")
+        worse = clipped = 0
+        if "bpnn" in methods:
+            for smp in res["samples"]:
+                b = smp["methods"]["bpnn"]
+                if b["feasible"]:
+                    worse += int(any(b[mod]["J"] > smp["methods"]["qc"][mod]["J"]
+                                     for mod in ("paper", "coupled")))
+                    clipped += int(any("clipped" in w for w in b["warnings"]))
+        print(f"{name:<16}{cells} {share_text:>18} {worse:>6} {clipped:>8}")
     return 0
 
 

@@ -44,6 +44,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
+from flexarm_planner.evaluation.families import RequestFamily, family_requests
 from flexarm_planner.physics.arm import ArmParameters, default_arm
 from flexarm_planner.physics.cost import suppression
 from flexarm_planner.physics.coupled import simulate
@@ -134,6 +135,9 @@ class EvaluationConfig:
     #: "paper": from rest at 0 to the goals in ``duration``; "general": rest-to-rest requests
     #: of the general domain (:func:`general_requests`; ``duration`` unused)
     domain: str = "paper"
+    #: the general domain's request family (:class:`~.families.RequestFamily` value; "uniform":
+    #: :func:`general_requests`)
+    family: str = "uniform"
 
     def __post_init__(self) -> None:
         self.methods = tuple(dict.fromkeys(("qc",) + tuple(self.methods)))  # qc first, always
@@ -152,6 +156,11 @@ class EvaluationConfig:
             raise ValueError("robustness factors must be above -100 %")
         if self.domain not in DOMAINS:
             raise ValueError(f"domain {self.domain!r}: choose {' or '.join(DOMAINS)}")
+        names = [f.value for f in RequestFamily]
+        if self.family not in names:
+            raise ValueError(f"request family {self.family!r}: choose one of {', '.join(names)}")
+        if self.family != "uniform" and self.domain != "general":
+            raise ValueError("a request family other than uniform is of the general domain")
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "EvaluationConfig":
@@ -415,6 +424,9 @@ def evaluate_goals(config: EvaluationConfig, indices: Sequence[int]) -> list[dic
 
 def _requests(config: EvaluationConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The config's requests: starts, goals (count, n) and durations (count,)."""
+    if config.domain == "general" and config.family != "uniform":
+        return family_requests(config.arm, RequestFamily(config.family), config.goals,
+                               config.seed)
     if config.domain == "general":
         return general_requests(config.arm, config.goals, config.seed)
     goals = evaluation_goals(config.arm, config.goals, config.seed)
