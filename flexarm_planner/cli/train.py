@@ -496,6 +496,24 @@ def _general(args: argparse.Namespace, command: str) -> int:
     return 0
 
 
+def training_seed_refusal(seed: int) -> str | None:
+    """Why ``seed`` may not seed a training run (None: it may): out of [0, 2^32) (numpy would
+    fold it onto another stream), or an evaluation seed, a development or the final set's, whose
+    requests must stay out of training (docs/evaluation.md)."""
+    from flexarm_planner.evaluation.protocol import DEVELOPMENT_SEEDS, FINAL_SEED
+
+    if not 0 <= seed < 2 ** 32:
+        return f"--seed must be in [0, 2^32), got {seed}"
+    if seed == FINAL_SEED:
+        return (f"--seed {seed} is the final evaluation set's seed (FINAL_SEED): a trainer may "
+                "not draw from it; choose another seed")
+    if seed in DEVELOPMENT_SEEDS:
+        return (f"--seed {seed} is a development set's seed (DEVELOPMENT_SEEDS "
+                f"{', '.join(map(str, DEVELOPMENT_SEEDS))}): its requests must stay out of "
+                "training; choose another seed")
+    return None
+
+
 def run(args: argparse.Namespace) -> int:
     from flexarm_planner.physics.arm import ArmParameterError
     from flexarm_planner.planning.bpnn import ModelFileError
@@ -506,6 +524,12 @@ def run(args: argparse.Namespace) -> int:
         _err("choose an action: database, fit, all, export or general (flexarm train --help)")
         return 2
     command = getattr(args, "command_line", None) or command_line()
+    seed = getattr(args, "seed", None)
+    if seed is not None:
+        why = training_seed_refusal(seed)
+        if why:
+            _err(why)
+            return 2
     try:
         if action == "database":
             return _database(args, command)

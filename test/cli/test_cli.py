@@ -1,5 +1,6 @@
 """The flexarm command line: help for everything, lazy imports, exit codes."""
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -79,3 +80,19 @@ def test_ctrl_c_exits_130(tmp_path, monkeypatch, capsys):
     monkeypatch.setitem(cli.SUBCOMMANDS, "sim", cli.Subcommand("x", "flexarm_fake_int", 0))
     assert cli.main(["sim"]) == 130
     assert "Traceback" not in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("seed, match", [
+    ("2020", r"--seed 2020 is a development set's seed \(DEVELOPMENT_SEEDS 7, 11, 2020"),
+    ("1530906949", "--seed 1530906949 is a development set's seed"),
+    ("1369984144", r"--seed 1369984144 is the final evaluation set's seed \(FINAL_SEED\)"),
+    (str(2 ** 32), r"--seed must be in \[0, 2\^32\), got 4294967296"),
+    ("-1", r"--seed must be in \[0, 2\^32\), got -1"),
+])
+@pytest.mark.parametrize("action", ["general", "database"])
+def test_a_trainer_refuses_an_evaluation_seed(tmp_path, capsys, seed, match, action):
+    out = ["--model", str(tmp_path / "m.npz")] if action == "general" else [
+        "--db", str(tmp_path / "db.sqlite")]
+    assert cli.main(["train", action, "--seed", seed, *out]) == 2
+    assert re.search(match, capsys.readouterr().err)
+    assert not list(tmp_path.iterdir())  # refused before anything is written
