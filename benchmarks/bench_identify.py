@@ -13,7 +13,8 @@ arms, and what it buys the plans on the true arm.
    (target: every k_i within 2 %), the largest payload error relative to the true payload
    (target: 5 %), the arm time, the fit's standard errors beside the true errors.
 2. With ``--plans N`` (0: skipped): for the first true arm of each family, N development
-   requests of the general domain (seed evaluation.protocol.DEVELOPMENT_SEED) planned by the
+   requests of the general domain (seed evaluation.protocol.DEVELOPMENT_SEED, drawn for the true
+   arm: with its payload it is the one whose motor limits bind) planned by the
    same short PSO with the nominal, the identified and the true parameters, each plan judged on
    the true arm (coupled model, damped, 0.1 ms) against the quintic: mean suppression of J.
    Target: identified at least 95 % of true.
@@ -138,7 +139,9 @@ def main(argv=None) -> int:
               f"{pso.polish_iterations}, judged on the damped true arm (coupled, 0.1 ms)")
         print(f"{'n':>2} {'nominal':>9} {'identified':>11} {'true':>7} {'ident/true':>11}")
         for n, (nominal, true, identified) in first_true.items():
-            requests = general_requests(nominal, args.plans, DEVELOPMENT_SEED)
+            # drawn for the true arm: it carries the payload, so its motor limits are the
+            # tightest of the three (a request it cannot move is drawn again)
+            requests = general_requests(true, args.plans, DEVELOPMENT_SEED)
             undamped_true = dataclasses.replace(true, damping_ratios=None)
             planners = {name: Planner(arm, model=None, pso=pso) for name, arm in
                         (("nominal", nominal), ("identified", identified),
