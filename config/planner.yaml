@@ -35,6 +35,7 @@
     service_depth: 1000       # KEEP_LAST depth of the service (ROS default 10 loses responses
                               # under concurrency: docs/robustness.md)
     executor_threads: 6
+    warm_up: true             # plan once per method at start-up (false: the first request of each method loads the kernels)
     request_log: notable      # notable: routine qc/bpnn answers at DEBUG, the rest at INFO; all: every answer at INFO
     log_summary_period: 10.0  # s, one INFO line summing up the answers since the last (0 = none)
     execute_timeout: 5.0      # s, an execute request waits this long for the simulator action to accept

@@ -216,6 +216,10 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
                   "history depth (KEEP_LAST) of the service's request reader and response "
                   "writer; the ROS default 10 loses responses when many clients call at once",
                   (1, 100000)),
+    ParameterSpec("warm_up", PLANNER, ParameterKind.BOOL, True,
+                  "plan once per method at start-up, so that no request pays for loading (or, in "
+                  "a fresh copy of the sources, compiling) the kernels; false: serve at once, "
+                  "the first request of each method pays it"),
     ParameterSpec("executor_threads", PLANNER, ParameterKind.INTEGER, 6,
                   "threads of the MultiThreadedExecutor (used by main())", (2, 64)),
     ParameterSpec("request_log", PLANNER, ParameterKind.STRING, REQUEST_LOG_MODES[0],

@@ -152,7 +152,8 @@ class PlannerNode(Node):
         self._lock = threading.Lock()
         self.request_log = p("request_log").value
         self.requests = RequestLog()
-        self._warm_up()
+        if p("warm_up").value:
+            self._warm_up()
 
         self._group = ReentrantCallbackGroup()
         self.execute_timeout = float(p("execute_timeout").value)

@@ -391,16 +391,18 @@ def test_installed_planner_node_plans_over_dds(workspace, launched, tmp_path):
     env = sourced_env(ws, readme_line("source")[-1])
     assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
     assert env["ROS_DOMAIN_ID"] == ros_env()["ROS_DOMAIN_ID"]
-    cmd = node_command(install, launched["flexarm_planner_node"], tmp_path)
+    # warm_up false: the installed copy would compile all its numba kernels at start-up (the
+    # cache lives beside each source file; about 60-70 s on a slow 2-core machine); this test
+    # is about the install, so the one qc request below compiles what it needs
+    cmd = node_command(install, launched["flexarm_planner_node"], tmp_path) + ["-p",
+        "warm_up:=false"]
     node = NodeProcess(cmd, env=env, cwd=tmp_path, interpreter=None)  # through its shebang
     try:
-        # the installed copy compiles its own numba kernels at start-up (the cache lives beside
-        # each source file): about 60-70 s on a slow 2-core machine, hence the long wait
         ready = node.wait_for_line("planner ready", timeout=180)
         share = install / "flexarm" / "share" / "flexarm"
         assert f"model {share / 'models' / 'default.npz'}" in ready, ready
         assert "/flexarm/plan_trajectory" in ready, ready
-        params, resp = ask_planner("/flexarm/planner", ["arm_file"])
+        params, resp = ask_planner("/flexarm/planner", ["arm_file"], timeout=120.0)
     finally:
         node.stop()
     # The node runs on the installed arm file the launch file passes (also its installed
