@@ -24,6 +24,7 @@ from typing import Sequence
 
 import numpy as np
 
+from flexarm_planner.errors import FlexarmError
 from flexarm_planner.physics.arm import ArmParameters
 from flexarm_planner.physics.limits import (LIMIT_SAMPLES, check_trajectory,
                                             shortest_feasible_duration)
@@ -53,7 +54,7 @@ class ExecutionCode(enum.IntEnum):
     GOAL_TOLERANCE_VIOLATED = -5
 
 
-class GoalError(ValueError):
+class GoalError(FlexarmError, ValueError):
     """A goal that is not executed; ``code`` says why (an :class:`ExecutionCode`)."""
 
     def __init__(self, code: ExecutionCode, message: str):

@@ -50,7 +50,7 @@ from flexarm_planner.physics.cost import suppression
 from flexarm_planner.physics.coupled import simulate
 from flexarm_planner.physics.trajectory import Trajectory, rest_state
 from flexarm_planner.physics.vibration import paper_response
-from flexarm_planner.errors import PlanningRequestError
+from flexarm_planner.errors import FlexarmError, PlanningRequestError
 from flexarm_planner.planning.bpnn import BpnnModel
 from flexarm_planner.planning.planner import Planner
 from flexarm_planner.planning.pso import PsoSettings
@@ -95,7 +95,7 @@ GOAL_SETS = ("final", "development")
 HELD_OUT_TOLERANCE = 1e-4
 
 
-class HeldOutError(ValueError):
+class HeldOutError(FlexarmError, ValueError):
     """The evaluation goals are not held out: a training seed, a development seed asked for as
     the final set, or a goal (or its mirror) at a training request."""
 

@@ -27,6 +27,7 @@ from flexarm_interfaces.srv import PlanTrajectory
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
+from flexarm_planner.errors import FlexarmError
 from flexarm_planner.identification.recording import Recording
 from flexarm_planner.physics.trajectory import Trajectory
 from flexarm_planner.ros.conversions import trajectory_to_msg
@@ -82,7 +83,7 @@ def call_with_retries(client, request, wait: Callable[[object, float], bool],
                        f"({attempts} attempt{'s' if attempts > 1 else ''})")
 
 
-class GoalRejected(RuntimeError):
+class GoalRejected(FlexarmError, RuntimeError):
     """The simulator refused a follow_joint_trajectory goal at acceptance (its log says why)."""
 
 
