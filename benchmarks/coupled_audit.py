@@ -49,7 +49,7 @@ from flexarm_planner.resources import default_model_path  # noqa: E402
 from flexarm_planner.trainer.amortized import AmortizedSettings, sample_requests  # noqa: E402
 
 #: The stream of the training seed the audit draws from (the trainer's batches use
-#: default_rng(seed), its validation [seed, 1]).
+#: default_rng(seed), its validation trainer.amortized.validation_stream(seed)).
 STREAM = 5
 #: The judge's RK4 step, s, and the check's steps beside it (its first run, its second look).
 JUDGE_STEP = 5e-4

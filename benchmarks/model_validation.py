@@ -39,10 +39,10 @@ def main() -> int:
     tarm = dm.TorchArm.from_arm(arm)
     settings = am.AmortizedSettings(coupled_weight=args.coupled_weight,
                                     linear_step=args.linear_step)
-    validation = am.sample_requests(arm, np.random.default_rng([settings.seed, 1]),
+    validation = am.sample_requests(arm, am.validation_stream(settings.seed),
                                     settings.validation_size, settings, tarm)
     norm = am.input_normalisation(arm, settings)
-    print(f"{settings.validation_size} validation requests (seed {settings.seed}, stream 1); "
+    print(f"{settings.validation_size} validation requests (seed {settings.seed}, am.validation_stream); "
           f"blend {1 - args.coupled_weight:g} paper + {args.coupled_weight:g} linearised")
     print(f"{'model':>40} {'paper':>7} {'clipped':>8} {'linear':>7} {'clipped':>8} {'cost':>8}")
     for path in args.models or [str(default_model_path())]:

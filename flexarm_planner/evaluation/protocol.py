@@ -207,7 +207,7 @@ def training_goals(arm: ArmParameters) -> np.ndarray:
 
 def evaluation_goals(arm: ArmParameters, count: int, seed: int) -> np.ndarray:
     """``count`` goals (count, n), uniform in the joint-limit box, ``default_rng(seed)``
-    (the trainer draws with ``default_rng([seed, 1])``).  Raises HeldOutError for a training
+    (the database draws its goals with ``default_rng([seed, 1])``).  Raises HeldOutError for a training
     seed; whether the goals are held out is :func:`held_out_check`'s business."""
     check_seed(seed, "development")
     return np.random.default_rng(seed).uniform(arm.lower, arm.upper, size=(count, arm.n))

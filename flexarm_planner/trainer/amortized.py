@@ -64,9 +64,12 @@ from flexarm_planner.serialization import jsonable
 
 __all__ = ["AmortizedSettings", "general_domain", "sample_requests", "GeneralNetwork",
            "RequestBatch", "plan_cost", "train_general", "CHECKPOINT_VERSION",
-           "write_general_outputs", "input_normalisation", "network_via_points", "load_weights"]
+           "write_general_outputs", "input_normalisation", "network_via_points", "load_weights",
+           "VALIDATION_STREAM", "validation_stream"]
 
-CHECKPOINT_VERSION = 1
+CHECKPOINT_VERSION = 2  # 2: the validation requests from validation_stream (was [seed, 1])
+#: the spawn key of the validation requests' stream (:func:`validation_stream`)
+VALIDATION_STREAM = 1
 
 
 @dataclasses.dataclass(frozen=True)
@@ -462,7 +465,7 @@ def train_general(arm: ArmParameters, model_path: str | Path,
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=settings.steps,
                                                        eta_min=settings.learning_rate * 0.01)
     rng = np.random.default_rng(settings.seed)
-    val_rng = np.random.default_rng([settings.seed, 1])  # its own stream: fixed requests
+    val_rng = validation_stream(settings.seed)  # its own stream: fixed requests
     validation = sample_requests(arm, val_rng, settings.validation_size, settings, tarm)
     identity = {"settings": dataclasses.asdict(settings), "arm": arm.fingerprint(),
                 "version": CHECKPOINT_VERSION}
@@ -593,6 +596,14 @@ def _export(arm: ArmParameters, settings: AmortizedSettings, norm: MinMax,
         training=json.loads(json.dumps(jsonable(training))), format_version=FORMAT_VERSION,
         exemplar_keys=keys, exemplar_outputs=outs, inputs="general", symmetric=True,
         phase_arm=arm if settings.phase_features else None, heads=settings.heads)
+
+
+def validation_stream(seed: int) -> np.random.Generator:
+    """The generator of the trainer's validation requests for training seed ``seed``:
+    ``SeedSequence(seed, spawn_key=(VALIDATION_STREAM,))``, a stream no other purpose draws
+    from (``default_rng([seed, 1])``, its earlier stream, is the database's random goals')."""
+    return np.random.default_rng(np.random.SeedSequence(int(seed),
+                                                        spawn_key=(VALIDATION_STREAM,)))
 
 
 def write_general_outputs(model_path: str | Path, model: BpnnModel, info: dict[str, Any]

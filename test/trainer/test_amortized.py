@@ -16,6 +16,7 @@ from flexarm_planner.planning.bpnn import BpnnModel
 from flexarm_planner.planning.qc import (motion_scale, qc_trajectory, request_features,
                                          x0_via_points)
 from flexarm_planner.trainer import amortized as am
+from flexarm_planner.trainer.database import SamplePlan
 
 #: torch and a (tiny) training or the compiled kernels' first load: seconds each
 pytestmark = pytest.mark.slow
@@ -305,3 +306,20 @@ def test_the_exported_heads_plan_what_the_trained_heads_plan(arm, trained_heads)
         np.testing.assert_array_equal(heads[0], loaded.via_points(s, g, T))
         mirrored = loaded.head_via_points(request_features(-s, -g, T), -x0, scale)
         np.testing.assert_allclose(mirrored, -heads, atol=1e-12)
+
+
+def test_the_validation_stream_is_no_other_purposes_stream(arm):
+    # the database draws its random goals from default_rng([seed, 1]) and the trainer its
+    # batches from default_rng(seed): the validation requests must come from neither
+    val = am.sample_requests(arm, am.validation_stream(0), 64, TINY)
+    again = am.sample_requests(arm, am.validation_stream(0), 64, TINY)
+    np.testing.assert_array_equal(val.start, again.start)
+    db_goals = np.stack([s.goal[:, 0] for s in SamplePlan(seed=0).samples(arm)])
+    old = am.sample_requests(arm, np.random.default_rng([0, 1]), 64, TINY)  # the earlier stream
+    assert np.abs(old.start[:, None] - db_goals[None]).max(axis=-1).min() < 1e-12
+    batch = am.sample_requests(arm, np.random.default_rng(0), 64, TINY)
+    moving = np.any(val.start != 0.0, axis=1)  # the paper's slice starts at 0 in every stream
+    assert moving.sum() > 16
+    for mine, other in ((val.start[moving], db_goals), (val.goal, db_goals),
+                        (val.goal, batch.goal), (val.start[moving], batch.start)):
+        assert np.abs(mine[:, None] - other[None]).max(axis=-1).min() > 1e-6
