@@ -18,7 +18,8 @@ from flexarm_planner.planning.qc import (qc_trajectory, via_point_coefficients, 
                                 x0_via_points)
 from flexarm_planner.physics.trajectory import Trajectory, limit_violation, rest_state
 from flexarm_planner.physics.vibration import objective_batch, paper_response
-from flexarm_planner.resources import default_model_path
+from flexarm_planner.resources import SOURCE_ROOT, default_model_path
+from flexarm_planner.trainer.database import load_export
 from support.independent import assert_no_worse_than_qc
 
 ARM = default_arm()
@@ -113,15 +114,17 @@ def test_bad_pso_settings_are_refused(field, value, match):
 
 @pytest.fixture(scope="module")
 def small_model(tmp_path_factory):
-    """A BPNN trained on a few dozen short PSO searches in a small goal box."""
-    rng = np.random.default_rng(11)
-    goals = rng.uniform([0.3, -1.2, 0.3], [1.5, -0.2, 1.5], size=(36, 3))
-    settings = PsoSettings(particles=24, iterations=15, polish_iterations=25)
-    via = np.stack([pso_search(ARM, REST, rest_state(g), 1.0, settings, seed=i).via_points
-                    for i, g in enumerate(goals)])
-    starts = np.broadcast_to(REST, (len(goals), 3, 3))
-    model, history = train_bpnn(ARM, starts, np.stack([rest_state(g) for g in goals]),
-                                np.ones(len(goals)), via, epochs=400, seed=0)
+    """A BPNN trained on the 36 requests of the shipped PSO database (models/pso_database.npz:
+    the paper's PSO from rest at 0 in 1 s) whose goals lie nearest a small goal box: a few
+    seconds of training instead of three dozen searches (the searches' own tests are the
+    trainer's)."""
+    db = load_export(SOURCE_ROOT / "models" / "pso_database.npz")
+    lo, hi = np.array([0.3, -1.2, 0.3]), np.array([1.5, -0.2, 1.5])
+    spread = np.abs((db["goals"][:, :, 0] - (lo + hi) / 2) / (hi - lo)).max(axis=1)
+    idx = np.sort(np.argsort(spread, kind="stable")[:36])
+    goals, via = db["goals"][idx, :, 0], db["via_points"][idx]
+    model, history = train_bpnn(ARM, db["starts"][idx], db["goals"][idx], db["durations"][idx],
+                                via, epochs=400, seed=0)
     path = tmp_path_factory.mktemp("model") / "small.npz"
     model.save(path)
     return path, history, goals, via
