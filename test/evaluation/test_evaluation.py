@@ -221,6 +221,7 @@ def test_evaluate_end_to_end(tmp_path, tiny_model, capsys):
                    "--pso-polish", "5", "--factors", "0.2", "--model", str(tiny_model),
                    "--methods", "qc,pso,bpnn,zv,zvd,zv_mm", "--workers", "2", "--out", str(out),
                    "--no-progress", "--general", "2", "--look-log", str(tmp_path / "none.md")])
+    # (two workers: the spawned-process path of run_evaluation is exercised here)
     assert rc == 0, capsys.readouterr().err
     methods = ["qc", "pso", "bpnn", "zv", "zvd", "zv_mm"]
     names = figure_names(methods) + ["fig23_bpnn_loss.png"]

@@ -63,6 +63,11 @@ def test_client_killed_during_a_request_planner_keeps_serving():
         planner.stop()
 
 
+#: the client's attempt timeout: longer than a second planner takes to start (a few seconds),
+#: and a retry left if it is slower
+ATTEMPT = 12.0
+
+
 def test_planner_restarted_while_a_client_waits():
     from flexarm_planner.ros.client import SystemClient, call_with_retries, plan_request
 
@@ -79,7 +84,7 @@ def test_planner_restarted_while_a_client_waits():
             try:
                 outcome["resp"] = call_with_retries(
                     client.plan_client, plan_request(GOAL, method="pso", seed=1), client._wait,
-                    attempt_timeout=20.0, retries=3, log=lines.append)
+                    attempt_timeout=ATTEMPT, retries=3, log=lines.append)
             except TimeoutError as exc:
                 outcome["error"] = exc
 
@@ -96,7 +101,7 @@ def test_planner_restarted_while_a_client_waits():
         resp = outcome["resp"]
         assert resp.success and resp.method == "pso", resp.message
         assert any("sending the request again" in ln for ln in lines), lines
-        assert time.monotonic() - t0 >= 20.0  # the first attempt timed out
+        assert time.monotonic() - t0 >= ATTEMPT  # the first attempt timed out
         second.wait_for_line("planned with pso", timeout=10)
     finally:
         client.close()
