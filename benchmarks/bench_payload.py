@@ -8,7 +8,8 @@ evaluation.protocol.DEVELOPMENT_SEED, stream 2), each with a tip payload drawn u
 particles x 20 iterations + 20 polish iterations) for the arm carrying the payload
 (``Planner.plan(..., payload=p)``) and for the arm file's arm (ignoring it), and by ``bpnn``
 with the payload (the shipped models were trained without payloads: the seeded short PSO
-answers, with its warning); every plan is judged on the arm that carries the payload, coupled
+answers, with its warning); a pair the motors cannot move with its payload is skipped (the
+count is printed); every plan is judged on the arm that carries the payload, coupled
 model (RK4 at 0.1 ms, 1 s after the stop), against that arm's quintic.  Printed: mean and worst
 suppression of J per way of planning, the mean gain of planning for the payload, plan times.
 """
@@ -29,6 +30,7 @@ import numpy as np  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from flexarm_planner.errors import PlanningRequestError  # noqa: E402
 from flexarm_planner.evaluation.protocol import DEVELOPMENT_SEED, general_requests  # noqa: E402
 from flexarm_planner.physics.arm import default_arm, load_arm  # noqa: E402
 from flexarm_planner.physics.coupled import simulate  # noqa: E402
@@ -53,14 +55,28 @@ def main(argv=None) -> int:
     pso = PsoSettings(particles=30, iterations=20, polish_iterations=20)
     planner = Planner(arm, model=model, pso=pso)
     planner.warm_up(["qc", "pso", "bpnn"] if planner.model is not None else ["qc", "pso"])
-    starts, goals, durations = general_requests(arm, args.requests, DEVELOPMENT_SEED)
-    payloads = np.random.default_rng([DEVELOPMENT_SEED, PAYLOAD_STREAM]).uniform(
-        0.0, arm.masses[-1], args.requests)
+    # requests and payloads in pairs; a pair whose quintic the motors cannot move with the
+    # payload (the planner refuses it) is skipped, as general_requests redraws for the arm
+    starts, goals, durations = general_requests(arm, 4 * args.requests, DEVELOPMENT_SEED)
+    drawn = np.random.default_rng([DEVELOPMENT_SEED, PAYLOAD_STREAM]).uniform(
+        0.0, arm.masses[-1], 4 * args.requests)
+    keep, skipped = [], 0
+    for i, (s, g, d, p) in enumerate(zip(starts, goals, durations, drawn)):
+        if len(keep) == args.requests:
+            break
+        try:
+            planner.request(s, g, float(d), "qc", payload=float(p))
+        except PlanningRequestError:
+            skipped += 1
+            continue
+        keep.append(i)
+    starts, goals, durations, payloads = (a[keep] for a in (starts, goals, durations, drawn))
     print(f"bench_payload: {cpu_name()}, pinned: {PINNED}; arm {arm.fingerprint()} "
           f"({arm.n} links, last link {arm.masses[-1]:g} kg); {args.requests} development "
           f"requests (seed {DEVELOPMENT_SEED}), payload U[0, {arm.masses[-1]:g}] kg; PSO "
           f"{pso.particles} x {pso.iterations} + polish {pso.polish_iterations}; judged on the "
-          "arm carrying the payload (coupled, 0.1 ms)")
+          f"arm carrying the payload (coupled, 0.1 ms); {skipped} pairs skipped (beyond the "
+          "motor limits with their payload)")
     ways = ["pso, planned for the payload", "pso, ignoring it"]
     if planner.model is not None:
         ways.append("bpnn, planned for the payload")
