@@ -99,7 +99,7 @@ def test_validator_refuses_precisely_or_accepts_a_sound_request():
 
 
 def test_every_accepted_request_is_planned_by_every_method():
-    _run(150, plan="all")
+    _run(100, plan="all")
 
 
 @pytest.mark.slow

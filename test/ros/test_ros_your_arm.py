@@ -28,7 +28,8 @@ def _request(goal, method, **kw):
 def test_planner_node_plans_another_arm_and_says_why_bpnn_is_off(arm_file, goal):
     from flexarm_planner.errors import ErrorCode
     with node_and_client("planner", "--arm", arm_file, "--pso-particles", "20",
-                         "--pso-iterations", "10", client_name="test_your_arm_planner"
+                         "--pso-iterations", "10", "--pso-polish", "5",
+                         client_name="test_your_arm_planner"
                          ) as (node, client):
         qc = client.plan(_request(goal, "qc"))
         assert qc.success, qc.message
