@@ -59,7 +59,8 @@ from flexarm_interfaces.msg import MotionSummary, VibrationState
 from flexarm_planner.errors import ConfigurationError
 from flexarm_planner.physics.arm import ArmParameterError
 from flexarm_planner.physics.bounds import MAX_TRAJECTORY_DURATION, state_bound_violation
-from flexarm_planner.physics.dynamics import forward_kinematics, joint_torques
+from flexarm_planner.physics.dynamics import (damping_coefficients, forward_kinematics,
+                                              joint_torques)
 from flexarm_planner.ros.params import (ACTION_PREFIX, SIM, declare_parameters, load_arm_parameter,
                                         parameters_of)
 from flexarm_planner.ros.conversions import trajectory_from_msg
@@ -157,6 +158,7 @@ class SimulatorNode(Node):
         self.max_points = int(p("max_trajectory_points").value)
         self.deflection_noise = float(p("deflection_noise").value)
         self.effort_noise = float(p("effort_noise").value)
+        self._damping = damping_coefficients(self.arm)  # the efforts' C, once: not per publish
         self._noise = np.random.default_rng(int(p("noise_seed").value))
         self.names = list(self.arm.joint_names)
         self.sim = CoupledSimulator(self.arm, dt=self.dt, initial_positions=init)
@@ -358,7 +360,7 @@ class SimulatorNode(Node):
         th, om, _ = s.commanded()
         phi, phid = s.phi.copy(), s.phi_rate.copy()
         delta, delta_rate = phi - th, phid - om
-        effort = joint_torques(self.arm, delta, delta_rate)
+        effort = joint_torques(self.arm, delta, delta_rate, self._damping)
         if self.effort_noise > 0.0:  # what the motors' currents would read
             effort = effort + self._noise.normal(0.0, self.effort_noise, effort.shape)
         effort = effort.tolist()

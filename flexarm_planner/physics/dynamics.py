@@ -108,10 +108,14 @@ def damping_coefficients(arm: ArmParameters) -> np.ndarray:
     return np.asarray(arm.damping_ratios) * damping_scale(arm)
 
 
-def joint_torques(arm: ArmParameters, delta, delta_rate) -> np.ndarray:
+def joint_torques(arm: ArmParameters, delta, delta_rate,
+                  damping: np.ndarray | None = None) -> np.ndarray:
     """tau = K delta + C delta', N m, shape of ``delta`` (..., n): the torque each joint's
     spring and damper transmit, which the motor of an ideal position servo supplies (the
     coupled model's generalised force on the links is -tau, :mod:`.coupled`); what a
-    motor's current reports as ``JointState.effort``."""
-    d = np.asarray(delta, dtype=float)
-    return arm.stiffness * d + damping_coefficients(arm) * np.asarray(delta_rate, dtype=float)
+    motor's current reports as ``JointState.effort``.  ``damping``: the arm's
+    :func:`damping_coefficients` (n,), when the caller has them (a loop over samples computes
+    them once); None: computed here."""
+    c = damping_coefficients(arm) if damping is None else damping
+    return (arm.stiffness * np.asarray(delta, dtype=float)
+            + c * np.asarray(delta_rate, dtype=float))

@@ -168,6 +168,8 @@ def test_joint_torques_are_what_the_springs_and_dampers_transmit():
     c = np.asarray(true.damping_ratios) * 2.0 * np.sqrt(
         true.stiffness * np.diag(mass_matrix(true, np.zeros(2))))
     np.testing.assert_allclose(tau, true.stiffness * [1e-3, -2e-3] + c * [0.1, 0.0])
+    given = joint_torques(true, np.array([1e-3, -2e-3]), np.array([0.1, 0.0]), damping=c)
+    np.testing.assert_allclose(given, tau, rtol=1e-12)
 
 
 @pytest.mark.parametrize("family", ["two_link", "four_link"])
