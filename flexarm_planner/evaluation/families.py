@@ -35,8 +35,8 @@ from flexarm_planner.errors import PlanningRequestError
 from flexarm_planner.physics.arm import ArmParameters
 from flexarm_planner.planning.request import validate_request
 
-__all__ = ["RequestFamily", "FAMILY_STREAM", "NEAR_LIMIT", "SHORT_MOVE", "family_stream",
-           "family_requests"]
+__all__ = ["RequestFamily", "FAMILY_STREAM", "GENERAL_DURATIONS", "NEAR_LIMIT", "SHORT_MOVE",
+           "family_stream", "family_requests", "accepted_requests"]
 
 
 class RequestFamily(enum.Enum):
@@ -58,9 +58,10 @@ _KEYS = {f: k for k, f in enumerate(RequestFamily)}
 NEAR_LIMIT = 0.2
 #: every joint of a short move moves less than this, rad
 SHORT_MOVE = 0.3
+#: The general domain's durations, s (the shipped general model's, docs/planning.md).
+GENERAL_DURATIONS = (0.5, 2.5)
 _DURATIONS = {RequestFamily.SHORT_DURATION: (0.5, 0.8),
               RequestFamily.LONG_DURATION: (2.0, 2.5)}
-_GENERAL_DURATIONS = (0.5, 2.5)
 
 
 def family_stream(seed: int, family: RequestFamily) -> np.random.Generator:
@@ -73,7 +74,7 @@ def family_stream(seed: int, family: RequestFamily) -> np.random.Generator:
 def _draw(arm: ArmParameters, family: RequestFamily, rng: np.random.Generator):
     lo, hi = arm.lower, arm.upper
     s, g = rng.uniform(lo, hi), rng.uniform(lo, hi)
-    d = float(rng.uniform(*_DURATIONS.get(family, _GENERAL_DURATIONS)))
+    d = float(rng.uniform(*_DURATIONS.get(family, GENERAL_DURATIONS)))
     if family in (RequestFamily.AT_LIMIT, RequestFamily.NEAR_LIMIT):
         state = g if rng.random() < 0.5 else s
         joints = rng.choice(arm.n, size=int(rng.integers(1, arm.n + 1)), replace=False)
@@ -93,15 +94,11 @@ def _draw(arm: ArmParameters, family: RequestFamily, rng: np.random.Generator):
     return s, g, d
 
 
-def family_requests(arm: ArmParameters, family: RequestFamily, count: int, seed: int
-                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``count`` requests of ``family`` (not the uniform one: that is ``general_requests``)
-    for ``arm``: starts and goals (count, n), durations (count,), drawn from
-    :func:`family_stream`; a request the planner would refuse (its quintic breaks the motor
-    limits) is drawn again.  Raises ValueError for the uniform family."""
-    if family is RequestFamily.UNIFORM:
-        raise ValueError("the uniform family is evaluation.protocol.general_requests")
-    rng = family_stream(seed, family)
+def accepted_requests(arm: ArmParameters, family: RequestFamily, count: int,
+                      rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``count`` requests of ``family`` drawn from ``rng``: starts and goals (count, n),
+    durations (count,); a request the planner would refuse (its quintic breaks the motor
+    limits) is drawn again."""
     starts, goals, durations = [], [], []
     while len(durations) < count:
         s, g, d = _draw(arm, family, rng)
@@ -115,3 +112,13 @@ def family_requests(arm: ArmParameters, family: RequestFamily, count: int, seed:
     n = arm.n
     return (np.array(starts).reshape(-1, n), np.array(goals).reshape(-1, n),
             np.array(durations))
+
+
+def family_requests(arm: ArmParameters, family: RequestFamily, count: int, seed: int
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``count`` requests of ``family`` (not the uniform one: that is ``general_requests``)
+    for ``arm`` from :func:`family_stream` (:func:`accepted_requests`).  Raises ValueError
+    for the uniform family."""
+    if family is RequestFamily.UNIFORM:
+        raise ValueError("the uniform family is evaluation.protocol.general_requests")
+    return accepted_requests(arm, family, count, family_stream(seed, family))

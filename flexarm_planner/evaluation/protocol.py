@@ -44,7 +44,8 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from flexarm_planner.evaluation.families import RequestFamily, family_requests
+from flexarm_planner.evaluation.families import (RequestFamily, accepted_requests,
+                                                 family_requests)
 from flexarm_planner.physics.arm import ArmParameters, default_arm
 from flexarm_planner.physics.cost import suppression
 from flexarm_planner.physics.coupled import simulate
@@ -55,7 +56,6 @@ from flexarm_planner.planning.bpnn import BpnnModel
 from flexarm_planner.planning.planner import Planner
 from flexarm_planner.planning.pso import PsoSettings
 from flexarm_planner.planning.qc import qc_trajectory
-from flexarm_planner.planning.request import validate_request
 from flexarm_planner.planning.shapers import ShaperTooLongError, shaped_quintic
 from flexarm_planner.provenance import file_sha256, git_commit
 from flexarm_planner.trainer.database import SamplePlan
@@ -109,8 +109,6 @@ DEFAULT_METHODS = ("qc", "pso", "bpnn", "zv", "zvd", "zv_mm")
 DEFAULT_FACTORS = (-0.2, -0.1, 0.1, 0.2)
 MODELS = ("paper", "coupled")
 DOMAINS = ("paper", "general")
-#: The general domain's durations, s (the shipped general model's, docs/planning.md).
-GENERAL_DURATIONS = (0.5, 2.5)
 
 
 @dataclasses.dataclass
@@ -216,27 +214,14 @@ def evaluation_goals(arm: ArmParameters, count: int, seed: int) -> np.ndarray:
 def general_requests(arm: ArmParameters, count: int, seed: int
                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``count`` rest-to-rest requests of the general domain: starts and goals (count, n)
-    uniform in the joint limits, durations (count,) uniform in :data:`GENERAL_DURATIONS`,
+    uniform in the joint limits, durations (count,) uniform in
+    :data:`~.families.GENERAL_DURATIONS`,
     drawn from ``default_rng([seed, 2])`` (a stream of its own: the trainer draws from
     ``default_rng(training seed)``); a request whose quintic breaks the motor limits (the
     planner refuses it: :func:`~flexarm_planner.planning.request.validate_request`) is drawn
     again.  Raises HeldOutError for a training seed."""
     check_seed(seed, "development")
-    rng = np.random.default_rng([seed, 2])
-    starts, goals, durations = [], [], []
-    while len(durations) < count:
-        s = rng.uniform(arm.lower, arm.upper)
-        g = rng.uniform(arm.lower, arm.upper)
-        d = float(rng.uniform(*GENERAL_DURATIONS))
-        try:
-            validate_request(arm, s, g, d, "qc")
-        except PlanningRequestError:
-            continue
-        starts.append(s)
-        goals.append(g)
-        durations.append(d)
-    return np.array(starts).reshape(-1, arm.n), np.array(goals).reshape(-1, arm.n), \
-        np.array(durations)
+    return accepted_requests(arm, RequestFamily.UNIFORM, count, np.random.default_rng([seed, 2]))
 
 
 def held_out_check(arm: ArmParameters, goals: np.ndarray, model: Any = None,
