@@ -40,17 +40,24 @@ _BOUNDS = ((1, MAX_JOINT_SPEED, "rad/s"), (2, MAX_JOINT_ACCELERATION, "rad/s^2")
 QC_LIMIT_SAMPLES = 257
 
 
+def _finite_number(value, name: str, what: str) -> float:
+    """``value`` as a finite float; raises PlanningRequestError naming ``name`` and ``what``
+    it should be ("number of seconds", "mass in kg") for a bool, a non-number, inf or NaN."""
+    if isinstance(value, bool):
+        raise PlanningRequestError(f"{name}: expected a {what}, got {value!r}")
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise PlanningRequestError(f"{name}: expected a {what}, got {value!r}") from None
+    if not math.isfinite(x):
+        raise PlanningRequestError(f"{name} must be a finite {what}, got {value}")
+    return x
+
+
 def check_payload(payload) -> float:
     """A request's tip payload as kg (a float >= 0, finite); raises PlanningRequestError.
     Whether the motors can move it is :func:`validate_request`'s check of the quintic."""
-    if isinstance(payload, bool):
-        raise PlanningRequestError(f"payload: expected a mass in kg, got {payload!r}")
-    try:
-        p = float(payload)
-    except (TypeError, ValueError):
-        raise PlanningRequestError(f"payload: expected a mass in kg, got {payload!r}") from None
-    if not math.isfinite(p):
-        raise PlanningRequestError(f"payload must be a finite mass in kg, got {payload}")
+    p = _finite_number(payload, "payload", "mass in kg")
     if p < 0.0:
         raise PlanningRequestError(f"payload must be >= 0 kg (0: none), got {p:g} kg")
     return p
@@ -165,14 +172,7 @@ def validate_request(arm: ArmParameters, start, goal, duration, method: str,
                     f"{name} {_COMPONENTS[c]} of joint {j + 1} ({arm.joint_names[j]}) = "
                     f"{st[j, c]:.6g} {unit} exceeds the bound +-{bound:g} {unit} "
                     "(flexarm_planner.physics.bounds)")
-    if isinstance(duration, bool):
-        raise PlanningRequestError(f"duration: expected a number of seconds, got {duration!r}")
-    try:
-        T = float(duration)
-    except (TypeError, ValueError):
-        raise PlanningRequestError(f"duration: expected a number of seconds, got {duration!r}") from None
-    if not math.isfinite(T):
-        raise PlanningRequestError(f"duration must be a finite number of seconds, got {duration}")
+    T = _finite_number(duration, "duration", "number of seconds")
     if T <= 0:
         raise PlanningRequestError(f"duration must be positive, got {T:g} s")
     if not MIN_DURATION <= T <= MAX_DURATION:
