@@ -125,6 +125,14 @@ COUPLED_CHECK_STEP = 2e-3
 #: of the plans again.
 COUPLED_CHECK_DOUBT = 0.5
 REFINE_FACTORS = (1.0, 0.5)
+#: A refinement whose first step fails at every length (:data:`REFINE_FACTORS`) is retried up
+#: to this many times with its damping multiplied by :data:`DAMPING_GROWTH` each time
+#: (Levenberg-Marquardt); once a step is kept the damping shrinks back by the same factor per
+#: kept step, down to the refinement's own.  Only in the linearised refinement, whose coupled
+#: check judges where the retried steps lead.  Measured with ``flexarm evaluate`` on
+#: development sets (docs/planning.md, "Stuck starts").
+REFINE_RETRIES = 2
+DAMPING_GROWTH = 10.0
 #: A general model scores its stored exemplars (the PSO database of the paper's slice) only for
 #: requests at most this far from them in its normalised inputs: far away (another start, another
 #: duration) a transferred correction is no candidate, and scoring it costs time (on the
@@ -874,17 +882,24 @@ class Planner:
             Jl_seed = np.empty(1)  # the start's, from the first step's own run of the model
         damping = (BLENDED_DAMPING if linear else
                    LINEARIZED_REFINE_DAMPING if self.blended_steps else REFINE_DAMPING)
-        for k in range(self.refine if steps is None else steps):
+        # Levenberg-Marquardt: a start whose first step fails at every length is retried with
+        # the damping grown (a shorter, steeper-descent step), as a proposal whose full step
+        # leaves the joint or motor limits or overshoots would otherwise not move at all.  Only
+        # in the linearised refinement, whose coupled check judges where they lead: the
+        # coupled guard's coarse linearisation lets some through (test_coupled_guard.py, TO_QC)
+        retry_budget = REFINE_RETRIES if self.refine_model == "linearized" else 0
+        lam, retries, k, budget = damping, 0, 0, self.refine if steps is None else steps
+        while k < budget:
             if self._nearly_out_of_time(req, t0):
                 break
             if linear:
                 blended_gauss_newton_kernel(start, goal, np.ascontiguousarray(via),
                                             float(req.duration), REFINE_PER_SEGMENT,
-                                            self.arm.arrays(), damping, REFINE_STRIDE, w,
+                                            self.arm.arrays(), lam, REFINE_STRIDE, w,
                                             J_qc,
                                             linear_per_segment(req.duration, len(via) + 1, h_lin),
                                             LINEAR_STRIDE, Jl_qc, step, Jl_seed)
-                if k == 0:  # the blended cost of the start
+                if k == 0 and retries == 0:  # the blended cost of the start
                     if not np.isfinite(Jl_seed[0]):
                         Jl_seed = self._linear_J(req, times, coeffs_b[None], h_lin)
                     cost_best = float(blended_cost(w, np.array([J_best]), J_qc, Jl_seed, Jl_qc,
@@ -893,7 +908,7 @@ class Planner:
                         certified = None
             else:
                 gauss_newton_kernel(start, goal, np.ascontiguousarray(via), float(req.duration),
-                                    REFINE_PER_SEGMENT, self.arm.arrays(), damping,
+                                    REFINE_PER_SEGMENT, self.arm.arrays(), lam,
                                     REFINE_STRIDE, step)
             if not np.all(np.isfinite(step)):
                 break
@@ -910,10 +925,15 @@ class Planner:
                 if i is not None:
                     break
             if i is None:
+                if k == 0 and retries < retry_budget:
+                    lam, retries = lam * DAMPING_GROWTH, retries + 1
+                    continue
                 break
             via = cands[i]
             J_best, knots_b, coeffs_b = float(Js[i]), knots[i], coeffs[i]
             label = dataclasses.replace(label, refined=first + k + 1)
+            k += 1
+            lam = max(damping, lam / DAMPING_GROWTH)
             if linear:
                 cost_best, Jl_i = gain
                 if Jl_i <= Jl_qc:

@@ -386,14 +386,33 @@ def ask_planner(node_name: str, parameters: List[str], timeout: float = 60.0):
         rclpy.shutdown(context=ctx)
 
 
+def share_precompiled_kernels(install: Path) -> List[Path]:
+    """Copy this venv's ahead-of-time kernels (``online_kernels.*``, if built) beside the
+    installed ``physics/kernels.py``; the files copied."""
+    built = sorted((REPO / "flexarm_planner" / "physics" / "__pycache__").glob("online_kernels*"))
+    targets = [p.parent for p in install.rglob("flexarm_planner/physics/kernels.py")]
+    assert targets, f"no flexarm_planner/physics/kernels.py under {install}"
+    copied = []
+    for folder in targets:
+        (folder / "__pycache__").mkdir(exist_ok=True)
+        for src in built:
+            dst = folder / "__pycache__" / src.name
+            dst.write_bytes(src.read_bytes())
+            copied.append(dst)
+    return copied
+
+
 def test_installed_planner_node_plans_over_dds(workspace, launched, tmp_path):
     ws, install = workspace["ws"], workspace["install"]
     env = sourced_env(ws, readme_line("source")[-1])
     assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
     assert env["ROS_DOMAIN_ID"] == ros_env()["ROS_DOMAIN_ID"]
-    # warm_up false: the installed copy would compile all its numba kernels at start-up (the
-    # cache lives beside each source file; about 60-70 s on a slow 2-core machine); this test
-    # is about the install, so the one qc request below compiles what it needs
+    # The install has no compiled kernels (numba's cache and the ahead-of-time extension live
+    # beside each source file), so its first plan would spend most of this test in numba's
+    # JIT. It gets this venv's extension instead: the same sources, numba and CPU, which the
+    # loader's own manifest check decides (physics/precompiled.py), as `make venv` would give
+    # it. warm_up false: the one qc request below loads only what it needs.
+    share_precompiled_kernels(install)
     cmd = node_command(install, launched["flexarm_planner_node"], tmp_path) + ["-p",
         "warm_up:=false"]
     node = NodeProcess(cmd, env=env, cwd=tmp_path, interpreter=None)  # through its shebang

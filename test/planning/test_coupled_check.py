@@ -43,9 +43,11 @@ CALM = ([1.8724, -0.4894, 0.4376], [-1.0302, 2.3151, -1.5611], 1.334)         # 
 #: 1.58 s, its refined plan vibrates in the arm's stiff mode, which RK4 at 2 ms damps away:
 #: 0.53 x QC's coupled J at 2 ms, 1.45 x at 1 ms, 1.48 x at 0.5 ms
 STIFF = ([-1.5841, 1.894, -1.9629], [1.1965, -0.2508, -0.1436], 1.581)        # 7463 of 24,000
-#: 0.75 s, 3.9 rad of joint 2: no first-round candidate and no refinement step beats QC, the
+#: 0.75 s, 3.9 rad of joint 2: without the refinement's retries of a stuck first step
+#: (REFINE_RETRIES = 0) no first-round candidate and no refinement step beats QC, the
 #: network's correction at 1/4 (the selection's second round) does under the paper model and
-#: rings 1.5 x more than QC on the coupled arm
+#: rings 1.5 x more than QC on the coupled arm.  (With the retries, the refinement from X0
+#: answers it, and none of the 24,000 requests answers with that ringing second round.)
 SCALED = ([2.1268, 2.0069, 0.4591], [2.3328, -1.9225, 0.7203], 0.745)         # 19849 of 24,000
 
 
@@ -140,6 +142,7 @@ def test_a_scaled_down_correction_that_rings_more_is_not_answered(planners, monk
     warning of a fallback and the check's note.  The first round's refinement kept no step from
     X0, so the check did not run the quintic against itself there: one coupled run in all."""
     checked, unchecked = planners
+    monkeypatch.setattr(planner_module, "REFINE_RETRIES", 0)  # (see SCALED)
     before = unchecked.plan(*SCALED, "bpnn")
     assert before.candidate.scale == 0.25 and before.fallback     # the second round answered
     assert coupled_J(before.trajectory) > 1.4 * coupled_J_qc(SCALED)
