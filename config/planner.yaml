@@ -9,7 +9,7 @@
     default_method: bpnn      # qc | pso | bpnn, used when a request's method is empty
     bpnn_exemplars: 2         # nearest database exemplars a bpnn plan also scores (0 = network alone)
     bpnn_refine: 5            # Gauss-Newton steps on the paper model refining a bpnn plan online (0 = none)
-    bpnn_refine_model: linearized  # linearized: then bpnn_blended_steps on paper + the linearised coupled model and the coupled check (~9 ms a plan) | paper: the paper steps alone (~4 ms; docs/planning.md)
+    bpnn_refine_model: linearized  # linearized: then bpnn_blended_steps on paper + the linearised coupled model and the coupled check | paper: the paper steps alone (faster, rings more; plan times: docs/planning.md)
     bpnn_blended_steps: 2     # linearized: blended Gauss-Newton steps after the paper ones (0 = none)
     bpnn_linear_step: 0.03    # s, longest exact step of the linearised coupled model in them
     bpnn_coupled_guard: true  # paper refinement only: a plan predicted to ring more than its quintic on the coupled arm is refined on the coupled model instead

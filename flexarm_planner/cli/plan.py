@@ -115,7 +115,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "default: after the paper model's steps two on the blended cost "
                              "with the coupled model linearised about the motion, then the "
                              "coupled check; calmer on the coupled arm) or paper (its steps "
-                             "alone, checked by the coupled guard; about half the time); the "
+                             "alone, checked by the coupled guard; faster: docs/planning.md); the "
                              "node's parameter bpnn_refine_model")
     parser.add_argument("--no-coupled-guard", action="store_true",
                         help="--local, with --refine-model paper: without the coupled guard (a "

@@ -88,7 +88,7 @@ def _time(x: float | None) -> str:
 # ---------------------------------------------------------------------------- figures
 
 def _plt():
-    import matplotlib  # heavy (about 0.5 s), and only the figures need it
+    import matplotlib  # heavy to import, and only the figures need it
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

@@ -21,7 +21,7 @@ them).  ``terms`` picks how much of it is kept:
 J is the coupled objective's (eq. 43-45, 53 with M_ii of the commanded configuration, as
 :func:`~flexarm_planner.physics.coupled.coupled_objective_batch`).  Classical RK4 at ``dt``
 over precomputed matrices: a reference for measurements (benchmarks/coupled_surrogates.py),
-about a second per trajectory, not a planner's inner loop.  No ROS imports.
+far too slow for a planner's inner loop.  No ROS imports.
 """
 from __future__ import annotations
 

@@ -2,9 +2,9 @@
 
 A numba kernel with ``cache=True`` is compiled once per machine, but every new process still
 pays to load it: the first cached kernel sets up numba's compiler context (its type registries,
-the BLAS check that imports scipy.linalg: about 0.4-0.6 s on the 2-core development machine),
-and every further one unpickles its machine code (about 25 ms each).  A first plan in a fresh
-process (``flexarm plan --local``) took 0.56-0.83 s beyond the import for that reason alone.
+the BLAS check that imports scipy.linalg), and every further one unpickles its machine code.
+So a first plan in a fresh process (``flexarm plan --local``) paid far more than the plan for
+that reason alone (the figures: docs/physics.md, "Equations and where they are implemented").
 
 The setup (``tools/compile_kernels.py``) therefore also compiles the kernels an online plan
 calls, with numba's ahead-of-time compiler, into one CPython extension beside numba's cache
@@ -30,7 +30,7 @@ test/physics/test_precompiled.py compares both copies on the planner's inputs).
 
 numba itself is imported only when a call goes to numba's copy (then :mod:`.kernels` is
 imported, once) or when the build asks for :meth:`ArgSpec.of`: a process whose plans all run
-the extension never loads numba, whose import alone takes 0.25-0.4 s on the 2-core machine.
+the extension never loads numba, whose import alone is slow (docs/physics.md).
 So the rest of the package calls every kernel through this module, also the ones never
 compiled ahead of time (:data:`NUMBA_ONLY_KERNELS`).
 
@@ -133,7 +133,7 @@ def cpu_signature() -> str:
     """A hash naming this machine's CPU model and instruction-set flags: the extension is
     compiled for the host CPU (as numba's JIT is), so a tree copied to another machine (an
     image built on a workstation, run on the robot's computer) must not run it.  From the
-    first ``model name`` and ``flags`` lines of /proc/cpuinfo (about 0.1 ms); "" where there is
+    first ``model name`` and ``flags`` lines of /proc/cpuinfo (its first lines only); "" where there is
     none (not Linux): then no extension is ever used, numba's copies serve every call."""
     lines: dict[str, str] = {}
     try:
@@ -207,8 +207,8 @@ def signature_matcher(specs: Sequence[ArgSpec]) -> Callable[[tuple], bool]:
     writable where the kernel writes; scalars: Python or numpy float64 / int64 (bool is not an
     int here, as for numba); the arm: :class:`ArmArrays` whose fields pass the read-only 1-D
     float64 array check, verified once per object (its arrays are read-only).  Generated as
-    one expression per signature: a plan makes about 20 kernel calls, and a loop over the
-    arguments cost twice as much."""
+    one expression per signature: a plan makes many kernel calls (benchmarks/plan_profile.py
+    counts them), and a loop over the arguments was measurably slower."""
     names = [f"a{i}" for i in range(len(specs))]
     env: dict[str, Any] = {"ndarray": np.ndarray, "float64": np.float64, "int64": np.int64}
     terms = []

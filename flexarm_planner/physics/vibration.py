@@ -64,10 +64,9 @@ def objective_step(duration: float, dt: float, full_resolution_duration: float |
 
     The fast stepper integrates the spring exactly and interpolates only the (smooth,
     motion-long) forcing, so a fixed number of steps per motion keeps the relative accuracy:
-    with 2000 steps per motion (1 ms up to 2 s) J is within 1.3e-4 of its 1 ms value on
-    swarm-like trajectories of 2.5-60 s motions, about as close as 1 ms itself is to 0.5 ms
-    at 1 s (1.1e-4), and with 500 (the planner's 4 ms) within 2.1e-3
-    (benchmarks/bench_deadline.py part 5;
+    with the steps of a 2 s motion at 1 ms (PSO) or at the planner's 4 ms, J of a longer
+    motion stays about as close to its 1 ms value as 1 ms itself is to 0.5 ms (measured by
+    benchmarks/bench_deadline.py part 5, figures in docs/history.md; bounded by
     test_vibration.py::test_capped_resolution_matches_the_1ms_objective)."""
     if full_resolution_duration is None or duration <= full_resolution_duration:
         return dt

@@ -20,9 +20,10 @@ theta = 0, 0.74 s) is where its largest excursion is looked for.  Two models
 * ``both`` (default): the larger of the paper model's and the coupled model's
   (:func:`~flexarm_planner.physics.coupled.simulate`, RK4 at ``coupled_dt``, the simulator's
   dynamics).  The paper's model drops the inertial coupling between the joints, and on the
-  quintic the coupled arm's residual is 2-3 x the paper model's (docs/planning.md): a move
-  calm only on the paper's model shakes on the simulator.  RK4 at 2 ms gives the residual
-  of the 0.1 ms simulation to about 1e-4 (relative) at about 4 ms per plan.
+  quintic the coupled arm's residual is several times the paper model's (figures:
+  docs/planning.md, "Fastest calm move"): a move calm only on the paper's model shakes on the
+  simulator.  RK4 at 2 ms gives the residual of the 0.1 ms simulation closely at a small cost
+  per plan (figures in docs/history.md, "Fastest calm move").
 
 The search (:func:`fastest_calm_move`): durations from the shortest at which the request's
 quintic keeps the arm's motor limits (:func:`~flexarm_planner.physics.limits.

@@ -17,7 +17,7 @@ limits or the arm's motor limits (velocity, acceleration, torque on the dense ch
 :mod:`flexarm_planner.physics.limits`).  A request whose QC quintic breaks the motor limits is
 refused by :func:`validate_request` before any candidate is made (:class:`MotorLimitError`, with the shortest duration at
 which the quintic keeps them): the search is anchored at X0 and a via-point plan moves harder
-than its quintic (database medians of the peak acceleration: 2-3 x).  The candidates of the first round are scored in one compiled call together with QC
+than its quintic (the database's peak accelerations: docs/planning.md, "Motor limits").  The candidates of the first round are scored in one compiled call together with QC
 and the best feasible one no worse than QC is kept; for the network these are its correction
 (via-points - X0), three quarters and half of it, the model's other heads (``BpnnModel.heads``)
 and the exemplars, for PSO its result.  If
@@ -89,7 +89,7 @@ __all__ = ["CandidateSource", "Candidate", "PlanResult", "Planner", "SELECTION_R
            "linear_per_segment"]
 
 #: Seconds a search leaves of the allowed planning time for the selection step (scoring the
-#: result and QC, building the trajectory: well under 1 ms; docs/planning.md).
+#: result and QC, building the trajectory; its cost: benchmarks/bench_deadline.py, docs/history.md).
 SELECTION_RESERVE = 1e-3
 
 #: Online refinement of a ``bpnn`` plan (beyond the paper): Gauss-Newton steps on J (paper
@@ -111,18 +111,18 @@ LINEARIZED_REFINE_DAMPING = 0.01
 BLENDED_DAMPING = 0.1
 #: RK4 step of the coupled check (``Planner(coupled_check=True)``, node parameter
 #: ``bpnn_coupled_check``), s: the refined plan and its quintic are run on the coupled model
-#: itself, the simulator's dynamics.  At 2 ms the ratio plan / QC is within 2e-4 (median) of
-#: RK4 at 0.2 ms on the refined plans of 200 development requests and told all 3 that ring
-#: more than QC; at 4 ms one was missed, at 3 ms another request's was (docs/planning.md).
+#: itself, the simulator's dynamics.  The longest step whose ratio plan / QC still tells the
+#: development requests' plans that ring more than QC from the others, where longer steps miss
+#: some (measured against RK4 at 0.2 ms; figures in docs/history.md, "Bolder paper steps and
+#: the coupled check").
 COUPLED_CHECK_STEP = 2e-3
 #: A plan the check's step puts above this multiple of the quintic's coupled J, but not above
 #: it, is run again at half the step.  RK4 at 2 ms damps the arm's stiff mode (529 rad/s: by
 #: a factor |R(i w h)|^2 = 0.983 per step, so all but nothing of its energy is left after a
-#: second), so a plan whose vibration sits in that mode looks calmer than it is: of 24,000
-#: plans of random requests of the domain (docs/planning.md, "The check's blind spot"), 0.8
-#: let 13 that ring more than QC through (at 2 ms 0.53-0.85 x QC, 1.1-1.5 x at 0.5 ms), 0.5
-#: three of up to 7 % (wrong at 1 ms too: the same as running every plan at 1 ms) and runs 9 %
-#: of the plans again.
+#: second), so a plan whose vibration sits in that mode looks calmer than it is.  At 0.5 the
+#: second look lets through no more ringing plans than running every plan at half the step
+#: would, for a small share of the plans run again; a higher threshold lets more through
+#: (benchmarks/coupled_audit.py; figures in docs/planning.md, "The check's blind spot").
 COUPLED_CHECK_DOUBT = 0.5
 REFINE_FACTORS = (1.0, 0.5)
 #: A refinement whose first step fails at every length (:data:`REFINE_FACTORS`) is retried up
@@ -135,9 +135,9 @@ REFINE_RETRIES = 2
 DAMPING_GROWTH = 10.0
 #: A general model scores its stored exemplars (the PSO database of the paper's slice) only for
 #: requests at most this far from them in its normalised inputs: far away (another start, another
-#: duration) a transferred correction is no candidate, and scoring it costs time (on the
-#: development sets: nearest distance of 100 paper-slice goals, seed 2020: median 0.20, max
-#: 0.80; of 200 general requests, seed 2020 stream 2: min 0.73, 5 % below 1.13).
+#: duration) a transferred correction is no candidate, and scoring it costs time.  The radius
+#: takes in the paper-slice goals of the development sets and leaves out nearly every general
+#: request (their nearest distances: docs/history.md, "From code comments").
 EXEMPLAR_RADIUS = 0.75
 #: What the refinement's Gauss-Newton steps minimise (``Planner(refine_model=...)``, node
 #: parameter ``bpnn_refine_model``): ``"paper"``, J of the paper's model alone (``refine``
@@ -150,33 +150,28 @@ EXEMPLAR_RADIUS = 0.75
 REFINE_MODELS = ("paper", "linearized")
 REFINE_MODEL = "linearized"
 #: Blended Gauss-Newton steps after the paper model's under ``refine_model`` ``linearized``
-#: (``Planner(blended_steps=...)``, node parameter ``bpnn_blended_steps``).  On 200 general
-#: development requests (seed 2020 stream 2; coupled model: RK4 at 0.5 ms), 2 paper steps and
-#: 1 blended step at 30 ms: paper / coupled mean suppression 62.7 / 67.3 %, none worse than
-#: QC on the coupled model, median 2.87 ms; 2 paper steps and the coupled guard (the default
-#: until 2026-12-21): 61.3 / 54.6 %, 5 worse, 1.95 ms; 2 + 2 at 10 ms: 62.9 / 67.9 %, 0,
-#: 8.64 ms (docs/planning.md).  With the 8-head model (2026-12-22, same requests): 2 + 1
-#: 67.1 / 70.5 %, 3 + 2 68.7 / 72.2 %, 4 + 4 70.3 / 73.3 % at 1.7 x the time of 2 + 1, none
-#: worse than QC.  With the bolder paper steps and the coupled check (2026-12-22, second
-#: session): 5 + 2 76.1 / 76.5 % (the default), 3 + 1 74.2 / 73.8 %, 2 + 1 72.7 / 73.3 %.
+#: (``Planner(blended_steps=...)``, node parameter ``bpnn_blended_steps``).  The blended steps
+#: take the coupled suppression far above the paper steps with the coupled guard, with no plan
+#: worse than QC on the coupled model; more steps buy a little more suppression for more plan
+#: time, and two after the paper steps are the default's trade (measured on general
+#: development requests with benchmarks/refinement_ablation.py; figures in docs/history.md,
+#: "From docs/planning.md, section The general domain and online refinement").
 BLENDED_STEPS = 2
 #: Longest exact step of the linearised model in the refinement, s (``Planner(linear_step=
 #: ...)``, node parameter ``bpnn_linear_step``; frozen matrices per step,
 #: :func:`~flexarm_planner.physics.kernels.linear_objective_kernel`; a whole number of steps per
 #: segment, :func:`linear_per_segment`), and its Gauss-Newton rows (every LINEAR_STRIDE steps).
-#: Chosen for the plans, not for J: at 10 ms J is within 7.4 % of RK4 at 0.2 ms on the bpnn
-#: plans and QC of 12 development requests (3.2 % at 5 ms), at 30 ms it is far coarser, yet
-#: the plans its steps make are as calm under RK4 of the coupled model (200 development
-#: requests, 1 + 1 steps: 65.2 % at 20 ms, 65.9 % at 30 ms, 63.8 % and 2 worse than QC at 40 ms)
-#: at about a third of the cost of 10 ms (docs/planning.md).
+#: Chosen for the plans, not for J: at 30 ms J is far coarser than at 10 ms, yet the plans its
+#: steps make are as calm under RK4 of the coupled model, for a fraction of the cost; from 40 ms
+#: on, plans that ring more than QC get through (benchmarks/coupled_surrogates.py and
+#: benchmarks/refinement_ablation.py; figures in docs/planning.md and docs/history.md).
 LINEAR_STEP = 3e-2
 LINEAR_STRIDE = 1
 #: Longest exact step of the linearised coupled model in the coupled guard
-#: (``Planner(coupled_guard=True)``, ``refine_model`` ``paper``): 0.2 ms per trajectory
-#: against 0.9 ms at 10 ms, still enough to tell most plans that ring more than their quintic
-#: on the coupled arm (on 200 development requests it flagged 21 default plans, 15 of them
-#: truly worse than QC under the coupled model, RK4 at 0.5 ms, and missed 5; at 10 ms 20, 16
-#: and 4: docs/planning.md)
+#: (``Planner(coupled_guard=True)``, ``refine_model`` ``paper``): far cheaper per trajectory
+#: than the refinement's step, still enough to tell most plans that ring more than their
+#: quintic on the coupled arm, about as well as a finer step (measured on development requests
+#: against RK4 at 0.5 ms; figures in docs/history.md)
 GUARD_STEP = 4e-2
 #: Blended Gauss-Newton steps the guard takes from a plan it catches (at most), and the
 #: linearised model's step in them and in their check against QC, s (as tuned in 2026-12-21's
@@ -292,9 +287,9 @@ QC_CANDIDATE = Candidate(CandidateSource.QC)
 ROUNDS = {CandidateSource.NETWORK: ((1.0, 0.75, 0.5), (0.25,)),
           CandidateSource.PSO: ((1.0,), (0.5, 0.25))}
 #: The network's rounds when the model has several heads: its heads are the first round's
-#: candidates, unscaled (on 200 general development requests, 8 heads, 3 + 2 refinement steps:
-#: 68.7 / 72.0 % paper / coupled and 1 plan worse than QC on the coupled model with the line
-#: search of the primary head, 68.7 / 72.2 % and none without it, two candidates fewer).
+#: candidates, unscaled: the line search of the primary head bought no suppression on general
+#: development requests and let one more plan ring more than QC, for two more candidates
+#: (figures in docs/history.md, "Several heads").
 HEAD_ROUNDS = ((1.0,), (0.25,))
 
 
@@ -429,9 +424,9 @@ class Planner:
             blended cost instead (``linearized``'s steps), else answered by its unrefined
             candidate or by QC; ``PlanResult.note`` says so (no warning, no fallback: the
             answer is still the network path's).  The paper model is the one the steps
-            optimise and it drops the coupling: without the guard 10 % of 200 general
-            development requests rang more than QC on the coupled model, with it 2.5 %
-            (docs/planning.md).
+            optimise and it drops the coupling: the guard catches most of the plans that
+            ring more than QC on the coupled model (general development requests; figures in
+            docs/history.md).
         coupled_check: with ``refine_model`` ``linearized`` (the attribute is False
             otherwise), run every refined ``bpnn`` plan and its quintic on the coupled model
             itself (RK4 at :data:`COUPLED_CHECK_STEP`, at half the step where that puts it
@@ -440,9 +435,10 @@ class Planner:
             does not, else by the quintic, and ``PlanResult.note`` says so.  The selection's
             second round (the network's correction scaled down, when neither the first round
             nor the refinement beat QC) is checked too, and QC answers one that rings more.  The
-            linearised model the blended steps use misjudges some large, fast moves (on 200
-            development requests of seed 11, 3 refined plans rang 5.4, 22 and 38 x more than QC
-            on the coupled arm without the check). 2-4 ms per plan (docs/planning.md).
+            linearised model the blended steps use misjudges some large, fast moves (a few
+            refined plans of the development requests rang many times more than QC on the
+            coupled arm without the check).  Its cost per plan: benchmarks/plan_profile.py;
+            figures in docs/planning.md, "The time target", and docs/history.md.
 
     Raises ValueError for ``exemplars``, ``refine`` or ``blended_steps`` < 0,
     ``resolution_duration`` <= 0, ``negligible_vibration`` < 0, ``linear_step`` not a positive
@@ -536,8 +532,8 @@ class Planner:
 
     def warm_up(self, methods: Sequence[str] = ("qc", "pso", "bpnn")) -> None:
         """Load (or compile) the kernels that plans of ``methods`` use, so that the first real
-        request, and its allowed planning time, does not pay for it (loading takes about a
-        second in a fresh process): the same paths planned once each by a copy of this planner
+        request, and its allowed planning time, does not pay for it (loading is slow in a fresh
+        process: docs/physics.md): the same paths planned once each by a copy of this planner
         with a tiny search (2 particles, 1 iteration, 1 polish step), with and without an
         allowance, a negligible request, and ``bpnn`` in and outside the model's domain.  (A
         kernel is loaded per argument type: the request's arrays are read-only, so planning

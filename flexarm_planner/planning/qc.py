@@ -24,9 +24,8 @@ __all__ = ["qc_trajectory", "x0_via_points", "via_point_trajectory", "via_point_
 #: J_qc / motion_energy at or below which QC's vibration counts as negligible and a request is
 #: answered with QC at once (no search): about the energy of a spring deflection of
 #: sqrt(2e-6) = 0.14 % of the joint displacement.  On the paper's arm no 1 s rest-to-rest
-#: motion comes close (over 200 random goals: smallest ratio 8.4e-5, median 1.5e-2), a third
-#: of 5 s motions and every one of 10 s and longer do (largest 5.4e-7 at 10 s)
-#: (benchmarks/bench_deadline.py part 6; docs/planning.md).
+#: motion comes close, some 5 s motions and every one of 10 s and longer do (measured on
+#: random goals by benchmarks/bench_deadline.py part 6; figures in docs/history.md).
 NEGLIGIBLE_VIBRATION = 1e-6
 
 

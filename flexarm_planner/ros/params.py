@@ -42,7 +42,8 @@ SIM = "sim"
 #: the simulator's parameters of its follow_joint_trajectory action start with this
 ACTION_PREFIX = "action."
 #: default of the parameter default_allowed_planning_time, s: a default PSO of a 1 s motion
-#: (about 5 s on one core; more on a busy machine) runs to its end
+#: runs to its end, with room for a busy machine (its time: benchmarks/bench_planner.py;
+#: docs/planning.md, "The time target")
 DEFAULT_ALLOWED_PLANNING_TIME = 30.0
 
 
@@ -149,7 +150,7 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec("bpnn_refine_model", PLANNER, ParameterKind.STRING, REFINE_MODEL,
                   "linearized (the default): after the paper steps, bpnn_blended_steps steps on "
                   "0.6 paper + 0.4 the coupled model linearised about the motion (far less "
-                  "vibration on the coupled arm, about 1 ms more per plan); paper: the paper "
+                  "vibration on the coupled arm, for more plan time: docs/planning.md); paper: the paper "
                   "steps alone, checked by bpnn_coupled_guard", choices=REFINE_MODELS),
     ParameterSpec("bpnn_blended_steps", PLANNER, ParameterKind.INTEGER, BLENDED_STEPS,
                   "with bpnn_refine_model linearized: Gauss-Newton steps on the blended cost "
@@ -163,14 +164,14 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
                   "with bpnn_refine_model paper: a bpnn plan that the coupled model linearised "
                   "about the motion predicts to ring more than its quintic is refined on the "
                   "blended cost instead (else its unrefined candidate or the quintic answers, "
-                  "with a note); about 0.8 ms per plan, a few ms for the ~10 % it catches"),
+                  "with a note); its cost per plan: docs/robustness.md"),
     ParameterSpec("bpnn_coupled_check", PLANNER, ParameterKind.BOOL, True,
                   "with bpnn_refine_model linearized: every refined bpnn plan and its quintic "
                   "are run on the coupled model itself (RK4 at 2 ms, again at 1 ms above 0.5 x "
                   "the quintic's J); one that rings more than the quintic is replaced by the last "
                   "refinement step before it that does not, else by the quintic, with a note (a "
                   "scaled-down correction of the selection's second round: by the quintic); "
-                  "2-4 ms per plan"),
+                  "its cost per plan: docs/planning.md"),
     ParameterSpec("pso.particles", PLANNER, ParameterKind.INTEGER, _PSO.particles,
                   "PSO swarm size (paper: 99)", (1, 10000)),
     ParameterSpec("pso.iterations", PLANNER, ParameterKind.INTEGER, _PSO.iterations,
@@ -224,8 +225,8 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
                   "threads of the MultiThreadedExecutor (used by main())", (2, 64)),
     ParameterSpec("request_log", PLANNER, ParameterKind.STRING, REQUEST_LOG_MODES[0],
                   "notable: routine qc/bpnn answers at DEBUG, the rest (pso, fallbacks, warnings, "
-                  "deadline cuts, executed plans) at INFO; all: every answer at INFO (an rclpy "
-                  "log line costs ~0.2 ms of the node's CPU)", choices=REQUEST_LOG_MODES),
+                  "deadline cuts, executed plans) at INFO; all: every answer at INFO (each rclpy "
+                  "log line costs the node's CPU: docs/robustness.md)", choices=REQUEST_LOG_MODES),
     ParameterSpec("log_summary_period", PLANNER, ParameterKind.DOUBLE, 10.0,
                   "every this many seconds one INFO line sums up the answers since the last one "
                   "(none when there were none) [s]; 0 = no summary", (0.0, 3600.0)),
@@ -252,9 +253,9 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
                   outside_config=_EMPTY_ARRAY),
     ParameterSpec("max_trajectory_points", SIM, ParameterKind.INTEGER, 1000,
                   "trajectories with more points are ignored with an error, counted in the "
-                  "serialized message before it is deserialized (rclpy deserializes ~16 us per "
-                  "point on this machine, blocking the node: 200,000 points stall it for "
-                  "seconds; the default 1000 bounds the stall to tens of ms)", (2, 1_000_000)),
+                  "serialized message before it is deserialized (rclpy deserializes at a cost "
+                  "per point, blocking the node, so a huge trajectory stalls it; the default "
+                  "bounds the stall: docs/robustness.md)", (2, 1_000_000)),
     ParameterSpec("frame_id", SIM, ParameterKind.STRING, "world",
                   "frame of the vibration end-effector points and of the markers"),
     ParameterSpec("deflection_noise", SIM, ParameterKind.DOUBLE, 0.0,

@@ -194,7 +194,7 @@ class PlannerNode(Node):
 
     def _log_answer(self, response, notable: bool) -> None:
         """A successful answer's line: INFO if notable or request_log is 'all', else DEBUG
-        (docs/robustness.md: an rclpy log line costs about 0.2 ms)."""
+        (an rclpy log line is costly: benchmarks/bench_logging.py, docs/robustness.md)."""
         if notable or self.request_log == "all":
             self.get_logger().info(response.message)
         else:

@@ -1,9 +1,9 @@
 """What the planner node logs per request, and its periodic summary (no ROS imports).
 
-An rclpy log call costs about 0.2 ms of Python (rclpy's ``RcutilsLogger.log`` finds its
-caller with ``inspect`` on every call its level lets through; ``benchmarks/bench_logging.py``);
-at hundreds of requests a second that was a fifth of the planner node's CPU
-(docs/robustness.md, "The general model, and logging under load").
+An rclpy log call is costly in Python (rclpy's ``RcutilsLogger.log`` finds its caller with
+``inspect`` on every call its level lets through; ``benchmarks/bench_logging.py`` measures it):
+at hundreds of requests a second one INFO line per answer took a large share of the planner
+node's CPU (figures: docs/robustness.md, "The general model, and logging under load").
 So by default (``request_log: notable``) a routine answer (a successful ``qc`` or ``bpnn``
 plan, no fallback, no warning, no deadline cut, not executed) is logged at DEBUG, and every
 ``log_summary_period`` seconds one INFO line sums up the answers since the last one

@@ -82,7 +82,8 @@ class AmortizedSettings:
         batch_size: requests per step.
         learning_rate: Adam's initial rate, cosine-annealed to 1 % of it over ``steps``.
         objective_steps: grid steps per motion of the paper objective (a multiple of N + 1;
-            160: J within 0.6 % of its 0.25 ms value at 0.5-2.5 s, docs/training.md).
+            160: J close to its value at a fine step over the domain's durations; the
+            figure: docs/history.md, "From code comments").
         duration_lower, duration_upper: the domain's durations, s.
         paper_slice_fraction: share of each batch from rest at 0 in 1 s.
         limit_weight: weight of the squared motor-limit excess (per unit of limit ratio).

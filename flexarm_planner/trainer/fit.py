@@ -161,7 +161,7 @@ def fit_database(db_path: str | Path, model_path: str | Path, *, arm=None, hidde
                 f"({now - t0:.1f} s)")
             last[0] = now
 
-    import torch  # heavy (about 1 s): loaded by the fit only, never by planning
+    import torch  # heavy to import: loaded by the fit only, never by planning
 
     saved_threads = torch.get_num_threads()
     if threads is not None:

@@ -3,7 +3,7 @@ objective; the database helpers the fit uses (mirror images, the split by mirror
 
 Moved out of :mod:`flexarm_planner.planning.bpnn` (which keeps the model file and the online
 inference): training belongs to the offline pipeline.  Imports torch inside the training
-functions (heavy, about 1 s).  No ROS imports.
+functions (heavy to import).  No ROS imports.
 """
 from __future__ import annotations
 
@@ -121,7 +121,7 @@ def train_bpnn(arm: ArmParameters, starts: np.ndarray, goals: np.ndarray, durati
         (model, history) with history['train'], history['val'] MSE per epoch in
         normalised units.  The weights of the epoch with the lowest validation loss are kept.
     """
-    import torch  # heavy (about 1 s): imported by training only, never by online inference
+    import torch  # heavy to import: imported by training only, never by online inference
 
     t_start = time.perf_counter()
     starts = np.asarray(starts, float)
