@@ -133,8 +133,8 @@ def cpu_signature() -> str:
     """A hash naming this machine's CPU model and instruction-set flags: the extension is
     compiled for the host CPU (as numba's JIT is), so a tree copied to another machine (an
     image built on a workstation, run on the robot's computer) must not run it.  From the
-    first ``model name`` and ``flags`` lines of /proc/cpuinfo (its first lines only); "" where there is
-    none (not Linux): then no extension is ever used, numba's copies serve every call."""
+    first ``model name`` and ``flags`` lines of /proc/cpuinfo; "" where there is none (not
+    Linux): then no extension is ever used, numba's copies serve every call."""
     lines: dict[str, str] = {}
     try:
         with open("/proc/cpuinfo", encoding="utf-8", errors="replace") as f:

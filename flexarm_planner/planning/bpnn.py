@@ -20,8 +20,8 @@ Database exemplars (beyond the paper): the model file also keeps its training se
 (request key, normalised target) pairs, float32.  Online, the corrections of the requests
 nearest to the new one are transferred to it (:meth:`BpnnModel.nearest_via_points`) and
 scored beside the network's own (:class:`flexarm_planner.planning.planner.Planner`): the network
-interpolates smoothly, the exemplars keep the database's sharp features (on two development
-sets of 100 goals, benchmarks/exemplar_ablation.py; docs/planning.md).
+interpolates smoothly, the exemplars keep the database's sharp features (measured on two
+development sets by benchmarks/exemplar_ablation.py; docs/planning.md).
 
 Several heads (beyond the paper; ``BpnnModel.heads``, general models): the output layer holds
 H corrections per request, trained winner-takes-all (:mod:`flexarm_planner.trainer.amortized`),

@@ -150,8 +150,8 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec("bpnn_refine_model", PLANNER, ParameterKind.STRING, REFINE_MODEL,
                   "linearized (the default): after the paper steps, bpnn_blended_steps steps on "
                   "0.6 paper + 0.4 the coupled model linearised about the motion (far less "
-                  "vibration on the coupled arm, for more plan time: docs/planning.md); paper: the paper "
-                  "steps alone, checked by bpnn_coupled_guard", choices=REFINE_MODELS),
+                  "vibration on the coupled arm, for more plan time: docs/planning.md); paper: "
+                  "the paper steps alone, checked by bpnn_coupled_guard", choices=REFINE_MODELS),
     ParameterSpec("bpnn_blended_steps", PLANNER, ParameterKind.INTEGER, BLENDED_STEPS,
                   "with bpnn_refine_model linearized: Gauss-Newton steps on the blended cost "
                   "after the paper steps, each kept only if it lowers that cost and is no worse "

@@ -229,7 +229,7 @@ class PlannerNode(Node):
             self.get_logger().info(
                 f"numba kernels compiled in {took:.0f} s: the first start of this install "
                 "(`make venv` compiles them for the source tree; a colcon install compiles its "
-                "copy here, once); later starts load them from the cache in about a second")
+                "copy here, once); later starts load them from the cache, far faster")
 
     # ------------------------------------------------------------------ service
     def _on_plan(self, request, response):
