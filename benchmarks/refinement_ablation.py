@@ -114,9 +114,11 @@ def main() -> int:
         model = rest[0] if rest else planner_module.REFINE_MODEL
         # (the planner reads the damping of its mode's paper steps at each step)
         planner_module.REFINE_DAMPING = planner_module.LINEARIZED_REFINE_DAMPING = float(damping)
+        # each refinement's own knobs only (PlannerSettings refuses the other one's)
+        own = (dict(coupled_guard=guard) if model == "paper" else
+               dict(coupled_check=check, blended_steps=blended))
         p = Planner(arm, model=model_file, refine=int(steps), refine_model=model,
-                    coupled_guard=guard, blended_steps=blended, linear_step=linear_step,
-                    coupled_check=check)
+                    linear_step=linear_step, **own)
         # the label from what the planner derived (blended steps only under linearized, the
         # guard only under paper)
         if p.blended_steps:

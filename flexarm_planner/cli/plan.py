@@ -34,8 +34,8 @@ import sys
 import time
 from typing import Optional
 
-from flexarm_planner.errors import (ErrorCode, FlexarmError, PlanningRequestError,
-                                    UnavailableError, error_code)
+from flexarm_planner.errors import (ConfigurationError, ErrorCode, FlexarmError,
+                                    PlanningRequestError, UnavailableError, error_code)
 
 SERVICE = "/flexarm/plan_trajectory"
 
@@ -110,7 +110,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--model", metavar="FILE",
                         help="--local: BPNN model file (default: the shipped model when it was "
                              "trained for --arm's arm; none: no model, bpnn refused)")
-    parser.add_argument("--refine-model", choices=REFINE_MODEL_CHOICES, default="linearized",
+    parser.add_argument("--config", metavar="YAML",
+                        help="--local: the planner node's parameter file (config/planner.yaml "
+                             "layout): plan with the settings (bpnn_*, pso.*) and model_file a "
+                             "node started with it uses; the flags below override it")
+    parser.add_argument("--refine-model", choices=REFINE_MODEL_CHOICES, default=None,
                         help="--local: what a bpnn plan's refinement minimises: linearized (the "
                              "default: after the paper model's steps two on the blended cost "
                              "with the coupled model linearised about the motion, then the "
@@ -153,9 +157,25 @@ def _plan_local(args: argparse.Namespace) -> dict:
     from flexarm_planner.planning.planner import Planner
     from flexarm_planner.planning.bpnn import shipped_model_for
     from flexarm_planner.resources import default_model_path
+    from flexarm_planner.planning.settings import PlannerSettings, read_parameter_file
 
     arm = load_arm(args.arm) if args.arm else default_arm()
+    # the node's parameters from --config, then the flags: one translation into settings
+    values = read_parameter_file(args.config) if args.config else {}
+    if args.refine_model is not None:
+        values["bpnn_refine_model"] = args.refine_model
+    if args.no_coupled_guard:
+        values["bpnn_coupled_guard"] = False
+    if args.no_coupled_check:
+        values["bpnn_coupled_check"] = False
+    try:
+        settings = PlannerSettings.from_parameters(values)
+    except ValueError as exc:
+        where = f" ({args.config} and the flags)" if args.config else ""
+        raise ConfigurationError(f"invalid planner settings{where}: {exc}") from None
     model = args.model
+    if model is None and values.get("model_file"):  # the file's ("" = the shipped one)
+        model = values["model_file"]
     if model is not None and model.lower() == "none":
         model = None
     elif model is None and args.method in (None, "bpnn"):
@@ -164,9 +184,7 @@ def _plan_local(args: argparse.Namespace) -> dict:
         model, why = shipped_model_for(arm, default_model_path())
         if model is None and args.method == "bpnn":
             print(f"flexarm plan: {why}", file=sys.stderr)
-    planner = Planner(arm, model=model, refine_model=args.refine_model,
-                      coupled_guard=not args.no_coupled_guard,
-                      coupled_check=not args.no_coupled_check)
+    planner = Planner(arm, model=model, settings=settings)
     method = args.method or ("bpnn" if planner.model is not None else "qc")
     if args.method is None and planner.model is None:
         print("flexarm plan: no model available, planning with qc", file=sys.stderr)

@@ -81,12 +81,18 @@ from flexarm_planner.physics.trajectory import Trajectory, limit_check_times, vi
 from flexarm_planner.physics.vibration import n_steps, objective_step
 from flexarm_planner.planning.bpnn import BpnnModel
 from flexarm_planner.planning.pso import PsoResult, PsoSettings, pso_search
-from flexarm_planner.planning.qc import (NEGLIGIBLE_VIBRATION, motion_energy, qc_trajectory,
+from flexarm_planner.planning.qc import (motion_energy, qc_trajectory,
                                          relative_vibration)
 from flexarm_planner.planning.request import PlanRequest, check_payload, validate_request
+from flexarm_planner.planning.settings import (BLENDED_STEPS, LINEAR_STEP, REFINE_MODEL,
+                                              REFINE_MODELS, REFINE_STEPS, PlannerSettings)
 
 __all__ = ["CandidateSource", "Candidate", "PlanResult", "Planner", "SELECTION_RESERVE",
-           "linear_per_segment"]
+           "linear_per_segment",
+           # the settings and their defaults live in planning.settings; here too, for callers
+           # that reach them through the planner
+           "PlannerSettings", "REFINE_STEPS", "REFINE_MODELS", "REFINE_MODEL", "BLENDED_STEPS",
+           "LINEAR_STEP"]
 
 #: Seconds a search leaves of the allowed planning time for the selection step (scoring the
 #: result and QC, building the trajectory; its cost: benchmarks/bench_deadline.py, docs/history.md).
@@ -102,7 +108,6 @@ SELECTION_RESERVE = 1e-3
 #: Undamped, the paper model's steps find deep minima of its J that can ring on the coupled
 #: arm; the blended steps that follow pull the plan back and the coupled check
 #: (:data:`COUPLED_CHECK_STEP`) catches what they miss, so that they may go further.
-REFINE_STEPS = 5
 REFINE_PER_SEGMENT = 15
 REFINE_STRIDE = 3
 REFINE_DAMPING = 0.1
@@ -139,33 +144,6 @@ DAMPING_GROWTH = 10.0
 #: takes in the paper-slice goals of the development sets and leaves out nearly every general
 #: request (their nearest distances: docs/history.md, "From code comments").
 EXEMPLAR_RADIUS = 0.75
-#: What the refinement's Gauss-Newton steps minimise (``Planner(refine_model=...)``, node
-#: parameter ``bpnn_refine_model``): ``"paper"``, J of the paper's model alone (``refine``
-#: steps; then the coupled guard checks the plan); ``"linearized"`` (the default,
-#: :data:`REFINE_MODEL`), those steps followed by ``blended_steps`` steps on the blended cost
-#: w J/J_qc (paper) + (1 - w) J/J_qc of the coupled model linearised about the commanded motion
-#: (:mod:`flexarm_planner.physics.linearized`; w = ``PsoSettings.paper_weight``), which tracks
-#: the coupled arm far better than the paper's model.  A blended step is kept only if it lowers
-#: the blended cost and stays no worse than QC under both models.
-REFINE_MODELS = ("paper", "linearized")
-REFINE_MODEL = "linearized"
-#: Blended Gauss-Newton steps after the paper model's under ``refine_model`` ``linearized``
-#: (``Planner(blended_steps=...)``, node parameter ``bpnn_blended_steps``).  The blended steps
-#: take the coupled suppression far above the paper steps with the coupled guard, with no plan
-#: worse than QC on the coupled model; more steps buy a little more suppression for more plan
-#: time, and two after the paper steps are the default's trade (measured on general
-#: development requests with benchmarks/refinement_ablation.py; figures in docs/history.md,
-#: "From docs/planning.md, section The general domain and online refinement").
-BLENDED_STEPS = 2
-#: Longest exact step of the linearised model in the refinement, s (``Planner(linear_step=
-#: ...)``, node parameter ``bpnn_linear_step``; frozen matrices per step,
-#: :func:`~flexarm_planner.physics.kernels.linear_objective_kernel`; a whole number of steps per
-#: segment, :func:`linear_per_segment`), and its Gauss-Newton rows (every LINEAR_STRIDE steps).
-#: Chosen for the plans, not for J: at 30 ms J is far coarser than at 10 ms, yet the plans its
-#: steps make are as calm under RK4 of the coupled model, for a fraction of the cost; from 40 ms
-#: on, plans that ring more than QC get through (benchmarks/coupled_surrogates.py and
-#: benchmarks/refinement_ablation.py; figures in docs/planning.md and docs/history.md).
-LINEAR_STEP = 3e-2
 LINEAR_STRIDE = 1
 #: Longest exact step of the linearised coupled model in the coupled guard
 #: (``Planner(coupled_guard=True)``, ``refine_model`` ``paper``): far cheaper per trajectory
@@ -389,109 +367,43 @@ class Planner:
         arm: the arm the plans are for.
         model: a BpnnModel, a path to a model file, or None (then ``bpnn`` requests are refused).
             A model for another arm raises ModelFileError.
-        pso: settings of the ``pso`` method.
-        fallback_pso: settings of the short PSO used for ``bpnn`` requests outside the
-            model's domain (seeded with the network's output).
-        exemplars: ``bpnn`` requests inside the domain also score the corrections of this
-            many nearest database requests stored in the model (0: the network alone; a
-            model without exemplars: the network alone).
-        dt: step of the objective (eq. 53, paper's model) that scores QC and the
-            candidates, s; the returned ``objective`` is this J (default 4 ms: its accuracy
-            against 0.1 ms and its cost are in docs/planning.md).
-        resolution_duration: motions longer than this (s) are scored with the step count of
-            one this long (500 steps per motion at 4 ms and 2 s,
-            :func:`~flexarm_planner.physics.vibration.objective_step`), so that scoring costs
-            the same for every longer motion (J within 3e-3 of its 1 ms value up to 60 s,
-            tested); None: ``dt`` at every duration.  Plans of motions up to 2 s are unchanged.
-        negligible_vibration: J_qc / motion_energy at or below which a ``pso`` or ``bpnn``
-            request is answered with QC at once
-            (:data:`~flexarm_planner.planning.qc.NEGLIGIBLE_VIBRATION`).
-        refine: Gauss-Newton steps on the paper model's J refining a ``bpnn`` plan inside
-            the model's domain (:data:`REFINE_STEPS`; 0: none).
-        refine_model: one of :data:`REFINE_MODELS` (default :data:`REFINE_MODEL`):
-            ``linearized``, the ``refine`` steps followed by ``blended_steps`` steps on the
-            blended cost with the coupled model linearised about the motion; ``paper``, the
-            ``refine`` steps alone, checked by the coupled guard.
-        blended_steps: the blended steps under ``linearized`` (:data:`BLENDED_STEPS`; the
-            attribute is 0 under ``paper``).  ``refine`` = ``blended_steps`` = 0: the first
-            round's best as it is.
-        linear_step: longest exact step of the linearised model in those steps and in their
-            checks against QC, s (:data:`LINEAR_STEP`).
-        coupled_guard: with ``refine_model`` ``paper`` (the attribute is False otherwise:
-            the blended steps check the same), check every ``bpnn`` plan of the
-            network path under the coupled model linearised about it (exact steps of at most
-            :data:`GUARD_STEP`); one predicted to ring more than its quintic is refined on the
-            blended cost instead (``linearized``'s steps), else answered by its unrefined
-            candidate or by QC; ``PlanResult.note`` says so (no warning, no fallback: the
-            answer is still the network path's).  The paper model is the one the steps
-            optimise and it drops the coupling: the guard catches most of the plans that
-            ring more than QC on the coupled model (general development requests; figures in
-            docs/history.md).
-        coupled_check: with ``refine_model`` ``linearized`` (the attribute is False
-            otherwise), run every refined ``bpnn`` plan and its quintic on the coupled model
-            itself (RK4 at :data:`COUPLED_CHECK_STEP`, at half the step where that puts it
-            above :data:`COUPLED_CHECK_DOUBT` x the quintic's J but not above it); one that
-            rings more than the quintic is replaced by the last refinement step before it that
-            does not, else by the quintic, and ``PlanResult.note`` says so.  The selection's
-            second round (the network's correction scaled down, when neither the first round
-            nor the refinement beat QC) is checked too, and QC answers one that rings more.  The
-            linearised model the blended steps use misjudges some large, fast moves (a few
-            refined plans of the development requests rang many times more than QC on the
-            coupled arm without the check).  Its cost per plan: benchmarks/plan_profile.py;
-            figures in docs/planning.md, "The time target", and docs/history.md.
+        settings: every setting, one :class:`~flexarm_planner.planning.settings.
+            PlannerSettings` (default: its defaults, the shipped node's).
+        **changes: settings to change from ``settings`` by name (``Planner(arm, model,
+            refine=3)``), checked as ``PlannerSettings`` checks them.
 
-    Raises ValueError for ``exemplars``, ``refine`` or ``blended_steps`` < 0,
-    ``resolution_duration`` <= 0, ``negligible_vibration`` < 0, ``linear_step`` not a positive
-    number or an unknown ``refine_model``, and ModelFileError for a model that cannot be used
-    (missing, corrupt, or for another arm).
+    The settings in force are :attr:`settings`; the attributes ``pso``, ``refine``,
+    ``blended_steps``, ``coupled_guard``, ``coupled_check``, ... are its values as this planner
+    applies them (a refinement's knobs are off under the other refinement).
+
+    Raises ValueError for invalid settings (PlannerSettings), TypeError for an unknown one, and
+    ModelFileError for a model that cannot be used (missing, corrupt, or for another arm).
     """
 
     def __init__(self, arm: ArmParameters, model: BpnnModel | str | Path | None = None,
-                 pso: PsoSettings | None = None, fallback_pso: PsoSettings | None = None,
-                 dt: float = 4e-3, exemplars: int = 2, resolution_duration: float | None = 2.0,
-                 negligible_vibration: float = NEGLIGIBLE_VIBRATION,
-                 refine: int = REFINE_STEPS, refine_model: str = REFINE_MODEL,
-                 coupled_guard: bool = True, blended_steps: int = BLENDED_STEPS,
-                 linear_step: float = LINEAR_STEP, coupled_check: bool = True):
-        if refine_model not in REFINE_MODELS:
-            raise ValueError(f"refine_model must be one of {', '.join(REFINE_MODELS)}, got "
-                             f"{refine_model!r}")
-        self.refine_model = refine_model
-        # whether the guard runs: the linearised refinement's own steps check the same
-        self.coupled_guard = bool(coupled_guard) and refine_model == "paper"
-        if int(exemplars) < 0:
-            raise ValueError(f"exemplars must be >= 0, got {exemplars}")
-        if int(refine) < 0:
-            raise ValueError(f"refine must be >= 0, got {refine}")
-        self.refine = int(refine)
-        if int(blended_steps) < 0:
-            raise ValueError(f"blended_steps must be >= 0, got {blended_steps}")
-        # the blended steps are taken under the linearised refinement only
-        self.blended_steps = int(blended_steps) if refine_model == "linearized" else 0
-        # the coupled check judges the linearised refinement's plans (the guard the paper one's)
-        self.coupled_check = bool(coupled_check) and refine_model == "linearized"
-        if not (math.isfinite(linear_step) and linear_step > 0):
-            raise ValueError(f"linear_step must be a positive number of seconds, got "
-                             f"{linear_step}")
-        self.linear_step = float(linear_step)
-        if resolution_duration is not None and not resolution_duration > 0:
-            raise ValueError(f"resolution_duration must be positive or None, got "
-                             f"{resolution_duration}")
-        if not negligible_vibration >= 0:
-            raise ValueError(f"negligible_vibration must be >= 0, got {negligible_vibration}")
-        self.resolution_duration = resolution_duration
-        self.negligible_vibration = float(negligible_vibration)
+                 settings: PlannerSettings | None = None, **changes):
+        settings = settings if settings is not None else PlannerSettings()
+        if changes:
+            settings = settings.replace(**changes)
+        self.settings = settings
+        self.refine_model = settings.refine_model
+        self.coupled_guard = settings.active_coupled_guard
+        self.refine = settings.refine
+        self.blended_steps = settings.active_blended_steps
+        self.coupled_check = settings.active_coupled_check
+        self.linear_step = settings.linear_step
+        self.resolution_duration = settings.resolution_duration
+        self.negligible_vibration = settings.negligible_vibration
         self.arm = arm
-        self.exemplars = int(exemplars)
+        self.exemplars = settings.exemplars
         if isinstance(model, (str, Path)):
             model = BpnnModel.load(model, arm)
         elif model is not None:
             model.check_arm(arm)
         self.model = model
-        self.pso = pso or PsoSettings()
-        self.fallback_pso = fallback_pso or PsoSettings(particles=30, iterations=20,
-                                                        polish_iterations=20)
-        self.dt = dt
+        self.pso = settings.pso
+        self.fallback_pso = settings.fallback_pso
+        self.dt = settings.dt
         #: kg this planner's arm carries besides the arm file's payload (:meth:`for_payload`)
         self.extra_payload = 0.0
         self._payload_planners: dict[float, Planner] = {}
@@ -538,17 +450,11 @@ class Planner:
         allowance, a negligible request, and ``bpnn`` in and outside the model's domain.  (A
         kernel is loaded per argument type: the request's arrays are read-only, so planning
         through :meth:`plan` is what warms them.)"""
-        tiny = Planner(self.arm, model=self.model,
+        tiny = Planner(self.arm, model=self.model, settings=self.settings,
                        pso=dataclasses.replace(self.pso, particles=2, iterations=1,
                                                polish_iterations=1),
                        fallback_pso=dataclasses.replace(self.fallback_pso, particles=2,
-                                                        iterations=1, polish_iterations=1),
-                       dt=self.dt, exemplars=self.exemplars,
-                       resolution_duration=self.resolution_duration,
-                       negligible_vibration=self.negligible_vibration, refine=self.refine,
-                       refine_model=self.refine_model, coupled_guard=self.coupled_guard,
-                       blended_steps=self.blended_steps, linear_step=self.linear_step,
-                       coupled_check=self.coupled_check)
+                                                        iterations=1, polish_iterations=1))
         z = np.zeros(self.arm.n)
         g = np.full(self.arm.n, 0.1)
         tiny.plan(z, g, 1.0, "qc")
@@ -563,8 +469,7 @@ class Planner:
             tiny.plan(moving, -g, 1.0, "bpnn", allowed_planning_time=60.0)
             if self.coupled_guard and self.refine:
                 # the guard's rescue takes the linearised refinement's steps
-                Planner(self.arm, model=self.model, dt=self.dt, exemplars=self.exemplars,
-                        resolution_duration=self.resolution_duration, refine=self.refine,
+                Planner(self.arm, model=self.model, settings=self.settings,
                         refine_model="linearized").plan(z, g, 1.0, "bpnn")
 
     #: planners kept per request payload (:meth:`for_payload`), the least recently made dropped

@@ -24,8 +24,8 @@ from rclpy.parameter import Parameter
 
 from flexarm_planner.physics.arm import ArmParameterError, ArmParameters, default_arm, load_arm
 from flexarm_planner.planning.calm import DEFAULT_RESIDUAL_TOLERANCE, RESIDUAL_MODELS, CalmSettings
-from flexarm_planner.planning.planner import (BLENDED_STEPS, LINEAR_STEP, REFINE_MODEL,
-                                             REFINE_MODELS, REFINE_STEPS)
+from flexarm_planner.planning.settings import (BLENDED_STEPS, EXEMPLARS, LINEAR_STEP,
+                                              REFINE_MODEL, REFINE_MODELS, REFINE_STEPS)
 from flexarm_planner.planning.pso import PsoSettings
 from flexarm_planner.planning.request import METHODS
 from flexarm_planner.resources import default_arm_file
@@ -141,7 +141,7 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec("default_method", PLANNER, ParameterKind.STRING, "bpnn",
                   "method used when a request's method is empty: " + " | ".join(METHODS),
                   choices=METHODS),
-    ParameterSpec("bpnn_exemplars", PLANNER, ParameterKind.INTEGER, 2,
+    ParameterSpec("bpnn_exemplars", PLANNER, ParameterKind.INTEGER, EXEMPLARS,
                   "database exemplars (nearest training requests stored in the model) whose "
                   "corrections a bpnn plan also scores; 0 = the network alone", (0, 64)),
     ParameterSpec("bpnn_refine", PLANNER, ParameterKind.INTEGER, REFINE_STEPS,

@@ -61,8 +61,8 @@ from flexarm_planner.physics.cost import format_suppression
 from flexarm_planner.planning.bpnn import ModelFileError, shipped_model_for
 from flexarm_planner.planning.calm import CalmSettings, calm_requested, fastest_calm_move
 from flexarm_planner.planning.planner import Planner
-from flexarm_planner.planning.pso import PsoSettings
 from flexarm_planner.planning.request import METHODS
+from flexarm_planner.planning.settings import SETTINGS_PARAMETERS, PlannerSettings
 from flexarm_planner.resources import default_model_path
 from flexarm_planner.ros.conversions import (calm_result_to_response, error_to_response,
                                              request_to_calm_args, request_to_plan_args,
@@ -100,10 +100,12 @@ class PlannerNode(Node):
             self.get_logger().error(f"cannot load the arm: {exc}")
             raise PlannerStartError(f"cannot load the arm: {exc}") from None
         self.default_method = p("default_method").value
-        pso = PsoSettings(particles=p("pso.particles").value, iterations=p("pso.iterations").value,
-                          inertia=p("pso.inertia").value, cognitive=p("pso.cognitive").value,
-                          social=p("pso.social").value,
-                          polish_iterations=p("pso.polish_iterations").value)
+        try:
+            settings = PlannerSettings.from_parameters(
+                {name: p(name).value for name in SETTINGS_PARAMETERS})
+        except ValueError as exc:
+            self.get_logger().error(f"invalid planner settings: {exc}")
+            raise PlannerStartError(f"invalid planner settings: {exc}") from None
         model_file = p("model_file").value
         model = None  # a file name, the shipped model (a BpnnModel) or None
         self.model_warning = ""
@@ -119,14 +121,7 @@ class PlannerNode(Node):
         else:
             model = model_file
         try:
-            self.planner = Planner(self.arm, model=model, pso=pso,
-                                   exemplars=int(p("bpnn_exemplars").value),
-                                   refine=int(p("bpnn_refine").value),
-                                   refine_model=p("bpnn_refine_model").value,
-                                   coupled_guard=bool(p("bpnn_coupled_guard").value),
-                                   blended_steps=int(p("bpnn_blended_steps").value),
-                                   linear_step=float(p("bpnn_linear_step").value),
-                                   coupled_check=bool(p("bpnn_coupled_check").value))
+            self.planner = Planner(self.arm, model=model, settings=settings)
         except ModelFileError as exc:
             self.get_logger().error(f"cannot use model {model}: {exc}")
             raise PlannerStartError(f"cannot use model {model}: {exc}") from None
@@ -177,8 +172,8 @@ class PlannerNode(Node):
             f"{'on' if self.planner.coupled_check else 'off'}), default "
             f"method "
             f"{self.default_method}, "
-            f"pso {pso.particles} particles x {pso.iterations} iterations "
-            f"(+{pso.polish_iterations} polish), default allowed planning time "
+            f"pso {settings.pso.particles} particles x {settings.pso.iterations} iterations "
+            f"(+{settings.pso.polish_iterations} polish), default allowed planning time "
             f"{self.default_allowed_planning_time:g} s, fastest calm move (duration 0): "
             f"residual tolerance {self.default_residual_tolerance:g} m "
             f"({self.calm.model} model{'s' if self.calm.model == 'both' else ''}), "

@@ -262,3 +262,47 @@ def test_local_bpnn_on_another_arm_says_the_shipped_model_is_not_for_it():
     r = _plan("--local", "--method", "bpnn", "--arm", TWO_LINK, "--goal", "1.0", "-0.5")
     assert r.returncode == 4, r.stderr
     assert "the shipped model default.npz is not for this arm" in r.stderr and TRAIN in r.stderr
+
+
+def test_local_config_plans_as_a_node_started_with_that_file(tmp_path):
+    """--config reads the node's parameter file (issue 30, part 1): the shipped
+    config/planner.yaml plans as the default Planner; a file with other bpnn_* values plans as
+    the Planner with those settings (exemplars, refinement steps, blended steps), and the flags
+    override the file."""
+    from flexarm_planner.physics.arm import default_arm
+    from flexarm_planner.planning.planner import Planner
+    from flexarm_planner.resources import default_model_path
+    from conftest import REPO
+
+    start, goal, T = [0.3, -0.2, 0.1], [1.2, 0.9, -1.4], 1.2
+    args = ["--local", "--json", "--method", "bpnn", "--duration", str(T),
+            "--start", *map(str, start), "--goal", *map(str, goal)]
+    custom = tmp_path / "planner.yaml"
+    custom.write_text("/**:\n  ros__parameters:\n    bpnn_exemplars: 0\n    bpnn_refine: 2\n"
+                      "    bpnn_blended_steps: 1\n    pso:\n      particles: 40\n")
+    arm, model = default_arm(), default_model_path()
+    for config, flags, settings in (
+            (REPO / "config" / "planner.yaml", [], {}),
+            (custom, [], dict(exemplars=0, refine=2, blended_steps=1)),
+            (custom, ["--no-coupled-check"],
+             dict(exemplars=0, refine=2, blended_steps=1, coupled_check=False))):
+        r = _plan(*args, "--config", str(config), *flags)
+        assert r.returncode == 0, r.stderr
+        d = json.loads(r.stdout)
+        expected = Planner(arm, model=model, **settings).plan(start, goal, T, "bpnn")
+        assert d["candidate"] == str(expected.candidate) and d["objective"] == expected.objective
+
+
+@pytest.mark.parametrize("text, message", [
+    ("/**:\n  ros__parameters:\n    bpnn_refine: -3\n", "refine must be >= 0, got -3"),
+    ("/**:\n  ros__parameters:\n    bpnn_refin: 3\n", "has no setting 'bpnn_refin'"),
+    ("sim:\n  ros__parameters:\n    rate: 100.0\n", "no ros__parameters section for the planner"),
+    ("/**:\n  ros__parameters:\n    bpnn_coupled_guard: false\n",
+     "coupled_guard has no effect with refine_model 'linearized'"),
+    ("/**: [", "is not YAML"),
+])
+def test_local_config_refuses_a_bad_file_with_one_message(tmp_path, text, message):
+    bad = tmp_path / "planner.yaml"
+    bad.write_text(text)
+    r = _plan("--local", "--method", "qc", "--goal", *map(str, GOAL), "--config", str(bad))
+    assert r.returncode != 0 and message in r.stderr, r.stderr
