@@ -22,6 +22,7 @@ the fields and semantics of control_msgs/FollowJointTrajectory): the ROS glue ar
 """
 from __future__ import annotations
 
+import enum
 import dataclasses
 from typing import Any, Optional
 
@@ -41,12 +42,21 @@ from flexarm_sim.execution import (ExecutionCode, GoalError, ToleranceEntry, Tol
                                    stop_trajectory, validate_goal_trajectory)
 from flexarm_sim.simulator import MotionRecorder
 
-__all__ = ["FollowJointTrajectoryServer", "ACTION_NAME"]
+__all__ = ["FollowJointTrajectoryServer", "GoalOutcome", "ACTION_NAME"]
 
 ACTION_NAME = "follow_joint_trajectory"
 
 #: A goal stamp this far ahead of the node's clock is a delayed start (not supported), s.
 FUTURE_STAMP_SLACK = 0.05
+
+
+class GoalOutcome(enum.Enum):
+    """How a follow_joint_trajectory goal ends (the goal handle's terminal state); the log line
+    and the result's error code come with it."""
+
+    SUCCEEDED = "succeeded"
+    ABORTED = "aborted"
+    CANCELED = "canceled"
 
 
 @dataclasses.dataclass
@@ -166,34 +176,34 @@ class FollowJointTrajectoryServer:
             goal_handle.abort()
             return _result(exc.code, str(exc), None)
         if self.active is not None:
-            self._stop(self.active, "abort", ExecutionCode.INVALID_GOAL,
+            self._stop(self.active, GoalOutcome.ABORTED, ExecutionCode.INVALID_GOAL,
                        "preempted by a new goal", smooth=False)
         goal = _Goal(goal_handle, traj, path, goal_tol, gtt, Future())
         self.active = goal
         goal.recorder = self.node.execute_trajectory(traj, "follow_joint_trajectory goal")
         await goal.future
         status, result = goal.future.result()
-        if status == "succeed":
+        if status is GoalOutcome.SUCCEEDED:
             goal_handle.succeed()
-        elif status == "canceled":
+        elif status is GoalOutcome.CANCELED:
             goal_handle.canceled()
         else:
             goal_handle.abort()
         return result
 
-    def _resolve(self, goal: _Goal, status: str, code: ExecutionCode, message: str,
+    def _resolve(self, goal: _Goal, status: GoalOutcome, code: ExecutionCode, message: str,
                  summary: Optional[MotionSummary]) -> None:
         if self.active is goal:
             self.active = None
         if not goal.future.done():
-            text = f"follow_joint_trajectory goal {status}: {code.name}: {message}"
+            text = f"follow_joint_trajectory goal {status.value}: {code.name}: {message}"
             if code == ExecutionCode.SUCCESSFUL:  # rclpy: one severity per call site
                 self.node.get_logger().info(text)
             else:
                 self.node.get_logger().warning(text)
             goal.future.set_result((status, _result(code, message, summary)))
 
-    def _stop(self, goal: _Goal, status: str, code: ExecutionCode, message: str,
+    def _stop(self, goal: _Goal, status: GoalOutcome, code: ExecutionCode, message: str,
               smooth: bool = True, summary: Optional[MotionSummary] = None) -> None:
         """End ``goal`` now: its motion's summary so far (or ``summary``, made already), then
         (``smooth``) a quintic stop."""
@@ -215,7 +225,7 @@ class FollowJointTrajectoryServer:
         if goal is None:
             return
         if goal.handle.is_cancel_requested:
-            self._stop(goal, "canceled", ExecutionCode.SUCCESSFUL, "canceled")
+            self._stop(goal, GoalOutcome.CANCELED, ExecutionCode.SUCCESSFUL, "canceled")
             return
         if self._scan(goal):
             return
@@ -239,7 +249,7 @@ class FollowJointTrajectoryServer:
                                  goal.path)
             if msg is not None:
                 s = int(np.nonzero(during)[0][0])
-                self._stop(goal, "abort", ExecutionCode.PATH_TOLERANCE_VIOLATED,
+                self._stop(goal, GoalOutcome.ABORTED, ExecutionCode.PATH_TOLERANCE_VIOLATED,
                            f"{msg} (within t = {t[s]:.3f}..{t[during][-1]:.3f} s)",
                            summary=summary)
                 return True
@@ -292,18 +302,19 @@ class FollowJointTrajectoryServer:
         if goal is None or recorder is not goal.recorder:
             return
         if interrupted_by is not None:
-            self._resolve(goal, "abort", ExecutionCode.INVALID_GOAL,
+            self._resolve(goal, GoalOutcome.ABORTED, ExecutionCode.INVALID_GOAL,
                           f"preempted by {interrupted_by}", summary)
             return
         if self._scan(goal, summary):
             return
         code, message = goal.outcome or (ExecutionCode.SUCCESSFUL, "trajectory executed")
-        self._resolve(goal, "succeed" if code == ExecutionCode.SUCCESSFUL else "abort", code,
+        self._resolve(goal, GoalOutcome.SUCCEEDED if code == ExecutionCode.SUCCESSFUL
+                      else GoalOutcome.ABORTED, code,
                       message, summary)
 
     def on_reset(self) -> None:
         if self.active is not None:
-            self._resolve(self.active, "abort", ExecutionCode.INVALID_GOAL,
+            self._resolve(self.active, GoalOutcome.ABORTED, ExecutionCode.INVALID_GOAL,
                           "preempted by a reset of the simulator", None)
 
 

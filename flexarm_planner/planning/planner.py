@@ -80,7 +80,7 @@ from flexarm_planner.physics.limits import limit_ratio
 from flexarm_planner.physics.trajectory import Trajectory, limit_check_times, via_point_times
 from flexarm_planner.physics.vibration import n_steps, objective_step
 from flexarm_planner.planning.bpnn import BpnnModel
-from flexarm_planner.planning.pso import PsoResult, PsoSettings, pso_search
+from flexarm_planner.planning.pso import PsoResult, PsoSettings, SearchCut, pso_search
 from flexarm_planner.planning.qc import (motion_energy, qc_trajectory,
                                          relative_vibration)
 from flexarm_planner.planning.request import PlanRequest, check_payload, validate_request
@@ -968,7 +968,7 @@ def _ringing_note(candidate: Candidate, ratio: float, step: float, what: str = "
 
 def _cut_warning(res: PsoResult, settings: PsoSettings, req: PlanRequest, search: str) -> str:
     """The warning of a search the allowed planning time stopped (where, and what answered)."""
-    if res.cut_during == "polish":
+    if res.cut_during is SearchCut.POLISH:
         where = f"during its polish, after all {res.swarm_iterations} swarm iterations"
     elif res.swarm_iterations == 0:
         where = "before its first swarm iteration (in its initial swarm)"

@@ -22,6 +22,7 @@ No ROS imports.
 from __future__ import annotations
 
 import dataclasses
+import enum
 import time
 from typing import Callable
 
@@ -35,7 +36,7 @@ from flexarm_planner.physics.trajectory import limit_violation, rest_state
 from flexarm_planner.physics.vibration import objective_batch, objective_step
 from flexarm_planner.planning.qc import via_point_coefficients, x0_via_points
 
-__all__ = ["PsoSettings", "PsoResult", "pso_search", "search_box", "swarm_like_trajectories"]
+__all__ = ["PsoSettings", "PsoResult", "SearchCut", "pso_search", "search_box", "swarm_like_trajectories"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -141,6 +142,14 @@ class PsoSettings:
         return dataclasses.asdict(self)
 
 
+class SearchCut(enum.Enum):
+    """Where a deadline stopped a search (:attr:`PsoResult.cut_during`)."""
+
+    NONE = "none"      # it ran to its end
+    SWARM = "swarm"    # during the initial swarm or an iteration
+    POLISH = "polish"  # during the L-BFGS-B polish
+
+
 @dataclasses.dataclass
 class PsoResult:
     """Outcome of one search.
@@ -151,8 +160,8 @@ class PsoResult:
     when the deadline stopped the swarm; swarm_iterations = completed swarm iterations;
     polish_completed = the polish ran to its own end (False: not run, or cut);
     deadline_reached = the deadline stopped the search (the result is its best so far);
-    cut_during = where it stopped it: "swarm" (the initial swarm or an iteration) or
-    "polish" ("" when it did not).
+    cut_during = where it stopped it (:class:`SearchCut`: ``SWARM``, the initial swarm or an
+    iteration; ``POLISH``; ``NONE`` when it did not).
     J values are at the search's resolution (``PsoSettings.resolution_duration``)."""
 
     via_points: np.ndarray
@@ -168,7 +177,7 @@ class PsoResult:
     swarm_iterations: int = 0
     polish_completed: bool = False
     deadline_reached: bool = False
-    cut_during: str = ""
+    cut_during: SearchCut = SearchCut.NONE
 
     @property
     def suppression(self) -> float:
@@ -319,7 +328,7 @@ def pso_search(arm: ArmParameters, start: np.ndarray, goal: np.ndarray, duration
     swarm_f = gbest_f
 
     polish_completed = False
-    cut_during = "" if complete else "swarm"
+    cut_during = SearchCut.NONE if complete else SearchCut.SWARM
     if complete and settings.polish_iterations > 0 and J_qc > 0 and Jc_qc > 0:  # J_qc = 0: no motion
         wp = {"paper": 1.0, "coupled": 0.0, "both": settings.paper_weight}[settings.polish_objective]
 
@@ -353,7 +362,7 @@ def pso_search(arm: ArmParameters, start: np.ndarray, goal: np.ndarray, duration
                 gbest = x
                 gbest_f = float(cost(gbest[None])[0])
         if budget.reached:
-            cut_during = "polish"
+            cut_during = SearchCut.POLISH
     Jc = float(coupled_cost(gbest[None])[0])
     return PsoResult(via_points=gbest.reshape(shape), x0=x0, objective=gbest_f, objective_qc=J_qc,
                      history=np.asarray(history), evaluations=evaluations,

@@ -7,7 +7,7 @@ import pytest
 
 from flexarm_planner.physics.arm import default_arm
 from flexarm_planner.physics.trajectory import rest_state
-from flexarm_planner.planning.pso import CHUNK_SECONDS, PsoSettings, pso_search
+from flexarm_planner.planning.pso import CHUNK_SECONDS, PsoSettings, SearchCut, pso_search
 
 ARM = default_arm()
 REST = rest_state([0.0, 0.0, 0.0])
@@ -27,6 +27,7 @@ def test_a_deadline_that_does_not_cut_gives_the_same_search_bit_for_bit():
     free = pso_search(ARM, REST, GOAL, 1.0, SMALL, seed=4)
     timed = pso_search(ARM, REST, GOAL, 1.0, SMALL, seed=4, deadline=time.perf_counter() + 600)
     assert not timed.deadline_reached and timed.polish_completed
+    assert timed.cut_during is SearchCut.NONE
     assert np.array_equal(timed.via_points, free.via_points)
     assert timed.objective == free.objective and timed.objective_qc == free.objective_qc
     assert np.array_equal(timed.history, free.history)
@@ -39,6 +40,7 @@ def test_the_deadline_cuts_the_default_swarm_and_the_best_so_far_is_returned():
     res = pso_search(ARM, REST, GOAL, 1.0, PsoSettings(), seed=0, deadline=t0 + allowance)
     took = time.perf_counter() - t0
     assert res.deadline_reached and not res.polish_completed
+    assert res.cut_during is SearchCut.SWARM
     assert res.swarm_iterations < PsoSettings().iterations
     assert len(res.history) == res.swarm_iterations + 1
     assert took <= allowance + OVERRUN, took
@@ -51,12 +53,14 @@ def test_the_deadline_cuts_the_polish():
                            tolerance=0.0)  # the swarm ends quickly, the polish would not
     res = pso_search(ARM, REST, GOAL, 1.0, settings, seed=1, deadline=time.perf_counter() + 0.4)
     assert res.deadline_reached and res.swarm_iterations == 2 and not res.polish_completed
+    assert res.cut_during is SearchCut.POLISH
     assert res.objective <= res.objective_swarm <= res.objective_qc
 
 
 def test_a_deadline_already_passed_answers_x0_the_quintic():
     res = pso_search(ARM, REST, GOAL, 1.0, PsoSettings(), seed=0, deadline=time.perf_counter())
     assert res.deadline_reached and res.swarm_iterations == 0
+    assert res.cut_during is SearchCut.SWARM
     assert np.array_equal(res.via_points, res.x0)
     assert res.objective == res.objective_qc > 0
 
