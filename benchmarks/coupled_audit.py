@@ -42,7 +42,7 @@ from flexarm_planner.evaluation.protocol import TRAINING_SEED  # noqa: E402
 from flexarm_planner.physics.arm import default_arm  # noqa: E402
 from flexarm_planner.physics.coupled import coupled_objective_batch  # noqa: E402
 from flexarm_planner.physics.trajectory import rest_state  # noqa: E402
-from flexarm_planner.planning import planner as planner_module  # noqa: E402
+from flexarm_planner.planning import safeguards  # noqa: E402
 from flexarm_planner.planning.planner import Planner  # noqa: E402
 from flexarm_planner.planning.qc import qc_trajectory  # noqa: E402
 from flexarm_planner.resources import default_model_path  # noqa: E402
@@ -53,7 +53,7 @@ from flexarm_planner.trainer.amortized import AmortizedSettings, sample_requests
 STREAM = 5
 #: The judge's RK4 step, s, and the check's steps beside it (its first run, its second look).
 JUDGE_STEP = 5e-4
-CHECK_STEPS = (planner_module.COUPLED_CHECK_STEP, planner_module.COUPLED_CHECK_STEP / 2)
+CHECK_STEPS = (safeguards.COUPLED_CHECK_STEP, safeguards.COUPLED_CHECK_STEP / 2)
 #: The check's steps as the printed lines and the plot name them.
 FIRST, SECOND = (f"{1e3 * h:g} ms" for h in CHECK_STEPS)
 #: Second-look thresholds whose effect is tabulated.
@@ -121,7 +121,7 @@ def main() -> int:
     judge, r2, r1 = d["ratios"].T
     print(f"coupled audit: {args.requests} random requests of the domain (training seed "
           f"{TRAINING_SEED}, stream {STREAM}, {args.workers} workers), default planner "
-          f"(COUPLED_CHECK_DOUBT {planner_module.COUPLED_CHECK_DOUBT:g}); judge RK4 at "
+          f"(COUPLED_CHECK_DOUBT {safeguards.COUPLED_CHECK_DOUBT:g}); judge RK4 at "
           f"{1e3 * JUDGE_STEP:g} ms; CPU {cpu_name()}; wall {wall:.0f} s")
     print(f"mean suppression of J: coupled {1 - judge.mean():.2%}, paper model "
           f"{1 - d['paper'].mean():.2%}; plan time median {1e3 * np.median(d['plan_time']):.2f} "
@@ -155,7 +155,7 @@ def main() -> int:
         ax.plot(lim, lim, "k-", lw=0.6)
         ax.axvline(1.0, color="C3", lw=0.8)
         ax.axhline(1.0, color="k", lw=0.8, ls="--", label=f"check: rings more ({FIRST})")
-        ax.axhline(planner_module.COUPLED_CHECK_DOUBT, color="C2", lw=0.8, ls=":",
+        ax.axhline(safeguards.COUPLED_CHECK_DOUBT, color="C2", lw=0.8, ls=":",
                    label=f"second look at {SECOND} above")
         ax.set_xlabel(f"J / J_qc, coupled model, RK4 at {1e3 * JUDGE_STEP:g} ms (the judge)")
         ax.set_ylabel(f"J / J_qc, RK4 at {FIRST} (the check's first run)")

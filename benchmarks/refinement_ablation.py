@@ -35,7 +35,7 @@ import numpy as np  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import flexarm_planner.planning.planner as planner_module  # noqa: E402
+import flexarm_planner.planning.refinement as refinement  # noqa: E402  (its dampings are set)
 from flexarm_planner.evaluation.protocol import check_seed, general_requests  # noqa: E402
 from flexarm_planner.physics.arm import default_arm  # noqa: E402
 from flexarm_planner.physics.coupled import coupled_objective_batch  # noqa: E402
@@ -43,6 +43,7 @@ from flexarm_planner.physics.trajectory import rest_state  # noqa: E402
 from flexarm_planner.physics.vibration import objective_batch  # noqa: E402
 from flexarm_planner.planning.planner import Planner  # noqa: E402
 from flexarm_planner.planning.qc import qc_trajectory  # noqa: E402
+from flexarm_planner.planning.settings import BLENDED_STEPS, LINEAR_STEP, REFINE_MODEL  # noqa: E402
 from flexarm_planner.resources import default_model_path  # noqa: E402
 
 
@@ -96,7 +97,7 @@ def main() -> int:
     points = []  # (label, median plan time s, mean paper suppression, mean coupled suppression)
     reference = None  # PSO's means, when the pso variant is in the run
 
-    default_damping = planner_module.REFINE_DAMPING, planner_module.LINEARIZED_REFINE_DAMPING
+    default_damping = refinement.REFINE_DAMPING, refinement.LINEARIZED_REFINE_DAMPING
     for item in args.variants.split(","):
         if item == "pso":  # the reference: the default PSO on the same requests
             figures, ts, reference = run(Planner(arm, model=default_model_path()), "pso")
@@ -107,13 +108,13 @@ def main() -> int:
         guard = "noguard" not in rest
         check = "nocheck" not in rest
         blended = next((int(r[1:]) for r in rest if r.startswith("b")),
-                       planner_module.BLENDED_STEPS)
+                       BLENDED_STEPS)
         linear_step = next((float(r[1:]) for r in rest if r.startswith("h")),
-                           planner_module.LINEAR_STEP)
+                           LINEAR_STEP)
         rest = [r for r in rest if r not in ("noguard", "nocheck") and r[0] not in "bh"]
-        model = rest[0] if rest else planner_module.REFINE_MODEL
+        model = rest[0] if rest else REFINE_MODEL
         # (the planner reads the damping of its mode's paper steps at each step)
-        planner_module.REFINE_DAMPING = planner_module.LINEARIZED_REFINE_DAMPING = float(damping)
+        refinement.REFINE_DAMPING = refinement.LINEARIZED_REFINE_DAMPING = float(damping)
         # each refinement's own knobs only (PlannerSettings refuses the other one's)
         own = (dict(coupled_guard=guard) if model == "paper" else
                dict(coupled_check=check, blended_steps=blended))
@@ -139,7 +140,7 @@ def main() -> int:
         else:
             label = f"{steps} paper steps ({model})"
         points.append((label, float(np.median(ts)), *means))
-    planner_module.REFINE_DAMPING, planner_module.LINEARIZED_REFINE_DAMPING = default_damping
+    refinement.REFINE_DAMPING, refinement.LINEARIZED_REFINE_DAMPING = default_damping
     if reference is not None:
         print("share of PSO's mean suppression (paper / coupled): " + ", ".join(
             f"{label}: {100 * a / reference[0]:.1f} / {100 * b / reference[1]:.1f} %"

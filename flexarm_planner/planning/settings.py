@@ -28,7 +28,7 @@ __all__ = ["PlannerSettings", "PARAMETER_FIELDS", "PSO_PARAMETER_FIELDS", "SETTI
            "LINEAR_STEP", "FALLBACK_PSO", "OBJECTIVE_DT", "EXEMPLARS"]
 
 #: Gauss-Newton steps on the paper model's J refining a ``bpnn`` plan (node parameter
-#: ``bpnn_refine``; the steps themselves: planner.py, ``REFINE_DAMPING`` and its neighbours).
+#: ``bpnn_refine``; the steps themselves: refinement.py, ``REFINE_DAMPING`` and its neighbours).
 REFINE_STEPS = 5
 
 #: What the refinement's Gauss-Newton steps minimise (``Planner(refine_model=...)``, node
@@ -100,13 +100,13 @@ class PlannerSettings:
             checks, s (:data:`LINEAR_STEP`).
         coupled_guard: with ``refine_model`` ``paper`` only: check every ``bpnn`` plan of the
             network path under the coupled model linearised about it (exact steps of at most
-            planner.py's ``GUARD_STEP``); one predicted to ring more than its quintic is
+            safeguards.py's ``GUARD_STEP``); one predicted to ring more than its quintic is
             refined on the blended cost instead (``linearized``'s steps), else answered by its
             unrefined candidate or by QC; ``PlanResult.note`` says so (no warning, no
             fallback: the answer is still the network path's).  The paper model is the one the
             steps optimise and it drops the coupling (figures: docs/history.md).
         coupled_check: with ``refine_model`` ``linearized`` only: run every refined ``bpnn``
-            plan and its quintic on the coupled model itself (RK4 at planner.py's
+            plan and its quintic on the coupled model itself (RK4 at safeguards.py's
             ``COUPLED_CHECK_STEP``, again at half the step where that puts it above
             ``COUPLED_CHECK_DOUBT`` x the quintic's J but not above it); one that rings more
             than the quintic is replaced by the last refinement step before it that does not,

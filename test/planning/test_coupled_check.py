@@ -19,7 +19,9 @@ from flexarm_planner.physics.arm import default_arm
 from flexarm_planner.physics.coupled import coupled_energy
 from flexarm_planner.physics.dynamics import mass_matrix
 from flexarm_planner.physics.trajectory import rest_state
-from flexarm_planner.planning import planner as planner_module
+# the check's constants and its coupled model live in planning.safeguards (and are patched
+# there), the refinement's retries in planning.refinement (since planner.py's split)
+from flexarm_planner.planning import refinement, safeguards
 from flexarm_planner.planning.planner import CandidateSource, Planner
 from flexarm_planner.planning.qc import qc_trajectory
 from flexarm_planner.resources import default_model_path
@@ -108,7 +110,7 @@ def test_a_plan_the_check_step_calls_calm_wrongly_is_caught_at_half_the_step(
     checked, unchecked = planners
     before, res = calmed(checked, unchecked, request_)
     coarse = check_step_J(before.trajectory, 2e-3) / check_step_J_qc(request_, 2e-3)
-    assert planner_module.COUPLED_CHECK_DOUBT < coarse < coarse_below
+    assert safeguards.COUPLED_CHECK_DOUBT < coarse < coarse_below
     assert coupled_J(before.trajectory) > rings_by * coupled_J_qc(request_)
     assert res.note.startswith(f"the coupled model (RK4 at 1 ms) predicts that the "
                                f"{before.candidate} plan rings more")
@@ -142,18 +144,18 @@ def test_a_scaled_down_correction_that_rings_more_is_not_answered(planners, monk
     warning of a fallback and the check's note.  The first round's refinement kept no step from
     X0, so the check did not run the quintic against itself there: one coupled run in all."""
     checked, unchecked = planners
-    monkeypatch.setattr(planner_module, "REFINE_RETRIES", 0)  # (see SCALED)
+    monkeypatch.setattr(refinement, "REFINE_RETRIES", 0)  # (see SCALED)
     before = unchecked.plan(*SCALED, "bpnn")
     assert before.candidate.scale == 0.25 and before.fallback     # the second round answered
     assert coupled_J(before.trajectory) > 1.4 * coupled_J_qc(SCALED)
-    original = planner_module.coupled_objective_batch
+    original = safeguards.coupled_objective_batch
     calls = []
 
     def counting(arm, times, coeffs, dt):
         calls.append((len(coeffs), dt, bool(np.array_equal(coeffs[0], coeffs[-1]))))
         return original(arm, times, coeffs, dt)
 
-    monkeypatch.setattr(planner_module, "coupled_objective_batch", counting)
+    monkeypatch.setattr(safeguards, "coupled_objective_batch", counting)
     res = checked.plan(*SCALED, "bpnn")
     assert calls == [(2, 2e-3, False)]          # the scaled plan and its quintic, once
     start, goal, T = SCALED
@@ -173,7 +175,7 @@ def test_the_check_step_tells_the_plans_apart_as_a_fine_integration_does(planner
     ones.  (On a plan that excites the arm's stiff mode, 529 rad/s, 2 ms is far off: the
     unchecked plan of STEP_BACK is 1.41 x QC at 2 ms, 3.60 x at 1 ms, 3.91 x at 0.2 ms; still
     above 1.)"""
-    assert planner_module.COUPLED_CHECK_STEP == 2e-3
+    assert safeguards.COUPLED_CHECK_STEP == 2e-3
     for request_ in (STEP_BACK, UNREFINED, CALM):
         for k, p in enumerate(planners):
             traj = p.plan(*request_, "bpnn").trajectory
@@ -188,13 +190,13 @@ def test_a_calm_plan_passes_the_check_unchanged_at_the_cost_of_one_coupled_run(
         planners, monkeypatch):
     checked, unchecked = planners
     calls = []
-    original = planner_module.coupled_objective_batch
+    original = safeguards.coupled_objective_batch
 
     def counting(arm, times, coeffs, dt):
         calls.append((len(coeffs), dt))
         return original(arm, times, coeffs, dt)
 
-    monkeypatch.setattr(planner_module, "coupled_objective_batch", counting)
+    monkeypatch.setattr(safeguards, "coupled_objective_batch", counting)
     res = checked.plan(*CALM, "bpnn")
     before = unchecked.plan(*CALM, "bpnn")
     assert calls == [(2, 2e-3)]                             # the plan and its quintic, once
@@ -214,7 +216,7 @@ def test_when_every_step_rings_more_the_quintic_answers_with_a_note(planners, mo
         seen.append(len(coeffs))
         return np.full(len(coeffs), 10.0), np.full(len(coeffs), 2e-3)
 
-    monkeypatch.setattr(Planner, "_coupled_ratios", every_plan_rings)
+    monkeypatch.setattr(safeguards.Safeguards, "coupled_ratios", every_plan_rings)
     res = checked.plan(*STEP_BACK, "bpnn")
     start, goal, T = STEP_BACK
     assert res.trajectory == qc_trajectory(rest_state(start), rest_state(goal), T)
@@ -230,18 +232,18 @@ def test_a_plan_just_below_the_quintic_is_judged_again_at_half_the_step(planners
     one decides: here the coarse run is made to say 0.9 x, the fine one is the real one (the
     calm plan: 0.07 x, kept)."""
     checked, unchecked = planners
-    original = planner_module.coupled_objective_batch
+    original = safeguards.coupled_objective_batch
     steps = []
 
     def coarse_says_0_9(arm, times, coeffs, dt):
         steps.append(dt)
         J = original(arm, times, coeffs, dt)
-        if dt == planner_module.COUPLED_CHECK_STEP:
+        if dt == safeguards.COUPLED_CHECK_STEP:
             J[1:] = 0.9 * J[0]
         return J
 
-    monkeypatch.setattr(planner_module, "coupled_objective_batch", coarse_says_0_9)
-    assert planner_module.COUPLED_CHECK_DOUBT < 0.9
+    monkeypatch.setattr(safeguards, "coupled_objective_batch", coarse_says_0_9)
+    assert safeguards.COUPLED_CHECK_DOUBT < 0.9
     res = checked.plan(*CALM, "bpnn")
     assert steps == [2e-3, 1e-3]
     assert res.note == "" and res.candidate == unchecked.plan(*CALM, "bpnn").candidate
@@ -254,7 +256,7 @@ def test_an_exhausted_allowance_skips_the_check(planners, monkeypatch):
     def forbidden(*args, **kwargs):
         raise AssertionError("the check ran")
 
-    monkeypatch.setattr(planner_module, "coupled_objective_batch", forbidden)
+    monkeypatch.setattr(safeguards, "coupled_objective_batch", forbidden)
     res = checked.plan(*CALM, "bpnn", allowed_planning_time=1e-6)
     # no time for refinement steps either: the network's first-round candidate as it is
     assert res.candidate.source is CandidateSource.NETWORK and res.candidate.refined == 0

@@ -13,8 +13,12 @@ import pytest
 
 from flexarm_planner.physics.arm import default_arm
 from flexarm_planner.physics.trajectory import rest_state
-from flexarm_planner.planning import planner as planner_module
+# the guard lives in planning.safeguards, the steps it takes and the linearised model's J in
+# planning.refinement (since planner.py's split): patched there
+from flexarm_planner.planning import safeguards
 from flexarm_planner.planning.planner import CandidateSource, Planner
+from flexarm_planner.planning.refinement import Refinement
+from flexarm_planner.planning.settings import LINEAR_STEP
 from flexarm_planner.planning.qc import qc_trajectory
 from flexarm_planner.resources import default_model_path
 from support.coupled_judge import calmed, coupled_J, coupled_J_qc
@@ -49,7 +53,7 @@ def test_a_plan_that_rings_more_than_qc_on_the_coupled_arm_is_replaced_by_a_calm
     assert "the coupled guard" in res.note and "refined on the blended cost" in res.note
     # the blended steps came on top, at most GUARD_RESCUE_STEPS of them
     assert (before.candidate.refined < res.candidate.refined
-            <= before.candidate.refined + planner_module.GUARD_RESCUE_STEPS)
+            <= before.candidate.refined + safeguards.GUARD_RESCUE_STEPS)
     assert not res.warnings and not res.fallback  # (calmed: not the quintic either)
 
 
@@ -74,15 +78,16 @@ def test_without_the_blended_steps_the_unrefined_candidate_answers_when_it_is_ca
     """If the rescue finds no step, the first-round candidate the paper steps started from
     answers, when the linearisation calls it calmer than QC (the paper steps made it ring)."""
     guarded, unguarded = planners
-    original = Planner._refine_steps
+    original = Refinement.refine_steps
 
-    def paper_steps_only(self, req, best, t0, J_qc, coeffs_qc, linear, steps=None,
+    def paper_steps_only(self, req, best, t0, J_qc, coeffs_qc, *, linear, steps=None,
                          linear_step=None, path=None):
         if linear:  # the rescue finds no step: the point it starts from, never calm
             return best, None
-        return original(self, req, best, t0, J_qc, coeffs_qc, linear, steps, linear_step, path)
+        return original(self, req, best, t0, J_qc, coeffs_qc, linear=linear, steps=steps,
+                        linear_step=linear_step, path=path)
 
-    monkeypatch.setattr(Planner, "_refine_steps", paper_steps_only)
+    monkeypatch.setattr(Refinement, "refine_steps", paper_steps_only)
     before = unguarded.plan(*UNREFINED, "bpnn")
     assert coupled_J(before.trajectory) > coupled_J_qc(UNREFINED)
     res = guarded.plan(*UNREFINED, "bpnn")
@@ -106,7 +111,7 @@ def test_the_linearised_refinement_needs_no_guard(monkeypatch):
     def forbidden(*args, **kwargs):
         raise AssertionError("the guard ran")
 
-    monkeypatch.setattr(Planner, "_coupled_guard", forbidden)
+    monkeypatch.setattr(safeguards.Safeguards, "coupled_guard", forbidden)
     linear = Planner(ARM, model=default_model_path(), refine_model="linearized")
     assert not linear.coupled_guard  # (the node's ready line says "coupled guard off")
     res = linear.plan(*RINGING, "bpnn")
@@ -117,14 +122,13 @@ def test_the_guard_costs_one_coarse_linearised_run_of_plan_and_quintic(planners,
     """A calm plan costs the guard one kernel call of two trajectories at GUARD_STEP."""
     guarded, _ = planners
     calls = []
-    original = Planner._linear_J
+    original = Refinement.linear_J
 
     def counting(self, req, times, coeffs, step):
         calls.append((len(coeffs), step))
         return original(self, req, times, coeffs, step)
 
-    monkeypatch.setattr(Planner, "_linear_J", counting)
+    monkeypatch.setattr(Refinement, "linear_J", counting)
     guarded.plan(*CALM, "bpnn")
-    assert calls == [(2, planner_module.GUARD_STEP)]
-    assert planner_module.GUARD_STEP > max(planner_module.LINEAR_STEP,
-                                           planner_module.GUARD_RESCUE_STEP)
+    assert calls == [(2, safeguards.GUARD_STEP)]
+    assert safeguards.GUARD_STEP > max(LINEAR_STEP, safeguards.GUARD_RESCUE_STEP)

@@ -85,7 +85,7 @@ def test_the_planners_proposals_are_the_network_and_exemplar_calls_of_one_input(
     head_via_points (the primary head first: predict_via_points) and nearest_via_points
     answer on their own."""
     from flexarm_planner.planning.bpnn import BpnnModel
-    from flexarm_planner.planning.planner import EXEMPLAR_RADIUS
+    from flexarm_planner.planning.candidates import EXEMPLAR_RADIUS
     from flexarm_planner.resources import default_model_path
 
     model = BpnnModel.load(default_model_path(), ARM)

@@ -178,7 +178,7 @@ def test_the_planners_compiled_scoring_matches_the_objective_and_limit_check_bit
         req = planner.request(REST, goal, T, "pso")
         x0 = req.x0
         cands = x0 + rng.normal(scale=0.4, size=(6,) + x0.shape)  # some leave the limits
-        J, feasible, knots, coeffs_scored = planner._score(req, cands)
+        J, feasible, knots, coeffs_scored = planner.scoring.score(req, cands)
         times, coeffs = via_point_coefficients(REST, goal, np.concatenate([x0[None], cands]), T)
         assert np.array_equal(J, objective_batch(ARM, times, coeffs, planner.dt))
         assert np.array_equal(coeffs_scored, coeffs)
@@ -189,7 +189,7 @@ def test_the_planners_compiled_scoring_matches_the_objective_and_limit_check_bit
         assert np.array_equal(feasible, expected)
         checked += list(expected)
     assert any(checked) and not all(checked)  # both kinds were compared
-    J, feasible, *_ = planner._score(req, x0[None][:0])  # QC alone
+    J, feasible, *_ = planner.scoring.score(req, x0[None][:0])  # QC alone
     assert J.shape == (1,) and feasible.shape == (0,)
 
 

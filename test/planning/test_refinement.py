@@ -16,9 +16,11 @@ from flexarm_planner.physics.limits import limit_ratio
 from flexarm_planner.physics.trajectory import rest_state
 from flexarm_planner.physics.vibration import objective_batch
 from flexarm_planner.planning import planner as planner_module
-from flexarm_planner.planning.planner import (LINEAR_STRIDE, REFINE_DAMPING, REFINE_PER_SEGMENT,
-                                              REFINE_STRIDE, Candidate, CandidateSource, Planner,
-                                              linear_per_segment)
+from flexarm_planner.planning.planner import Candidate, CandidateSource, Planner
+# the refinement's constants live in planning.refinement since planner.py's split
+from flexarm_planner.planning.refinement import (LINEAR_STRIDE, REFINE_DAMPING,
+                                                 REFINE_PER_SEGMENT, REFINE_STRIDE,
+                                                 linear_per_segment)
 from flexarm_planner.planning.qc import via_point_coefficients, x0_via_points
 from flexarm_planner.resources import default_model_path
 
@@ -115,7 +117,7 @@ def test_bad_refine_setting_is_refused():
 
 
 def test_scoring_the_refinement_steps_without_qc_is_the_same_scoring():
-    """The refinement scores its steps without QC again (``_score(with_qc=False)``): J, the
+    """The refinement scores its steps without QC again (``Scoring.score(with_qc=False)``): J, the
     joint-limit flags, knots and coefficients of each set equal those of the scoring with QC;
     a set beyond the joint limits is flagged in either."""
     planner = Planner(ARM)
@@ -123,8 +125,8 @@ def test_scoring_the_refinement_steps_without_qc_is_the_same_scoring():
     rng = np.random.default_rng(3)
     sets = req.x0 + 0.05 * rng.standard_normal((3,) + req.x0.shape)
     sets[2, 1, 0, 0] = ARM.upper[0] + 0.2  # a via-point beyond joint 1's upper limit
-    J, inside, knots, coeffs = planner._score(req, sets)
-    J2, inside2, knots2, coeffs2 = planner._score(req, sets, with_qc=False)
+    J, inside, knots, coeffs = planner.scoring.score(req, sets)
+    J2, inside2, knots2, coeffs2 = planner.scoring.score(req, sets, with_qc=False)
     assert J2.shape == (3,) and inside2.shape == (3,)
     np.testing.assert_array_equal(J2, J[1:])
     np.testing.assert_array_equal(inside2, inside)
