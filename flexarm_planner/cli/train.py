@@ -19,6 +19,8 @@ import shlex
 import sys
 from pathlib import Path
 
+from flexarm_planner.trainer.settings import FitSettings
+
 # The heavy modules (numpy and the compiled kernels, rclpy, torch, matplotlib) are imported
 # inside the functions that use them, so that `flexarm --help` and the other subcommands
 # never load them (cli/__init__.py; tested by test_cli).  None of these imports avoids a cycle.
@@ -109,25 +111,31 @@ def _add_fit_options(p: argparse.ArgumentParser) -> None:
                    help="training report (default: OUT_training.md next to the model, "
                         f"i.e. {DEFAULT_REPORT} for the default model; 'none': no report)")
     g = p.add_argument_group("fit")
-    g.add_argument("--hidden", type=int, default=256, help="hidden tanh units (default: 256)")
-    g.add_argument("--epochs", type=int, default=1000, help="epochs (default: 1000)")
-    g.add_argument("--batch-size", type=int, default=64, help="mini-batch size (default: 64)")
-    g.add_argument("--learning-rate", type=float, default=3e-3, help="Adam step (default: 3e-3)")
-    g.add_argument("--weight-decay", type=float, default=0.0, help="Adam weight decay (default: 0)")
-    g.add_argument("--validation", type=float, default=0.1, metavar="FRACTION",
-                   help="validation fraction (default: 0.1)")
-    g.add_argument("--fit-seed", type=int, default=0, help="seed of the split and weights (default: 0)")
+    d = FitSettings()  # the library's defaults: one set for both
+    g.add_argument("--hidden", type=int, default=d.hidden,
+                   help=f"hidden tanh units (default: {d.hidden})")
+    g.add_argument("--epochs", type=int, default=d.epochs, help=f"epochs (default: {d.epochs})")
+    g.add_argument("--batch-size", type=int, default=d.batch_size,
+                   help=f"mini-batch size (default: {d.batch_size})")
+    g.add_argument("--learning-rate", type=float, default=d.learning_rate,
+                   help=f"Adam step (default: {d.learning_rate:g})")
+    g.add_argument("--weight-decay", type=float, default=d.weight_decay,
+                   help=f"Adam weight decay (default: {d.weight_decay:g})")
+    g.add_argument("--validation", type=float, default=d.validation_fraction, metavar="FRACTION",
+                   help=f"validation fraction (default: {d.validation_fraction:g})")
+    g.add_argument("--fit-seed", type=int, default=d.seed,
+                   help=f"seed of the split and weights (default: {d.seed})")
     g.add_argument("--max-seconds", type=float, default=None,
                    help="stop the fit after this many seconds (best weights so far are kept)")
-    g.add_argument("--threads", type=int, default=1, metavar="T",
-                   help="torch threads for the fit (default: 1, fastest for this small network; "
-                        "0: torch's default)")
-    g.add_argument("--log-every", type=int, default=100, metavar="E",
-                   help="print the losses every E epochs (default: 100; 0: never)")
-    g.add_argument("--finetune-steps", type=int, default=250, metavar="K",
+    g.add_argument("--threads", type=int, default=d.threads, metavar="T",
+                   help=f"torch threads for the fit (default: {d.threads}, fastest for this "
+                        "small network; 0: torch's default)")
+    g.add_argument("--log-every", type=int, default=d.log_every, metavar="E",
+                   help=f"print the losses every E epochs (default: {d.log_every}; 0: never)")
+    g.add_argument("--finetune-steps", type=int, default=d.finetune_steps, metavar="K",
                    help="after the MSE fit, K steps fine-tuning the network on the objective "
-                        "(paper + coupled J) of its own plans (default: 250; 0: the paper's "
-                        "MSE fit only)")
+                        f"(paper + coupled J) of its own plans (default: {d.finetune_steps}; "
+                        "0: the paper's MSE fit only)")
     g.add_argument("--extra-db", action="append", default=[], metavar="PATH",
                    help="another PSO database (same arm and PSO settings) whose samples are "
                         "added to the fit; repeatable")
@@ -137,13 +145,14 @@ def _add_fit_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--no-mirror", action="store_true",
                    help="do not add the mirror image (theta -> -theta) of each sample, which "
                         "the arm's symmetry makes exact (default: add them)")
-    g.add_argument("--finetune-batch", type=int, default=32, metavar="B",
-                   help="requests per fine-tuning step (default: 32)")
-    g.add_argument("--finetune-learning-rate", type=float, default=1e-4, metavar="LR",
-                   help="Adam step of the fine-tuning (default: 1e-4)")
-    g.add_argument("--finetune-workers", type=int, default=os.cpu_count() or 1, metavar="W",
+    g.add_argument("--finetune-batch", type=int, default=d.finetune_batch, metavar="B",
+                   help=f"requests per fine-tuning step (default: {d.finetune_batch})")
+    g.add_argument("--finetune-learning-rate", type=float, default=d.finetune_learning_rate,
+                   metavar="LR", help="Adam step of the fine-tuning (default: "
+                                      f"{d.finetune_learning_rate:g})")
+    g.add_argument("--finetune-workers", type=int, default=d.finetune_workers, metavar="W",
                    help="threads evaluating the objective during the fine-tuning (default: "
-                        "the number of cores)")
+                        f"{d.finetune_workers}, the number of cores)")
 
 
 #: The recipe of the shipped model (models/default_training.md, general_one_head_training.md):
@@ -347,17 +356,17 @@ def _fit(args: argparse.Namespace, command: str) -> int:
         report = m.with_name((m.name[:-4] if m.name.endswith(".npz") else m.name) + "_training.md")
     elif report.lower() == "none":
         report = None
+    settings = FitSettings(
+        hidden=args.hidden, epochs=args.epochs, batch_size=args.batch_size,
+        learning_rate=args.learning_rate, weight_decay=args.weight_decay,
+        validation_fraction=args.validation, seed=args.fit_seed, max_seconds=args.max_seconds,
+        log_every=args.log_every, threads=args.threads or None,
+        finetune_steps=args.finetune_steps, finetune_batch=args.finetune_batch,
+        finetune_learning_rate=args.finetune_learning_rate,
+        finetune_workers=args.finetune_workers, mirror=not args.no_mirror,
+        exemplars=not args.no_exemplars)
     fs = fit_database(args.db, args.model, arm=_arm(args) if args.arm else None,
-                      hidden=args.hidden, epochs=args.epochs, batch_size=args.batch_size,
-                      learning_rate=args.learning_rate, weight_decay=args.weight_decay,
-                      validation_fraction=args.validation, seed=args.fit_seed,
-                      max_seconds=args.max_seconds, log_every=args.log_every, command=command,
-                      report=report, threads=args.threads or None,
-                      finetune_steps=args.finetune_steps, finetune_batch=args.finetune_batch,
-                      finetune_learning_rate=args.finetune_learning_rate,
-                      finetune_workers=args.finetune_workers, mirror=not args.no_mirror,
-                      exemplars=not args.no_exemplars,
-                      extra_dbs=args.extra_db)
+                      settings=settings, command=command, report=report, extra_dbs=args.extra_db)
     for line in fs.lines():
         print(line, flush=True)
     if report is not None:

@@ -23,10 +23,11 @@ from flexarm_planner.physics.arm import ArmParameters
 from flexarm_planner.physics.cost import suppression
 from flexarm_planner.provenance import file_sha256, git_commit
 from flexarm_planner.trainer.database import DatabaseError, DatabaseMismatchError, load_database
+from flexarm_planner.trainer.settings import FitSettings
 from flexarm_planner.trainer.train import (finetune_bpnn, mirror_augment, mirror_groups,
                                            train_bpnn, validation_split)
 
-__all__ = ["FitSummary", "fit_database", "loss_paths", "write_report"]
+__all__ = ["FitSettings", "FitSummary", "fit_database", "loss_paths", "write_report"]
 
 
 @dataclasses.dataclass
@@ -100,39 +101,27 @@ def _write_png(path: Path, history: dict[str, list[float]], title: str) -> bool:
     return True
 
 
-def fit_database(db_path: str | Path, model_path: str | Path, *, arm=None, hidden: int = 256,
-                 epochs: int = 3000, batch_size: int = 64, learning_rate: float = 3e-3,
-                 weight_decay: float = 0.0, validation_fraction: float = 0.1, seed: int = 0,
-                 max_seconds: float | None = None, log_every: int = 100,
-                 command: str | None = None, report: str | Path | None = None,
-                 threads: int | None = 1, finetune_steps: int = 0,
-                 finetune_batch: int = 32, finetune_learning_rate: float = 3e-5,
-                 finetune_workers: int = 1,
-                 mirror: bool = True, exemplars: bool = True,
-                 extra_dbs: Sequence[str | Path] = (),
-                 log: Callable[[str], None] | None = None) -> FitSummary:
+def fit_database(db_path: str | Path, model_path: str | Path, *, arm=None,
+                 settings: FitSettings | None = None, command: str | None = None,
+                 report: str | Path | None = None, extra_dbs: Sequence[str | Path] = (),
+                 log: Callable[[str], None] | None = None, **changes) -> FitSummary:
     """Train the BPNN on the database at ``db_path`` and write ``model_path``.
 
     Args:
         arm: ArmParameters to check against the database's arm (default: the database's).
-        log_every: print a loss line every this many epochs (0: none).
+        settings: the fit's settings (:class:`FitSettings`; default: its defaults).
         report: also write a markdown training report there.
-        threads: torch intra-op threads during the fit (default 1: the network is tiny, see
-            docs/training.md; None: torch's default).
-        finetune_steps: after the MSE fit, this many steps of
-            :func:`flexarm_planner.trainer.train.finetune_bpnn` (the network fine-tuned on the
-            objective of its own plans, on the database's requests; the checkpoint is chosen
-            on the validation requests); 0: none (the paper's fit).
-        finetune_workers: threads of the fine-tuning's objective evaluations.
         extra_dbs: more databases whose samples are added to the fit (same arm and the same
             PSO settings as ``db_path`` are required), e.g. a second plan of random goals.
-        exemplars: store the (augmented) samples in the model as database exemplars,
-            the planner's nearest-neighbour candidates (:meth:`BpnnModel.exemplar_via_points`).
-        mirror: also train on the mirror image theta -> -theta of each sample
-            (:func:`flexarm_planner.trainer.train.mirror_augment`; exact by symmetry).
+        **changes: settings to change from ``settings`` by name (``epochs=2``).
     Raises:
         DatabaseError: missing/corrupt database, too few samples, or another arm.
     """
+    fs_settings = dataclasses.replace(settings or FitSettings(), **changes)
+    (hidden, epochs, batch_size, learning_rate, weight_decay, validation_fraction, seed,
+     max_seconds, log_every, threads, finetune_steps, finetune_batch, finetune_learning_rate,
+     finetune_workers, mirror, exemplars) = dataclasses.astuple(fs_settings)
+    finetune_workers = finetune_workers or (os.cpu_count() or 1)
     log = log or (lambda s: print(s, flush=True))
     commit = git_commit()  # the code as the fit starts
     data = load_database(db_path)

@@ -382,3 +382,25 @@ def test_fit_adds_extra_databases_of_the_same_settings_only(reference_db, tmp_pa
     with pytest.raises(DatabaseMismatchError, match="other PSO settings"):
         fit_database(reference_db, tmp_path / "x.npz", extra_dbs=[other], epochs=2,
                      log=lambda s: None)
+
+
+def test_the_fits_defaults_are_one_set_for_the_library_and_the_command_line():
+    """FitSettings holds the fit's defaults; `flexarm train fit` without options fits with
+    exactly those (issue 30: the library and the CLI had drifted, 3000 against 1000 epochs)."""
+    import argparse
+
+    from flexarm_planner.cli.train import add_arguments
+    from flexarm_planner.trainer.settings import FitSettings
+
+    parser = argparse.ArgumentParser()
+    add_arguments(parser)
+    args = parser.parse_args(["fit"])
+    d = FitSettings()
+    assert (args.hidden, args.epochs, args.batch_size, args.learning_rate, args.weight_decay,
+            args.validation, args.fit_seed, args.threads, args.log_every, args.finetune_steps,
+            args.finetune_batch, args.finetune_learning_rate, args.finetune_workers) == \
+        (d.hidden, d.epochs, d.batch_size, d.learning_rate, d.weight_decay,
+         d.validation_fraction, d.seed, d.threads, d.log_every, d.finetune_steps,
+         d.finetune_batch, d.finetune_learning_rate, d.finetune_workers)
+    with pytest.raises(ValueError, match="epochs must be >= 1, got 0"):
+        FitSettings(epochs=0)
