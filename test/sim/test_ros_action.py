@@ -66,8 +66,19 @@ def test_executed_trajectory_succeeds_with_its_summary_and_feedback(system):
     # the feedback's error is the deflection the vibration reports at the same instant
     assert np.max(np.abs(fb.error.positions)) > 0
     assert 1 <= fb.index <= 1
-    # the final desired point is the goal
-    np.testing.assert_allclose(ex.feedback[-1].desired.positions, GOAL, atol=1e-9)
+    # the desired point after the trajectory's end is the goal.  (Feedback is a topic and the
+    # result a service: under load the result can arrive before the last feedback messages,
+    # which the client's spin thread still appends; wait for one from after the end.)
+    def after_end():
+        return [f for f in list(ex.feedback)
+                if f.desired.time_from_start.sec + 1e-9 * f.desired.time_from_start.nanosec
+                >= 1.0]
+
+    deadline = time.monotonic() + 5.0
+    while not after_end() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert after_end(), "no feedback from after the trajectory's end"
+    np.testing.assert_allclose(after_end()[-1].desired.positions, GOAL, atol=1e-9)
 
 
 def test_trajectory_beyond_the_limits_is_rejected_at_acceptance(system):
