@@ -299,6 +299,17 @@ class ArmParameters:
         m, lg = self.effective_masses
         return ArmArrays(_read_only(self.lengths), m, lg, self.stiffness, self.lower, self.upper)
 
+    def __getstate__(self) -> dict[str, Any]:
+        """The fields only: the cached arrays are recomputed (read-only again) after
+        unpickling.  Pickled, an array comes back writable, and the compiled kernels are typed
+        by that flag: a spawned worker's planner would miss the ahead-of-time copies and
+        compile numba's (physics/precompiled.py)."""
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        for name, value in state.items():
+            object.__setattr__(self, name, value)
+
     def arrays(self) -> ArmArrays:
         """The arm's arrays for the compiled kernels (lengths, masses, centroids, stiffness,
         joint limits), computed once."""

@@ -258,3 +258,17 @@ def test_damping_coefficient_of_one_link_is_two_zeta_sqrt_k_inertia():
     np.testing.assert_allclose(damping_coefficients(arm), [2.0], rtol=1e-14)
     assert arm.damped
     assert not default_arm().damped
+
+
+def test_a_pickled_arm_keeps_its_read_only_kernel_arrays():
+    """An arm sent to a spawned worker (the evaluation's processes) is equal to the original
+    and its kernel arrays are read-only again: the compiled kernels are typed by that flag, and
+    writable arrays missed the ahead-of-time copies, so each worker compiled numba's (about a
+    minute per fresh worker)."""
+    import pickle
+
+    arm = default_arm()
+    arm.arrays()  # cached before pickling, as a planner's arm is
+    back = pickle.loads(pickle.dumps(arm))
+    assert back == arm and back.fingerprint() == arm.fingerprint()
+    assert all(not a.flags.writeable for a in back.arrays())
