@@ -117,11 +117,15 @@ def fit_database(db_path: str | Path, model_path: str | Path, *, arm=None,
     Raises:
         DatabaseError: missing/corrupt database, too few samples, or another arm.
     """
-    fs_settings = dataclasses.replace(settings or FitSettings(), **changes)
-    (hidden, epochs, batch_size, learning_rate, weight_decay, validation_fraction, seed,
-     max_seconds, log_every, threads, finetune_steps, finetune_batch, finetune_learning_rate,
-     finetune_workers, mirror, exemplars) = dataclasses.astuple(fs_settings)
-    finetune_workers = finetune_workers or (os.cpu_count() or 1)
+    cfg = dataclasses.replace(settings or FitSettings(), **changes)
+    # by name, not by field order: a field added to FitSettings cannot shift the others
+    hidden, epochs, batch_size = cfg.hidden, cfg.epochs, cfg.batch_size
+    learning_rate, weight_decay, seed = cfg.learning_rate, cfg.weight_decay, cfg.seed
+    validation_fraction, max_seconds = cfg.validation_fraction, cfg.max_seconds
+    log_every, threads, mirror, exemplars = cfg.log_every, cfg.threads, cfg.mirror, cfg.exemplars
+    finetune_steps, finetune_batch = cfg.finetune_steps, cfg.finetune_batch
+    finetune_learning_rate = cfg.finetune_learning_rate
+    finetune_workers = cfg.finetune_workers or (os.cpu_count() or 1)
     log = log or (lambda s: print(s, flush=True))
     commit = git_commit()  # the code as the fit starts
     data = load_database(db_path)
