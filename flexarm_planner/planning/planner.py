@@ -165,29 +165,32 @@ class Planner:
         if changes:
             settings = settings.replace(**changes)
         self.settings = settings
-        self.refine_model = settings.refine_model
-        self.coupled_guard = settings.active_coupled_guard
-        self.refine = settings.refine
-        self.blended_steps = settings.active_blended_steps
-        self.coupled_check = settings.active_coupled_check
-        self.linear_step = settings.linear_step
-        self.resolution_duration = settings.resolution_duration
-        self.negligible_vibration = settings.negligible_vibration
         self.arm = arm
         #: the rooms that score, refine and check this planner's candidates, for its arm
         self.scoring, self.refinement, self.safeguards = _rooms(arm, settings)
-        self.exemplars = settings.exemplars
         if isinstance(model, (str, Path)):
             model = BpnnModel.load(model, arm)
         elif model is not None:
             model.check_arm(arm)
         self.model = model
-        self.pso = settings.pso
-        self.fallback_pso = settings.fallback_pso
-        self.dt = settings.dt
         #: kg this planner's arm carries besides the arm file's payload (:meth:`for_payload`)
         self.extra_payload = 0.0
         self._payload_planners: dict[float, Planner] = {}
+
+    # the settings as this planner applies them, derived (a refinement's knobs are off under
+    # the other refinement: PlannerSettings.active_*)
+    refine_model = property(lambda self: self.settings.refine_model)
+    refine = property(lambda self: self.settings.refine)
+    blended_steps = property(lambda self: self.settings.active_blended_steps)
+    coupled_guard = property(lambda self: self.settings.active_coupled_guard)
+    coupled_check = property(lambda self: self.settings.active_coupled_check)
+    linear_step = property(lambda self: self.settings.linear_step)
+    resolution_duration = property(lambda self: self.settings.resolution_duration)
+    negligible_vibration = property(lambda self: self.settings.negligible_vibration)
+    exemplars = property(lambda self: self.settings.exemplars)
+    pso = property(lambda self: self.settings.pso)
+    fallback_pso = property(lambda self: self.settings.fallback_pso)
+    dt = property(lambda self: self.settings.dt)
 
     def warm_up(self, methods: Sequence[str] = ("qc", "pso", "bpnn")) -> None:
         """Load (or compile) the kernels that plans of ``methods`` use, so that the first real
