@@ -32,7 +32,7 @@ def _methods(text: str) -> tuple[str, ...]:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from flexarm_planner.evaluation.protocol import (DEFAULT_FACTORS, DEFAULT_METHODS,
+    from flexarm_planner.evaluation.protocol import (ALL_METHODS, DEFAULT_FACTORS, DEFAULT_METHODS,
                                                      DEVELOPMENT_SEEDS, FINAL_SEED, TRAINING_SEEDS)
 
     parser.add_argument("--set", dest="goal_set", choices=("final", "development"), default=None,
@@ -52,7 +52,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "note when the default is absent)")
     parser.add_argument("--methods", type=_methods, default=DEFAULT_METHODS,
                         help="comma-separated methods (default " + ",".join(DEFAULT_METHODS)
-                             + "; also zvd_mm); qc is always included")
+                             + "; also " + ",".join(m for m in ALL_METHODS
+                                                    if m not in DEFAULT_METHODS)
+                             + "); qc is always included")
     parser.add_argument("--pso-particles", type=int, default=None, help="PSO swarm size (99)")
     parser.add_argument("--pso-iterations", type=int, default=None, help="PSO iterations (80)")
     parser.add_argument("--pso-polish", type=int, default=None,

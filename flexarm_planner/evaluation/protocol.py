@@ -103,7 +103,8 @@ class HeldOutError(FlexarmError, ValueError):
 PLANNER_METHODS = ("qc", "pso", "bpnn")
 #: shaped methods: (shaper kind, design)
 SHAPED_METHODS = {"zv": ("zv", "per_joint"), "zvd": ("zvd", "per_joint"),
-                  "zv_mm": ("zv", "multimode"), "zvd_mm": ("zvd", "multimode")}
+                  "zv_mm": ("zv", "multimode"), "zvd_mm": ("zvd", "multimode"),
+                  "ei": ("ei", "per_joint"), "ei_mm": ("ei", "multimode")}
 ALL_METHODS = PLANNER_METHODS + tuple(SHAPED_METHODS)
 DEFAULT_METHODS = ("qc", "pso", "bpnn", "zv", "zvd", "zv_mm")
 DEFAULT_FACTORS = (-0.2, -0.1, 0.1, 0.2)
