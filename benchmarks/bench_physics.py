@@ -137,9 +137,9 @@ def main() -> int:
 def accuracy(arm, start, goal, x0) -> None:
     """Relative error of J of each solver against DOP853 (the figures in docs/physics.md)."""
     from flexarm_planner.planning.qc import via_point_trajectory
-    from flexarm_planner.physics.vibration import (exact_objective, paper_response, reference_response,
-                                           theorem2_response)
-    from flexarm_planner.physics.coupled import simulate_reference
+    from flexarm_planner.physics.reference import (exact_objective, reference_response,
+                                                   simulate_reference, theorem2_response)
+    from flexarm_planner.physics.vibration import paper_response
 
     rng = np.random.default_rng(7)  # the via-point case of test/test_vibration.py
     via = via_point_trajectory(start, goal, x0 + rng.normal(scale=[0.05, 0.15, 1.0],

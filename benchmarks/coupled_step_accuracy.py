@@ -22,8 +22,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from flexarm_planner.physics.arm import default_arm  # noqa: E402
-from flexarm_planner.physics.coupled import (coupled_energy, coupled_objective_batch,  # noqa: E402
-                                             simulate)
+from flexarm_planner.physics.coupled import coupled_objective_batch, simulate  # noqa: E402
+from flexarm_planner.physics.reference import coupled_energy  # noqa: E402
 from flexarm_planner.physics.trajectory import Trajectory, rest_state  # noqa: E402
 from flexarm_planner.planning.qc import via_point_coefficients, x0_via_points  # noqa: E402
 from flexarm_sim.simulator import CoupledSimulator  # noqa: E402

@@ -25,7 +25,7 @@ the coupled model (0.2 ms), and how many results break the motor limits.  What o
 surrogate would be worth, before building it into the planner.
 
 Models: ``paper`` (the planner's: the fast stepper at 1 ms), ``rk4@4ms`` (the coupled model at
-the PSO polish's 4 ms step), the linearisations of physics/linearized.py (``mass``: full
+the PSO polish's 4 ms step), the linearisations of physics/reference.py (``mass``: full
 mass matrix; ``full``: with G_theta, G_omega), RK4 at 0.2 ms, and ``full`` as the planner
 computes it (``ex@10ms``, ``ex@5ms``: linear_objective_kernel, exact steps with the matrices
 frozen per step, at most 10 or 5 ms; the last column is the error against ``full``).
@@ -48,7 +48,7 @@ from flexarm_planner.physics.arm import default_arm  # noqa: E402
 from flexarm_planner.physics.coupled import coupled_objective_batch  # noqa: E402
 from flexarm_planner.physics.kernels import linear_objective_kernel  # noqa: E402
 from flexarm_planner.physics.limits import limit_ratio  # noqa: E402
-from flexarm_planner.physics.linearized import linearized_objective  # noqa: E402
+from flexarm_planner.physics.reference import linearized_objective  # noqa: E402
 from flexarm_planner.physics.trajectory import limit_violation, rest_state  # noqa: E402
 from flexarm_planner.physics.vibration import objective_batch  # noqa: E402
 from flexarm_planner.planning.planner import Planner, linear_per_segment  # noqa: E402

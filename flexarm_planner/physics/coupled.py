@@ -6,11 +6,14 @@ theta(t) is the commanded trajectory (an ideal position servo drives the
 motor side), phi the actual link angles, K = diag(k_i).  Unlike the paper's
 model the inertial coupling between joints is kept.
 
-* the compiled fixed-step classical RK4 (:func:`flexarm_planner.physics.kernels.rk4_step`,
-  ``rk4_advance``, ``rk4_record``), also the stepper of the real-time simulator node.
+* the compiled fixed-step classical RK4 (:func:`flexarm_planner.physics.kernels.rk4_advance`,
+  ``rk4_record``, ``damped_rk4_advance``), also the stepper of the real-time simulator node.
 * :func:`simulate`: a whole trajectory (plus optional settling time) at the
   fixed step, as a :class:`~flexarm_planner.physics.vibration.VibrationResponse`.
-* :func:`simulate_reference`: adaptive DOP853 at tight tolerances, for checks.
+* :func:`coupled_objective_batch`: J of a batch of trajectories on the coupled model (RK4).
+
+The model's DOP853 reference solution and its mechanical energy (the check of a stepper's
+drift) are in :mod:`.reference` (not used online).
 
 Mass matrix and bias forces come from :func:`flexarm_planner.physics.kernels.rigid_kernel`.
 No ROS imports.
@@ -20,13 +23,13 @@ from __future__ import annotations
 import numpy as np
 
 from flexarm_planner.physics.arm import ArmParameters
-from flexarm_planner.physics.dynamics import bias_forces, damping_coefficients, mass_matrix
+from flexarm_planner.physics.dynamics import damping_coefficients
 from flexarm_planner.physics.precompiled import (coupled_objective_kernel, damped_rk4_advance,
                                                 rk4_record)
 from flexarm_planner.physics.trajectory import Trajectory
 from flexarm_planner.physics.vibration import VibrationResponse, batch_arguments, n_steps
 
-__all__ = ["simulate", "simulate_reference", "coupled_energy", "coupled_objective_batch"]
+__all__ = ["simulate", "coupled_objective_batch"]
 
 
 def simulate(arm: ArmParameters, trajectory: Trajectory, dt: float = 1e-4,
@@ -72,50 +75,6 @@ def _simulate_damped(arm: ArmParameters, trajectory: Trajectory, h: float, steps
     th, om, _ = trajectory.at_time(out_t)
     return VibrationResponse.from_states("coupled", arm, out_t, th, om, ph - th, phd - om,
                                          t_end=kt[-1])
-
-
-def simulate_reference(arm: ArmParameters, trajectory: Trajectory, dt: float = 1e-3,
-                       t_after: float = 0.0, rtol: float = 1e-11,
-                       atol: float = 1e-12) -> VibrationResponse:
-    """Adaptive DOP853 integration of the coupled model (reference for the RK4 stepper)."""
-    from scipy.integrate import solve_ivp  # the reference solver only (checks, not planning)
-
-    n = trajectory.n_joints
-    k = arm.stiffness
-    damping = damping_coefficients(arm)
-    t0 = trajectory.knot_times[0]
-    tf = trajectory.knot_times[-1] + t_after
-
-    def rhs(t, y):
-        phi, phid = y[:n], y[n:]
-        th, om, _ = trajectory.at_time(t)
-        M = mass_matrix(arm, phi)
-        c = bias_forces(arm, phi, phid)
-        return np.concatenate([phid, np.linalg.solve(M, -c - k * (phi - th)
-                                                     - damping * (phid - om))])
-
-    th0, om0, _ = trajectory.at_time(0.0)
-    steps = n_steps(tf - t0, dt)
-    t_eval = t0 + (tf - t0) * np.arange(steps + 1) / steps
-    sol = solve_ivp(rhs, (t0, tf), np.concatenate([th0, om0]), method="DOP853", rtol=rtol,
-                    atol=atol, t_eval=t_eval)
-    if not sol.success:
-        raise RuntimeError(f"reference integration failed: {sol.message}")
-    th, om, _ = trajectory.at_time(sol.t)
-    return VibrationResponse.from_states("coupled_reference", arm, sol.t, th, om,
-                                         sol.y[:n].T - th, sol.y[n:].T - om,
-                                         t_end=trajectory.knot_times[-1])
-
-
-def coupled_energy(arm: ArmParameters, phi: np.ndarray, phi_rate: np.ndarray,
-                   theta: np.ndarray) -> np.ndarray:
-    """Total mechanical energy 1/2 phi'^T M(phi) phi' + 1/2 sum k (phi - theta)^2, (...).
-
-    Conserved when the commanded arm is at rest (free vibration)."""
-    M = mass_matrix(arm, phi)
-    pr = np.asarray(phi_rate, float)
-    kin = 0.5 * np.einsum("...i,...ij,...j->...", pr, M, pr)
-    return kin + 0.5 * np.sum(arm.stiffness * (np.asarray(phi, float) - theta) ** 2, axis=-1)
 
 
 def coupled_objective_batch(arm: ArmParameters, knot_times: np.ndarray, coeffs: np.ndarray,

@@ -19,7 +19,7 @@ requests each with its own duration:
 * :func:`coupled_objective`: the coupled model, classical RK4, as
   :func:`~flexarm_planner.physics.kernels.coupled_objective_kernel` (sequential in time);
 * :func:`linearized_objective`: the coupled model linearised about the commanded motion
-  (:mod:`.linearized`), exact steps with the matrices frozen per step, as
+  (:func:`.reference.linearized_objective`), exact steps with the matrices frozen per step, as
   :func:`~flexarm_planner.physics.kernels.linear_objective_kernel` (an inclusive scan of
   affine maps of (delta, delta') again).
 
@@ -236,9 +236,10 @@ def _expm(X: torch.Tensor) -> torch.Tensor:
 def linearized_objective(arm: TorchArm, motion: Motion, eps: float = 1e-6) -> torch.Tensor:
     """J (eq. 53; V of eq. 43-45 with M_ii of the commanded configuration) of the coupled
     model linearised about ``motion``, M delta'' + G_omega delta' + (K + G_theta) delta =
-    -tau (:mod:`.linearized`, terms ``full``; G by forward differences of step ``eps``), (B,):
-    per grid step the exact step of the model with its matrices frozen at the mean of the
-    step's ends and the forcing u = M^-1 (-tau) linear between them, from delta = delta' = 0,
+    -tau (:func:`.reference.linearized_objective`, terms ``full``; G by forward differences
+    of step ``eps``), (B,): per grid step the exact step of the model with its matrices
+    frozen at the mean of the step's ends and the forcing u = M^-1 (-tau) linear between
+    them, from delta = delta' = 0,
     the equations of :func:`~flexarm_planner.physics.kernels.linear_objective_kernel`
     (x(h) = Phi x(0) + P u0 + Q (u1 - u0) / h, Phi = exp(A h) of the balanced A, P = A^-1
     (Phi - I) E, Q = A^-1 (P - h E))."""

@@ -28,7 +28,6 @@ __all__ = [
     "mass_matrix",
     "inverse_dynamics",
     "bias_forces",
-    "kinetic_energy",
     "damping_scale",
     "damping_coefficients",
     "joint_torques",
@@ -84,13 +83,6 @@ def bias_forces(arm: ArmParameters, theta, omega) -> np.ndarray:
     """Velocity-product (Coriolis and centrifugal) torques c(theta, theta'), shape (..., n)."""
     z = np.zeros_like(np.asarray(theta, dtype=float))
     return _rigid(arm, theta, omega, z)[1]
-
-
-def kinetic_energy(arm: ArmParameters, theta, omega) -> np.ndarray:
-    """1/2 omega^T M(theta) omega, shape (...)."""
-    M = mass_matrix(arm, theta)
-    om = np.asarray(omega, dtype=float)
-    return 0.5 * np.einsum("...i,...ij,...j->...", om, M, om)
 
 
 def damping_scale(arm: ArmParameters) -> np.ndarray:

@@ -1,22 +1,17 @@
-"""The paper's vibration model (Theorem 1), its solutions, residual energy and J.
+"""The paper's vibration model (Theorem 1), its fast solver, residual energy and J.
 
 Per joint, along the commanded trajectory theta(t) (spec, Theorem 1):
 
     M_ii(theta(t)) delta_i'' + k_i delta_i = -tau_i(t),   tau = M theta'' + c   (eq. 2, 28)
 
-with delta = phi - theta and delta(t0) = delta'(t0) = 0.  Three solvers:
-
-* :func:`objective_batch` / :func:`paper_response`: the fast stepper.  Exact
-  solution of each step with the mass frozen at the step's mean of the end
-  values and the forcing linear over the step; one compiled loop over a whole
-  swarm (used by PSO, the trainer and the planner; kernels
-  :func:`~flexarm_planner.physics.kernels.paper_objective_kernel` and
-  :func:`~flexarm_planner.physics.kernels.paper_record_kernel`).
-* :func:`theorem2_response`: the paper's Theorem 2 (eq. 29-42): mass frozen at
-  the step start, forcing replaced by a degree-5 polynomial over the step
-  (interpolating fit), closed-form particular solution.
-* :func:`reference_response`: adaptive high-accuracy integration (DOP853) of
-  the same ODE, for verification.
+with delta = phi - theta and delta(t0) = delta'(t0) = 0, solved by the fast stepper
+(:func:`objective_batch` for a swarm, :func:`paper_response` for histories): the exact solution
+of each step with the mass frozen at the step's mean of the end values and the forcing linear
+over the step, one compiled loop over a whole swarm (used by PSO, the trainer and the planner;
+kernels :func:`~flexarm_planner.physics.kernels.paper_objective_kernel` and
+:func:`~flexarm_planner.physics.kernels.paper_record_kernel`).  The paper's Theorem 2 solution
+and the DOP853 reference, which the stepper is checked against, live in :mod:`.reference`
+(not used online).
 
 Residual energy (eq. 43-45) and objective (eq. 53):
 
@@ -32,7 +27,7 @@ import dataclasses
 import numpy as np
 
 from flexarm_planner.physics.arm import ArmParameters
-from flexarm_planner.physics.dynamics import end_effector, inverse_dynamics, mass_matrix
+from flexarm_planner.physics.dynamics import end_effector, mass_matrix
 from flexarm_planner.physics.precompiled import paper_objective_kernel, paper_record_kernel
 from flexarm_planner.physics.trajectory import Trajectory
 
@@ -42,8 +37,6 @@ __all__ = [
     "objective",
     "objective_batch",
     "paper_response",
-    "theorem2_response",
-    "reference_response",
     "n_steps",
     "objective_step",
     "batch_arguments",
@@ -111,7 +104,8 @@ class VibrationResponse:
     end_effector_commanded: np.ndarray
     end_effector_actual: np.ndarray
     t_end: float
-    #: integral of V over the motion when the solver integrated it exactly (reference only)
+    #: integral of V over the motion when the solver integrated it exactly
+    #: (:func:`~flexarm_planner.physics.reference.reference_response` only)
     integral_V: float | None = None
 
     @classmethod
@@ -214,109 +208,3 @@ def paper_response(arm: ArmParameters, trajectory: Trajectory, dt: float = 1e-3,
                         arm.arrays(), ht, hth, hom, hd, hv)
     return VibrationResponse.from_states("paper", arm, ht, hth, hom, hd, hv,
                                          t_end=knot_times[-1])
-
-
-# ---------------------------------------------------------------------------- Theorem 2
-
-def _particular(p: np.ndarray, r: np.ndarray, k: np.ndarray) -> np.ndarray:
-    """Particular solution of mass y'' + k y = p for degree-5 p (eq. 29-30).
-
-    p: (..., 6) coefficients in local time; r = mass / k.  y = (p - r p'' + r^2 p'''') / k."""
-    d2 = np.zeros_like(p)
-    d2[..., :4] = p[..., 2:] * np.array([2.0, 6.0, 12.0, 20.0])
-    d4 = np.zeros_like(p)
-    d4[..., :2] = d2[..., 2:4] * np.array([2.0, 6.0])
-    return (p - r[..., None] * d2 + (r**2)[..., None] * d4) / k[..., None]
-
-
-def _poly_val(c: np.ndarray, x: float) -> np.ndarray:
-    return np.polynomial.polynomial.polyval(x, np.moveaxis(c, -1, 0))
-
-
-def _poly_der(c: np.ndarray) -> np.ndarray:
-    return c[..., 1:] * np.arange(1, c.shape[-1])
-
-
-def theorem2_response(arm: ArmParameters, trajectory: Trajectory,
-                      dt: float = 1e-3) -> VibrationResponse:
-    """The paper's piecewise analytic solution (Theorem 2, eq. 29-42).
-
-    On each of the m = duration/dt steps: f_is = M_ii frozen at the step start,
-    the forcing -tau_i replaced by the degree-5 polynomial interpolating it at 6
-    Chebyshev-Lobatto points of the step, and the closed-form solution
-    delta = C1 cos(sqrt(A) s) + C2 sin(sqrt(A) s) + particular, A = k_i / f_is,
-    with delta and delta' carried across steps."""
-    duration = trajectory.duration
-    steps = n_steps(duration, dt)
-    h = duration / steps
-    n = trajectory.n_joints
-    k = arm.stiffness
-    t_nodes = trajectory.knot_times[0] + h * np.arange(steps + 1)
-    # Interpolation nodes inside each step, local time x in [0, h].
-    x = 0.5 * h * (1.0 - np.cos(np.pi * np.arange(6) / 5))
-    t_fit = t_nodes[:-1, None] + x[None, :]                      # (steps, 6)
-    th, om, al = trajectory.at_time(t_fit)
-    forcing = -inverse_dynamics(arm, th, om, al)                  # (steps, 6, n)
-    V6 = np.vander(x, 6, increasing=True)                         # (6, 6)
-    poly = np.linalg.solve(V6, forcing.reshape(steps, 6, n).transpose(1, 0, 2).reshape(6, -1))
-    poly = poly.reshape(6, steps, n).transpose(1, 2, 0)           # (steps, n, 6)
-    th_nodes, om_nodes, _ = trajectory.at_time(t_nodes)
-    mass = np.diagonal(mass_matrix(arm, th_nodes[:-1]), axis1=-2, axis2=-1)  # (steps, n) frozen
-    yp = _particular(poly, mass / k, np.broadcast_to(k, mass.shape))
-    yp0, yph = _poly_val(yp, 0.0), _poly_val(yp, h)
-    dyp = _poly_der(yp)
-    dyp0, dyph = _poly_val(dyp, 0.0), _poly_val(dyp, h)
-    w = np.sqrt(k / mass)
-    c, s = np.cos(w * h), np.sin(w * h)
-    d = np.zeros((steps + 1, n))
-    v = np.zeros((steps + 1, n))
-    for i in range(steps):
-        C1 = d[i] - yp0[i]
-        C2 = (v[i] - dyp0[i]) / w[i]
-        d[i + 1] = C1 * c[i] + C2 * s[i] + yph[i]
-        v[i + 1] = w[i] * (C2 * c[i] - C1 * s[i]) + dyph[i]
-    return VibrationResponse.from_states("theorem2", arm, t_nodes, th_nodes, om_nodes, d, v,
-                                         t_end=trajectory.knot_times[-1])
-
-
-# ---------------------------------------------------------------------------- reference
-
-def reference_response(arm: ArmParameters, trajectory: Trajectory, dt: float = 1e-3,
-                       rtol: float = 1e-11, atol: float = 1e-13) -> VibrationResponse:
-    """High-accuracy integration (scipy DOP853, dense output sampled every dt) of the
-    paper's model, with the integral of V integrated as an extra state so J does not
-    depend on the sampling."""
-    from scipy.integrate import solve_ivp  # the reference solver only (checks, not planning)
-
-    n = trajectory.n_joints
-    k = arm.stiffness
-    t0, tf = trajectory.knot_times[0], trajectory.knot_times[-1]
-
-    def rhs(t, y):
-        th, om, al = trajectory.at_time(t)
-        mdiag = np.diagonal(mass_matrix(arm, th))
-        tau = inverse_dynamics(arm, th, om, al)
-        d, v = y[:n], y[n:2 * n]
-        dd = (-tau - k * d) / mdiag
-        V = 0.5 * np.sum(k * d**2) + 0.5 * np.sum(mdiag * v**2)
-        return np.concatenate([v, dd, [V]])
-
-    steps = n_steps(tf - t0, dt)
-    t_eval = t0 + (tf - t0) * np.arange(steps + 1) / steps
-    sol = solve_ivp(rhs, (t0, tf), np.zeros(2 * n + 1), method="DOP853", rtol=rtol, atol=atol,
-                    t_eval=t_eval)
-    if not sol.success:
-        raise RuntimeError(f"reference integration failed: {sol.message}")
-    th, om, _ = trajectory.at_time(sol.t)
-    resp = VibrationResponse.from_states("reference", arm, sol.t, th, om, sol.y[:n].T,
-                                         sol.y[n:2 * n].T, t_end=tf)
-    # the exact integral, for J without quadrature error
-    return dataclasses.replace(resp, integral_V=float(sol.y[-1, -1]))
-
-
-def exact_objective(resp: VibrationResponse) -> float:
-    """J of a :func:`reference_response` using the integrated (not sampled) integral of V."""
-    if resp.integral_V is None:
-        raise ValueError("exact_objective needs a response with an integrated V "
-                         "(reference_response)")
-    return float(resp.V_end + resp.integral_V / (resp.t_end - resp.t[0]))

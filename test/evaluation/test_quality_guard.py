@@ -30,7 +30,8 @@ import pytest
 from flexarm_planner.evaluation.protocol import (DEVELOPMENT_SEED, evaluation_goals,
                                                  general_requests)
 from flexarm_planner.physics.arm import default_arm
-from flexarm_planner.physics.coupled import simulate, simulate_reference
+from flexarm_planner.physics.coupled import simulate
+from flexarm_planner.physics.reference import simulate_reference
 from flexarm_planner.physics.vibration import paper_response
 from flexarm_planner.planning.planner import Planner
 

@@ -13,7 +13,8 @@ from flexarm_planner.physics.dynamics import end_effector, mass_matrix
 from flexarm_planner.planning.qc import qc_trajectory, via_point_trajectory, x0_via_points
 from flexarm_planner.physics.trajectory import rest_state
 from flexarm_planner.physics.vibration import paper_response
-from flexarm_planner.physics.coupled import coupled_energy, simulate, simulate_reference
+from flexarm_planner.physics.coupled import simulate
+from flexarm_planner.physics.reference import coupled_energy, simulate_reference
 from flexarm_sim.simulator import CoupledSimulator
 
 from support.arms import ARMS, GOALS, L  # noqa: E402  (test/ is on sys.path)

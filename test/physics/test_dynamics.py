@@ -9,9 +9,10 @@ import pytest
 
 from flexarm_planner.physics.arm import ArmParameters, default_arm
 from flexarm_planner.physics.dynamics import (bias_forces, end_effector, forward_kinematics,
-                                      inverse_dynamics, kinetic_energy, mass_matrix)
+                                      inverse_dynamics, mass_matrix)
 
 from support.arms import ARMS, L  # noqa: E402  (test/ is on sys.path)
+from support.reference import kinetic_energy
 
 
 @pytest.fixture(params=sorted(ARMS), ids=lambda n: f"n{n}")

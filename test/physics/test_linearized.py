@@ -1,4 +1,4 @@
-"""The coupled model linearised about the commanded motion (physics/linearized.py), checked
+"""The coupled model linearised about the commanded motion (physics/reference.py), checked
 against independent computations: its decoupled variant is the paper's model (the fast stepper
 of vibration.py), and the full linearisation converges to the coupled model (the RK4 of
 coupled.py) at second order as the motion shrinks, while the paper's decoupling does not."""
@@ -7,7 +7,7 @@ import pytest
 
 from flexarm_planner.physics.arm import default_arm
 from flexarm_planner.physics.coupled import coupled_objective_batch
-from flexarm_planner.physics.linearized import LINEAR_TERMS, linearized_objective
+from flexarm_planner.physics.reference import LINEAR_TERMS, linearized_objective
 from flexarm_planner.physics.trajectory import rest_state
 from flexarm_planner.physics.vibration import objective_batch
 from flexarm_planner.planning.qc import qc_trajectory

@@ -12,10 +12,10 @@ from flexarm_planner.physics.dynamics import end_effector, inverse_dynamics, mas
 from flexarm_planner.planning.qc import (qc_trajectory, via_point_coefficients, via_point_trajectory,
                                 x0_via_points)
 from flexarm_planner.physics.trajectory import rest_state
-from flexarm_planner.physics.vibration import (exact_objective, n_steps, objective,
-                                               objective_batch, objective_step, paper_response,
-                                               reference_response, residual_energy,
+from flexarm_planner.physics.reference import (exact_objective, reference_response,
                                                theorem2_response)
+from flexarm_planner.physics.vibration import (n_steps, objective, objective_batch,
+                                               objective_step, paper_response, residual_energy)
 from flexarm_planner.planning.pso import swarm_like_trajectories
 
 from support.arms import ARMS, GOALS, L  # noqa: E402  (test/ is on sys.path)

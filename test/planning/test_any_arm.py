@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from flexarm_planner.physics.arm import MAX_LINKS, ArmParameters
-from flexarm_planner.physics.coupled import simulate, simulate_reference
+from flexarm_planner.physics.coupled import simulate
+from flexarm_planner.physics.reference import simulate_reference
 from flexarm_planner.planning.planner import Planner
 from flexarm_planner.planning.pso import PsoSettings
 

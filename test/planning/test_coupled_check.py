@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 
 from flexarm_planner.physics.arm import default_arm
-from flexarm_planner.physics.coupled import coupled_energy
 from flexarm_planner.physics.dynamics import mass_matrix
+from flexarm_planner.physics.reference import coupled_energy
 from flexarm_planner.physics.trajectory import rest_state
 # the check's constants and its coupled model live in planning.safeguards (and are patched
 # there), the refinement's retries in planning.refinement (since planner.py's split)

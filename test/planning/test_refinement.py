@@ -159,12 +159,12 @@ def _bpnn_plans(count, seed):
 
 def test_the_compiled_linearised_objective_converges_to_rk4_of_the_numpy_model():
     """linear_objective_kernel (exact steps of the model with its matrices frozen per step)
-    against physics/linearized.py (independent code, RK4 at 0.2 ms) on bpnn plans: within 8 %
-    at steps of at most 10 ms (the planner's until 2026-12-21; its LINEAR_STEP of 30 ms is
-    chosen for the plans its steps make, not for J) and within 0.5 % at a quarter of them
-    (measured: 7.4 % and 0.1 % at most), so the difference is the frozen matrices' error and
-    falls with the step."""
-    from flexarm_planner.physics.linearized import linearized_objective
+    against reference.linearized_objective (independent code, RK4 at 0.2 ms) on bpnn plans:
+    within 8 % at steps of at most 10 ms (the planner's until 2026-12-21; its LINEAR_STEP of
+    30 ms is chosen for the plans its steps make, not for J) and within 0.5 % at a quarter of
+    them (measured: 7.4 % and 0.1 % at most), so the difference is the frozen matrices' error
+    and falls with the step."""
+    from flexarm_planner.physics.reference import linearized_objective
 
     for tr in _bpnn_plans(3, 2020):
         ref = linearized_objective(ARM, tr, "full", 2e-4)
@@ -176,10 +176,10 @@ def test_the_compiled_linearised_objective_converges_to_rk4_of_the_numpy_model()
 def test_the_exact_linearised_step_needs_not_resolve_the_stiff_mode():
     """QC motions of 0.6-2.2 s in 20 steps (30-110 ms: omega h of 16 and more for the arm's
     stiffest mode, 529 rad/s, far past RK4's stability limit of 2.8): RK4 on the same model
-    (physics/linearized.py at that step) blows up, the exact step stays within a factor 2 of
-    the RK4 reference at 0.2 ms, because it is exact for the frozen model and its error is that
-    of the frozen matrices, not of the oscillation."""
-    from flexarm_planner.physics.linearized import linearized_objective
+    (reference.linearized_objective at that step) blows up, the exact step stays within a
+    factor 2 of the RK4 reference at 0.2 ms, because it is exact for the frozen model and its
+    error is that of the frozen matrices, not of the oscillation."""
+    from flexarm_planner.physics.reference import linearized_objective
     from flexarm_planner.planning.qc import qc_trajectory
 
     for s, g, T in zip(*general_requests(ARM, 6, 2021)):

@@ -5,7 +5,7 @@ produced from one compiled scoring call and filtered on (``Js <= J_qc``): it hol
 construction, whatever that scoring gets wrong.  :func:`assert_no_worse_than_qc` instead
 recomputes both J from the answered trajectory and from the quintic built here, by the
 reference integration of the paper's model (scipy DOP853 with the integral of V as a state,
-:func:`~flexarm_planner.physics.vibration.reference_response`, not the fast stepper the
+:func:`~flexarm_planner.physics.reference.reference_response`, not the fast stepper the
 planner scores with), and checks that the reported figures are those J."""
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from flexarm_planner.physics.trajectory import rest_state
-from flexarm_planner.physics.vibration import exact_objective, reference_response
+from flexarm_planner.physics.reference import exact_objective, reference_response
 from flexarm_planner.planning.qc import qc_trajectory
 
 #: the planner scores at 4 ms (capped at 500 steps per motion for long ones): within 2.1e-3 of
