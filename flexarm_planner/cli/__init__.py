@@ -12,18 +12,16 @@ package does for ``flexarm sim``: this package never imports it). The module def
 
 and keeps heavy imports (rclpy, torch, numba, ...) inside ``run`` or in functions it calls.
 cli.py imports that module only when its subcommand is chosen, so ``flexarm --help`` stays fast
-and imports neither rclpy nor torch. A subcommand whose module does not exist yet (or lacks
-``run``) prints "flexarm <cmd>: not implemented yet (see issue N)" and exits 2.
-A module may also be registered at run time with :func:`register`.
+and imports neither rclpy nor torch. A subcommand that no installed package provides (``flexarm
+sim`` without the simulator package) says so and exits 2.
 
-Exit codes: the handler's return value (None -> 0); 2 for usage errors and unimplemented
-subcommands; 130 on Ctrl-C (no traceback).
+Exit codes: the handler's return value (None -> 0); 2 for usage errors and a subcommand no
+installed package provides; 130 on Ctrl-C (no traceback).
 """
 from __future__ import annotations
 
 import argparse
 import importlib
-import importlib.util
 import sys
 from dataclasses import dataclass
 from typing import Callable, Optional, Sequence
@@ -32,57 +30,50 @@ from typing import Callable, Optional, Sequence
 @dataclass
 class Subcommand:
     help: str
-    module: str  # module providing add_arguments(parser) and run(args) -> int
-    issue: int  # issue that implements it (for the "not implemented" message)
+    #: module providing add_arguments(parser) and run(args) -> int, or ``entry-point:NAME``:
+    #: the module another package registers as NAME in :data:`ENTRY_POINT_GROUP`
+    module: str
     description: str = ""
 
 
 SUBCOMMANDS: dict[str, Subcommand] = {
     "plan": Subcommand(
         "plan one motion and print the trajectory and its predicted J",
-        "flexarm_planner.cli.plan", 6,
+        "flexarm_planner.cli.plan",
         "Plan a point-to-point motion (qc, pso or bpnn), via the planner service or in-process."),
     "planner": Subcommand(
         "run the planner node (PlanTrajectory service)",
-        "flexarm_planner.cli.planner", 6,
+        "flexarm_planner.cli.planner",
         "Start the ROS 2 planner node that serves flexarm_interfaces/srv/PlanTrajectory."),
     "sim": Subcommand(
         "run the coupled flexible-arm simulator node",
-        "entry-point:sim", 6,
+        "entry-point:sim",
         "Start the ROS 2 simulator node that executes trajectories on the coupled model and "
         "publishes VibrationState and MotionSummary."),
     "up": Subcommand(
         "start planner and simulator together (launch without ros2 launch)",
-        "flexarm_planner.cli.up", 6,
+        "flexarm_planner.cli.up",
         "Start the planner and simulator nodes as child processes on loopback DDS."),
     "demo": Subcommand(
         "start the system, plan and execute sample motions, print a comparison",
-        "flexarm_planner.cli.demo", 6,
+        "flexarm_planner.cli.demo",
         "End-to-end demo: nodes up, plan with qc/pso/bpnn, execute on the simulator, compare J."),
     "train": Subcommand(
         "build the PSO database and train the BPNN model",
-        "flexarm_planner.cli.train", 5,
+        "flexarm_planner.cli.train",
         "Offline training: PSO-optimised via-points for many motions, then BPNN fitting."),
     "identify": Subcommand(
         "measure the arm's springs from its response to an excitation motion",
-        "flexarm_planner.cli.identify", 31,
+        "flexarm_planner.cli.identify",
         "Run an excitation motion on the arm, record its deflections and fit the stiffness and "
         "damping of each spring; writes the identified arm file."),
     "evaluate": Subcommand(
         "evaluate planners against the quintic baseline and write a report",
-        "flexarm_planner.cli.evaluate", 7,
+        "flexarm_planner.cli.evaluate",
         "Reproduce the paper's comparison (suppression rate vs QC) on the model and the simulator."),
 }
 
 _Handler = Callable[[argparse.Namespace], Optional[int]]
-
-
-def register(name: str, module: str, help: str = "", issue: int = 0, description: str = "") -> None:
-    """Register (or re-point) a subcommand at run time."""
-    old = SUBCOMMANDS.get(name)
-    SUBCOMMANDS[name] = Subcommand(help or (old.help if old else ""), module,
-                                   issue or (old.issue if old else 0),
-                                   description or (old.description if old else ""))
 
 
 #: entry-point group through which other packages provide subcommand modules (``flexarm sim``
@@ -101,24 +92,21 @@ def _plugin_module(name: str) -> Optional[str]:
 
 
 def _load(sub: Subcommand):
-    """Import the subcommand's module, or return None when it does not exist yet."""
-    if sub.module.startswith("entry-point:"):
-        module = _plugin_module(sub.module.split(":", 1)[1])
+    """Import the subcommand's module, or return None when it is an entry point that no
+    installed package provides."""
+    module = sub.module
+    if module.startswith("entry-point:"):
+        module = _plugin_module(module.split(":", 1)[1])
         if module is None:
             return None
-        sub = Subcommand(sub.help, module, sub.issue, sub.description)
-    try:
-        if importlib.util.find_spec(sub.module) is None:
-            return None
-    except ModuleNotFoundError:  # parent package missing
-        return None
-    return importlib.import_module(sub.module)
+    return importlib.import_module(module)
 
 
-def _not_implemented(name: str, sub: Subcommand) -> _Handler:
+def _not_installed(name: str, sub: Subcommand) -> _Handler:
     def handler(_args: argparse.Namespace) -> int:
-        ref = f" (see issue {sub.issue})" if sub.issue else ""
-        print(f"flexarm {name}: not implemented yet{ref}", file=sys.stderr)
+        entry = sub.module.split(":", 1)[1]
+        print(f"flexarm {name}: no installed package provides this command (entry point "
+              f"{entry!r} of the group {ENTRY_POINT_GROUP!r})", file=sys.stderr)
         return 2
     return handler
 
@@ -134,14 +122,12 @@ def build_parser(selected: Optional[str] = None) -> argparse.ArgumentParser:
     subs = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name, sub in SUBCOMMANDS.items():
         p = subs.add_parser(name, help=sub.help, description=sub.description or sub.help)
-        handler: _Handler = _not_implemented(name, sub)
-        if name == selected:
-            mod = _load(sub)
-            if mod is not None:
-                if hasattr(mod, "add_arguments"):
-                    mod.add_arguments(p)
-                if hasattr(mod, "run"):
-                    handler = mod.run
+        if name != selected:
+            continue
+        mod = _load(sub)
+        handler: _Handler = _not_installed(name, sub) if mod is None else mod.run
+        if mod is not None and hasattr(mod, "add_arguments"):
+            mod.add_arguments(p)
         p.set_defaults(_handler=handler)
     return parser
 

@@ -606,10 +606,9 @@ def write_report(result: dict[str, Any], out: str | Path, histories: dict[str, A
 
 # ---------------------------------------------------------------------------- general domain
 
-#: Issue 13 targets on the general requests: BPNN's mean suppression at least this share of
-#: PSO's on the same requests, under each model; BPNN planning time median and p99, s.
+#: Issue 13 target on the general requests: BPNN's mean suppression at least this share of
+#: PSO's on the same requests, under each model.
 GENERAL_SHARE_TARGET = 0.95
-GENERAL_TIME_TARGETS = (1e-3, 3e-3)
 
 
 def general_figures(result: dict[str, Any]) -> dict[str, Any]:

@@ -53,11 +53,15 @@ def test_help_does_not_import_heavy_modules():
     assert "HEAVY []" in r.stdout, r.stdout + r.stderr
 
 
-def test_not_implemented_exits_2(monkeypatch, capsys):
-    monkeypatch.setitem(cli.SUBCOMMANDS, "plan",
-                        cli.Subcommand("x", "flexarm_planner._no_such_module", 42))
-    assert cli.main(["plan"]) == 2
-    assert "flexarm plan: not implemented yet (see issue 42)" in capsys.readouterr().err
+def test_a_command_no_installed_package_provides_exits_2(monkeypatch, capsys):
+    """An entry-point subcommand (``flexarm sim`` is the simulator package's) without a
+    package that registers it: a message, exit 2, no traceback."""
+    monkeypatch.setitem(cli.SUBCOMMANDS, "sim", cli.Subcommand("x", "entry-point:no_such_cmd"))
+    assert cli.main(["sim"]) == 2
+    err = capsys.readouterr().err
+    assert ("flexarm sim: no installed package provides this command (entry point "
+            "'no_such_cmd' of the group 'flexarm.subcommands')") in err
+    assert "Traceback" not in err
 
 
 def test_no_command_exits_2():
@@ -69,7 +73,7 @@ def test_registered_module_is_used(tmp_path, monkeypatch):
     mod.write_text("def add_arguments(p):\n    p.add_argument('--x', type=int, default=1)\n"
                    "def run(args):\n    return args.x + 10\n")
     monkeypatch.syspath_prepend(str(tmp_path))
-    monkeypatch.setitem(cli.SUBCOMMANDS, "plan", cli.Subcommand("x", "flexarm_fake_cmd", 0))
+    monkeypatch.setitem(cli.SUBCOMMANDS, "plan", cli.Subcommand("x", "flexarm_fake_cmd"))
     assert cli.main(["plan", "--x", "5"]) == 15
 
 
@@ -77,7 +81,7 @@ def test_ctrl_c_exits_130(tmp_path, monkeypatch, capsys):
     mod = tmp_path / "flexarm_fake_int.py"
     mod.write_text("def run(args):\n    raise KeyboardInterrupt\n")
     monkeypatch.syspath_prepend(str(tmp_path))
-    monkeypatch.setitem(cli.SUBCOMMANDS, "sim", cli.Subcommand("x", "flexarm_fake_int", 0))
+    monkeypatch.setitem(cli.SUBCOMMANDS, "sim", cli.Subcommand("x", "flexarm_fake_int"))
     assert cli.main(["sim"]) == 130
     assert "Traceback" not in capsys.readouterr().err
 
