@@ -32,8 +32,9 @@ def _methods(text: str) -> tuple[str, ...]:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from flexarm_planner.evaluation.protocol import (ALL_METHODS, DEFAULT_FACTORS, DEFAULT_METHODS,
-                                                     DEVELOPMENT_SEEDS, FINAL_SEED, TRAINING_SEEDS)
+    from flexarm_planner.evaluation.protocol import (ALL_METHODS, DEFAULT_BAND, DEFAULT_FACTORS,
+                                                     DEFAULT_METHODS, DEVELOPMENT_SEEDS,
+                                                     FINAL_SEED, TRAINING_SEEDS)
 
     parser.add_argument("--set", dest="goal_set", choices=("final", "development"), default=None,
                         help="which goal set (docs/evaluation.md): final = seed "
@@ -65,6 +66,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--factors", type=float, nargs="+", default=DEFAULT_FACTORS,
                         metavar="E",
                         help="relative errors of the robustness study (default -0.2 -0.1 0.1 0.2)")
+    parser.add_argument("--band", type=float, default=DEFAULT_BAND, metavar="U",
+                        help="relative stiffness uncertainty the methods pso_band and bpnn_band "
+                             f"plan for (default {DEFAULT_BAND:g}: +-{100 * DEFAULT_BAND:g} %%)")
     parser.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
     parser.add_argument("--sample", type=int, default=1,
                         help="goal number (1-based) shown in the per-sample figures (default 1)")
@@ -92,6 +96,7 @@ def run(args: argparse.Namespace) -> int:
     from flexarm_planner.physics.arm import ArmParameterError, default_arm, load_arm
     from flexarm_planner.planning.bpnn import BpnnModel, ModelFileError, shipped_model_for
     from flexarm_planner.evaluation.protocol import (FINAL_SEED, EvaluationConfig, run_evaluation,
+                                                     uses_model,
                                                      sample_histories)
     from flexarm_planner.provenance import command_line, git_commit
     from flexarm_planner.resources import default_model_path
@@ -108,13 +113,13 @@ def run(args: argparse.Namespace) -> int:
         return err(str(exc))
     methods = tuple(args.methods)
     model = None
-    if "bpnn" in methods and args.model:
+    if uses_model(methods) and args.model:
         try:
             BpnnModel.load(args.model, arm)
         except ModelFileError as exc:
             return err(str(exc))
         model = str(args.model)
-    elif "bpnn" in methods:  # the shipped model, where it is for this arm
+    elif uses_model(methods):  # the shipped model, where it is for this arm
         try:
             shipped, why = shipped_model_for(arm, default_model_path())
         except ModelFileError as exc:
@@ -137,7 +142,8 @@ def run(args: argparse.Namespace) -> int:
                                   duration=args.duration,
                                   methods=methods, model=model, pso=pso,
                                   robustness=args.robustness, factors=args.factors,
-                                  workers=args.workers, sample=args.sample - 1, arm=arm)
+                                  workers=args.workers, sample=args.sample - 1, arm=arm,
+                                  band=args.band)
     except ValueError as exc:
         return err(str(exc))
     command = command_line(getattr(args, "argv", None) or sys.argv[1:])
@@ -165,8 +171,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"note: {note}")
     print(f"report: {info['readme']} ({len(info['figures'])} figures, results.json)")
     if args.general > 0:
-        general = dataclasses.replace(config, domain="general", goals=args.general,
-                                      robustness=False, sample=0)
+        general = dataclasses.replace(config, domain="general", goals=args.general, sample=0)
         try:
             gres = run_evaluation(general, progress=not args.no_progress,
                                   log=lambda s: print(s, file=sys.stderr), command=command,

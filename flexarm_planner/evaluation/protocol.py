@@ -56,13 +56,15 @@ from flexarm_planner.planning.bpnn import BpnnModel
 from flexarm_planner.planning.planner import Planner
 from flexarm_planner.planning.pso import PsoSettings
 from flexarm_planner.planning.qc import qc_trajectory
+from flexarm_planner.planning.band import RobustnessBand
 from flexarm_planner.planning.shapers import ShaperTooLongError, shaped_quintic
 from flexarm_planner.provenance import file_sha256, git_commit
 from flexarm_planner.trainer.database import SamplePlan
 
 __all__ = ["FINAL_SEED", "RETIRED_FINAL_SEEDS", "DEVELOPMENT_SEEDS", "DEVELOPMENT_SEED", "TRAINING_SEEDS", "GOAL_SETS",
            "HELD_OUT_TOLERANCE", "HeldOutError", "ALL_METHODS", "DEFAULT_METHODS",
-           "PLANNER_METHODS", "SHAPED_METHODS", "EvaluationConfig", "evaluation_goals",
+           "PLANNER_METHODS", "BAND_SUFFIX", "DEFAULT_BAND", "uses_model", "planner_method",
+           "SHAPED_METHODS", "EvaluationConfig", "evaluation_goals",
            "training_goals", "held_out_check", "general_requests", "DOMAINS", "check_seed", "perturbations", "run_evaluation",
            "evaluate_goals",
            "sample_histories", "summarise"]
@@ -100,7 +102,12 @@ class HeldOutError(FlexarmError, ValueError):
     the final set, or a goal (or its mirror) at a training request."""
 
 
-PLANNER_METHODS = ("qc", "pso", "bpnn")
+PLANNER_METHODS = ("qc", "pso", "bpnn", "pso_band", "bpnn_band")
+#: the planner methods that plan for the config's robustness band (``band``): the method
+#: before the suffix, with RobustnessBand(stiffness_uncertainty=band)
+BAND_SUFFIX = "_band"
+#: the stiffness uncertainty the ``*_band`` methods plan for by default
+DEFAULT_BAND = 0.2
 #: shaped methods: (shaper kind, design)
 SHAPED_METHODS = {"zv": ("zv", "per_joint"), "zvd": ("zvd", "per_joint"),
                   "zv_mm": ("zv", "multimode"), "zvd_mm": ("zvd", "multimode"),
@@ -137,6 +144,8 @@ class EvaluationConfig:
     #: the general domain's request family (:class:`~.families.RequestFamily` value; "uniform":
     #: :func:`general_requests`)
     family: str = "uniform"
+    #: relative stiffness uncertainty the ``*_band`` methods plan for (RobustnessBand)
+    band: float = DEFAULT_BAND
 
     def __post_init__(self) -> None:
         self.methods = tuple(dict.fromkeys(("qc",) + tuple(self.methods)))  # qc first, always
@@ -158,6 +167,8 @@ class EvaluationConfig:
         names = [f.value for f in RequestFamily]
         if self.family not in names:
             raise ValueError(f"request family {self.family!r}: choose one of {', '.join(names)}")
+        if any(m.endswith(BAND_SUFFIX) for m in self.methods):
+            RobustnessBand(self.band)  # raises for a band out of range
         if self.family != "uniform" and self.domain != "general":
             raise ValueError("a request family other than uniform is of the general domain")
 
@@ -309,7 +320,7 @@ def _measure(resp) -> dict[str, Any]:
 
 def _init_worker(config: EvaluationConfig) -> None:
     arm = config.arm
-    model = config.model if "bpnn" in config.methods else None
+    model = config.model if uses_model(config.methods) else None
     planner = Planner(arm, model=model, pso=config.pso)
     _WORKER.clear()
     _WORKER.update(config=config, planner=planner,
@@ -322,6 +333,22 @@ def _init_worker(config: EvaluationConfig) -> None:
     planner.plan(np.zeros(arm.n), np.full(arm.n, 0.1), config.duration, "qc")
     if planner.model is not None:
         planner.plan(np.zeros(arm.n), np.full(arm.n, 0.1), config.duration, "bpnn")
+        if "bpnn" + BAND_SUFFIX in config.methods:
+            planner.plan(np.zeros(arm.n), np.full(arm.n, 0.1), config.duration, "bpnn",
+                         band=RobustnessBand(config.band))
+
+
+def uses_model(methods: Sequence[str]) -> bool:
+    """Whether any of ``methods`` plans with the BPNN model (bpnn, bpnn_band)."""
+    return any(m.removesuffix(BAND_SUFFIX) == "bpnn" for m in methods)
+
+
+def planner_method(method: str, band: float) -> tuple[str, RobustnessBand | None]:
+    """The planner's method and robustness band of an evaluation method (``bpnn_band``:
+    bpnn for a stiffness band of +-``band``)."""
+    if method.endswith(BAND_SUFFIX):
+        return method.removesuffix(BAND_SUFFIX), RobustnessBand(band)
+    return method, None
 
 
 def _plan(method: str, start: np.ndarray, goal: np.ndarray, duration: float, index: int):
@@ -338,9 +365,10 @@ def _plan(method: str, start: np.ndarray, goal: np.ndarray, duration: float, ind
                           "planning_time": time.perf_counter() - t0, "warnings": []}
         return traj, {"feasible": True, "method_used": method,
                       "planning_time": time.perf_counter() - t0, "warnings": []}
+    base, band = planner_method(method, config.band)
     try:
-        res = _WORKER["planner"].plan(start, goal, duration, method=method,
-                                      seed=config.seed + index)
+        res = _WORKER["planner"].plan(start, goal, duration, method=base,
+                                      seed=config.seed + index, band=band)
     except PlanningRequestError as exc:
         return None, {"feasible": False, "error": str(exc), "method_used": None,
                       "planning_time": float("nan"), "warnings": []}
@@ -353,8 +381,8 @@ def _plan(method: str, start: np.ndarray, goal: np.ndarray, duration: float, ind
         # The first call above follows the previous plan's simulation, with the caches full
         # of its data; the same request planned again at once shows the planner's own speed
         # (what benchmarks/bench_planner.py measures).  Both are reported.
-        times = [_WORKER["planner"].plan(start, goal, duration, method=method,
-                                         seed=config.seed + index).planning_time
+        times = [_WORKER["planner"].plan(start, goal, duration, method=base,
+                                         seed=config.seed + index, band=band).planning_time
                  for _ in range(REPEAT_TIMING_CALLS)]
         info["planning_time_repeated"] = float(np.median(times))
     return res.trajectory, info
@@ -487,6 +515,13 @@ def summarise(samples: list[dict[str, Any]], methods: Sequence[str],
                     [i["robustness_suppression"][name]["paper"] for i in ok])["mean"],
                 "coupled_mean_residual_amplitude": _stats(
                     [i["robustness"][name]["coupled_residual_amplitude"] for i in ok])["mean"],
+                # the worst plan, and how many ring more than the quintic on that arm
+                "coupled_min_suppression": _stats(
+                    [i["robustness_suppression"][name]["coupled"] for i in ok])["min"],
+                "coupled_worse_than_qc": sum(
+                    1 for i in ok if i["robustness_suppression"][name]["coupled"] < 0.0),
+                "paper_worse_than_qc": sum(
+                    1 for i in ok if i["robustness_suppression"][name]["paper"] < 0.0),
             }
         robustness[name] = row
     return summary, robustness
@@ -508,10 +543,11 @@ def run_evaluation(config: EvaluationConfig, progress: bool = True,
     log = log or (lambda s: None)
     notes: list[str] = []
     methods = list(config.methods)
-    if "bpnn" in methods and config.model is None:
-        methods.remove("bpnn")
-        notes.append("bpnn skipped: no BPNN model file (train one with `flexarm train`; "
-                     "the shipped model is models/default.npz)")
+    if uses_model(methods) and config.model is None:
+        skipped = [m for m in methods if uses_model([m])]
+        methods = [m for m in methods if m not in skipped]
+        notes.append(f"{', '.join(skipped)} skipped: no BPNN model file (train one with "
+                     "`flexarm train`; the shipped model is models/default.npz)")
     if methods != list(config.methods):
         config = dataclasses.replace(config, methods=tuple(methods))
     check_seed(config.seed, config.goal_set)

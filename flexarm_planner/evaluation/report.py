@@ -36,10 +36,13 @@ TARGETS = {"pso": (0.85, 0.80), "bpnn": (0.75, 0.70)}
 BPNN_TIME_TARGET = 1e-3
 
 LABELS = {"qc": "QC", "pso": "PSO", "bpnn": "BPNN", "zv": "ZV (per joint)",
-          "zvd": "ZVD (per joint)", "zv_mm": "ZV (multimode)", "zvd_mm": "ZVD (multimode)"}
+          "zvd": "ZVD (per joint)", "zv_mm": "ZV (multimode)", "zvd_mm": "ZVD (multimode)",
+          "ei": "EI (per joint)", "ei_mm": "EI (multimode)", "pso_band": "PSO (band)",
+          "bpnn_band": "BPNN (band)"}
 PAPER_FIGS = {"qc": ("15/16", "17/18"), "pso": ("19/20", "21/22"), "bpnn": ("24/25", "26/27")}
 COLORS = {"qc": "tab:gray", "pso": "tab:blue", "bpnn": "tab:orange", "zv": "tab:green",
-          "zvd": "tab:red", "zv_mm": "tab:olive", "zvd_mm": "tab:purple"}
+          "zvd": "tab:red", "zv_mm": "tab:olive", "zvd_mm": "tab:purple", "ei": "tab:brown",
+          "ei_mm": "tab:pink", "pso_band": "tab:cyan", "bpnn_band": "black"}
 
 
 def loss_csv_path(model: str | Path | None) -> Path | None:
@@ -269,7 +272,9 @@ def _fig_learning_curve(plt, rows, csv_path, path) -> str | None:
     return None
 
 
-def _fig_robustness(plt, result, methods, path):
+def _fig_robustness(plt, result, methods, path, stat: str = "median"):
+    """Suppression (``stat``: median or mean over the requests) and mean residual amplitude
+    against the stiffness and the payload error, one line per method."""
     rob, summ = result["robustness"], result["summary"]
     fig, ax = plt.subplots(2, 2, figsize=(11, 7.5), sharex=True)
     for col, kind in enumerate(("stiffness", "payload")):
@@ -280,10 +285,10 @@ def _fig_robustness(plt, result, methods, path):
             sup, amp = [], []
             for c in cases:
                 if c["name"] == "nominal":
-                    sup.append(summ[m]["coupled"]["median_suppression"])
+                    sup.append(summ[m]["coupled"][f"{stat}_suppression"])
                     amp.append(summ[m]["coupled"]["mean_residual_amplitude"])
                 else:
-                    sup.append(rob[c["name"]][m]["coupled_median_suppression"])
+                    sup.append(rob[c["name"]][m][f"coupled_{stat}_suppression"])
                     amp.append(rob[c["name"]][m]["coupled_mean_residual_amplitude"])
             if m != "qc":
                 ax[0, col].plot(x, 100 * np.asarray(sup, float), "o-", label=LABELS.get(m, m),
@@ -291,7 +296,7 @@ def _fig_robustness(plt, result, methods, path):
             ax[1, col].plot(x, 1000 * np.asarray(amp, float), "o-", label=LABELS.get(m, m),
                             color=COLORS.get(m))
         ax[0, col].set_title(f"{kind} error (simulated arm vs planning model)")
-        ax[0, col].set_ylabel("median suppression of J vs QC (%)")
+        ax[0, col].set_ylabel(f"{stat} suppression of J vs QC (%)")
         lo = ax[0, col].get_ylim()[0]
         if lo < -100:
             ax[0, col].set_ylim(-100, 105)
@@ -304,10 +309,44 @@ def _fig_robustness(plt, result, methods, path):
             a.axvline(0, color="k", lw=0.6, alpha=0.4)
     ax[0, 0].legend(fontsize=8)
     ax[1, 0].legend(fontsize=8)
-    fig.suptitle("Robustness: coupled simulator on a perturbed arm, plans for the nominal arm")
+    fig.suptitle("Robustness: coupled simulator on a perturbed arm; plans for the nominal arm "
+                 "(the band methods: for the band)")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def robustness_lines(result, methods) -> list[str]:
+    """The robustness section's table: per method and error case, the coupled simulator's mean
+    suppression of J against the quintic on the same perturbed arm, the worst request's, and
+    how many plans ring more than the quintic there (coupled / paper model)."""
+    rob, summ = result["robustness"], result["summary"]
+    if not rob:
+        return []
+    names = ["nominal"] + sorted(rob, key=lambda k: (rob[k]["case"]["kind"],
+                                                     rob[k]["case"]["error"]))
+    L = ["Each cell: mean suppression (worst request) [plans worse than QC on the coupled / "
+         "paper model], coupled simulator on the perturbed arm against the quintic on it.", "",
+         "| method | " + " | ".join(names) + " |", "|---|" + "---|" * len(names)]
+    figs = general_figures(result) if result["config"].get("domain") == "general" else {}
+    for m in methods:
+        if m == "qc":
+            continue
+        cells = []
+        for k in names:
+            if k == "nominal":
+                e = summ[m]["coupled"]
+                w = figs.get(m, {}).get("worse_than_qc", {})
+                cells.append(f"{_pct(e['mean_suppression'])} ({_pct(e['min_suppression'])}) "
+                             f"[{w.get('coupled', '-')} / {w.get('paper', '-')}]")
+            else:
+                r = rob[k][m]
+                cells.append(f"{_pct(r['coupled_mean_suppression'])} "
+                             f"({_pct(r.get('coupled_min_suppression'))}) "
+                             f"[{r.get('coupled_worse_than_qc', '-')} / "
+                             f"{r.get('paper_worse_than_qc', '-')}]")
+        L.append(f"| {LABELS.get(m, m)} | " + " | ".join(cells) + " |")
+    return L + [""]
 
 
 # ---------------------------------------------------------------------------- markdown
@@ -657,7 +696,8 @@ def _fig_general(plt, result, methods, key, xlabel, path):
 def write_general_report(result: dict[str, Any], out: str | Path,
                          command: str = "flexarm evaluate") -> dict[str, Any]:
     """The general-domain section: README.md, results.json and two figures (suppression
-    against the duration and against the size of the move) into ``out``."""
+    against the duration and against the size of the move) into ``out``, and with a
+    robustness study its table (:func:`robustness_lines`) and ``robustness.png``."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     plt = _plt()
@@ -697,6 +737,16 @@ def write_general_report(result: dict[str, Any], out: str | Path,
                  f"(coupled); target >= {100 * GENERAL_SHARE_TARGET:.0f} % under both: "
                  f"{'MET' if ok else 'NOT MET'}.")
         L.append("")
+    if result["robustness"]:
+        _fig_robustness(plt, result, methods, out / "robustness.png", stat="mean")
+        band = cfg.get("band")
+        L += ["## Robustness: plans judged on arms they were not planned for", "",
+              "The simulated arm's springs all scaled by 1 + error (stiffness), or its last "
+              "link's mass (payload); every method plans for the nominal arm, except the band "
+              f"methods (`*_band`), which plan for a stiffness band of +-{100 * band:g} %."
+              if band is not None else "", ""]
+        L += robustness_lines(result, methods)
+        L += ["![robustness](robustness.png)", ""]
     L += ["![suppression vs duration](suppression_vs_duration.png)", "",
           "![suppression vs move size](suppression_vs_move.png)", ""]
     for note in result["notes"]:

@@ -1195,23 +1195,45 @@ def blended_gauss_newton_kernel(start, goal, via, duration, per_segment, arm, da
                                 J_linear_qc, out, J_linear_seed):
     """One damped Gauss-Newton step, as :func:`gauss_newton_kernel`, on the blended cost
     w J/J_qc (paper model) + (1 - w) J_lin/J_lin,qc (the linearised coupled model,
-    :mod:`.linearized`; w = ``paper_weight``): the paper part's system as there, the
-    linearised part's from :func:`_linear_run` (``linear_per_segment`` exact steps per
-    segment) with the tangents of all P via-point values propagated through the same maps
-    (its matrices those of the seed: the approximation of the step), rows every
-    ``linear_stride`` steps.  Writes the step into ``out`` (N, n, 3) and the seed's own J of
-    the linearised model (the same run, as :func:`linear_objective_kernel` gives it) into
-    ``J_linear_seed`` (1,) (NaN for ``paper_weight`` 1, where the model is not run)."""
-    N, n = via.shape[0], via.shape[1]
-    P = N * n * 3
+    :mod:`.linearized`; w = ``paper_weight``): the system of
+    :func:`blended_normal_equations_kernel`, solved.  Writes the step into ``out`` (N, n, 3)
+    and the seed's own J of the linearised model into ``J_linear_seed`` (1,) (NaN for
+    ``paper_weight`` 1, where the model is not run)."""
+    P = via.shape[0] * via.shape[1] * 3
     A = np.zeros((P, P))
     b = np.zeros(P)
+    blended_normal_equations_kernel(start, goal, via, duration, per_segment, arm, stride,
+                                    paper_weight, J_paper_qc, linear_per_segment, linear_stride,
+                                    J_linear_qc, A, b, J_linear_seed)
+    _lm_solve(A, b, damping, out)
+
+
+@njit(cache=True, nogil=True)
+def blended_normal_equations_kernel(start, goal, via, duration, per_segment, arm, stride,
+                                    paper_weight, J_paper_qc, linear_per_segment, linear_stride,
+                                    J_linear_qc, A, b, J_linear_seed):
+    """The Gauss-Newton system of the blended cost w J/J_qc (paper model) + (1 - w)
+    J_lin/J_lin,qc (the linearised coupled model, :mod:`.linearized`; w = ``paper_weight``)
+    about the via-points ``via`` (N, n, 3), added into A (P, P, upper triangle; zeros for one
+    arm's system alone) and b (P,): the paper part's system as :func:`gauss_newton_kernel`'s,
+    the linearised part's from :func:`_linear_run` (``linear_per_segment`` exact steps per
+    segment) with the tangents of all P via-point values propagated through the same maps
+    (its matrices those of the seed: the approximation of the step), rows every
+    ``linear_stride`` steps.  Writes the seed's own J of the linearised model (the same run,
+    as :func:`linear_objective_kernel` gives it) into ``J_linear_seed`` (1,) (NaN for
+    ``paper_weight`` 1, where the model is not run).  A robustness band's step sums the
+    systems of its arms (:mod:`flexarm_planner.planning.robust`) and solves them with
+    :func:`lm_solve_kernel`."""
+    N, n = via.shape[0], via.shape[1]
+    P = N * n * 3
+    Ap = np.zeros((P, P))
+    bp = np.zeros(P)
     if paper_weight > 0.0:
-        _paper_normal_equations(start, goal, via, duration, per_segment, arm, stride, A, b)
+        _paper_normal_equations(start, goal, via, duration, per_segment, arm, stride, Ap, bp)
         for i in range(P):
-            b[i] *= paper_weight / J_paper_qc
+            b[i] += bp[i] * (paper_weight / J_paper_qc)
             for j in range(i, P):
-                A[i, j] *= paper_weight / J_paper_qc
+                A[i, j] += Ap[i, j] * (paper_weight / J_paper_qc)
     J_linear_seed[0] = np.nan
     if paper_weight < 1.0:
         Al = np.zeros((P, P))
@@ -1229,6 +1251,13 @@ def blended_gauss_newton_kernel(start, goal, via, duration, per_segment, arm, da
             b[i] += wl * bl[i]
             for j in range(i, P):
                 A[i, j] += wl * Al[i, j]
+
+
+@njit(cache=True, nogil=True)
+def lm_solve_kernel(A, b, damping, out):
+    """The damped Gauss-Newton (Levenberg-Marquardt) step of a system A (P, P, upper
+    triangle; overwritten), b (P,): writes the solution of (A + damping diag A) x = -b into
+    ``out`` (N, n, 3), 0 where it breaks down (:func:`_lm_solve`)."""
     _lm_solve(A, b, damping, out)
 
 

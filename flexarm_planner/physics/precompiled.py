@@ -62,7 +62,8 @@ __all__ = [
     "quintic_kernel", "sample_kernel", "x0_kernel", "excursion_kernel", "rigid_batch_kernel",
     "paper_objective_kernel", "coupled_objective_kernel", "score_kernel",
     "motion_peaks_kernel", "gauss_newton_kernel", "linear_objective_kernel",
-    "blended_gauss_newton_kernel", "nearest_rows_kernel", "NUMBA_ONLY_KERNELS",
+    "blended_gauss_newton_kernel", "blended_normal_equations_kernel", "lm_solve_kernel",
+    "nearest_rows_kernel", "NUMBA_ONLY_KERNELS",
     "KERNELS_MODULE", "paper_record_kernel", "positions_batch_kernel", "rk4_record",
     "damped_rk4_advance",
 ]
@@ -80,7 +81,8 @@ ONLINE_KERNELS = (
     "quintic_kernel", "sample_kernel", "x0_kernel", "excursion_kernel", "rigid_batch_kernel",
     "paper_objective_kernel", "coupled_objective_kernel", "score_kernel",
     "motion_peaks_kernel", "gauss_newton_kernel", "linear_objective_kernel",
-    "blended_gauss_newton_kernel", "nearest_rows_kernel",
+    "blended_gauss_newton_kernel", "blended_normal_equations_kernel", "lm_solve_kernel",
+    "nearest_rows_kernel",
 )
 
 #: The kernels the package calls that are never compiled ahead of time (recording and
@@ -355,6 +357,8 @@ motion_peaks_kernel = _online("motion_peaks_kernel")
 gauss_newton_kernel = _online("gauss_newton_kernel")
 linear_objective_kernel = _online("linear_objective_kernel")
 blended_gauss_newton_kernel = _online("blended_gauss_newton_kernel")
+blended_normal_equations_kernel = _online("blended_normal_equations_kernel")
+lm_solve_kernel = _online("lm_solve_kernel")
 nearest_rows_kernel = _online("nearest_rows_kernel")
 paper_record_kernel = _online("paper_record_kernel")
 positions_batch_kernel = _online("positions_batch_kernel")

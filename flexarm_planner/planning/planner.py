@@ -54,6 +54,7 @@ from flexarm_planner.errors import NoModelError
 from flexarm_planner.physics.arm import ArmParameters
 from flexarm_planner.physics.cost import suppression
 from flexarm_planner.physics.trajectory import Trajectory
+from flexarm_planner.planning.band import RobustnessBand
 from flexarm_planner.planning.bpnn import BpnnModel
 from flexarm_planner.planning.candidates import (EXEMPLAR_RADIUS, HEAD_ROUNDS, QC_CANDIDATE,
                                                  ROUNDS, Candidate, CandidateSource, Proposal,
@@ -62,6 +63,7 @@ from flexarm_planner.planning.pso import PsoResult, PsoSettings, SearchCut, pso_
 from flexarm_planner.planning.qc import motion_energy, qc_trajectory, relative_vibration
 from flexarm_planner.planning.refinement import Refinement, linear_per_segment
 from flexarm_planner.planning.request import PlanRequest, check_payload, validate_request
+from flexarm_planner.planning.robust import RobustPlanning, band_arms
 from flexarm_planner.planning.safeguards import Safeguards, ringing_note
 from flexarm_planner.planning.scoring import SELECTION_RESERVE, Scoring
 from flexarm_planner.planning.settings import (BLENDED_STEPS, LINEAR_STEP, REFINE_MODEL,
@@ -255,17 +257,19 @@ class Planner:
     def request(self, start, goal, duration: float = 1.0, method: str = "bpnn", seed: int = 0,
                 joint_names: Sequence[str] | None = None,
                 allowed_planning_time: float | None = None,
-                payload: float | None = None) -> PlanRequest:
+                payload: float | None = None,
+                band: RobustnessBand | None = None) -> PlanRequest:
         """The checked request (:func:`validate_request`) for the arm carrying ``payload`` kg
         at its tip besides the arm file's (None: this planner's :attr:`extra_payload`; the arm
-        of :meth:`for_payload`), with the via-point count this planner uses for ``method``.
-        Raises PlanningRequestError, or NoModelError (a PlanningRequestError with its own
-        code) for ``bpnn`` without a model."""
+        of :meth:`for_payload`), with the via-point count this planner uses for ``method``,
+        and the robustness ``band`` the plan must tolerate (None: none;
+        :mod:`flexarm_planner.planning.robust`).  Raises PlanningRequestError, or NoModelError
+        (a PlanningRequestError with its own code) for ``bpnn`` without a model."""
         planner = self if payload is None else self._carrying(payload)
         n_via = self.model.n_via if method == "bpnn" and self.model is not None else self.pso.n_via
         req = validate_request(planner.arm, start, goal, duration, method, joint_names,
                                seed=seed, n_via=n_via, allowed_planning_time=allowed_planning_time,
-                               payload=planner.extra_payload)
+                               payload=planner.extra_payload, band=band)
         if req.method == "bpnn" and self.model is None:
             raise NoModelError("method 'bpnn' needs a trained model; none is loaded "
                                "(train one with `flexarm train`)")
@@ -274,15 +278,17 @@ class Planner:
     def plan(self, start, goal, duration: float = 1.0, method: str = "bpnn", seed: int = 0,
              joint_names: Sequence[str] | None = None,
              allowed_planning_time: float | None = None,
-             payload: float | None = None) -> PlanResult:
+             payload: float | None = None,
+             band: RobustnessBand | None = None) -> PlanResult:
         """Plan from ``start`` to ``goal``: (n,) positions at rest or (n, 3) states;
         ``duration`` s; ``allowed_planning_time`` s (None: no limit), counted from this call;
         ``payload`` kg at the tip besides the arm file's (None: this planner's, 0 for one made
-        from an arm file; :meth:`for_payload`).  :meth:`request` then :meth:`plan_request`;
-        raises as they do."""
+        from an arm file; :meth:`for_payload`); ``band``: the robustness band the plan must
+        tolerate (None: none).  :meth:`request` then :meth:`plan_request`; raises as they
+        do."""
         t0 = time.perf_counter()
         req = self.request(start, goal, duration, method, seed, joint_names,
-                           allowed_planning_time, payload)
+                           allowed_planning_time, payload, band)
         return self._carrying(req.payload)._plan(req, t0)
 
     def plan_request(self, req: PlanRequest) -> PlanResult:
@@ -306,9 +312,57 @@ class Planner:
             J_qc = float(self.scoring.score(req, req.x0[None][:0])[0][0])
             if self._is_negligible(req, J_qc):
                 return self._negligible_result(req, J_qc, t0)
+        if req.band.active:
+            return self._plan_band(req, reasons, deadline, t0)
         proposal = (self._pso_candidates(req, deadline) if req.method == "pso"
                     else self._bpnn_candidates(req, reasons, deadline))
         return self._select(req, proposal, t0)
+
+    # ------------------------------------------------------------------ robustness band
+    #: band plannings kept (:meth:`robust_planning`), the least recently made dropped
+    BAND_PLANNINGS = 8
+
+    def robust_planning(self, band: RobustnessBand, payload: float) -> RobustPlanning:
+        """The scoring, refinement and coupled check over ``band``'s arms for requests of this
+        planner carrying ``payload`` kg (:mod:`flexarm_planner.planning.robust`), kept per
+        (band, payload), the last :data:`BAND_PLANNINGS`."""
+        cache = self.__dict__.setdefault("_band_plannings", {})
+        key = (band, float(payload))
+        robust = cache.pop(key, None)
+        if robust is None:
+            samples, arms = band_arms(self.arm, self.extra_payload, band, payload)
+            robust = RobustPlanning(samples, arms, self.settings,
+                                    (self.scoring, self.refinement, self.safeguards))
+            if len(cache) >= self.BAND_PLANNINGS:
+                cache.pop(next(iter(cache)))
+        cache[key] = robust
+        return robust
+
+    def _plan_band(self, req: PlanRequest, reasons: list[str], deadline: float | None,
+                   t0: float) -> PlanResult:
+        """A request with a robustness band: the method's candidates (PSO searched on the
+        band's arms) selected, refined and checked over them (:class:`RobustPlanning`)."""
+        robust = self.robust_planning(req.band, req.payload)
+        proposal = (self._pso_candidates(req, deadline, robust.arms) if req.method == "pso"
+                    else self._bpnn_candidates(req, reasons, deadline, robust.arms))
+        out, times, J_qc = robust.select(req, proposal, t0, self.arm.lower, self.arm.upper)
+        planned = (f"planned for the robustness band ({req.band.describe()}; "
+                   f"{len(robust.arms)} arms)")
+        if out.best is None:
+            note = f"{planned}: answered with the quintic (qc)" + (
+                f"; {out.note}" if out.note else "")
+            return self._qc_result(req, J_qc, t0, list(out.warnings), fallback=out.fallback,
+                                   note=note, deadline_reached=proposal.deadline_reached)
+        best = out.best
+        note = (f"{planned}: J / J_qc {out.ratios.min():.3f}-{out.ratios.max():.3f} at its "
+                f"arms (paper model), mean {out.objective:.3f}"
+                + (f"; {out.note}" if out.note else ""))
+        traj = Trajectory.from_coefficients(times, best.knots, best.coefficients,
+                                            req.joint_names)
+        return PlanResult(traj, best.objective, J_qc, req.method, time.perf_counter() - t0,
+                          list(out.warnings), best.candidate, fallback=out.fallback,
+                          allowed_planning_time=req.allowed_planning_time,
+                          deadline_reached=proposal.deadline_reached, note=note)
 
     def _domain_reasons(self, req: PlanRequest) -> list[str]:
         """Why a ``bpnn`` request is outside the model's domain ([] inside it, and for other
@@ -353,21 +407,25 @@ class Planner:
                           note=note)
 
     # ------------------------------------------------------------------ candidates per method
-    def _pso_candidates(self, req: PlanRequest, deadline: float | None) -> Proposal:
+    def _pso_candidates(self, req: PlanRequest, deadline: float | None,
+                        band_arms: Sequence[ArmParameters] | None = None) -> Proposal:
+        """PSO's proposal (searched on ``band_arms``, a robustness band's arms, if given)."""
         res = pso_search(self.arm, req.start, req.goal, req.duration, self.pso, seed=req.seed,
-                         deadline=deadline)
+                         deadline=deadline, band_arms=band_arms)
         warnings = (_cut_warning(res, self.pso, req, "PSO search"),) if res.deadline_reached else ()
         return Proposal(res.via_points, CandidateSource.PSO, req.x0[None][:0], False, warnings,
                         "pso", res.deadline_reached)
 
     def _bpnn_candidates(self, req: PlanRequest, reasons: list[str],
-                         deadline: float | None) -> Proposal:
+                         deadline: float | None,
+                         band_arms: Sequence[ArmParameters] | None = None) -> Proposal:
         """The network's proposal; outside the model's domain (``reasons``, from
-        ``domain_violations``) the seeded short PSO's."""
+        ``domain_violations``) the seeded short PSO's (on ``band_arms``, if given)."""
         if reasons:
             via = self.model.predict_via_points(req.features, req.x0, req.scale)
             res = pso_search(self.arm, req.start, req.goal, req.duration, self.fallback_pso,
-                             seed=req.seed, initial=via, deadline=deadline)
+                             seed=req.seed, initial=via, deadline=deadline,
+                             band_arms=band_arms)
             warnings = ("request outside the model's training domain (" + "; ".join(reasons)
                         + "): answered with a short PSO search seeded by the network "
                         f"({self.fallback_pso.particles} particles x "

@@ -24,7 +24,7 @@ from __future__ import annotations
 import dataclasses
 import enum
 import time
-from typing import Callable
+from typing import Callable, Sequence
 
 import numpy as np
 
@@ -221,7 +221,8 @@ def pso_search(arm: ArmParameters, start: np.ndarray, goal: np.ndarray, duration
                settings: PsoSettings | None = None, seed: int | np.random.Generator | None = 0,
                initial: np.ndarray | None = None,
                progress: Callable[[int, float], None] | None = None,
-               deadline: float | None = None) -> PsoResult:
+               deadline: float | None = None,
+               band_arms: Sequence[ArmParameters] | None = None) -> PsoResult:
     """Search the via-points minimising J between ``start`` and ``goal`` (n, 3) states.
 
     Args:
@@ -236,6 +237,12 @@ def pso_search(arm: ArmParameters, start: np.ndarray, goal: np.ndarray, duration
             models; the answer if nothing else fits): a deadline shorter than that is
             overrun by it.  Without a cut the result is bit-identical to the one without
             a deadline.
+        band_arms: the arms of a robustness band (:mod:`flexarm_planner.planning.robust`;
+            ``arm`` is the nominal one and need not be among them): the search minimises the
+            mean over them of J / J_qc (each arm's quintic), in the nominal arm's J units
+            (J_qc of ``arm`` times that mean; the same for the coupled J of the polish), and a
+            particle is infeasible when it leaves the motor limits of any of them.  The
+            result's objectives are then those band objectives.  None: ``arm`` alone.
     """
     settings = settings or PsoSettings()
     t_start = time.perf_counter()
@@ -254,20 +261,30 @@ def pso_search(arm: ArmParameters, start: np.ndarray, goal: np.ndarray, duration
     def coefficients(X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return via_point_coefficients(start, goal, X.reshape((-1,) + shape), duration)
 
+    band = None if band_arms is None else tuple(band_arms)
+    paper, coupled = objective_batch, coupled_objective_batch  # of ``arm``, or the band's
+    if band is not None:
+        x0_coeffs = coefficients(x0f[None])
+        paper = _band_objective(arm, band, objective_batch, x0_coeffs, dt)
+        coupled = _band_objective(arm, band, coupled_objective_batch, x0_coeffs,
+                                  settings.coupled_dt)
+
     def cost(X: np.ndarray) -> np.ndarray:
         times, coeffs = coefficients(X)
-        J = objective_batch(arm, times, coeffs, dt)
+        J = paper(arm, times, coeffs, dt)
         return np.where(infeasibility(times, coeffs) > 0.0, np.inf, J)
 
     def infeasibility(times: np.ndarray, coeffs: np.ndarray) -> np.ndarray:
         """> 0 where a trajectory leaves the joint limits (rad beyond) or the motor limits
-        (peak / limit - 1), 0 where it keeps both."""
-        return np.maximum(limit_violation(arm, coeffs, duration),
-                          np.maximum(limit_ratio(arm, times, coeffs) - 1.0, 0.0))
+        (peak / limit - 1, of any band arm), 0 where it keeps both."""
+        ratio = limit_ratio(arm, times, coeffs)
+        for a in band or ():
+            ratio = np.maximum(ratio, limit_ratio(a, times, coeffs))
+        return np.maximum(limit_violation(arm, coeffs, duration), np.maximum(ratio - 1.0, 0.0))
 
     def coupled_cost(X: np.ndarray) -> np.ndarray:
         times, coeffs = coefficients(X)
-        return coupled_objective_batch(arm, times, coeffs, settings.coupled_dt)
+        return coupled(arm, times, coeffs, settings.coupled_dt)
 
     # Initial swarm around X0; particle 0 is X0 itself (never worse than QC).
     X = x0f + settings.init_spread * (rng.uniform(lo, hi, size=(P, D)) - x0f)
@@ -289,7 +306,7 @@ def pso_search(arm: ArmParameters, start: np.ndarray, goal: np.ndarray, duration
     evaluations = P
     # J of the quintic itself, also when it breaks the motor limits (then every particle may)
     J_qc = float(f[0]) if np.isfinite(f[0]) else float(
-        objective_batch(arm, *coefficients(x0f[None]), settings.dt)[0])
+        paper(arm, *coefficients(x0f[None]), settings.dt)[0])
     pbest, pbest_f = X.copy(), f.copy()
     g = int(np.argmin(f))
     gbest, gbest_f = X[g].copy(), float(f[g])
@@ -335,8 +352,8 @@ def pso_search(arm: ArmParameters, start: np.ndarray, goal: np.ndarray, duration
         def polish_cost(X: np.ndarray) -> np.ndarray:
             times, coeffs = coefficients(X)  # once for both models and the limit check
             f = blended_cost(
-                wp, objective_batch(arm, times, coeffs, dt) if wp > 0 else None, J_qc,
-                coupled_objective_batch(arm, times, coeffs, settings.coupled_dt) if wp < 1
+                wp, paper(arm, times, coeffs, dt) if wp > 0 else None, J_qc,
+                coupled(arm, times, coeffs, settings.coupled_dt) if wp < 1
                 else None, Jc_qc, infeasibility(times, coeffs),
                 settings.limit_penalty, POLISH_LIMIT_POWER)
             return f + settings.regularization * np.sum(((X - x0f) / width) ** 2, axis=-1)
@@ -370,6 +387,29 @@ def pso_search(arm: ArmParameters, start: np.ndarray, goal: np.ndarray, duration
                      objective_coupled=Jc, objective_coupled_qc=Jc_qc,
                      swarm_iterations=swarm_iterations, polish_completed=polish_completed,
                      deadline_reached=budget.reached, cut_during=cut_during)
+
+
+def _band_objective(arm: ArmParameters, band: tuple[ArmParameters, ...], objective: Callable,
+                    x0_coeffs: tuple[np.ndarray, np.ndarray], h: float) -> Callable:
+    """``objective`` (objective_batch or coupled_objective_batch: (arm, times, coeffs, h) ->
+    (B,)) over a band: J_qc(arm) x the mean over ``band`` of J_k / J_qc,k, the quintic's J
+    (x0_coeffs) at the step ``h`` of the call (an arm whose quintic does not vibrate counts
+    its J as is)."""
+    qc = {h: np.array([float(objective(a, *x0_coeffs, h)[0]) for a in band])}
+    nominal = {h: float(objective(arm, *x0_coeffs, h)[0])}
+
+    def band_objective(_arm: ArmParameters, times: np.ndarray, coeffs: np.ndarray,
+                       step: float) -> np.ndarray:
+        if step not in qc:
+            qc[step] = np.array([float(objective(a, *x0_coeffs, step)[0]) for a in band])
+            nominal[step] = float(objective(arm, *x0_coeffs, step)[0])
+        total = np.zeros(len(coeffs))
+        for a, jq in zip(band, qc[step]):
+            J = objective(a, times, coeffs, step)
+            total += J / jq if jq > 0.0 else J
+        return nominal[step] * total / len(band)
+
+    return band_objective
 
 
 #: Seconds of each chunk of a deadline search's evaluations (the granularity of the cut).

@@ -21,6 +21,7 @@ from flexarm_planner.physics.arm import ArmParameters
 from flexarm_planner.physics.bounds import MAX_JOINT_ACCELERATION, MAX_JOINT_SPEED
 from flexarm_planner.physics.limits import check_trajectory, shortest_feasible_duration
 from flexarm_planner.physics.trajectory import Trajectory, rest_state
+from flexarm_planner.planning.band import NOMINAL, RobustnessBand
 from flexarm_planner.planning.qc import (motion_scale, qc_trajectory, request_features,
                                          x0_via_points)
 
@@ -101,6 +102,8 @@ class PlanRequest:
         features: Q (eq. 46), (n, 8).
         payload: kg carried at the tip besides the arm file's payload (0: none); the arm the
             request was checked for carries it.
+        band: the uncertainty the plan must tolerate (:class:`~flexarm_planner.planning.band.
+            RobustnessBand`; ``NOMINAL``: none); ``payload`` lies in its payload interval.
     """
 
     start: np.ndarray
@@ -114,6 +117,7 @@ class PlanRequest:
     scale: np.ndarray
     features: np.ndarray
     payload: float = 0.0
+    band: RobustnessBand = NOMINAL
 
     @property
     def n_via(self) -> int:
@@ -124,11 +128,13 @@ class PlanRequest:
 def validate_request(arm: ArmParameters, start, goal, duration, method: str,
                      joint_names: Sequence[str] | None = None, *, seed: int = 0,
                      n_via: int = 3, allowed_planning_time: float | None = None,
-                     payload: float = 0.0) -> PlanRequest:
+                     payload: float = 0.0, band: RobustnessBand | None = None) -> PlanRequest:
     """Check a planning request for ``arm``; return it as a :class:`PlanRequest` with X0,
     the motion scale and Q for ``n_via`` via-points.  ``payload``: kg the request carries at
     the tip besides the arm file's (:func:`check_payload`); ``arm`` is the arm carrying it
     (:meth:`Planner.for_payload`), whose motor limits the quintic is checked against.
+    ``band``: the robustness band (None: none); the payload must lie in its payload interval,
+    and the quintic must keep the motor limits also at its heaviest payload.
 
     ``start``/``goal``: (n,) positions at rest or (n, 3) states; ``duration`` s; empty or
     None ``joint_names`` mean the arm's order; ``allowed_planning_time`` s or None (no limit).
@@ -191,10 +197,18 @@ def validate_request(arm: ArmParameters, start, goal, duration, method: str,
             raise PlanningRequestError(f"allowed_planning_time must be a positive, finite number "
                                        f"of seconds, got {allowed_planning_time!r}")
     p = check_payload(payload)
+    band = NOMINAL if band is None else band
+    if not isinstance(band, RobustnessBand):
+        raise PlanningRequestError(f"band: expected a RobustnessBand, got {band!r}")
+    band.check_payload(p)
     x0 = x0_via_points(s, g, T, n_via)
     qc = qc_trajectory(s, g, T)
     _check_qc_inside_limits(arm, qc, x0)
     _check_qc_motor_limits(arm, qc, s, g, p)
+    if band.payload_upper > p:  # the band's heaviest arm must be able to move it too
+        heavy = band.payload_upper
+        _check_qc_motor_limits(dataclasses.replace(arm, payload=arm.payload - p + heavy), qc,
+                               s, g, heavy)
     scale = motion_scale(s, g, T, n_via)
     features = request_features(s, g, T)
     for a in (s, g, x0, scale, features):
@@ -202,7 +216,7 @@ def validate_request(arm: ArmParameters, start, goal, duration, method: str,
     return PlanRequest(start=s, goal=g, duration=T, method=method,
                        joint_names=tuple(arm.joint_names), seed=int(seed),
                        allowed_planning_time=allowed, x0=x0, scale=scale,
-                       features=features, payload=p)
+                       features=features, payload=p, band=band)
 
 
 def _check_qc_inside_limits(arm: ArmParameters, qc: Trajectory, x0: np.ndarray) -> None:
