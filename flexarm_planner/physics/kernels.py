@@ -851,7 +851,7 @@ def _lm_solve(A, b, damping, out):
 @njit(cache=True, nogil=True)
 def _linear_stage(knot_times, coeffs, t, l, m, lg, k, pos, vel, acc, M, tau, Minv, Kx, Cx,
                   Mp, tp, chol, e, work):
-    """The linearised coupled model (:mod:`.linearized`, terms ``full``) at time t of the
+    """The linearised coupled model (:func:`.reference.linearized_objective`, terms ``full``) at time t of the
     commanded motion (knot_times (K+1,), coeffs (K, n, 6)): pos, vel, acc, M (n, n), tau (n,),
     Minv = M^-1, Kx = K + G_theta, Cx = G_omega (forward differences, step 1e-6)."""
     n = pos.shape[0]
@@ -1178,7 +1178,7 @@ def _linear_run(knot_times, coeffs, ucoef, hs, h, steps, stride, arm, A, b):
 
 @njit(cache=True, nogil=True)
 def linear_objective_kernel(knot_times, coeffs, h, steps, arm, J):
-    """J (B,) of the linearised coupled model (:mod:`.linearized`, terms ``full``) for the B
+    """J (B,) of the linearised coupled model (:func:`.reference.linearized_objective`, terms ``full``) for the B
     trajectories coeffs (B, K, n, 6) over knot_times (K+1,): ``steps`` exact steps of h with
     frozen matrices from delta = 0 (:func:`_linear_run`; tested against RK4 at 0.2 ms of
     ``linearized_objective``)."""
@@ -1195,7 +1195,7 @@ def blended_gauss_newton_kernel(start, goal, via, duration, per_segment, arm, da
                                 J_linear_qc, out, J_linear_seed):
     """One damped Gauss-Newton step, as :func:`gauss_newton_kernel`, on the blended cost
     w J/J_qc (paper model) + (1 - w) J_lin/J_lin,qc (the linearised coupled model,
-    :mod:`.linearized`; w = ``paper_weight``): the system of
+    :func:`.reference.linearized_objective`; w = ``paper_weight``): the system of
     :func:`blended_normal_equations_kernel`, solved.  Writes the step into ``out`` (N, n, 3)
     and the seed's own J of the linearised model into ``J_linear_seed`` (1,) (NaN for
     ``paper_weight`` 1, where the model is not run)."""
@@ -1213,7 +1213,7 @@ def blended_normal_equations_kernel(start, goal, via, duration, per_segment, arm
                                     paper_weight, J_paper_qc, linear_per_segment, linear_stride,
                                     J_linear_qc, A, b, J_linear_seed):
     """The Gauss-Newton system of the blended cost w J/J_qc (paper model) + (1 - w)
-    J_lin/J_lin,qc (the linearised coupled model, :mod:`.linearized`; w = ``paper_weight``)
+    J_lin/J_lin,qc (the linearised coupled model, :func:`.reference.linearized_objective`; w = ``paper_weight``)
     about the via-points ``via`` (N, n, 3), added into A (P, P, upper triangle; zeros for one
     arm's system alone) and b (P,): the paper part's system as :func:`gauss_newton_kernel`'s,
     the linearised part's from :func:`_linear_run` (``linear_per_segment`` exact steps per
