@@ -36,8 +36,8 @@ REFINE_STEPS = 5
 #: steps; then the coupled guard checks the plan); ``"linearized"`` (the default,
 #: :data:`REFINE_MODEL`), those steps followed by ``blended_steps`` steps on the blended cost
 #: w J/J_qc (paper) + (1 - w) J/J_qc of the coupled model linearised about the commanded motion
-#: (:func:`flexarm_planner.physics.reference.linearized_objective`; w = ``PsoSettings.paper_weight``), which tracks
-#: the coupled arm far better than the paper's model.  A blended step is kept only if it lowers
+#: (:func:`flexarm_planner.physics.reference.linearized_objective`; w =
+#: ``PsoSettings.paper_weight``), which tracks the coupled arm far better than the paper's model.  A blended step is kept only if it lowers
 #: the blended cost and stays no worse than QC under both models.
 REFINE_MODELS = ("paper", "linearized")
 REFINE_MODEL = "linearized"
