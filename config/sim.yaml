@@ -1,4 +1,4 @@
-# Simulator node parameters (declared from the table in flexarm_planner/ros/params.py, with
+# Simulator node parameters (declared from its own table, flexarm_sim/params.py, with
 # descriptions and ranges; README "ROS nodes and commands"; test/ros/test_ros_params.py checks
 # this file against it). arm_file, joint_names and initial_positions are not here: see the table.
 # Node `sim` in namespace /flexarm; all are read-only, set at start.

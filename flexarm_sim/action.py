@@ -30,16 +30,19 @@ import numpy as np
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.task import Future
-from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+from trajectory_msgs.msg import JointTrajectoryPoint
 
 from flexarm_interfaces.action import FollowJointTrajectory
 from flexarm_interfaces.msg import MotionSummary
 from flexarm_planner.physics.trajectory import Trajectory
 from flexarm_planner.ros.conversions import duration_from_msg, duration_to_msg, trajectory_from_msg
-from flexarm_planner.ros.params import ACTION_PREFIX, SIM, declare_parameters, parameters_of
-from flexarm_sim.execution import (ExecutionCode, GoalError, ToleranceEntry, Tolerances,
-                                   goal_miss, goal_reached, path_violation, resolve_tolerances,
-                                   stop_trajectory, validate_goal_trajectory)
+from flexarm_planner.ros.params import declare_parameters
+from flexarm_sim.errors import ExecutionCode, GoalError
+from flexarm_sim.execution import (ToleranceEntry, Tolerances, goal_miss, goal_reached,
+                                   path_violation, resolve_tolerances, stop_trajectory,
+                                   validate_goal_trajectory)
+from flexarm_sim.messages import PREPENDED_NOTE, with_start_state
+from flexarm_sim.params import ACTION_PARAMETERS
 from flexarm_sim.simulator import MotionRecorder
 
 __all__ = ["FollowJointTrajectoryServer", "GoalOutcome", "ACTION_NAME"]
@@ -79,7 +82,7 @@ class FollowJointTrajectoryServer:
 
     def __init__(self, node: Any):
         self.node = node
-        declare_parameters(node, parameters_of(SIM, ACTION_PREFIX))
+        declare_parameters(node, ACTION_PARAMETERS)
         p = node.get_parameter
         self.defaults = {k: float(p(f"action.{k}").value) for k in (
             "path_position_tolerance", "path_velocity_tolerance", "goal_position_tolerance",
@@ -121,15 +124,18 @@ class FollowJointTrajectoryServer:
                 raise GoalError(ExecutionCode.INVALID_GOAL,
                                 f"header.stamp is {(stamp_ns - now_ns) * 1e-9:.3f} s in the "
                                 "future: delayed starts are not supported (give 0: start now)")
-        if duration_from_msg(msg.points[0].time_from_start) > 0.0:
-            msg = self._from_current(msg)
+        # a first point after 0 s is reached from the current commanded state
+        sent = msg
+        msg = with_start_state(msg, names, node.sim.commanded_state())
+        note = f" ({PREPENDED_NOTE})" if msg is not sent else ""
         try:
             traj = trajectory_from_msg(msg, names)
         except ValueError as exc:
-            raise GoalError(ExecutionCode.INVALID_GOAL, str(exc)) from None
-        if traj.knot_times[0] < 0.0:
-            raise GoalError(ExecutionCode.INVALID_GOAL, "the first time_from_start is negative")
-        validate_goal_trajectory(node.arm, traj, node.sim.commanded()[0])
+            raise GoalError(ExecutionCode.INVALID_GOAL, f"{exc}{note}") from None
+        try:
+            validate_goal_trajectory(node.arm, traj, node.sim.commanded()[0])
+        except GoalError as exc:
+            raise GoalError(exc.code, f"{exc}{note}") from None
         dflt = self.defaults
         path = resolve_tolerances(names, [_entry(t) for t in request.path_tolerance],
                                   dflt["path_position_tolerance"],
@@ -142,17 +148,6 @@ class FollowJointTrajectoryServer:
             raise GoalError(ExecutionCode.INVALID_GOAL, f"goal_time_tolerance is negative: {gtt}")
         gtt = gtt if gtt > 0 else dflt["goal_time_tolerance"]
         return traj, path, goal, min(gtt, node.settle_time)
-
-    def _from_current(self, msg: JointTrajectory) -> JointTrajectory:
-        """The message with the current commanded state (in the message's joint order) as a
-        first point at time 0."""
-        th, om, al = self.node.sim.commanded()
-        idx = [self.node.names.index(j) for j in msg.joint_names]
-        p0 = JointTrajectoryPoint(positions=th[idx].tolist(), velocities=om[idx].tolist(),
-                                  accelerations=al[idx].tolist(),
-                                  time_from_start=duration_to_msg(0.0))
-        return JointTrajectory(header=msg.header, joint_names=list(msg.joint_names),
-                               points=[p0] + list(msg.points))
 
     def _on_goal(self, request) -> GoalResponse:
         try:
@@ -211,8 +206,7 @@ class FollowJointTrajectoryServer:
         if summary is None:
             summary = self.node.interrupt_motion()
         if smooth:
-            th, om, al = self.node.sim.commanded()
-            stop = stop_trajectory(self.node.arm, np.stack([th, om, al], axis=-1), self.stop_time)
+            stop = stop_trajectory(self.node.arm, self.node.sim.commanded_state(), self.stop_time)
             self.node.execute_trajectory(stop, "smooth stop")
             message += (f"; stopping smoothly in {stop.duration:.2f} s at "
                         f"{np.round(stop.knots[-1, :, 0], 4).tolist()} rad")

@@ -4,11 +4,14 @@ tolerances, the path and goal checks, and the smooth stop.
 The ROS glue is :mod:`flexarm_sim.action`; the semantics are those of
 control_msgs/action/FollowJointTrajectory (docs/interfaces.md, "FollowJointTrajectory"):
 
-* a goal is refused at acceptance (:class:`GoalError` with its :class:`ExecutionCode`) when
-  its joints are not the arm's (INVALID_JOINTS), its stamp is too old
-  (OLD_HEADER_TIMESTAMP), or it is otherwise not executable (INVALID_GOAL): a bad tolerance,
-  a start away from the current command, positions beyond the joint limits, or velocity,
-  acceleration or torque beyond the arm's motor limits (:mod:`flexarm_planner.physics.limits`);
+* a goal is refused at acceptance (:class:`GoalError` with its :class:`ExecutionCode`, both
+  defined in :mod:`flexarm_sim.errors` and re-exported here) when its joints are not the arm's
+  (INVALID_JOINTS), its stamp is too old (OLD_HEADER_TIMESTAMP), or it is otherwise not
+  executable (INVALID_GOAL): a bad tolerance, a start away from the current command, a
+  trajectory the topic would refuse too (:func:`flexarm_sim.validation.validate_trajectory`:
+  positions beyond the joint limits, speeds or accelerations beyond the bounds, a duration
+  over the bound), or velocity, acceleration or torque beyond the arm's motor limits
+  (:mod:`flexarm_planner.physics.limits`);
 * a tolerance of 0 means the server's default, -1 none; "actual" is the link angle phi,
   "desired" the commanded motor angle theta, so the path error is the elastic deflection;
 * a stop (cancel, abort, preemption) is a quintic from the current commanded state to rest.
@@ -18,17 +21,16 @@ No ROS imports.
 from __future__ import annotations
 
 import dataclasses
-import enum
 import math
 from typing import Sequence
 
 import numpy as np
 
-from flexarm_planner.errors import FlexarmError
 from flexarm_planner.physics.arm import ArmParameters
-from flexarm_planner.physics.limits import (LIMIT_SAMPLES, check_trajectory,
-                                            shortest_feasible_duration)
+from flexarm_planner.physics.limits import check_trajectory, shortest_feasible_duration
 from flexarm_planner.physics.trajectory import Trajectory
+from flexarm_sim.errors import ExecutionCode, GoalError, TrajectoryError
+from flexarm_sim.validation import POSITION_SLACK, validate_trajectory
 
 __all__ = ["ExecutionCode", "GoalError", "Tolerances", "ToleranceEntry", "resolve_tolerances",
            "validate_goal_trajectory", "path_violation", "goal_reached", "goal_miss",
@@ -38,28 +40,8 @@ __all__ = ["ExecutionCode", "GoalError", "Tolerances", "ToleranceEntry", "resolv
 #: commanded position that is executed without a jump.
 JUMP_TOLERANCE = 1e-3
 
-#: Excursion beyond a joint limit (rad) that the acceptance check lets pass: the planner checks
-#: its plans at other sample times, and a quintic can overshoot between them by a hair.
-POSITION_SLACK = 1e-4
-
-
-class ExecutionCode(enum.IntEnum):
-    """control_msgs/FollowJointTrajectory result error codes (the same values)."""
-
-    SUCCESSFUL = 0
-    INVALID_GOAL = -1
-    INVALID_JOINTS = -2
-    OLD_HEADER_TIMESTAMP = -3
-    PATH_TOLERANCE_VIOLATED = -4
-    GOAL_TOLERANCE_VIOLATED = -5
-
-
-class GoalError(FlexarmError, ValueError):
-    """A goal that is not executed; ``code`` says why (an :class:`ExecutionCode`)."""
-
-    def __init__(self, code: ExecutionCode, message: str):
-        super().__init__(message)
-        self.code = code
+# POSITION_SLACK (imported above, re-exported): the excursion beyond a joint limit (rad) that
+# the check lets pass between the knots (flexarm_sim.validation, which the topic shares).
 
 
 @dataclasses.dataclass(frozen=True)
@@ -133,10 +115,18 @@ def resolve_tolerances(joint_names: Sequence[str], entries: Sequence[ToleranceEn
 def validate_goal_trajectory(arm: ArmParameters, trajectory: Trajectory,
                              commanded_position: np.ndarray) -> None:
     """Raise GoalError(INVALID_GOAL) unless ``trajectory`` (the arm's joints, in order, its
-    first knot at time 0) is executable from the current ``commanded_position`` (n,):
-    starts there (within :data:`JUMP_TOLERANCE`), keeps the joint limits and the motor
-    limits on the dense check.  The message names the joint and, for a motor limit, the
-    shortest duration at which the quintic of the same move would keep them."""
+    first knot at time 0) is executable from the current ``commanded_position`` (n,), checked
+    in this order: it passes the check the topic makes too
+    (:func:`flexarm_sim.validation.validate_trajectory`: first time, duration, joint limits
+    and bounds at the knots and at the samples between them, whose message it carries); it
+    starts at ``commanded_position`` (within :data:`JUMP_TOLERANCE`); it keeps the motor
+    limits on the dense check (the same samples per segment).  The message names the joint
+    and, for a motor limit, the shortest duration at which the quintic of the same move would
+    keep them."""
+    try:
+        validate_trajectory(trajectory, arm.lower, arm.upper)
+    except TrajectoryError as exc:
+        raise GoalError(ExecutionCode.INVALID_GOAL, str(exc)) from None
     names = arm.joint_names
     jump = np.abs(trajectory.knots[0, :, 0] - commanded_position)
     if jump.max() > JUMP_TOLERANCE:
@@ -147,16 +137,6 @@ def validate_goal_trajectory(arm: ArmParameters, trajectory: Trajectory,
                         f"position {commanded_position[j]:.6g} rad: the command would jump "
                         "(start at the current position, or give the first point a "
                         "time_from_start > 0 to reach it from there)")
-    K = len(trajectory.knot_times) - 1
-    t = np.union1d(trajectory.knot_times, np.linspace(trajectory.knot_times[0],
-                                                      trajectory.knot_times[-1], LIMIT_SAMPLES * K))
-    p = trajectory.at_time(t)[0]
-    excess = np.maximum(p - arm.upper, arm.lower - p).max(axis=0)      # (n,)
-    if excess.max() > POSITION_SLACK:
-        j = int(np.argmax(excess))
-        raise GoalError(ExecutionCode.INVALID_GOAL,
-                        f"the trajectory leaves the joint limits of joint {j + 1} ({names[j]}) "
-                        f"[{arm.lower[j]:.6g}, {arm.upper[j]:.6g}] rad by {excess[j]:.3g} rad")
     violation = check_trajectory(arm, trajectory)
     if violation is not None:
         T = shortest_feasible_duration(arm, trajectory.knots[0], trajectory.knots[-1])

@@ -6,7 +6,8 @@ Node ``sim`` in namespace ``/flexarm`` (default).
 Subscribes ``joint_trajectory`` (trajectory_msgs/JointTrajectory): like a
 joint_trajectory_controller, a new trajectory replaces the running one at once (its
 time_from_start counts from its arrival; a first point after 0 is reached from the current
-commanded state); joints may come in any order but must be the arm's joints.
+commanded state, :func:`flexarm_sim.messages.with_start_state`, as the action does); joints
+may come in any order but must be the arm's joints.
 Action ``follow_joint_trajectory`` (flexarm_interfaces/FollowJointTrajectory, control_msgs'
 semantics; :mod:`flexarm_sim.action`): goals checked at acceptance against the joint and motor
 limits, feedback, tolerances, preemption, smooth stop on cancel; the topic stays for streams.
@@ -14,10 +15,12 @@ limits, feedback, tolerances, preemption, smooth stop on cancel; the topic stays
 A bad trajectory is ignored with one error log and the running motion goes on: non-finite
 values, time_from_start not strictly increasing or negative, missing, unknown or repeated
 joint names, fewer than 2 points, more than ``max_trajectory_points`` points (counted in the
-serialized message, before it is deserialized), a duration over MAX_TRAJECTORY_DURATION,
-positions outside the joint limits or speeds/accelerations over the bounds of
-:mod:`flexarm_planner.physics.bounds` (checked at the knots and at 8 points inside each
-segment).
+serialized message, before it is deserialized), and what
+:func:`flexarm_sim.validation.validate_trajectory` refuses (the action's check too): a
+duration over MAX_TRAJECTORY_DURATION, positions outside the joint limits or
+speeds/accelerations over the bounds of :mod:`flexarm_planner.physics.bounds`, at the knots
+and at the samples inside each segment (the reaching segment from the current state
+included).
 Publishes at ``publish_rate``: ``joint_states`` (actual link angles phi and rates),
 ``commanded_joint_states`` (theta, omega), both with ``effort`` the joint torques
 K delta + C delta' the motors supply (:func:`flexarm_planner.physics.dynamics.joint_torques`),
@@ -52,33 +55,30 @@ from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from std_msgs.msg import ColorRGBA
-from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import Marker, MarkerArray
 
 from flexarm_interfaces.msg import MotionSummary, VibrationState
-from flexarm_planner.errors import ConfigurationError
 from flexarm_planner.physics.arm import ArmParameterError
-from flexarm_planner.physics.bounds import MAX_TRAJECTORY_DURATION, state_bound_violation
 from flexarm_planner.physics.dynamics import (damping_coefficients, forward_kinematics,
                                               joint_torques)
-from flexarm_planner.ros.params import (ACTION_PREFIX, SIM, declare_parameters, load_arm_parameter,
-                                        parameters_of)
+from flexarm_planner.ros.params import declare_parameters, load_arm_parameter
 from flexarm_planner.ros.conversions import trajectory_from_msg
-from flexarm_planner.physics.trajectory import Trajectory, sample_states
+from flexarm_planner.physics.trajectory import Trajectory
 from flexarm_planner.physics.vibration import residual_energy
 from flexarm_sim.action import FollowJointTrajectoryServer
+from flexarm_sim.errors import SimulatorStartError, TrajectoryError
+from flexarm_sim.execution import JUMP_TOLERANCE
+from flexarm_sim.messages import PREPENDED_NOTE, with_start_state
+from flexarm_sim.params import NODE_PARAMETERS, SIM
 from flexarm_sim.simulator import CoupledSimulator, MotionRecorder, hold_trajectory
+from flexarm_sim.validation import validate_trajectory
 
 __all__ = ["SimulatorNode", "SimulatorStartError", "main",
            "serialized_point_count", "check_trajectory"]
 
-NODE_NAME = "sim"
+NODE_NAME = SIM
 NAMESPACE = "flexarm"
-#: interior samples per segment at which positions, speeds and accelerations are checked
-CHECK_SAMPLES = 8
-#: slack on the joint limits [rad] for the interior samples (a quintic through knots on
-#: the limit may pass it by rounding)
-LIMIT_TOLERANCE = 1e-6
 
 
 def serialized_point_count(data: bytes) -> Optional[int]:
@@ -106,37 +106,21 @@ def serialized_point_count(data: bytes) -> Optional[int]:
 
 
 def check_trajectory(traj: Trajectory, lower: np.ndarray, upper: np.ndarray) -> Optional[str]:
-    """Why the simulator refuses ``traj`` (duration, joint limits, speed and acceleration
-    bounds at the knots and at CHECK_SAMPLES points inside each segment), or None."""
-    if traj.duration > MAX_TRAJECTORY_DURATION:
-        return (f"duration {traj.duration:.6g} s is over the bound {MAX_TRAJECTORY_DURATION:g} s "
-                "(flexarm_planner.physics.bounds.MAX_TRAJECTORY_DURATION)")
-    names = traj.joint_names
-    why = state_bound_violation(traj.knots, lower, upper, names)
-    if why:
-        return why
-    t = traj.knot_times
-    frac = (np.arange(1, CHECK_SAMPLES + 1) / (CHECK_SAMPLES + 1))[None, :]
-    times = (t[:-1, None] + np.diff(t)[:, None] * frac).ravel()  # on the knot_times axis
-    pos, vel, acc = sample_states(t, traj.coefficients, times)
-
-    def between(k: int) -> str:
-        seg = k // CHECK_SAMPLES
-        return f"between point {seg} and point {seg + 1} (t = {times[k]:.6g} s)"
-
-    return state_bound_violation(np.stack([pos, vel, acc], axis=-1), lower, upper, names,
-                                 between, tolerance=LIMIT_TOLERANCE)
-
-
-class SimulatorStartError(ConfigurationError, RuntimeError):
-    pass
+    """Why the simulator refuses ``traj``, or None: the message of
+    :func:`flexarm_sim.validation.validate_trajectory` (the one check, of the topic and the
+    action), as a string (kept for benchmarks/bench_sim_input.py)."""
+    try:
+        validate_trajectory(traj, lower, upper)
+    except TrajectoryError as exc:
+        return str(exc)
+    return None
 
 
 class SimulatorNode(Node):
     def __init__(self, node_name: str = NODE_NAME, namespace: str = NAMESPACE, **kwargs):
         super().__init__(node_name, namespace=namespace, **kwargs)
-        # the action server declares the action.* ones
-        declare_parameters(self, parameters_of(SIM, exclude_prefix=ACTION_PREFIX))
+        # the action server declares the action.* ones (flexarm_sim.params.ACTION_PARAMETERS)
+        declare_parameters(self, NODE_PARAMETERS)
         p = self.get_parameter
         try:
             names = self._optional("joint_names") or []
@@ -224,26 +208,19 @@ class SimulatorNode(Node):
             self.get_logger().error(f"ignored trajectory: {type(exc).__name__}: {exc}")
 
     def _on_trajectory(self, msg: JointTrajectory) -> None:
+        # a first point after 0 s (a single point among them) is reached from the current command
+        sent = msg
+        msg = with_start_state(msg, self.names, self.sim.commanded_state())
         try:
-            if len(msg.points) == 1:  # a single point: go there from the current command
-                msg = self._prepend_current(msg)
             traj = trajectory_from_msg(msg, self.names)
-        except ValueError as exc:
-            self.get_logger().error(f"ignored trajectory: {exc}")
+            validate_trajectory(traj, self.arm.lower, self.arm.upper)
+        except ValueError as exc:  # TrajectoryError is one
+            note = f" ({PREPENDED_NOTE})" if msg is not sent else ""
+            self.get_logger().error(f"ignored trajectory: {exc}{note}")
             return
-        if traj.knot_times[0] < 0.0:
-            self.get_logger().error(f"ignored trajectory: first time_from_start is negative "
-                                    f"({traj.knot_times[0]:.9g} s)")
-            return
-        why = check_trajectory(traj, self.arm.lower, self.arm.upper)
-        if why:
-            self.get_logger().error(f"ignored trajectory: {why}")
-            return
-        if traj.knot_times[0] > 0.0:  # reach the first point from the current commanded state
-            traj = self._from_current(traj)
         theta_now = self.sim.commanded()[0]
         jump = np.max(np.abs(traj.knots[0, :, 0] - theta_now))
-        if jump > 1e-3:
+        if jump > JUMP_TOLERANCE:
             self.get_logger().warning(f"trajectory starts {jump:.3g} rad away from the current "
                                       "commanded position: the command jumps")
         self.execute_trajectory(traj, "a trajectory on the joint_trajectory topic")
@@ -283,32 +260,6 @@ class SimulatorNode(Node):
         response.message = f"arm at rest at {p.tolist()}"
         self.get_logger().info(f"reset: {response.message}")
         return response
-
-    def _from_current(self, traj: Trajectory) -> Trajectory:
-        th, om, al = self.sim.commanded()
-        first = np.stack([th, om, al], axis=-1)[None]
-        return Trajectory(np.concatenate([[0.0], traj.knot_times]),
-                          np.concatenate([first, traj.knots]), traj.joint_names)
-
-    def _prepend_current(self, msg: JointTrajectory) -> JointTrajectory:
-        out = JointTrajectory()
-        out.header = msg.header
-        out.joint_names = list(self.names)
-        th = self.sim.commanded()[0]
-        p0 = JointTrajectoryPoint(positions=th.tolist())
-        # the given point keeps its own joint order: reorder to ours
-        pt = msg.points[0]
-        if sorted(msg.joint_names) == sorted(self.names) and len(pt.positions) == len(self.names):
-            idx = [list(msg.joint_names).index(j) for j in self.names]
-            q = JointTrajectoryPoint(time_from_start=pt.time_from_start,
-                                     positions=[pt.positions[i] for i in idx])
-            if len(pt.velocities) == len(idx):
-                q.velocities = [pt.velocities[i] for i in idx]
-            if len(pt.accelerations) == len(idx):
-                q.accelerations = [pt.accelerations[i] for i in idx]
-            out.points = [p0, q]
-            return out
-        return msg  # let trajectory_from_msg report the problem
 
     # ------------------------------------------------------------------ stepping
     def _advance(self, steps: int) -> None:

@@ -14,6 +14,7 @@ from flexarm_planner.physics.dynamics import damping_coefficients
 from flexarm_planner.physics.kernels import damped_rk4_advance, rk4_advance
 from flexarm_planner.physics.trajectory import Trajectory, rest_state
 from flexarm_planner.physics.vibration import VibrationResponse
+from flexarm_sim.errors import SimulatorError
 
 __all__ = ["CoupledSimulator", "MotionRecorder", "hold_trajectory"]
 
@@ -42,7 +43,7 @@ class CoupledSimulator:
     def __init__(self, arm: ArmParameters, dt: float = 1e-4,
                  initial_positions: np.ndarray | None = None):
         if not dt > 0:
-            raise ValueError(f"step must be positive, got {dt}")
+            raise SimulatorError(f"step must be positive, got {dt}")
         self.arm = arm
         self.dt = float(dt)
         p0 = np.zeros(arm.n) if initial_positions is None else np.asarray(initial_positions, float)
@@ -57,9 +58,11 @@ class CoupledSimulator:
                          else None)
 
     def set_trajectory(self, trajectory: Trajectory, start_time: float | None = None) -> None:
-        """Execute ``trajectory`` from ``start_time`` (default: now)."""
+        """Execute ``trajectory`` from ``start_time`` (default: now).  Raises SimulatorError (a
+        ValueError) for a trajectory of another joint count than the arm's."""
         if trajectory.n_joints != self.arm.n:
-            raise ValueError(f"trajectory has {trajectory.n_joints} joints, the arm has {self.arm.n}")
+            raise SimulatorError(f"trajectory has {trajectory.n_joints} joints, the arm has "
+                                 f"{self.arm.n}")
         self.trajectory = trajectory
         self.start_time = self.t if start_time is None else float(start_time)
 
@@ -67,6 +70,11 @@ class CoupledSimulator:
         """Commanded (theta, omega, alpha) at simulation time t (default now)."""
         t = self.t if t is None else t
         return self.trajectory.at_time(t - self.start_time)
+
+    def commanded_state(self, t: float | None = None) -> np.ndarray:
+        """The commanded state at simulation time t (default now) as one (n, 3) array of
+        (theta, omega, alpha) rows, the layout of a trajectory's knot."""
+        return np.stack(self.commanded(t), axis=-1)
 
     @property
     def motion_active(self) -> bool:

@@ -1,12 +1,12 @@
-"""The ROS parameters of both nodes, as one declarative table, and the helpers around them.
+"""The planner node's ROS parameters, as one declarative table, and the helpers around them.
 
-:data:`PARAMETERS` lists every parameter of the planner node (:mod:`flexarm_planner.ros.planner_node`)
-and of the simulator node (``flexarm_sim.node``, its ``action.*`` parameters declared by
-``flexarm_sim.action``): name, type, default, description, range (or choices), read-only flag and
-the node that declares it.  Both nodes declare theirs from it with :func:`declare_parameters`;
-``config/planner.yaml`` and ``config/sim.yaml`` ship a value of each (but the three whose
-:attr:`ParameterSpec.outside_config` says why not), tested by test/ros/test_ros_params.py, which
-also checks that README.md / docs/*.md name each one.
+:data:`PARAMETERS` lists every parameter of the planner node (:mod:`flexarm_planner.ros.planner_node`):
+name, type, default, description, range (or choices), read-only flag and the node that declares
+it.  The simulator's table, of the same :class:`ParameterSpec` rows, is its own
+(``flexarm_sim.params``: nothing here imports the simulator).  Both nodes declare theirs with
+:func:`declare_parameters`; ``config/planner.yaml`` and ``config/sim.yaml`` ship a value of each
+(but those whose :attr:`ParameterSpec.outside_config` says why not), tested by
+test/ros/test_ros_params.py, which also checks that README.md / docs/*.md name each one.
 
 Besides: :func:`load_arm_parameter` turns the arm parameters into the core's arm,
 :func:`ros_arguments` command-line options into a ``--ros-args`` list.
@@ -32,15 +32,13 @@ from flexarm_planner.resources import default_arm_file
 from flexarm_planner.ros.qos import SERVICE_DEPTH
 from flexarm_planner.ros.request_log import REQUEST_LOG_MODES
 
-__all__ = ["PLANNER", "SIM", "ACTION_PREFIX", "ParameterKind", "ParameterSpec", "PARAMETERS",
-           "DEFAULT_ALLOWED_PLANNING_TIME", "parameters_of", "descriptor", "declare_parameters",
-           "load_arm_parameter", "ros_arguments"]
+__all__ = ["PLANNER", "ParameterKind", "ParameterSpec", "PARAMETERS", "ARM_FILE_ELSEWHERE",
+           "EMPTY_ARRAY", "DEFAULT_ALLOWED_PLANNING_TIME", "parameters_of", "descriptor",
+           "declare_parameters", "load_arm_parameter", "ros_arguments"]
 
-#: the node names of the table (NODE_NAME of each node module)
+#: the node name of the table (NODE_NAME of the planner node; the simulator's table,
+#: flexarm_sim.params, is of the node SIM = "sim")
 PLANNER = "planner"
-SIM = "sim"
-#: the simulator's parameters of its follow_joint_trajectory action start with this
-ACTION_PREFIX = "action."
 #: default of the parameter default_allowed_planning_time, s: a default PSO of a 1 s motion
 #: runs to its end, with room for a busy machine (its time: benchmarks/bench_planner.py;
 #: docs/planning.md, "The time target")
@@ -83,7 +81,7 @@ class ParameterSpec:
 
     Attributes:
         name: the parameter's name (``pso.particles``: a ``pso:`` section in a parameter file).
-        node: the node that declares it, :data:`PLANNER` or :data:`SIM`.
+        node: the node that declares it: :data:`PLANNER`, or ``flexarm_sim.params.SIM``.
         kind: its type.
         default: its default value; a callable is called when the node declares it (a default
             that depends on where the package is installed); None: none, the parameter stays
@@ -126,6 +124,9 @@ _ARM_FILE_ELSEWHERE = ("its default is where the package is installed (config/ar
 #: rcl reads ``[]`` in a parameter file as a value without a type, which leaves the parameter
 #: unset just as leaving it out does: an unset array has nothing to ship
 _EMPTY_ARRAY = "unset (empty) unless given; [] in a parameter file is the same as leaving it out"
+#: the same two reasons, for the simulator's table (flexarm_sim.params)
+ARM_FILE_ELSEWHERE = _ARM_FILE_ELSEWHERE
+EMPTY_ARRAY = _EMPTY_ARRAY
 
 PARAMETERS: tuple[ParameterSpec, ...] = (
     # ---------------------------------------------------------------- planner node
@@ -230,72 +231,17 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec("log_summary_period", PLANNER, ParameterKind.DOUBLE, 10.0,
                   "every this many seconds one INFO line sums up the answers since the last one "
                   "(none when there were none) [s]; 0 = no summary", (0.0, 3600.0)),
-    # ---------------------------------------------------------------- simulator node
-    ParameterSpec("arm_file", SIM, ParameterKind.STRING, default_arm_file,
-                  "arm parameters YAML of the simulated arm; empty = built-in paper arm",
-                  outside_config=_ARM_FILE_ELSEWHERE),
-    ParameterSpec("joint_names", SIM, ParameterKind.STRING_ARRAY, None,
-                  "joint names in order; empty = those of arm_file", outside_config=_EMPTY_ARRAY),
-    ParameterSpec("step", SIM, ParameterKind.DOUBLE, 1e-4,
-                  "fixed RK4 step of the coupled model [s] (1e-4 = 10 kHz; coarser steps damp the "
-                  "stiff coupled mode)", (1e-6, 1e-3)),
-    ParameterSpec("publish_rate", SIM, ParameterKind.DOUBLE, 100.0,
-                  "rate of joint_states, commanded_joint_states, vibration and markers [Hz]",
-                  (1.0, 1000.0)),
-    ParameterSpec("settle_time", SIM, ParameterKind.DOUBLE, 1.0,
-                  "time after the end of a motion that is simulated and measured before "
-                  "motion_summary is published [s]", (0.0, 60.0)),
-    ParameterSpec("sample_period", SIM, ParameterKind.DOUBLE, 1e-3,
-                  "sampling period of the measured J and deflections [s] (rounded to a multiple "
-                  "of step)", (1e-6, 0.1)),
-    ParameterSpec("initial_positions", SIM, ParameterKind.DOUBLE_ARRAY, None,
-                  "joint angles at start, arm at rest [rad]; empty = all zero",
-                  outside_config=_EMPTY_ARRAY),
-    ParameterSpec("max_trajectory_points", SIM, ParameterKind.INTEGER, 1000,
-                  "trajectories with more points are ignored with an error, counted in the "
-                  "serialized message before it is deserialized (rclpy deserializes at a cost "
-                  "per point, blocking the node, so a huge trajectory stalls it; the default "
-                  "bounds the stall: docs/robustness.md)", (2, 1_000_000)),
-    ParameterSpec("frame_id", SIM, ParameterKind.STRING, "world",
-                  "frame of the vibration end-effector points and of the markers"),
-    ParameterSpec("deflection_noise", SIM, ParameterKind.DOUBLE, 0.0,
-                  "standard deviation of white noise added to the published deflection, as a "
-                  "strain gauge's [rad]; 0 = exact (the simulator standing in for a real arm)",
-                  (0.0, 1.0)),
-    ParameterSpec("effort_noise", SIM, ParameterKind.DOUBLE, 0.0,
-                  "standard deviation of white noise added to the published joint torques "
-                  "(JointState.effort), as a motor current's [N m]; 0 = exact",
-                  (0.0, 1.0e6)),
-    ParameterSpec("noise_seed", SIM, ParameterKind.INTEGER, 0,
-                  "seed of the measurement noise's generator", (0, 2**31 - 1)),
-    # ------------------------------------------ the simulator's follow_joint_trajectory action
-    ParameterSpec("action.path_position_tolerance", SIM, ParameterKind.DOUBLE, 0.0,
-                  "default path tolerance |phi - theta| per joint [rad] of "
-                  "follow_joint_trajectory goals (0 = none)", (0.0, 10.0)),
-    ParameterSpec("action.path_velocity_tolerance", SIM, ParameterKind.DOUBLE, 0.0,
-                  "default path tolerance |phi' - theta'| per joint [rad/s] (0 = none)",
-                  (0.0, 100.0)),
-    ParameterSpec("action.goal_position_tolerance", SIM, ParameterKind.DOUBLE, 0.0,
-                  "default goal tolerance |phi - theta_final| per joint [rad] (0 = none)",
-                  (0.0, 10.0)),
-    ParameterSpec("action.goal_velocity_tolerance", SIM, ParameterKind.DOUBLE, 0.0,
-                  "default goal tolerance |phi'| per joint [rad/s] (0 = none)", (0.0, 100.0)),
-    ParameterSpec("action.goal_time_tolerance", SIM, ParameterKind.DOUBLE, 0.0,
-                  "default goal_time_tolerance [s]: the goal tolerances must hold by the end of "
-                  "the trajectory plus this (capped at settle_time; 0 = at the end)", (0.0, 60.0)),
-    ParameterSpec("action.stop_time", SIM, ParameterKind.DOUBLE, 0.3,
-                  "duration of the smooth stop on cancel or abort [s] (doubled until it keeps the "
-                  "motor limits)", (0.01, 10.0)),
 )
 
 
 def parameters_of(node: str, prefix: str = "", *, exclude_prefix: str = "") -> tuple[ParameterSpec, ...]:
-    """The table's parameters of ``node`` (:data:`PLANNER` or :data:`SIM`) in table order, those
-    whose names start with ``prefix`` and (if given) not with ``exclude_prefix``.
+    """The table's parameters of ``node`` (:data:`PLANNER`) in table order, those whose names
+    start with ``prefix`` and (if given) not with ``exclude_prefix``.
 
-    Raises ValueError for an unknown node."""
-    if node not in (PLANNER, SIM):
-        raise ValueError(f"unknown node {node!r}; the table has {PLANNER!r} and {SIM!r}")
+    Raises ValueError for another node (the simulator's table is flexarm_sim.params)."""
+    if node != PLANNER:
+        raise ValueError(f"unknown node {node!r}; the table has {PLANNER!r} (the simulator's "
+                         "parameters are flexarm_sim.params.PARAMETERS)")
     return tuple(s for s in PARAMETERS if s.node == node and s.name.startswith(prefix)
                  and not (exclude_prefix and s.name.startswith(exclude_prefix)))
 

@@ -1,8 +1,10 @@
-"""The one parameter table of both nodes (flexarm_planner/ros/params.py) against what ships:
+"""The two nodes' parameter tables, the planner's (flexarm_planner/ros/params.py) and the
+simulator's own (flexarm_sim/params.py, rows of the same ParameterSpec), against what ships:
 config/planner.yaml and config/sim.yaml hold a valid value of each parameter (but those the table
-says why not) and nothing else, README.md / docs name each one, no module declares a parameter
-beside the table, and each node, started in this process with its shipped file, declares exactly
-its parameters of the table with the table's descriptors (the two tests marked ros)."""
+says why not) and nothing else, README.md / docs name each one (docs/interfaces.md's simulator
+table exactly the simulator's), no module declares a parameter beside the tables, and each node,
+started in this process with its shipped file, declares exactly its table with the table's
+descriptors (the two tests marked ros)."""
 import ast
 import re
 
@@ -10,10 +12,16 @@ import pytest
 import yaml
 
 from conftest import REPO
-from flexarm_planner.ros.params import (ACTION_PREFIX, PARAMETERS, PLANNER, SIM, ParameterKind,
+from flexarm_planner.ros.params import (PARAMETERS as PLANNER_PARAMETERS, PLANNER, ParameterKind,
                                         ParameterSpec, descriptor, parameters_of)
+from flexarm_sim.params import (ACTION_PARAMETERS, ACTION_PREFIX, NODE_PARAMETERS,
+                                PARAMETERS as SIM_PARAMETERS, SIM)
 
 CONFIG = {PLANNER: REPO / "config" / "planner.yaml", SIM: REPO / "config" / "sim.yaml"}
+#: each node's table
+TABLES = {PLANNER: PLANNER_PARAMETERS, SIM: SIM_PARAMETERS}
+#: every row of both
+PARAMETERS = PLANNER_PARAMETERS + SIM_PARAMETERS
 
 
 def _flatten(tree: dict, prefix: str = "") -> dict:
@@ -41,8 +49,17 @@ def test_the_config_files_are_the_arm_and_the_two_nodes():
 
 
 @pytest.mark.parametrize("node", [PLANNER, SIM])
+def test_each_table_holds_its_nodes_rows_only(node):
+    assert {s.node for s in TABLES[node]} == {node}
+
+
+def test_the_planners_selection_is_its_table_and_knows_no_other_node():
+    assert parameters_of(PLANNER) == PLANNER_PARAMETERS
+
+
+@pytest.mark.parametrize("node", [PLANNER, SIM])
 def test_every_key_of_the_shipped_file_is_a_parameter_of_its_node(node):
-    names = {s.name for s in parameters_of(node)}
+    names = {s.name for s in TABLES[node]}
     unknown = sorted(set(_shipped(node)) - names)
     assert not unknown, f"{CONFIG[node].name} sets {unknown}, not parameters of the {node} node"
 
@@ -81,19 +98,42 @@ def test_the_docs_name_every_parameter():
     assert not missing, f"README.md and docs/*.md do not name {missing}"
 
 
+def _docs_table(heading: str) -> list[str]:
+    """The parameter names (each `name` of the first column) of the table after ``heading`` in
+    docs/interfaces.md's "Node parameters"."""
+    lines = (REPO / "docs" / "interfaces.md").read_text().splitlines()
+    i = lines.index(heading)
+    rows = []
+    for line in lines[i + 1:]:
+        if rows and not line.startswith("|"):
+            break
+        if line.startswith("|") and not line.startswith(("| parameter", "| ---")):
+            rows += re.findall(r"`([^`]+)`", line.split("|")[1])
+        elif not line.startswith("|") and line.strip():
+            break
+    return rows
+
+
+def test_the_interfaces_doc_has_the_simulators_table_row_for_row():
+    """docs/interfaces.md's simulator table names exactly the simulator's parameters, in the
+    table's order (a row may name several)."""
+    assert _docs_table("Simulator (`/flexarm/sim`):") == [s.name for s in SIM_PARAMETERS]
+
+
 def test_names_are_unique_per_node_and_the_action_section_is_the_simulators():
     for node in (PLANNER, SIM):
-        names = [s.name for s in parameters_of(node)]
+        names = [s.name for s in TABLES[node]]
         assert len(names) == len(set(names)), names
     assert {s.node for s in PARAMETERS if s.name.startswith(ACTION_PREFIX)} == {SIM}
-    sim = parameters_of(SIM)
-    assert (parameters_of(SIM, ACTION_PREFIX) + parameters_of(SIM, exclude_prefix=ACTION_PREFIX)
-            == tuple(s for s in sim if s.name.startswith(ACTION_PREFIX))
-            + tuple(s for s in sim if not s.name.startswith(ACTION_PREFIX)))
-    assert len(parameters_of(SIM, ACTION_PREFIX)) == 6
+    assert SIM_PARAMETERS == NODE_PARAMETERS + ACTION_PARAMETERS
+    assert all(s.name.startswith(ACTION_PREFIX) for s in ACTION_PARAMETERS)
+    assert not any(s.name.startswith(ACTION_PREFIX) for s in NODE_PARAMETERS)
+    assert len(ACTION_PARAMETERS) == 6
 
 
-def test_no_node_declares_a_parameter_beside_the_table():
+def test_no_node_declares_a_parameter_beside_the_tables():
+    """Only declare_parameters (flexarm_planner/ros/params.py) calls rclpy's declare; the
+    nodes call it with their tables."""
     calls = []
     for package in ("flexarm_planner", "flexarm_sim"):
         for path in sorted((REPO / package).rglob("*.py")):
@@ -106,8 +146,19 @@ def test_no_node_declares_a_parameter_beside_the_table():
     assert not calls, f"declared outside flexarm_planner/ros/params.py: {calls}"
 
 
+def test_the_simulator_package_reads_its_own_table():
+    """flexarm_sim's modules take the simulator's parameters from flexarm_sim.params, never
+    the planner's table."""
+    for path in sorted((REPO / "flexarm_sim").glob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.module == "flexarm_planner.ros.params":
+                imported = {a.name for a in node.names}
+                assert not imported & {"PARAMETERS", "parameters_of"}, path.name
+
+
 def test_descriptor_carries_type_range_choices_and_read_only():
     by_name = {(s.node, s.name): s for s in PARAMETERS}
+    assert len(by_name) == len(PARAMETERS)
     d = descriptor(by_name[PLANNER, "pso.particles"])
     assert d.read_only and d.type == ParameterKind.INTEGER.ros_type
     assert [(r.from_value, r.to_value, r.step) for r in d.integer_range] == [(1, 10000, 1)]
@@ -133,7 +184,7 @@ def test_a_range_on_a_string_is_refused():
     ("100.0", "publish_rate: '100.0' is not a double"),
 ])
 def test_check_says_why_a_value_is_invalid(value, why):
-    spec = next(s for s in parameters_of(SIM) if s.name == "publish_rate")
+    spec = next(s for s in SIM_PARAMETERS if s.name == "publish_rate")
     assert spec.check(value) == why
     assert spec.check(100.0) is None
 
@@ -141,15 +192,18 @@ def test_check_says_why_a_value_is_invalid(value, why):
 def test_check_of_choices_and_arrays():
     method = next(s for s in parameters_of(PLANNER) if s.name == "default_method")
     assert method.check("rrt") == "default_method: 'rrt' is not one of qc, pso, bpnn"
-    names = next(s for s in parameters_of(SIM) if s.name == "joint_names")
+    names = next(s for s in SIM_PARAMETERS if s.name == "joint_names")
     assert names.check(["a", "b"]) is None
     assert names.check("a") == "joint_names: 'a' is not a string_array"
     assert names.check(["a", 1]) == "joint_names: ['a', 1] is not a string_array"
 
 
-def test_unknown_node_is_refused():
-    with pytest.raises(ValueError, match="unknown node 'robot'; the table has 'planner' and 'sim'"):
-        parameters_of("robot")
+@pytest.mark.parametrize("node", ["robot", SIM])
+def test_another_node_is_refused_by_the_planners_table(node):
+    with pytest.raises(ValueError, match=re.escape(
+            f"unknown node {node!r}; the table has 'planner' (the simulator's parameters are "
+            "flexarm_sim.params.PARAMETERS)")):
+        parameters_of(node)
 
 
 @pytest.mark.ros
@@ -177,9 +231,9 @@ def test_the_node_starts_with_the_shipped_file_and_declares_the_table(node):
         ros_node = NodeClass(namespace=RUN_NAMESPACE, context=context)
         try:
             declared = set(ros_node.list_parameters([], 0).names) - builtin
-            assert declared == {s.name for s in parameters_of(node)}
+            assert declared == {s.name for s in TABLES[node]}
             shipped = _shipped(node)
-            for spec in parameters_of(node):
+            for spec in TABLES[node]:
                 got = ros_node.describe_parameter(spec.name)
                 want = descriptor(spec)
                 assert (got.type, got.description, got.read_only, got.additional_constraints,

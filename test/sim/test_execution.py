@@ -1,6 +1,7 @@
 """The action's decisions without ROS (flexarm_sim/execution.py): tolerances over defaults with
-precise errors and control_msgs' codes, the acceptance check (jump, joint limits, motor limits
-with the shortest duration), the path and goal checks naming the joint, the smooth stop."""
+precise errors and control_msgs' codes, the acceptance check (the simulator's one trajectory
+check, flexarm_sim/validation.py, tested in test_validation.py; jump; motor limits with the
+shortest duration), the path and goal checks naming the joint, the smooth stop."""
 import dataclasses
 import math
 
@@ -60,8 +61,13 @@ def test_acceptance_refuses_a_jump_the_joint_limits_and_the_motor_limits():
     with pytest.raises(GoalError, match=r"starts at 0 rad on joint 2 \(joint2\), 0.2 rad away"):
         validate_goal_trajectory(ARM, ok, np.array([0.0, 0.2, 0.0]))
     beyond = qc_trajectory(rest_state(here), rest_state([1.0, 2.5, -1.0]), 1.0, NAMES)
-    with pytest.raises(GoalError, match=r"leaves the joint limits of joint 2 \(joint2\)"):
+    with pytest.raises(GoalError, match=r"^point 1 position of joint 2 \(joint2\) = 2\.5 rad is "
+                       r"outside the joint limits \[-2\.35619, 2\.35619\]$"):
         validate_goal_trajectory(ARM, beyond, here)
+    # the validator's check comes first: a start away from the command that also leaves the
+    # limits is refused for the limits
+    with pytest.raises(GoalError, match=r"^point 1 position of joint 2"):
+        validate_goal_trajectory(ARM, beyond, np.array([0.0, 0.2, 0.0]))
     fast = qc_trajectory(rest_state(here), rest_state([2.0, -2.0, 2.0]), 0.2, NAMES)
     with pytest.raises(GoalError, match=r"beyond the motor limits: .* keeps them from 0\.528 s "
                        r"on \(this trajectory takes 0\.200 s\)") as info:
