@@ -21,6 +21,10 @@
       cognitive: 1.49618
       social: 1.49618
       polish_iterations: 100
+    robustness:               # the band a plan tolerates when its request names none (docs/uncertainty.md)
+      stiffness_uncertainty: 0.0  # relative (0.2: every spring in 0.8-1.2 x nominal); 0 = none
+      payload_lower: 0.0      # kg, the payload interval (both 0 = none)
+      payload_upper: 0.0
     default_allowed_planning_time: 30.0  # s, for requests with allowed_planning_time 0; a search
                               # stops at it and answers its best so far (deadline_reached)
     calm:                     # the fastest calm move (requests with duration 0; docs/planning.md)

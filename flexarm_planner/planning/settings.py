@@ -19,11 +19,13 @@ from typing import Any, Mapping
 
 import yaml
 
-from flexarm_planner.errors import ConfigurationError
+from flexarm_planner.errors import ConfigurationError, PlanningRequestError
+from flexarm_planner.planning.band import NOMINAL, RobustnessBand
 from flexarm_planner.planning.pso import PsoSettings
 from flexarm_planner.planning.qc import NEGLIGIBLE_VIBRATION
 
-__all__ = ["PlannerSettings", "PARAMETER_FIELDS", "PSO_PARAMETER_FIELDS", "SETTINGS_PARAMETERS",
+__all__ = ["PlannerSettings", "PARAMETER_FIELDS", "PSO_PARAMETER_FIELDS", "BAND_PARAMETER_FIELDS",
+           "SETTINGS_PARAMETERS",
            "read_parameter_file", "REFINE_STEPS", "REFINE_MODELS", "REFINE_MODEL", "BLENDED_STEPS",
            "LINEAR_STEP", "FALLBACK_PSO", "OBJECTIVE_DT", "EXEMPLARS"]
 
@@ -37,8 +39,9 @@ REFINE_STEPS = 5
 #: :data:`REFINE_MODEL`), those steps followed by ``blended_steps`` steps on the blended cost
 #: w J/J_qc (paper) + (1 - w) J/J_qc of the coupled model linearised about the commanded motion
 #: (:func:`flexarm_planner.physics.reference.linearized_objective`; w =
-#: ``PsoSettings.paper_weight``), which tracks the coupled arm far better than the paper's model.  A blended step is kept only if it lowers
-#: the blended cost and stays no worse than QC under both models.
+#: ``PsoSettings.paper_weight``), which tracks the coupled arm far better than the paper's
+#: model.  A blended step is kept only if it lowers the blended cost and stays no worse than QC
+#: under both models.
 REFINE_MODELS = ("paper", "linearized")
 REFINE_MODEL = "linearized"
 
@@ -114,6 +117,9 @@ class PlannerSettings:
             round (the network's correction scaled down) is checked too.  The linearised model
             the blended steps use misjudges some large, fast moves; its cost per plan:
             benchmarks/plan_profile.py, docs/planning.md "The time target".
+        band: the robustness band of a request that names none (node parameters
+            ``robustness.*``; :class:`~flexarm_planner.planning.band.RobustnessBand`,
+            docs/uncertainty.md); ``NOMINAL``: none.
 
     Raises ValueError at construction, with one message per failure: ``exemplars``,
     ``refine`` or ``blended_steps`` negative or not whole, ``resolution_duration`` <= 0,
@@ -135,8 +141,11 @@ class PlannerSettings:
     linear_step: float = LINEAR_STEP
     coupled_guard: bool = True
     coupled_check: bool = True
+    band: RobustnessBand = NOMINAL
 
     def __post_init__(self) -> None:
+        if not isinstance(self.band, RobustnessBand):
+            raise ValueError(f"band must be a RobustnessBand, got {self.band!r}")
         if self.refine_model not in REFINE_MODELS:
             raise ValueError(f"refine_model must be one of {', '.join(REFINE_MODELS)}, got "
                              f"{self.refine_model!r}")
@@ -202,8 +211,15 @@ class PlannerSettings:
         pso = dataclasses.replace(PsoSettings(), **{
             field: values[f"pso.{field}"] for field in PSO_PARAMETER_FIELDS
             if f"pso.{field}" in values})
-        return cls(pso=pso, **{field: values[name] for name, field in PARAMETER_FIELDS.items()
-                               if name in values})
+        try:
+            band = RobustnessBand(**{field: values[f"robustness.{field}"]
+                                     for field in BAND_PARAMETER_FIELDS
+                                     if f"robustness.{field}" in values})
+        except PlanningRequestError as exc:
+            raise ValueError(f"robustness.{exc}") from None
+        return cls(pso=pso, band=band,
+                   **{field: values[name] for name, field in PARAMETER_FIELDS.items()
+                      if name in values})
 
     def replace(self, **changes) -> "PlannerSettings":
         """These settings with ``changes`` (checked again); unknown names raise TypeError."""
@@ -218,12 +234,15 @@ PARAMETER_FIELDS = {"bpnn_exemplars": "exemplars", "bpnn_refine": "refine",
 #: the PsoSettings fields the node's ``pso.*`` parameters set
 PSO_PARAMETER_FIELDS = ("particles", "iterations", "inertia", "cognitive", "social",
                         "polish_iterations")
+#: the RobustnessBand fields the node's ``robustness.*`` parameters set (the default band)
+BAND_PARAMETER_FIELDS = ("stiffness_uncertainty", "payload_lower", "payload_upper")
 #: every parameter :meth:`PlannerSettings.from_parameters` reads
-SETTINGS_PARAMETERS = tuple(PARAMETER_FIELDS) + tuple(f"pso.{f}" for f in PSO_PARAMETER_FIELDS)
+SETTINGS_PARAMETERS = (tuple(PARAMETER_FIELDS) + tuple(f"pso.{f}" for f in PSO_PARAMETER_FIELDS)
+                       + tuple(f"robustness.{f}" for f in BAND_PARAMETER_FIELDS))
 #: the keys of a parameter file's sections that the planner node reads
 _NODE_KEYS = ("/**", "planner", "/planner", "flexarm/planner", "/flexarm/planner")
 #: the prefixes of the settings' parameters: another name with one is a misspelling
-_SETTINGS_PREFIXES = ("bpnn_", "pso.")
+_SETTINGS_PREFIXES = ("bpnn_", "pso.", "robustness.")
 
 
 def read_parameter_file(path: str | Path) -> dict[str, Any]:
@@ -235,7 +254,8 @@ def read_parameter_file(path: str | Path) -> dict[str, Any]:
     each against its parameter table when it is started with the file).
 
     Raises ConfigurationError, one message per failure: the file missing or not YAML, no
-    section for the planner node, a ``bpnn_*`` or ``pso.*`` name that is not a setting."""
+    section for the planner node, a ``bpnn_*``, ``pso.*`` or ``robustness.*`` name that is not
+    a setting."""
     path = Path(path)
     try:
         data = yaml.safe_load(path.read_text())

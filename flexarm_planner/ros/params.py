@@ -185,6 +185,16 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
                   "PSO social factor c2 (eq. 55)", (0.0, 5.0)),
     ParameterSpec("pso.polish_iterations", PLANNER, ParameterKind.INTEGER, _PSO.polish_iterations,
                   "L-BFGS-B polish iterations after the swarm (0 = plain PSO)", (0, 10000)),
+    ParameterSpec("robustness.stiffness_uncertainty", PLANNER, ParameterKind.DOUBLE, 0.0,
+                  "relative stiffness uncertainty a plan tolerates when its request's "
+                  "stiffness_uncertainty is 0 (0.2: every spring anywhere in 0.8-1.2 x nominal; "
+                  "the plan is never worse than QC at the arms sampled across it; 0 = none: "
+                  "docs/uncertainty.md)", (0.0, 0.5)),
+    ParameterSpec("robustness.payload_lower", PLANNER, ParameterKind.DOUBLE, 0.0,
+                  "lower end of the payload interval [kg] a plan tolerates when its request's "
+                  "payload_lower and payload_upper are both 0", (0.0, 1000.0)),
+    ParameterSpec("robustness.payload_upper", PLANNER, ParameterKind.DOUBLE, 0.0,
+                  "upper end of that payload interval [kg] (0 = none)", (0.0, 1000.0)),
     ParameterSpec("default_allowed_planning_time", PLANNER, ParameterKind.DOUBLE,
                   DEFAULT_ALLOWED_PLANNING_TIME,
                   "allowed planning time [s] of a request whose allowed_planning_time is 0: a "

@@ -8,6 +8,8 @@ import dataclasses
 
 import pytest
 
+from flexarm_planner.planning.band import RobustnessBand
+
 from conftest import REPO
 from flexarm_planner.errors import ConfigurationError
 from flexarm_planner.planning.settings import (PARAMETER_FIELDS, SETTINGS_PARAMETERS,
@@ -37,8 +39,10 @@ def test_each_parameter_sets_its_own_field():
     changed = {"bpnn_exemplars": 0, "bpnn_refine": 3, "bpnn_blended_steps": 1,
                "bpnn_linear_step": 0.02, "bpnn_coupled_check": False, "pso.particles": 12,
                "pso.iterations": 7, "pso.inertia": 0.5, "pso.cognitive": 1.0, "pso.social": 1.1,
-               "pso.polish_iterations": 3}
+               "pso.polish_iterations": 3, "robustness.stiffness_uncertainty": 0.15,
+               "robustness.payload_lower": 0.1, "robustness.payload_upper": 0.4}
     s = PlannerSettings.from_parameters(changed)
+    assert s.band == RobustnessBand(0.15, 0.1, 0.4)
     assert (s.exemplars, s.refine, s.blended_steps, s.linear_step, s.coupled_check) == \
         (0, 3, 1, 0.02, False)
     assert dataclasses.astuple(s.pso)[:5] == (12, 7, 0.5, 1.0, 1.1)
@@ -49,6 +53,14 @@ def test_each_parameter_sets_its_own_field():
     assert set(changed) | {"bpnn_refine_model", "bpnn_coupled_guard"} == set(SETTINGS_PARAMETERS)
     assert set(PARAMETER_FIELDS.values()) | {"pso"} <= {f.name for f in
                                                          dataclasses.fields(PlannerSettings)}
+
+
+def test_a_default_band_out_of_range_is_refused_naming_its_parameter():
+    with pytest.raises(ValueError, match=r"robustness.stiffness_uncertainty must be in \[0, 0.5\]"):
+        PlannerSettings.from_parameters({"robustness.stiffness_uncertainty": 0.9})
+    with pytest.raises(ValueError, match="robustness.payload band .0.5, 0.2. kg: payload_upper"):
+        PlannerSettings.from_parameters({"robustness.payload_lower": 0.5,
+                                         "robustness.payload_upper": 0.2})
 
 
 def test_a_combination_the_refinement_would_ignore_is_refused():
