@@ -12,7 +12,10 @@ limits whose predicted residual end-effector amplitude stays at or below
 
 ``--json`` prints one JSON object, PlanResult.to_dict() (trajectory joint_names/points plus
 objective, objective_qc, method, planning_time, warnings, candidate, fallback,
-allowed_planning_time, deadline_reached, negligible_vibration), the same keys both ways.
+allowed_planning_time, deadline_reached, negligible_vibration, outcome (PlanOutcome's name) and
+the candidate's fields candidate_source, candidate_head, candidate_exemplar, candidate_scale,
+refinement_steps), the same keys both ways: via the service, the response's fields read back
+into a PlanResult (``ros.conversions.response_to_result``).
 ``--allowed-planning-time S`` bounds the planning (a search answers its best so far at the
 deadline); 0 or absent: the node's ``default_allowed_planning_time`` (service), no limit
 (``--local``).  ``--payload KG`` plans for the arm carrying that mass at its tip besides the
@@ -275,7 +278,7 @@ def _plan_service(args: argparse.Namespace) -> dict:
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     # ROS message packages: imported only on the service path (see call_service)
     from flexarm_interfaces.srv import PlanTrajectory
-    from flexarm_planner.ros.conversions import response_to_dict
+    from flexarm_planner.ros.conversions import response_to_result
 
     req = PlanTrajectory.Request()
     n = len(args.goal)
@@ -300,7 +303,7 @@ def _plan_service(args: argparse.Namespace) -> dict:
         except ValueError:  # a code this client does not know (a newer planner)
             code = ErrorCode.INTERNAL_ERROR
         raise PlanRefused(code, resp.message)
-    d = response_to_dict(resp)
+    d = response_to_result(resp).to_dict()
     if req.duration == 0.0:  # the fastest calm move: what it chose
         d.update(duration=float(resp.duration), residual_amplitude=float(resp.residual_amplitude),
                  residual_tolerance=float(resp.residual_tolerance))
@@ -327,7 +330,9 @@ def _print_summary(d: dict) -> None:
               f"end-effector amplitude {d['residual_amplitude']:.4g} m (tolerance "
               f"{d['residual_tolerance']:.4g} m)")
     pts = d["points"]
-    kept = f" [{d['candidate']}{', fallback' if d.get('fallback') else ''}]" if d.get(
+    how = ("; " + d["outcome"].lower().replace("_", " ")
+           if d.get("outcome", "PLANNED") != "PLANNED" else "")
+    kept = f" [{d['candidate']}{how}{', fallback' if d.get('fallback') else ''}]" if d.get(
         "candidate") else ""
     print(f"method {d['method']}{kept}: predicted J {J:.6g} (qc {Jq:.6g}, suppression "
           f"{format_suppression(supp)}), planned in {d['planning_time'] * 1e3:.1f} ms")

@@ -1,8 +1,8 @@
 """What a plan's candidates are: where they come from (:class:`CandidateSource`), which one a
-plan kept (:class:`Candidate`, the service's ``candidate`` string), what a method's candidate
-generation hands to the selection (:class:`Proposal`), one scored candidate as the selection and
-the refinement pass it on (:class:`Scored`), and the rounds the selection scores them in
-(:data:`ROUNDS`, :data:`HEAD_ROUNDS`).
+plan kept (:class:`Candidate`, the service's ``candidate`` string and its candidate fields),
+what a method's candidate generation hands to the selection (:class:`Proposal`), one scored
+candidate as the selection and the refinement pass it on (:class:`Scored`), and the rounds the
+selection scores them in (:data:`ROUNDS`, :data:`HEAD_ROUNDS`).
 
 No ROS imports.
 """
@@ -52,7 +52,8 @@ class Candidate:
 
     ``str()`` is the service's ``candidate`` string: ``qc``, ``pso``, ``network``, a scaled
     one ``network x0.75``, another head ``network head 3``, ``exemplar 1``; :meth:`parse`
-    reads it back."""
+    reads it back.  :meth:`fields` are the service's candidate fields (``candidate_source``,
+    ``candidate_head``, ...), :meth:`from_fields` reads them back."""
 
     source: CandidateSource
     scale: float = 1.0
@@ -84,6 +85,43 @@ class Candidate:
         if self.scale == 1.0:
             return self.source.value + head + gn
         return f"{self.source.value}{head} x{self.scale:g}{gn}"
+
+    def fields(self) -> dict:
+        """The candidate as the service's fields (and ``PlanResult.to_dict()``'s keys), 0
+        where one does not apply: ``candidate_source`` (the source's value), ``candidate_head``
+        (the head for ``network``, else 0), ``candidate_exemplar`` (the rank for ``exemplar``,
+        else 0), ``candidate_scale`` (the scale; 0 for ``qc``, which has no correction) and
+        ``refinement_steps``.  :meth:`from_fields` is the inverse."""
+        network = self.source is CandidateSource.NETWORK
+        return {"candidate_source": self.source.value,
+                "candidate_head": int(self.head) if network else 0,
+                "candidate_exemplar": int(self.exemplar or 0),
+                "candidate_scale": 0.0 if self.source is CandidateSource.QC else float(self.scale),
+                "refinement_steps": int(self.refined)}
+
+    @classmethod
+    def from_fields(cls, candidate_source: str, candidate_head: int = 0,
+                    candidate_exemplar: int = 0, candidate_scale: float = 1.0,
+                    refinement_steps: int = 0) -> "Candidate":
+        """The candidate of :meth:`fields` (a service response's fields); raises ValueError
+        for fields no candidate has (an unknown or empty source, a head for another source,
+        ...)."""
+        source = CandidateSource(candidate_source)
+        if source is not CandidateSource.NETWORK and candidate_head != 0:
+            raise ValueError(f"candidate_head {candidate_head} is given for source "
+                             f"{source.value} (0: only the network has heads)")
+        if source is not CandidateSource.EXEMPLAR and candidate_exemplar != 0:
+            raise ValueError(f"candidate_exemplar {candidate_exemplar} is given for source "
+                             f"{source.value} (0: only an exemplar has a rank)")
+        if source is CandidateSource.QC and candidate_scale != 0.0:
+            raise ValueError(f"candidate_scale {candidate_scale!r} is given for source qc "
+                             "(0: it has no correction)")
+        return cls(source,
+                   scale=1.0 if source is CandidateSource.QC else float(candidate_scale),
+                   exemplar=int(candidate_exemplar) if source is CandidateSource.EXEMPLAR
+                   else None,
+                   refined=int(refinement_steps),
+                   head=int(candidate_head) if source is CandidateSource.NETWORK else 1)
 
     @classmethod
     def parse(cls, text: str) -> "Candidate":

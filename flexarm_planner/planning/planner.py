@@ -4,6 +4,7 @@
     result = planner.plan(start, goal, duration=1.0, method="bpnn")
     result.trajectory.at_time(0.5); result.objective; result.objective_qc; result.warnings
     result.candidate  # Candidate: which candidate was kept (str: "network x0.75")
+    result.outcome    # PlanOutcome: how it was answered (PLANNED, OUTSIDE_DOMAIN, ...)
     result.fallback   # True when a fallback answered (each has a warning)
 
 A plan is one checked request (:class:`PlanRequest`, :func:`validate_request`;
@@ -59,6 +60,7 @@ from flexarm_planner.planning.bpnn import BpnnModel
 from flexarm_planner.planning.candidates import (EXEMPLAR_RADIUS, HEAD_ROUNDS, QC_CANDIDATE,
                                                  ROUNDS, Candidate, CandidateSource, Proposal,
                                                  Scored)
+from flexarm_planner.planning.outcome import PlanOutcome
 from flexarm_planner.planning.pso import PsoResult, PsoSettings, SearchCut, pso_search
 from flexarm_planner.planning.qc import motion_energy, qc_trajectory, relative_vibration
 from flexarm_planner.planning.refinement import Refinement, linear_per_segment
@@ -69,7 +71,8 @@ from flexarm_planner.planning.scoring import SELECTION_RESERVE, Scoring
 from flexarm_planner.planning.settings import (BLENDED_STEPS, LINEAR_STEP, REFINE_MODEL,
                                               REFINE_MODELS, REFINE_STEPS, PlannerSettings)
 
-__all__ = ["CandidateSource", "Candidate", "Scored", "PlanResult", "Planner", "SELECTION_RESERVE",
+__all__ = ["CandidateSource", "Candidate", "Scored", "PlanResult", "PlanOutcome", "Planner",
+           "SELECTION_RESERVE",
            "linear_per_segment",
            # the settings and their defaults live in planning.settings; here too, for callers
            # that reach them through the planner
@@ -97,6 +100,8 @@ class PlanResult:
         negligible_vibration: QC's vibration was negligible, so QC answered at once and no
             search ran (not a fallback; ``note`` says so).
         note: an informational sentence about how the request was answered ("" if none).
+        outcome: how the request was answered, as data (:class:`~.outcome.PlanOutcome`; the
+            note and the warnings say it in words).
     """
 
     trajectory: Trajectory
@@ -111,6 +116,7 @@ class PlanResult:
     deadline_reached: bool = False
     negligible_vibration: bool = False
     note: str = ""
+    outcome: PlanOutcome = PlanOutcome.PLANNED
 
     @property
     def suppression(self) -> float:
@@ -120,7 +126,9 @@ class PlanResult:
     def to_dict(self) -> dict:
         """The trajectory JSON plus objective, objective_qc, method, planning_time, warnings,
         candidate (its string), fallback, allowed_planning_time (null: no limit),
-        deadline_reached and negligible_vibration (the service's fields; the note is in the
+        deadline_reached, negligible_vibration, outcome (its name) and the candidate's fields
+        (candidate_source, candidate_head, candidate_exemplar, candidate_scale,
+        refinement_steps: :meth:`Candidate.fields`): the service's fields (the note is in the
         service's message)."""
         d = self.trajectory.to_dict()
         d.update(objective=self.objective, objective_qc=self.objective_qc, method=self.method,
@@ -128,7 +136,8 @@ class PlanResult:
                  candidate=str(self.candidate), fallback=bool(self.fallback),
                  allowed_planning_time=self.allowed_planning_time,
                  deadline_reached=bool(self.deadline_reached),
-                 negligible_vibration=bool(self.negligible_vibration))
+                 negligible_vibration=bool(self.negligible_vibration),
+                 outcome=PlanOutcome(self.outcome).name, **self.candidate.fields())
         return d
 
 
@@ -394,17 +403,20 @@ class Planner:
             note = (f"the quintic's vibration is negligible (J_qc = {J_qc:.3g}, {ratio:.2g} of "
                     f"the motion's spring energy, at most {self.negligible_vibration:g}): "
                     "answered with the quintic (qc) at once, no search")
-        return self._qc_result(req, J_qc, t0, [], negligible=True, note=note)
+        return self._qc_result(req, J_qc, t0, [], negligible=True, note=note,
+                               outcome=PlanOutcome.NEGLIGIBLE_VIBRATION)
 
     def _qc_result(self, req: PlanRequest, J_qc: float, t0: float, warnings: list[str], *,
                    fallback: bool = False, negligible: bool = False, note: str = "",
-                   deadline_reached: bool = False) -> PlanResult:
+                   deadline_reached: bool = False,
+                   outcome: PlanOutcome = PlanOutcome.PLANNED) -> PlanResult:
+        """The quintic's answer; ``outcome`` says why it answered (PLANNED: method ``qc``)."""
         return PlanResult(qc_trajectory(req.start, req.goal, req.duration, req.joint_names),
                           J_qc, J_qc, req.method, time.perf_counter() - t0, warnings,
                           QC_CANDIDATE, fallback=fallback,
                           allowed_planning_time=req.allowed_planning_time,
                           deadline_reached=deadline_reached, negligible_vibration=negligible,
-                          note=note)
+                          note=note, outcome=outcome)
 
     # ------------------------------------------------------------------ candidates per method
     def _pso_candidates(self, req: PlanRequest, deadline: float | None,
@@ -496,7 +508,8 @@ class Planner:
                                 "more than the quintic on the coupled model: answered with the "
                                 "QC trajectory")
                 return self._qc_result(req, J_qc, t0, warnings, fallback=True, note=note,
-                                       deadline_reached=proposal.deadline_reached)
+                                       deadline_reached=proposal.deadline_reached,
+                                       outcome=PlanOutcome.QC_SCALED_RINGS_MORE)
             if i is not None:
                 if r > 0:
                     warnings.append(f"{proposal.label} plan was worse than the quintic or left "
@@ -512,7 +525,8 @@ class Planner:
                 unrefined = best
                 best, note = self._refine(req, best, t0, J_qc, coeffs[0])
                 if best is None:
-                    return self._qc_result(req, J_qc, t0, warnings, note=note)
+                    return self._qc_result(req, J_qc, t0, warnings, note=note,
+                                           outcome=PlanOutcome.QC_RINGS_MORE)
             if i is None and not best.candidate.refined:  # the refinement did not beat QC either
                 continue
             if r == 0 and proposal.source is CandidateSource.NETWORK and self.coupled_guard:
@@ -520,19 +534,47 @@ class Planner:
                                                            unrefined if refine else None, t0,
                                                            J_qc, coeffs[0])
                 if best is None:
-                    return self._qc_result(req, J_qc, t0, warnings, note=note)
+                    return self._qc_result(req, J_qc, t0, warnings, note=note,
+                                           outcome=PlanOutcome.QC_RINGS_MORE)
             # the scored trajectory itself (what via_point_trajectory would build, tested)
             traj = Trajectory.from_coefficients(times, best.knots, best.coefficients,
                                                 req.joint_names)
             return PlanResult(traj, best.objective, J_qc, req.method, time.perf_counter() - t0,
                               warnings, best.candidate, fallback=proposal.fallback or r > 0,
                               allowed_planning_time=req.allowed_planning_time,
-                              deadline_reached=proposal.deadline_reached, note=note)
+                              deadline_reached=proposal.deadline_reached, note=note,
+                              outcome=_plan_outcome(proposal, r, note, best,
+                                                    unrefined if refine else None,
+                                                    guarded=self.coupled_guard))
         warnings.append(f"{proposal.label} plan was worse than the quintic (QC) or left the joint "
                         "or motor limits, also with its correction scaled down: answered with the "
                         "QC trajectory")
         return self._qc_result(req, J_qc, t0, warnings, fallback=True,
-                               deadline_reached=proposal.deadline_reached)
+                               deadline_reached=proposal.deadline_reached,
+                               outcome=PlanOutcome.QC_NOT_BEATEN)
+
+
+def _plan_outcome(proposal: Proposal, r: int, note: str, best: Scored,
+                  unrefined: Scored | None, guarded: bool) -> PlanOutcome:
+    """The outcome of a plan the selection answered with ``best`` in round ``r``: a later
+    round's scaled correction; else, where a safeguard replaced the plan (``note``: its
+    verdict, "" when the plan stood), the coupled guard's (``guarded``: the guard ran, not
+    the coupled check; its unrefined candidate when ``best`` is ``unrefined`` itself, else
+    its blended rescue) or the coupled check's earlier step; else the proposal's own: the
+    seeded PSO of a request outside the model's domain (``proposal.fallback``), a search the
+    deadline cut, or the method's plan."""
+    if r > 0:
+        return PlanOutcome.SCALED_CORRECTION
+    if note:
+        if not guarded:
+            return PlanOutcome.CHECK_EARLIER_STEP
+        return (PlanOutcome.GUARD_UNREFINED if best is unrefined
+                else PlanOutcome.GUARD_REFINED)
+    if proposal.fallback:
+        return PlanOutcome.OUTSIDE_DOMAIN
+    if proposal.deadline_reached:
+        return PlanOutcome.DEADLINE_CUT
+    return PlanOutcome.PLANNED
 
 
 def _cut_warning(res: PsoResult, settings: PsoSettings, req: PlanRequest, search: str) -> str:

@@ -27,13 +27,15 @@ from flexarm_interfaces.srv import PlanTrajectory
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from flexarm_planner.errors import FlexarmError
+from flexarm_planner.errors import ErrorCode, FlexarmError
 from flexarm_planner.identification.recording import Recording
 from flexarm_planner.physics.trajectory import Trajectory
-from flexarm_planner.ros.conversions import trajectory_to_msg
+from flexarm_planner.planning.planner import PlanResult
+from flexarm_planner.ros.conversions import response_to_result, trajectory_to_msg
 from flexarm_planner.ros.qos import service_qos
 
-__all__ = ["SystemClient", "plan_request", "follow_goal", "GoalRejected", "Execution",
+__all__ = ["SystemClient", "plan_request", "follow_goal", "GoalRejected", "PlanningFailed",
+           "Execution",
            "call_with_retries", "attempt_timeout_for", "DEFAULT_RETRIES", "QUICK_ATTEMPT_TIMEOUT"]
 
 #: Retries of a PlanTrajectory request that timed out (so at most 1 + DEFAULT_RETRIES attempts).
@@ -85,6 +87,21 @@ def call_with_retries(client, request, wait: Callable[[object, float], bool],
 
 class GoalRejected(FlexarmError, RuntimeError):
     """The simulator refused a follow_joint_trajectory goal at acceptance (its log says why)."""
+
+
+class PlanningFailed(FlexarmError, RuntimeError):
+    """The planner answered without success: ``code`` is the response's error_code (an
+    :class:`~flexarm_planner.errors.ErrorCode`; INTERNAL_ERROR for one this client does not
+    know), ``response`` the response (an EXECUTION_FAILED one still carries the plan), the
+    message the response's."""
+
+    def __init__(self, response):
+        super().__init__(str(response.message))
+        try:
+            self.code = ErrorCode(int(response.error_code))
+        except ValueError:  # a code of a newer planner
+            self.code = ErrorCode.INTERNAL_ERROR
+        self.response = response
 
 
 def follow_goal(trajectory, path_tolerance=None, goal_tolerance=None,
@@ -305,6 +322,17 @@ class SystemClient:
                                                      request.duration),
                                  self.retries if retries is None else int(retries),
                                  self._log_retry)
+
+    def plan_result(self, request, timeout: float = 300.0,
+                    retries: Optional[int] = None) -> PlanResult:
+        """Plan as :meth:`plan` does and read the response back into the planner's
+        PlanResult (:func:`~flexarm_planner.ros.conversions.response_to_result`: the outcome
+        and the candidate from their fields).  Raises PlanningFailed when the planner did not
+        plan, TimeoutError as :meth:`plan`."""
+        resp = self.plan(request, timeout, retries)
+        if not resp.success:
+            raise PlanningFailed(resp)
+        return response_to_result(resp)
 
     def reset(self, timeout: float = 10.0):
         return self._call(self.reset_client, Trigger.Request(), timeout)

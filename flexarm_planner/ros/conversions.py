@@ -21,12 +21,14 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from flexarm_planner.errors import ErrorCode, PlanningRequestError
 from flexarm_planner.physics.trajectory import Trajectory
 from flexarm_planner.planning.calm import CalmResult
+from flexarm_planner.planning.candidates import Candidate
+from flexarm_planner.planning.outcome import PlanOutcome
 from flexarm_planner.planning.planner import PlanResult
 
 __all__ = ["duration_to_msg", "duration_from_msg", "trajectory_to_msg", "trajectory_from_msg",
            "point_to_state", "request_to_plan_args", "request_to_calm_args", "result_to_response",
            "calm_result_to_response", "error_to_response",
-           "response_to_dict",
+           "response_to_result", "response_to_dict",
            "trajectory_from_response"]
 
 
@@ -202,7 +204,9 @@ def request_to_calm_args(request, default_method: str, default_allowed_planning_
 # ---------------------------------------------------------------------------- responses
 
 def result_to_response(result: PlanResult, response, message: str = ""):
-    """Fill a PlanTrajectory.Response from a core PlanResult (success, error_code SUCCESS)."""
+    """Fill a PlanTrajectory.Response from a core PlanResult (success, error_code SUCCESS):
+    its fields, the outcome (``PlanOutcome``'s value) and the kept candidate both as the
+    ``candidate`` string and as fields (:meth:`Candidate.fields`)."""
     response.success = True
     response.error_code = int(ErrorCode.SUCCESS)
     response.message = message
@@ -217,6 +221,9 @@ def result_to_response(result: PlanResult, response, message: str = ""):
     response.allowed_planning_time = float(result.allowed_planning_time or 0.0)  # 0: no limit
     response.deadline_reached = bool(result.deadline_reached)
     response.negligible_vibration = bool(result.negligible_vibration)
+    response.outcome = int(PlanOutcome(result.outcome))
+    for name, value in result.candidate.fields().items():
+        setattr(response, name, value)
     response.duration = float(result.trajectory.duration)
     response.residual_amplitude = float("nan")
     response.residual_tolerance = float("nan")
@@ -255,14 +262,38 @@ def trajectory_from_response(response) -> Trajectory:
     return trajectory_from_msg(response.trajectory)
 
 
+def response_to_result(response) -> PlanResult:
+    """A PlanTrajectory.Response that carries a plan (error_code SUCCESS or EXECUTION_FAILED)
+    -> the PlanResult the planner made, read from the fields: the trajectory, J, the outcome
+    (``outcome``), the candidate (``candidate_source``, ``candidate_head``,
+    ``candidate_exemplar``, ``candidate_scale``, ``refinement_steps``; the ``candidate`` string
+    is not parsed), the flags and the warnings; an allowed planning time of 0 is None (no
+    limit).  The note is not a field of its own (it is part of ``message``): "".  Raises
+    ValueError for a response without a plan, or with an outcome or candidate this client does
+    not know (a newer planner's)."""
+    if not response.trajectory.points:
+        raise ValueError(f"the response carries no plan (error_code {response.error_code}: "
+                         f"{response.message})")
+    try:
+        outcome = PlanOutcome(int(response.outcome))
+    except ValueError:
+        raise ValueError(f"unknown outcome {int(response.outcome)} (a newer planner?)") from None
+    candidate = Candidate.from_fields(str(response.candidate_source),
+                                      int(response.candidate_head),
+                                      int(response.candidate_exemplar),
+                                      float(response.candidate_scale),
+                                      int(response.refinement_steps))
+    return PlanResult(trajectory_from_response(response), float(response.objective),
+                      float(response.objective_qc), str(response.method),
+                      float(response.planning_time), [str(w) for w in response.warnings],
+                      candidate, fallback=bool(response.fallback),
+                      allowed_planning_time=float(response.allowed_planning_time) or None,
+                      deadline_reached=bool(response.deadline_reached),
+                      negligible_vibration=bool(response.negligible_vibration), outcome=outcome)
+
+
 def response_to_dict(response) -> dict:
-    """A successful PlanTrajectory.Response -> the same JSON document as PlanResult.to_dict()."""
-    d = trajectory_from_response(response).to_dict()
-    d.update(objective=float(response.objective), objective_qc=float(response.objective_qc),
-             method=str(response.method), planning_time=float(response.planning_time),
-             warnings=list(response.warnings), candidate=str(response.candidate),
-             fallback=bool(response.fallback),
-             allowed_planning_time=float(response.allowed_planning_time) or None,
-             deadline_reached=bool(response.deadline_reached),
-             negligible_vibration=bool(response.negligible_vibration))
-    return d
+    """A successful PlanTrajectory.Response -> the same JSON document as PlanResult.to_dict()
+    (:func:`response_to_result`'s: ``candidate`` rendered from the candidate's fields, as the
+    planner rendered the response's string)."""
+    return response_to_result(response).to_dict()

@@ -60,7 +60,7 @@ from flexarm_planner.physics.arm import ArmParameterError
 from flexarm_planner.physics.cost import format_suppression
 from flexarm_planner.planning.bpnn import ModelFileError, shipped_model_for
 from flexarm_planner.planning.calm import CalmSettings, calm_requested, fastest_calm_move
-from flexarm_planner.planning.planner import Planner
+from flexarm_planner.planning.planner import PlanOutcome, Planner
 from flexarm_planner.planning.request import METHODS
 from flexarm_planner.planning.settings import SETTINGS_PARAMETERS, PlannerSettings
 from flexarm_planner.resources import default_model_path
@@ -269,7 +269,7 @@ class PlannerNode(Node):
         finally:
             self._release_pso(counted)
         kept = f"{result.candidate}, fallback" if result.fallback else str(result.candidate)
-        if result.negligible_vibration:
+        if result.outcome is PlanOutcome.NEGLIGIBLE_VIBRATION:  # (the message from the data)
             msg = (f"{result.method} request answered in {result.planning_time * 1e3:.1f} ms: "
                    f"{result.note}")
         else:

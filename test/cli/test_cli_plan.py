@@ -8,9 +8,20 @@ import pytest
 from conftest import RUN_NAMESPACE, ros_env, start_node
 from support.ros_helpers import GOAL, cli
 
+#: the candidate's fields (Candidate.fields, the service's fields of the same names)
+CANDIDATE_FIELDS = ("candidate_source", "candidate_head", "candidate_exemplar",
+                    "candidate_scale", "refinement_steps")
 KEYS = {"joint_names", "points", "objective", "objective_qc", "method", "planning_time",
         "warnings", "candidate", "fallback", "allowed_planning_time", "deadline_reached",
-        "negligible_vibration"}
+        "negligible_vibration", "outcome", *CANDIDATE_FIELDS}
+
+
+def _same_plan(d: dict, expected) -> None:
+    """The JSON document ``d`` has the outcome, the candidate (its fields) and J of the
+    PlanResult ``expected``."""
+    assert d["outcome"] == expected.outcome.name
+    assert {k: d[k] for k in CANDIDATE_FIELDS} == expected.candidate.fields()
+    assert d["candidate"] == str(expected.candidate) and d["objective"] == expected.objective
 
 
 def _plan(*args, timeout=120):
@@ -26,6 +37,7 @@ def test_local_json_keys():
     d = json.loads(lines[0])
     assert set(d) == KEYS
     assert d["method"] == "qc" and d["objective"] == d["objective_qc"] > 0
+    assert d["outcome"] == "PLANNED" and d["candidate_source"] == "qc"
     assert d["points"][-1]["positions"] == GOAL
     assert "rclpy" not in r.stderr
 
@@ -140,6 +152,9 @@ def test_service_json_same_keys_and_plan_as_local():
         assert set(d) == set(local) == KEYS
         assert d["points"] == local["points"]
         assert d["objective"] == local["objective"]
+        # read back from the response's fields, as the core wrote them
+        assert {k: d[k] for k in ("outcome", "candidate", *CANDIDATE_FIELDS)} == {
+            k: local[k] for k in ("outcome", "candidate", *CANDIDATE_FIELDS)}
         bad = _plan("--method", "qc", "--goal", "1.0", "0.5", "3.0", *service)
         assert bad.returncode == 3 and "outside the joint limits" in bad.stderr
         no_model = _plan("--method", "bpnn", "--goal", *map(str, GOAL), *service)
@@ -176,9 +191,11 @@ def test_local_coupled_guard_notes_its_answer_and_can_be_turned_off():
         d = json.loads(r.stdout)
         expected = Planner(default_arm(), model=default_model_path(), refine_model="paper",
                            coupled_guard=guard).plan(start, goal, T, "bpnn")
-        assert d["candidate"] == str(expected.candidate) and d["objective"] == expected.objective
+        _same_plan(d, expected)
     summary = _plan(*args)
     assert summary.returncode == 0 and "the coupled guard: the linearised" in summary.stdout
+    # the summary's first line names the outcome beside the candidate
+    assert "; guard refined]: predicted J" in summary.stdout.splitlines()[0]
 
 
 def test_local_coupled_check_notes_its_answer_and_can_be_turned_off():
@@ -199,7 +216,7 @@ def test_local_coupled_check_notes_its_answer_and_can_be_turned_off():
         d = json.loads(r.stdout)
         expected = Planner(default_arm(), model=default_model_path(),
                            coupled_check=check).plan(start, goal, T, "bpnn")
-        assert d["candidate"] == str(expected.candidate) and d["objective"] == expected.objective
+        _same_plan(d, expected)
         summary = _plan(*args, *flag)
         assert summary.returncode == 0
         assert ("the coupled model (RK4 at 2 ms) predicts" in summary.stdout) is check
@@ -222,7 +239,7 @@ def test_local_refine_model_is_the_planners_and_defaults_to_linearized():
         d = json.loads(r.stdout)
         expected = Planner(default_arm(), model=default_model_path(),
                            refine_model=model).plan([0.0, 0.0, 0.0], goal, 1.4, "bpnn")
-        assert d["candidate"] == str(expected.candidate) and d["objective"] == expected.objective
+        _same_plan(d, expected)
     bad = _plan("--local", "--refine-model", "coupled", "--goal", *map(str, goal))
     assert bad.returncode == 2 and "invalid choice: 'coupled'" in bad.stderr
 
@@ -290,7 +307,7 @@ def test_local_config_plans_as_a_node_started_with_that_file(tmp_path):
         assert r.returncode == 0, r.stderr
         d = json.loads(r.stdout)
         expected = Planner(arm, model=model, **settings).plan(start, goal, T, "bpnn")
-        assert d["candidate"] == str(expected.candidate) and d["objective"] == expected.objective
+        _same_plan(d, expected)
 
 
 @pytest.mark.parametrize("text, message", [

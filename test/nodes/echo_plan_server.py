@@ -7,6 +7,10 @@ Echo rules (asserted by test_ros_roundtrip.py):
   objective = 2 * duration, objective_qc = seed, planning_time = sum(start.positions)
   method = method reversed, success = execute, warnings = [env json]
   message = "echo <pid>"
+  the structured outcome (issue 30) from the request's fields, the robustness fields included:
+  outcome = len(joint_names), candidate_source = method, candidate_head = int(payload_lower),
+  candidate_exemplar = int(payload_upper), candidate_scale = stiffness_uncertainty,
+  refinement_steps = seed
 """
 import json
 import os
@@ -43,6 +47,12 @@ class EchoPlanner(Node):
         resp.planning_time = float(sum(req.start.positions))
         resp.method = req.method[::-1]
         resp.warnings = [json.dumps(env_info())]
+        resp.outcome = len(req.joint_names)
+        resp.candidate_source = req.method
+        resp.candidate_head = int(req.payload_lower)
+        resp.candidate_exemplar = int(req.payload_upper)
+        resp.candidate_scale = float(req.stiffness_uncertainty)
+        resp.refinement_steps = int(req.seed)
         return resp
 
 

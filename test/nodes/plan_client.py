@@ -25,6 +25,9 @@ def main():
         req.method = "pso"
         req.seed = 7
         req.execute = True
+        req.stiffness_uncertainty = 0.2
+        req.payload_lower = 1.0
+        req.payload_upper = 4.0
         fut = cli.call_async(req)
         rclpy.spin_until_future_complete(node, fut, timeout_sec=20.0)
         r = fut.result()
@@ -36,6 +39,9 @@ def main():
             "objective": r.objective, "objective_qc": r.objective_qc,
             "planning_time": r.planning_time, "warnings": list(r.warnings),
             "joint_names": list(r.trajectory.joint_names),
+            "outcome": r.outcome, "candidate_source": r.candidate_source,
+            "candidate_head": r.candidate_head, "candidate_exemplar": r.candidate_exemplar,
+            "candidate_scale": r.candidate_scale, "refinement_steps": r.refinement_steps,
             "points": [[list(p.positions), list(p.velocities),
                         p.time_from_start.sec + 1e-9 * p.time_from_start.nanosec]
                        for p in r.trajectory.points],

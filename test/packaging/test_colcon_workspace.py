@@ -430,6 +430,8 @@ def test_installed_planner_node_plans_over_dds(workspace, launched, tmp_path):
     assert params == {"arm_file": str(share / "config" / "arm.yaml")}, params
     assert resp.success, resp.message
     assert resp.method == "qc" and resp.candidate == "qc"
+    # the installed interface is this source tree's: the outcome and candidate fields too
+    assert resp.outcome == resp.OUTCOME_PLANNED and resp.candidate_source == "qc"
     traj = resp.trajectory
     assert list(traj.joint_names) == ["joint1", "joint2", "joint3"]
     assert len(traj.points) >= 2

@@ -16,7 +16,7 @@ from flexarm_planner.physics.arm import default_arm
 from flexarm_planner.physics.trajectory import rest_state
 from flexarm_planner.physics.vibration import objective_batch
 from flexarm_planner.planning import planner as planner_module
-from flexarm_planner.planning.planner import CandidateSource, Planner
+from flexarm_planner.planning.planner import CandidateSource, PlanOutcome, Planner
 from flexarm_planner.planning.pso import PsoSettings
 from flexarm_planner.planning.qc import (NEGLIGIBLE_VIBRATION, motion_energy, qc_trajectory,
                                          relative_vibration, x0_via_points)
@@ -56,6 +56,8 @@ def test_a_pso_request_with_a_0_2_s_allowance_returns_its_best_so_far_in_time(pl
     assert res.candidate.source is CandidateSource.PSO and res.objective < res.objective_qc
     assert any("allowed planning time of 0.2 s ended the PSO search" in w for w in res.warnings)
     assert not res.fallback and not res.negligible_vibration
+    assert res.outcome is PlanOutcome.DEADLINE_CUT
+    assert res.to_dict()["outcome"] == "DEADLINE_CUT"
 
 
 def test_an_allowance_shorter_than_any_iteration_still_answers_no_worse_than_qc(planner):
@@ -70,6 +72,10 @@ def test_the_bpnn_fallback_search_respects_the_allowance(planner):
     assert res.fallback and res.candidate.source in (CandidateSource.PSO, CandidateSource.QC)
     assert res.planning_time <= 0.05 + OVERRUN
     assert res.deadline_reached
+    # outside the domain outranks the cut (deadline_reached says it); the quintic, if it
+    # answered, outranks both
+    assert res.outcome is {CandidateSource.PSO: PlanOutcome.OUTSIDE_DOMAIN,
+                           CandidateSource.QC: PlanOutcome.QC_NOT_BEATEN}[res.candidate.source]
     assert any("ended the short PSO search" in w for w in res.warnings)
     assert res.objective <= res.objective_qc
 
@@ -78,6 +84,7 @@ def test_without_an_allowance_nothing_is_cut():
     quick = Planner(ARM, pso=PsoSettings(particles=8, iterations=3, polish_iterations=2))
     res = quick.plan(ZERO, GOAL, 1.0, "pso")
     assert res.allowed_planning_time is None and not res.deadline_reached
+    assert res.outcome is PlanOutcome.PLANNED
     d = res.to_dict()
     assert d["allowed_planning_time"] is None and d["deadline_reached"] is False
 
@@ -119,6 +126,7 @@ def test_a_zero_motion_is_answered_with_qc_at_once_without_a_search(planner, no_
     assert res.candidate.source is CandidateSource.QC and res.method == method
     assert res.objective == res.objective_qc == 0.0
     assert res.negligible_vibration and not res.fallback and not res.deadline_reached
+    assert res.outcome is PlanOutcome.NEGLIGIBLE_VIBRATION
     assert res.warnings == []                         # no false "worse than the quintic"
     assert res.note == ("the request does not make the arm vibrate (J_qc = 0): answered with "
                         "the quintic (qc) at once, no search")
@@ -129,6 +137,7 @@ def test_a_60_s_motion_is_answered_with_qc_at_once_without_a_search(planner, no_
     res = _quickest(lambda: planner.plan(ZERO, GOAL, 60.0, method))
     assert res.planning_time < 0.010
     assert res.candidate.source is CandidateSource.QC and res.negligible_vibration
+    assert res.outcome is PlanOutcome.NEGLIGIBLE_VIBRATION
     assert res.warnings == [] and not res.fallback
     assert 0 < res.objective == res.objective_qc
     assert res.note.startswith(f"the quintic's vibration is negligible (J_qc = "
@@ -143,6 +152,7 @@ def test_a_1_s_motion_is_not_negligible_and_is_searched():
     quick = Planner(ARM, pso=PsoSettings(particles=8, iterations=3, polish_iterations=2))
     res = quick.plan(ZERO, GOAL, 1.0, "pso")
     assert not res.negligible_vibration and res.note == ""
+    assert res.outcome is PlanOutcome.PLANNED
     assert res.candidate.source is CandidateSource.PSO and res.objective < res.objective_qc
 
 

@@ -22,7 +22,7 @@ from flexarm_planner.physics.trajectory import rest_state
 # the check's constants and its coupled model live in planning.safeguards (and are patched
 # there), the refinement's retries in planning.refinement (since planner.py's split)
 from flexarm_planner.planning import refinement, safeguards
-from flexarm_planner.planning.planner import CandidateSource, Planner
+from flexarm_planner.planning.planner import CandidateSource, PlanOutcome, Planner
 from flexarm_planner.planning.qc import qc_trajectory
 from flexarm_planner.resources import default_model_path
 from flexarm_sim.simulator import CoupledSimulator
@@ -91,9 +91,10 @@ def test_a_plan_that_rings_more_than_qc_on_the_coupled_arm_is_replaced_by_an_ear
                                                           before.candidate.head)
     if refined_after is not None:
         assert res.candidate.refined == refined_after
-    assert res.note.startswith(
-        f"the coupled model (RK4 at 2 ms) predicts that the {before.candidate} plan rings more "
-        "than the quintic on the arm")
+    assert res.outcome is PlanOutcome.CHECK_EARLIER_STEP and before.outcome is PlanOutcome.PLANNED
+    # the note, rendered from the same data: the step the check ran and both candidates
+    assert (f"the coupled model (RK4 at 2 ms) predicts that the {before.candidate} plan rings "
+            f"more than the quintic on the arm") in res.note
     assert f"answered with the {res.candidate} plan" in res.note
     assert not res.warnings and not res.fallback  # (calmed: not the quintic either)
 
@@ -112,8 +113,8 @@ def test_a_plan_the_check_step_calls_calm_wrongly_is_caught_at_half_the_step(
     coarse = check_step_J(before.trajectory, 2e-3) / check_step_J_qc(request_, 2e-3)
     assert safeguards.COUPLED_CHECK_DOUBT < coarse < coarse_below
     assert coupled_J(before.trajectory) > rings_by * coupled_J_qc(request_)
-    assert res.note.startswith(f"the coupled model (RK4 at 1 ms) predicts that the "
-                               f"{before.candidate} plan rings more")
+    assert res.outcome is PlanOutcome.CHECK_EARLIER_STEP
+    assert f"(RK4 at 1 ms) predicts that the {before.candidate} plan rings more" in res.note
     assert res.candidate.refined < before.candidate.refined
 
 
@@ -147,6 +148,7 @@ def test_a_scaled_down_correction_that_rings_more_is_not_answered(planners, monk
     monkeypatch.setattr(refinement, "REFINE_RETRIES", 0)  # (see SCALED)
     before = unchecked.plan(*SCALED, "bpnn")
     assert before.candidate.scale == 0.25 and before.fallback     # the second round answered
+    assert before.outcome is PlanOutcome.SCALED_CORRECTION
     assert coupled_J(before.trajectory) > 1.4 * coupled_J_qc(SCALED)
     original = safeguards.coupled_objective_batch
     calls = []
@@ -161,9 +163,9 @@ def test_a_scaled_down_correction_that_rings_more_is_not_answered(planners, monk
     start, goal, T = SCALED
     assert res.trajectory == qc_trajectory(rest_state(start), rest_state(goal), T)
     assert res.candidate.source is CandidateSource.QC and res.fallback
-    assert res.note.startswith(f"the coupled model (RK4 at 2 ms) predicts that the "
-                               f"{before.candidate} plan (the network's correction scaled "
-                               "down) rings more than the quintic on the arm")
+    assert res.outcome is PlanOutcome.QC_SCALED_RINGS_MORE
+    assert (f"predicts that the {before.candidate} plan (the network's correction scaled "
+            "down) rings more than the quintic on the arm") in res.note
     assert res.warnings[-1].endswith(
         "its correction scaled down rings more than the quintic on the coupled model: "
         "answered with the QC trajectory")
@@ -201,6 +203,7 @@ def test_a_calm_plan_passes_the_check_unchanged_at_the_cost_of_one_coupled_run(
     before = unchecked.plan(*CALM, "bpnn")
     assert calls == [(2, 2e-3)]                             # the plan and its quintic, once
     assert res.note == "" and res.trajectory == before.trajectory
+    assert res.outcome is before.outcome is PlanOutcome.PLANNED
     assert res.candidate == before.candidate and res.objective == before.objective
     assert coupled_J(res.trajectory) < coupled_J_qc(CALM)
 
@@ -221,6 +224,7 @@ def test_when_every_step_rings_more_the_quintic_answers_with_a_note(planners, mo
     start, goal, T = STEP_BACK
     assert res.trajectory == qc_trajectory(rest_state(start), rest_state(goal), T)
     assert res.candidate.source is CandidateSource.QC and res.objective == res.objective_qc
+    assert res.outcome is PlanOutcome.QC_RINGS_MORE
     assert res.note.endswith("and so do the steps before it: answered with the quintic (qc)")
     assert len(seen) == 2 and seen[0] == 1 and seen[1] >= 1   # the earlier points in one run
     assert not res.warnings and not res.fallback
@@ -246,6 +250,7 @@ def test_a_plan_just_below_the_quintic_is_judged_again_at_half_the_step(planners
     assert safeguards.COUPLED_CHECK_DOUBT < 0.9
     res = checked.plan(*CALM, "bpnn")
     assert steps == [2e-3, 1e-3]
+    assert res.outcome is PlanOutcome.PLANNED
     assert res.note == "" and res.candidate == unchecked.plan(*CALM, "bpnn").candidate
 
 
@@ -261,4 +266,5 @@ def test_an_exhausted_allowance_skips_the_check(planners, monkeypatch):
     # no time for refinement steps either: the network's first-round candidate as it is
     assert res.candidate.source is CandidateSource.NETWORK and res.candidate.refined == 0
     assert full.candidate.refined > 0 and res.objective > full.objective
+    assert res.outcome is PlanOutcome.PLANNED
     assert res.note == "" and res.objective < res.objective_qc

@@ -16,7 +16,7 @@ from flexarm_planner.physics.trajectory import rest_state
 # the guard lives in planning.safeguards, the steps it takes and the linearised model's J in
 # planning.refinement (since planner.py's split): patched there
 from flexarm_planner.planning import safeguards
-from flexarm_planner.planning.planner import CandidateSource, Planner
+from flexarm_planner.planning.planner import CandidateSource, PlanOutcome, Planner
 from flexarm_planner.planning.refinement import Refinement
 from flexarm_planner.planning.settings import LINEAR_STEP
 from flexarm_planner.planning.qc import qc_trajectory
@@ -50,7 +50,10 @@ def planners():
 def test_a_plan_that_rings_more_than_qc_on_the_coupled_arm_is_replaced_by_a_calmer_one(
         planners, request_):
     before, res = calmed(*planners, request_)              # what the guard is for
-    assert "the coupled guard" in res.note and "refined on the blended cost" in res.note
+    assert res.outcome is PlanOutcome.GUARD_REFINED and before.outcome is PlanOutcome.PLANNED
+    taken = res.candidate.refined - before.candidate.refined
+    assert res.note.endswith(f"refined on the blended cost with the linearised model instead "
+                             f"({taken} step{'s' if taken > 1 else ''})")
     # the blended steps came on top, at most GUARD_RESCUE_STEPS of them
     assert (before.candidate.refined < res.candidate.refined
             <= before.candidate.refined + safeguards.GUARD_RESCUE_STEPS)
@@ -69,7 +72,8 @@ def test_with_no_calm_plan_near_it_the_quintic_answers_with_a_note(planners):
     start, goal, T = TO_QC
     assert res.trajectory == qc_trajectory(rest_state(start), rest_state(goal), T)
     assert res.candidate.source is CandidateSource.QC and res.objective == res.objective_qc
-    assert res.note.endswith("answered with the quintic (qc)")
+    assert res.outcome is PlanOutcome.QC_RINGS_MORE
+    assert res.note.startswith("the coupled guard: ")
     assert not res.warnings and not res.fallback
 
 
@@ -93,6 +97,7 @@ def test_without_the_blended_steps_the_unrefined_candidate_answers_when_it_is_ca
     res = guarded.plan(*UNREFINED, "bpnn")
     assert res.candidate.refined == 0 and before.candidate.refined > 0
     assert res.candidate.source is before.candidate.source is CandidateSource.NETWORK
+    assert res.outcome is PlanOutcome.GUARD_UNREFINED
     assert f"answered with the unrefined {res.candidate} plan" in res.note
     assert coupled_J(res.trajectory) < coupled_J_qc(UNREFINED)
     assert not res.warnings and not res.fallback
@@ -102,6 +107,7 @@ def test_a_calm_plan_passes_the_guard_unchanged(planners):
     guarded, unguarded = planners
     res, before = guarded.plan(*CALM, "bpnn"), unguarded.plan(*CALM, "bpnn")
     assert res.note == "" and res.trajectory == before.trajectory
+    assert res.outcome is before.outcome is PlanOutcome.PLANNED
     assert res.candidate == before.candidate and res.objective == before.objective
 
 

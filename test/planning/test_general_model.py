@@ -8,7 +8,7 @@ import pytest
 
 from flexarm_planner.physics.arm import default_arm
 from flexarm_planner.physics.trajectory import rest_state
-from flexarm_planner.planning.planner import CandidateSource, Planner
+from flexarm_planner.planning.planner import CandidateSource, PlanOutcome, Planner
 from flexarm_planner.planning.pso import PsoSettings
 from flexarm_planner.trainer.amortized import AmortizedSettings, train_general
 from support.independent import assert_no_worse_than_qc
@@ -42,11 +42,14 @@ def test_rest_to_rest_requests_of_the_domain_take_the_network_path(planner, star
     res = planner.plan(start, goal, duration, "bpnn")
     assert res.candidate.source is not CandidateSource.PSO
     assert not any("training domain" in w for w in res.warnings)
-    # QC answers as a fallback only when neither the network nor a refinement step beat it;
-    # without one when the coupled guard replaced the plan (its note says so)
-    guarded = "the coupled guard" in res.note
-    assert res.fallback == (res.candidate.source is CandidateSource.QC
-                            and res.candidate.refined == 0 and not guarded)
+    # QC answers as a fallback only when neither the network nor a refinement step beat it
+    # (QC_NOT_BEATEN, or the scaled-down correction rang more); without one when the coupled
+    # check or guard replaced the plan (QC_RINGS_MORE, its note says so)
+    assert res.outcome not in (PlanOutcome.OUTSIDE_DOMAIN, PlanOutcome.DEADLINE_CUT)
+    assert res.fallback == res.outcome.fallback
+    assert (res.candidate.source is CandidateSource.QC and res.candidate.refined == 0) == (
+        res.outcome in (PlanOutcome.QC_NOT_BEATEN, PlanOutcome.QC_SCALED_RINGS_MORE,
+                        PlanOutcome.QC_RINGS_MORE))
     # never worse than QC: both J recomputed from the answered and a fresh quintic trajectory
     # (DOP853 of the paper model), the reported ones within the scoring step's error of them
     assert_no_worse_than_qc(planner.arm, res, start, goal)
@@ -71,7 +74,9 @@ def test_requests_outside_the_domain_fall_back_with_a_warning(planner, case):
     else:
         duration = float(case.split()[1])
     res = planner.plan(start, [0.8, -0.2, 0.5], duration, "bpnn")
-    assert res.fallback
+    assert res.fallback and res.outcome.fallback
+    assert res.outcome in (PlanOutcome.OUTSIDE_DOMAIN, PlanOutcome.SCALED_CORRECTION,
+                           PlanOutcome.QC_NOT_BEATEN)
     assert any("outside the model's training domain" in w for w in res.warnings)
 
 

@@ -20,6 +20,10 @@ steps + 1 blended step at 30 ms) changed requests 2, 3, 4 and 6, each now one st
 ("+gn3"; paper J 1706.5 -> 1839.1, 14.26 -> 14.09, 7518.5 -> 7409.5, 767.3 -> 784.8: the
 blended step trades paper J for the coupled model's); with ``Planner(refine_model="paper")``
 all 9 matched the record before it.
+Issue 30 (outcomes as data), no number touched: the keys outcome (PLANNED, NEGLIGIBLE_VIBRATION
+for the zero motion, OUTSIDE_DOMAIN for the 3 s move) and the candidate's fields
+candidate_source, candidate_head, candidate_exemplar, candidate_scale and refinement_steps are
+added to every record (the other values bit for bit those replanned before the change).
 """
 import json
 

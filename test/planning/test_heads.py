@@ -12,7 +12,7 @@ import pytest
 
 from flexarm_planner.physics.arm import default_arm
 from flexarm_planner.planning.bpnn import READABLE_VERSIONS, BpnnModel, ModelFileError
-from flexarm_planner.planning.planner import Candidate, CandidateSource, Planner
+from flexarm_planner.planning.planner import Candidate, CandidateSource, PlanOutcome, Planner
 from flexarm_planner.resources import default_model_path
 
 ARM = default_arm()
@@ -90,11 +90,40 @@ def test_the_planner_scores_every_head_and_keeps_the_best(primary):
     assert alone.candidate == Candidate(CandidateSource.NETWORK)  # (else the test is moot)
     res = Planner(ARM, model=two, **kw).plan(*request, "bpnn")
     assert res.candidate == Candidate(CandidateSource.NETWORK, head=2)
-    assert str(res.candidate) == "network head 2" and not res.fallback and not res.warnings
+    assert res.candidate.fields() == {"candidate_source": "network", "candidate_head": 2,
+                                      "candidate_exemplar": 0, "candidate_scale": 1.0,
+                                      "refinement_steps": 0}
+    assert res.outcome is PlanOutcome.PLANNED and not res.fallback and not res.warnings
     # (equal but for the last bits: the wider matrix product sums in another order)
     assert res.objective == pytest.approx(alone.objective, rel=1e-12)
     np.testing.assert_allclose(res.trajectory.knots, alone.trajectory.knots, rtol=1e-12,
                                atol=1e-12)
+
+
+@pytest.mark.parametrize("factor, outcome, candidate", [
+    (10.0, "SCALED_CORRECTION", dict(candidate_source="network", candidate_head=1,
+                                     candidate_exemplar=0, candidate_scale=0.25,
+                                     refinement_steps=0)),
+    (40.0, "QC_NOT_BEATEN", dict(candidate_source="qc", candidate_head=0, candidate_exemplar=0,
+                                 candidate_scale=0.0, refinement_steps=0)),
+])
+def test_a_correction_far_too_large_is_scaled_down_then_replaced_by_the_quintic(
+        primary, factor, outcome, candidate):
+    """The primary head's correction made ``factor`` x larger (its output range scaled): at 10 x
+    the first round's 1, 3/4 and 1/2 of it lose to QC, the second round's 1/4 answers; at 40 x
+    that loses too and the quintic answers; each a fallback with its warning (without
+    refinement, which would start from X0 instead)."""
+    from flexarm_planner.planning.bpnn import MinMax
+
+    norm = primary.output_norm
+    big = dataclasses.replace(primary, output_norm=MinMax(factor * norm.lo, factor * norm.hi))
+    res = Planner(ARM, model=big, refine=0, blended_steps=0, exemplars=0).plan(
+        [0.3, 0.5, -0.3], [1.0, -0.4, 0.9], 1.3, "bpnn")
+    assert res.outcome is PlanOutcome[outcome] and res.fallback and res.outcome.fallback
+    assert res.candidate.fields() == candidate
+    d = res.to_dict()
+    assert d["outcome"] == outcome and {k: d[k] for k in candidate} == candidate
+    assert len(res.warnings) == 1 and res.objective <= res.objective_qc
 
 
 def test_the_refinement_starts_from_the_best_head(primary):

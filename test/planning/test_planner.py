@@ -11,7 +11,7 @@ from flexarm_planner.physics.arm import default_arm
 from flexarm_planner.planning.bpnn import BpnnModel, ModelFileError, network_input
 from flexarm_planner.trainer.train import train_bpnn
 from flexarm_planner.errors import ErrorCode, NoModelError, PlanningRequestError, error_code
-from flexarm_planner.planning.planner import Candidate, CandidateSource, Planner
+from flexarm_planner.planning.planner import Candidate, CandidateSource, PlanOutcome, Planner
 from flexarm_planner.planning.request import PlanRequest, validate_request
 from flexarm_planner.planning.pso import PsoSettings, pso_search
 from flexarm_planner.planning.qc import (qc_trajectory, via_point_coefficients, via_point_trajectory,
@@ -447,6 +447,40 @@ def test_candidate_strings_are_the_services_and_parse_back(candidate, text):
     assert Candidate.parse(text) == candidate
 
 
+@pytest.mark.parametrize("candidate, fields", [
+    (Candidate(CandidateSource.QC), ("qc", 0, 0, 0.0, 0)),
+    (Candidate(CandidateSource.QC, refined=2), ("qc", 0, 0, 0.0, 2)),
+    (Candidate(CandidateSource.PSO), ("pso", 0, 0, 1.0, 0)),
+    (Candidate(CandidateSource.PSO, scale=0.5), ("pso", 0, 0, 0.5, 0)),
+    (Candidate(CandidateSource.NETWORK), ("network", 1, 0, 1.0, 0)),
+    (Candidate(CandidateSource.NETWORK, scale=0.75, refined=3), ("network", 1, 0, 0.75, 3)),
+    (Candidate(CandidateSource.NETWORK, head=3, refined=5), ("network", 3, 0, 1.0, 5)),
+    (Candidate(CandidateSource.EXEMPLAR, exemplar=2, refined=7), ("exemplar", 0, 2, 1.0, 7)),
+])
+def test_candidates_are_the_services_fields_and_read_back_from_them(candidate, fields):
+    """The service's candidate_* fields and refinement_steps (0 where one does not apply; the
+    quintic's scale 0: it has no correction), and back without the string."""
+    names = ("candidate_source", "candidate_head", "candidate_exemplar", "candidate_scale",
+             "refinement_steps")
+    assert candidate.fields() == dict(zip(names, fields))
+    assert Candidate.from_fields(*fields) == candidate
+
+
+@pytest.mark.parametrize("fields, match", [
+    (("", 0, 0, 0.0, 0), "is not a valid CandidateSource"),
+    (("qc", 1, 0, 0.0, 0), "candidate_head 1 is given for source qc"),
+    (("network", 1, 2, 1.0, 0), "candidate_exemplar 2 is given for source network"),
+    (("qc", 0, 0, 1.0, 0), "candidate_scale 1.0 is given for source qc"),
+    (("network", 0, 0, 1.0, 0), "heads count from 1"),
+    (("exemplar", 0, 0, 1.0, 0), "exemplar rank"),
+    (("pso", 0, 0, 0.0, 0), "scale 0.0 is not valid for source pso"),
+    (("network", 1, 0, 1.0, -1), "refined counts steps"),
+])
+def test_fields_of_no_candidate_are_refused(fields, match):
+    with pytest.raises(ValueError, match=match):
+        Candidate.from_fields(*fields)
+
+
 @pytest.mark.parametrize("kw, match", [
     (dict(source=CandidateSource.EXEMPLAR), "exemplar rank"),
     (dict(source=CandidateSource.NETWORK, exemplar=1), "exemplar rank"),
@@ -479,6 +513,7 @@ def test_fallback_is_set_exactly_when_a_fallback_answered():
                       fallback_pso=PsoSettings(particles=6, iterations=3, polish_iterations=2))
     inside = planner.plan(REST, [1.0, 0.5, -1.0], 1.0, "bpnn")
     assert not inside.fallback and not inside.warnings
+    assert inside.outcome is PlanOutcome.PLANNED
     assert inside.candidate.source in (CandidateSource.NETWORK, CandidateSource.EXEMPLAR)
     moving = REST.copy()
     moving[0, 1] = 0.3  # the model knows rest-to-rest motions only
@@ -487,8 +522,15 @@ def test_fallback_is_set_exactly_when_a_fallback_answered():
     assert any("outside the model's training domain" in w for w in outside.warnings)
     assert outside.candidate.source in (CandidateSource.PSO, CandidateSource.QC)
     assert outside.to_dict()["fallback"] is True and outside.to_dict()["method"] == "bpnn"
+    assert outside.outcome is {CandidateSource.PSO: PlanOutcome.OUTSIDE_DOMAIN,
+                               CandidateSource.QC: PlanOutcome.QC_NOT_BEATEN}[
+        outside.candidate.source]
+    assert outside.to_dict()["outcome"] == outside.outcome.name
     qc = planner.plan(REST, GOAL, 1.0, "qc")
     assert (qc.method, qc.fallback, qc.candidate) == ("qc", False, Candidate(CandidateSource.QC))
+    assert qc.outcome is PlanOutcome.PLANNED
+    for res in (inside, outside, qc):
+        assert res.fallback == res.outcome.fallback
 
 
 def test_the_package_exports_the_public_api_without_loading_it_at_import():

@@ -9,13 +9,15 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E
 from flexarm_interfaces.srv import PlanTrajectory  # noqa: E402
 from flexarm_planner.physics.arm import default_arm  # noqa: E402
 from flexarm_planner.errors import ErrorCode, PlanningRequestError  # noqa: E402
+from flexarm_planner.planning.planner import Candidate, CandidateSource, PlanOutcome  # noqa: E402
 from flexarm_planner.planning.planner import Planner  # noqa: E402
 from flexarm_planner.ros.conversions import (calm_result_to_response,  # noqa: E402
                                              duration_from_msg, duration_to_msg,
                                              error_to_response, point_to_state,
                                              request_to_calm_args, request_to_plan_args,
-                                             response_to_dict, result_to_response,
-                                             trajectory_from_msg, trajectory_to_msg)
+                                             response_to_dict, response_to_result,
+                                             result_to_response, trajectory_from_msg,
+                                             trajectory_to_msg)
 from flexarm_planner.physics.trajectory import Trajectory  # noqa: E402
 
 NAMES = ["joint1", "joint2", "joint3"]
@@ -171,15 +173,68 @@ def test_every_error_code_is_a_service_constant_of_the_same_value():
         error_to_response(ErrorCode.SUCCESS, "", R())
 
 
+def test_every_plan_outcome_is_a_service_constant_of_the_same_value():
+    R = PlanTrajectory.Response
+    constants = {k.removeprefix("OUTCOME_"): getattr(R, k) for k in dir(R)
+                 if k.startswith("OUTCOME_")}
+    assert constants == {o.name: o.value for o in PlanOutcome}
+    assert R().outcome == PlanOutcome.PLANNED  # (the default of a response)
+
+
 def test_result_response_dict_matches_core_to_dict():
     arm = default_arm()
     res = Planner(arm).plan([0, 0, 0], [1.0, 0.5, -1.0], 1.0, "qc")
     resp = result_to_response(res, PlanTrajectory.Response(), "ok")
     assert resp.success and resp.method == "qc" and resp.objective == res.objective
     assert resp.error_code == PlanTrajectory.Response.SUCCESS and resp.fallback is False
+    assert resp.outcome == resp.OUTCOME_PLANNED
+    assert (resp.candidate_source, resp.candidate_head, resp.candidate_exemplar,
+            resp.candidate_scale, resp.refinement_steps) == ("qc", 0, 0, 0.0, 0)
     d = response_to_dict(resp)
     assert d == res.to_dict()
     assert d["allowed_planning_time"] is None and resp.allowed_planning_time == 0.0
+    assert d["outcome"] == "PLANNED" and d["candidate_source"] == "qc"
+
+
+@pytest.mark.parametrize("candidate, outcome", [
+    (Candidate(CandidateSource.NETWORK, head=3, refined=5), PlanOutcome.CHECK_EARLIER_STEP),
+    (Candidate(CandidateSource.EXEMPLAR, exemplar=2, refined=1), PlanOutcome.GUARD_UNREFINED),
+    (Candidate(CandidateSource.NETWORK, scale=0.25), PlanOutcome.SCALED_CORRECTION),
+    (Candidate(CandidateSource.PSO), PlanOutcome.OUTSIDE_DOMAIN),
+    (Candidate(CandidateSource.QC, refined=2), PlanOutcome.PLANNED),
+])
+def test_the_outcome_and_the_candidate_travel_as_fields(candidate, outcome):
+    """result_to_response writes them, response_to_result reads them back (not the candidate
+    string, which says the same in words)."""
+    import dataclasses
+
+    res = Planner(default_arm()).plan([0, 0, 0], [1.0, 0.5, -1.0], 1.0, "qc")
+    res = dataclasses.replace(res, candidate=candidate, outcome=outcome,
+                              fallback=outcome.fallback, allowed_planning_time=2.0)
+    resp = result_to_response(res, PlanTrajectory.Response(), "ok")
+    assert resp.outcome == outcome.value and resp.candidate == str(candidate)
+    assert resp.candidate_head == (candidate.head if candidate.source.value == "network" else 0)
+    assert resp.candidate_exemplar == (candidate.exemplar or 0)
+    assert resp.refinement_steps == candidate.refined
+    resp.candidate = "(not read)"
+    back = response_to_result(resp)
+    assert back.outcome is outcome and back.candidate == candidate
+    assert back.trajectory == res.trajectory and back.warnings == res.warnings
+    assert (back.objective, back.objective_qc, back.method, back.fallback,
+            back.allowed_planning_time) == (res.objective, res.objective_qc, "qc",
+                                            outcome.fallback, 2.0)
+    assert response_to_dict(resp) == res.to_dict()
+
+
+def test_a_response_without_a_plan_or_of_an_unknown_outcome_is_not_read_as_a_result():
+    R = PlanTrajectory.Response
+    with pytest.raises(ValueError, match=r"carries no plan \(error_code 2: no model\)"):
+        response_to_result(error_to_response(ErrorCode.NO_MODEL, "no model", R()))
+    res = Planner(default_arm()).plan([0, 0, 0], [1.0, 0.5, -1.0], 1.0, "qc")
+    resp = result_to_response(res, R(), "ok")
+    resp.outcome = 200
+    with pytest.raises(ValueError, match="unknown outcome 200"):
+        response_to_result(resp)
 
 
 def test_the_response_reports_the_allowance_the_cut_and_a_negligible_request():
@@ -187,10 +242,12 @@ def test_the_response_reports_the_allowance_the_cut_and_a_negligible_request():
     cut = Planner(arm).plan([0, 0, 0], [1.0, 0.5, -1.0], 1.0, "pso", allowed_planning_time=0.05)
     resp = result_to_response(cut, PlanTrajectory.Response(), "ok")
     assert resp.allowed_planning_time == 0.05 and resp.deadline_reached
+    assert resp.outcome == resp.OUTCOME_DEADLINE_CUT and resp.candidate_source == "pso"
     assert not resp.negligible_vibration and response_to_dict(resp) == cut.to_dict()
     slow = Planner(arm).plan([0, 0, 0], [1.0, 0.5, -1.0], 60.0, "pso", allowed_planning_time=1.0)
     resp = result_to_response(slow, PlanTrajectory.Response(), "ok")
-    assert resp.negligible_vibration and not resp.deadline_reached and resp.candidate == "qc"
+    assert resp.negligible_vibration and not resp.deadline_reached
+    assert resp.outcome == resp.OUTCOME_NEGLIGIBLE_VIBRATION and resp.candidate_source == "qc"
     assert response_to_dict(resp) == slow.to_dict()
 
 

@@ -63,6 +63,8 @@ def _req(**kw):
 
 @pytest.mark.parametrize("method, seed", [("qc", 0), ("pso", 5), ("bpnn", 0)])
 def test_round_trip_matches_core(planner, core, method, seed):
+    """Over real DDS the response carries the core's plan, and its outcome and candidate as
+    fields (the client reads them back into the core's PlanResult)."""
     from flexarm_planner.ros.conversions import trajectory_from_msg
 
     _, client = planner
@@ -80,8 +82,18 @@ def test_round_trip_matches_core(planner, core, method, seed):
     assert resp.candidate == str(expected.candidate) and resp.candidate
     assert resp.fallback == expected.fallback
     assert resp.error_code == resp.SUCCESS
+    assert resp.outcome == expected.outcome.value == resp.OUTCOME_PLANNED
+    fields = expected.candidate.fields()
+    assert {k: getattr(resp, k) for k in fields} == fields
+    assert resp.candidate_source == {"bpnn": "network"}.get(method, method)
     if method != "qc":
         assert len(got.knot_times) == 5
+    # the client's record: the core's result read back from the fields
+    result = client.plan_result(_req(method=method, seed=seed))
+    assert (result.outcome, result.candidate, result.fallback) == (
+        expected.outcome, expected.candidate, expected.fallback)
+    assert result.trajectory.knots.tolist() == expected.trajectory.knots.tolist()
+    assert result.to_dict().keys() == expected.to_dict().keys()
 
 
 BAD = [
@@ -167,6 +179,7 @@ def test_the_service_reports_a_search_cut_by_the_allowed_planning_time(planner):
     assert resp.deadline_reached and resp.allowed_planning_time == 0.2
     assert resp.planning_time <= 0.2 + 0.05  # the planner's own clock; overhead as in the core
     assert any("allowed planning time of 0.2 s ended the PSO search" in w for w in resp.warnings)
+    assert resp.outcome == resp.OUTCOME_DEADLINE_CUT and resp.candidate_source == "pso"
     assert "the allowed planning time of 0.2 s cut the search" in resp.message
     assert resp.objective <= resp.objective_qc and not resp.negligible_vibration
 
@@ -188,7 +201,8 @@ def test_a_60_s_request_is_answered_with_qc_at_once(planner, method):
     resp = min((client.plan(_req(method=method, duration=60.0)) for _ in range(3)),
                key=lambda r: r.planning_time)
     assert resp.success and resp.error_code == resp.SUCCESS, resp.message
-    assert resp.negligible_vibration and resp.candidate == "qc" and not resp.fallback
+    assert resp.negligible_vibration and resp.outcome == resp.OUTCOME_NEGLIGIBLE_VIBRATION
+    assert resp.candidate_source == "qc" and not resp.fallback
     assert resp.planning_time < 0.010 and list(resp.warnings) == []
     assert resp.objective == resp.objective_qc
     assert "the quintic's vibration is negligible" in resp.message
@@ -266,7 +280,7 @@ def test_bpnn_exemplars_parameter_reaches_the_planner(tiny_model):
         expected = Planner(default_arm(), model=tiny_model, exemplars=0).plan(
             [0.0, 0.0, 0.0], GOAL, 1.0, "bpnn")
         assert resp.success and resp.candidate == str(expected.candidate)
-        assert not resp.candidate.startswith("exemplar")
+        assert resp.candidate_source != "exemplar" and resp.candidate_exemplar == 0
         assert resp.objective == expected.objective
 
 
@@ -279,6 +293,7 @@ def test_execute_without_a_simulator_fails_and_keeps_the_plan():
         req.execute = True
         resp = client.plan(req)
         assert not resp.success and resp.error_code == resp.EXECUTION_FAILED
+        assert resp.outcome == resp.OUTCOME_PLANNED and resp.candidate_source == "qc"
         assert resp.message.startswith("planned with qc")
         assert "not executed: no simulator serves /flexarm_nosim/follow_joint_trajectory" in \
             resp.message
@@ -295,9 +310,12 @@ def test_a_payload_is_planned_for_as_the_core_plans_it(planner, core, method):
     assert resp.objective_qc == pytest.approx(ref.objective_qc, rel=1e-12)
     assert resp.objective_qc != pytest.approx(core.plan([0.0] * 3, GOAL, 1.0, "qc").objective)
     assert resp.objective == pytest.approx(ref.objective, rel=1e-9)
+    assert resp.outcome == ref.outcome.value
     if method == "bpnn":  # the tiny model was trained without payloads
         assert resp.fallback and any("payload 50 kg is outside the model's payload range"
                                      in w for w in resp.warnings), resp.warnings
+        assert resp.outcome in (resp.OUTCOME_OUTSIDE_DOMAIN, resp.OUTCOME_SCALED_CORRECTION,
+                                resp.OUTCOME_QC_NOT_BEATEN)
 
 
 def test_a_request_beyond_the_motor_limits_is_refused_with_the_shortest_duration(planner):
@@ -444,7 +462,8 @@ def test_bpnn_coupled_guard_parameter_reaches_the_planner():
     # a 1.7 s move whose paper-refined plan rings on the coupled arm (test_coupled_guard.py)
     start, goal, T = [-1.0503, 1.9595, -0.2941], [0.1442, 0.5576, -2.017], 1.707
     _switch_reaches_the_planner("bpnn_coupled_guard", "coupled guard", "the coupled guard",
-                                (start, goal, T), refine_model="paper")
+                                (start, goal, T), refine_model="paper",
+                                outcome="GUARD_REFINED")
 
 
 def test_bpnn_blended_refinement_parameters_reach_the_planner():
@@ -477,14 +496,17 @@ def test_bpnn_coupled_check_parameter_reaches_the_planner():
     # 3.3 rad in 0.91 s: the refined plan rings on the coupled arm, an earlier step does not
     start, goal, T = [1.196, -0.6684, -0.2345], [-2.1268, 0.6023, 0.2043], 0.91
     _switch_reaches_the_planner("bpnn_coupled_check", "coupled check",
-                                "the coupled model (RK4 at 2 ms)", (start, goal, T))
+                                "the coupled model (RK4 at 2 ms)", (start, goal, T),
+                                outcome="CHECK_EARLIER_STEP")
 
 
-def _switch_reaches_the_planner(param: str, ready: str, note: str, request, **planner_kwargs):
+def _switch_reaches_the_planner(param: str, ready: str, note: str, request, outcome: str,
+                                **planner_kwargs):
     """A boolean planner parameter ``param`` (bpnn_<kwarg>), with ``planner_kwargs`` as node
     parameters too: each value answers ``request`` = (start, goal, T) as the core's Planner
-    with it does, the ready line says "<ready> on|off", and the message carries ``note`` only
-    when the switch is on (the request is one where it matters)."""
+    with it does, the ready line says "<ready> on|off", and the response's outcome is
+    ``outcome`` (OUTCOME_<outcome>), its message carrying ``note``, only when the switch is on
+    (the request is one where it matters; off: OUTCOME_PLANNED)."""
     from flexarm_planner.physics.arm import default_arm
     from flexarm_planner.planning.planner import Planner
     from flexarm_planner.resources import default_model_path
@@ -495,6 +517,7 @@ def _switch_reaches_the_planner(param: str, ready: str, note: str, request, **pl
                         **{kwarg: on}).plan(start, goal, T, "bpnn")
             for on in (True, False)}
     assert core[True].candidate != core[False].candidate
+    assert (core[True].outcome.name, core[False].outcome.name) == (outcome, "PLANNED")
     extra = [a for k, v in planner_kwargs.items() for a in ("-p", f"bpnn_{k}:={v}")]
     for on in (True, False):
         with _planner_in(RUN_NAMESPACE + f"_{kwarg}_{on}".lower(), "--ros-args", *extra, "-p",
@@ -503,4 +526,6 @@ def _switch_reaches_the_planner(param: str, ready: str, note: str, request, **pl
             resp = client.plan(_req(method="bpnn", start=start, goal=goal, duration=T))
             assert resp.success and resp.candidate == str(core[on].candidate)
             assert resp.objective == core[on].objective
+            assert resp.outcome == getattr(resp, f"OUTCOME_{outcome if on else 'PLANNED'}")
+            assert resp.refinement_steps == core[on].candidate.refined
             assert (note in resp.message) is on

@@ -33,6 +33,10 @@ def _check_echo(r, server_pid_env):
     assert r["points"][1][2] == pytest.approx(1.5)
     env = json.loads(r["warnings"][0])
     assert env == server_pid_env
+    # the outcome and candidate fields, and the request's robustness fields, travel too
+    assert r["outcome"] == 3  # OUTCOME_OUTSIDE_DOMAIN: three joint names
+    assert (r["candidate_source"], r["candidate_head"], r["candidate_exemplar"],
+            r["candidate_scale"], r["refinement_steps"]) == ("pso", 1, 4, 0.2, 7)
 
 
 def test_env_is_isolated():
@@ -84,6 +88,8 @@ def test_roundtrip_pytest_process_client(node_starter):
         req.method = "bpnn"
         req.seed = 123
         req.execute = False
+        req.stiffness_uncertainty = 0.35
+        req.payload_lower, req.payload_upper = 2.0, 5.5
         from rclpy.executors import SingleThreadedExecutor
         ex = SingleThreadedExecutor(context=ctx)
         ex.add_node(node)
@@ -98,6 +104,9 @@ def test_roundtrip_pytest_process_client(node_starter):
         assert r.planning_time == pytest.approx(0.75)
         assert list(r.trajectory.joint_names) == ["a", "b"]
         assert list(r.trajectory.points[0].accelerations) == pytest.approx([1.0, 2.0])
+        assert r.outcome == r.OUTCOME_DEADLINE_CUT  # two joint names
+        assert (r.candidate_source, r.candidate_head, r.candidate_exemplar, r.candidate_scale,
+                r.refinement_steps) == ("bpnn", 2, 5, 0.35, 123)
         t = r.trajectory.points[1].time_from_start
         assert t.sec == 2 and t.nanosec == 250_000_000
         env = json.loads(r.warnings[0])
