@@ -95,6 +95,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "other requests (moving boundary states, "
                              "other durations) get a short PSO search with a warning")
     parser.add_argument("--seed", type=int, default=0, help="seed of pso (0 = default)")
+    parser.add_argument("--stiffness-uncertainty", type=float, default=0.0, metavar="U",
+                        help="relative stiffness uncertainty the plan must tolerate (0.2: every "
+                             "spring anywhere in 0.8-1.2 x nominal; never worse than the quintic "
+                             "at the arms sampled across it; 0 = the node's default, none "
+                             "locally: docs/uncertainty.md)")
+    parser.add_argument("--payload-band", type=float, nargs=2, default=(0.0, 0.0),
+                        metavar=("LO", "HI"),
+                        help="payload interval [kg] the plan must tolerate, besides the arm "
+                             "file's payload; --payload must lie in it (0 0 = none)")
     parser.add_argument("--payload", type=float, default=0.0, metavar="KG",
                         help="mass carried at the tip for this motion [kg], besides the arm "
                              "file's payload (0 = none): plan, quintic and motor limits are "
@@ -157,6 +166,7 @@ def _plan_local(args: argparse.Namespace) -> dict:
     from flexarm_planner.physics.arm import default_arm, load_arm
     from flexarm_planner.planning.calm import (DEFAULT_RESIDUAL_TOLERANCE, calm_requested,
                                                fastest_calm_move)
+    from flexarm_planner.planning.band import NO_BAND_FOR_CALM, RobustnessBand
     from flexarm_planner.planning.planner import Planner
     from flexarm_planner.planning.bpnn import shipped_model_for
     from flexarm_planner.resources import default_model_path
@@ -197,7 +207,11 @@ def _plan_local(args: argparse.Namespace) -> dict:
     # allowance) is planning: numba's kernels unless the ahead-of-time copies are in use
     # (physics/precompiled.py), and a search's own start-up (scipy's polish).
     kernels_loaded = precompiled.STATUS is precompiled.ExtensionStatus.LOADED
+    band = RobustnessBand.of_request(args.stiffness_uncertainty, *args.payload_band,
+                                     planner.settings.band)
     if calm_requested(args.duration, args.residual_tolerance):
+        if band is not None:
+            raise PlanningRequestError(NO_BAND_FOR_CALM)
         planner.warm_up([method])
         planner = planner.for_payload(args.payload)
         calm = fastest_calm_move(planner, start, args.goal, method,
@@ -211,7 +225,8 @@ def _plan_local(args: argparse.Namespace) -> dict:
                  residual_tolerance=calm.tolerance, message=calm.message)
         return d
     req = planner.request(start, args.goal, args.duration, method, seed=args.seed,
-                          allowed_planning_time=allowed, payload=args.payload)
+                          allowed_planning_time=allowed, payload=args.payload,
+                          band=band)
     if planner.searches(req) or not kernels_loaded:
         planner.warm_up([method])
     result = planner.plan_request(req)
@@ -293,6 +308,8 @@ def _plan_service(args: argparse.Namespace) -> dict:
     req.allowed_planning_time = float(args.allowed_planning_time)
     req.residual_tolerance = float(args.residual_tolerance)
     req.payload = float(args.payload)
+    req.stiffness_uncertainty = float(args.stiffness_uncertainty)
+    req.payload_lower, req.payload_upper = (float(x) for x in args.payload_band)
     retries = args.retries if args.retries is not None else (0 if args.execute else None)
     if retries is not None and retries < 0:
         raise PlanRefused(ErrorCode.INVALID_REQUEST, f"--retries must be >= 0, got {retries}")

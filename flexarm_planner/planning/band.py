@@ -24,11 +24,16 @@ import numpy as np
 from flexarm_planner.errors import PlanningRequestError
 
 __all__ = ["RobustnessBand", "BandSample", "MAX_STIFFNESS_UNCERTAINTY", "STIFFNESS_SAMPLES",
-           "NOMINAL"]
+           "NOMINAL", "NO_BAND_FOR_CALM"]
 
 #: The widest stiffness band a request may ask for (relative): a spring known to within a
 #: factor of two either way is not a model to plan on.
 MAX_STIFFNESS_UNCERTAINTY = 0.5
+#: Why a fastest calm move (duration 0) with a band is refused: the calm move's scan over
+#: durations plans for the nominal arm.
+NO_BAND_FOR_CALM = ("a robustness band (stiffness_uncertainty, payload_lower, payload_upper) is "
+                    "not planned for by the fastest calm move (duration 0): give a duration, or "
+                    "leave them 0")
 #: Stiffness factors sampled across a band by default (odd: the nominal arm is one of them).
 STIFFNESS_SAMPLES = 5
 
@@ -84,6 +89,20 @@ class RobustnessBand:
         object.__setattr__(self, "payload_lower", lo)
         object.__setattr__(self, "payload_upper", hi)
         object.__setattr__(self, "stiffness_samples", int(s))
+
+    @classmethod
+    def of_request(cls, stiffness_uncertainty: float, payload_lower: float,
+                   payload_upper: float, default: "RobustnessBand") -> "RobustnessBand | None":
+        """The band of a request's three fields, where 0 means the node's (``default``'s): the
+        stiffness uncertainty, and the payload interval when both its ends are 0; None when
+        all three are 0 (the planner's settings give the band).  Raises as construction
+        does."""
+        u, lo, hi = float(stiffness_uncertainty), float(payload_lower), float(payload_upper)
+        if u == 0.0 and lo == 0.0 and hi == 0.0:
+            return None
+        if lo == 0.0 and hi == 0.0:
+            lo, hi = default.payload_lower, default.payload_upper
+        return cls(u if u != 0.0 else default.stiffness_uncertainty, lo, hi)
 
     @property
     def active(self) -> bool:

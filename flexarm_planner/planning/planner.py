@@ -228,6 +228,8 @@ class Planner:
             moving = np.zeros((self.arm.n, 3))
             moving[:, 1] = 0.1
             tiny.plan(moving, -g, 1.0, "bpnn", allowed_planning_time=60.0)
+            # a robustness band: its refinement sums the arms' systems and solves them itself
+            tiny.plan(z, g, 1.0, "bpnn", band=RobustnessBand(0.1, stiffness_samples=3))
             if self.coupled_guard and self.refine:
                 # the guard's rescue takes the linearised refinement's steps
                 Planner(self.arm, model=self.model, settings=self.settings,
@@ -271,10 +273,11 @@ class Planner:
         """The checked request (:func:`validate_request`) for the arm carrying ``payload`` kg
         at its tip besides the arm file's (None: this planner's :attr:`extra_payload`; the arm
         of :meth:`for_payload`), with the via-point count this planner uses for ``method``,
-        and the robustness ``band`` the plan must tolerate (None: none;
-        :mod:`flexarm_planner.planning.robust`).  Raises PlanningRequestError, or NoModelError
+        and the robustness ``band`` the plan must tolerate (None: the settings' ``band``,
+        none by default; :mod:`flexarm_planner.planning.robust`).  Raises PlanningRequestError, or NoModelError
         (a PlanningRequestError with its own code) for ``bpnn`` without a model."""
         planner = self if payload is None else self._carrying(payload)
+        band = self.settings.band if band is None else band
         n_via = self.model.n_via if method == "bpnn" and self.model is not None else self.pso.n_via
         req = validate_request(planner.arm, start, goal, duration, method, joint_names,
                                seed=seed, n_via=n_via, allowed_planning_time=allowed_planning_time,
@@ -360,18 +363,22 @@ class Planner:
         if out.best is None:
             note = f"{planned}: answered with the quintic (qc)" + (
                 f"; {out.note}" if out.note else "")
-            return self._qc_result(req, J_qc, t0, list(out.warnings), fallback=out.fallback,
-                                   note=note, deadline_reached=proposal.deadline_reached)
+            outcome = PlanOutcome.QC_RINGS_MORE if out.rings_more else PlanOutcome.QC_NOT_BEATEN
+            return self._qc_result(req, J_qc, t0, list(out.warnings), fallback=outcome.fallback,
+                                   note=note, deadline_reached=proposal.deadline_reached,
+                                   outcome=outcome)
         best = out.best
+        outcome = _plan_outcome(proposal, out.round, out.note, best, None, False)
         note = (f"{planned}: J / J_qc {out.ratios.min():.3f}-{out.ratios.max():.3f} at its "
                 f"arms (paper model), mean {out.objective:.3f}"
                 + (f"; {out.note}" if out.note else ""))
         traj = Trajectory.from_coefficients(times, best.knots, best.coefficients,
                                             req.joint_names)
         return PlanResult(traj, best.objective, J_qc, req.method, time.perf_counter() - t0,
-                          list(out.warnings), best.candidate, fallback=out.fallback,
+                          list(out.warnings), best.candidate, fallback=outcome.fallback,
                           allowed_planning_time=req.allowed_planning_time,
-                          deadline_reached=proposal.deadline_reached, note=note)
+                          deadline_reached=proposal.deadline_reached, note=note,
+                          outcome=outcome)
 
     def _domain_reasons(self, req: PlanRequest) -> list[str]:
         """Why a ``bpnn`` request is outside the model's domain ([] inside it, and for other

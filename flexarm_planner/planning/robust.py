@@ -77,15 +77,18 @@ def band_arms(arm: ArmParameters, extra_payload: float, band: RobustnessBand,
 @dataclasses.dataclass(frozen=True)
 class BandOutcome:
     """A band plan as the planner's selection hands it on: the kept candidate (None: the
-    quintic answers), the band's objective and r_k (K,) of it (paper model), a note and the
-    warnings."""
+    quintic answers), the band's objective and r_k (K,) of it (paper model), the coupled
+    check's note ("" when the plan stood), the warnings, the selection's round that answered
+    (0: the first; later: a scaled correction) and, where the quintic answers, whether it is
+    because the plan rang more on the coupled model (else no candidate beat the quintic)."""
 
     best: Scored | None
     objective: float
     ratios: np.ndarray
     note: str
     warnings: tuple[str, ...]
-    fallback: bool
+    round: int = 0
+    rings_more: bool = False
 
 
 class RobustPlanning:
@@ -199,17 +202,17 @@ class RobustPlanning:
             checked, note = self.check(req, best, path, t0, coeffs[0])
             if checked is None:
                 return (BandOutcome(None, 1.0, np.ones(len(self.arms)), note, tuple(warnings),
-                                    False), times, J_qc0)
+                                    r, rings_more=True), times, J_qc0)
             if checked is not best:
                 Jc, _, _, _ = self.score(req, checked.via_points[None], with_qc=False)
                 best, best_ratios = checked, _ratios(Jc[:, 0], J_qc)
             return (BandOutcome(best, float(best_ratios.mean()), best_ratios, note,
-                                tuple(warnings), proposal.fallback or r > 0), times, J_qc0)
+                                tuple(warnings), r), times, J_qc0)
         warnings.append(f"{proposal.label} plan was worse than the quintic (QC) at an arm of the "
                         "band or left the joint or motor limits, also with its correction scaled "
                         "down: answered with the QC trajectory")
-        return (BandOutcome(None, 1.0, np.ones(len(self.arms)), "", tuple(warnings), True),
-                times, J_qc0)
+        return (BandOutcome(None, 1.0, np.ones(len(self.arms)), "", tuple(warnings),
+                            len(rounds)), times, J_qc0)
 
     # ------------------------------------------------------------------ refinement
     def refine(self, req: PlanRequest, best: Scored, best_ratios: np.ndarray, t0: float,

@@ -159,11 +159,13 @@ class Execution:
 
 def plan_request(goal, start=None, duration=1.0, method="", seed=0, execute=False,
                  joint_names=None, allowed_planning_time=0.0,
-                 residual_tolerance=0.0, payload=0.0) -> PlanTrajectory.Request:
+                 residual_tolerance=0.0, payload=0.0, stiffness_uncertainty=0.0,
+                 payload_band=(0.0, 0.0)) -> PlanTrajectory.Request:
     """A PlanTrajectory request from rest at ``start`` (default zeros) to rest at ``goal``;
     ``allowed_planning_time`` s, 0 = the node's default; ``duration`` 0 = the fastest calm
     move with ``residual_tolerance`` m (0 = the node's default); ``payload`` kg at the tip
-    (0 = none)."""
+    (0 = none); the robustness band ``stiffness_uncertainty`` (relative) and ``payload_band``
+    (lower, upper) kg (0 = the node's default; docs/uncertainty.md)."""
     req = PlanTrajectory.Request()
     req.goal.positions = [float(x) for x in goal]
     req.start.positions = [float(x) for x in (start if start is not None else [0.0] * len(goal))]
@@ -174,6 +176,8 @@ def plan_request(goal, start=None, duration=1.0, method="", seed=0, execute=Fals
     req.allowed_planning_time = float(allowed_planning_time)
     req.residual_tolerance = float(residual_tolerance)
     req.payload = float(payload)
+    req.stiffness_uncertainty = float(stiffness_uncertainty)
+    req.payload_lower, req.payload_upper = (float(x) for x in payload_band)
     if joint_names:
         req.joint_names = list(joint_names)
     return req

@@ -20,6 +20,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from flexarm_planner.errors import ErrorCode, PlanningRequestError
 from flexarm_planner.physics.trajectory import Trajectory
+from flexarm_planner.planning.band import NO_BAND_FOR_CALM, NOMINAL, RobustnessBand
 from flexarm_planner.planning.calm import CalmResult
 from flexarm_planner.planning.candidates import Candidate
 from flexarm_planner.planning.outcome import PlanOutcome
@@ -167,13 +168,14 @@ def point_to_state(point, name: str, n: int | None = None) -> np.ndarray:
 
 
 def request_to_plan_args(request, default_method: str,
-                         default_allowed_planning_time: float | None = None) -> dict:
+                         default_allowed_planning_time: float | None = None,
+                         default_band: RobustnessBand = NOMINAL) -> dict:
     """PlanTrajectory.Request -> keyword arguments of :meth:`Planner.request` (start, goal,
-    duration, method, seed, joint_names, allowed_planning_time) and the request's ``payload``
-    (kg, for :meth:`Planner.for_payload`).  Converts only (an empty
-    method becomes ``default_method``, an allowed planning time of 0
-    ``default_allowed_planning_time``, empty joint names None); :func:`validate_request`
-    checks the rest (a negative or non-finite allowance is refused there)."""
+    duration, method, seed, joint_names, allowed_planning_time, payload, band).  Converts only
+    (an empty method becomes ``default_method``, an allowed planning time of 0
+    ``default_allowed_planning_time``, empty joint names None, the band
+    :func:`request_band` of ``default_band``); :func:`validate_request` checks the rest (a
+    negative or non-finite allowance is refused there)."""
     allowed = float(request.allowed_planning_time)
     return {
         "payload": float(request.payload),
@@ -184,7 +186,17 @@ def request_to_plan_args(request, default_method: str,
         "method": request.method or default_method,  # not stripped: " bpnn " is refused
         "seed": int(request.seed),
         "joint_names": list(request.joint_names) or None,
+        "band": request_band(request, default_band),
     }
+
+
+def request_band(request, default: RobustnessBand) -> RobustnessBand | None:
+    """The robustness band of a PlanTrajectory.Request (:meth:`RobustnessBand.of_request`: its
+    ``stiffness_uncertainty``, ``payload_lower`` and ``payload_upper``, 0 meaning the node's
+    ``default``; None when all are 0).  Raises PlanningRequestError for values out of
+    range."""
+    return RobustnessBand.of_request(request.stiffness_uncertainty, request.payload_lower,
+                                     request.payload_upper, default)
 
 
 def request_to_calm_args(request, default_method: str, default_allowed_planning_time: float,
@@ -196,6 +208,8 @@ def request_to_calm_args(request, default_method: str, default_allowed_planning_
     :func:`request_to_plan_args`."""
     args = request_to_plan_args(request, default_method, default_allowed_planning_time)
     del args["duration"]
+    if args.pop("band") is not None:
+        raise PlanningRequestError(NO_BAND_FOR_CALM)
     tol = float(request.residual_tolerance)
     args["tolerance"] = default_residual_tolerance if tol == 0.0 else tol
     return args

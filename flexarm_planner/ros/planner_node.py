@@ -262,7 +262,8 @@ class PlannerNode(Node):
         if calm_requested(request.duration, request.residual_tolerance):
             return self._plan_calm(request, response)
         req = self.planner.request(**request_to_plan_args(request, self.default_method,
-                                                          self.default_allowed_planning_time))
+                                                          self.default_allowed_planning_time,
+                                                          self.planner.settings.band))
         counted = self._acquire_pso(req.method)
         try:
             result = self.planner.plan_request(req)

@@ -311,3 +311,21 @@ def test_recording_joins_stamps_reorders_joints_and_keeps_the_efforts():
     # an arm that does not report effort (empty arrays): the recording has none
     commanded = [_joint_state(k * 1_000_000, ["a", "b"], [k, k]) for k in range(3)]
     assert recording_from_messages(commanded, vibration, ["a", "b"]).effort is None
+
+
+def test_request_band_reads_the_three_fields_zero_meaning_the_nodes():
+    from flexarm_interfaces.srv import PlanTrajectory
+
+    from flexarm_planner.planning.band import RobustnessBand
+    from flexarm_planner.ros.conversions import request_band
+
+    node = RobustnessBand(0.1, 0.0, 0.3)
+    req = PlanTrajectory.Request()
+    assert request_band(req, node) is None  # all 0: the planner's settings decide
+    req.stiffness_uncertainty = 0.25
+    assert request_band(req, node) == RobustnessBand(0.25, 0.0, 0.3)
+    req.stiffness_uncertainty, req.payload_lower, req.payload_upper = 0.0, 0.1, 0.2
+    assert request_band(req, node) == RobustnessBand(0.1, 0.1, 0.2)
+    req.payload_upper = 0.05
+    with pytest.raises(PlanningRequestError, match="payload_upper must not be below"):
+        request_band(req, node)

@@ -318,6 +318,39 @@ def test_a_payload_is_planned_for_as_the_core_plans_it(planner, core, method):
                                 resp.OUTCOME_QC_NOT_BEATEN)
 
 
+def test_a_robustness_band_is_planned_for_as_the_core_plans_it(planner, core):
+    """The request's band fields reach the core: the same plan as Planner.plan(band=...),
+    its note in the message."""
+    from flexarm_planner.planning.band import RobustnessBand
+
+    _, client = planner
+    resp = client.plan(_req(method="bpnn", stiffness_uncertainty=0.2, payload_band=(0.0, 0.2)))
+    assert resp.success, resp.message
+    ref = core.plan([0.0] * 3, GOAL, 1.0, "bpnn", band=RobustnessBand(0.2, 0.0, 0.2))
+    assert resp.objective == pytest.approx(ref.objective, rel=1e-9)
+    assert resp.candidate == str(ref.candidate) and resp.outcome == ref.outcome.value
+    assert "planned for the robustness band (stiffness +-20 %, payload 0-0.2 kg; 10 arms)" \
+        in resp.message
+
+
+@pytest.mark.parametrize("kw, match", [
+    ({"stiffness_uncertainty": 0.9}, r"stiffness_uncertainty must be in \[0, 0.5\]"),
+    ({"payload_band": (0.3, 0.1)}, "payload_upper must not be below payload_lower"),
+    ({"payload": 0.5, "payload_band": (0.0, 0.2)}, "payload 0.5 kg is outside the request's "
+                                                   "payload band"),
+    ({"stiffness_uncertainty": 0.1, "duration": 0.0}, "not planned for by the fastest calm "
+                                                      "move"),
+])
+def test_a_bad_band_is_refused_and_the_node_keeps_serving(planner, kw, match):
+    import re
+
+    _, client = planner
+    resp = client.plan(_req(method="bpnn", **kw))
+    assert not resp.success and resp.error_code == resp.INVALID_REQUEST
+    assert re.search(match, resp.message), resp.message
+    assert client.plan(_req(method="qc")).success
+
+
 def test_a_request_beyond_the_motor_limits_is_refused_with_the_shortest_duration(planner):
     _, client = planner
     resp = client.plan(_req(method="qc", goal=[2.0, -2.0, 2.0], duration=0.2))
@@ -453,6 +486,25 @@ def test_routine_answers_are_summed_up_and_notable_ones_logged_each():
                      "request_log:=all", "-p", "log_summary_period:=0.0") as (node, client):
         assert client.plan(_req(method="qc")).success
         node.wait_for_line("planned with qc", timeout=10)
+
+
+def test_robustness_parameters_give_the_band_of_requests_that_name_none(tiny_model):
+    """-p robustness.stiffness_uncertainty:=0.1: a request without a band is planned for the
+    node's (as the core plans it with that band); one with its own band keeps its own."""
+    from flexarm_planner.physics.arm import default_arm
+    from flexarm_planner.planning.band import RobustnessBand
+    from flexarm_planner.planning.planner import Planner
+
+    core = Planner(default_arm(), model=tiny_model)
+    with _planner_in(RUN_NAMESPACE + "_band", "--model", str(tiny_model), "--ros-args", "-p",
+                     "robustness.stiffness_uncertainty:=0.1") as (node, client):
+        resp = client.plan(_req(method="bpnn"))
+        assert resp.success, resp.message
+        ref = core.plan([0.0] * 3, GOAL, 1.0, "bpnn", band=RobustnessBand(0.1))
+        assert resp.objective == pytest.approx(ref.objective, rel=1e-9)
+        assert "robustness band (stiffness +-10 %; 5 arms)" in resp.message
+        own = client.plan(_req(method="bpnn", stiffness_uncertainty=0.3))
+        assert "robustness band (stiffness +-30 %; 5 arms)" in own.message
 
 
 def test_bpnn_coupled_guard_parameter_reaches_the_planner():
