@@ -219,11 +219,12 @@ def test_evaluate_end_to_end(tmp_path, tiny_model, capsys):
     rc = cli.main(["evaluate", "--set", "development", "--seed", "7", "--goals", "3",
                    "--pso-particles", "10", "--pso-iterations", "5",
                    "--pso-polish", "5", "--factors", "0.2", "--model", str(tiny_model),
-                   "--methods", "qc,pso,bpnn,zv,zvd,zv_mm", "--workers", "2", "--out", str(out),
+                   "--methods", "qc,pso,bpnn,zv,zvd,zv_mm,bpnn_band", "--workers", "2",
+                   "--out", str(out),
                    "--no-progress", "--general", "2", "--look-log", str(tmp_path / "none.md")])
     # (two workers: the spawned-process path of run_evaluation is exercised here)
     assert rc == 0, capsys.readouterr().err
-    methods = ["qc", "pso", "bpnn", "zv", "zvd", "zv_mm"]
+    methods = ["qc", "pso", "bpnn", "zv", "zvd", "zv_mm", "bpnn_band"]
     names = figure_names(methods) + ["fig23_bpnn_loss.png"]
     for name in names + ["README.md", "results.json"]:
         assert (out / name).is_file(), name
@@ -290,6 +291,22 @@ def test_evaluate_end_to_end(tmp_path, tiny_model, capsys):
         assert (out / "general" / name).stat().st_size > 0
     assert "bpnn_share_of_pso" in gen["general"]
     assert "general requests (2," in capsys.readouterr().out
+    # the general section's robustness study: the same cases, counted from the samples
+    assert set(gen["robustness"]) == {"stiffness+20%", "payload+20%"}
+    for name, row in gen["robustness"].items():
+        for m in ("bpnn", "bpnn_band"):
+            sup = [s["methods"][m]["robustness_suppression"][name]["coupled"]
+                   for s in gen["samples"]]
+            assert row[m]["coupled_min_suppression"] == pytest.approx(min(sup), rel=1e-12)
+            assert row[m]["coupled_worse_than_qc"] == sum(x < 0 for x in sup)
+    # the band plans (stiffness +-20 %) are no worse than QC on the paper model at +20 %
+    for s in gen["samples"]:
+        rob = s["methods"]["bpnn_band"]["robustness"]["stiffness+20%"]
+        assert rob["paper_J"] <= s["methods"]["qc"]["robustness"]["stiffness+20%"]["paper_J"] \
+            * (1 + 5e-3)
+    general_readme = (out / "general" / "README.md").read_text()
+    assert "## Robustness" in general_readme and "BPNN (band)" in general_readme
+    assert (out / "general" / "robustness.png").stat().st_size > 0
 
 
 def test_general_requests_are_valid_seeded_and_held_out():
