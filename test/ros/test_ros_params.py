@@ -246,3 +246,54 @@ def test_the_node_starts_with_the_shipped_file_and_declares_the_table(node):
             ros_node.destroy_node()
     finally:
         rclpy.shutdown(context=context)
+
+
+def test_the_interfaces_doc_has_the_planners_table_row_for_row():
+    """docs/interfaces.md's planner table names exactly the planner's parameters, in the
+    table's order (a row may name several)."""
+    assert _docs_table("Planner (`/flexarm/planner`):") == [s.name for s in parameters_of(PLANNER)]
+
+
+def _docs_defaults(heading: str) -> dict[str, str]:
+    """name -> its default cell in docs/interfaces.md's table after ``heading`` (a row naming
+    several parameters gives each its comma-separated part, in order, or the whole cell when
+    it states one default for all)."""
+    lines = (REPO / "docs" / "interfaces.md").read_text().splitlines()
+    i = lines.index(heading)
+    out: dict[str, str] = {}
+    for line in lines[i + 1:]:
+        if out and not line.startswith("|"):
+            break
+        if not line.startswith("|") or line.startswith(("| parameter", "| ---")):
+            continue
+        cells = line.split("|")
+        names = re.findall(r"`([^`]+)`", cells[1])
+        parts = cells[2].split(",")
+        if len(parts) != len(names):  # one default for all of them ("0 (none)")
+            parts = [cells[2]] * len(names)
+        out.update(zip(names, parts))
+    return out
+
+
+@pytest.mark.parametrize("heading, specs", [
+    ("Planner (`/flexarm/planner`):", parameters_of(PLANNER)),
+    ("Simulator (`/flexarm/sim`):", SIM_PARAMETERS)], ids=["planner", "simulator"])
+def test_the_interfaces_doc_states_each_default_of_the_table(heading, specs):
+    """The default column says each parameter's default from its table (numbers as %g, with or
+    without a unit; booleans and choices by name); free-text defaults (paths, arrays) are
+    described in words and not compared."""
+    cells = _docs_defaults(heading)
+    wrong = []
+    for spec in specs:
+        value, cell = spec.default_value(), cells[spec.name]
+        if isinstance(value, bool):
+            ok = f"`{str(value).lower()}`" in cell
+        elif isinstance(value, (int, float)):
+            ok = re.search(rf"(?<![\d.]){re.escape(f'{value:g}')}(?![\d.])", cell) is not None
+        elif isinstance(value, str) and spec.choices:
+            ok = f"`{value}`" in cell
+        else:
+            continue
+        if not ok:
+            wrong.append((spec.name, value, cell.strip()))
+    assert not wrong, f"docs/interfaces.md's defaults differ from the table: {wrong}"
