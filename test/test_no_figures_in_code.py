@@ -87,15 +87,9 @@ PATTERNS = [
                 re.I)),
 ]
 
-#: Figures still in the code, by (file, the matched text): physics/kernels.py and
-#: physics/arm.py are hashed into the precompiled extension's manifest
-#: (physics/precompiled.py, ``source_hash``), so editing their comments forces every install
-#: to rebuild it.  Remove with the kernels split of part 3.
-ALLOWED = {
-    ("flexarm_planner/physics/kernels.py", "10^5 times slower"),
-    ("flexarm_planner/physics/kernels.py", "within 8 % of"),
-    ("flexarm_planner/physics/kernels.py", "twice as slow"),
-}
+#: Figures still in the code, by (file, the matched text), each with the reason it cannot go
+#: yet: none.
+ALLOWED: set[tuple[str, str]] = set()
 
 
 def _literal_text(token: str) -> str:

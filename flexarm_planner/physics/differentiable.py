@@ -218,7 +218,7 @@ def _scan_affine_matrix(Phi: torch.Tensor, c: torch.Tensor) -> torch.Tensor:
 
 def _expm(X: torch.Tensor) -> torch.Tensor:
     """exp(X) for a batch X (..., m, m) by the kernel's algorithm
-    (:func:`~flexarm_planner.physics.kernels._expm`): each matrix scaled by 2^-s to a 1-norm of
+    (:func:`~flexarm_planner.physics.kernels.linalg.expm`): each matrix scaled by 2^-s to a 1-norm of
     at most 1/2, Taylor of degree 8, squared s times; cheaper than torch.linalg.matrix_exp
     with its gradient on 6 x 6 batches (figure: docs/history.md, "From code comments")."""
     norm = X.detach().abs().sum(dim=-2).amax(dim=-1)        # (...,) 1-norms

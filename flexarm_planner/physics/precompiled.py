@@ -7,7 +7,7 @@ So a first plan in a fresh process (``flexarm plan --local``) paid far more than
 that reason alone (the figures: docs/physics.md, "Equations and where they are implemented").
 
 The setup (``tools/compile_kernels.py``) therefore also compiles the kernels an online plan
-calls, with numba's ahead-of-time compiler, into one CPython extension beside numba's cache
+calls, with numba's ahead-of-time compiler, into one CPython extension
 (``physics/__pycache__/online_kernels.*.so``, with a manifest ``online_kernels.json`` of the
 compiled argument types and the hash of the sources it was built from).  The source is the same:
 :mod:`.kernels` stays the one implementation of every equation; this module only chooses, per
@@ -72,7 +72,7 @@ __all__ = [
 #: extension out); the build sets it so that its warm-up records numba's own signatures.
 DISABLE_ENV = "FLEXARM_PRECOMPILED"
 
-#: The extension module's name (its ``PyInit_`` symbol); its file sits in numba's cache folder.
+#: The extension module's name (its ``PyInit_`` symbol); its file sits in ``physics/__pycache__``.
 EXTENSION_NAME = "online_kernels"
 
 #: The kernels a plan calls (qc, pso, bpnn under both refinements): the ones compiled ahead of
@@ -94,8 +94,11 @@ NUMBA_ONLY_KERNELS = ("paper_record_kernel", "positions_batch_kernel", "rk4_reco
 #: The module of numba's copies (imported on the first call that needs one).
 KERNELS_MODULE = "flexarm_planner.physics.kernels"
 
-_KERNELS_FILE = Path(__file__).with_name("kernels.py")
-_SOURCES = (_KERNELS_FILE, Path(sys.modules[ArmArrays.__module__].__file__))
+#: The package of numba's copies: every module of it, and the module of :class:`ArmArrays`, are
+#: hashed into the extension's manifest (:func:`source_hash`).
+_KERNELS_DIR = Path(__file__).with_name("kernels")
+_SOURCES = tuple(sorted(_KERNELS_DIR.glob("*.py"))) + (
+    Path(sys.modules[ArmArrays.__module__].__file__),)
 
 
 class ExtensionStatus(enum.Enum):
@@ -109,9 +112,9 @@ class ExtensionStatus(enum.Enum):
 
 
 def extension_path() -> Path:
-    """Where the setup writes the extension: numba's cache folder of :mod:`.kernels`."""
+    """Where the setup writes the extension: the ``__pycache__`` folder beside this module."""
     suffix = importlib.machinery.EXTENSION_SUFFIXES[0]
-    return _KERNELS_FILE.parent / "__pycache__" / (EXTENSION_NAME + suffix)
+    return Path(__file__).parent / "__pycache__" / (EXTENSION_NAME + suffix)
 
 
 def manifest_path() -> Path:
@@ -120,13 +123,15 @@ def manifest_path() -> Path:
 
 
 def source_hash() -> str:
-    """sha256 over the kernels' sources and numba's version file (found, not imported):
-    what the extension must match."""
+    """sha256 over the kernels' sources (every module of :mod:`.kernels`, and the module of
+    :class:`ArmArrays`) and numba's version file (found, not imported): what the extension
+    must match."""
     spec = importlib.util.find_spec("numba")
     if spec is None or spec.origin is None:
         raise ImportError("numba is not installed")
     h = hashlib.sha256()
     for p in (Path(spec.origin).with_name("_version.py"),) + _SOURCES:
+        h.update(p.name.encode())
         h.update(p.read_bytes())
     return h.hexdigest()
 

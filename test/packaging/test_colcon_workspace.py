@@ -388,10 +388,10 @@ def ask_planner(node_name: str, parameters: List[str], timeout: float = 60.0):
 
 def share_precompiled_kernels(install: Path) -> List[Path]:
     """Copy this venv's ahead-of-time kernels (``online_kernels.*``, if built) beside the
-    installed ``physics/kernels.py``; the files copied."""
+    installed ``physics/precompiled.py`` (its ``__pycache__``); the files copied."""
     built = sorted((REPO / "flexarm_planner" / "physics" / "__pycache__").glob("online_kernels*"))
-    targets = [p.parent for p in install.rglob("flexarm_planner/physics/kernels.py")]
-    assert targets, f"no flexarm_planner/physics/kernels.py under {install}"
+    targets = [p.parent for p in install.rglob("flexarm_planner/physics/precompiled.py")]
+    assert targets, f"no flexarm_planner/physics/precompiled.py under {install}"
     copied = []
     for folder in targets:
         (folder / "__pycache__").mkdir(exist_ok=True)

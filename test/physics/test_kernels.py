@@ -57,3 +57,25 @@ def test_rk4_advance_and_rk4_record_reach_the_same_state_bit_for_bit():
     assert r == rows
     assert a_phi.tolist() == b_phi.tolist() and a_rate.tolist() == b_rate.tolist()
     assert out[2][-1].tolist() == b_phi.tolist()  # the last row is the final state
+
+
+def test_every_kernel_is_cached_against_all_the_packages_sources():
+    """numba checks a cached kernel against its own file only, but a kernel's compiled code
+    holds that of the kernels it calls from the package's other modules: every kernel is
+    stamped with all of them (editing any module recompiles every kernel)."""
+    import importlib
+    import pkgutil
+
+    from numba.core.registry import CPUDispatcher
+
+    seen = 0
+    for info in pkgutil.iter_modules(kernels.__path__):
+        module = importlib.import_module(f"{kernels.__name__}.{info.name}")
+        for obj in vars(module).values():
+            if isinstance(obj, CPUDispatcher) and obj.__module__ == module.__name__:
+                locator = obj._cache._impl.locator
+                assert isinstance(locator, (kernels.PackageCacheLocator,
+                                            kernels.PackageUserCacheLocator)), obj.__name__
+                assert locator.get_source_stamp() == kernels.source_stamp()
+                seen += 1
+    assert seen >= 40

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from flexarm_planner.physics import kernels, precompiled
-from flexarm_planner.physics.arm import default_arm
+from flexarm_planner.physics.arm import ArmArrays, default_arm
 from flexarm_planner.physics.precompiled import (ArgSpec, ExtensionStatus, OnlineKernel,
                                                  load_extension, redundant, signature_matcher)
 from flexarm_planner.physics.trajectory import rest_state
@@ -23,6 +23,7 @@ from flexarm_planner.planning.planner import Planner
 from flexarm_planner.planning.pso import PsoSettings
 from flexarm_planner.planning.qc import qc_trajectory
 from flexarm_planner.physics.vibration import objective_batch
+from flexarm_planner.planning.band import RobustnessBand
 from flexarm_planner.resources import default_model_path
 
 ARM = default_arm()
@@ -38,10 +39,18 @@ def test_the_setup_built_the_extension_for_these_sources():
         assert k.compiled >= 1, f"{name} has no ahead-of-time signature"
 
 
+def test_the_source_hash_covers_every_kernel_module():
+    """The extension is stale when any module of the kernels package changes (or the modules
+    of the NamedTuples they take: their field order is what the extension unboxes)."""
+    sources = set(precompiled._SOURCES)
+    assert set(Path(kernels.__file__).parent.glob("*.py")) <= sources
+    assert Path(sys.modules[ArmArrays.__module__].__file__) in sources
+
+
 @pytest.fixture(scope="module")
 def recorded_calls():
     """Every online kernel call a few plans make (qc; bpnn inside and outside the model's
-    domain, both refinements; pso), with copies of the arguments as they went in."""
+    domain and with a robustness band, both refinements; pso), with copies of the arguments as they went in."""
     calls = []
     original = OnlineKernel.__call__
 
@@ -58,6 +67,9 @@ def recorded_calls():
             p.plan([0.3, 0.5, -0.3], [1.0, -0.4, 0.9], 1.3, "bpnn")
             p.plan([0.0, 0.0, 0.0], [1.0, 0.5, -1.0], 1.0, "bpnn")
             p.plan([0.0, 0.0, 0.0], [1.0, 0.5, -1.0], 3.0, "bpnn", seed=1)  # outside: short PSO
+            # a robustness band: its refinement sums the arms' systems and solves them itself
+            p.plan([0.3, 0.5, -0.3], [1.0, -0.4, 0.9], 1.3, "bpnn",
+                   band=RobustnessBand(0.1, stiffness_samples=3))
         p.plan([0.2, 0.1, 0.0], [0.9, -0.6, 0.4], 1.1, "qc")
         p.plan([0.0, 0.0, 0.0], [0.7, 0.2, -0.5], 0.8, "pso", seed=2)
     finally:

@@ -1,0 +1,179 @@
+"""The coupled model phi'' = M(phi)^-1 (-c(phi, phi') - K (phi - theta)): classical RK4 (the
+simulator's stepper, with and without spring damping, recorded or not) and its J."""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from flexarm_planner.physics.kernels.linalg import cholesky_solve
+from flexarm_planner.physics.kernels.quintic import trajectory_state
+from flexarm_planner.physics.kernels.rigid import rigid_arrays
+
+
+@njit(cache=True, nogil=True)
+def _coupled_acceleration(phi, phid, theta, l, m, lg, k, M, c, zeros, work, out):
+    # on the arrays: see rigid_arrays
+    n = phi.shape[0]
+    rigid_arrays(phi, phid, zeros, l, m, lg, M, c, work)
+    for i in range(n):
+        out[i] = -c[i] - k[i] * (phi[i] - theta[i])
+    cholesky_solve(M, out)
+
+
+@njit(cache=True, nogil=True)
+def _rk4_step(knot_times, coeffs, t, h, phi, phid, l, m, lg, k, M, c, zeros, work, pos, vel, acc,
+              kv, kp, yp, yv):
+    # on the arrays: see rigid_arrays
+    n = phi.shape[0]
+    trajectory_state(knot_times, coeffs, t, pos, vel, acc)
+    for i in range(n):
+        kp[0, i] = phid[i]
+    _coupled_acceleration(phi, phid, pos, l, m, lg, k, M, c, zeros, work, kv[0])
+    trajectory_state(knot_times, coeffs, t + 0.5 * h, pos, vel, acc)
+    for stage in range(1, 4):
+        a = 0.5 * h if stage < 3 else h
+        if stage == 3:
+            trajectory_state(knot_times, coeffs, t + h, pos, vel, acc)
+        for i in range(n):
+            yp[i] = phi[i] + a * kp[stage - 1, i]
+            yv[i] = phid[i] + a * kv[stage - 1, i]
+            kp[stage, i] = yv[i]
+        _coupled_acceleration(yp, yv, pos, l, m, lg, k, M, c, zeros, work, kv[stage])
+    for i in range(n):
+        phi[i] += h / 6.0 * (kp[0, i] + 2.0 * kp[1, i] + 2.0 * kp[2, i] + kp[3, i])
+        phid[i] += h / 6.0 * (kv[0, i] + 2.0 * kv[1, i] + 2.0 * kv[2, i] + kv[3, i])
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _rk4_scratch(n):
+    return (np.empty((n, n)), np.empty(n), np.zeros(n), np.empty((6, n)), np.empty(n),
+            np.empty(n), np.empty(n), np.empty((4, n)), np.empty((4, n)), np.empty(n),
+            np.empty(n))
+
+
+@njit(cache=True, nogil=True)
+def rk4_advance(knot_times, coeffs, t0, h, steps, phi, phid, arm):
+    """Advance (phi, phid) (n,) in place by ``steps`` RK4 steps of h from t0 along
+    knot_times (K+1,), coeffs (K, n, 6); records nothing (the real-time simulator)."""
+    M, c, zeros, work, pos, vel, acc, kv, kp, yp, yv = _rk4_scratch(phi.shape[0])
+    l, m, lg, k = arm.l, arm.m, arm.lg, arm.k
+    for s in range(steps):
+        _rk4_step(knot_times, coeffs, t0 + s * h, h, phi, phid, l, m, lg, k, M, c, zeros, work,
+                  pos, vel, acc, kv, kp, yp, yv)
+
+
+@njit(cache=True, nogil=True)
+def rk4_record(knot_times, coeffs, t0, h, steps, phi, phid, arm, out_t, out_theta, out_omega,
+               out_phi, out_phid, record_every):
+    """:func:`rk4_advance`, writing the state at t0 and every ``record_every`` (>= 1) steps:
+    out_t (R,), commanded theta and omega, actual phi and phi' (R, n), at most R rows.
+    Returns the number of rows written."""
+    n = phi.shape[0]
+    M, c, zeros, work, pos, vel, acc, kv, kp, yp, yv = _rk4_scratch(n)
+    l, m, lg, k = arm.l, arm.m, arm.lg, arm.k
+    rows = out_t.shape[0]
+    r = 0
+    if rows > 0:
+        trajectory_state(knot_times, coeffs, t0, pos, vel, acc)
+        out_t[0] = t0
+        for i in range(n):
+            out_theta[0, i] = pos[i]
+            out_omega[0, i] = vel[i]
+            out_phi[0, i] = phi[i]
+            out_phid[0, i] = phid[i]
+        r = 1
+    for s in range(steps):
+        t = t0 + s * h
+        _rk4_step(knot_times, coeffs, t, h, phi, phid, l, m, lg, k, M, c, zeros, work, pos, vel,
+                  acc, kv, kp, yp, yv)
+        if (s + 1) % record_every == 0 and r < rows:
+            out_t[r] = t + h
+            for i in range(n):
+                out_theta[r, i] = pos[i]
+                out_omega[r, i] = vel[i]
+                out_phi[r, i] = phi[i]
+                out_phid[r, i] = phid[i]
+            r += 1
+    return r
+
+
+@njit(cache=True, nogil=True)
+def _damped_acceleration(phi, phid, theta, omega, arm, damping, scratch, out):
+    # phi'' = M^-1 (-c - K (phi - theta) - C (phi' - theta')), C = diag(damping): the coupled
+    # model with structural damping of each spring (the simulator's true arm only)
+    M, c, zeros, work = scratch[0], scratch[1], scratch[2], scratch[3]
+    rigid_arrays(phi, phid, zeros, arm.l, arm.m, arm.lg, M, c, work)
+    k = arm.k
+    for i in range(phi.shape[0]):
+        out[i] = -c[i] - k[i] * (phi[i] - theta[i]) - damping[i] * (phid[i] - omega[i])
+    cholesky_solve(M, out)
+
+
+@njit(cache=True, nogil=True)
+def _damped_rk4_step(knot_times, coeffs, t, h, phi, phid, arm, damping, scratch):
+    # _rk4_step's classical RK4 on _damped_acceleration; scratch is _rk4_scratch's tuple
+    pos, vel, acc, kv, kp, yp, yv = scratch[4:]
+    n = phi.shape[0]
+    trajectory_state(knot_times, coeffs, t, pos, vel, acc)
+    for i in range(n):
+        kp[0, i] = phid[i]
+    _damped_acceleration(phi, phid, pos, vel, arm, damping, scratch, kv[0])
+    trajectory_state(knot_times, coeffs, t + 0.5 * h, pos, vel, acc)
+    for stage in range(1, 4):
+        a = 0.5 * h if stage < 3 else h
+        if stage == 3:
+            trajectory_state(knot_times, coeffs, t + h, pos, vel, acc)
+        for i in range(n):
+            yp[i] = phi[i] + a * kp[stage - 1, i]
+            yv[i] = phid[i] + a * kv[stage - 1, i]
+            kp[stage, i] = yv[i]
+        _damped_acceleration(yp, yv, pos, vel, arm, damping, scratch, kv[stage])
+    for i in range(n):
+        phi[i] += h / 6.0 * (kp[0, i] + 2.0 * kp[1, i] + 2.0 * kp[2, i] + kp[3, i])
+        phid[i] += h / 6.0 * (kv[0, i] + 2.0 * kv[1, i] + 2.0 * kv[2, i] + kv[3, i])
+
+
+@njit(cache=True, nogil=True)
+def damped_rk4_advance(knot_times, coeffs, t0, h, steps, phi, phid, arm, damping):
+    """:func:`rk4_advance` of the coupled model with a damping torque
+    -c_i (phi_i' - theta_i') on each spring, damping (n,) N m s/rad (ArmParameters.
+    dynamics.damping_coefficients); damping 0 gives rk4_advance's states bit for bit."""
+    scratch = _rk4_scratch(phi.shape[0])
+    for s in range(steps):
+        _damped_rk4_step(knot_times, coeffs, t0 + s * h, h, phi, phid, arm, damping, scratch)
+
+
+@njit(cache=True, nogil=True)
+def coupled_objective_kernel(knot_times, coeffs, h, steps, arm, J):
+    """J of the coupled model (the paper's V formula, eq. 43-45, and J, eq. 53, with M_ii of
+    the commanded configuration) into J (B,) for the B trajectories coeffs (B, K, n, 6), RK4
+    with step h for ``steps`` steps from delta = 0 at knot_times[0]."""
+    l, m, lg, k = arm.l, arm.m, arm.lg, arm.k
+    n = coeffs.shape[2]
+    M, c, zeros, work, pos, vel, acc, kv, kp, yp, yv = _rk4_scratch(n)
+    Mc = np.empty((n, n))
+    phi = np.empty(n)
+    phid = np.empty(n)
+    t0 = knot_times[0]
+    T = steps * h
+    for b in range(coeffs.shape[0]):
+        cb = coeffs[b]
+        trajectory_state(knot_times, cb, t0, pos, vel, acc)
+        for i in range(n):
+            phi[i] = pos[i]
+            phid[i] = vel[i]
+        V = 0.0
+        integral = 0.0
+        for s in range(steps):
+            _rk4_step(knot_times, cb, t0 + s * h, h, phi, phid, l, m, lg, k, M, c, zeros, work,
+                      pos, vel, acc, kv, kp, yp, yv)
+            # V at t + h with M_ii of the commanded configuration (same formula as the paper's)
+            rigid_arrays(pos, vel, acc, l, m, lg, Mc, c, work)
+            Vnew = 0.0
+            for i in range(n):
+                d = phi[i] - pos[i]
+                dv = phid[i] - vel[i]
+                Vnew += 0.5 * k[i] * d * d + 0.5 * Mc[i, i] * dv * dv
+            integral += 0.5 * h * (V + Vnew)
+            V = Vnew
+        J[b] = V + integral / T
