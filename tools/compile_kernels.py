@@ -47,6 +47,7 @@ from flexarm_planner.physics.arm import default_arm  # noqa: E402
 from flexarm_planner.physics import kernels, precompiled  # noqa: E402
 from flexarm_planner.physics.coupled import simulate  # noqa: E402
 from flexarm_planner.physics.trajectory import rest_state  # noqa: E402
+from flexarm_planner.physics.vibration import paper_response  # noqa: E402
 from flexarm_planner.planning.planner import Planner  # noqa: E402
 from flexarm_planner.planning.qc import qc_trajectory  # noqa: E402
 from flexarm_planner.resources import default_model_path  # noqa: E402
@@ -165,6 +166,19 @@ def main(argv=None) -> int:
               lambda: paper.warm_up(["bpnn"]))
     qc = qc_trajectory(rest_state(np.zeros(arm.n)), rest_state(np.full(arm.n, 0.2)), 0.5)
     timed("coupled simulation (recorded)", lambda: simulate(arm, qc, t_after=0.1))
+
+    def evaluation_measures():
+        # what `flexarm evaluate` (and its tests) measure of every plan: the recorded paper
+        # response and coupled simulation and their metrics (end-effector positions), for a
+        # plain quintic and for a planned trajectory, whose arrays a kernel may see with other
+        # flags; run in a spawned worker they would otherwise compile there at first use
+        trajectories = [qc, planner.plan(np.zeros(arm.n), np.full(arm.n, 0.2), 0.5,
+                                         "bpnn" if model is not None else "qc").trajectory]
+        for traj in trajectories:
+            paper_response(arm, traj, dt=1e-3, t_after=0.1).metrics()
+            simulate(arm, traj, dt=1e-4, t_after=0.1, record_every=10).metrics()
+
+    timed("evaluation measures (recorded paper and coupled responses)", evaluation_measures)
 
     def simulator_steps():
         sim = CoupledSimulator(arm)
