@@ -24,6 +24,7 @@ import numpy as np
 
 from flexarm_planner.physics.arm import ArmParameters
 from flexarm_planner.physics.dynamics import damping_coefficients
+from flexarm_planner.physics.kernel_types import CoupledHistory
 from flexarm_planner.physics.precompiled import (coupled_objective_kernel, damped_rk4_advance,
                                                 rk4_record)
 from flexarm_planner.physics.trajectory import Trajectory
@@ -48,12 +49,11 @@ def simulate(arm: ArmParameters, trajectory: Trajectory, dt: float = 1e-4,
     if arm.damped:
         return _simulate_damped(arm, trajectory, h, steps, record_every, phi, phid)
     rows = steps // record_every + 1
-    out_t = np.empty(rows)
-    out = [np.empty((rows, n)) for _ in range(4)]
+    out = CoupledHistory(np.empty(rows), *(np.empty((rows, n)) for _ in range(4)))
     r = rk4_record(trajectory.knot_times, trajectory.coefficients, trajectory.knot_times[0], h,
-                   steps, phi, phid, arm.arrays(), out_t, *out, record_every)
-    th, om, ph, phd = (a[:r] for a in out)
-    return VibrationResponse.from_states("coupled", arm, out_t[:r], th, om, ph - th, phd - om,
+                   steps, phi, phid, arm.arrays(), out, record_every)
+    th, om, ph, phd = (a[:r] for a in out[1:])
+    return VibrationResponse.from_states("coupled", arm, out.t[:r], th, om, ph - th, phd - om,
                                          t_end=trajectory.knot_times[-1])
 
 

@@ -16,7 +16,7 @@ call, which compiled copy runs.
 Each name exported here is an :class:`OnlineKernel`: called with arguments of exactly the
 types one of its compiled signatures was built for (dtype, number of dimensions, C order,
 alignment, writable where the kernel writes; float64 and int64 scalars; the arm's
-:class:`ArmArrays`),
+:class:`ArmArrays`; the NamedTuples of :mod:`.kernel_types`, field by field),
 it runs the extension's copy (which releases the GIL, as ``nogil`` does); called with anything
 else it hands the call to the numba dispatcher, which compiles or loads a copy for those types
 as before.  The check matters: the extension does not check types itself, and a mismatched
@@ -34,8 +34,8 @@ the extension never loads numba, whose import alone is slow (docs/physics.md).
 So the rest of the package calls every kernel through this module, also the ones never
 compiled ahead of time (:data:`NUMBA_ONLY_KERNELS`).
 
-No ROS imports; imports nothing of the project but :mod:`.kernels` (on first use) and
-:class:`ArmArrays`.
+No ROS imports; imports nothing of the project but :mod:`.kernels` (on first use),
+:class:`ArmArrays` and :mod:`.kernel_types`.
 """
 from __future__ import annotations
 
@@ -51,7 +51,9 @@ from typing import Any, Callable, NamedTuple, Sequence
 
 import numpy as np
 
+from flexarm_planner.physics import kernel_types
 from flexarm_planner.physics.arm import ArmArrays
+from flexarm_planner.physics.kernel_types import KERNEL_TUPLES
 
 __all__ = [
     "ExtensionStatus", "OnlineKernel", "ArgSpec", "STATUS", "STATUS_DETAIL", "EXTENSION_NAME",
@@ -94,11 +96,12 @@ NUMBA_ONLY_KERNELS = ("paper_record_kernel", "positions_batch_kernel", "rk4_reco
 #: The module of numba's copies (imported on the first call that needs one).
 KERNELS_MODULE = "flexarm_planner.physics.kernels"
 
-#: The package of numba's copies: every module of it, and the module of :class:`ArmArrays`, are
-#: hashed into the extension's manifest (:func:`source_hash`).
+#: The package of numba's copies: every module of it, and the modules of :class:`ArmArrays` and
+#: of the other NamedTuples the kernels take, are hashed into the extension's manifest
+#: (:func:`source_hash`).
 _KERNELS_DIR = Path(__file__).with_name("kernels")
 _SOURCES = tuple(sorted(_KERNELS_DIR.glob("*.py"))) + (
-    Path(sys.modules[ArmArrays.__module__].__file__),)
+    Path(sys.modules[ArmArrays.__module__].__file__), Path(kernel_types.__file__))
 
 
 class ExtensionStatus(enum.Enum):
@@ -123,9 +126,9 @@ def manifest_path() -> Path:
 
 
 def source_hash() -> str:
-    """sha256 over the kernels' sources (every module of :mod:`.kernels`, and the module of
-    :class:`ArmArrays`) and numba's version file (found, not imported): what the extension
-    must match."""
+    """sha256 over the kernels' sources (every module of :mod:`.kernels`, the modules of
+    :class:`ArmArrays` and :mod:`.kernel_types`) and numba's version file (found, not
+    imported): what the extension must match."""
     spec = importlib.util.find_spec("numba")
     if spec is None or spec.origin is None:
         raise ImportError("numba is not installed")
@@ -161,13 +164,23 @@ def cpu_signature() -> str:
 class ArgSpec(NamedTuple):
     """One argument of a compiled signature, in the form the call check reads.
 
-    kind: "array", "float" (float64), "int" (int64) or "arm" (:class:`ArmArrays`); for arrays
-    ``dtype`` (numpy name), ``ndim`` and ``writable`` (the kernel may write it)."""
+    kind: "array", "float" (float64), "int" (int64), "arm" (:class:`ArmArrays`) or "tuple" (a
+    NamedTuple of :data:`~.kernel_types.KERNEL_TUPLES`); for arrays ``dtype`` (numpy name),
+    ``ndim`` and ``writable`` (the kernel may write it); for a tuple ``dtype`` is its class's
+    name and ``fields`` the spec of each field."""
 
     kind: str
     dtype: str = ""
     ndim: int = 0
     writable: bool = False
+    fields: tuple = ()
+
+    @classmethod
+    def from_json(cls, a: Sequence) -> "ArgSpec":
+        """The spec of one argument as the manifest stores it (``list(spec)``, in JSON)."""
+        kind, dtype, ndim, writable, *rest = a
+        fields = tuple(cls.from_json(f) for f in rest[0]) if rest else ()
+        return cls(kind, dtype, ndim, writable, fields)
 
     @classmethod
     def of(cls, numba_type) -> "ArgSpec":
@@ -186,9 +199,13 @@ class ArgSpec(NamedTuple):
             return cls("float")
         if numba_type == numba.types.int64:
             return cls("int")
-        if isinstance(numba_type, numba.types.BaseNamedTuple) and \
-                numba_type.instance_class is ArmArrays:
-            return cls("arm")
+        if isinstance(numba_type, numba.types.BaseNamedTuple):
+            tuple_class = numba_type.instance_class
+            if tuple_class is ArmArrays:
+                return cls("arm")
+            if KERNEL_TUPLES.get(tuple_class.__name__) is tuple_class:
+                return cls("tuple", tuple_class.__name__,
+                           fields=tuple(cls.of(t) for t in numba_type.types))
         raise ValueError(f"argument type {numba_type} is not compiled ahead of time")
 
 
@@ -197,11 +214,14 @@ def redundant(specs: Sequence[ArgSpec], others) -> bool:
     same argument types, read-only wherever ``specs`` is.  numba types a read-only array
     apart from a writable one, but code compiled for a read-only argument never writes it, so
     it serves a writable one too; the build compiles only the signatures not redundant."""
-    def serves(a, b):
-        return all(x._replace(writable=False) == y._replace(writable=False)
-                   and (y.writable or not x.writable) for x, y in zip(a, b))
+    def serves(x, y):  # x of the other signature, y of ``specs``
+        if x.kind == "tuple" or y.kind == "tuple":
+            return (x.kind == y.kind and x.dtype == y.dtype and len(x.fields) == len(y.fields)
+                    and all(map(serves, x.fields, y.fields)))
+        return x._replace(writable=False) == y._replace(writable=False) and \
+            (y.writable or not x.writable)
 
-    return any(list(o) != list(specs) and len(o) == len(specs) and serves(o, specs)
+    return any(list(o) != list(specs) and len(o) == len(specs) and all(map(serves, o, specs))
                for o in others)
 
 
@@ -213,7 +233,8 @@ def signature_matcher(specs: Sequence[ArgSpec]) -> Callable[[tuple], bool]:
     identity goes to numba, which is safe), the number of dimensions, C-contiguous and aligned,
     writable where the kernel writes; scalars: Python or numpy float64 / int64 (bool is not an
     int here, as for numba); the arm: :class:`ArmArrays` whose fields pass the read-only 1-D
-    float64 array check, verified once per object (its arrays are read-only).  Generated as
+    float64 array check, verified once per object (its arrays are read-only); another
+    NamedTuple: exactly its class, each field as an argument of its spec.  Generated as
     one expression per signature: a plan makes many kernel calls (benchmarks/plan_profile.py
     counts them), and a loop over the arguments was measurably slower."""
     names = [f"a{i}" for i in range(len(specs))]
@@ -233,6 +254,10 @@ def signature_matcher(specs: Sequence[ArgSpec]) -> Callable[[tuple], bool]:
         elif s.kind == "arm":
             env["is_arm"] = _arm_check()
             terms.append(f"is_arm({a})")
+        elif s.kind == "tuple":
+            env[f"t{i}"] = KERNEL_TUPLES[s.dtype]
+            env[f"f{i}"] = signature_matcher(s.fields)
+            terms.append(f"type({a}) is t{i} and f{i}({a})")
         else:
             raise ValueError(f"unknown argument kind {s.kind!r}")
     body = " and ".join(f"({t})" for t in terms) or "True"
@@ -327,7 +352,7 @@ def load_extension(so: Path, manifest: Path) -> tuple[ExtensionStatus, str, dict
         loader.exec_module(module)
         variants: dict[str, list] = {}
         for entry in meta["exports"]:
-            specs = [ArgSpec(*a) for a in entry["args"]]
+            specs = [ArgSpec.from_json(a) for a in entry["args"]]
             variants.setdefault(entry["kernel"], []).append(
                 (signature_matcher(specs), getattr(module, entry["symbol"])))
     except (OSError, ImportError, ValueError, KeyError, TypeError, AttributeError) as exc:

@@ -27,6 +27,7 @@ import math
 import numpy as np
 
 from flexarm_planner.physics.cost import blended_cost
+from flexarm_planner.physics.kernel_types import BlendedCost
 from flexarm_planner.physics.limits import limit_ratio
 from flexarm_planner.physics.precompiled import (blended_gauss_newton_kernel, gauss_newton_kernel,
                                                  linear_objective_kernel)
@@ -180,12 +181,13 @@ class Refinement:
             if nearly_out_of_time(req, t0):
                 break
             if linear:
+                blend = BlendedCost(w, J_qc,
+                                    linear_per_segment(req.duration, len(via) + 1, h_lin),
+                                    LINEAR_STRIDE, Jl_qc)
                 blended_gauss_newton_kernel(start, goal, np.ascontiguousarray(via),
                                             float(req.duration), REFINE_PER_SEGMENT,
-                                            self.scoring.arm.arrays(), lam, REFINE_STRIDE, w,
-                                            J_qc,
-                                            linear_per_segment(req.duration, len(via) + 1, h_lin),
-                                            LINEAR_STRIDE, Jl_qc, step, Jl_seed)
+                                            self.scoring.arm.arrays(), lam, REFINE_STRIDE, blend,
+                                            step, Jl_seed)
                 if k == 0 and retries == 0:  # the blended cost of the start
                     if not np.isfinite(Jl_seed[0]):
                         Jl_seed = self.linear_J(req, times, coeffs_b[None], h_lin)

@@ -37,6 +37,7 @@ from typing import Sequence
 import numpy as np
 
 from flexarm_planner.physics.arm import ArmParameters
+from flexarm_planner.physics.kernel_types import BlendedCost
 from flexarm_planner.physics.limits import limit_ratio
 from flexarm_planner.physics.precompiled import (blended_normal_equations_kernel,
                                                  lm_solve_kernel)
@@ -289,9 +290,9 @@ class RobustPlanning:
             b = np.zeros(P)
             v = np.ascontiguousarray(via)
             for a, jq, jlq in zip(self.arms, J_qc, Jl_qc):
+                blend = BlendedCost(w, float(jq), lps, LINEAR_STRIDE, float(jlq))
                 blended_normal_equations_kernel(start, goal, v, T, REFINE_PER_SEGMENT,
-                                                a.arrays(), REFINE_STRIDE, w, float(jq), lps,
-                                                LINEAR_STRIDE, float(jlq), A, b, seed)
+                                                a.arrays(), REFINE_STRIDE, blend, A, b, seed)
             lm_solve_kernel(A, b, lam, step)
             if not np.all(np.isfinite(step)):
                 break

@@ -15,6 +15,7 @@ import time
 import numpy as np
 
 from flexarm_planner.physics.arm import ArmParameters
+from flexarm_planner.physics.kernel_types import ScoreBuffers
 from flexarm_planner.physics.limits import limit_ratio
 from flexarm_planner.physics.precompiled import score_kernel
 from flexarm_planner.physics.trajectory import limit_check_times, via_point_times
@@ -84,8 +85,8 @@ class Scoring:
         C, (N, n) = len(sets), x0.shape[:2]
         J, excursion = np.empty(C + 1), np.empty(C + 1)
         knots, coeffs = np.empty((C + 1, N + 2, n, 3)), np.empty((C + 1, N + 1, n, 6))
-        score_kernel(req.start, req.goal, x0, sets, times, h, steps, tau, self.arm.arrays(), J,
-                     excursion, knots, coeffs)
+        score_kernel(req.start, req.goal, x0, sets, times, h, steps, tau, self.arm.arrays(),
+                     ScoreBuffers(J, excursion, knots, coeffs))
         inside = excursion == 0.0
         return J, inside[1:] if with_qc else inside, knots, coeffs
 

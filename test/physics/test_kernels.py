@@ -5,6 +5,7 @@ import pytest
 
 from flexarm_planner.physics import kernels
 from flexarm_planner.physics.arm import ArmArrays, default_arm
+from flexarm_planner.physics.kernel_types import CoupledHistory
 from flexarm_planner.physics.trajectory import rest_state
 from flexarm_planner.physics.vibration import n_steps
 from flexarm_planner.planning.qc import qc_trajectory
@@ -53,7 +54,7 @@ def test_rk4_advance_and_rk4_record_reach_the_same_state_bit_for_bit():
     out_t = np.empty(rows)
     out = [np.empty((rows, ARM.n)) for _ in range(4)]
     r = kernels.rk4_record(TRAJ.knot_times, TRAJ.coefficients, 0.0, h, steps, b_phi, b_rate,
-                           ARM.arrays(), out_t, *out, 100)
+                           ARM.arrays(), CoupledHistory(out_t, *out), 100)
     assert r == rows
     assert a_phi.tolist() == b_phi.tolist() and a_rate.tolist() == b_rate.tolist()
     assert out[2][-1].tolist() == b_phi.tolist()  # the last row is the final state

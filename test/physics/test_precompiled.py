@@ -16,6 +16,7 @@ import pytest
 
 from flexarm_planner.physics import kernels, precompiled
 from flexarm_planner.physics.arm import ArmArrays, default_arm
+from flexarm_planner.physics.kernel_types import BlendedCost, ScoreBuffers
 from flexarm_planner.physics.precompiled import (ArgSpec, ExtensionStatus, OnlineKernel,
                                                  load_extension, redundant, signature_matcher)
 from flexarm_planner.physics.trajectory import rest_state
@@ -50,7 +51,8 @@ def test_the_source_hash_covers_every_kernel_module():
 @pytest.fixture(scope="module")
 def recorded_calls():
     """Every online kernel call a few plans make (qc; bpnn inside and outside the model's
-    domain and with a robustness band, both refinements; pso), with copies of the arguments as they went in."""
+    domain and with a robustness band, both refinements; pso), with copies of the arguments
+    as they went in."""
     calls = []
     original = OnlineKernel.__call__
 
@@ -91,10 +93,9 @@ def test_each_compiled_copy_computes_what_numba_computes(recorded_calls):
             a_jit = [_copy_like(a) for a in args]
             fn(*a_aot)
             kernel.jit(*a_jit)
-            for x, y in zip(a_aot, a_jit):
-                if isinstance(x, np.ndarray):
-                    np.testing.assert_allclose(x, y, rtol=1e-12, atol=1e-300,
-                                               err_msg=f"{kernel.name} signature {i}")
+            for x, y in zip(_arrays(a_aot), _arrays(a_jit)):
+                np.testing.assert_allclose(x, y, rtol=1e-12, atol=1e-300,
+                                           err_msg=f"{kernel.name} signature {i}")
             break
     compiled = {(name, i) for name in precompiled.ONLINE_KERNELS
                 for i in range(getattr(precompiled, name).compiled)}
@@ -103,12 +104,24 @@ def test_each_compiled_copy_computes_what_numba_computes(recorded_calls):
 
 def _copy_like(a):
     """A copy of an array argument as it was passed, read-only flag included (numba types a
-    read-only array apart, and the call check reads the flag); other arguments as they are."""
+    read-only array apart, and the call check reads the flag), a NamedTuple's field by field;
+    other arguments as they are."""
+    if isinstance(a, tuple) and hasattr(a, "_fields"):
+        return type(a)(*map(_copy_like, a))
     if not isinstance(a, np.ndarray):
         return a
     copy = a.copy()
     copy.flags.writeable = a.flags.writeable
     return copy
+
+
+def _arrays(args):
+    """The arrays among ``args``, those inside NamedTuples included, in order."""
+    for a in args:
+        if isinstance(a, np.ndarray):
+            yield a
+        elif isinstance(a, tuple):
+            yield from _arrays(a)
 
 
 def test_the_planners_calls_run_the_compiled_copies(recorded_calls):
@@ -127,6 +140,7 @@ def _spy_kernel(specs):
 
 
 ARRAY_2D = ArgSpec("array", "float64", 2, True)
+ARRAY_1D = ArgSpec("array", "float64", 1, True)
 
 
 @pytest.mark.parametrize("arg, route", [
@@ -180,6 +194,25 @@ def test_the_arm_must_be_the_arms_arrays():
     assert seen == ["aot", "aot", "jit", "jit"]
 
 
+def test_a_named_tuple_must_be_its_class_with_every_field_of_its_type():
+    k, seen = _spy_kernel([ArgSpec("tuple", "BlendedCost",
+                                   fields=(ArgSpec("float"),) * 2 + (ArgSpec("int"),) * 2
+                                   + (ArgSpec("float"),))])
+    k(BlendedCost(0.6, 1.0, 3, 2, 2.0))
+    k(BlendedCost(0.6, np.float64(1.0), 3, np.int64(2), 2.0))
+    k((0.6, 1.0, 3, 2, 2.0))                      # a plain tuple
+    k(BlendedCost(0.6, 1.0, 3.0, 2, 2.0))         # a float where an int is compiled
+    k(BlendedCost(1, 1.0, 3, 2, 2.0))             # an int where a float is compiled
+    assert seen == ["aot", "aot", "jit", "jit", "jit"]
+    k, seen = _spy_kernel([ArgSpec("tuple", "ScoreBuffers", fields=(ARRAY_1D,) * 4)])
+    ro = np.zeros(2)
+    ro.flags.writeable = False
+    k(ScoreBuffers(*(np.zeros(2) for _ in range(4))))
+    k(ScoreBuffers(np.zeros(2), np.zeros(2), np.zeros(2), ro))  # an output must be writable
+    k(ScoreBuffers(np.zeros(2), np.zeros(2), np.zeros(2), np.zeros((2, 1))))
+    assert seen == ["aot", "jit", "jit"]
+
+
 def test_argspec_of_numba_types():
     import numba
 
@@ -187,10 +220,21 @@ def test_argspec_of_numba_types():
     assert ArgSpec.of(numba.typeof(1.0)) == ArgSpec("float")
     assert ArgSpec.of(numba.typeof(3)) == ArgSpec("int")
     assert ArgSpec.of(numba.typeof(ARM.arrays())) == ArgSpec("arm")
+    assert ArgSpec.of(numba.typeof(BlendedCost(0.6, 1.0, 3, 2, 2.0))) == ArgSpec(
+        "tuple", "BlendedCost", fields=(ArgSpec("float"), ArgSpec("float"), ArgSpec("int"),
+                                        ArgSpec("int"), ArgSpec("float")))
+    buffers = ScoreBuffers(np.zeros(2), np.zeros(2), np.zeros((2, 3, 3, 3)), np.zeros((2, 2, 3, 6)))
+    assert ArgSpec.of(numba.typeof(buffers)) == ArgSpec(
+        "tuple", "ScoreBuffers", fields=(ARRAY_1D, ARRAY_1D, ArgSpec("array", "float64", 4, True),
+                                         ArgSpec("array", "float64", 4, True)))
+    spec = ArgSpec.of(numba.typeof(buffers))
+    assert ArgSpec.from_json(json.loads(json.dumps(list(spec)))) == spec  # as the manifest
     with pytest.raises(ValueError, match="only C-contiguous"):
         ArgSpec.of(numba.typeof(np.zeros((3, 2)).T))
     with pytest.raises(ValueError, match="not compiled ahead of time"):
         ArgSpec.of(numba.typeof(1j))
+    with pytest.raises(ValueError, match="not compiled ahead of time"):
+        ArgSpec.of(numba.typeof(ArgSpec("float")))  # a NamedTuple no kernel takes
 
 
 def test_a_signature_served_by_a_more_read_only_one_is_not_compiled():
@@ -203,6 +247,11 @@ def test_a_signature_served_by_a_more_read_only_one_is_not_compiled():
     assert not redundant([rw, rw], [[f32, rw], [rw, rw]])
     assert not redundant([rw, rw], [[ro], [rw, rw]])
     assert not redundant([ro, ro], [[ro, rw], [rw, ro]])  # neither serves a read-only output
+    # a NamedTuple's fields compare as arguments do
+    t_ro, t_rw = (ArgSpec("tuple", "ScoreBuffers", fields=(x,) * 4) for x in (ro, rw))
+    assert redundant([t_rw], [[t_ro], [t_rw]]) and not redundant([t_ro], [[t_ro], [t_rw]])
+    assert not redundant([t_rw], [[ArgSpec("tuple", "CoupledHistory", fields=(ro,) * 4)],
+                                  [t_rw]])
 
 
 @pytest.fixture

@@ -195,6 +195,7 @@ def test_the_exact_linearised_step_needs_not_resolve_the_stiff_mode():
 def test_the_blended_step_is_a_descent_direction_of_the_blended_cost(index):
     """Central differences of 0.6 J/J_qc (paper) + 0.4 J/J_qc (linearised) along the step of
     blended_gauss_newton_kernel from X0 are negative, and the step or its half lowers it."""
+    from flexarm_planner.physics.kernel_types import BlendedCost
     from flexarm_planner.physics.kernels import blended_gauss_newton_kernel
     from flexarm_planner.planning.qc import via_point_trajectory
 
@@ -211,9 +212,9 @@ def test_the_blended_step_is_a_descent_direction_of_the_blended_cost(index):
     step, seed = np.empty_like(x0), np.empty(1)
     blended_gauss_newton_kernel(np.ascontiguousarray(s), np.ascontiguousarray(g),
                                 np.ascontiguousarray(x0), T, REFINE_PER_SEGMENT, ARM.arrays(),
-                                REFINE_DAMPING, REFINE_STRIDE, 0.6, Jp,
-                                linear_per_segment(T, len(x0) + 1), LINEAR_STRIDE, Jl, step,
-                                seed)
+                                REFINE_DAMPING, REFINE_STRIDE,
+                                BlendedCost(0.6, Jp, linear_per_segment(T, len(x0) + 1),
+                                            LINEAR_STRIDE, Jl), step, seed)
     e = 1e-4
     assert (cost(x0 + e * step) - cost(x0 - e * step)) / (2 * e) < 0.0
     assert min(cost(x0 + step), cost(x0 + 0.5 * step)) < 0.9 * cost(x0)
@@ -222,9 +223,9 @@ def test_the_blended_step_is_a_descent_direction_of_the_blended_cost(index):
     assert seed[0] == pytest.approx(Jl, rel=1e-9)
     blended_gauss_newton_kernel(np.ascontiguousarray(s), np.ascontiguousarray(g),
                                 np.ascontiguousarray(x0), T, REFINE_PER_SEGMENT, ARM.arrays(),
-                                REFINE_DAMPING, REFINE_STRIDE, 1.0, Jp,
-                                linear_per_segment(T, len(x0) + 1), LINEAR_STRIDE, Jl, step,
-                                seed)
+                                REFINE_DAMPING, REFINE_STRIDE,
+                                BlendedCost(1.0, Jp, linear_per_segment(T, len(x0) + 1),
+                                            LINEAR_STRIDE, Jl), step, seed)
     assert np.isnan(seed[0])
 
 

@@ -2,6 +2,8 @@
 simulator's stepper, with and without spring damping, recorded or not) and its J."""
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from numba import njit
 
@@ -10,9 +12,41 @@ from flexarm_planner.physics.kernels.quintic import trajectory_state
 from flexarm_planner.physics.kernels.rigid import rigid_arrays
 
 
+class Rk4Scratch(NamedTuple):
+    """The scratch of the coupled model's RK4 steps for n joints (:func:`rk4_scratch`)."""
+
+    #: the mass matrix M(phi) (n, n), factorised in place
+    M: np.ndarray
+    #: the velocity-product term c(phi, phi') (n,)
+    c: np.ndarray
+    #: (n,) all zero: the acceleration for which the rigid dynamics give c
+    zeros: np.ndarray
+    #: the rigid dynamics' scratch (6, n)
+    work: np.ndarray
+    #: the commanded state at a stage's time (n,); after a step, at its end
+    pos: np.ndarray
+    vel: np.ndarray
+    acc: np.ndarray
+    #: the stages' rates of phi' and phi (4, n)
+    kv: np.ndarray
+    kp: np.ndarray
+    #: a stage's state (phi, phi') (n,)
+    yp: np.ndarray
+    yv: np.ndarray
+
+
+@njit(cache=True, nogil=True, inline="always")
+def rk4_scratch(n):
+    """A :class:`Rk4Scratch` for n joints."""
+    return Rk4Scratch(np.empty((n, n)), np.empty(n), np.zeros(n), np.empty((6, n)), np.empty(n),
+                      np.empty(n), np.empty(n), np.empty((4, n)), np.empty((4, n)), np.empty(n),
+                      np.empty(n))
+
+
 @njit(cache=True, nogil=True)
 def _coupled_acceleration(phi, phid, theta, l, m, lg, k, M, c, zeros, work, out):
-    # on the arrays: see rigid_arrays
+    # phi'' into out; l, m, lg, k: the arm's arrays, M, c, zeros, work: fields of the
+    # Rk4Scratch (unpacked once per step: see rigid_arrays)
     n = phi.shape[0]
     rigid_arrays(phi, phid, zeros, l, m, lg, M, c, work)
     for i in range(n):
@@ -21,9 +55,13 @@ def _coupled_acceleration(phi, phid, theta, l, m, lg, k, M, c, zeros, work, out)
 
 
 @njit(cache=True, nogil=True)
-def _rk4_step(knot_times, coeffs, t, h, phi, phid, l, m, lg, k, M, c, zeros, work, pos, vel, acc,
-              kv, kp, yp, yv):
-    # on the arrays: see rigid_arrays
+def _rk4_step(knot_times, coeffs, t, h, phi, phid, arm, s):
+    # one classical RK4 step of the coupled model from t to t + h, (phi, phid) in place along
+    # knot_times, coeffs; s: the Rk4Scratch, whose pos, vel, acc hold the commanded state at
+    # t + h on return
+    l, m, lg, k = arm.l, arm.m, arm.lg, arm.k
+    M, c, zeros, work = s.M, s.c, s.zeros, s.work
+    pos, vel, acc, kv, kp, yp, yv = s.pos, s.vel, s.acc, s.kv, s.kp, s.yp, s.yv
     n = phi.shape[0]
     trajectory_state(knot_times, coeffs, t, pos, vel, acc)
     for i in range(n):
@@ -44,37 +82,30 @@ def _rk4_step(knot_times, coeffs, t, h, phi, phid, l, m, lg, k, M, c, zeros, wor
         phid[i] += h / 6.0 * (kv[0, i] + 2.0 * kv[1, i] + 2.0 * kv[2, i] + kv[3, i])
 
 
-@njit(cache=True, nogil=True, inline="always")
-def _rk4_scratch(n):
-    return (np.empty((n, n)), np.empty(n), np.zeros(n), np.empty((6, n)), np.empty(n),
-            np.empty(n), np.empty(n), np.empty((4, n)), np.empty((4, n)), np.empty(n),
-            np.empty(n))
-
-
 @njit(cache=True, nogil=True)
 def rk4_advance(knot_times, coeffs, t0, h, steps, phi, phid, arm):
     """Advance (phi, phid) (n,) in place by ``steps`` RK4 steps of h from t0 along
     knot_times (K+1,), coeffs (K, n, 6); records nothing (the real-time simulator)."""
-    M, c, zeros, work, pos, vel, acc, kv, kp, yp, yv = _rk4_scratch(phi.shape[0])
-    l, m, lg, k = arm.l, arm.m, arm.lg, arm.k
-    for s in range(steps):
-        _rk4_step(knot_times, coeffs, t0 + s * h, h, phi, phid, l, m, lg, k, M, c, zeros, work,
-                  pos, vel, acc, kv, kp, yp, yv)
+    s = rk4_scratch(phi.shape[0])
+    for i in range(steps):
+        _rk4_step(knot_times, coeffs, t0 + i * h, h, phi, phid, arm, s)
 
 
 @njit(cache=True, nogil=True)
-def rk4_record(knot_times, coeffs, t0, h, steps, phi, phid, arm, out_t, out_theta, out_omega,
-               out_phi, out_phid, record_every):
-    """:func:`rk4_advance`, writing the state at t0 and every ``record_every`` (>= 1) steps:
-    out_t (R,), commanded theta and omega, actual phi and phi' (R, n), at most R rows.
-    Returns the number of rows written."""
+def rk4_record(knot_times, coeffs, t0, h, steps, phi, phid, arm, out, record_every):
+    """:func:`rk4_advance`, writing the state at t0 and every ``record_every`` (>= 1) steps
+    into ``out`` (:class:`~flexarm_planner.physics.kernel_types.CoupledHistory`): times t (R,),
+    commanded theta and omega, actual phi and phi' (R, n), at most R rows.  Returns the number
+    of rows written."""
     n = phi.shape[0]
-    M, c, zeros, work, pos, vel, acc, kv, kp, yp, yv = _rk4_scratch(n)
-    l, m, lg, k = arm.l, arm.m, arm.lg, arm.k
+    sc = rk4_scratch(n)
+    pos, vel = sc.pos, sc.vel
+    out_t, out_theta, out_omega, out_phi, out_phid = out.t, out.theta, out.omega, out.phi, \
+        out.phid
     rows = out_t.shape[0]
     r = 0
     if rows > 0:
-        trajectory_state(knot_times, coeffs, t0, pos, vel, acc)
+        trajectory_state(knot_times, coeffs, t0, pos, vel, sc.acc)
         out_t[0] = t0
         for i in range(n):
             out_theta[0, i] = pos[i]
@@ -84,8 +115,7 @@ def rk4_record(knot_times, coeffs, t0, h, steps, phi, phid, arm, out_t, out_thet
         r = 1
     for s in range(steps):
         t = t0 + s * h
-        _rk4_step(knot_times, coeffs, t, h, phi, phid, l, m, lg, k, M, c, zeros, work, pos, vel,
-                  acc, kv, kp, yp, yv)
+        _rk4_step(knot_times, coeffs, t, h, phi, phid, arm, sc)
         if (s + 1) % record_every == 0 and r < rows:
             out_t[r] = t + h
             for i in range(n):
@@ -101,7 +131,7 @@ def rk4_record(knot_times, coeffs, t0, h, steps, phi, phid, arm, out_t, out_thet
 def _damped_acceleration(phi, phid, theta, omega, arm, damping, scratch, out):
     # phi'' = M^-1 (-c - K (phi - theta) - C (phi' - theta')), C = diag(damping): the coupled
     # model with structural damping of each spring (the simulator's true arm only)
-    M, c, zeros, work = scratch[0], scratch[1], scratch[2], scratch[3]
+    M, c, zeros, work = scratch.M, scratch.c, scratch.zeros, scratch.work
     rigid_arrays(phi, phid, zeros, arm.l, arm.m, arm.lg, M, c, work)
     k = arm.k
     for i in range(phi.shape[0]):
@@ -111,8 +141,9 @@ def _damped_acceleration(phi, phid, theta, omega, arm, damping, scratch, out):
 
 @njit(cache=True, nogil=True)
 def _damped_rk4_step(knot_times, coeffs, t, h, phi, phid, arm, damping, scratch):
-    # _rk4_step's classical RK4 on _damped_acceleration; scratch is _rk4_scratch's tuple
-    pos, vel, acc, kv, kp, yp, yv = scratch[4:]
+    # _rk4_step's classical RK4 on _damped_acceleration; scratch: an Rk4Scratch
+    pos, vel, acc, kv, kp, yp, yv = (scratch.pos, scratch.vel, scratch.acc, scratch.kv,
+                                     scratch.kp, scratch.yp, scratch.yv)
     n = phi.shape[0]
     trajectory_state(knot_times, coeffs, t, pos, vel, acc)
     for i in range(n):
@@ -138,7 +169,7 @@ def damped_rk4_advance(knot_times, coeffs, t0, h, steps, phi, phid, arm, damping
     """:func:`rk4_advance` of the coupled model with a damping torque
     -c_i (phi_i' - theta_i') on each spring, damping (n,) N m s/rad (ArmParameters.
     dynamics.damping_coefficients); damping 0 gives rk4_advance's states bit for bit."""
-    scratch = _rk4_scratch(phi.shape[0])
+    scratch = rk4_scratch(phi.shape[0])
     for s in range(steps):
         _damped_rk4_step(knot_times, coeffs, t0 + s * h, h, phi, phid, arm, damping, scratch)
 
@@ -150,7 +181,8 @@ def coupled_objective_kernel(knot_times, coeffs, h, steps, arm, J):
     with step h for ``steps`` steps from delta = 0 at knot_times[0]."""
     l, m, lg, k = arm.l, arm.m, arm.lg, arm.k
     n = coeffs.shape[2]
-    M, c, zeros, work, pos, vel, acc, kv, kp, yp, yv = _rk4_scratch(n)
+    sc = rk4_scratch(n)
+    c, work, pos, vel, acc = sc.c, sc.work, sc.pos, sc.vel, sc.acc
     Mc = np.empty((n, n))
     phi = np.empty(n)
     phid = np.empty(n)
@@ -165,8 +197,7 @@ def coupled_objective_kernel(knot_times, coeffs, h, steps, arm, J):
         V = 0.0
         integral = 0.0
         for s in range(steps):
-            _rk4_step(knot_times, cb, t0 + s * h, h, phi, phid, l, m, lg, k, M, c, zeros, work,
-                      pos, vel, acc, kv, kp, yp, yv)
+            _rk4_step(knot_times, cb, t0 + s * h, h, phi, phid, arm, sc)
             # V at t + h with M_ii of the commanded configuration (same formula as the paper's)
             rigid_arrays(pos, vel, acc, l, m, lg, Mc, c, work)
             Vnew = 0.0

@@ -170,39 +170,41 @@ def lm_solve_kernel(A, b, damping, out):
 
 @njit(cache=True, nogil=True)
 def blended_gauss_newton_kernel(start, goal, via, duration, per_segment, arm, damping, stride,
-                                paper_weight, J_paper_qc, linear_per_segment, linear_stride,
-                                J_linear_qc, out, J_linear_seed):
+                                cost, out, J_linear_seed):
     """One damped Gauss-Newton step, as :func:`gauss_newton_kernel`, on the blended cost
     w J/J_qc (paper model) + (1 - w) J_lin/J_lin,qc (the linearised coupled model,
-    :func:`.reference.linearized_objective`; w = ``paper_weight``): the system of
-    :func:`blended_normal_equations_kernel`, solved.  Writes the step into ``out`` (N, n, 3)
-    and the seed's own J of the linearised model into ``J_linear_seed`` (1,) (NaN for
-    ``paper_weight`` 1, where the model is not run)."""
+    :func:`~flexarm_planner.physics.reference.linearized_objective`; ``cost``: a
+    :class:`~flexarm_planner.physics.kernel_types.BlendedCost`, w its ``paper_weight``): the
+    system of :func:`blended_normal_equations_kernel`, solved.  Writes the step into ``out``
+    (N, n, 3) and the seed's own J of the linearised model into ``J_linear_seed`` (1,) (NaN
+    for ``paper_weight`` 1, where the model is not run)."""
     P = via.shape[0] * via.shape[1] * 3
     A = np.zeros((P, P))
     b = np.zeros(P)
-    blended_normal_equations_kernel(start, goal, via, duration, per_segment, arm, stride,
-                                    paper_weight, J_paper_qc, linear_per_segment, linear_stride,
-                                    J_linear_qc, A, b, J_linear_seed)
+    blended_normal_equations_kernel(start, goal, via, duration, per_segment, arm, stride, cost,
+                                    A, b, J_linear_seed)
     _lm_solve(A, b, damping, out)
 
 
 @njit(cache=True, nogil=True)
-def blended_normal_equations_kernel(start, goal, via, duration, per_segment, arm, stride,
-                                    paper_weight, J_paper_qc, linear_per_segment, linear_stride,
-                                    J_linear_qc, A, b, J_linear_seed):
-    """The Gauss-Newton system of the blended cost w J/J_qc (paper model) + (1 - w)
-    J_lin/J_lin,qc (the linearised coupled model, :func:`.reference.linearized_objective`; w = ``paper_weight``)
-    about the via-points ``via`` (N, n, 3), added into A (P, P, upper triangle; zeros for one
-    arm's system alone) and b (P,): the paper part's system as :func:`gauss_newton_kernel`'s,
-    the linearised part's from :func:`linear_run` (``linear_per_segment`` exact steps per
-    segment) with the tangents of all P via-point values propagated through the same maps
-    (its matrices those of the seed: the approximation of the step), rows every
-    ``linear_stride`` steps.  Writes the seed's own J of the linearised model (the same run,
-    as :func:`linear_objective_kernel` gives it) into ``J_linear_seed`` (1,) (NaN for
-    ``paper_weight`` 1, where the model is not run).  A robustness band's step sums the
-    systems of its arms (:mod:`flexarm_planner.planning.robust`) and solves them with
-    :func:`lm_solve_kernel`."""
+def blended_normal_equations_kernel(start, goal, via, duration, per_segment, arm, stride, cost,
+                                    A, b, J_linear_seed):
+    """The Gauss-Newton system of the blended cost w J/J_qc (paper model) + (1 - w) J_lin/J_lin,qc
+    (the linearised coupled model, :func:`~flexarm_planner.physics.reference.linearized_objective`;
+    ``cost``: a :class:`~flexarm_planner.physics.kernel_types.BlendedCost`, w = its
+    ``paper_weight``, J_qc = ``J_paper_qc``, J_lin,qc = ``J_linear_qc``) about the via-points
+    ``via`` (N, n, 3), added into A (P, P, upper triangle; zeros for one arm's system alone) and b
+    (P,): the paper part's system as :func:`gauss_newton_kernel`'s, the linearised part's from
+    :func:`linear_run` (``linear_per_segment`` exact steps per segment) with the tangents of all P
+    via-point values propagated through the same maps (its matrices those of the seed: the
+    approximation of the step), rows every ``linear_stride`` steps. Writes the seed's own J of the
+    linearised model (the same run, as :func:`linear_objective_kernel` gives it) into
+    ``J_linear_seed`` (1,) (NaN for ``paper_weight`` 1, where the model is not run). A robustness
+    band's step sums the systems of its arms (:mod:`flexarm_planner.planning.robust`) and solves
+    them with :func:`lm_solve_kernel`."""
+    paper_weight, J_paper_qc = cost.paper_weight, cost.J_paper_qc
+    linear_per_segment, linear_stride = cost.linear_per_segment, cost.linear_stride
+    J_linear_qc = cost.J_linear_qc
     N, n = via.shape[0], via.shape[1]
     P = N * n * 3
     Ap = np.zeros((P, P))
@@ -224,7 +226,7 @@ def blended_normal_equations_kernel(start, goal, via, duration, per_segment, arm
         for s in range(K + 1):
             knot_times[s] = duration * s / K
         J_linear_seed[0] = linear_run(knot_times, coeffs[0], ucoef, duration / K,
-                                       duration / steps, steps, linear_stride, arm, Al, bl)
+                                      duration / steps, steps, linear_stride, arm, Al, bl)
         wl = (1.0 - paper_weight) / J_linear_qc
         for i in range(P):
             b[i] += wl * bl[i]

@@ -5,6 +5,7 @@ the same maps (the blended Gauss-Newton system's linearised part)."""
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -16,12 +17,52 @@ from flexarm_planner.physics.kernels.rigid import rigid_arrays
 from flexarm_planner.physics.kernels.tangents import forcing_tangent
 
 
+class LinearStage(NamedTuple):
+    """The linearised model at one time of the commanded motion (:func:`_linear_stage`)."""
+
+    #: the mass matrix M (n, n)
+    M: np.ndarray
+    #: M^-1 (n, n)
+    Minv: np.ndarray
+    #: K + G_theta (n, n)
+    Kx: np.ndarray
+    #: G_omega (n, n)
+    Cx: np.ndarray
+    #: the forcing columns (n, 1 + P): -tau, then its tangents (:func:`_linear_forcing`)
+    F: np.ndarray
+
+
+class LinearScratch(NamedTuple):
+    """The scratch of :func:`_linear_stage_at` for n joints."""
+
+    #: the commanded state (n,) and the rigid torque there (n,)
+    pos: np.ndarray
+    vel: np.ndarray
+    acc: np.ndarray
+    tau: np.ndarray
+    #: the mass matrix (n, n) and torque (n,) of a perturbed state
+    Mp: np.ndarray
+    tp: np.ndarray
+    #: M's Cholesky factor (n, n) and a column of M^-1 (n,)
+    chol: np.ndarray
+    e: np.ndarray
+    #: the rigid dynamics' scratch (6, n)
+    work: np.ndarray
+    #: G_theta (n, n)
+    G: np.ndarray
+
+
 @njit(cache=True, nogil=True)
-def _linear_stage(knot_times, coeffs, t, l, m, lg, k, pos, vel, acc, M, tau, Minv, Kx, Cx,
-                  Mp, tp, chol, e, work):
-    """The linearised coupled model (:func:`.reference.linearized_objective`, terms ``full``) at time t of the
-    commanded motion (knot_times (K+1,), coeffs (K, n, 6)): pos, vel, acc, M (n, n), tau (n,),
-    Minv = M^-1, Kx = K + G_theta, Cx = G_omega (forward differences, step 1e-6)."""
+def _linear_stage(knot_times, coeffs, t, arm, out, sc):
+    """The linearised coupled model
+    (:func:`~flexarm_planner.physics.reference.linearized_objective`, terms ``full``) at time t of
+    the commanded motion (knot_times (K+1,), coeffs (K, n, 6)): into ``out`` (a
+    :class:`LinearStage`) M (n, n), Minv = M^-1, Kx = K + G_theta, Cx = G_omega (forward
+    differences, step 1e-6); into ``sc`` (a :class:`LinearScratch`) pos, vel, acc and tau (n,)."""
+    l, m, lg, k = arm.l, arm.m, arm.lg, arm.k
+    M, Minv, Kx, Cx = out.M, out.Minv, out.Kx, out.Cx
+    pos, vel, acc, tau, Mp, tp, chol, e, work = (sc.pos, sc.vel, sc.acc, sc.tau, sc.Mp, sc.tp,
+                                                 sc.chol, sc.e, sc.work)
     n = pos.shape[0]
     trajectory_state(knot_times, coeffs, t, pos, vel, acc)
     rigid_arrays(pos, vel, acc, l, m, lg, M, tau, work)
@@ -66,14 +107,13 @@ def _linear_forcing(tau, M, Kx, Cx, k, t, hs, K, ucoef, G, F):
 
 
 @njit(cache=True, nogil=True)
-def _linear_stage_at(knot_times, coeffs, t0, t, l, m, lg, k, hs, K, ucoef, P, M, Minv, Kx, Cx,
-                     F, scratch):
-    """:func:`_linear_stage` at t0 + t and the forcing columns F (n, 1 + P) there."""
-    pos, vel, acc, tau, Mp, tp, chol, e, work, G = scratch
-    _linear_stage(knot_times, coeffs, t0 + t, l, m, lg, k, pos, vel, acc, M, tau, Minv, Kx, Cx,
-                  Mp, tp, chol, e, work)
+def _linear_stage_at(knot_times, coeffs, t0, t, arm, hs, K, ucoef, P, out, sc):
+    """:func:`_linear_stage` at t0 + t and the forcing columns out.F (n, 1 + P) there (the P
+    tangents of the unit quintics ``ucoef`` on K segments of hs)."""
+    _linear_stage(knot_times, coeffs, t0 + t, arm, out, sc)
+    tau, F = sc.tau, out.F
     if P > 0:
-        _linear_forcing(tau, M, Kx, Cx, k, t, hs, K, ucoef, G, F)
+        _linear_forcing(tau, out.M, out.Kx, out.Cx, arm.k, t, hs, K, ucoef, sc.G, F)
     else:
         for i in range(tau.shape[0]):
             F[i, 0] = -tau[i]
@@ -165,21 +205,14 @@ def linear_run(knot_times, coeffs, ucoef, hs, h, steps, stride, arm, A, b):
     steps with weight stride h / T, and V(tf) with weight 1) added into A (P, P upper) and b.
     Returns J (eq. 53 with V of eq. 43-45, M_ii of the commanded configuration, trapezoid);
     NaN when the linearised stiffness or the mass is singular."""
-    l, m, lg, k = arm.l, arm.m, arm.lg, arm.k
+    k = arm.k
     K, n = coeffs.shape[0], coeffs.shape[1]
     P = b.shape[0] if ucoef.shape[0] > 0 else 0
     C = 1 + P
     T = steps * h
-    pos = np.empty(n)
-    vel = np.empty(n)
-    acc = np.empty(n)
-    tp = np.empty(n)
-    e = np.empty(n)
-    tau = np.empty(n)
-    work = np.empty((6, n))
-    Mp = np.empty((n, n))
-    chol = np.empty((n, n))
-    G = np.empty((n, n))
+    scratch = LinearScratch(np.empty(n), np.empty(n), np.empty(n), np.empty(n),
+                            np.empty((n, n)), np.empty(n), np.empty((n, n)), np.empty(n),
+                            np.empty((6, n)), np.empty((n, n)))
     # matrices at the step's start (0) and end (1), their means (m); M^-1 and the forcing
     # columns F only at the end (they make the forcing u = M^-1 F at once)
     Ms = np.empty((2, n, n))
@@ -202,15 +235,16 @@ def linear_run(knot_times, coeffs, ucoef, hs, h, steps, stride, arm, A, b):
     du = np.empty((n, C))
     gd = np.empty(max(P, 1))
     t0 = knot_times[0]
-    scratch = (pos, vel, acc, tau, Mp, tp, chol, e, work, G)
-    _linear_stage_at(knot_times, coeffs, t0, 0.0, l, m, lg, k, hs, K, ucoef, P, Ms[0], Mi,
-                     Kxs[0], Cxs[0], F, scratch)
+    # the model at the step's start (the first step's only) and at its end
+    start = LinearStage(Ms[0], Mi, Kxs[0], Cxs[0], F)
+    end = LinearStage(Ms[1], Mi, Kxs[1], Cxs[1], F)
+    _linear_stage_at(knot_times, coeffs, t0, 0.0, arm, hs, K, ucoef, P, start, scratch)
     matmul(Mi, F, Us[0])
     Vsum = 0.0
     integral = 0.0
     for s in range(steps):
-        _linear_stage_at(knot_times, coeffs, t0, (s + 1) * h, l, m, lg, k, hs, K, ucoef, P,
-                         Ms[1], Mi, Kxs[1], Cxs[1], F, scratch)
+        _linear_stage_at(knot_times, coeffs, t0, (s + 1) * h, arm, hs, K, ucoef, P, end,
+                         scratch)
         matmul(Mi, F, Us[1])
         for i in range(n):
             for j in range(n):
@@ -269,7 +303,8 @@ def linear_run(knot_times, coeffs, ucoef, hs, h, steps, stride, arm, A, b):
 
 @njit(cache=True, nogil=True)
 def linear_objective_kernel(knot_times, coeffs, h, steps, arm, J):
-    """J (B,) of the linearised coupled model (:func:`.reference.linearized_objective`, terms ``full``) for the B
+    """J (B,) of the linearised coupled model
+    (:func:`~flexarm_planner.physics.reference.linearized_objective`, terms ``full``) for the B
     trajectories coeffs (B, K, n, 6) over knot_times (K+1,): ``steps`` exact steps of h with
     frozen matrices from delta = 0 (:func:`linear_run`; tested against RK4 at 0.2 ms of
     ``linearized_objective``)."""

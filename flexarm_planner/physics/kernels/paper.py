@@ -125,14 +125,15 @@ def paper_record_kernel(knot_times, coeffs, t0, h, steps, arm, hist_t, hist_thet
 
 
 @njit(cache=True, nogil=True)
-def score_kernel(start, goal, x0, via_sets, times, h, steps, tau, arm, J, excursion, knots,
-                 coeffs):
-    """The online planner's scoring in one call: J (C+1,) (eq. 53, paper's model, ``steps``
-    steps of h) of X0 (entry 0) and of the C via-point sets via_sets (C, N, n, 3) between start
-    and goal (n, 3); the joint-limit excursion (C+1,) of each at the local times tau; and
-    their knots (C+1, N+2, n, 3) and quintic coefficients (C+1, N+1, n, 6; eq. 49-50) over
-    the knot times ``times`` (N+2,).  (Any via-point set can stand in entry 0's place: the
-    refinement scores its C+1 steps without QC.)"""
+def score_kernel(start, goal, x0, via_sets, times, h, steps, tau, arm, out):
+    """The online planner's scoring in one call, into ``out``
+    (:class:`~flexarm_planner.physics.kernel_types.ScoreBuffers`): J (C+1,) (eq. 53, paper's
+    model, ``steps`` steps of h) of X0 (entry 0) and of the C via-point sets via_sets (C, N, n,
+    3) between start and goal (n, 3); the joint-limit excursion (C+1,) of each at the local
+    times tau; and their knots (C+1, N+2, n, 3) and quintic coefficients (C+1, N+1, n, 6; eq.
+    49-50) over the knot times ``times`` (N+2,).  (Any via-point set can stand in entry 0's
+    place: the refinement scores its C+1 steps without QC.)"""
+    J, excursion, knots, coeffs = out.J, out.excursion, out.knots, out.coeffs
     C, N = via_sets.shape[0], x0.shape[0]
     for b in range(C + 1):
         knots[b, 0] = start

@@ -10,10 +10,10 @@ from flexarm_planner.physics.kernels.quintic import segment_state
 
 @njit(cache=True, nogil=True)
 def rigid_kernel(theta, omega, alpha, arm, M, tau, work):
-    """One configuration of the rigid chain (see :mod:`.dynamics` for the equations): writes
-    the mass matrix M (n, n) and the inverse dynamics tau = M(theta) alpha + c(theta, omega)
-    (n,), N m.  With alpha = 0, tau is the velocity-product term c.  ``work`` is (6, n)
-    scratch (callers in hot loops allocate it once)."""
+    """One configuration of the rigid chain (see :mod:`flexarm_planner.physics.dynamics` for the
+    equations): writes the mass matrix M (n, n) and the inverse dynamics tau = M(theta) alpha +
+    c(theta, omega) (n,), N m.  With alpha = 0, tau is the velocity-product term c.  ``work``
+    is (6, n) scratch (callers in hot loops allocate it once)."""
     rigid_arrays(theta, omega, alpha, arm.l, arm.m, arm.lg, M, tau, work)
 
 
@@ -110,10 +110,10 @@ def positions_batch_kernel(theta, arm, joints, centroids):
 
 @njit(cache=True, nogil=True)
 def motion_peaks_kernel(knot_times, coeffs, samples, arm, peaks, peak_times):
-    """Motor-limit check (:mod:`.limits`): peaks[b, q, j] (B, 3, n) = max |quantity q of joint
-    j| of trajectory b (coeffs (B, K, n, 6) over knot_times (K+1,)) at ``samples`` equally
-    spaced local times of every segment, both ends included; q = velocity (rad/s),
-    acceleration (rad/s^2), rigid inverse-dynamics torque (:func:`rigid_kernel`, N m);
+    """Motor-limit check (:mod:`flexarm_planner.physics.limits`): peaks[b, q, j] (B, 3, n) = max
+    |quantity q of joint j| of trajectory b (coeffs (B, K, n, 6) over knot_times (K+1,)) at
+    ``samples`` equally spaced local times of every segment, both ends included; q = velocity
+    (rad/s), acceleration (rad/s^2), rigid inverse-dynamics torque (:func:`rigid_kernel`, N m);
     peak_times (B, 3, n) the time from the first knot of each peak, s."""
     B, K, n = coeffs.shape[0], coeffs.shape[1], coeffs.shape[2]
     theta = np.empty(n)
