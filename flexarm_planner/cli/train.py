@@ -396,7 +396,7 @@ def _exemplars_for(args: argparse.Namespace, arm):
     return {"start": st[..., 0], "goal": gl[..., 0], "duration": du, "via_points": via}
 
 
-def _general_stage(args, arm, settings, model_path, init, exemplars, max_seconds, command,
+def _general_stage(args, arm, settings, model_path, init, exemplars, max_seconds, *, command,
                    label):
     """One run of train_general with a progress bar; (model or None when stopped, info)."""
     from flexarm_planner.trainer.amortized import train_general
@@ -465,7 +465,7 @@ def _general(args: argparse.Namespace, command: str) -> int:
     if args.stages == 1:
         settings = AmortizedSettings(**overrides)
         model, info = _general_stage(args, arm, settings, args.model, args.init, exemplars,
-                                     left(), command, "train general")
+                                     left(), command=command, label="train general")
         if model is None:
             return stopped(info, settings)
         for line in write_general_outputs(args.model, model, info):
@@ -486,7 +486,7 @@ def _general(args: argparse.Namespace, command: str) -> int:
               flush=True)
     else:
         model, info = _general_stage(args, arm, first, stage1_path, None, exemplars, left(),
-                                     command, "stage 1/2")
+                                     command=command, label="stage 1/2")
         if model is None:
             return stopped(info, first)
         for line in write_general_outputs(stage1_path, model, info):
@@ -496,7 +496,7 @@ def _general(args: argparse.Namespace, command: str) -> int:
               flush=True)
         return 0
     model, info = _general_stage(args, arm, second, out, str(stage1_path), exemplars, left(),
-                                 command, "stage 2/2")
+                                 command=command, label="stage 2/2")
     if model is None:
         return stopped(info, second)
     for line in write_general_outputs(out, model, info):

@@ -303,8 +303,8 @@ def fastest_calm_move(planner: Planner, start, goal, method: str, tolerance: flo
     settings = settings or CalmSettings()
     tol = validate_tolerance(tolerance)
     arm = planner.arm
-    req = planner.request(start, goal, settings.max_duration, method, seed, joint_names,
-                          allowed_planning_time)
+    req = planner.request(start, goal, settings.max_duration, method, seed,
+                          joint_names=joint_names, allowed_planning_time=allowed_planning_time)
     moving = np.nonzero(req.goal[:, 1:])
     if moving[0].size:
         j, c = int(moving[0][0]), int(moving[1][0]) + 1
@@ -333,8 +333,8 @@ def fastest_calm_move(planner: Planner, start, goal, method: str, tolerance: flo
         left = None if deadline is None else max(deadline - time.perf_counter(), 1e-6)
         durations.append(T)
         try:
-            plan = planner.plan(req.start, req.goal, T, req.method, req.seed, req.joint_names,
-                                allowed_planning_time=left)
+            plan = planner.plan(req.start, req.goal, T, req.method, req.seed,
+                                joint_names=req.joint_names, allowed_planning_time=left)
         except PlanningRequestError as exc:  # e.g. a moving start's quintic leaves the limits
             refusals.append(f"{T:.3f} s: {exc}")
             residuals.append(math.nan)

@@ -266,7 +266,7 @@ class Planner:
         return clone
 
     def request(self, start, goal, duration: float = 1.0, method: str = "bpnn", seed: int = 0,
-                joint_names: Sequence[str] | None = None,
+                *, joint_names: Sequence[str] | None = None,
                 allowed_planning_time: float | None = None,
                 payload: float | None = None,
                 band: RobustnessBand | None = None) -> PlanRequest:
@@ -288,7 +288,7 @@ class Planner:
         return req
 
     def plan(self, start, goal, duration: float = 1.0, method: str = "bpnn", seed: int = 0,
-             joint_names: Sequence[str] | None = None,
+             *, joint_names: Sequence[str] | None = None,
              allowed_planning_time: float | None = None,
              payload: float | None = None,
              band: RobustnessBand | None = None) -> PlanResult:
@@ -299,8 +299,9 @@ class Planner:
         tolerate (None: none).  :meth:`request` then :meth:`plan_request`; raises as they
         do."""
         t0 = time.perf_counter()
-        req = self.request(start, goal, duration, method, seed, joint_names,
-                           allowed_planning_time, payload, band)
+        req = self.request(start, goal, duration, method, seed, joint_names=joint_names,
+                           allowed_planning_time=allowed_planning_time, payload=payload,
+                           band=band)
         return self._carrying(req.payload)._plan(req, t0)
 
     def plan_request(self, req: PlanRequest) -> PlanResult:

@@ -218,7 +218,7 @@ def swarm_like_trajectories(arm: ArmParameters, duration: float, rng: np.random.
 
 
 def pso_search(arm: ArmParameters, start: np.ndarray, goal: np.ndarray, duration: float,
-               settings: PsoSettings | None = None, seed: int | np.random.Generator | None = 0,
+               settings: PsoSettings | None = None, *, seed: int | np.random.Generator | None = 0,
                initial: np.ndarray | None = None,
                progress: Callable[[int, float], None] | None = None,
                deadline: float | None = None,

@@ -281,7 +281,7 @@ DESIGNS = ("per_joint", "multimode")
 
 
 def shaped_quintic(start, goal, duration: float, freqs: Sequence[float] | np.ndarray | None = None,
-                   kind: str = "zv", zeta: float | Sequence[float] = 0.0,
+                   kind: str = "zv", *, zeta: float | Sequence[float] = 0.0,
                    design: str = "per_joint",
                    arm: ArmParameters | None = None,
                    joint_names: Sequence[str] | None = None) -> Trajectory:

@@ -157,7 +157,7 @@ class Execution:
             raise TimeoutError(f"no cancel response within {timeout:g} s")
 
 
-def plan_request(goal, start=None, duration=1.0, method="", seed=0, execute=False,
+def plan_request(goal, start=None, duration=1.0, method="", seed=0, *, execute=False,
                  joint_names=None, allowed_planning_time=0.0,
                  residual_tolerance=0.0, payload=0.0, stiffness_uncertainty=0.0,
                  payload_band=(0.0, 0.0)) -> PlanTrajectory.Request:
