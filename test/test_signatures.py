@@ -24,9 +24,6 @@ MAX_LINES = 520
 #: Modules still over :data:`MAX_LINES`, each with why it is not split yet; one that is split is
 #: taken off (test_the_long_module_exceptions_are_still_needed).
 LONG_MODULES = {
-    "flexarm_planner/planning/planner.py":
-        "the planner's orchestration: the planner half of issue 30 part 3 splits it further "
-        "(rooms for candidates, refinement and the coupled safeguards, around Scored)",
     "flexarm_planner/cli/train.py":
         "`flexarm train`'s subcommands and the general network's two-stage recipe: not yet "
         "split (issue 30 part 3)",

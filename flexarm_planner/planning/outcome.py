@@ -15,7 +15,9 @@ from __future__ import annotations
 
 import enum
 
-__all__ = ["PlanOutcome"]
+from flexarm_planner.planning.candidates import Proposal, Scored
+
+__all__ = ["PlanOutcome", "plan_outcome"]
 
 
 class PlanOutcome(enum.IntEnum):
@@ -69,3 +71,26 @@ class PlanOutcome(enum.IntEnum):
 
 _FALLBACKS = frozenset({PlanOutcome.OUTSIDE_DOMAIN, PlanOutcome.SCALED_CORRECTION,
                         PlanOutcome.QC_NOT_BEATEN, PlanOutcome.QC_SCALED_RINGS_MORE})
+
+
+def plan_outcome(proposal: Proposal, r: int, note: str, best: Scored,
+                 unrefined: Scored | None, guarded: bool) -> PlanOutcome:
+    """The outcome of a plan the selection answered with ``best`` in round ``r``: a later
+    round's scaled correction; else, where a safeguard replaced the plan (``note``: its
+    verdict, "" when the plan stood), the coupled guard's (``guarded``: the guard ran, not
+    the coupled check; its unrefined candidate when ``best`` is ``unrefined`` itself, else
+    its blended rescue) or the coupled check's earlier step; else the proposal's own: the
+    seeded PSO of a request outside the model's domain (``proposal.fallback``), a search the
+    deadline cut, or the method's plan."""
+    if r > 0:
+        return PlanOutcome.SCALED_CORRECTION
+    if note:
+        if not guarded:
+            return PlanOutcome.CHECK_EARLIER_STEP
+        return (PlanOutcome.GUARD_UNREFINED if best is unrefined
+                else PlanOutcome.GUARD_REFINED)
+    if proposal.fallback:
+        return PlanOutcome.OUTSIDE_DOMAIN
+    if proposal.deadline_reached:
+        return PlanOutcome.DEADLINE_CUT
+    return PlanOutcome.PLANNED

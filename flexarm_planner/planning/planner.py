@@ -53,18 +53,18 @@ import numpy as np
 
 from flexarm_planner.errors import NoModelError
 from flexarm_planner.physics.arm import ArmParameters
-from flexarm_planner.physics.cost import suppression
 from flexarm_planner.physics.trajectory import Trajectory
 from flexarm_planner.planning.band import RobustnessBand
 from flexarm_planner.planning.bpnn import BpnnModel
 from flexarm_planner.planning.candidates import (EXEMPLAR_RADIUS, HEAD_ROUNDS, QC_CANDIDATE,
                                                  ROUNDS, Candidate, CandidateSource, Proposal,
                                                  Scored)
-from flexarm_planner.planning.outcome import PlanOutcome
+from flexarm_planner.planning.outcome import PlanOutcome, plan_outcome
 from flexarm_planner.planning.pso import PsoResult, PsoSettings, SearchCut, pso_search
 from flexarm_planner.planning.qc import motion_energy, qc_trajectory, relative_vibration
 from flexarm_planner.planning.refinement import Refinement, linear_per_segment
 from flexarm_planner.planning.request import PlanRequest, check_payload, validate_request
+from flexarm_planner.planning.result import PlanResult
 from flexarm_planner.planning.robust import RobustPlanning, band_arms
 from flexarm_planner.planning.safeguards import Safeguards, ringing_note
 from flexarm_planner.planning.scoring import SELECTION_RESERVE, Scoring
@@ -78,67 +78,6 @@ __all__ = ["CandidateSource", "Candidate", "Scored", "PlanResult", "PlanOutcome"
            # that reach them through the planner
            "PlannerSettings", "REFINE_STEPS", "REFINE_MODELS", "REFINE_MODEL", "BLENDED_STEPS",
            "LINEAR_STEP"]
-
-
-@dataclasses.dataclass
-class PlanResult:
-    """A planned trajectory and its predicted vibration (paper model, at the planner's ``dt``).
-
-    Attributes:
-        trajectory: the plan.
-        objective: J (eq. 53) of the plan; objective_qc: J of the QC quintic.
-        method: the request's method (one of qc, pso, bpnn), whatever answered it.
-        planning_time: wall-clock time of candidate generation and selection, s.
-        warnings: non-fatal issues, one sentence each (every fallback has one).
-        candidate: which candidate was kept.
-        fallback: True when the answer is not the method's own first-round result: ``bpnn``
-            outside the model's domain (a seeded PSO answered), a correction scaled down
-            after failing, or the QC trajectory replacing a plan worse than QC.
-        allowed_planning_time: the request's limit, s (None: none).
-        deadline_reached: the limit stopped a search before its end (its best so far was
-            kept; a warning says where it stopped).
-        negligible_vibration: QC's vibration was negligible, so QC answered at once and no
-            search ran (not a fallback; ``note`` says so).
-        note: an informational sentence about how the request was answered ("" if none).
-        outcome: how the request was answered, as data (:class:`~.outcome.PlanOutcome`; the
-            note and the warnings say it in words).
-    """
-
-    trajectory: Trajectory
-    objective: float
-    objective_qc: float
-    method: str
-    planning_time: float
-    warnings: list[str]
-    candidate: Candidate = QC_CANDIDATE
-    fallback: bool = False
-    allowed_planning_time: float | None = None
-    deadline_reached: bool = False
-    negligible_vibration: bool = False
-    note: str = ""
-    outcome: PlanOutcome = PlanOutcome.PLANNED
-
-    @property
-    def suppression(self) -> float:
-        """1 - J / J_qc (:func:`flexarm_planner.physics.cost.suppression`; NaN without motion)."""
-        return suppression(self.objective, self.objective_qc)
-
-    def to_dict(self) -> dict:
-        """The trajectory JSON plus objective, objective_qc, method, planning_time, warnings,
-        candidate (its string), fallback, allowed_planning_time (null: no limit),
-        deadline_reached, negligible_vibration, outcome (its name) and the candidate's fields
-        (candidate_source, candidate_head, candidate_exemplar, candidate_scale,
-        refinement_steps: :meth:`Candidate.fields`): the service's fields (the note is in the
-        service's message)."""
-        d = self.trajectory.to_dict()
-        d.update(objective=self.objective, objective_qc=self.objective_qc, method=self.method,
-                 planning_time=self.planning_time, warnings=list(self.warnings),
-                 candidate=str(self.candidate), fallback=bool(self.fallback),
-                 allowed_planning_time=self.allowed_planning_time,
-                 deadline_reached=bool(self.deadline_reached),
-                 negligible_vibration=bool(self.negligible_vibration),
-                 outcome=PlanOutcome(self.outcome).name, **self.candidate.fields())
-        return d
 
 
 def _rooms(arm: ArmParameters, settings: PlannerSettings
@@ -369,7 +308,7 @@ class Planner:
                                    note=note, deadline_reached=proposal.deadline_reached,
                                    outcome=outcome)
         best = out.best
-        outcome = _plan_outcome(proposal, out.round, out.note, best, None, False)
+        outcome = plan_outcome(proposal, out.round, out.note, best, None, False)
         note = (f"{planned}: J / J_qc {out.ratios.min():.3f}-{out.ratios.max():.3f} at its "
                 f"arms (paper model), mean {out.objective:.3f}"
                 + (f"; {out.note}" if out.note else ""))
@@ -551,7 +490,7 @@ class Planner:
                               warnings, best.candidate, fallback=proposal.fallback or r > 0,
                               allowed_planning_time=req.allowed_planning_time,
                               deadline_reached=proposal.deadline_reached, note=note,
-                              outcome=_plan_outcome(proposal, r, note, best,
+                              outcome=plan_outcome(proposal, r, note, best,
                                                     unrefined if refine else None,
                                                     guarded=self.coupled_guard))
         warnings.append(f"{proposal.label} plan was worse than the quintic (QC) or left the joint "
@@ -560,29 +499,6 @@ class Planner:
         return self._qc_result(req, J_qc, t0, warnings, fallback=True,
                                deadline_reached=proposal.deadline_reached,
                                outcome=PlanOutcome.QC_NOT_BEATEN)
-
-
-def _plan_outcome(proposal: Proposal, r: int, note: str, best: Scored,
-                  unrefined: Scored | None, guarded: bool) -> PlanOutcome:
-    """The outcome of a plan the selection answered with ``best`` in round ``r``: a later
-    round's scaled correction; else, where a safeguard replaced the plan (``note``: its
-    verdict, "" when the plan stood), the coupled guard's (``guarded``: the guard ran, not
-    the coupled check; its unrefined candidate when ``best`` is ``unrefined`` itself, else
-    its blended rescue) or the coupled check's earlier step; else the proposal's own: the
-    seeded PSO of a request outside the model's domain (``proposal.fallback``), a search the
-    deadline cut, or the method's plan."""
-    if r > 0:
-        return PlanOutcome.SCALED_CORRECTION
-    if note:
-        if not guarded:
-            return PlanOutcome.CHECK_EARLIER_STEP
-        return (PlanOutcome.GUARD_UNREFINED if best is unrefined
-                else PlanOutcome.GUARD_REFINED)
-    if proposal.fallback:
-        return PlanOutcome.OUTSIDE_DOMAIN
-    if proposal.deadline_reached:
-        return PlanOutcome.DEADLINE_CUT
-    return PlanOutcome.PLANNED
 
 
 def _cut_warning(res: PsoResult, settings: PsoSettings, req: PlanRequest, search: str) -> str:
