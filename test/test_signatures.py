@@ -30,9 +30,6 @@ LONG_MODULES = {
     "flexarm_planner/evaluation/protocol.py":
         "the evaluation protocol (requests, methods, measures, summary): not yet split "
         "(issue 30 part 3)",
-    "flexarm_planner/evaluation/report.py":
-        "the evaluation report's tables, figures and notes: not yet split by section "
-        "(issue 30 part 3)",
     "flexarm_planner/trainer/amortized.py":
         "the general network's training (domain, loss, loop, checkpoints): not yet split "
         "(issue 30 part 3)",

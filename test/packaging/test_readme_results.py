@@ -29,7 +29,7 @@ COLUMNS = ("set", "method", "planned", "suppression, paper model",
            "answered with QC", "residual amplitude, coupled (mm)",
            "planning time, median (first call / repeated)")
 MODELS = ("paper", "coupled")
-#: below this a plan's suppression counts as worse than QC (evaluation.report.general_figures)
+#: below this a plan's suppression counts as worse than QC (evaluation.general_report.general_figures)
 WORSE = -1e-9
 
 
