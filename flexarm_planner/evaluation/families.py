@@ -7,7 +7,7 @@ family's key by ``numpy.random.SeedSequence(seed, spawn_key=(FAMILY_STREAM, key)
 families (and no family and the uniform draw, ``default_rng([seed, 2])``) share a stream.  A
 request whose quintic breaks the motor limits (the planner refuses it) is drawn again, as the
 uniform draw does.  The uniform family is
-:func:`flexarm_planner.evaluation.protocol.general_requests` itself.
+:func:`flexarm_planner.evaluation.goal_sets.general_requests` itself.
 
 =================  ==========================================================================
 family             start, goal, duration

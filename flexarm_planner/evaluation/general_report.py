@@ -73,7 +73,6 @@ def robustness_lines(result, methods) -> list[str]:
     return L + [""]
 
 
-
 def write_general_report(result: dict[str, Any], out: str | Path,
                          command: str = "flexarm evaluate") -> dict[str, Any]:
     """The general-domain section: README.md, results.json and two figures (suppression

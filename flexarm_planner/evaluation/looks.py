@@ -3,7 +3,7 @@
 Every evaluation of a final set is a look: ``flexarm evaluate`` on the final set appends one row
 (date, commit, command, the headline figures) to the log's table, and whoever ran it records
 what was decided after it.  A look after which anything was decided retires the seed
-(:data:`~flexarm_planner.evaluation.protocol.RETIRED_FINAL_SEEDS`).  Pure: no ROS imports.
+(:data:`~flexarm_planner.evaluation.goal_sets.RETIRED_FINAL_SEEDS`).  Pure: no ROS imports.
 """
 from __future__ import annotations
 

@@ -31,27 +31,34 @@ Protocol (spec "The paper's results to beat"):
   (:meth:`ArmParameters.scaled`); suppression against QC on the same perturbed arm.
 
 Goals are evaluated in parallel (``workers`` processes, spawn start method); results are
-deterministic for a given seed (PSO seed = seed + goal index).  No ROS imports.
+deterministic for a given seed (PSO seed = seed + goal index).
+
+This module holds the config, the methods, the worker and the driver; the goal sets, seeds and
+held-out checks are :mod:`.goal_sets`' (re-exported here), the summary :mod:`.summary`'s.
+No ROS imports.
 """
 from __future__ import annotations
 
 import dataclasses
-import math
 import os
 import time
-from collections import Counter
 from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from flexarm_planner.evaluation.families import (RequestFamily, accepted_requests,
-                                                 family_requests)
+from flexarm_planner.errors import PlanningRequestError
+from flexarm_planner.evaluation.families import RequestFamily, family_requests
+from flexarm_planner.evaluation.goal_sets import (DEVELOPMENT_SEED, DEVELOPMENT_SEEDS, FINAL_SEED,
+                                                  GOAL_SETS, HELD_OUT_TOLERANCE,
+                                                  RETIRED_FINAL_SEEDS, TRAINING_SEED,
+                                                  TRAINING_SEEDS, HeldOutError, check_seed,
+                                                  evaluation_goals, general_requests,
+                                                  held_out_check, training_goals)
+from flexarm_planner.evaluation.summary import summarise
 from flexarm_planner.physics.arm import ArmParameters, default_arm
-from flexarm_planner.physics.cost import suppression
 from flexarm_planner.physics.coupled import simulate
 from flexarm_planner.physics.trajectory import Trajectory, rest_state
 from flexarm_planner.physics.vibration import paper_response
-from flexarm_planner.errors import FlexarmError, PlanningRequestError
 from flexarm_planner.planning.bpnn import BpnnModel
 from flexarm_planner.planning.planner import Planner
 from flexarm_planner.planning.pso import PsoSettings
@@ -59,48 +66,14 @@ from flexarm_planner.planning.qc import qc_trajectory
 from flexarm_planner.planning.band import RobustnessBand
 from flexarm_planner.planning.shapers import ShaperTooLongError, shaped_quintic
 from flexarm_planner.provenance import file_sha256, git_commit
-from flexarm_planner.trainer.database import SamplePlan
 
-__all__ = ["FINAL_SEED", "RETIRED_FINAL_SEEDS", "DEVELOPMENT_SEEDS", "DEVELOPMENT_SEED", "TRAINING_SEEDS", "GOAL_SETS",
-           "HELD_OUT_TOLERANCE", "HeldOutError", "ALL_METHODS", "DEFAULT_METHODS",
-           "PLANNER_METHODS", "BAND_SUFFIX", "DEFAULT_BAND", "uses_model", "planner_method",
-           "SHAPED_METHODS", "EvaluationConfig", "evaluation_goals",
-           "training_goals", "held_out_check", "general_requests", "DOMAINS", "check_seed", "perturbations", "run_evaluation",
-           "evaluate_goals",
+__all__ = ["FINAL_SEED", "RETIRED_FINAL_SEEDS", "DEVELOPMENT_SEEDS", "DEVELOPMENT_SEED",
+           "TRAINING_SEEDS", "TRAINING_SEED", "GOAL_SETS", "HELD_OUT_TOLERANCE", "HeldOutError",
+           "ALL_METHODS", "DEFAULT_METHODS", "DEFAULT_FACTORS", "PLANNER_METHODS", "BAND_SUFFIX",
+           "DEFAULT_BAND", "uses_model", "planner_method", "SHAPED_METHODS", "EvaluationConfig",
+           "evaluation_goals", "training_goals", "held_out_check", "general_requests", "DOMAINS",
+           "check_seed", "perturbations", "run_evaluation", "evaluate_goals",
            "sample_histories", "summarise"]
-
-#: The final set's seed: drawn on 2026-12-24 with
-#: ``python3 -c "import secrets; print(secrets.randbelow(2**31))"`` (docs/evaluation.md) and
-#: never used for a decision.  Once anything is decided after looking at its figures, it
-#: moves to DEVELOPMENT_SEEDS and a new one is drawn the same way.
-FINAL_SEED = 1369984144
-#: Earlier final seeds, development sets now (docs/evaluation.md, "Log of looks"): 1210421149
-#: until the general model's first report showed the refinement's coupled-model outliers;
-#: 1530906949 (2026-12-15 to 12-24) after nine looks with decisions between them.
-RETIRED_FINAL_SEEDS = (1210421149, 1530906949)
-#: Seeds whose goals took part in decisions (development sets; refused as "final"):
-#: 7 and 11 chose the exemplar count and rejected the variants of docs/planning.md; 2020, the
-#: earlier report's set, judged the mirror images and the line search (and, with its stream 2
-#: of general requests, the refinement's damping and step count; with the general streams of 11
-#: and 7, the bolder paper steps and the coupled check of 2026-12-22); the retired final seeds.
-DEVELOPMENT_SEEDS = (7, 11, 2020) + RETIRED_FINAL_SEEDS
-#: The development set the benchmarks use.
-DEVELOPMENT_SEED = 2020
-#: Seeds of the trainer's random goals (the shipped database: 0; extra databases tried: 1).
-TRAINING_SEEDS = (0, 1)
-#: Seed the trainer's default sample plan uses (issue 5).
-TRAINING_SEED = 0
-GOAL_SETS = ("final", "development")
-#: Smallest admitted distance of an evaluation goal (or its mirror) to a training request:
-#: max-norm in rad to the sample plan's goals, Euclidean in the model's normalised request
-#: features to its stored training requests (float32, so exact repeats sit below 1e-5).
-HELD_OUT_TOLERANCE = 1e-4
-
-
-class HeldOutError(FlexarmError, ValueError):
-    """The evaluation goals are not held out: a training seed, a development seed asked for as
-    the final set, or a goal (or its mirror) at a training request."""
-
 
 PLANNER_METHODS = ("qc", "pso", "bpnn", "pso_band", "bpnn_band")
 #: the planner methods that plan for the config's robustness band (``band``): the method
@@ -115,7 +88,6 @@ SHAPED_METHODS = {"zv": ("zv", "per_joint"), "zvd": ("zvd", "per_joint"),
 ALL_METHODS = PLANNER_METHODS + tuple(SHAPED_METHODS)
 DEFAULT_METHODS = ("qc", "pso", "bpnn", "zv", "zvd", "zv_mm")
 DEFAULT_FACTORS = (-0.2, -0.1, 0.1, 0.2)
-MODELS = ("paper", "coupled")
 DOMAINS = ("paper", "general")
 
 
@@ -189,104 +161,6 @@ class EvaluationConfig:
         d["methods"] = list(self.methods)
         d["factors"] = list(self.factors)
         return d
-
-
-# ---------------------------------------------------------------------------- goals
-
-def check_seed(seed: int, goal_set: str) -> None:
-    """Raise HeldOutError unless ``seed`` may draw a ``goal_set`` ("final" or "development")."""
-    if goal_set not in GOAL_SETS:
-        raise ValueError(f"goal set {goal_set!r}: choose final or development")
-    if seed in TRAINING_SEEDS:
-        raise HeldOutError(f"seed {seed} is a trainer's seed (training seeds "
-                           f"{', '.join(map(str, TRAINING_SEEDS))}): evaluation goals must be "
-                           "held out")
-    if goal_set == "final" and seed != FINAL_SEED:
-        why = (f"seed {seed} took part in decisions (development seeds "
-               f"{', '.join(map(str, DEVELOPMENT_SEEDS))})" if seed in DEVELOPMENT_SEEDS
-               else f"seed {seed} is not the recorded final seed")
-        raise HeldOutError(f"{why}: the final set is seed {FINAL_SEED} (docs/evaluation.md); "
-                           f"evaluate seed {seed} as a development set")
-
-
-def training_goals(arm: ArmParameters) -> np.ndarray:
-    """Goal positions (S, n) of the trainer's default sample plan (7^3 grid + 300 random,
-    seed 0), from :class:`flexarm_planner.trainer.database.SamplePlan` itself."""
-    return np.stack([s.goal[:, 0] for s in SamplePlan(seed=TRAINING_SEED).samples(arm)])
-
-
-def evaluation_goals(arm: ArmParameters, count: int, seed: int) -> np.ndarray:
-    """``count`` goals (count, n), uniform in the joint-limit box, ``default_rng(seed)``
-    (the database draws its goals with ``default_rng([seed, 1])``).  Raises HeldOutError for a training
-    seed; whether the goals are held out is :func:`held_out_check`'s business."""
-    check_seed(seed, "development")
-    return np.random.default_rng(seed).uniform(arm.lower, arm.upper, size=(count, arm.n))
-
-
-def general_requests(arm: ArmParameters, count: int, seed: int
-                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``count`` rest-to-rest requests of the general domain: starts and goals (count, n)
-    uniform in the joint limits, durations (count,) uniform in
-    :data:`~.families.GENERAL_DURATIONS`,
-    drawn from ``default_rng([seed, 2])`` (a stream of its own: the trainer draws from
-    ``default_rng(training seed)``); a request whose quintic breaks the motor limits (the
-    planner refuses it: :func:`~flexarm_planner.planning.request.validate_request`) is drawn
-    again.  Raises HeldOutError for a training seed."""
-    check_seed(seed, "development")
-    return accepted_requests(arm, RequestFamily.UNIFORM, count, np.random.default_rng([seed, 2]))
-
-
-def held_out_check(arm: ArmParameters, goals: np.ndarray, model: Any = None,
-                   duration: float = 1.0, tolerance: float = HELD_OUT_TOLERANCE, *,
-                   starts: np.ndarray | None = None,
-                   durations: np.ndarray | None = None) -> dict[str, Any]:
-    """Distances of the requests and of their mirror images to the training requests; raises
-    HeldOutError if one lies within ``tolerance``.
-
-    Requests: from rest at ``starts`` (count, n) (None: 0) to rest at ``goals`` (count, n) in
-    ``durations`` (count,) s (None: ``duration`` each).  Against the trainer's default
-    sample plan (:func:`training_goals`, from rest at 0 in 1 s; max-norm in rad over start,
-    goal and duration) and, for a :class:`~flexarm_planner.planning.bpnn.BpnnModel` with
-    exemplars, its own stored training requests (Euclidean in its normalised request
-    features, as its exemplar search measures).  (A general model's training requests are
-    fresh random draws of its own generator, never stored: disjoint from these with
-    probability 1, docs/evaluation.md.)  Returns {"sample_plan": {"requests",
-    "min_distance", "units"}, "model": {...} or None, "tolerance"}."""
-    goals = np.asarray(goals, dtype=float)
-    starts = np.zeros_like(goals) if starts is None else np.asarray(starts, dtype=float)
-    durations = (np.full(len(goals), float(duration)) if durations is None
-                 else np.asarray(durations, dtype=float))
-    # a request's mirror is as close to the mirrored set
-    req = np.concatenate([np.concatenate([starts, goals, durations[:, None]], axis=1),
-                          np.concatenate([-starts, -goals, durations[:, None]], axis=1)])
-    train_goals = training_goals(arm)
-    train = np.concatenate([np.zeros_like(train_goals), train_goals,
-                            np.ones((len(train_goals), 1))], axis=1)
-    d_plan = float(np.max(np.abs(req[:, None, :] - train[None, :, :]), axis=-1).min())
-    out: dict[str, Any] = {"tolerance": tolerance,
-                           "sample_plan": {"requests": int(len(train)), "min_distance": d_plan,
-                                           "units": "rad (s), max-norm over start, goal and "
-                                                    "duration"},
-                           "model": None}
-    if d_plan <= tolerance:
-        raise HeldOutError(f"an evaluation request (or its mirror) lies {d_plan:.3g} rad from a "
-                           f"request of the trainer's sample plan (tolerance {tolerance:g}): "
-                           "not held out")
-    if model is not None and model.n_exemplars:
-        n = arm.n
-        keys = np.stack([model.request_key(rest_state(r[:n]), rest_state(r[n:2 * n]), r[-1])
-                         for r in req])
-        ex = model.exemplar_keys.astype(float)
-        d2 = (np.sum(keys**2, axis=1)[:, None] + np.sum(ex**2, axis=1)[None, :]
-              - 2.0 * keys @ ex.T)
-        d_model = float(np.sqrt(max(float(d2.min()), 0.0)))
-        out["model"] = {"requests": model.n_exemplars, "min_distance": d_model,
-                        "units": "Euclidean in the model's normalised request features"}
-        if d_model <= tolerance:
-            raise HeldOutError(f"an evaluation request (or its mirror) lies {d_model:.3g} "
-                               f"(normalised) from one of the model's {model.n_exemplars} "
-                               f"stored training requests (tolerance {tolerance:g}): not held out")
-    return out
 
 
 def perturbations(factors: Sequence[float]) -> list[dict[str, Any]]:
@@ -445,86 +319,6 @@ def _requests(config: EvaluationConfig) -> tuple[np.ndarray, np.ndarray, np.ndar
         return general_requests(config.arm, config.goals, config.seed)
     goals = evaluation_goals(config.arm, config.goals, config.seed)
     return np.zeros_like(goals), goals, np.full(len(goals), float(config.duration))
-
-
-# ---------------------------------------------------------------------------- summary
-
-def _stats(values: Sequence[float]) -> dict[str, float]:
-    v = np.asarray([x for x in values if x is not None and math.isfinite(x)], dtype=float)
-    if v.size == 0:
-        return {"mean": float("nan"), "median": float("nan"), "min": float("nan"),
-                "max": float("nan"), "count": 0}
-    return {"mean": float(v.mean()), "median": float(np.median(v)), "min": float(v.min()),
-            "max": float(v.max()), "count": int(v.size)}
-
-
-def summarise(samples: list[dict[str, Any]], methods: Sequence[str],
-              cases: Sequence[dict[str, Any]]) -> tuple[dict, dict]:
-    """Per-method summary and robustness summary; also writes per-sample suppression in place."""
-    summary: dict[str, Any] = {}
-    for s in samples:
-        qc = s["methods"]["qc"]
-        for m in methods:
-            info = s["methods"][m]
-            if not info["feasible"]:
-                continue
-            info["suppression"] = {mod: suppression(info[mod]["J"], qc[mod]["J"])
-                                   for mod in MODELS}
-            info["robustness_suppression"] = {
-                name: {"paper": suppression(r["paper_J"], qc["robustness"][name]["paper_J"]),
-                       "coupled": suppression(r["coupled_J"], qc["robustness"][name]["coupled_J"])}
-                for name, r in info["robustness"].items()}
-    for m in methods:
-        ok = [s["methods"][m] for s in samples if s["methods"][m]["feasible"]]
-        entry: dict[str, Any] = {
-            "feasible": len(ok), "infeasible": len(samples) - len(ok),
-            "errors": sorted({s["methods"][m].get("error", "") for s in samples
-                              if not s["methods"][m]["feasible"]}),
-            "fell_back_to_qc": sum(1 for i in ok if i.get("candidate") == "qc" and m != "qc"),
-            "warnings": sum(len(i["warnings"]) for i in ok),
-            "planning_time": _stats([i["planning_time"] for i in ok]),
-            "planning_time_repeated": _stats([i.get("planning_time_repeated") for i in ok]),
-            # which candidate each plan kept ("network", "network x0.75", "exemplar 1", ...)
-            "candidates": dict(sorted(Counter(i.get("candidate", "") for i in ok).items())),
-        }
-        for mod in MODELS:
-            sup = _stats([i["suppression"][mod] for i in ok])
-            entry[mod] = {
-                "mean_suppression": sup["mean"], "median_suppression": sup["median"],
-                "min_suppression": sup["min"], "max_suppression": sup["max"],
-                "mean_J": _stats([i[mod]["J"] for i in ok])["mean"],
-                "mean_peak_end_effector_deflection":
-                    _stats([i[mod]["peak_end_effector_deflection"] for i in ok])["mean"],
-                "mean_residual_amplitude": _stats([i[mod]["residual_amplitude"] for i in ok])["mean"],
-                "mean_final_end_effector_deflection":
-                    _stats([i[mod]["final_end_effector_deflection"] for i in ok])["mean"],
-            }
-        summary[m] = entry
-    robustness: dict[str, Any] = {}
-    for case in cases:
-        name = case["name"]
-        row = {"case": case}
-        for m in methods:
-            ok = [s["methods"][m] for s in samples if s["methods"][m]["feasible"]]
-            row[m] = {
-                "coupled_mean_suppression": _stats(
-                    [i["robustness_suppression"][name]["coupled"] for i in ok])["mean"],
-                "coupled_median_suppression": _stats(
-                    [i["robustness_suppression"][name]["coupled"] for i in ok])["median"],
-                "paper_mean_suppression": _stats(
-                    [i["robustness_suppression"][name]["paper"] for i in ok])["mean"],
-                "coupled_mean_residual_amplitude": _stats(
-                    [i["robustness"][name]["coupled_residual_amplitude"] for i in ok])["mean"],
-                # the worst plan, and how many ring more than the quintic on that arm
-                "coupled_min_suppression": _stats(
-                    [i["robustness_suppression"][name]["coupled"] for i in ok])["min"],
-                "coupled_worse_than_qc": sum(
-                    1 for i in ok if i["robustness_suppression"][name]["coupled"] < 0.0),
-                "paper_worse_than_qc": sum(
-                    1 for i in ok if i["robustness_suppression"][name]["paper"] < 0.0),
-            }
-        robustness[name] = row
-    return summary, robustness
 
 
 # ---------------------------------------------------------------------------- driver
