@@ -30,9 +30,6 @@ LONG_MODULES = {
     "flexarm_planner/trainer/amortized.py":
         "the general network's training (domain, loss, loop, checkpoints): not yet split "
         "(issue 30 part 3)",
-    "flexarm_planner/trainer/database.py":
-        "the PSO database (sample plan, SQLite store, parallel runner, export): not yet split "
-        "(issue 30 part 3)",
 }
 
 

@@ -20,7 +20,7 @@ from flexarm_planner.errors import FlexarmError
 from flexarm_planner.evaluation.families import RequestFamily, accepted_requests
 from flexarm_planner.physics.arm import ArmParameters
 from flexarm_planner.physics.trajectory import rest_state
-from flexarm_planner.trainer.database import SamplePlan
+from flexarm_planner.trainer.sample_plan import SamplePlan
 
 __all__ = ["FINAL_SEED", "RETIRED_FINAL_SEEDS", "DEVELOPMENT_SEEDS", "DEVELOPMENT_SEED",
            "TRAINING_SEEDS", "TRAINING_SEED", "GOAL_SETS", "HELD_OUT_TOLERANCE", "HeldOutError",
@@ -77,7 +77,7 @@ def check_seed(seed: int, goal_set: str) -> None:
 
 def training_goals(arm: ArmParameters) -> np.ndarray:
     """Goal positions (S, n) of the trainer's default sample plan (7^3 grid + 300 random,
-    seed 0), from :class:`flexarm_planner.trainer.database.SamplePlan` itself."""
+    seed 0), from :class:`flexarm_planner.trainer.sample_plan.SamplePlan` itself."""
     return np.stack([s.goal[:, 0] for s in SamplePlan(seed=TRAINING_SEED).samples(arm)])
 
 

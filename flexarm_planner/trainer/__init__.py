@@ -1,7 +1,8 @@
 """Offline trainer: the resumable PSO database and the BPNN fit (``flexarm train``).
 
-- :mod:`.database`: the sample plan, the crash-safe SQLite store, the parallel
-  (local processes or Dask) PSO runner and the ``.npz`` export.
+- :mod:`.database`: the parallel (local processes or Dask) PSO runner that fills the database;
+  :mod:`.sample_plan` the sample plan (which motions), :mod:`.database_store` the crash-safe
+  SQLite store, reading it back and the ``.npz`` export.
 - :mod:`.train`: the paper's BPNN trained on a database (MSE), its fine-tuning on the
   objective, and the database helpers (mirror images, split by mirror group).
 - :mod:`.fit`: the database fit end to end: loss curve (CSV + PNG), model file, report.
@@ -13,4 +14,4 @@ importing this package stays cheap.  No ROS imports.
 """
 from __future__ import annotations
 
-__all__ = ["database", "fit", "train", "amortized"]
+__all__ = ["database", "sample_plan", "database_store", "fit", "train", "amortized"]

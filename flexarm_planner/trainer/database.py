@@ -1,44 +1,19 @@
-"""The resumable PSO database: sample plan, crash-safe SQLite store, parallel runner, export.
+"""The resumable PSO database's runner: every missing sample of a plan searched by PSO and stored.
 
-Sample plan
------------
-The paper's training set (Sec. IV.C) by default: a ``grid_points``^n grid of goals over
-the goal box (``np.linspace(lower, upper, grid_points)`` per joint, joint 1 varying
-slowest) followed by ``random_goals`` uniform random goals in the same box, every
-motion from rest at the start position to rest at the goal.  Start positions and
-durations are drawn uniformly from their ranges (a degenerate range gives a constant:
-by default every motion starts at 0 and lasts 1 s).  Each sample has a fixed index
-(its position in the plan) and its own PSO seed derived from (plan seed, index), so
-any worker, in any order, on any machine, computes the same result.
+:func:`build_database` runs the searches of a sample plan (:class:`~.sample_plan.SamplePlan`,
+:mod:`.sample_plan`) and stores each finished sample in the crash-safe SQLite store
+(:mod:`.database_store`: its format, reading it back, the ``.npz`` export; every name of both is
+re-exported here).  :func:`run_sample` is the one search every backend runs.
 
-Store
------
-One SQLite file (WAL journal, ``synchronous=FULL``): table ``meta`` (key -> JSON value:
-format, format version, plan, PSO settings and their hash, arm dict and fingerprint,
-creation time), table ``samples`` (one row per finished sample, ``idx`` PRIMARY KEY,
-arrays as little-endian float64 BLOBs) and table ``runs`` (one row per invocation).
-Only the parent process writes, one transaction per finished sample, with
-``INSERT OR IGNORE``: a kill at any moment (``kill -9`` included) loses only the
-samples in flight, and rerunning the same command skips the finished ones and never
-duplicates a sample.  Opening checks ``PRAGMA integrity_check`` and the identity
-(plan, PSO settings, arm) so a corrupt file or a rerun with other settings is
-refused with a clear message.
-
-Runner
-------
 ``workers > 1``: local worker processes (``concurrent.futures.ProcessPoolExecutor``,
 spawn context, one thread each); ``workers == 1``: in this process; ``scheduler``:
 the same function on an existing Dask distributed cluster (``client.map`` +
-``as_completed``).
-No ROS imports.
+``as_completed``).  No ROS imports.
 """
 from __future__ import annotations
 
 import contextlib
 import dataclasses
-import datetime as _dt
-import hashlib
-import json
 import math
 import os
 import signal
@@ -48,176 +23,32 @@ import sys
 import threading
 import time
 from pathlib import Path
-from typing import Any, Callable, Iterator, Sequence
+from typing import Any, Callable, Iterator
 
 import numpy as np
 
-from flexarm_planner.errors import ConfigurationError
 from flexarm_planner.physics.arm import ArmParameters
 from flexarm_planner.physics.cost import suppression
-from flexarm_planner.physics.trajectory import rest_state
 from flexarm_planner.planning.pso import PsoSettings, pso_search
+from flexarm_planner.trainer.database_store import (FORMAT, FORMAT_VERSION, DatabaseCorruptError,
+                                                    DatabaseError, DatabaseMismatchError,
+                                                    check_stored_against_plan,
+                                                    database_identity, database_summary,
+                                                    export_npz, finished_indices, load_database,
+                                                    load_export, open_database, pso_hash,
+                                                    store_sample, utc_now)
+from flexarm_planner.trainer.sample_plan import PAPER_SAMPLES, Sample, SamplePlan, sample_seed
 
 __all__ = ["FORMAT", "FORMAT_VERSION", "SLEEP_ENV", "DatabaseError", "DatabaseCorruptError",
            "DatabaseMismatchError", "SamplePlan", "Sample", "BuildSummary", "pso_hash",
            "sample_seed", "run_sample", "open_database", "build_database", "load_database",
            "export_npz", "load_export", "database_summary"]
 
-FORMAT = "flexarm-pso-database"
-FORMAT_VERSION = 1
-
-#: Size of the paper's training set (7^3 grid + 300 random goals).
-PAPER_SAMPLES = 7 ** 3 + 300
-
 #: Test hook: seconds each sample sleeps after its search (makes a run slow enough to kill).
 SLEEP_ENV = "FLEXARM_TRAINER_SAMPLE_SLEEP"
 
 _THREAD_VARS = ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS",
                 "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS")
-
-
-class DatabaseError(ConfigurationError, RuntimeError):
-    """A PSO database that cannot be used (missing, corrupt, another format or settings)."""
-
-
-class DatabaseCorruptError(DatabaseError):
-    """The file is truncated, corrupt or not an SQLite database."""
-
-
-class DatabaseMismatchError(DatabaseError):
-    """The database was built with another plan, other PSO settings or another arm."""
-
-
-# ---------------------------------------------------------------------------- plan
-def _tuple(v: Any, n: int, name: str) -> tuple[float, ...]:
-    a = np.asarray(v, dtype=float).ravel()
-    if a.size == 1:
-        a = np.repeat(a, n)
-    if a.size != n:
-        raise ValueError(f"{name}: expected 1 or {n} values (one per joint), got {a.size}")
-    if not np.all(np.isfinite(a)):
-        raise ValueError(f"{name}: values must be finite, got {a.tolist()}")
-    return tuple(float(x) for x in a)
-
-
-@dataclasses.dataclass(frozen=True)
-class SamplePlan:
-    """Which motions the database holds (defaults: the paper's 7^3 grid + 300 random goals).
-
-    Attributes:
-        grid_points: goals per joint of the grid (0: no grid).
-        random_goals: uniform random goals after the grid.
-        goal_lower, goal_upper: the goal box, rad (None: the arm's joint limits).
-        duration_min, duration_max: motion duration range, s (uniform; equal: constant).
-        start_lower, start_upper: start position range, rad (None: 0; uniform per joint).
-        seed: seed of the random goals, starts, durations and of every sample's PSO.
-    """
-
-    grid_points: int = 7
-    random_goals: int = 300
-    goal_lower: tuple[float, ...] | None = None
-    goal_upper: tuple[float, ...] | None = None
-    duration_min: float = 1.0
-    duration_max: float = 1.0
-    start_lower: tuple[float, ...] | None = None
-    start_upper: tuple[float, ...] | None = None
-    seed: int = 0
-
-    def resolved(self, arm) -> "SamplePlan":
-        """The plan with every default filled in for ``arm`` and checked (ValueError)."""
-        n = arm.n
-        if int(self.grid_points) < 0 or int(self.random_goals) < 0:
-            raise ValueError("grid_points and random_goals must be >= 0")
-        gl = _tuple(arm.lower if self.goal_lower is None else self.goal_lower, n, "goal_lower")
-        gu = _tuple(arm.upper if self.goal_upper is None else self.goal_upper, n, "goal_upper")
-        sl = _tuple(0.0 if self.start_lower is None else self.start_lower, n, "start_lower")
-        su = _tuple(sl if self.start_upper is None else self.start_upper, n, "start_upper")
-        for name, lo, hi in (("goal", gl, gu), ("start", sl, su)):
-            for j in range(n):
-                if lo[j] > hi[j]:
-                    raise ValueError(f"{name} box: lower {lo[j]} > upper {hi[j]} for joint {j + 1}")
-                if lo[j] < arm.lower[j] - 1e-12 or hi[j] > arm.upper[j] + 1e-12:
-                    raise ValueError(
-                        f"{name} box [{lo[j]:.6g}, {hi[j]:.6g}] of joint {j + 1} leaves the joint "
-                        f"limits [{arm.lower[j]:.6g}, {arm.upper[j]:.6g}]")
-        dmin, dmax = float(self.duration_min), float(self.duration_max)
-        if not (math.isfinite(dmin) and math.isfinite(dmax) and 0 < dmin <= dmax):
-            raise ValueError(f"duration range [{dmin}, {dmax}] s: need 0 < min <= max")
-        plan = dataclasses.replace(self, grid_points=int(self.grid_points),
-                                   random_goals=int(self.random_goals), goal_lower=gl,
-                                   goal_upper=gu, start_lower=sl, start_upper=su,
-                                   duration_min=dmin, duration_max=dmax, seed=int(self.seed))
-        if plan.size(n) == 0:
-            raise ValueError("the sample plan is empty (grid_points = random_goals = 0)")
-        return plan
-
-    def size(self, n: int) -> int:
-        return int(self.grid_points) ** n * (1 if self.grid_points else 0) + int(self.random_goals)
-
-    def to_dict(self) -> dict[str, Any]:
-        d = dataclasses.asdict(self)
-        return {k: (list(v) if isinstance(v, tuple) else v) for k, v in d.items()}
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> "SamplePlan":
-        return cls(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in d.items()})
-
-    def samples(self, arm) -> list["Sample"]:
-        """Every sample of the plan, in index order (deterministic for a given seed)."""
-        p = self.resolved(arm)
-        n = arm.n
-        gl, gu = np.array(p.goal_lower), np.array(p.goal_upper)
-        goals = []
-        if p.grid_points > 0:
-            axes = [np.linspace(gl[j], gu[j], p.grid_points) for j in range(n)]
-            mesh = np.meshgrid(*axes, indexing="ij")
-            goals.append(np.stack([m.ravel() for m in mesh], axis=-1))
-        if p.random_goals > 0:
-            rng = np.random.default_rng([p.seed, 1])
-            goals.append(rng.uniform(gl, gu, size=(p.random_goals, n)))
-        goal_pos = np.concatenate(goals, axis=0)
-        S = goal_pos.shape[0]
-        sl, su = np.array(p.start_lower), np.array(p.start_upper)
-        if np.any(su > sl):
-            start_pos = np.random.default_rng([p.seed, 2]).uniform(sl, su, size=(S, n))
-        else:
-            start_pos = np.broadcast_to(sl, (S, n))
-        if p.duration_max > p.duration_min:
-            durations = np.random.default_rng([p.seed, 3]).uniform(p.duration_min, p.duration_max,
-                                                                   size=S)
-        else:
-            durations = np.full(S, p.duration_min)
-        out = []
-        for i in range(S):
-            out.append(Sample(i, rest_state(start_pos[i]), rest_state(goal_pos[i]),
-                              float(durations[i]), sample_seed(p.seed, i)))
-        return out
-
-
-@dataclasses.dataclass
-class Sample:
-    """One motion of the plan: index, start and goal states (n, 3), duration, PSO seed."""
-
-    index: int
-    start: np.ndarray
-    goal: np.ndarray
-    duration: float
-    pso_seed: int
-
-    def task(self) -> dict[str, Any]:
-        """Small picklable form sent to a worker."""
-        return {"index": self.index, "start": self.start.tolist(), "goal": self.goal.tolist(),
-                "duration": self.duration, "pso_seed": self.pso_seed}
-
-
-def sample_seed(seed: int, index: int) -> int:
-    """The PSO seed of sample ``index`` of a plan with ``seed`` (uint32, order independent)."""
-    return int(np.random.SeedSequence([int(seed), 0x5053_4F00, int(index)]).generate_state(1)[0])
-
-
-def pso_hash(pso: dict[str, Any]) -> str:
-    """16 hex chars identifying a set of PSO settings."""
-    return hashlib.sha256(json.dumps(pso, sort_keys=True).encode()).hexdigest()[:16]
 
 
 # ---------------------------------------------------------------------------- worker side
@@ -281,211 +112,6 @@ def _init_worker() -> None:  # ProcessPoolExecutor initializer
     threading.Thread(target=watch, name="flexarm-parent-watch", daemon=True).start()
 
 
-# ---------------------------------------------------------------------------- store
-_SCHEMA = """
-CREATE TABLE IF NOT EXISTS meta (
-    key   TEXT PRIMARY KEY,
-    value TEXT NOT NULL              -- JSON
-);
-CREATE TABLE IF NOT EXISTS samples (
-    idx         INTEGER PRIMARY KEY, -- position in the sample plan
-    start       BLOB NOT NULL,       -- (n, 3) float64 little-endian: theta, omega, alpha
-    goal        BLOB NOT NULL,       -- (n, 3)
-    duration    REAL NOT NULL,       -- s
-    x0          BLOB NOT NULL,       -- (N, n, 3) QC state at the via times
-    via_points  BLOB NOT NULL,       -- (N, n, 3) best PSO via-points
-    j_qc        REAL NOT NULL,       -- J of the quintic (X0)
-    j_pso       REAL NOT NULL,       -- best J (after the polish)
-    j_swarm     REAL,                -- best J of the swarm before the polish
-    j_coupled_qc REAL,               -- J of QC on the coupled model (NULL: not measured)
-    j_coupled   REAL,                -- J of the PSO result on the coupled model
-    pso_seed    INTEGER NOT NULL,
-    pso_hash    TEXT NOT NULL,
-    wall_time   REAL,                -- s, of the search on its worker
-    cpu_time    REAL,                -- s, CPU time of the search (robust on a loaded machine)
-    evaluations INTEGER,
-    worker      TEXT,                -- host:pid
-    finished_at TEXT                 -- UTC ISO time
-);
-CREATE TABLE IF NOT EXISTS runs (
-    id          INTEGER PRIMARY KEY AUTOINCREMENT,
-    started_at  TEXT NOT NULL,
-    finished_at TEXT,
-    status      TEXT NOT NULL,       -- running (or killed) | finished | interrupted | failed
-    command     TEXT,
-    backend     TEXT,
-    stored      INTEGER NOT NULL DEFAULT 0,
-    wall_time   REAL NOT NULL DEFAULT 0
-);
-"""
-
-
-def _now() -> str:
-    return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
-
-
-def _blob(a: np.ndarray) -> bytes:
-    return np.ascontiguousarray(a, dtype="<f8").tobytes()
-
-
-def _array(b: bytes, shape: tuple[int, ...]) -> np.ndarray:
-    return np.frombuffer(b, dtype="<f8").reshape(shape).astype(float)
-
-
-def _connect(path: Path) -> sqlite3.Connection:
-    conn = sqlite3.connect(str(path), timeout=60.0, isolation_level=None)
-    return conn
-
-
-def _check_integrity(conn: sqlite3.Connection, path: Path) -> None:
-    try:
-        rows = conn.execute("PRAGMA integrity_check").fetchall()
-    except sqlite3.DatabaseError as exc:
-        raise DatabaseCorruptError(
-            f"{path} is corrupt, truncated or not an SQLite file ({exc}); it cannot be used as a "
-            f"PSO database. Move it away and rerun to rebuild it (or restore a copy).") from None
-    if rows != [("ok",)]:
-        detail = "; ".join(r[0] for r in rows[:3])
-        raise DatabaseCorruptError(
-            f"{path} is corrupt (integrity check: {detail}); move it away and rerun to rebuild "
-            f"it (or restore a copy).")
-
-
-def _read_meta(conn: sqlite3.Connection, path: Path) -> dict[str, Any]:
-    try:
-        tables = {r[0] for r in conn.execute("SELECT name FROM sqlite_master WHERE type='table'")}
-        if not {"meta", "samples"} <= tables:
-            raise DatabaseError(f"{path} is an SQLite file but not a flexarm PSO database "
-                                f"(no meta/samples tables)")
-        meta = {k: json.loads(v) for k, v in conn.execute("SELECT key, value FROM meta")}
-    except sqlite3.DatabaseError as exc:
-        raise DatabaseCorruptError(f"{path} is corrupt ({exc}); move it away and rerun to "
-                                   f"rebuild it.") from None
-    if meta.get("format") != FORMAT:
-        raise DatabaseError(f"{path} is not a flexarm PSO database (format {meta.get('format')!r})")
-    if meta.get("format_version") != FORMAT_VERSION:
-        raise DatabaseError(f"{path} has database format version {meta.get('format_version')}; "
-                            f"this flexarm reads version {FORMAT_VERSION}")
-    return meta
-
-
-def _identity_diff(stored: dict[str, Any], wanted: dict[str, Any]) -> list[str]:
-    diffs = []
-    for section in ("plan", "pso"):
-        a, b = stored.get(section, {}), wanted[section]
-        for key in sorted(set(a) | set(b)):
-            if a.get(key) != b.get(key):
-                diffs.append(f"{section}.{key}: database has {a.get(key)!r}, this run asks for "
-                             f"{b.get(key)!r}")
-    if stored.get("arm_fingerprint") != wanted["arm_fingerprint"]:
-        diffs.append(f"arm: database was built for arm {stored.get('arm_fingerprint')}, this run "
-                     f"uses arm {wanted['arm_fingerprint']}")
-    return diffs
-
-
-def open_database(path: str | Path, identity: dict[str, Any] | None = None
-                  ) -> tuple[sqlite3.Connection, dict[str, Any]]:
-    """Open (and with ``identity``, create if missing) a PSO database.
-
-    ``identity``: the ``meta`` entries of a new database (format, plan, pso, arm, ...);
-    an existing database must match its plan, PSO settings and arm fingerprint.
-    Without ``identity`` the file must exist (read access for fit/export).
-    Returns (connection in autocommit mode, meta).
-    """
-    path = Path(path)
-    exists = path.is_file() and path.stat().st_size > 0
-    if not exists and identity is None:
-        raise DatabaseError(f"PSO database not found: {path} (build it with "
-                            f"`flexarm train database --db {path}`)")
-    if path.is_dir():
-        raise DatabaseError(f"{path} is a directory, not a PSO database file")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    conn = _connect(path)
-    try:
-        if exists:
-            _check_integrity(conn, path)
-            meta = _read_meta(conn, path)
-        try:
-            conn.execute("PRAGMA journal_mode=WAL")
-            conn.execute("PRAGMA synchronous=FULL")
-        except sqlite3.DatabaseError as exc:
-            raise DatabaseCorruptError(f"{path} cannot be opened as a database ({exc})") from None
-        if not exists:
-            assert identity is not None
-            conn.execute("BEGIN IMMEDIATE")
-            for stmt in _SCHEMA.split(";"):  # (executescript would COMMIT early)
-                if stmt.strip():
-                    conn.execute(stmt)
-            rows = [(k, json.dumps(v, sort_keys=True)) for k, v in identity.items()]
-            rows.append(("created", json.dumps(_now())))
-            conn.executemany("INSERT OR IGNORE INTO meta(key, value) VALUES (?, ?)", rows)
-            conn.execute("COMMIT")
-            meta = _read_meta(conn, path)
-        if identity is not None:
-            diffs = _identity_diff(meta, identity)
-            if diffs:
-                raise DatabaseMismatchError(
-                    f"{path} was built with other settings, refusing to mix samples:\n  "
-                    + "\n  ".join(diffs) + "\nRerun with the database's settings to resume it, "
-                    f"or use another --db (or delete {path}) to build a new one.")
-        return conn, meta
-    except BaseException:
-        conn.close()
-        raise
-
-
-def _identity(arm, plan: SamplePlan, pso: dict[str, Any]) -> dict[str, Any]:
-    plan = plan.resolved(arm)
-    return {"format": FORMAT, "format_version": FORMAT_VERSION, "plan": plan.to_dict(),
-            "pso": pso, "pso_hash": pso_hash(pso), "arm": arm.to_dict(),
-            "arm_fingerprint": arm.fingerprint(), "n_joints": arm.n,
-            "n_via": int(pso["n_via"]), "samples_planned": plan.size(arm.n)}
-
-
-def _finished_indices(conn: sqlite3.Connection) -> set[int]:
-    return {r[0] for r in conn.execute("SELECT idx FROM samples")}
-
-
-def _store(conn: sqlite3.Connection, row: dict[str, Any], run_id: int, run_t0: float) -> bool:
-    """One transaction: the sample (if new) and the run's counters. True if it was new."""
-    conn.execute("BEGIN IMMEDIATE")
-    try:
-        cur = conn.execute(
-            "INSERT OR IGNORE INTO samples(idx, start, goal, duration, x0, via_points, j_qc, j_pso,"
-            " j_swarm, j_coupled_qc, j_coupled, pso_seed, pso_hash, wall_time, cpu_time,"
-            " evaluations, worker, finished_at)"
-            " VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
-            (row["index"], _blob(row["start"]), _blob(row["goal"]), row["duration"],
-             _blob(row["x0"]), _blob(row["via_points"]), row["j_qc"], row["j_pso"],
-             row["j_swarm"], row["j_coupled_qc"], row["j_coupled"], row["pso_seed"], row["pso_hash"], row["wall_time"],
-             row["cpu_time"], row["evaluations"], row["worker"], _now()))
-        new = cur.rowcount == 1
-        conn.execute("UPDATE runs SET stored = stored + ?, wall_time = ? WHERE id = ?",
-                     (int(new), time.perf_counter() - run_t0, run_id))
-        conn.execute("COMMIT")
-    except BaseException:
-        conn.execute("ROLLBACK")
-        raise
-    return new
-
-
-def _check_stored_against_plan(conn: sqlite3.Connection, samples: Sequence[Sample],
-                               path: Path) -> None:
-    """Stored rows must be the plan's samples (guards against a changed RNG or plan code)."""
-    n = samples[0].start.shape[0] if samples else 0
-    by_index = {s.index: s for s in samples}
-    for idx, start, goal, duration, seed in conn.execute(
-            "SELECT idx, start, goal, duration, pso_seed FROM samples"):
-        s = by_index.get(idx)
-        if (s is None or seed != s.pso_seed or duration != s.duration
-                or not np.array_equal(_array(start, (n, 3)), s.start)
-                or not np.array_equal(_array(goal, (n, 3)), s.goal)):
-            raise DatabaseMismatchError(
-                f"{path}: stored sample {idx} is not sample {idx} of this plan (the plan "
-                f"generator or numpy's random streams changed?); use another --db")
-
-
-# ---------------------------------------------------------------------------- runner
 @dataclasses.dataclass
 class BuildSummary:
     path: str
@@ -633,12 +259,12 @@ def build_database(path: str | Path, arm, plan: SamplePlan | None = None, pso=No
     arm_d = arm.to_dict()
     path = Path(path)
     t0 = time.perf_counter()
-    identity = _identity(arm, plan, pso_d)
+    identity = database_identity(arm, plan, pso_d)
     conn, _meta = open_database(path, identity)
     try:
         samples = plan.samples(arm)
-        _check_stored_against_plan(conn, samples, path)
-        done = _finished_indices(conn)
+        check_stored_against_plan(conn, samples, path)
+        done = finished_indices(conn)
         wanted = samples if limit is None else samples[:max(0, int(limit))]
         tasks = [s.task() for s in wanted if s.index not in done]
         skipped = len(wanted) - len(tasks)
@@ -656,7 +282,7 @@ def build_database(path: str | Path, arm, plan: SamplePlan | None = None, pso=No
                 backend = f"{nworkers} local worker processes"
                 results = _pool_results(nworkers, tasks, arm_d, pso_d)
         cur = conn.execute("INSERT INTO runs(started_at, status, command, backend) "
-                           "VALUES (?, 'running', ?, ?)", (_now(), command, backend))
+                           "VALUES (?, 'running', ?, ?)", (utc_now(), command, backend))
         run_id = cur.lastrowid
         new = failed = 0
         status = "interrupted"
@@ -672,7 +298,7 @@ def build_database(path: str | Path, arm, plan: SamplePlan | None = None, pso=No
                     failed += 1
                     log(f"sample {task['index']} failed: {type(exc).__name__}: {exc}")
                     continue
-                new += _store(conn, row, run_id, t0)
+                new += store_sample(conn, row, run_id, t0)
                 walls.append(row["wall_time"])
                 cpus.append(row["cpu_time"])
                 s = suppression(row["j_pso"], row["j_qc"])
@@ -687,9 +313,10 @@ def build_database(path: str | Path, arm, plan: SamplePlan | None = None, pso=No
             bar.close()
             with contextlib.suppress(sqlite3.Error):
                 conn.execute("UPDATE runs SET status = ?, finished_at = ?, wall_time = ? "
-                             "WHERE id = ?", (status, _now(), time.perf_counter() - t0, run_id))
+                             "WHERE id = ?",
+                             (status, utc_now(), time.perf_counter() - t0, run_id))
             if status == "interrupted":
-                stored = len(_finished_indices(conn))
+                stored = len(finished_indices(conn))
                 log(f"interrupted: {stored}/{len(samples)} samples are stored in {path}; rerun the "
                     f"same command to resume")
         stats = database_summary(conn)
@@ -703,137 +330,3 @@ def build_database(path: str | Path, arm, plan: SamplePlan | None = None, pso=No
                             mean_suppression_coupled=stats["mean_suppression_coupled"])
     finally:
         conn.close()
-
-
-# ---------------------------------------------------------------------------- read side
-def database_summary(conn: sqlite3.Connection) -> dict[str, Any]:
-    """Counts, suppression statistics (:func:`flexarm_planner.physics.cost.suppression`; the
-    means and minimum over the samples where it is defined) and recorded run time of an open
-    database."""
-    cols = conn.execute("SELECT j_pso, j_qc, j_coupled, j_coupled_qc FROM samples").fetchall()
-    times = conn.execute("SELECT SUM(wall_time), SUM(cpu_time) FROM samples").fetchone()
-    runs = conn.execute("SELECT COALESCE(SUM(wall_time), 0), COUNT(*) FROM runs").fetchone()
-    j = np.array(cols, dtype=float).reshape(-1, 4)  # NULL (not measured) -> nan
-    paper = suppression(j[:, 0], j[:, 1])
-    paper = paper[np.isfinite(paper)]
-    coupled = suppression(j[:, 2], j[:, 3])
-    coupled = coupled[np.isfinite(coupled)]
-    return {"samples": len(cols),
-            "mean_suppression": float(np.mean(paper)) if paper.size else math.nan,
-            "min_suppression": float(np.min(paper)) if paper.size else math.nan,
-            "search_time": float(times[0] or 0.0), "search_cpu_time": float(times[1] or 0.0),
-            "run_wall_time": float(runs[0]),
-            "runs": int(runs[1]),
-            "mean_suppression_coupled": float(np.mean(coupled)) if coupled.size else math.nan,
-            "coupled_samples": int(coupled.size)}
-
-
-#: arrays an exported database (:func:`export_npz`) must hold to be read back
-_EXPORT_KEYS = ("index", "starts", "goals", "durations", "x0", "via_points", "j_qc", "j_pso",
-                "j_swarm", "wall_time", "cpu_time", "j_coupled_qc", "j_coupled", "evaluations",
-                "pso_seed", "worker", "meta")
-
-
-def load_export(path: str | Path) -> dict[str, Any]:
-    """An exported database (``.npz`` written by :func:`export_npz`, e.g. the committed
-    ``models/pso_database.npz``) as :func:`load_database` returns it.
-
-    Raises DatabaseError (file missing), DatabaseCorruptError (not a readable export or an
-    array missing), DatabaseMismatchError (another format, or samples of other PSO settings
-    than the ones recorded)."""
-    import zipfile
-
-    path = Path(path)
-    if not path.is_file():
-        raise DatabaseError(f"database export {path} not found")
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            missing = [k for k in _EXPORT_KEYS if k not in z.files]
-            if missing:
-                raise DatabaseCorruptError(f"{path} is not a flexarm database export: no "
-                                           f"{', '.join(missing)}")
-            data = {k: z[k] for k in _EXPORT_KEYS}
-        extra = json.loads(str(data.pop("meta")))
-    except (zipfile.BadZipFile, ValueError, OSError, EOFError) as exc:
-        raise DatabaseCorruptError(f"{path} is corrupt or not an .npz export ({exc})") from None
-    meta = extra.get("meta", {})
-    if meta.get("format") != FORMAT or meta.get("format_version") != FORMAT_VERSION:
-        raise DatabaseMismatchError(f"{path} holds format {meta.get('format')!r} version "
-                                    f"{meta.get('format_version')!r}, this flexarm reads "
-                                    f"{FORMAT!r} version {FORMAT_VERSION}")
-    data["worker"] = data["worker"].astype(str)
-    data.update(meta=meta, runs=extra.get("runs", []), summary=extra.get("summary", {}))
-    return data
-
-
-def load_database(path: str | Path) -> dict[str, Any]:
-    """All stored samples as arrays (index order) plus ``meta``, ``runs`` and ``summary``.
-
-    ``path`` is the SQLite database, or its export (a name ending in ``.npz``, read by
-    :func:`load_export`).
-    Keys: index (S,), starts (S, n, 3), goals (S, n, 3), durations (S,), x0 (S, N, n, 3),
-    via_points (S, N, n, 3), j_qc, j_pso, j_swarm, wall_time (S,), evaluations (S,),
-    pso_seed (S,), worker (S,) str; meta (dict); runs (list of dicts); summary (dict).
-    """
-    path = Path(path)
-    if path.suffix == ".npz":
-        return load_export(path)
-    conn, meta = open_database(path)
-    try:
-        n, N = int(meta["n_joints"]), int(meta["n_via"])
-        try:
-            rows = conn.execute(
-                "SELECT idx, start, goal, duration, x0, via_points, j_qc, j_pso, j_swarm, "
-                "wall_time, evaluations, pso_seed, worker, pso_hash, cpu_time, j_coupled_qc, "
-                "j_coupled FROM samples ORDER BY idx"
-            ).fetchall()
-            runs = [dict(zip(("id", "started_at", "finished_at", "status", "command", "backend",
-                              "stored", "wall_time"), r))
-                    for r in conn.execute("SELECT id, started_at, finished_at, status, command, "
-                                          "backend, stored, wall_time FROM runs ORDER BY id")]
-            summary = database_summary(conn)
-        except sqlite3.DatabaseError as exc:
-            raise DatabaseCorruptError(f"{path} is corrupt ({exc})") from None
-    finally:
-        conn.close()
-    bad = {r[13] for r in rows} - {meta["pso_hash"]}
-    if bad:
-        raise DatabaseMismatchError(f"{path} holds samples made with other PSO settings {sorted(bad)}")
-    S = len(rows)
-
-    def arr(col: int, shape: tuple[int, ...]) -> np.ndarray:
-        return (np.stack([_array(r[col], shape) for r in rows]) if S
-                else np.zeros((0,) + shape))
-
-    return {"index": np.array([r[0] for r in rows], dtype=np.int64),
-            "starts": arr(1, (n, 3)), "goals": arr(2, (n, 3)),
-            "durations": np.array([r[3] for r in rows], dtype=float),
-            "x0": arr(4, (N, n, 3)), "via_points": arr(5, (N, n, 3)),
-            "j_qc": np.array([r[6] for r in rows], dtype=float),
-            "j_pso": np.array([r[7] for r in rows], dtype=float),
-            "j_swarm": np.array([np.nan if r[8] is None else r[8] for r in rows], dtype=float),
-            "wall_time": np.array([r[9] or 0.0 for r in rows], dtype=float),
-            "cpu_time": np.array([r[14] or 0.0 for r in rows], dtype=float),
-            "j_coupled_qc": np.array([np.nan if r[15] is None else r[15] for r in rows], float),
-            "j_coupled": np.array([np.nan if r[16] is None else r[16] for r in rows], float),
-            "evaluations": np.array([r[10] or 0 for r in rows], dtype=np.int64),
-            "pso_seed": np.array([r[11] for r in rows], dtype=np.int64),
-            "worker": np.array([r[12] or "" for r in rows], dtype=str),
-            "meta": meta, "runs": runs, "summary": summary}
-
-
-def export_npz(db_path: str | Path, out: str | Path) -> int:
-    """Write the database as a ``.npz`` (arrays of :func:`load_database`, ``meta`` as JSON).
-
-    Returns the number of samples written.  The file is written atomically."""
-    data = load_database(db_path)
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    arrays = {k: v for k, v in data.items() if isinstance(v, np.ndarray)}
-    arrays["meta"] = np.array(json.dumps({"meta": data["meta"], "runs": data["runs"],
-                                          "summary": data["summary"]}, sort_keys=True))
-    tmp = out.with_name(out.name + ".tmp")
-    with open(tmp, "wb") as fh:
-        np.savez_compressed(fh, **arrays)
-    tmp.replace(out)
-    return int(data["index"].size)
