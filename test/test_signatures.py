@@ -27,9 +27,6 @@ LONG_MODULES = {
     "flexarm_planner/cli/train.py":
         "`flexarm train`'s subcommands and the general network's two-stage recipe: not yet "
         "split (issue 30 part 3)",
-    "flexarm_planner/trainer/amortized.py":
-        "the general network's training (domain, loss, loop, checkpoints): not yet split "
-        "(issue 30 part 3)",
 }
 
 

@@ -7,11 +7,13 @@
   objective, and the database helpers (mirror images, split by mirror group).
 - :mod:`.fit`: the database fit end to end: loss curve (CSV + PNG), model file, report.
 - :mod:`.amortized`: the general network trained on the objective of its own plans over fresh
-  random requests (the shipped model, ``flexarm train general``).
+  random requests (the shipped model, ``flexarm train general``); :mod:`.amortized_settings`
+  its settings and domain, :mod:`.general_network` the network in torch and its cost.
 
 Heavy imports (numba, torch, dask, matplotlib) happen inside functions, so that
 importing this package stays cheap.  No ROS imports.
 """
 from __future__ import annotations
 
-__all__ = ["database", "sample_plan", "database_store", "fit", "train", "amortized"]
+__all__ = ["database", "sample_plan", "database_store", "fit", "train", "amortized",
+           "amortized_settings", "general_network"]

@@ -39,6 +39,10 @@ holds the weights, the optimiser, the generator's state and the history, so a ki
 resumes where its checkpoint left it and ends with the same model as an uninterrupted run on
 the same number of threads.
 
+This module holds the training loop, its checkpoints, the export and the outputs; the settings,
+the domain and the validation stream are :mod:`.amortized_settings`', the network and its
+cost :mod:`.general_network`'s (both re-exported here).
+
 Imports torch (heavy): the trainer only.  No ROS imports.
 """
 from __future__ import annotations
@@ -57,364 +61,23 @@ from flexarm_planner.physics import differentiable as dm
 from flexarm_planner.physics.arm import ArmParameters
 from flexarm_planner.physics.trajectory import rest_state
 from flexarm_planner.planning.bpnn import FORMAT_VERSION, BpnnModel, MinMax, general_input
-from flexarm_planner.planning.planner import linear_per_segment
 from flexarm_planner.planning.qc import motion_scale, request_features, x0_via_points
 from flexarm_planner.provenance import file_sha256
 from flexarm_planner.serialization import jsonable
+from flexarm_planner.trainer.amortized_settings import (VALIDATION_STREAM, AmortizedSettings,
+                                                        RequestBatch, general_domain,
+                                                        validation_stream)
+from flexarm_planner.trainer.general_network import (GeneralNetwork, input_normalisation,
+                                                     load_weights, modal_phase,
+                                                     network_via_points, plan_cost,
+                                                     sample_requests)
 
 __all__ = ["AmortizedSettings", "general_domain", "sample_requests", "GeneralNetwork",
            "RequestBatch", "plan_cost", "train_general", "CHECKPOINT_VERSION",
            "write_general_outputs", "input_normalisation", "network_via_points", "load_weights",
-           "VALIDATION_STREAM", "validation_stream"]
+           "modal_phase", "VALIDATION_STREAM", "validation_stream"]
 
 CHECKPOINT_VERSION = 2  # 2: the validation requests from validation_stream (was [seed, 1])
-#: the spawn key of the validation requests' stream (:func:`validation_stream`)
-VALIDATION_STREAM = 1
-
-
-@dataclasses.dataclass(frozen=True)
-class AmortizedSettings:
-    """Settings of :func:`train_general` (all stored in the model's meta and the checkpoint).
-
-    Attributes:
-        hidden: tanh units of the one hidden layer.
-        steps: optimiser steps (one fresh batch each).
-        batch_size: requests per step.
-        learning_rate: Adam's initial rate, cosine-annealed to 1 % of it over ``steps``.
-        objective_steps: grid steps per motion of the paper objective (a multiple of N + 1;
-            160: J close to its value at a fine step over the domain's durations; the
-            figure: docs/history.md, "From code comments").
-        duration_lower, duration_upper: the domain's durations, s.
-        paper_slice_fraction: share of each batch from rest at 0 in 1 s.
-        limit_weight: weight of the squared motor-limit excess (per unit of limit ratio).
-        position_weight: weight of the squared joint-limit excess, per rad^2.
-        validation_size: fixed validation requests (own seed stream), scored every
-            ``validate_every`` steps; the best are the weights kept.
-        checkpoint_every: steps between checkpoints.
-        seed: seed of the request generator and of torch.
-        n_via: via-points per joint (N).
-        loss: the per-request fit term, ``log`` (log J/J_qc: every request counts alike) or
-            ``ratio`` (J/J_qc itself).
-        phase_features: the network also reads sin and cos of each joint's modal phase over
-            the motion (:func:`~flexarm_planner.planning.qc.modal_phase`).
-        coupled_weight: weight c of the linearised coupled model in the fit term, (1 - c)
-            J/J_qc (paper) + c J_lin/J_lin,qc (0: the paper model alone, as the shipped model;
-            0.4: the planner's blend, 1 - ``PsoSettings.paper_weight``); in [0, 1].
-        linear_step: longest exact step of the linearised model, s (a whole number per
-            segment for the batch's longest motion; the planner's ``LINEAR_STEP`` was 0.01 until
-            2026-12-21 and is 0.03 since, chosen for its plans, not for J).
-        heads: plans the network proposes per request (its output layer's blocks).
-        head_epsilon: share of a request's cost carried by its losing heads (their mean), in
-            [0, 1); the best head carries the rest (0 with one head).
-        head_spread: the heads beyond the first start as the first plus Gaussian noise of this
-            many times the first's weight spread (at least 1 / sqrt(hidden)): from ``init``
-            (a one-head model) or from scratch.
-    """
-
-    hidden: int = 256
-    steps: int = 5000
-    batch_size: int = 256
-    learning_rate: float = 1e-3
-    objective_steps: int = 160
-    duration_lower: float = 0.5
-    duration_upper: float = 2.5
-    paper_slice_fraction: float = 0.2
-    limit_weight: float = 10.0
-    position_weight: float = 100.0
-    validation_size: int = 512
-    validate_every: int = 100
-    checkpoint_every: int = 100
-    seed: int = 0
-    n_via: int = 3
-    loss: str = "log"
-    phase_features: bool = True
-    coupled_weight: float = 0.0
-    linear_step: float = 1e-2
-    heads: int = 1
-    head_epsilon: float = 0.05
-    head_spread: float = 0.5
-
-    def __post_init__(self) -> None:
-        if self.loss not in ("ratio", "log"):
-            raise ValueError(f"loss must be 'ratio' or 'log', got {self.loss!r}")
-        if self.objective_steps % (self.n_via + 1):
-            raise ValueError(f"objective_steps ({self.objective_steps}) must be a multiple of "
-                             f"N + 1 = {self.n_via + 1}")
-        if not 0.0 < self.duration_lower < self.duration_upper:
-            raise ValueError("need 0 < duration_lower < duration_upper")
-        if not 0.0 <= self.paper_slice_fraction <= 1.0:
-            raise ValueError("paper_slice_fraction must lie in [0, 1]")
-        if not 0.0 <= self.coupled_weight <= 1.0:
-            raise ValueError(f"coupled_weight must lie in [0, 1], got {self.coupled_weight}")
-        if not self.linear_step > 0.0:
-            raise ValueError(f"linear_step must be positive, got {self.linear_step}")
-        if not 0.0 <= self.head_epsilon < 1.0:
-            raise ValueError(f"head_epsilon must lie in [0, 1), got {self.head_epsilon}")
-        if not self.head_spread >= 0.0:
-            raise ValueError(f"head_spread must be >= 0, got {self.head_spread}")
-        for name in ("heads", "hidden", "steps", "batch_size", "validation_size", "validate_every",
-                     "checkpoint_every"):
-            if int(getattr(self, name)) < 1:
-                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
-
-
-def general_domain(arm: ArmParameters, settings: AmortizedSettings) -> dict[str, Any]:
-    """The domain a general model declares (the format of ``BpnnModel.domain``): positions
-    inside the joint limits, velocities and accelerations 0 at both ends, durations in
-    [duration_lower, duration_upper] s; ``kind`` names it for the docs and the CLI."""
-    lo = np.stack([arm.lower, np.zeros(arm.n), np.zeros(arm.n)], axis=1)
-    hi = np.stack([arm.upper, np.zeros(arm.n), np.zeros(arm.n)], axis=1)
-    return {"kind": "rest_to_rest", "start_lower": lo, "start_upper": hi, "goal_lower": lo,
-            "goal_upper": hi, "duration_lower": float(settings.duration_lower),
-            "duration_upper": float(settings.duration_upper),
-            "motor_limits": "the quintic of the request keeps them (else it is refused)"}
-
-
-@dataclasses.dataclass(frozen=True)
-class RequestBatch:
-    """B rest-to-rest requests: start and goal positions (B, n) rad, durations (B,) s."""
-
-    start: np.ndarray
-    goal: np.ndarray
-    duration: np.ndarray
-
-    def __len__(self) -> int:
-        return int(self.duration.shape[0])
-
-
-def _s_curve(n_via: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The rest-to-rest quintic s(u) = 10 u^3 - 15 u^4 + 6 u^5 and its first two derivatives
-    at the via-point times u = k / (N + 1), k = 1..N: X0 = start + delta [s, s'/T, s''/T^2]."""
-    u = np.arange(1, n_via + 1) / (n_via + 1)
-    return (10 * u**3 - 15 * u**4 + 6 * u**5, 30 * u**2 - 60 * u**3 + 30 * u**4,
-            60 * u - 180 * u**2 + 120 * u**3)
-
-
-class GeneralNetwork(torch.nn.Module):
-    """The general network in torch: normalised input x (B, I) -> ADN (B, heads * 3 N n) (head
-    k's block k), one tanh layer, odd in the angle inputs (:attr:`BpnnModel.symmetric`).  The
-    first head's output layer starts at zero, so the untrained network answers X0 (the
-    quintic); further heads start from it plus noise (:meth:`spread_heads`)."""
-
-    def __init__(self, n_joints: int, n_via: int, hidden: int, phase_features: bool = False,
-                 heads: int = 1, spread: float = 0.5):
-        super().__init__()
-        self.angles = 2 * n_joints - 1
-        self.heads = int(heads)
-        self.outputs = 3 * n_via * n_joints
-        inputs = (4 if phase_features else 2) * n_joints
-        self.W1 = torch.nn.Parameter(torch.empty(inputs, hidden, dtype=torch.float64))
-        self.b1 = torch.nn.Parameter(torch.empty(hidden, dtype=torch.float64))
-        self.W2 = torch.nn.Parameter(torch.zeros(hidden, self.heads * self.outputs,
-                                                 dtype=torch.float64))
-        bound = 1.0 / np.sqrt(inputs)
-        torch.nn.init.uniform_(self.W1, -bound, bound)
-        torch.nn.init.uniform_(self.b1, -bound, bound)
-        self.spread_heads(spread)
-
-    def spread_heads(self, spread: float) -> None:
-        """Set heads 2.. to head 1's output weights plus N(0, s^2) noise, s = ``spread`` *
-        max(std of head 1's weights, 1 / sqrt(hidden)) (torch's generator: seeded by the
-        caller).  Identical heads would stay identical: the noise is what lets them part."""
-        if self.heads == 1:
-            return
-        with torch.no_grad():
-            first = self.W2[:, :self.outputs]
-            s = spread * max(float(first.std()), 1.0 / np.sqrt(first.shape[0]))
-            for k in range(1, self.heads):
-                self.W2[:, k * self.outputs:(k + 1) * self.outputs] = (
-                    first + s * torch.randn(first.shape, dtype=first.dtype))
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        a = self.angles
-        za = x[:, :a] @ self.W1[:a]
-        zt = x[:, a:] @ self.W1[a:] + self.b1
-        return 0.5 * (torch.tanh(zt + za) - torch.tanh(zt - za)) @ self.W2
-
-
-def load_weights(net: GeneralNetwork, model: BpnnModel, settings: AmortizedSettings,
-                 name: str = "model") -> None:
-    """Copy the weights of the general ``model`` into ``net`` (the inverse of the export); a
-    one-head model into a net of several heads starts them all from it
-    (:meth:`GeneralNetwork.spread_heads` with ``settings.head_spread``); raises ValueError when
-    it is not a general model of net's size, heads (one or net's) and ``settings``' inputs."""
-    if (model.inputs != "general" or model.W1.shape != tuple(net.W1.shape)
-            or (model.phase_arm is not None) != settings.phase_features
-            or model.heads not in (1, net.heads)):
-        raise ValueError(f"{name}: not a general model of this size, heads and these inputs "
-                         f"(its weights {model.W1.shape}, {model.heads} head(s), inputs "
-                         f"{model.inputs}; the network: {tuple(net.W1.shape)}, {net.heads})")
-    with torch.no_grad():
-        net.W1.copy_(torch.as_tensor(model.W1))
-        net.b1.copy_(torch.as_tensor(model.b1))
-        net.W2[:, :model.W2.shape[1]] = torch.as_tensor(model.W2)
-    if model.heads != net.heads:
-        net.spread_heads(settings.head_spread)
-
-
-def input_normalisation(arm: ArmParameters, settings: AmortizedSettings) -> MinMax:
-    """The fixed map of the general input to [-1, 1] (from the domain, not from data): start
-    angles of joints 2..n by +-max|limit|, displacements by +-(upper - lower), T by its range
-    (odd in the angles, as the mirror symmetry needs)."""
-    reach = np.maximum(np.abs(arm.lower), np.abs(arm.upper))[1:]
-    span = arm.upper - arm.lower
-    lo = np.concatenate([-reach, -span, [settings.duration_lower]])
-    hi = np.concatenate([reach, span, [settings.duration_upper]])
-    if settings.phase_features:  # sin and cos of the phases: already in [-1, 1]
-        lo = np.concatenate([lo, -np.ones(2 * arm.n)])
-        hi = np.concatenate([hi, np.ones(2 * arm.n)])
-    return MinMax(lo, hi)
-
-
-def modal_phase(tarm: dm.TorchArm, start: torch.Tensor, goal: torch.Tensor,
-                duration: torch.Tensor) -> torch.Tensor:
-    """:func:`flexarm_planner.planning.qc.modal_phase` in torch: (B, n)."""
-    w = [torch.sqrt(tarm.k / dm.rigid(tarm, th, torch.zeros_like(th), torch.zeros_like(th),
-                                      full_mass=False)[0])
-         for th in (start, 0.5 * (start + goal), goal)]
-    return duration[:, None] * (w[0] + 4.0 * w[1] + w[2]) / 6.0
-
-
-def _qc_peak_ratio(tarm: dm.TorchArm, start: np.ndarray, goal: np.ndarray,
-                   duration: np.ndarray, steps: int, n_via: int) -> np.ndarray:
-    """Largest motor-limit ratio of each request's quintic on the objective grid, (B,)."""
-    with torch.no_grad():
-        knots = _rest_knots(torch.as_tensor(start), torch.as_tensor(goal), None)
-        dur = torch.as_tensor(duration)
-        coeffs = dm.quintic_coefficients(dur, knots)
-        motion = dm.sample_motion(coeffs, dur, steps)
-        peaks = dm.motion_peaks(tarm, motion)
-        return torch.amax(peaks / tarm.motion_limits, dim=(1, 2)).numpy()
-
-
-def sample_requests(arm: ArmParameters, rng: np.random.Generator, size: int,
-                    settings: AmortizedSettings, tarm: dm.TorchArm | None = None) -> RequestBatch:
-    """``size`` random requests of the domain: start and goal uniform in the joint limits,
-    duration uniform in [duration_lower, duration_upper] s, a share ``paper_slice_fraction``
-    from rest at 0 in 1 s instead; requests whose quintic breaks the motor limits are drawn
-    again (the planner refuses them)."""
-    tarm = tarm or dm.TorchArm.from_arm(arm)
-    n = arm.n
-    starts, goals, durs = [], [], []
-    have = 0
-    while have < size:
-        m = 2 * (size - have) + 8
-        start = rng.uniform(arm.lower, arm.upper, size=(m, n))
-        goal = rng.uniform(arm.lower, arm.upper, size=(m, n))
-        dur = rng.uniform(settings.duration_lower, settings.duration_upper, size=m)
-        paper = rng.random(m) < settings.paper_slice_fraction
-        start[paper] = 0.0
-        dur[paper] = 1.0
-        ok = _qc_peak_ratio(tarm, start, goal, dur, settings.objective_steps, settings.n_via) <= 1.0
-        starts.append(start[ok])
-        goals.append(goal[ok])
-        durs.append(dur[ok])
-        have += int(ok.sum())
-    return RequestBatch(np.concatenate(starts)[:size], np.concatenate(goals)[:size],
-                        np.concatenate(durs)[:size])
-
-
-def _rest_knots(start: torch.Tensor, goal: torch.Tensor, via: torch.Tensor | None) -> torch.Tensor:
-    """Knots (B, N+2, n, 3) from rest at ``start`` (B, n) through ``via`` (B, N, n, 3) (None:
-    no via-points) to rest at ``goal``."""
-    z = torch.zeros_like(start)
-    s = torch.stack([start, z, z], dim=-1)[:, None]
-    g = torch.stack([goal, z, z], dim=-1)[:, None]
-    return torch.cat([s, g] if via is None else [s, via, g], dim=1)
-
-
-def network_via_points(net: GeneralNetwork, norm: MinMax, batch: RequestBatch, n_via: int,
-                       tarm: dm.TorchArm | None = None) -> tuple[torch.Tensor, torch.Tensor]:
-    """The network's via-points OU = X0 + AD of every head (B, heads, N, n, 3) and X0 (B, N,
-    n, 3) (eq. 51-52), for the rest-to-rest requests ``batch`` (what
-    :meth:`BpnnModel.head_via_points` computes in numpy); ``tarm``: the arm of the modal-phase
-    inputs (None: the network has none)."""
-    start = torch.as_tensor(batch.start)
-    goal = torch.as_tensor(batch.goal)
-    T = torch.as_tensor(batch.duration)
-    delta = goal - start
-    raw = [start[:, 1:], delta, T[:, None]]  # general_input
-    if tarm is not None:
-        phi = modal_phase(tarm, start, goal, T)
-        raw += [torch.sin(phi), torch.cos(phi)]
-    raw = torch.cat(raw, dim=1)
-    x = raw * torch.as_tensor(norm.forward_gain) + torch.as_tensor(norm.forward_offset)
-    s, sd, sdd = (torch.as_tensor(a) for a in _s_curve(n_via))
-    x0 = torch.stack([start[:, None] + delta[:, None] * s[None, :, None],
-                      delta[:, None] * sd[None, :, None] / T[:, None, None],
-                      delta[:, None] * sdd[None, :, None] / T[:, None, None] ** 2], dim=-1)
-    scale = torch.clamp(delta.abs().amax(dim=1), min=0.1)  # motion_scale's s
-    unit = torch.stack([torch.ones_like(T), 1.0 / T, 1.0 / T**2], dim=-1)  # (B, 3)
-    B = x0.shape[0]
-    ad = (net(x).reshape((B, net.heads) + x0.shape[1:])
-          * (scale[:, None] * unit)[:, None, None, None, :])
-    return x0[:, None] + ad, x0
-
-
-def plan_cost(net: GeneralNetwork, arm: ArmParameters, tarm: dm.TorchArm, norm: MinMax,
-              batch: RequestBatch, settings: AmortizedSettings,
-              epsilon: float | None = None) -> tuple[torch.Tensor, dict[str, np.ndarray]]:
-    """C (see the module docstring) of the network's plans for ``batch``, (B,): with several
-    heads (1 - eps) C of the request's best head + eps times the others' mean (``epsilon``, None:
-    ``settings.head_epsilon``; 0: the best head's C, what the planner's choice sees), and the
-    parts of the best head's (numpy, (B,)): ``ratio`` J / J_qc (paper model), ``linear_ratio``
-    J_lin / J_lin,qc (with ``coupled_weight`` > 0), ``limit`` the largest motor-limit ratio,
-    ``position`` the joint-limit excess of joints 2..n, rad, and ``head`` its index."""
-    N = settings.n_via
-    start = torch.as_tensor(batch.start)
-    goal = torch.as_tensor(batch.goal)
-    T = torch.as_tensor(batch.duration)
-    via, x0 = network_via_points(net, norm, batch, N, tarm if settings.phase_features else None)
-    B, H = via.shape[:2]
-    # the heads' plans head after head (row h B + b), then the quintics
-    starts, goals, Ts = start.repeat(H, 1), goal.repeat(H, 1), T.repeat(H)
-    plans = via.transpose(0, 1).reshape((H * B,) + x0.shape[1:])
-    knots = torch.cat([_rest_knots(starts, goals, plans), _rest_knots(start, goal, x0)])
-    dur2 = torch.cat([Ts, T])
-    coeffs = dm.quintic_coefficients(dur2 / (N + 1), knots)
-    motion = dm.sample_motion(coeffs, dur2, settings.objective_steps)
-    J = dm.paper_objective(tarm, motion)
-    J_plan, J_qc = J[:H * B], J[H * B:].detach().repeat(H)
-    ratio = J_plan / torch.clamp(J_qc, min=1e-12)
-    fit = ratio
-    linear_ratio = None
-    if settings.coupled_weight > 0.0:
-        K = N + 1  # one step count for the batch: that of its longest motion
-        steps = K * linear_per_segment(float(T.max()), K, settings.linear_step)
-        with torch.no_grad():  # QC's is a constant of the request
-            Jl_qc = torch.clamp(dm.linearized_objective(
-                tarm, dm.sample_motion(coeffs[H * B:], T, steps)), min=1e-12).repeat(H)
-        Jl = dm.linearized_objective(tarm, dm.sample_motion(coeffs[:H * B], Ts, steps))
-        linear_ratio = Jl / Jl_qc
-        c = settings.coupled_weight  # physics.cost.blended_cost's weighting, per request
-        fit = (1.0 - c) * ratio + c * linear_ratio
-    plan = dm.Motion(*(a[:H * B] for a in (motion.theta, motion.omega, motion.alpha)),
-                     motion.h[:H * B], motion.duration[:H * B])
-    peaks = dm.motion_peaks(tarm, plan) / tarm.motion_limits  # (H B, 3, n)
-    limit_excess = torch.sum(torch.relu(peaks - 1.0) ** 2, dim=(1, 2))
-    pos = plan.theta[:, :, 1:]
-    over = torch.relu(pos - tarm.upper[1:]) + torch.relu(tarm.lower[1:] - pos)
-    position_excess = over.amax(dim=1)
-    if settings.loss == "log":
-        fit = torch.log(torch.clamp(fit, min=1e-9))
-    cost = (fit + settings.limit_weight * limit_excess
-            + settings.position_weight * torch.sum(position_excess**2, dim=1)).reshape(H, B)
-    best = torch.argmin(cost.detach(), dim=0)  # (B,)
-    rows = best * B + torch.arange(B)  # the best head's row of each request
-    if H > 1:
-        eps = settings.head_epsilon if epsilon is None else float(epsilon)
-        weight = torch.full_like(cost, eps / (H - 1))
-        weight[best, torch.arange(B)] = 1.0 - eps
-        cost = torch.sum(weight * cost, dim=0)
-    else:
-        cost = cost[0]
-    parts = {"ratio": ratio.detach()[rows].numpy(),
-             "limit": torch.amax(peaks, dim=(1, 2)).detach()[rows].numpy(),
-             "position": position_excess.detach().amax(dim=1)[rows].numpy(),
-             "head": best.numpy()}
-    if linear_ratio is not None:
-        parts["linear_ratio"] = linear_ratio.detach()[rows].numpy()
-    return cost, parts
 
 
 def _checkpoint_path(model_path: Path) -> Path:
@@ -597,14 +260,6 @@ def _export(arm: ArmParameters, settings: AmortizedSettings, norm: MinMax,
         training=json.loads(json.dumps(jsonable(training))), format_version=FORMAT_VERSION,
         exemplar_keys=keys, exemplar_outputs=outs, inputs="general", symmetric=True,
         phase_arm=arm if settings.phase_features else None, heads=settings.heads)
-
-
-def validation_stream(seed: int) -> np.random.Generator:
-    """The generator of the trainer's validation requests for training seed ``seed``:
-    ``SeedSequence(seed, spawn_key=(VALIDATION_STREAM,))``, a stream no other purpose draws
-    from (``default_rng([seed, 1])``, its earlier stream, is the database's random goals')."""
-    return np.random.default_rng(np.random.SeedSequence(int(seed),
-                                                        spawn_key=(VALIDATION_STREAM,)))
 
 
 def write_general_outputs(model_path: str | Path, model: BpnnModel, info: dict[str, Any]
