@@ -23,11 +23,7 @@ MAX_LINES = 520
 
 #: Modules still over :data:`MAX_LINES`, each with why it is not split yet; one that is split is
 #: taken off (test_the_long_module_exceptions_are_still_needed).
-LONG_MODULES = {
-    "flexarm_planner/cli/train.py":
-        "`flexarm train`'s subcommands and the general network's two-stage recipe: not yet "
-        "split (issue 30 part 3)",
-}
+LONG_MODULES: dict[str, str] = {}
 
 
 def _modules() -> list[Path]:
