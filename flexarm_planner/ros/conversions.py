@@ -281,7 +281,7 @@ def response_to_result(response) -> PlanResult:
     -> the PlanResult the planner made, read from the fields: the trajectory, J, the outcome
     (``outcome``), the candidate (``candidate_source``, ``candidate_head``,
     ``candidate_exemplar``, ``candidate_scale``, ``refinement_steps``; the ``candidate`` string
-    is not parsed), the flags and the warnings; an allowed planning time of 0 is None (no
+    only where ``candidate_source`` is empty), the flags and the warnings; an allowed planning time of 0 is None (no
     limit).  The note is not a field of its own (it is part of ``message``): "".  Raises
     ValueError for a response without a plan, or with an outcome or candidate this client does
     not know (a newer planner's)."""
@@ -292,11 +292,17 @@ def response_to_result(response) -> PlanResult:
         outcome = PlanOutcome(int(response.outcome))
     except ValueError:
         raise ValueError(f"unknown outcome {int(response.outcome)} (a newer planner?)") from None
-    candidate = Candidate.from_fields(str(response.candidate_source),
-                                      int(response.candidate_head),
-                                      int(response.candidate_exemplar),
-                                      float(response.candidate_scale),
-                                      int(response.refinement_steps))
+    if response.candidate_source:
+        candidate = Candidate.from_fields(str(response.candidate_source),
+                                          int(response.candidate_head),
+                                          int(response.candidate_exemplar),
+                                          float(response.candidate_scale),
+                                          int(response.refinement_steps))
+    elif response.candidate:  # a server that fills the text only (an older planner)
+        candidate = Candidate.parse(str(response.candidate))
+    else:
+        raise ValueError("the response names no candidate (candidate_source and candidate "
+                         "empty): not a plan of a flexarm planner")
     return PlanResult(trajectory_from_response(response), float(response.objective),
                       float(response.objective_qc), str(response.method),
                       float(response.planning_time), [str(w) for w in response.warnings],

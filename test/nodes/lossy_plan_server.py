@@ -34,6 +34,7 @@ def main():
         resp.success = True
         resp.message = f"answer {k}"
         resp.method = req.method
+        resp.candidate = resp.candidate_source = "qc"  # the straight move, as a planner says it
         resp.trajectory.joint_names = ["joint1", "joint2", "joint3"]
         goal = req.goal
         goal.time_from_start.sec = 1

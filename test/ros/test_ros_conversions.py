@@ -329,3 +329,19 @@ def test_request_band_reads_the_three_fields_zero_meaning_the_nodes():
     req.payload_upper = 0.05
     with pytest.raises(PlanningRequestError, match="payload_upper must not be below"):
         request_band(req, node)
+
+
+def test_a_response_naming_its_candidate_in_text_only_is_read_from_the_text():
+    from flexarm_planner.physics.trajectory import rest_state
+    from flexarm_planner.planning.qc import qc_trajectory
+
+    resp = PlanTrajectory.Response()
+    resp.success = True
+    resp.trajectory.joint_names = ["joint1", "joint2", "joint3"]
+    resp.trajectory.points = trajectory_to_msg(
+        qc_trajectory(rest_state(np.zeros(3)), rest_state(np.ones(3)), 1.0)).points
+    resp.candidate = "network x0.75 +gn2"
+    assert response_to_result(resp).candidate == Candidate.parse("network x0.75 +gn2")
+    resp.candidate = ""
+    with pytest.raises(ValueError, match="names no candidate"):
+        response_to_result(resp)
