@@ -320,7 +320,11 @@ def _plan_service(args: argparse.Namespace) -> dict:
         except ValueError:  # a code this client does not know (a newer planner)
             code = ErrorCode.INTERNAL_ERROR
         raise PlanRefused(code, resp.message)
-    d = response_to_result(resp).to_dict()
+    try:
+        d = response_to_result(resp).to_dict()
+    except ValueError as exc:  # a response this client cannot read (another or newer planner)
+        raise PlanRefused(ErrorCode.INTERNAL_ERROR,
+                          f"cannot read the planner's response: {exc}") from None
     if req.duration == 0.0:  # the fastest calm move: what it chose
         d.update(duration=float(resp.duration), residual_amplitude=float(resp.residual_amplitude),
                  residual_tolerance=float(resp.residual_tolerance))
