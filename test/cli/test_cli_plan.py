@@ -88,6 +88,12 @@ def test_local_fastest_calm_move_prints_the_chosen_duration_and_residual():
     (["--method", "qc", "--arm", "no_arm.yaml", "--goal", "1.0", "0.5", "-1.0"], 7, "no_arm.yaml"),
     (["--method", "pso", "--goal", "1.0", "0.5", "-1.0", "--allowed-planning-time", "-1"], 3,
      "allowed_planning_time must be a positive, finite number of seconds, got -1.0"),
+    (["--method", "bpnn", "--goal", "1.0", "0.5", "-1.0", "--stiffness-uncertainty", "0.7"], 3,
+     "stiffness_uncertainty must be in [0, 0.5] (0.2: +-20 %), got 0.7"),
+    (["--method", "bpnn", "--goal", "1.0", "0.5", "-1.0", "--payload-band", "0.3", "0.1"], 3,
+     "payload band [0.3, 0.1] kg: payload_upper must not be below payload_lower"),
+    (["--method", "bpnn", "--goal", "1.0", "0.5", "-1.0", "--duration", "0",
+      "--stiffness-uncertainty", "0.2"], 3, "not planned for by the fastest calm move"),
 ])
 def test_local_refusal_exits_with_the_status_of_its_class(args, status, message):
     r = _plan("--local", *args)
@@ -95,6 +101,23 @@ def test_local_refusal_exits_with_the_status_of_its_class(args, status, message)
     assert message in r.stderr
     assert r.stdout == ""
     assert "Traceback" not in r.stderr
+
+
+def test_local_band_is_planned_as_the_core_plans_it():
+    from flexarm_planner.physics.arm import default_arm
+    from flexarm_planner.planning.band import RobustnessBand
+    from flexarm_planner.planning.planner import Planner
+    from flexarm_planner.resources import default_model_path
+
+    args = ("--local", "--method", "bpnn", "--goal", *map(str, GOAL),
+            "--stiffness-uncertainty", "0.2")
+    r = _plan(*args)
+    assert r.returncode == 0, r.stderr
+    assert "planned for the robustness band (stiffness +-20 %; 5 arms)" in r.stdout
+    r = _plan(*args, "--json")
+    assert r.returncode == 0, r.stderr
+    _same_plan(json.loads(r.stdout), Planner(default_arm(), default_model_path()).plan(
+        [0.0] * 3, GOAL, 1.0, "bpnn", band=RobustnessBand(0.2)))
 
 
 def test_local_allowed_planning_time_cuts_the_search():
