@@ -14,7 +14,8 @@ import enum
 import numpy as np
 
 __all__ = ["CandidateSource", "Candidate", "QC_CANDIDATE", "Scored", "Proposal", "ROUNDS",
-           "HEAD_ROUNDS", "EXEMPLAR_RADIUS"]
+           "HEAD_ROUNDS", "EXEMPLAR_RADIUS", "CLIPPED_WARNING", "clipped_proposal",
+           "selection_rounds", "round_candidates"]
 
 #: A general model scores its stored exemplars (the PSO database of the paper's slice) only for
 #: requests at most this far from them in its normalised inputs: far away (another start, another
@@ -205,3 +206,44 @@ class Proposal:
     label: str
     deadline_reached: bool = False
     heads: np.ndarray | None = None
+
+
+#: The warning of a proposal whose via-point positions were clipped to the joint limits.
+CLIPPED_WARNING = "via-point positions clipped to the joint limits"
+
+
+def clipped_proposal(proposal: Proposal, lower: np.ndarray, upper: np.ndarray
+                     ) -> tuple[np.ndarray, list[str]]:
+    """The proposal's via-points (a copy) with their positions clipped to the joint limits
+    [lower, upper] (n,), and its warnings (one more, :data:`CLIPPED_WARNING`, if any was)."""
+    warnings = list(proposal.warnings)
+    via = proposal.via.copy()
+    clipped = (via[..., 0] < lower) | (via[..., 0] > upper)
+    if clipped.any():
+        via[..., 0] = np.clip(via[..., 0], lower, upper)
+        warnings.append(CLIPPED_WARNING)
+    return via, warnings
+
+
+def selection_rounds(proposal: Proposal) -> tuple[tuple[float, ...], ...]:
+    """The factors of the correction each of the selection's rounds scores
+    (:data:`HEAD_ROUNDS` for a model with several heads, else :data:`ROUNDS`)."""
+    heads = 0 if proposal.heads is None else len(proposal.heads)
+    return HEAD_ROUNDS if heads else ROUNDS[proposal.source]
+
+
+def round_candidates(proposal: Proposal, x0: np.ndarray, via: np.ndarray, r: int,
+                     factors: tuple[float, ...]) -> tuple[np.ndarray, list[Candidate]]:
+    """Round ``r``'s candidates (C, N, n, 3) and their labels: X0 + f (via - X0) for each of
+    its ``factors``, and in the first round also the network's other heads and the exemplars,
+    as they are."""
+    heads = x0[None][:0] if proposal.heads is None else proposal.heads
+    extra = np.concatenate([heads, proposal.exemplars])
+    cands = np.concatenate([np.stack([x0 + f * (via - x0) for f in factors]),
+                            extra if r == 0 else extra[:0]])
+    labels = [Candidate(proposal.source, scale=f) for f in factors]
+    if r == 0:
+        labels += [Candidate(CandidateSource.NETWORK, head=k + 2) for k in range(len(heads))]
+    labels += [Candidate(CandidateSource.EXEMPLAR, exemplar=k + 1)
+               for k in range(len(cands) - len(labels))]
+    return cands, labels

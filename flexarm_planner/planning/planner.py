@@ -56,9 +56,10 @@ from flexarm_planner.physics.arm import ArmParameters
 from flexarm_planner.physics.trajectory import Trajectory
 from flexarm_planner.planning.band import RobustnessBand
 from flexarm_planner.planning.bpnn import BpnnModel
-from flexarm_planner.planning.candidates import (EXEMPLAR_RADIUS, HEAD_ROUNDS, QC_CANDIDATE,
-                                                 ROUNDS, Candidate, CandidateSource, Proposal,
-                                                 Scored)
+from flexarm_planner.planning.candidates import (EXEMPLAR_RADIUS, QC_CANDIDATE, Candidate,
+                                                 CandidateSource, Proposal, Scored,
+                                                 clipped_proposal, round_candidates,
+                                                 selection_rounds)
 from flexarm_planner.planning.outcome import PlanOutcome, plan_outcome
 from flexarm_planner.planning.pso import PsoResult, PsoSettings, SearchCut, pso_search
 from flexarm_planner.planning.qc import motion_energy, qc_trajectory, relative_vibration
@@ -415,27 +416,11 @@ class Planner:
     def _select(self, req: PlanRequest, proposal: Proposal, t0: float) -> PlanResult:
         """Keep the best feasible candidate no worse than QC, round by round (:data:`ROUNDS`);
         the QC trajectory if none qualifies."""
-        warnings = list(proposal.warnings)
+        via, warnings = clipped_proposal(proposal, self.arm.lower, self.arm.upper)
         x0 = req.x0
-        via = proposal.via.copy()
-        clipped = (via[..., 0] < self.arm.lower) | (via[..., 0] > self.arm.upper)
-        if clipped.any():
-            via[..., 0] = np.clip(via[..., 0], self.arm.lower, self.arm.upper)
-            warnings.append("via-point positions clipped to the joint limits")
-        # the first round also scores the other heads and the exemplars, as they are
-        heads = x0[None][:0] if proposal.heads is None else proposal.heads
-        extra = np.concatenate([heads, proposal.exemplars])
         times = self.scoring.times(req)
-        rounds = HEAD_ROUNDS if len(heads) else ROUNDS[proposal.source]
-        for r, factors in enumerate(rounds):
-            cands = np.concatenate([np.stack([x0 + f * (via - x0) for f in factors]),
-                                    extra if r == 0 else extra[:0]])
-            labels = [Candidate(proposal.source, scale=f) for f in factors]
-            if r == 0:
-                labels += [Candidate(CandidateSource.NETWORK, head=k + 2)
-                           for k in range(len(heads))]
-            labels += [Candidate(CandidateSource.EXEMPLAR, exemplar=k + 1)
-                       for k in range(len(cands) - len(labels))]
+        for r, factors in enumerate(selection_rounds(proposal)):
+            cands, labels = round_candidates(proposal, x0, via, r, factors)
             Js, feasible, knots, coeffs = self.scoring.score(req, cands)
             J_qc = float(Js[0])
             if (r == 0 and proposal.source is CandidateSource.NETWORK

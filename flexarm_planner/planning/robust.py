@@ -42,8 +42,9 @@ from flexarm_planner.physics.limits import limit_ratio
 from flexarm_planner.physics.precompiled import (blended_normal_equations_kernel,
                                                  lm_solve_kernel)
 from flexarm_planner.planning.band import BandSample, RobustnessBand
-from flexarm_planner.planning.candidates import (HEAD_ROUNDS, QC_CANDIDATE, ROUNDS, Candidate,
-                                                 CandidateSource, Proposal, Scored)
+from flexarm_planner.planning.candidates import (QC_CANDIDATE, CandidateSource, Proposal, Scored,
+                                                 clipped_proposal, round_candidates,
+                                                 selection_rounds)
 from flexarm_planner.planning.refinement import (BLENDED_DAMPING, DAMPING_GROWTH,
                                                  LINEAR_STRIDE, LINEARIZED_REFINE_DAMPING,
                                                  REFINE_DAMPING, REFINE_FACTORS,
@@ -149,30 +150,16 @@ class RobustPlanning:
                clip_upper: np.ndarray) -> tuple[BandOutcome, np.ndarray, float]:
         """The band plan of ``proposal`` (see the module docstring): returns (the outcome, the
         knot times, the nominal arm's J of QC)."""
-        warnings = list(proposal.warnings)
+        via, warnings = clipped_proposal(proposal, clip_lower, clip_upper)
         x0 = req.x0
-        via = proposal.via.copy()
-        clipped = (via[..., 0] < clip_lower) | (via[..., 0] > clip_upper)
-        if clipped.any():
-            via[..., 0] = np.clip(via[..., 0], clip_lower, clip_upper)
-            warnings.append("via-point positions clipped to the joint limits")
-        heads = x0[None][:0] if proposal.heads is None else proposal.heads
-        extra = np.concatenate([heads, proposal.exemplars])
         times = self.scorings[0].times(req)
         network = proposal.source is CandidateSource.NETWORK
-        rounds = HEAD_ROUNDS if len(heads) else ROUNDS[proposal.source]
+        rounds = selection_rounds(proposal)
         settings = self.settings
         refine_on = network and bool(settings.refine or settings.active_blended_steps)
         J_qc0 = np.nan
         for r, factors in enumerate(rounds):
-            cands = np.concatenate([np.stack([x0 + f * (via - x0) for f in factors]),
-                                    extra if r == 0 else extra[:0]])
-            labels = [Candidate(proposal.source, scale=f) for f in factors]
-            if r == 0:
-                labels += [Candidate(CandidateSource.NETWORK, head=k + 2)
-                           for k in range(len(heads))]
-            labels += [Candidate(CandidateSource.EXEMPLAR, exemplar=k + 1)
-                       for k in range(len(cands) - len(labels))]
+            cands, labels = round_candidates(proposal, x0, via, r, factors)
             Js, inside, knots, coeffs = self.score(req, cands)
             J_qc = Js[:, 0]
             J_qc0 = float(J_qc[0])
