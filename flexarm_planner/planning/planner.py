@@ -148,8 +148,8 @@ class Planner:
         request, and its allowed planning time, does not pay for it (loading is slow in a fresh
         process: docs/physics.md): the same paths planned once each by a copy of this planner
         with a tiny search (2 particles, 1 iteration, 1 polish step), with and without an
-        allowance, a negligible request, and ``bpnn`` in and outside the model's domain.  (A
-        kernel is loaded per argument type: the request's arrays are read-only, so planning
+        allowance, a negligible request, and ``bpnn`` in and outside the model's domain and
+        for a robustness band (its own two kernels).  (A kernel is loaded per argument type: the request's arrays are read-only, so planning
         through :meth:`plan` is what warms them.)"""
         tiny = Planner(self.arm, model=self.model, settings=self.settings,
                        pso=dataclasses.replace(self.pso, particles=2, iterations=1,
