@@ -12,16 +12,17 @@ frequencies: it minimises the mean over those arms of J / J_qc (each arm's J, eq
 multiple of that arm's quintic) and is never worse than the quintic at any of them
 (:mod:`flexarm_planner.planning.robust`).
 
-Pure data and its check; no ROS imports, nothing of the project but :mod:`flexarm_planner.errors`.
+Pure data and its check; no ROS imports, nothing of the project but
+:mod:`flexarm_planner.errors` and :mod:`.checks`.
 """
 from __future__ import annotations
 
 import dataclasses
-import math
 
 import numpy as np
 
 from flexarm_planner.errors import PlanningRequestError
+from flexarm_planner.planning.checks import finite_number
 
 __all__ = ["RobustnessBand", "BandSample", "MAX_STIFFNESS_UNCERTAINTY", "STIFFNESS_SAMPLES",
            "NOMINAL", "NO_BAND_FOR_CALM"]
@@ -70,13 +71,13 @@ class RobustnessBand:
     stiffness_samples: int = STIFFNESS_SAMPLES
 
     def __post_init__(self) -> None:
-        u = _number(self.stiffness_uncertainty, "stiffness_uncertainty", "relative number")
+        u = finite_number(self.stiffness_uncertainty, "stiffness_uncertainty", "relative number")
         if not 0.0 <= u <= MAX_STIFFNESS_UNCERTAINTY:
             raise PlanningRequestError(
                 f"stiffness_uncertainty must be in [0, {MAX_STIFFNESS_UNCERTAINTY:g}] (0.2: "
                 f"+-20 %), got {u:g}")
-        lo = _number(self.payload_lower, "payload_lower", "mass in kg")
-        hi = _number(self.payload_upper, "payload_upper", "mass in kg")
+        lo = finite_number(self.payload_lower, "payload_lower", "mass in kg")
+        hi = finite_number(self.payload_upper, "payload_upper", "mass in kg")
         if lo < 0.0:
             raise PlanningRequestError(f"payload_lower must be >= 0 kg, got {lo:g} kg")
         if hi < lo:
@@ -152,18 +153,6 @@ class RobustnessBand:
         if self.payload_upper > 0.0:
             parts.append(f"payload {self.payload_lower:g}-{self.payload_upper:g} kg")
         return ", ".join(parts) if parts else "none"
-
-
-def _number(value, name: str, what: str) -> float:
-    if isinstance(value, bool):
-        raise PlanningRequestError(f"{name}: expected a {what}, got {value!r}")
-    try:
-        x = float(value)
-    except (TypeError, ValueError):
-        raise PlanningRequestError(f"{name}: expected a {what}, got {value!r}") from None
-    if not math.isfinite(x):
-        raise PlanningRequestError(f"{name} must be a finite {what}, got {value}")
-    return x
 
 
 #: No band: the nominal plan.

@@ -22,6 +22,7 @@ from flexarm_planner.physics.bounds import MAX_JOINT_ACCELERATION, MAX_JOINT_SPE
 from flexarm_planner.physics.limits import check_trajectory, shortest_feasible_duration
 from flexarm_planner.physics.trajectory import Trajectory, rest_state
 from flexarm_planner.planning.band import NOMINAL, RobustnessBand
+from flexarm_planner.planning.checks import finite_number
 from flexarm_planner.planning.qc import (motion_scale, qc_trajectory, request_features,
                                          x0_via_points)
 
@@ -41,24 +42,10 @@ _BOUNDS = ((1, MAX_JOINT_SPEED, "rad/s"), (2, MAX_JOINT_ACCELERATION, "rad/s^2")
 QC_LIMIT_SAMPLES = 257
 
 
-def _finite_number(value, name: str, what: str) -> float:
-    """``value`` as a finite float; raises PlanningRequestError naming ``name`` and ``what``
-    it should be ("number of seconds", "mass in kg") for a bool, a non-number, inf or NaN."""
-    if isinstance(value, bool):
-        raise PlanningRequestError(f"{name}: expected a {what}, got {value!r}")
-    try:
-        x = float(value)
-    except (TypeError, ValueError):
-        raise PlanningRequestError(f"{name}: expected a {what}, got {value!r}") from None
-    if not math.isfinite(x):
-        raise PlanningRequestError(f"{name} must be a finite {what}, got {value}")
-    return x
-
-
 def check_payload(payload) -> float:
     """A request's tip payload as kg (a float >= 0, finite); raises PlanningRequestError.
     Whether the motors can move it is :func:`validate_request`'s check of the quintic."""
-    p = _finite_number(payload, "payload", "mass in kg")
+    p = finite_number(payload, "payload", "mass in kg")
     if p < 0.0:
         raise PlanningRequestError(f"payload must be >= 0 kg (0: none), got {p:g} kg")
     return p
@@ -178,7 +165,7 @@ def validate_request(arm: ArmParameters, start, goal, duration, method: str,
                     f"{name} {_COMPONENTS[c]} of joint {j + 1} ({arm.joint_names[j]}) = "
                     f"{st[j, c]:.6g} {unit} exceeds the bound +-{bound:g} {unit} "
                     "(flexarm_planner.physics.bounds)")
-    T = _finite_number(duration, "duration", "number of seconds")
+    T = finite_number(duration, "duration", "number of seconds")
     if T <= 0:
         raise PlanningRequestError(f"duration must be positive, got {T:g} s")
     if not MIN_DURATION <= T <= MAX_DURATION:
