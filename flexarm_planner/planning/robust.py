@@ -37,6 +37,7 @@ from typing import Sequence
 import numpy as np
 
 from flexarm_planner.physics.arm import ArmParameters
+from flexarm_planner.physics.cost import blended_cost
 from flexarm_planner.physics.kernel_types import BlendedCost
 from flexarm_planner.physics.limits import limit_ratio
 from flexarm_planner.physics.precompiled import (blended_normal_equations_kernel,
@@ -254,7 +255,7 @@ class RobustPlanning:
             lps = linear_per_segment(req.duration, len(best.via_points) + 1, h_lin)
             Jl = np.array([float(rf.linear_J(req, times, best.coefficients[None], h_lin)[0])
                            for rf in self.refinements])
-            cost_best = float(np.mean(w * best_ratios + (1.0 - w) * Jl / Jl_qc))
+            cost_best = _band_blended_cost(w, best_ratios, Jl, Jl_qc)
             certified = (best, best_ratios) if np.all(Jl <= Jl_qc) else None
             damping = BLENDED_DAMPING
         else:
@@ -293,31 +294,27 @@ class RobustPlanning:
                 if linear:
                     Jl = np.array([float(rf.linear_J(req, times, coeffs, h_lin)[0])
                                    for rf in self.refinements])
-                    cost = float(np.mean(w * r + (1.0 - w) * Jl / Jl_qc))
+                    cost = _band_blended_cost(w, r, Jl, Jl_qc)
                 else:
                     cost = float(r.mean())
                 if cost < cost_best and self.within_limits(times, coeffs):
-                    kept = (cand[0], r, knots[0], coeffs[0], cost, Jl if linear else None)
+                    kept = (cand[0], r, float(Js[0, 0]), knots[0], coeffs[0], cost,
+                            Jl if linear else None)
                     break
             if kept is None:
                 if k == 0 and retries < retry_budget:
                     lam, retries = lam * DAMPING_GROWTH, retries + 1
                     continue
                 break
-            via, ratios, knots_k, coeffs_k, cost_best, Jl_k = kept
+            via, ratios, J_nominal, knots_k, coeffs_k, cost_best, Jl_k = kept
             label = dataclasses.replace(label, refined=label.refined + 1)
-            point = Scored(float(self._nominal_J(ratios, J_qc)), label, knots_k, coeffs_k, via)
+            point = Scored(J_nominal, label, knots_k, coeffs_k, via)
             path.append(point)
             k += 1
             lam = max(damping, lam / DAMPING_GROWTH)
             if linear and np.all(Jl_k <= Jl_qc):
                 certified = (point, ratios)
         return point, ratios, certified
-
-    @staticmethod
-    def _nominal_J(ratios: np.ndarray, J_qc: np.ndarray) -> float:
-        """J at the nominal arm (sample 0) from its ratio."""
-        return float(ratios[0] * J_qc[0])
 
     # ------------------------------------------------------------------ coupled check
     def check(self, req: PlanRequest, best: Scored, path: list[Scored], t0: float,
@@ -359,6 +356,15 @@ class RobustPlanning:
             if worst > 1.0:
                 break
         return worst, where
+
+
+def _band_blended_cost(w: float, ratios: np.ndarray, Jl: np.ndarray, Jl_qc: np.ndarray
+                       ) -> float:
+    """The band's blended cost: the mean over its arms of each arm's blended cost
+    (:func:`~flexarm_planner.physics.cost.blended_cost`) from its paper-model ratio r_k = J_k /
+    J_qc,k and its linearised J (K,) against the quintic's (K,)."""
+    return float(np.mean(blended_cost(w, ratios, 1.0, Jl, Jl_qc, np.zeros(len(ratios)), 0.0,
+                                      1)))
 
 
 def _ratios(J: np.ndarray, J_qc: np.ndarray) -> np.ndarray:
