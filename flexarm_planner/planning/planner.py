@@ -127,6 +127,8 @@ class Planner:
         #: kg this planner's arm carries besides the arm file's payload (:meth:`for_payload`)
         self.extra_payload = 0.0
         self._payload_planners: dict[float, Planner] = {}
+        #: band plannings per (band, payload) (:meth:`robust_planning`)
+        self._band_plannings: dict[tuple[RobustnessBand, float], RobustPlanning] = {}
 
     # the settings as this planner applies them, derived (a refinement's knobs are off under
     # the other refinement: PlannerSettings.active_*)
@@ -200,6 +202,7 @@ class Planner:
             clone.scoring, clone.refinement, clone.safeguards = _rooms(clone.arm, self.settings)
             clone.extra_payload = p
             clone._payload_planners = {}
+            clone._band_plannings = {}  # its own arm's (a copy would share the parent's)
             if len(self._payload_planners) >= self.PAYLOAD_PLANNERS:
                 self._payload_planners.pop(next(iter(self._payload_planners)))
         self._payload_planners[p] = clone
@@ -279,7 +282,7 @@ class Planner:
         """The scoring, refinement and coupled check over ``band``'s arms for requests of this
         planner carrying ``payload`` kg (:mod:`flexarm_planner.planning.robust`), kept per
         (band, payload), the last :data:`BAND_PLANNINGS`."""
-        cache = self.__dict__.setdefault("_band_plannings", {})
+        cache = self._band_plannings
         key = (band, float(payload))
         robust = cache.pop(key, None)
         if robust is None:
