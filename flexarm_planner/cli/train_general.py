@@ -50,6 +50,10 @@ def add_general_options(p: argparse.ArgumentParser) -> None:
                    help="grid steps per motion of the paper objective (default: 160)")
     g.add_argument("--paper-slice", type=float, default=None, metavar="FRACTION",
                    help="share of each batch from rest at 0 in 1 s (default: 0.2)")
+    g.add_argument("--family-fraction", type=float, default=None, metavar="FRACTION",
+                   help="share of each batch from the request families besides the uniform "
+                        "one: goals and starts at and near the joint limits, short, "
+                        "single-joint, short and long moves (default: 0.5; 0: uniform only)")
     g.add_argument("--coupled-weight", type=float, default=None, metavar="C",
                    help="weight of the linearised coupled model in the fit term, (1 - C) "
                         "J/J_qc (paper) + C J_lin/J_lin,qc (default: 0, the paper model "
@@ -162,7 +166,8 @@ def run_general(args: argparse.Namespace, command: str) -> int:
     overrides = {"steps": args.steps, "batch_size": args.batch_size,
                  "learning_rate": args.learning_rate, "hidden": args.hidden, "loss": args.loss,
                  "objective_steps": args.objective_steps,
-                 "paper_slice_fraction": args.paper_slice, "seed": args.seed,
+                 "paper_slice_fraction": args.paper_slice,
+                 "family_fraction": args.family_fraction, "seed": args.seed,
                  "coupled_weight": args.coupled_weight, "linear_step": args.linear_step,
                  "heads": args.heads, "head_epsilon": args.head_epsilon,
                  "head_spread": args.head_spread}

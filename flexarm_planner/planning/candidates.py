@@ -13,8 +13,11 @@ import enum
 
 import numpy as np
 
+from flexarm_planner.physics.box import box_correction
+
 __all__ = ["CandidateSource", "Candidate", "QC_CANDIDATE", "Scored", "Proposal", "ROUNDS",
-           "HEAD_ROUNDS", "EXEMPLAR_RADIUS", "CLIPPED_WARNING", "clipped_proposal",
+           "HEAD_ROUNDS", "EXEMPLAR_RADIUS", "boxed_via", "boxed_proposal",
+           "stepped_via",
            "selection_rounds", "round_candidates"]
 
 #: A general model scores its stored exemplars (the PSO database of the paper's slice) only for
@@ -208,21 +211,46 @@ class Proposal:
     heads: np.ndarray | None = None
 
 
-#: The warning of a proposal whose via-point positions were clipped to the joint limits.
-CLIPPED_WARNING = "via-point positions clipped to the joint limits"
+def boxed_via(via: np.ndarray, x0: np.ndarray, lower: np.ndarray, upper: np.ndarray
+              ) -> np.ndarray:
+    """Via-points (..., N, n, 3) of corrections of X0 (N, n, 3) with their positions kept
+    inside the joint limits [lower, upper] (n,) by the box map
+    (:func:`~flexarm_planner.physics.box.box_correction` of the correction ``via - X0``): a
+    copy, each position that the map leaves as it is (a correction with room to spare) bit
+    for bit the input's."""
+    p0 = np.clip(x0[..., 0], lower, upper)
+    delta = via[..., 0] - p0
+    bent = box_correction(delta, upper - p0, p0 - lower)
+    out = via.copy()
+    out[..., 0] = np.where(bent == delta, via[..., 0], p0 + bent)
+    return out
 
 
-def clipped_proposal(proposal: Proposal, lower: np.ndarray, upper: np.ndarray
-                     ) -> tuple[np.ndarray, list[str]]:
-    """The proposal's via-points (a copy) with their positions clipped to the joint limits
-    [lower, upper] (n,), and its warnings (one more, :data:`CLIPPED_WARNING`, if any was)."""
-    warnings = list(proposal.warnings)
-    via = proposal.via.copy()
-    clipped = (via[..., 0] < lower) | (via[..., 0] > upper)
-    if clipped.any():
-        via[..., 0] = np.clip(via[..., 0], lower, upper)
-        warnings.append(CLIPPED_WARNING)
-    return via, warnings
+def stepped_via(via: np.ndarray, step: np.ndarray, lower: np.ndarray, upper: np.ndarray
+                ) -> np.ndarray:
+    """``via + step`` (N, n, 3) with the step's position part bent by the box map
+    (:func:`~flexarm_planner.physics.box.box_correction`) so that every via-point stays inside
+    the joint limits [lower, upper] (n,): the joint limits as a constraint of the Gauss-Newton
+    steps, not a check that rejects them.  Bit for bit ``via + step`` where the step leaves
+    room to spare."""
+    out = via + step
+    p = np.clip(via[..., 0], lower, upper)
+    out[..., 0] = p + box_correction(step[..., 0], upper - p, p - lower)
+    return out
+
+
+def boxed_proposal(proposal: Proposal, x0: np.ndarray, lower: np.ndarray, upper: np.ndarray
+                   ) -> Proposal:
+    """The network's proposal with every via-point set (its own, the other heads', the
+    exemplars') inside the joint limits by construction (:func:`boxed_via`), so that no
+    candidate is lost to the limits of its via-points nor clipped after the fact.  A PSO
+    proposal is returned as it is: its search box keeps the limits."""
+    if proposal.source is not CandidateSource.NETWORK:
+        return proposal
+    return dataclasses.replace(
+        proposal, via=boxed_via(proposal.via, x0, lower, upper),
+        exemplars=boxed_via(proposal.exemplars, x0, lower, upper),
+        heads=None if proposal.heads is None else boxed_via(proposal.heads, x0, lower, upper))
 
 
 def selection_rounds(proposal: Proposal) -> tuple[tuple[float, ...], ...]:

@@ -58,7 +58,7 @@ from flexarm_planner.planning.band import RobustnessBand
 from flexarm_planner.planning.bpnn import BpnnModel
 from flexarm_planner.planning.candidates import (EXEMPLAR_RADIUS, QC_CANDIDATE, Candidate,
                                                  CandidateSource, Proposal, Scored,
-                                                 clipped_proposal, round_candidates,
+                                                 boxed_proposal, round_candidates,
                                                  selection_rounds)
 from flexarm_planner.planning.outcome import PlanOutcome, plan_outcome
 from flexarm_planner.planning.pso import PsoResult, PsoSettings, SearchCut, pso_search
@@ -301,7 +301,7 @@ class Planner:
         robust = self.robust_planning(req.band, req.payload)
         proposal = (self._pso_candidates(req, deadline, robust.arms) if req.method == "pso"
                     else self._bpnn_candidates(req, reasons, deadline, robust.arms))
-        out, times, J_qc = robust.select(req, proposal, t0, self.arm.lower, self.arm.upper)
+        out, times, J_qc = robust.select(req, proposal, t0)
         planned = (f"planned for the robustness band ({req.band.describe()}; "
                    f"{len(robust.arms)} arms)")
         if out.best is None:
@@ -419,8 +419,9 @@ class Planner:
     def _select(self, req: PlanRequest, proposal: Proposal, t0: float) -> PlanResult:
         """Keep the best feasible candidate no worse than QC, round by round (:data:`ROUNDS`);
         the QC trajectory if none qualifies."""
-        via, warnings = clipped_proposal(proposal, self.arm.lower, self.arm.upper)
         x0 = req.x0
+        proposal = boxed_proposal(proposal, x0, self.arm.lower, self.arm.upper)
+        via, warnings = proposal.via, list(proposal.warnings)
         times = self.scoring.times(req)
         for r, factors in enumerate(selection_rounds(proposal)):
             cands, labels = round_candidates(proposal, x0, via, r, factors)

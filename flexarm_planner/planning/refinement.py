@@ -31,7 +31,7 @@ from flexarm_planner.physics.kernel_types import BlendedCost
 from flexarm_planner.physics.limits import limit_ratio
 from flexarm_planner.physics.precompiled import (blended_gauss_newton_kernel, gauss_newton_kernel,
                                                  linear_objective_kernel)
-from flexarm_planner.planning.candidates import Scored
+from flexarm_planner.planning.candidates import Scored, stepped_via
 from flexarm_planner.planning.request import PlanRequest
 from flexarm_planner.planning.scoring import Scoring, nearly_out_of_time
 from flexarm_planner.planning.settings import LINEAR_STEP, PlannerSettings
@@ -149,6 +149,7 @@ class Refinement:
         linearised model: ``linear`` only, else None; None if no visited point is).  ``linear``
         with J_qc or the linearised QC J 0 (nothing to blend): (None, None) and no step."""
         settings = self.settings
+        arm = self.scoring.arm
         point = best
         J_best, label, coeffs_b, via = (best.objective, best.candidate, best.coefficients,
                                         best.via_points)
@@ -203,7 +204,7 @@ class Refinement:
                 break
             i = None  # one length at a time, the full step first: most steps need only it
             for f in REFINE_FACTORS:
-                cands = (via + f * step)[None]
+                cands = stepped_via(via, f * step, arm.lower, arm.upper)[None]
                 Js, inside, knots, coeffs = self.scoring.score(req, cands, with_qc=False)
                 if linear:
                     gain = self.blended_gain(req, times, float(Js[0]), bool(inside[0]), coeffs,

@@ -44,8 +44,8 @@ from flexarm_planner.physics.precompiled import (blended_normal_equations_kernel
                                                  lm_solve_kernel)
 from flexarm_planner.planning.band import BandSample, RobustnessBand
 from flexarm_planner.planning.candidates import (QC_CANDIDATE, CandidateSource, Proposal, Scored,
-                                                 clipped_proposal, round_candidates,
-                                                 selection_rounds)
+                                                 boxed_proposal, round_candidates,
+                                                 selection_rounds, stepped_via)
 from flexarm_planner.planning.refinement import (BLENDED_DAMPING, DAMPING_GROWTH,
                                                  LINEAR_STRIDE, LINEARIZED_REFINE_DAMPING,
                                                  REFINE_DAMPING, REFINE_FACTORS,
@@ -147,12 +147,14 @@ class RobustPlanning:
         return None
 
     # ------------------------------------------------------------------ selection
-    def select(self, req: PlanRequest, proposal: Proposal, t0: float, clip_lower: np.ndarray,
-               clip_upper: np.ndarray) -> tuple[BandOutcome, np.ndarray, float]:
+    def select(self, req: PlanRequest, proposal: Proposal, t0: float
+               ) -> tuple[BandOutcome, np.ndarray, float]:
         """The band plan of ``proposal`` (see the module docstring): returns (the outcome, the
         knot times, the nominal arm's J of QC)."""
-        via, warnings = clipped_proposal(proposal, clip_lower, clip_upper)
         x0 = req.x0
+        arm = self.scorings[0].arm  # the joint limits are every band arm's
+        proposal = boxed_proposal(proposal, x0, arm.lower, arm.upper)
+        via, warnings = proposal.via, list(proposal.warnings)
         times = self.scorings[0].times(req)
         network = proposal.source is CandidateSource.NETWORK
         rounds = selection_rounds(proposal)
@@ -268,6 +270,7 @@ class RobustPlanning:
         point, ratios, via = best, best_ratios, best.via_points
         label = best.candidate
         P = via.size
+        arm = self.scorings[0].arm  # (the joint limits are every band arm's)
         step = np.empty_like(via)
         seed = np.empty(1)
         lam, retries, k = damping, 0, 0
@@ -286,7 +289,7 @@ class RobustPlanning:
                 break
             kept = None
             for f in REFINE_FACTORS:
-                cand = (via + f * step)[None]
+                cand = stepped_via(via, f * step, arm.lower, arm.upper)[None]
                 Js, inside, knots, coeffs = self.score(req, cand, with_qc=False)
                 r = _ratios(Js[:, 0], J_qc)
                 if not (inside[0] and np.all(r <= 1.0)):

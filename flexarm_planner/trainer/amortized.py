@@ -27,8 +27,15 @@ that lose everywhere from freezing).
 through the differentiable models of :mod:`flexarm_planner.physics.differentiable`
 (torch autograd; the gradient is checked against finite differences in the tests).  The
 mean of J / J_qc is one minus the mean suppression, the figure the evaluation reports.
-Joint 1's absolute angle is not an input (the models do not depend on it), so its joint
-limit is left to the planner's selection (it scales a correction that leaves them).
+The via-points' positions go through the planner's box map
+(:func:`~flexarm_planner.physics.box.box_correction`), so they stay inside the joint limits by
+construction, in training as online.  Joint 1's absolute angle is not an input (the models do
+not depend on it), so only joints 2..n pay the position penalty for the trajectory between
+the knots; joint 1's is the planner's exact joint-limit check's.
+
+A share of every batch (``family_fraction``) is drawn from the request families
+(:mod:`flexarm_planner.planning.families`: goals at and near the limits, short, single-joint,
+short and long moves), so that the network sees the requests it is judged on.
 
 A share of every batch (``paper_slice_fraction``) comes from the paper's slice (from rest at
 0, 1 s), the requests the paper evaluates on.

@@ -34,6 +34,12 @@ class AmortizedSettings:
             figure: docs/history.md, "From code comments").
         duration_lower, duration_upper: the domain's durations, s.
         paper_slice_fraction: share of each batch from rest at 0 in 1 s.
+        family_fraction: share of each batch (at most 1 - ``paper_slice_fraction``) drawn
+            from the request families other than the uniform one
+            (:mod:`flexarm_planner.planning.families`: goals and starts at and near the joint
+            limits, short moves, single-joint moves, short and long durations), the families
+            in equal shares, their durations mapped onto [duration_lower, duration_upper]; 0:
+            the uniform draw alone (the models trained before issue 34).
         limit_weight: weight of the squared motor-limit excess (per unit of limit ratio).
         position_weight: weight of the squared joint-limit excess, per rad^2.
         validation_size: fixed validation requests (own seed stream), scored every
@@ -67,6 +73,7 @@ class AmortizedSettings:
     duration_lower: float = 0.5
     duration_upper: float = 2.5
     paper_slice_fraction: float = 0.2
+    family_fraction: float = 0.5
     limit_weight: float = 10.0
     position_weight: float = 100.0
     validation_size: int = 512
@@ -92,6 +99,10 @@ class AmortizedSettings:
             raise ValueError("need 0 < duration_lower < duration_upper")
         if not 0.0 <= self.paper_slice_fraction <= 1.0:
             raise ValueError("paper_slice_fraction must lie in [0, 1]")
+        if not 0.0 <= self.family_fraction <= 1.0 - self.paper_slice_fraction:
+            raise ValueError(f"family_fraction must lie in [0, 1 - paper_slice_fraction], got "
+                             f"{self.family_fraction} (paper_slice_fraction "
+                             f"{self.paper_slice_fraction})")
         if not 0.0 <= self.coupled_weight <= 1.0:
             raise ValueError(f"coupled_weight must lie in [0, 1], got {self.coupled_weight}")
         if not self.linear_step > 0.0:

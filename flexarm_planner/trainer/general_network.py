@@ -16,7 +16,9 @@ import torch
 
 from flexarm_planner.physics import differentiable as dm
 from flexarm_planner.physics.arm import ArmParameters
+from flexarm_planner.physics.box import BOX_MARGIN, box_correction
 from flexarm_planner.planning.bpnn import BpnnModel, MinMax
+from flexarm_planner.planning.families import (GENERAL_DURATIONS, RequestFamily, draw_request)
 from flexarm_planner.planning.planner import linear_per_segment
 from flexarm_planner.trainer.amortized_settings import AmortizedSettings, RequestBatch
 
@@ -129,12 +131,33 @@ def _qc_peak_ratio(tarm: dm.TorchArm, start: np.ndarray, goal: np.ndarray,
         return torch.amax(peaks / tarm.motion_limits, dim=(1, 2)).numpy()
 
 
+#: The families a share ``family_fraction`` of each batch is drawn from, in equal shares.
+TRAINING_FAMILIES = tuple(f for f in RequestFamily if f is not RequestFamily.UNIFORM)
+
+
+def _family_draws(arm: ArmParameters, rng: np.random.Generator, m: int,
+                  settings: AmortizedSettings) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``m`` requests, each of a family drawn uniformly from :data:`TRAINING_FAMILIES`, their
+    durations mapped from the general domain's range onto the settings' (identity for the
+    default [0.5, 2.5] s): starts, goals (m, n), durations (m,)."""
+    families = rng.integers(len(TRAINING_FAMILIES), size=m)
+    draws = [draw_request(arm, TRAINING_FAMILIES[f], rng) for f in families]
+    (lo, hi), (a, b) = GENERAL_DURATIONS, (settings.duration_lower, settings.duration_upper)
+    dur = np.array([d for _, _, d in draws])
+    if (a, b) != (lo, hi):
+        dur = a + (dur - lo) * (b - a) / (hi - lo)
+    return (np.array([s for s, _, _ in draws]).reshape(m, arm.n),
+            np.array([g for _, g, _ in draws]).reshape(m, arm.n), dur)
+
+
 def sample_requests(arm: ArmParameters, rng: np.random.Generator, size: int,
                     settings: AmortizedSettings, tarm: dm.TorchArm | None = None) -> RequestBatch:
     """``size`` random requests of the domain: start and goal uniform in the joint limits,
-    duration uniform in [duration_lower, duration_upper] s, a share ``paper_slice_fraction``
-    from rest at 0 in 1 s instead; requests whose quintic breaks the motor limits are drawn
-    again (the planner refuses them)."""
+    duration uniform in [duration_lower, duration_upper] s; a share ``paper_slice_fraction``
+    from rest at 0 in 1 s instead, and a share ``family_fraction`` from the other request
+    families (:func:`_family_draws`; both shares of the whole batch); requests whose quintic breaks the motor
+    limits are drawn again (the planner refuses them).  With ``family_fraction`` 0 the draws
+    are those of the models trained before the families (the same stream)."""
     tarm = tarm or dm.TorchArm.from_arm(arm)
     n = arm.n
     starts, goals, durs = [], [], []
@@ -147,6 +170,11 @@ def sample_requests(arm: ArmParameters, rng: np.random.Generator, size: int,
         paper = rng.random(m) < settings.paper_slice_fraction
         start[paper] = 0.0
         dur[paper] = 1.0
+        if settings.family_fraction > 0.0:  # of the whole batch: from the rows not the paper's
+            share = settings.family_fraction / (1.0 - settings.paper_slice_fraction)
+            family = ~paper & (rng.random(m) < share)
+            start[family], goal[family], dur[family] = _family_draws(arm, rng,
+                                                                     int(family.sum()), settings)
         ok = _qc_peak_ratio(tarm, start, goal, dur, settings.objective_steps, settings.n_via) <= 1.0
         starts.append(start[ok])
         goals.append(goal[ok])
@@ -166,11 +194,15 @@ def _rest_knots(start: torch.Tensor, goal: torch.Tensor, via: torch.Tensor | Non
 
 
 def network_via_points(net: GeneralNetwork, norm: MinMax, batch: RequestBatch, n_via: int,
-                       tarm: dm.TorchArm | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+                       tarm: dm.TorchArm | None = None,
+                       limits: tuple[torch.Tensor, torch.Tensor] | None = None
+                       ) -> tuple[torch.Tensor, torch.Tensor]:
     """The network's via-points OU = X0 + AD of every head (B, heads, N, n, 3) and X0 (B, N,
     n, 3) (eq. 51-52), for the rest-to-rest requests ``batch`` (what
     :meth:`BpnnModel.head_via_points` computes in numpy); ``tarm``: the arm of the modal-phase
-    inputs (None: the network has none)."""
+    inputs (None: the network has none); ``limits``: the joint limits (lower, upper) (n,) the
+    positions are kept inside by the box map, as the planner keeps them
+    (:func:`~flexarm_planner.planning.candidates.boxed_via`; None: X0 + AD as it is)."""
     start = torch.as_tensor(batch.start)
     goal = torch.as_tensor(batch.goal)
     T = torch.as_tensor(batch.duration)
@@ -190,7 +222,13 @@ def network_via_points(net: GeneralNetwork, norm: MinMax, batch: RequestBatch, n
     B = x0.shape[0]
     ad = (net(x).reshape((B, net.heads) + x0.shape[1:])
           * (scale[:, None] * unit)[:, None, None, None, :])
-    return x0[:, None] + ad, x0
+    via = x0[:, None] + ad
+    if limits is not None:  # the planner's box map (candidates.boxed_via), differentiable
+        lower, upper = limits
+        p0 = x0[:, None, :, :, 0]
+        via = torch.cat([(p0 + box_correction(ad[..., 0], upper - p0, p0 - lower, BOX_MARGIN,
+                                              xp=torch))[..., None], via[..., 1:]], dim=-1)
+    return via, x0
 
 
 def plan_cost(net: GeneralNetwork, arm: ArmParameters, tarm: dm.TorchArm, norm: MinMax,
@@ -206,7 +244,8 @@ def plan_cost(net: GeneralNetwork, arm: ArmParameters, tarm: dm.TorchArm, norm: 
     start = torch.as_tensor(batch.start)
     goal = torch.as_tensor(batch.goal)
     T = torch.as_tensor(batch.duration)
-    via, x0 = network_via_points(net, norm, batch, N, tarm if settings.phase_features else None)
+    via, x0 = network_via_points(net, norm, batch, N, tarm if settings.phase_features else None,
+                                 (tarm.lower, tarm.upper))
     B, H = via.shape[:2]
     # the heads' plans head after head (row h B + b), then the quintics
     starts, goals, Ts = start.repeat(H, 1), goal.repeat(H, 1), T.repeat(H)

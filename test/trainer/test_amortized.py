@@ -44,6 +44,27 @@ def test_sampled_requests_lie_in_the_domain_and_keep_the_motor_limits(arm):
         assert limit_ratio(arm, traj.knot_times, traj.coefficients) <= 1.0 + 1e-2
 
 
+def test_a_family_share_of_the_batch_reaches_the_joint_limits_and_short_moves(arm):
+    """Issue 34: the trainer's batches cover the request families, so the network sees goals
+    and starts exactly at a joint limit and short moves; the uniform draw alone has none."""
+    def kinds(fraction):
+        s = dataclasses.replace(TINY, family_fraction=fraction, paper_slice_fraction=0.2)
+        b = am.sample_requests(arm, np.random.default_rng(5), 600, s)
+        at_limit = np.any((b.start == arm.lower) | (b.start == arm.upper)
+                          | (b.goal == arm.lower) | (b.goal == arm.upper), axis=1)
+        short = np.all(np.abs(b.goal - b.start) < 0.3, axis=1)
+        paper = np.all(b.start == 0.0, axis=1) & (b.duration == 1.0)
+        return at_limit.mean(), short.mean(), paper.mean()
+
+    at_limit, short, paper = kinds(0.6)
+    # each of the six families draws 1/6 of the share: at_limit alone 0.1, short_move 0.1
+    assert 0.05 < at_limit < 0.25 and 0.05 < short < 0.2
+    assert 0.12 < paper < 0.28  # the paper slice keeps its own share of the whole batch
+    assert kinds(0.0)[:2] == (0.0, 0.0)
+    with pytest.raises(ValueError, match="family_fraction must lie in"):
+        dataclasses.replace(TINY, family_fraction=0.9, paper_slice_fraction=0.2)
+
+
 def test_the_sampler_is_reproducible_from_its_seed(arm):
     a = am.sample_requests(arm, np.random.default_rng(9), 16, TINY)
     b = am.sample_requests(arm, np.random.default_rng(9), 16, TINY)
@@ -310,14 +331,16 @@ def test_the_exported_heads_plan_what_the_trained_heads_plan(arm, trained_heads)
 
 def test_the_validation_stream_is_no_other_purposes_stream(arm):
     # the database draws its random goals from default_rng([seed, 1]) and the trainer its
-    # batches from default_rng(seed): the validation requests must come from neither
-    val = am.sample_requests(arm, am.validation_stream(0), 64, TINY)
-    again = am.sample_requests(arm, am.validation_stream(0), 64, TINY)
+    # batches from default_rng(seed): the validation requests must come from neither (drawn
+    # uniformly: the families' corner requests at the joint limits repeat in every stream)
+    tiny = dataclasses.replace(TINY, family_fraction=0.0)
+    val = am.sample_requests(arm, am.validation_stream(0), 64, tiny)
+    again = am.sample_requests(arm, am.validation_stream(0), 64, tiny)
     np.testing.assert_array_equal(val.start, again.start)
     db_goals = np.stack([s.goal[:, 0] for s in SamplePlan(seed=0).samples(arm)])
-    old = am.sample_requests(arm, np.random.default_rng([0, 1]), 64, TINY)  # the earlier stream
+    old = am.sample_requests(arm, np.random.default_rng([0, 1]), 64, tiny)  # the earlier stream
     assert np.abs(old.start[:, None] - db_goals[None]).max(axis=-1).min() < 1e-12
-    batch = am.sample_requests(arm, np.random.default_rng(0), 64, TINY)
+    batch = am.sample_requests(arm, np.random.default_rng(0), 64, tiny)
     moving = np.any(val.start != 0.0, axis=1)  # the paper's slice starts at 0 in every stream
     assert moving.sum() > 16
     for mine, other in ((val.start[moving], db_goals), (val.goal, db_goals),

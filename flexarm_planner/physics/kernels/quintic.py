@@ -107,18 +107,56 @@ def x0_kernel(start, goal, duration, out):
             out[v, j, 2] = acc
 
 
+#: Sampled positions within this distance, rad, of a joint limit have the extremum between
+#: them located exactly (see :func:`excursion_kernel`).
+EXTREMUM_WINDOW = 0.1
+#: Bisection steps on the velocity's sign change: the interval shrinks 2^-40 times, far below
+#: any position error that matters (an extremum is flat: error ~ interval^2).
+EXTREMUM_BISECTIONS = 40
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _position(c, t):
+    return c[0] + t * (c[1] + t * (c[2] + t * (c[3] + t * (c[4] + t * c[5]))))
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _velocity(c, t):
+    return c[1] + t * (2 * c[2] + t * (3 * c[3] + t * (4 * c[4] + t * 5 * c[5])))
+
+
 @njit(cache=True, nogil=True)
 def excursion_kernel(coeffs, tau, arm, out):
     """Joint-limit check: out[b] (B,) = max(0, largest position excursion, rad, beyond
-    [arm.lower, arm.upper] of trajectory b (coeffs (B, K, n, 6)) at the local times tau (S,)
-    of every segment)."""
+    [arm.lower, arm.upper] of trajectory b (coeffs (B, K, n, 6))), exact: every segment is
+    sampled at the local times tau (S,), both ends included, and wherever two consecutive
+    samples lie within :data:`EXTREMUM_WINDOW` of a limit and the velocity changes sign
+    between them, the extremum between them is located by bisection on the velocity and
+    checked too, so a quintic that bulges over a limit between samples is caught."""
     lower, upper = arm.lower, arm.upper
     for b in range(coeffs.shape[0]):
         worst = 0.0
         for k in range(coeffs.shape[1]):
             for j in range(coeffs.shape[2]):
                 c = coeffs[b, k, j]
-                for t in tau:
-                    p = c[0] + t * (c[1] + t * (c[2] + t * (c[3] + t * (c[4] + t * c[5]))))
+                lo, hi = lower[j] + EXTREMUM_WINDOW, upper[j] - EXTREMUM_WINDOW
+                p_prev = 0.0
+                for i in range(tau.shape[0]):
+                    t = tau[i]
+                    p = _position(c, t)
                     worst = max(worst, p - upper[j], lower[j] - p)
+                    if i > 0 and (max(p, p_prev) > hi or min(p, p_prev) < lo):
+                        a, z = tau[i - 1], t
+                        va, vz = _velocity(c, a), _velocity(c, z)
+                        if va * vz < 0.0:
+                            for _ in range(EXTREMUM_BISECTIONS):
+                                m = 0.5 * (a + z)
+                                vm = _velocity(c, m)
+                                if (vm < 0.0) == (va < 0.0):
+                                    a, va = m, vm
+                                else:
+                                    z = m
+                            pe = _position(c, 0.5 * (a + z))
+                            worst = max(worst, pe - upper[j], lower[j] - pe)
+                    p_prev = p
         out[b] = worst
