@@ -10,8 +10,8 @@ and the band ``b = min(margin, m)``:
 
 so the map is the identity for every correction that leaves at least ``margin`` rad of room
 (the interior requests' plans are unchanged, bit for bit), continuous with its first
-derivative, strictly increasing, and its range is the open box: the position approaches a
-limit but never reaches or crosses it.  A side without room (``m = 0``: the position is at its
+derivative, strictly increasing, and its range is the box: the position approaches a limit
+and never crosses it (in floating point a correction far beyond it rounds onto the limit).  A side without room (``m = 0``: the position is at its
 limit) takes no correction towards it.
 
 Written once over the array namespace ``xp`` (``numpy`` or ``torch``: the planner's proposals

@@ -148,11 +148,14 @@ def excursion_kernel(coeffs, tau, arm, out):
                     if i > 0 and (max(p, p_prev) > hi or min(p, p_prev) < lo):
                         a, z = tau[i - 1], t
                         va, vz = _velocity(c, a), _velocity(c, z)
-                        if va * vz < 0.0:
+                        if va == 0.0:  # at rest (a start at its limit): the sign just after
+                            a = a + 1e-6 * (z - a)
+                            va = _velocity(c, a)
+                        if va != 0.0 and (va > 0.0) != (vz > 0.0):  # (vz 0: at rest)
                             for _ in range(EXTREMUM_BISECTIONS):
                                 m = 0.5 * (a + z)
                                 vm = _velocity(c, m)
-                                if (vm < 0.0) == (va < 0.0):
+                                if (vm > 0.0) == (va > 0.0):
                                     a, va = m, vm
                                 else:
                                     z = m
