@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["BOX_MARGIN", "box_correction", "boxed_positions"]
+__all__ = ["BOX_MARGIN", "box_correction", "boxed_positions", "clear_of_limits"]
 
 #: Width, rad, of the band below each joint limit in which the box map bends a correction; a
 #: correction that leaves at least this much room is applied as it is.
@@ -52,6 +52,15 @@ def box_correction(delta: Any, room_up: Any, room_down: Any, margin: float = BOX
     if margin <= 0.0:
         raise ValueError(f"margin must be positive, got {margin!r}")
     return -_bend(-_bend(delta, room_up, margin, xp), room_down, margin, xp)
+
+
+def clear_of_limits(positions: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+                    margin: float = BOX_MARGIN) -> bool:
+    """Whether every position (..., n) lies at least ``margin`` inside [lower, upper] (n,):
+    then the map is the identity for every correction that leads there from inside the
+    limits (a start with less room than ``margin`` is bent only towards its limit), so the
+    callers skip it (the common case online)."""
+    return bool(np.all(positions <= upper - margin) and np.all(positions >= lower + margin))
 
 
 def boxed_positions(position: np.ndarray, delta: np.ndarray, lower: np.ndarray,

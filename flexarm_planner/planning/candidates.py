@@ -13,7 +13,7 @@ import enum
 
 import numpy as np
 
-from flexarm_planner.physics.box import box_correction
+from flexarm_planner.physics.box import box_correction, clear_of_limits
 
 __all__ = ["CandidateSource", "Candidate", "QC_CANDIDATE", "Scored", "Proposal", "ROUNDS",
            "HEAD_ROUNDS", "EXEMPLAR_RADIUS", "boxed_via", "boxed_proposal",
@@ -218,6 +218,8 @@ def boxed_via(via: np.ndarray, x0: np.ndarray, lower: np.ndarray, upper: np.ndar
     (:func:`~flexarm_planner.physics.box.box_correction` of the correction ``via - X0``): a
     copy, each position that the map leaves as it is (a correction with room to spare) bit
     for bit the input's."""
+    if clear_of_limits(via[..., 0], lower, upper):
+        return via.copy()
     p0 = np.clip(x0[..., 0], lower, upper)
     delta = via[..., 0] - p0
     bent = box_correction(delta, upper - p0, p0 - lower)
@@ -234,6 +236,8 @@ def stepped_via(via: np.ndarray, step: np.ndarray, lower: np.ndarray, upper: np.
     steps, not a check that rejects them.  Bit for bit ``via + step`` where the step leaves
     room to spare."""
     out = via + step
+    if clear_of_limits(out[..., 0], lower, upper):
+        return out
     p = np.clip(via[..., 0], lower, upper)
     out[..., 0] = p + box_correction(step[..., 0], upper - p, p - lower)
     return out

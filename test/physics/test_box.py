@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from flexarm_planner.physics.box import BOX_MARGIN, box_correction, boxed_positions
+from flexarm_planner.physics.box import BOX_MARGIN, box_correction, boxed_positions, clear_of_limits
 
 ROOM = np.array([0.0, 0.01, 0.05, 0.3, 2.0])
 
@@ -75,3 +75,13 @@ def test_positions_stay_inside_the_limits():
 def test_a_non_positive_margin_is_refused():
     with pytest.raises(ValueError, match="margin must be positive"):
         box_correction(np.zeros(1), 1.0, 1.0, margin=0.0)
+
+
+def test_the_fast_path_skips_only_corrections_the_map_leaves_as_they_are():
+    rng = np.random.default_rng(3)
+    lower, upper = np.full(3, -2.0), np.full(3, 2.0)
+    for _ in range(2000):
+        p = rng.uniform(-2.0, 2.0, 3)
+        delta = rng.normal(0.0, 0.5, 3)
+        if clear_of_limits(p + delta, lower, upper):
+            np.testing.assert_array_equal(boxed_positions(p, delta, lower, upper), p + delta)
