@@ -27,6 +27,11 @@ Pinned to one core with one thread; compiled kernels are warmed up first.
   6. Suppression on general requests (``--general-goals``, default 20): BPNN against PSO on
      the same requests, paper model (1 ms) and coupled simulator (1e-4 s); target: BPNN's mean
      >= 95 % of PSO's under both (the held-out figure is ``flexarm evaluate``'s).
+  7. Request families (issue 34; ``--family-requests``, default 40, 0: skip): per family of
+     ``evaluation.families`` (development seed 2020), BPNN's median and p99 plan time, its
+     fallbacks and its answers with a warning (targets 0; a clipping warning no longer exists:
+     via-points stay inside the limits by construction).  Suppression per family against PSO
+     is ``flexarm evaluate --families N``'s.
 """
 from __future__ import annotations
 
@@ -48,6 +53,7 @@ import numpy as np  # noqa: E402
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from flexarm_planner.physics.arm import default_arm  # noqa: E402
+from flexarm_planner.evaluation.families import RequestFamily, family_requests  # noqa: E402
 from flexarm_planner.evaluation.protocol import (DEVELOPMENT_SEED, evaluation_goals,  # noqa: E402
                                                  general_requests)
 from flexarm_planner.planning.planner import REFINE_MODEL, REFINE_MODELS, Planner  # noqa: E402
@@ -91,6 +97,8 @@ def main() -> int:
     ap.add_argument("--refine-model", choices=REFINE_MODELS, default=REFINE_MODEL,
                     help="refinement of the bpnn plans (parts 3-6; default: the planner's, "
                          f"{REFINE_MODEL}), to compare with the other in one session")
+    ap.add_argument("--family-requests", type=int, default=40,
+                    help="requests per request family for part 7 (40; 0: skip)")
     ap.add_argument("--skip-paper", action="store_true",
                     help="skip parts 1-2 (the paper-domain PSO figures, several minutes)")
     args = ap.parse_args()
@@ -253,6 +261,7 @@ def _general_parts(arm, bp, path, args, reps) -> list:
              ("  baseline, numba's copies only (FLEXARM_PRECOMPILED=0)",
               f"{first_jit * 1e3:8.1f} ms", f"x{first_jit / first:.0f}", None),
              ("  the import itself", f"{imp * 1e3:8.1f} ms", "(info)", None)]
+    rows += _family_parts(arm, bp, args.family_requests)
     # 6. suppression against PSO on general requests
     n = 20 if args.general_goals is None else args.general_goals
     if n > 0:
@@ -272,6 +281,28 @@ def _general_parts(arm, bp, path, args, reps) -> list:
             rows += [(f"general ({n} requests), {mod}: BPNN / PSO mean suppression",
                       f"{100 * b:5.1f}/{100 * p:4.1f}", "", None),
                      ("  BPNN's share of PSO's", f"{100 * b / p:8.1f} %", ">= 95 %", b >= 0.95 * p)]
+    return rows
+
+
+def _family_parts(arm, bp, count: int) -> list:
+    # 7. plan time, fallbacks and warnings per request family
+    rows = []
+    for family in RequestFamily:
+        if family is RequestFamily.UNIFORM or count <= 0:
+            continue
+        starts, ends, durs = family_requests(arm, family, count, DEVELOPMENT_SEED)
+        ts, fallbacks, warned = [], 0, 0
+        for s, g, d in zip(starts, ends, durs):
+            t = time.perf_counter()
+            r = bp.plan(s, g, d, "bpnn")
+            ts.append(time.perf_counter() - t)
+            fallbacks += bool(r.fallback)
+            warned += bool(r.warnings)
+        rows += [(f"family {family.value}: BPNN plan, median / p99 of {count}",
+                  f"{np.median(ts) * 1e3:5.1f}/{np.percentile(ts, 99) * 1e3:5.1f}", "ms (info)",
+                  None),
+                 ("  fallbacks, answers with a warning", f"{fallbacks:5d}/{warned:5d}", "0 / 0",
+                  fallbacks == 0 and warned == 0)]
     return rows
 
 
