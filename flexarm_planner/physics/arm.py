@@ -44,6 +44,7 @@ __all__ = [
     "PAPER_VELOCITY_LIMITS",
     "STIFFNESS_FORMULAS",
     "load_arm",
+    "lumped_tip",
     "save_arm",
     "default_arm",
     "MAX_LINKS",
@@ -56,6 +57,16 @@ MAX_LINKS = 6
 
 class ArmParameterError(ConfigurationError):
     """Raised for an invalid arm parameter; the message names the field."""
+
+
+def lumped_tip(mass: Any, centroid: Any, length: Any, payload: Any) -> tuple[Any, Any]:
+    """The last link's point mass ``mass`` kg at ``centroid`` m from its joint and a payload
+    ``payload`` kg at its tip (``length`` m) as one point mass: (mass + payload kg, their
+    common centroid m) (:attr:`ArmParameters.effective_masses`).  Arithmetic only, so floats,
+    numpy arrays and torch tensors alike, broadcast (a payload per request: the differentiable
+    models' :meth:`~flexarm_planner.physics.differentiable.TorchArm.with_payloads`)."""
+    total = mass + payload
+    return total, (mass * centroid + payload * length) / total
 
 
 class ArmArrays(NamedTuple):
@@ -270,9 +281,7 @@ class ArmParameters:
         m = np.array(self.masses, dtype=float)
         lg = np.array(self.centroids, dtype=float)
         if self.payload > 0.0:
-            total = m[-1] + self.payload
-            lg[-1] = (m[-1] * lg[-1] + self.payload * self.lengths[-1]) / total
-            m[-1] = total
+            m[-1], lg[-1] = lumped_tip(m[-1], lg[-1], self.lengths[-1], self.payload)
         return _read_only(m), _read_only(lg)
 
     @property

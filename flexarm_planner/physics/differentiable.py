@@ -26,6 +26,11 @@ requests each with its own duration:
 Both agree with the compiled kernels at the same step to rounding (tests in
 test/physics/test_differentiable.py, also the gradient against finite differences).
 Shapes: B requests, N via-points, n joints, S steps; float64 throughout.
+
+A payload per request: :meth:`TorchArm.with_payloads` gives a *batched* arm, masses and
+centroids (B, n), one arm per request (the tip payload lumped with the last link as
+:attr:`ArmParameters.effective_masses` lumps it, :func:`~flexarm_planner.physics.arm.lumped_tip`);
+every function here takes it in place of the arm, request b of the batch seeing arm b.
 Imported by the trainer and the tests only (torch is heavy); no ROS imports.
 """
 from __future__ import annotations
@@ -35,7 +40,7 @@ import dataclasses
 import numpy as np
 import torch
 
-from flexarm_planner.physics.arm import ArmParameters
+from flexarm_planner.physics.arm import ArmParameters, lumped_tip
 
 __all__ = ["TorchArm", "quintic_coefficients", "sample_motion", "rigid", "paper_objective",
            "coupled_objective", "linearized_objective", "motion_peaks", "Motion"]
@@ -43,8 +48,10 @@ __all__ = ["TorchArm", "quintic_coefficients", "sample_motion", "rigid", "paper_
 
 @dataclasses.dataclass(frozen=True)
 class TorchArm:
-    """The arm's arrays as float64 tensors (n,): l, m, lg, k, joint limits and motor limits
-    (velocity, acceleration, torque; inf = none)."""
+    """The arm's arrays as float64 tensors (n,): l (m), m (kg, the payload lumped in), lg (m),
+    k (N m/rad), joint limits (rad) and motor limits (3, n) (velocity, acceleration, torque;
+    inf = none).  A batched arm (:meth:`with_payloads`) has m and lg of shape (B, n), one row
+    per request; the rest stays (n,) (a payload changes neither the springs nor the limits)."""
 
     l: torch.Tensor
     m: torch.Tensor
@@ -63,6 +70,41 @@ class TorchArm:
     @property
     def n(self) -> int:
         return int(self.l.shape[0])
+
+    @property
+    def batched(self) -> bool:
+        """Whether m and lg are per request, (B, n) (:meth:`with_payloads`)."""
+        return self.m.ndim > 1
+
+    def with_payloads(self, payloads: torch.Tensor | np.ndarray) -> "TorchArm":
+        """This arm carrying ``payloads`` (B,) kg at the tip besides its own payload, one per
+        request: a batched arm, m and lg (B, n), the last link's lumped with the payload by
+        :func:`~flexarm_planner.physics.arm.lumped_tip` (as ``dataclasses.replace(arm,
+        payload=arm.payload + p)`` lumps it).  Raises ValueError for an arm already batched or
+        payloads not of shape (B,)."""
+        if self.batched:
+            raise ValueError("with_payloads: this arm is batched already (one arm per request); "
+                             "call it on the nominal arm")
+        p = torch.as_tensor(payloads, dtype=self.m.dtype)
+        if p.ndim != 1:
+            raise ValueError(f"with_payloads: payloads must be of shape (B,), got {tuple(p.shape)}")
+        m_tip, lg_tip = lumped_tip(self.m[-1], self.lg[-1], self.l[-1], p)
+        rows = (p.shape[0], self.n - 1)
+        return dataclasses.replace(
+            self, m=torch.cat([self.m[:-1].expand(rows), m_tip[:, None]], dim=1),
+            lg=torch.cat([self.lg[:-1].expand(rows), lg_tip[:, None]], dim=1))
+
+
+def _per_request(x: torch.Tensor, like: torch.Tensor) -> torch.Tensor:
+    """An arm's array ``x`` (n,) as it is, or a batched arm's (B, n) shaped (B, 1, .., 1, n)
+    to broadcast against the joint arrays ``like`` (B, ..., n) of its B requests."""
+    if x.ndim == 1:
+        return x
+    if like.ndim < 2 or like.shape[0] != x.shape[0]:
+        raise ValueError(f"a batched arm of {x.shape[0]} requests against joint arrays of "
+                         f"shape {tuple(like.shape)}: their first dimension must be the "
+                         "requests'")
+    return x.reshape((x.shape[0],) + (1,) * (like.ndim - 2) + (x.shape[1],))
 
 
 def quintic_coefficients(h: torch.Tensor, knots: torch.Tensor) -> torch.Tensor:
@@ -119,8 +161,10 @@ def rigid(arm: TorchArm, theta: torch.Tensor, omega: torch.Tensor, alpha: torch.
           full_mass: bool = True) -> tuple[torch.Tensor, torch.Tensor]:
     """Mass matrix M (..., n, n) (or its diagonal (..., n) with ``full_mass`` False) and
     tau = M alpha + c (..., n) for joint arrays (..., n): the equations of
-    :func:`~flexarm_planner.physics.kernels.rigid_kernel` (see :mod:`.dynamics`)."""
+    :func:`~flexarm_planner.physics.kernels.rigid_kernel` (see :mod:`.dynamics`).  With a
+    batched arm (B requests) the joint arrays are (B, ..., n), row b of arm b."""
     n = arm.n
+    m, lg = _per_request(arm.m, theta), _per_request(arm.lg, theta)
     a = torch.cumsum(theta, dim=-1)
     ad = torch.cumsum(omega, dim=-1)
     add = torch.cumsum(alpha, dim=-1)
@@ -133,13 +177,13 @@ def rigid(arm: TorchArm, theta: torch.Tensor, omega: torch.Tensor, alpha: torch.
     oy = torch.cumsum(ly, dim=-1) - ly
     pax = torch.cumsum(arm.l * gx, dim=-1) - arm.l * gx
     pay = torch.cumsum(arm.l * gy, dim=-1) - arm.l * gy
-    rx, ry = ox + arm.lg * c, oy + arm.lg * s
-    ax, ay = pax + arm.lg * gx, pay + arm.lg * gy
+    rx, ry = ox + lg * c, oy + lg * s
+    ax, ay = pax + lg * gx, pay + lg * gy
     taus, diag, rows = [], [], []
     for i in range(n):
         dx = rx[..., i:] - ox[..., i:i + 1]
         dy = ry[..., i:] - oy[..., i:i + 1]
-        taus.append(torch.sum(arm.m[i:] * (dx * ay[..., i:] - dy * ax[..., i:]), dim=-1))
+        taus.append(torch.sum(m[..., i:] * (dx * ay[..., i:] - dy * ax[..., i:]), dim=-1))
         if full_mass:
             row = []
             for j in range(n):
@@ -148,10 +192,10 @@ def rigid(arm: TorchArm, theta: torch.Tensor, omega: torch.Tensor, alpha: torch.
                 ey = ry[..., k0:] - oy[..., i:i + 1]
                 fx = rx[..., k0:] - ox[..., j:j + 1]
                 fy = ry[..., k0:] - oy[..., j:j + 1]
-                row.append(torch.sum(arm.m[k0:] * (ex * fx + ey * fy), dim=-1))
+                row.append(torch.sum(m[..., k0:] * (ex * fx + ey * fy), dim=-1))
             rows.append(torch.stack(row, dim=-1))
         else:
-            diag.append(torch.sum(arm.m[i:] * (dx * dx + dy * dy), dim=-1))
+            diag.append(torch.sum(m[..., i:] * (dx * dx + dy * dy), dim=-1))
     tau = torch.stack(taus, dim=-1)
     M = torch.stack(rows, dim=-2) if full_mass else torch.stack(diag, dim=-1)
     return M, tau

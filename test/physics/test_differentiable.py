@@ -1,6 +1,10 @@
 """The differentiable torch models (issue 13, item 3) against the compiled kernels, and their
-gradient against finite differences of the compiled objective (an independent computation)."""
+gradient against finite differences of the compiled objective (an independent computation);
+with a payload per request (a batched arm, issue 33) against the kernels of each arm carrying
+its payload."""
 from __future__ import annotations
+
+import dataclasses
 
 import numpy as np
 import pytest
@@ -189,3 +193,101 @@ def test_sample_motion_needs_whole_segments(tarm):
     coeffs = torch.zeros(1, 4, 3, 6, dtype=torch.float64)
     with pytest.raises(ValueError, match="multiple of the 4 segments"):
         dm.sample_motion(coeffs, torch.tensor([1.0]), 150)
+
+
+# ---------------------------------------------------------------------- a payload per request
+PAYLOADS = np.array([0.0, 40.0, 125.0, 250.0])  # kg; 250 = the paper arm's last link mass
+
+
+def _carrying(arm, p):
+    """The arm file's arm carrying ``p`` kg at its tip, as the planner makes it."""
+    return dataclasses.replace(arm, payload=arm.payload + float(p))
+
+
+def test_a_batched_arm_is_the_arm_carrying_each_requests_payload(arm, tarm):
+    """with_payloads: row b's masses and centroids are those of the arm carrying payload b
+    (ArmParameters.effective_masses), and rigid's M and tau per request those of the compiled
+    dynamics of that arm."""
+    batched = tarm.with_payloads(torch.tensor(PAYLOADS))
+    assert batched.batched and not tarm.batched and batched.m.shape == (4, 3)
+    rng = np.random.default_rng(1)
+    th, om, al = (rng.normal(size=(4, 7, 3)) for _ in range(3))  # (B, G, n)
+    M, tau = dm.rigid(batched, *(torch.tensor(a) for a in (th, om, al)))
+    for b, p in enumerate(PAYLOADS):
+        m, lg = _carrying(arm, p).effective_masses
+        np.testing.assert_allclose(batched.m[b].numpy(), m, rtol=1e-15)
+        np.testing.assert_allclose(batched.lg[b].numpy(), lg, rtol=1e-15)
+        np.testing.assert_allclose(M[b].numpy(), mass_matrix(_carrying(arm, p), th[b]),
+                                   rtol=1e-12)
+        np.testing.assert_allclose(tau[b].numpy(),
+                                   inverse_dynamics(_carrying(arm, p), th[b], om[b], al[b]),
+                                   rtol=1e-10, atol=1e-8)
+    assert not np.allclose(M[0].numpy(), M[-1].numpy(), rtol=0.05)  # the payload counts
+
+
+def _one_request_per_payload(seed=6):
+    """One random request with perturbed via-points, its knots repeated per payload."""
+    s, g, T, via = _requests(seed=seed, count=1)[0]
+    times, coeffs = via_point_coefficients(s, g, via[None], T)
+    knots = torch.tensor(np.concatenate([s[None], via, g[None]])[None]).repeat(len(PAYLOADS),
+                                                                              1, 1, 1)
+    return T, times, coeffs, knots, torch.full((len(PAYLOADS),), T, dtype=torch.float64)
+
+
+def test_paper_objective_per_payload_is_the_compiled_objective_of_the_arm_carrying_it(arm, tarm):
+    """J of a batched arm, request b carrying payload b, against the compiled fast stepper on
+    dataclasses.replace(arm, payload=p) at the same step; its gradient (via-points and
+    payloads) is finite."""
+    T, times, coeffs, knots, dur = _one_request_per_payload()
+    knots.requires_grad_(True)
+    payload = torch.tensor(PAYLOADS, requires_grad=True)
+    J = dm.paper_objective(tarm.with_payloads(payload), dm.sample_motion(
+        dm.quintic_coefficients(dur / 4, knots), dur, STEPS))
+    ref = [objective_batch(_carrying(arm, p), times, coeffs, dt=T / STEPS)[0] for p in PAYLOADS]
+    np.testing.assert_allclose(J.detach().numpy(), ref, rtol=1e-7)
+    assert ref[-1] > 1.2 * ref[0]  # a payload changes J: the comparison can tell
+    gk, gp = torch.autograd.grad(J.sum(), (knots, payload))
+    assert torch.isfinite(gk).all() and torch.isfinite(gp).all() and gk.abs().sum() > 0
+
+
+def test_the_linearized_objective_per_payload_is_the_kernels_of_the_arm_carrying_it(arm, tarm):
+    T, times, coeffs, knots, dur = _one_request_per_payload(seed=7)
+    got = dm.linearized_objective(tarm.with_payloads(torch.tensor(PAYLOADS)), dm.sample_motion(
+        dm.quintic_coefficients(dur / 4, knots), dur, LINEAR_STEPS))
+    ref = [_linear_kernel_J(_carrying(arm, p), times, coeffs, T)[0] for p in PAYLOADS]
+    np.testing.assert_allclose(got.numpy(), ref, rtol=1e-7)
+
+
+def test_the_coupled_objective_per_payload_is_the_compiled_rk4_of_the_arm_carrying_it(arm, tarm):
+    T, times, coeffs, _, _ = _one_request_per_payload(seed=8)
+    steps = int(round(T / 4e-3))
+    two = PAYLOADS[[0, -1]]
+    got = dm.coupled_objective(tarm.with_payloads(torch.tensor(two)),
+                               torch.tensor(coeffs).repeat(2, 1, 1, 1),
+                               torch.tensor([T, T], dtype=torch.float64), steps)
+    ref = [coupled_objective_batch(_carrying(arm, p), times, coeffs, dt=T / steps)[0]
+           for p in two]
+    np.testing.assert_allclose(got.numpy(), ref, rtol=1e-6)
+
+
+def test_motion_peaks_per_payload_are_those_of_the_arm_carrying_it(arm, tarm):
+    T, times, coeffs, knots, dur = _one_request_per_payload(seed=9)
+    motion = dm.sample_motion(dm.quintic_coefficients(dur / 4, knots), dur, STEPS)
+    got = dm.motion_peaks(tarm.with_payloads(torch.tensor(PAYLOADS)), motion).numpy()
+    for b, p in enumerate(PAYLOADS):
+        one = dm.Motion(*(a[b:b + 1] for a in (motion.theta, motion.omega, motion.alpha)),
+                        motion.h[b:b + 1], motion.duration[b:b + 1])
+        ref = dm.motion_peaks(dm.TorchArm.from_arm(_carrying(arm, p)), one)[0].numpy()
+        np.testing.assert_allclose(got[b], ref, rtol=1e-12)
+    assert got[-1, 2].max() > 1.2 * got[0, 2].max()  # the torque grows with the payload
+
+
+def test_a_batched_arm_is_refused_where_it_does_not_fit(tarm):
+    batched = tarm.with_payloads(torch.tensor([0.0, 10.0]))
+    with pytest.raises(ValueError, match="batched already"):
+        batched.with_payloads(torch.tensor([1.0, 2.0]))
+    with pytest.raises(ValueError, match=r"payloads must be of shape \(B,\)"):
+        tarm.with_payloads(torch.tensor([[1.0]]))
+    th = torch.zeros(3, 5, 3, dtype=torch.float64)  # 3 requests for an arm of 2
+    with pytest.raises(ValueError, match="their first dimension must be the requests'"):
+        dm.rigid(batched, th, th, th)
