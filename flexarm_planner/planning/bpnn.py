@@ -29,6 +29,12 @@ so that each head can stay smooth while together they cover the several basins t
 jumps between across the domain; the planner scores every head and keeps the best (head 1 is
 the primary: the one :meth:`BpnnModel.predict_via_points` answers and the line search scales).
 
+A payload input (beyond the paper; ``BpnnModel.payload_input``, general models trained with
+``payload_upper`` > 0): the request's tip payload (kg besides the arm file's) is the network's
+last input and its modal phases are those of the arm carrying it, so that the model plans the
+payloads of its :attr:`BpnnModel.payload_range`; models without it (the shipped one) read no
+payload and plan the arm as trained.
+
 Model file: a ``.npz`` (zip with CRC, so truncation is detected) holding the
 weights, the normalisation, the exemplars (optional) and a JSON ``meta`` entry: format
 version, arm fingerprint, stiffness formula, n_via, training domain, dataset size and
@@ -38,6 +44,7 @@ No ROS imports.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import zipfile
 from pathlib import Path
@@ -48,12 +55,13 @@ import numpy as np
 from flexarm_planner.errors import ConfigurationError
 from flexarm_planner.physics.arm import ArmParameters
 from flexarm_planner.physics.precompiled import nearest_rows_kernel
+from flexarm_planner.planning.normalisation import MinMax
 from flexarm_planner.planning.qc import (modal_phase, motion_scale, request_features,
                                          x0_via_points)
 from flexarm_planner.serialization import jsonable
 
 __all__ = ["FORMAT_VERSION", "READABLE_VERSIONS", "ModelFileError", "BpnnModel", "network_input",
-           "general_input", "INPUT_KINDS", "MinMax", "exemplar_key_index"]
+           "general_input", "arm_carrying", "INPUT_KINDS", "MinMax", "exemplar_key_index"]
 
 FORMAT_VERSION = 4  # 2: targets divided by motion_scale; 3: the input kind; 4: heads
 #: versions this flexarm reads (2: the paper's inputs, written before the input kinds; 3: one
@@ -98,11 +106,14 @@ def network_input(start: np.ndarray, goal: np.ndarray, duration: float, n_via: i
     return np.concatenate([q.ravel(), x0.ravel()])
 
 
-def general_input(features: np.ndarray, arm: ArmParameters | None = None) -> np.ndarray:
+def general_input(features: np.ndarray, arm: ArmParameters | None = None,
+                  payload: float | None = None) -> np.ndarray:
     """The general network's input from Q (..., n, 8) (eq. 46): (..., 2 n) =
     [theta_0 of joints 2..n, theta_f - theta_0 of joints 1..n, T], and with ``arm`` also
     [sin Phi, cos Phi] (..., 4 n in all) of each joint's modal phase over the motion
-    (:func:`~flexarm_planner.planning.qc.modal_phase`).
+    (:func:`~flexarm_planner.planning.qc.modal_phase`), and with ``payload`` (kg at the tip
+    besides ``arm``'s payload, one for all the requests) that payload last (one more value);
+    the modal phases are then those of ``arm`` carrying it.
 
     The planar arm has no gravity, so both models are unchanged by a common shift of joint
     1 (its start angle is left out) and by the mirror theta -> -theta (the network is odd in
@@ -111,62 +122,20 @@ def general_input(features: np.ndarray, arm: ArmParameters | None = None) -> np.
     q = np.asarray(features, dtype=float)
     base = [q[..., 1:, 0], q[..., :, 4] - q[..., :, 0], q[..., :1, 7]]
     if arm is not None:
-        phi = modal_phase(arm, q[..., :, 0], q[..., :, 4], q[..., 0, 7])
+        carrying = arm if payload is None else arm_carrying(arm, float(payload))
+        phi = modal_phase(carrying, q[..., :, 0], q[..., :, 4], q[..., 0, 7])
         base += [np.sin(phi), np.cos(phi)]
+    if payload is not None:
+        base.append(np.full(q.shape[:-2] + (1,), float(payload)))
     return np.concatenate(base, axis=-1)
 
 
-@dataclasses.dataclass
-class MinMax:
-    """Min-max map of each feature to [-1, 1] (eq. 60-61, as the spec reads them).
-
-    Constant features (span below 1e-12) map to 0 and back to their value.  Both maps are
-    stored as one affine map each (they run on every online request)."""
-
-    lo: np.ndarray
-    hi: np.ndarray
-
-    def __post_init__(self) -> None:
-        self.lo = np.asarray(self.lo, dtype=float)
-        self.hi = np.asarray(self.hi, dtype=float)
-        span = self.hi - self.lo
-        varies = span > 1e-12
-        half = np.where(varies, 0.5 * span, 0.0)
-        self._fwd_gain = np.where(varies, 1.0 / np.where(varies, half, 1.0), 0.0)
-        self._fwd_offset = -(self.lo + half) * self._fwd_gain  # 0 where the gain is 0
-        self._inv_gain = half
-        self._inv_offset = self.lo + half
-
-    @property
-    def forward_gain(self) -> np.ndarray:
-        """g of the forward map x -> g x + o (0 for constant features)."""
-        return self._fwd_gain
-
-    @property
-    def forward_offset(self) -> np.ndarray:
-        """o of the forward map x -> g x + o."""
-        return self._fwd_offset
-
-    @property
-    def half_span(self) -> np.ndarray:
-        """(hi - lo) / 2, 0 for constant features: d inverse / d z."""
-        return self._inv_gain
-
-    @classmethod
-    def fit(cls, x: np.ndarray) -> "MinMax":
-        return cls(np.min(x, axis=0), np.max(x, axis=0))
-
-    def forward(self, x: np.ndarray) -> np.ndarray:
-        """x -> 2 (x - lo) / (hi - lo) - 1."""
-        return x * self._fwd_gain + self._fwd_offset
-
-    def inverse(self, z: np.ndarray) -> np.ndarray:
-        """z -> (z + 1) (hi - lo) / 2 + lo."""
-        return z * self._inv_gain + self._inv_offset
-
-    def forward_subset(self, x: np.ndarray, index: np.ndarray) -> np.ndarray:
-        """:meth:`forward` of the features ``index`` only: x (..., len(index))."""
-        return x * self._fwd_gain[index] + self._fwd_offset[index]
+@functools.lru_cache(maxsize=32)
+def arm_carrying(arm: ArmParameters, payload: float) -> ArmParameters:
+    """``arm`` carrying ``payload`` kg at its tip besides its own payload (``arm`` itself for
+    0), as :meth:`~flexarm_planner.planning.planner.Planner.for_payload` makes it; the last
+    arms made are kept (a payload model's modal phases need one per request)."""
+    return arm if payload == 0.0 else dataclasses.replace(arm, payload=arm.payload + payload)
 
 
 def exemplar_key_index(input_norm: MinMax, n_joints: int) -> np.ndarray:
@@ -216,6 +185,9 @@ class BpnnModel:
     #: corrections per request (the output layer's blocks of O = 3 N n; ``general`` only for
     #: more than one): the planner scores each, head 1 is the primary
     heads: int = 1
+    #: the request's tip payload (kg besides the arm file's) is the last input (``general``
+    #: only; its modal phases are then the arm's carrying it); False: no payload input
+    payload_input: bool = False
 
     def __post_init__(self) -> None:
         if int(self.heads) < 1 or (self.heads > 1 and self.inputs != "general"):
@@ -228,6 +200,9 @@ class BpnnModel:
             raise ValueError(f"network inputs must be one of {INPUT_KINDS}, got {self.inputs!r}")
         if self.symmetric and self.inputs != "general":
             raise ValueError("only a general network can be mirror-symmetric")
+        self.payload_input = bool(self.payload_input)
+        if self.payload_input and self.inputs != "general":
+            raise ValueError("only a general network can have the payload input")
         n = self.n_joints
         # the angle features change sign under the mirror (their normalisation must be odd)
         self._angles = 2 * n - 1 if self.inputs == "general" else 0
@@ -279,33 +254,40 @@ class BpnnModel:
         adn = self.predict_normalised(self.input_norm.forward(features))
         return self.output_norm.inverse(adn.reshape(adn.shape[:-1] + (self.heads, -1)))
 
-    def network_input(self, features: np.ndarray, x0: np.ndarray) -> np.ndarray:
+    def network_input(self, features: np.ndarray, x0: np.ndarray, *,
+                      payload: float = 0.0) -> np.ndarray:
         """This model's raw input for a request's Q (n, 8) and X0 (N, n, 3): IN = [Q, X0]
-        (``paper``) or :func:`general_input` (``general``), (I,)."""
+        (``paper``) or :func:`general_input` (``general``, with the request's ``payload`` kg
+        if the model has the payload input; read by no other model), (I,)."""
         if self.inputs == "general":
-            return general_input(features, self.phase_arm)
+            return general_input(features, self.phase_arm,
+                                 float(payload) if self.payload_input else None)
         return np.concatenate([features.ravel(), x0.ravel()])
 
     def predict_via_points(self, features: np.ndarray, x0: np.ndarray,
-                           scale: np.ndarray) -> np.ndarray:
+                           scale: np.ndarray, *, payload: float = 0.0) -> np.ndarray:
         """OU = X0 + AD * scale, (N, n, 3), for one request (Fig. 13): its features Q (n, 8),
-        X0 (N, n, 3) and motion scale (N, n, 3) (as :class:`PlanRequest` holds them)."""
-        return self._heads_from_input(self.network_input(features, x0), x0, scale)[0]
+        X0 (N, n, 3) and motion scale (N, n, 3) (as :class:`PlanRequest` holds them), and its
+        payload, kg (:meth:`network_input`)."""
+        return self._heads_from_input(self.network_input(features, x0, payload=payload), x0,
+                                      scale)[0]
 
     def _heads_from_input(self, raw: np.ndarray, x0: np.ndarray,
                           scale: np.ndarray) -> np.ndarray:
         """OU = X0 + AD * scale of every head from the raw network input (I,), (heads, N, n, 3)."""
         return x0 + self._adjustments(raw).reshape((self.heads,) + x0.shape) * scale
 
-    def request_key(self, start: np.ndarray, goal: np.ndarray, duration: float) -> np.ndarray:
+    def request_key(self, start: np.ndarray, goal: np.ndarray, duration: float, *,
+                    payload: float = 0.0) -> np.ndarray:
         """The request's coordinates in the exemplar search, (K,): its normalised request
         features Q (eq. 46, 60), only those that vary in the training set, as
-        :attr:`exemplar_keys` stores the training requests."""
-        return self._exemplar_query(request_features(start, goal, duration))
+        :attr:`exemplar_keys` stores the training requests (a general model: its inputs,
+        with ``payload`` kg as :meth:`network_input`)."""
+        return self._exemplar_query(request_features(start, goal, duration), payload)
 
-    def _exemplar_query(self, features: np.ndarray) -> np.ndarray:
-        """The normalised exemplar coordinates (K,) of a request's Q (n, 8)."""
-        q = (general_input(features, self.phase_arm) if self.inputs == "general"
+    def _exemplar_query(self, features: np.ndarray, payload: float) -> np.ndarray:
+        """The normalised exemplar coordinates (K,) of a request's Q (n, 8) and payload, kg."""
+        q = (self.network_input(features, None, payload=payload) if self.inputs == "general"
              else features.ravel())
         return self._query_of(q)
 
@@ -314,15 +296,18 @@ class BpnnModel:
         model, its first part Q: the key features index into it)."""
         return self.input_norm.forward_subset(raw[self._key_index], self._key_index)
 
-    def via_points(self, start: np.ndarray, goal: np.ndarray, duration: float) -> np.ndarray:
-        """OU (N, n, 3) for the (n, 3) states ``start``, ``goal`` and ``duration`` s
-        (:meth:`predict_via_points` with the derived values computed here)."""
+    def via_points(self, start: np.ndarray, goal: np.ndarray, duration: float, *,
+                   payload: float = 0.0) -> np.ndarray:
+        """OU (N, n, 3) for the (n, 3) states ``start``, ``goal``, ``duration`` s and
+        ``payload`` kg (:meth:`predict_via_points` with the derived values computed here)."""
         x0 = x0_via_points(start, goal, duration, self.n_via)
         return self.predict_via_points(request_features(start, goal, duration), x0,
-                                       motion_scale(start, goal, duration, self.n_via))
+                                       motion_scale(start, goal, duration, self.n_via),
+                                       payload=payload)
 
     def nearest_via_points(self, features: np.ndarray, x0: np.ndarray, scale: np.ndarray,
-                           k: int, radius: float | None = None) -> np.ndarray:
+                           k: int, radius: float | None = None, *,
+                           payload: float = 0.0) -> np.ndarray:
         """The corrections of the ``k`` training requests nearest to this one, transferred to
         it: X0 + AD_e * scale, (k', N, n, 3) with k' = min(k, exemplars), nearest first
         (Euclidean in the normalised request features Q (n, 8), or the general inputs; empty
@@ -330,22 +315,26 @@ class BpnnModel:
 
         AD / motion_scale is what the network learns (nearly invariant to the move's size),
         so a neighbour's normalised correction is a candidate for this request too; the
-        planner scores it like the network's and keeps the better."""
+        planner scores it like the network's and keeps the better (``payload``: the
+        request's, kg, a coordinate of a payload model's search)."""
         if self.exemplar_keys is None or k <= 0:
             return np.empty((0,) + x0.shape)
-        return self._nearest_to(self._exemplar_query(features), x0, scale, k, radius)
+        return self._nearest_to(self._exemplar_query(features, payload), x0, scale, k, radius)
 
     def head_via_points(self, features: np.ndarray, x0: np.ndarray,
-                        scale: np.ndarray) -> np.ndarray:
+                        scale: np.ndarray, *, payload: float = 0.0) -> np.ndarray:
         """OU = X0 + AD * scale of every head, (heads, N, n, 3), the primary first (arguments
         as :meth:`predict_via_points`)."""
-        return self._heads_from_input(self.network_input(features, x0), x0, scale)
+        return self._heads_from_input(self.network_input(features, x0, payload=payload), x0,
+                                      scale)
 
     def proposals(self, features: np.ndarray, x0: np.ndarray, scale: np.ndarray, k: int,
-                  radius: float | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`head_via_points` and :meth:`nearest_via_points` of one request, the network
-        input computed once (the planner's online path): (heads, N, n, 3), (k', N, n, 3)."""
-        raw = self.network_input(features, x0)
+                  radius: float | None = None, *,
+                  payload: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`head_via_points` and :meth:`nearest_via_points` of one request (its payload
+        ``payload`` kg), the network input computed once (the planner's online path):
+        (heads, N, n, 3), (k', N, n, 3)."""
+        raw = self.network_input(features, x0, payload=payload)
         via = self._heads_from_input(raw, x0, scale)
         if self.exemplar_keys is None or k <= 0:
             return via, np.empty((0,) + x0.shape)
@@ -422,6 +411,7 @@ class BpnnModel:
                 "domain": jsonable(self.domain), "dataset": jsonable(self.dataset),
                 "training": jsonable(self.training), "inputs": self.inputs,
                 "symmetric": bool(self.symmetric), "heads": self.heads,
+                "payload_input": self.payload_input,
                 "phase_arm": None if self.phase_arm is None else jsonable(self.phase_arm.to_dict())}
 
     def save(self, path: str | Path) -> None:
@@ -466,8 +456,12 @@ class BpnnModel:
         n_joints, n_via = int(meta["n_joints"]), int(meta["n_via"])
         phase_arm = (None if meta.get("phase_arm") is None
                      else ArmParameters.from_dict(meta["phase_arm"]))
+        payload_input = meta.get("payload_input", False)  # absent: written before the option
+        if not isinstance(payload_input, bool):
+            raise ModelFileError(f"model file {path}: payload_input must be true or false, got "
+                                 f"{payload_input!r}")
         expected_in = ((8 + 3 * n_via) * n_joints if inputs == "paper"
-                       else (4 if phase_arm is not None else 2) * n_joints)
+                       else (4 if phase_arm is not None else 2) * n_joints + payload_input)
         heads = meta.get("heads", 1)
         if not isinstance(heads, int) or heads < 1:
             raise ModelFileError(f"model file {path}: heads must be a positive integer, got "
@@ -487,7 +481,7 @@ class BpnnModel:
                         exemplar_keys=arrays.get("exemplar_keys"),
                         exemplar_outputs=arrays.get("exemplar_outputs"), inputs=inputs,
                         symmetric=bool(meta.get("symmetric", False)), phase_arm=phase_arm,
-                        heads=heads)
+                        heads=heads, payload_input=payload_input)
         except ValueError as exc:
             raise ModelFileError(f"model file {path}: {exc}") from None
         if arm is not None:

@@ -385,7 +385,8 @@ class Planner:
         """The network's proposal; outside the model's domain (``reasons``, from
         ``domain_violations``) the seeded short PSO's (on ``band_arms``, if given)."""
         if reasons:
-            via = self.model.predict_via_points(req.features, req.x0, req.scale)
+            via = self.model.predict_via_points(req.features, req.x0, req.scale,
+                                                payload=req.payload)
             res = pso_search(self.arm, req.start, req.goal, req.duration, self.fallback_pso,
                              seed=req.seed, initial=via, deadline=deadline,
                              band_arms=band_arms)
@@ -400,7 +401,7 @@ class Planner:
         # a general model's exemplars (the paper's slice) only where they are near the request
         radius = EXEMPLAR_RADIUS if self.model.inputs == "general" else None
         heads, exemplars = self.model.proposals(req.features, req.x0, req.scale,
-                                                self.exemplars, radius)
+                                                self.exemplars, radius, payload=req.payload)
         return Proposal(heads[0], CandidateSource.NETWORK, exemplars, False, (), "bpnn",
                         heads=heads[1:])
 
