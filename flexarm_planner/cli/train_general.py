@@ -69,6 +69,13 @@ def add_general_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--head-spread", type=float, default=None, metavar="S",
                    help="noise the heads beyond the first start with, in units of the first "
                         "head's weight spread (default: 0.5)")
+    g.add_argument("--payload-upper", type=float, default=None, metavar="KG",
+                   help="tip payloads of the training requests, kg besides the arm file's: "
+                        "each request carries one drawn uniformly in [0, KG], the network reads "
+                        "it as an input, and the model declares the payload range [0, KG], so "
+                        "that bpnn plans payloads inside it with the network (default: 0, no "
+                        "payload input, as the shipped model; 250 is the paper arm's last link "
+                        "mass; --init models/default.npz starts the payload's weights at 0)")
     g.add_argument("--seed", type=int, default=None, help="seed of the requests and weights (default: 0)")
     g = p.add_argument_group("execution (not part of the model's identity)")
     g.add_argument("--exemplars", default=DEFAULT_FIT_DB, metavar="DB",
@@ -170,7 +177,7 @@ def run_general(args: argparse.Namespace, command: str) -> int:
                  "family_fraction": args.family_fraction, "seed": args.seed,
                  "coupled_weight": args.coupled_weight, "linear_step": args.linear_step,
                  "heads": args.heads, "head_epsilon": args.head_epsilon,
-                 "head_spread": args.head_spread}
+                 "head_spread": args.head_spread, "payload_upper": args.payload_upper}
     overrides = {k: v for k, v in overrides.items() if v is not None}
     if args.stages is None:
         args.stages = 1 if args.init else 2

@@ -40,6 +40,12 @@ short and long moves), so that the network sees the requests it is judged on.
 A share of every batch (``paper_slice_fraction``) comes from the paper's slice (from rest at
 0, 1 s), the requests the paper evaluates on.
 
+With ``payload_upper`` P > 0 every request carries a tip payload drawn uniformly in [0, P] kg:
+its cost is that of the arm carrying it, the network reads it as one more input, and the model
+declares the payload range [0, P], so that the planner answers payload requests inside it on
+the network path (outside it: the seeded short PSO).  A model without the payload input (P 0,
+e.g. the shipped one) can start such a training (``init``): the payload's weights start at 0.
+
 Reproducible: one seeded ``numpy.random.Generator`` draws every batch, torch is seeded, and
 the checkpoint (written atomically every ``checkpoint_every`` steps and at a time limit)
 holds the weights, the optimiser, the generator's state and the history, so a killed run
@@ -131,14 +137,14 @@ def train_general(arm: ArmParameters, model_path: str | Path,
     norm = input_normalisation(arm, settings)
     torch.manual_seed(settings.seed)
     net = GeneralNetwork(arm.n, settings.n_via, settings.hidden, settings.phase_features,
-                         settings.heads, settings.head_spread)
+                         settings.heads, settings.head_spread, settings.payload_upper > 0.0)
     opt = torch.optim.Adam(net.parameters(), lr=settings.learning_rate)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=settings.steps,
                                                        eta_min=settings.learning_rate * 0.01)
     rng = np.random.default_rng(settings.seed)
     val_rng = validation_stream(settings.seed)  # its own stream: fixed requests
     validation = sample_requests(arm, val_rng, settings.validation_size, settings, tarm)
-    identity = {"settings": dataclasses.asdict(settings), "arm": arm.fingerprint(),
+    identity = {"settings": _settings_identity(settings), "arm": arm.fingerprint(),
                 "version": CHECKPOINT_VERSION}
     if init is not None:
         load_weights(net, BpnnModel.load(init, arm), settings, str(init))
@@ -223,11 +229,22 @@ def train_general(arm: ArmParameters, model_path: str | Path,
     return model, info
 
 
+def _settings_identity(settings: AmortizedSettings) -> dict[str, Any]:
+    """The settings as a checkpoint's identity holds them: ``payload_upper`` only when it is
+    not 0, so that the checkpoints made before the option resume."""
+    out = dataclasses.asdict(settings)
+    if out["payload_upper"] == 0.0:
+        del out["payload_upper"]
+    return out
+
+
 def _export(arm: ArmParameters, settings: AmortizedSettings, norm: MinMax,
             state: dict[str, torch.Tensor], exemplars: dict[str, np.ndarray] | None,
             info: dict[str, Any], command: str) -> BpnnModel:
-    """The trained weights as a :class:`BpnnModel` (``general``, mirror-symmetric)."""
+    """The trained weights as a :class:`BpnnModel` (``general``, mirror-symmetric; with
+    ``payload_upper`` > 0 its payload input and range, the exemplars at payload 0)."""
     n, N = arm.n, settings.n_via
+    payload = 0.0 if settings.payload_upper > 0.0 else None  # the exemplars' (PSO database's)
     O = 3 * N * n
     out_norm = MinMax(-np.ones(O), np.ones(O))  # the network outputs AD / motion scale itself
     keys = outs = None
@@ -242,8 +259,8 @@ def _export(arm: ArmParameters, settings: AmortizedSettings, norm: MinMax,
         scale = np.stack([motion_scale(a, b, T, N) for a, b, T in rests])
         outs = ((via - x0) / scale).reshape(len(dur), O)
         keys = norm.forward(np.stack([
-            general_input(request_features(a, b, T), arm if settings.phase_features else None)
-            for a, b, T in rests]))
+            general_input(request_features(a, b, T), arm if settings.phase_features else None,
+                          payload) for a, b, T in rests]))
         size = len(dur)
     c = settings.coupled_weight
     objective = ("mean J/J_qc (paper model) + limit penalties" if c == 0.0 else
@@ -266,7 +283,8 @@ def _export(arm: ArmParameters, settings: AmortizedSettings, norm: MinMax,
                  "requests_seen": settings.steps * settings.batch_size},
         training=json.loads(json.dumps(jsonable(training))), format_version=FORMAT_VERSION,
         exemplar_keys=keys, exemplar_outputs=outs, inputs="general", symmetric=True,
-        phase_arm=arm if settings.phase_features else None, heads=settings.heads)
+        phase_arm=arm if settings.phase_features else None, heads=settings.heads,
+        payload_input=payload is not None)
 
 
 def write_general_outputs(model_path: str | Path, model: BpnnModel, info: dict[str, Any]

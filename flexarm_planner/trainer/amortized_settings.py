@@ -7,6 +7,7 @@ No ROS imports.
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import Any
 
 import numpy as np
@@ -63,6 +64,12 @@ class AmortizedSettings:
         head_spread: the heads beyond the first start as the first plus Gaussian noise of this
             many times the first's weight spread (at least 1 / sqrt(hidden)): from ``init``
             (a one-head model) or from scratch.
+        payload_upper: tip payloads of the training requests, kg besides the arm file's:
+            each request carries one drawn uniformly in [0, payload_upper], is costed (and
+            its quintic checked against the motor limits) on the arm carrying it, and the
+            network reads it as an input; the model declares the payload range [0,
+            payload_upper] (``BpnnModel.payload_range``).  0 (default): no payload, no
+            payload input (the models trained so far); >= 0 and finite.
     """
 
     hidden: int = 256
@@ -88,6 +95,7 @@ class AmortizedSettings:
     heads: int = 1
     head_epsilon: float = 0.05
     head_spread: float = 0.5
+    payload_upper: float = 0.0
 
     def __post_init__(self) -> None:
         if self.loss not in ("ratio", "log"):
@@ -111,6 +119,9 @@ class AmortizedSettings:
             raise ValueError(f"head_epsilon must lie in [0, 1), got {self.head_epsilon}")
         if not self.head_spread >= 0.0:
             raise ValueError(f"head_spread must be >= 0, got {self.head_spread}")
+        if not (math.isfinite(self.payload_upper) and self.payload_upper >= 0.0):
+            raise ValueError(f"payload_upper must be a finite mass >= 0 kg (0: no payload), "
+                             f"got {self.payload_upper}")
         for name in ("heads", "hidden", "steps", "batch_size", "validation_size", "validate_every",
                      "checkpoint_every"):
             if int(getattr(self, name)) < 1:
@@ -120,22 +131,29 @@ class AmortizedSettings:
 def general_domain(arm: ArmParameters, settings: AmortizedSettings) -> dict[str, Any]:
     """The domain a general model declares (the format of ``BpnnModel.domain``): positions
     inside the joint limits, velocities and accelerations 0 at both ends, durations in
-    [duration_lower, duration_upper] s; ``kind`` names it for the docs and the CLI."""
+    [duration_lower, duration_upper] s, and with ``payload_upper`` > 0 the payload range
+    (``payload_lower`` 0, ``payload_upper``, kg at the tip besides the arm file's); ``kind``
+    names it for the docs and the CLI."""
     lo = np.stack([arm.lower, np.zeros(arm.n), np.zeros(arm.n)], axis=1)
     hi = np.stack([arm.upper, np.zeros(arm.n), np.zeros(arm.n)], axis=1)
-    return {"kind": "rest_to_rest", "start_lower": lo, "start_upper": hi, "goal_lower": lo,
-            "goal_upper": hi, "duration_lower": float(settings.duration_lower),
-            "duration_upper": float(settings.duration_upper),
-            "motor_limits": "the quintic of the request keeps them (else it is refused)"}
+    domain = {"kind": "rest_to_rest", "start_lower": lo, "start_upper": hi, "goal_lower": lo,
+              "goal_upper": hi, "duration_lower": float(settings.duration_lower),
+              "duration_upper": float(settings.duration_upper),
+              "motor_limits": "the quintic of the request keeps them (else it is refused)"}
+    if settings.payload_upper > 0.0:
+        domain.update(payload_lower=0.0, payload_upper=float(settings.payload_upper))
+    return domain
 
 
 @dataclasses.dataclass(frozen=True)
 class RequestBatch:
-    """B rest-to-rest requests: start and goal positions (B, n) rad, durations (B,) s."""
+    """B rest-to-rest requests: start and goal positions (B, n) rad, durations (B,) s, and
+    optionally tip payloads (B,) kg besides the arm file's (None: none, 0 kg each)."""
 
     start: np.ndarray
     goal: np.ndarray
     duration: np.ndarray
+    payload: np.ndarray | None = None
 
     def __len__(self) -> int:
         return int(self.duration.shape[0])
