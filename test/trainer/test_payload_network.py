@@ -219,3 +219,28 @@ def test_flexarm_train_general_takes_the_payload_range(tmp_path):
                  "--payload-upper", "100", "--exemplars", "none", "--threads", "1",
                  "--model", str(out)]) == 0
     assert BpnnModel.load(out, ARM).payload_range == (0.0, 100.0)
+
+
+def test_a_payload_model_is_fine_tuned_from_the_shipped_model(tmp_path):
+    """train_general(init=models/default.npz) with a payload range: at a vanishing learning
+    rate the model keeps the shipped weights, and adds the payload column (0) and range."""
+    shipped = BpnnModel.load(default_model_path(), ARM)
+    settings = am.AmortizedSettings(hidden=shipped.W1.shape[1], heads=shipped.heads, steps=1,
+                                    batch_size=4, objective_steps=40, validation_size=4,
+                                    learning_rate=1e-15, payload_upper=UPPER)
+    model, _ = am.train_general(ARM, tmp_path / "payload.npz", settings, resume=False,
+                                init=default_model_path())
+    assert model.payload_input and model.payload_range == (0.0, UPPER)
+    np.testing.assert_allclose(model.W1[:-1], shipped.W1, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(model.W1[-1], 0.0, atol=1e-12)
+
+
+def test_checkpoints_of_nominal_trainings_keep_their_identity(tmp_path):
+    """payload_upper 0 is not part of a checkpoint's identity (the checkpoints made before the
+    option resume); a payload range is."""
+    for upper in (0.0, UPPER):
+        path = tmp_path / f"m{upper:g}.npz"
+        am.train_general(ARM, path, dataclasses.replace(TINY, payload_upper=upper),
+                         resume=False, max_seconds=0.0)
+        identity = torch.load(str(path) + ".ckpt", weights_only=False)["identity"]
+        assert ("payload_upper" in identity["settings"]) == (upper > 0.0)
