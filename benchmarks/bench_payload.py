@@ -4,14 +4,16 @@
 
 ``--requests`` development requests of the general domain (seed
 evaluation.protocol.DEVELOPMENT_SEED, stream 2), each with a tip payload drawn uniform in
-[0, 1] masses of the last link (its own seeded stream).  Each is planned by the same PSO (30
-particles x 20 iterations + 20 polish iterations) for the arm carrying the payload
-(``Planner.plan(..., payload=p)``) and for the arm file's arm (ignoring it), and by ``bpnn``
-with the payload (the shipped models were trained without payloads: the seeded short PSO
-answers, with its warning); a pair the motors cannot move with its payload is skipped (the
-count is printed); every plan is judged on the arm that carries the payload, coupled
-model (RK4 at 0.1 ms, 1 s after the stop), against that arm's quintic.  Printed: mean and worst
-suppression of J per way of planning, the mean gain of planning for the payload, plan times.
+[0, 1] masses of the last link (its own seeded stream).  Each is planned by PSO (``--pso
+default``: the planner's default search, 99 x 80 + 100 polish; ``short``: 30 x 20 + 20) and by
+``bpnn``, each for the arm carrying the payload (``Planner.plan(..., payload=p)``) and for the
+arm file's arm (ignoring it); a model without a payload input (range (0, 0)) answers a payload
+request with the seeded short PSO and its warning (counted); a pair the motors cannot move
+with its payload is skipped (the count is printed).  Every plan is judged on the arm that
+carries the payload, by the coupled model (RK4 at 0.1 ms, 1 s after the stop) and the paper's
+model, against that arm's quintic.  Printed: mean and worst suppression of J per way of
+planning and model, plans worse than QC, BPNN's share of PSO's mean, the mean gain of planning
+for the payload, median plan times.
 """
 from __future__ import annotations
 
@@ -34,6 +36,7 @@ from flexarm_planner.errors import PlanningRequestError  # noqa: E402
 from flexarm_planner.evaluation.protocol import DEVELOPMENT_SEED, general_requests  # noqa: E402
 from flexarm_planner.physics.arm import default_arm, load_arm  # noqa: E402
 from flexarm_planner.physics.coupled import simulate  # noqa: E402
+from flexarm_planner.physics.vibration import paper_response  # noqa: E402
 from flexarm_planner.planning.bpnn import shipped_model_for  # noqa: E402
 from flexarm_planner.planning.planner import Planner  # noqa: E402
 from flexarm_planner.planning.pso import PsoSettings  # noqa: E402
@@ -49,10 +52,13 @@ def main(argv=None) -> int:
     ap.add_argument("--arm", default=None, help="arm file (default: the paper's arm)")
     ap.add_argument("--model", default=None, help="model file (default: the shipped one, if it "
                                                   "is for the arm)")
+    ap.add_argument("--pso", choices=("default", "short"), default="default",
+                    help="PSO settings: the planner's default search or 30 x 20 + 20")
     args = ap.parse_args(argv)
     arm = load_arm(args.arm) if args.arm else default_arm()
     model = args.model or shipped_model_for(arm, default_model_path())[0]
-    pso = PsoSettings(particles=30, iterations=20, polish_iterations=20)
+    pso = (PsoSettings() if args.pso == "default"
+           else PsoSettings(particles=30, iterations=20, polish_iterations=20))
     planner = Planner(arm, model=model, pso=pso)
     planner.warm_up(["qc", "pso", "bpnn"] if planner.model is not None else ["qc", "pso"])
     # requests and payloads in pairs; a pair whose quintic the motors cannot move with the
@@ -79,35 +85,53 @@ def main(argv=None) -> int:
           "motor limits with their payload)")
     ways = ["pso, planned for the payload", "pso, ignoring it"]
     if planner.model is not None:
-        ways.append("bpnn, planned for the payload")
-    supp = {w: [] for w in ways}
+        ways += ["bpnn, planned for the payload", "bpnn, ignoring it"]
+    models = ("coupled", "paper")
+    supp = {(w, m): [] for w in ways for m in models}
     times = {w: [] for w in ways}
     fallbacks = 0
-    for s, g, d, p in zip(starts, goals, durations, payloads):
+    for i, (s, g, d, p) in enumerate(zip(starts, goals, durations, payloads)):
         carrying = dataclasses.replace(arm, payload=arm.payload + float(p))
 
         def judged(traj):
-            return simulate(carrying, traj, dt=1e-4, t_after=1.0, record_every=10).J
+            return {"coupled": simulate(carrying, traj, dt=1e-4, t_after=1.0,
+                                        record_every=10).J,
+                    "paper": paper_response(carrying, traj).J}
 
         J_qc = judged(planner.plan(s, g, float(d), "qc", payload=float(p)).trajectory)
         for w in ways:
             method = w.split(",")[0]
             t0 = time.perf_counter()
-            res = planner.plan(s, g, float(d), method, payload=float(p) if "for" in w else 0.0)
+            res = planner.plan(s, g, float(d), method, seed=i,
+                               payload=float(p) if "for" in w else 0.0)
             times[w].append(time.perf_counter() - t0)
-            fallbacks += int(method == "bpnn" and res.fallback)
-            supp[w].append(1.0 - judged(res.trajectory) / J_qc)
-    print(f"{'planning':<32} {'mean supp.':>11} {'worst':>8} {'median time':>12}")
+            fallbacks += int(method == "bpnn" and "for" in w and res.fallback)
+            J = judged(res.trajectory)
+            for m in models:
+                supp[(w, m)].append(1.0 - J[m] / J_qc[m])
+    print(f"{'planning':<32} {'model':<8} {'mean supp.':>11} {'worst':>8} {'worse than QC':>14}"
+          f" {'median time':>12}")
     for w in ways:
-        v = np.array(supp[w])
-        print(f"{w:<32} {100 * v.mean():10.1f}% {100 * v.min():7.1f}% "
-              f"{np.median(times[w]):11.3f}s")
-    gain = np.array(supp[ways[0]]) - np.array(supp[ways[1]])
-    print(f"planning for the payload gains {100 * gain.mean():.1f} points of suppression on "
-          f"average (worst request {100 * gain.min():+.1f}, best {100 * gain.max():+.1f})")
+        for m in models:
+            v = np.array(supp[(w, m)])
+            print(f"{w:<32} {m:<8} {100 * v.mean():10.1f}% {100 * v.min():7.1f}% "
+                  f"{int(np.sum(v < 0.0)):14d} {np.median(times[w]):11.3f}s")
+    for method in ("pso", "bpnn") if planner.model is not None else ("pso",):
+        for m in models:
+            gain = (np.array(supp[(f"{method}, planned for the payload", m)])
+                    - np.array(supp[(f"{method}, ignoring it", m)]))
+            print(f"{method}: planning for the payload gains {100 * gain.mean():.1f} points of "
+                  f"suppression on average, {m} model (worst request {100 * gain.min():+.1f}, "
+                  f"best {100 * gain.max():+.1f})")
     if planner.model is not None:
-        print(f"bpnn: {fallbacks} of {args.requests} answered by the seeded short PSO (payload "
-              f"outside the model's payload range {planner.model.payload_range} kg)")
+        for m in models:
+            b = float(np.mean(supp[("bpnn, planned for the payload", m)]))
+            q = float(np.mean(supp[("pso, planned for the payload", m)]))
+            print(f"bpnn / pso, both planned for the payload, {m} model: {100 * b:.1f} / "
+                  f"{100 * q:.1f} % = {100 * b / q:.1f} % of PSO's (target >= 95 %)")
+        print(f"bpnn: {fallbacks} of {args.requests} payload requests answered by the seeded "
+              f"short PSO (payload outside the model's payload range "
+              f"{planner.model.payload_range} kg)")
     return 0
 
 
