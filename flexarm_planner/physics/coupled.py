@@ -39,10 +39,16 @@ def simulate(arm: ArmParameters, trajectory: Trajectory, dt: float = 1e-4,
     phi' = omega(0)) for its duration plus ``t_after`` seconds of holding the goal.
 
     A damped arm (``arm.damped``: the simulator's true arm) is stepped with the damping torque
-    of each spring (:func:`~flexarm_planner.physics.kernels.damped_rk4_advance`)."""
-    steps_motion = n_steps(trajectory.duration, dt)
+    of each spring (:func:`~flexarm_planner.physics.kernels.damped_rk4_advance`).
+
+    With ``record_every`` > 1 the step count of the motion is rounded up to a multiple of it
+    (the step shortened to fit), so that the motion's last state is a recorded one: J and
+    V_end (eq. 53) are taken at the motion's end, not up to ``record_every`` - 1 steps before
+    it (on a short fast move the stiff mode's energy changes within a millisecond)."""
+    every = max(1, int(record_every))
+    steps_motion = -(-n_steps(trajectory.duration, dt) // every) * every
     h = trajectory.duration / steps_motion
-    steps = steps_motion + int(round(t_after / h))
+    steps = steps_motion + -(-int(round(t_after / h)) // every) * every
     n = trajectory.n_joints
     th0, om0, _ = trajectory.at_time(0.0)
     phi, phid = th0.copy(), om0.copy()

@@ -219,3 +219,15 @@ def test_damping_ratio_gives_the_logarithmic_decrement_of_one_spring():
     ratio = peaks[1] / peaks[0]
     assert ratio == pytest.approx(math.exp(-2 * math.pi * zeta / math.sqrt(1 - zeta ** 2)),
                                   rel=1e-4)
+
+
+@pytest.mark.parametrize("duration", [0.5927257629873064, 1.2345])
+def test_a_recorded_simulation_measures_j_at_the_motions_end(duration):
+    """J and V_end (eq. 53) are taken at the motion's end whatever the recording interval:
+    recording every 10th of 5927 steps once left the last 7 steps out, and on this fast move
+    the quintic's coupled J came out 14 % low (1 % at 1.2345 s)."""
+    q = qc_trajectory(rest_state([2.3, 1.77, 2.24]), rest_state([0.76, 1.75, 0.12]), duration)
+    arm = default_arm()
+    every = simulate(arm, q, dt=1e-4, record_every=10)
+    assert np.min(np.abs(every.t - duration)) < 1e-12  # the motion's end is a recorded sample
+    assert every.J == pytest.approx(simulate(arm, q, dt=1e-4).J, rel=1e-4)
