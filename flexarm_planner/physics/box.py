@@ -41,6 +41,7 @@ def _bend(delta: Any, room: Any, margin: float, xp: Any) -> Any:
     knee = room - band
     over = xp.maximum(delta - knee, delta * 0.0)  # 0 below the knee: no exp of a large number
     safe = xp.maximum(band, band * 0.0 + _TINY)
+    over = xp.minimum(over, 800.0 * safe)  # exp(-800) is 0: no overflow in the division
     return xp.minimum(delta, knee) + band * (1.0 - xp.exp(-over / safe))
 
 
