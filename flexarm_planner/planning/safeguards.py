@@ -41,10 +41,12 @@ COUPLED_CHECK_STEP = 2e-3
 #: it, is run again at half the step.  RK4 at 2 ms damps the arm's stiff mode (529 rad/s: by
 #: a factor |R(i w h)|^2 = 0.983 per step, so all but nothing of its energy is left after a
 #: second), so a plan whose vibration sits in that mode looks calmer than it is.  At 0.5 the
-#: second look lets through no more ringing plans than running every plan at half the step
+#: second look let through no more ringing plans than running every plan at half the step
 #: would, for a small share of the plans run again; a higher threshold lets more through
-#: (benchmarks/coupled_audit.py; figures in docs/planning.md, "The check's blind spot").
-COUPLED_CHECK_DOUBT = 0.5
+#: (benchmarks/coupled_audit.py; figures in docs/planning.md, "The check's blind spot").  0.4
+#: since the joint limits by construction (issue 34): the STIFF request's plan of
+#: test_coupled_check.py then came out below 0.5 at 2 ms and rang more than QC.
+COUPLED_CHECK_DOUBT = 0.4
 #: Longest exact step of the linearised coupled model in the coupled guard
 #: (``Planner(coupled_guard=True)``, ``refine_model`` ``paper``): far cheaper per trajectory
 #: than the refinement's step, still enough to tell most plans that ring more than their

@@ -43,7 +43,8 @@ CALM = ([1.8724, -0.4894, 0.4376], [-1.0302, 2.3151, -1.5611], 1.334)         # 
 #: Two requests of the 24,000 random ones of docs/planning.md ("The check's blind spot"; drawn
 #: by the trainer's sampler from default_rng([0, 5, 1]), not a development or final set):
 #: 1.58 s, its refined plan vibrates in the arm's stiff mode, which RK4 at 2 ms damps away:
-#: 0.53 x QC's coupled J at 2 ms, 1.45 x at 1 ms, 1.48 x at 0.5 ms
+#: 0.45 x QC's coupled J at 2 ms, 1.09 x at 1 ms, 1.10 x at 0.5 ms (0.53, 1.45 and 1.48 x
+#: before the joint limits by construction, issue 34, changed its refinement's path)
 STIFF = ([-1.5841, 1.894, -1.9629], [1.1965, -0.2508, -0.1436], 1.581)        # 7463 of 24,000
 #: 0.75 s, 3.9 rad of joint 2: without the refinement's retries of a stuck first step
 #: (REFINE_RETRIES = 0) no first-round candidate and no refinement step beats QC, the
@@ -101,7 +102,7 @@ def test_a_plan_that_rings_more_than_qc_on_the_coupled_arm_is_replaced_by_an_ear
 
 @pytest.mark.parametrize("request_, coarse_below, rings_by", [
     (DOUBT, 1.0, 1.0),  # 0.81 x QC's coupled J at 2 ms, 1.08 x at 0.5 ms: within the step's error
-    (STIFF, 0.6, 1.4),  # 0.53 x at 2 ms, 1.48 x at 0.5 ms: its vibration is in the stiff mode
+    (STIFF, 0.5, 1.05),  # 0.45 x at 2 ms, 1.10 x at 0.5 ms: its vibration is in the stiff mode
 ], ids=["doubt", "stiff"])
 def test_a_plan_the_check_step_calls_calm_wrongly_is_caught_at_half_the_step(
         planners, request_, coarse_below, rings_by):
