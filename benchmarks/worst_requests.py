@@ -17,6 +17,8 @@ import sys
 from collections import Counter
 from pathlib import Path
 
+import numpy as np
+
 from flexarm_planner.evaluation.worst import diagnose, worst_requests
 from flexarm_planner.physics.arm import default_arm
 from flexarm_planner.planning.planner import Planner
@@ -38,8 +40,23 @@ def main(argv: list[str] | None = None) -> int:
     reference = args.reference or args.run
     planner = Planner(default_arm(), model=args.model)
     lines = [f"Worst requests per family: BPNN ({args.run}) against PSO ({reference}); "
-             "suppression paper / coupled, %; gap = mean of the two gaps, points.", ""]
-    families = sorted(d.name for d in args.run.iterdir() if (d / "results.json").exists())
+             "suppression paper / coupled, %; gap = mean of the two gaps, points.", "",
+             "Mean suppression per family (paper / coupled):", ""]
+    families = sorted(d.name for d in args.run.iterdir() if (d / "results.json").exists()
+                      and (reference / d.name / "results.json").exists())
+    lines += ["| family | requests | BPNN | PSO | BPNN / PSO | BPNN worse than QC |",
+              "| --- | --- | --- | --- | --- | --- |"]
+    for family in families:
+        rows = worst_requests(_samples(args.run, family), None, _samples(reference, family))
+        b = np.array([w.bpnn for w in rows])
+        q = np.array([w.pso for w in rows])
+        share = 100 * b.mean(axis=0) / q.mean(axis=0)
+        worse = int(np.sum(np.any(b < 0.0, axis=1)))
+        lines.append(f"| {family} | {len(rows)} | {100 * b[:, 0].mean():.1f} / "
+                     f"{100 * b[:, 1].mean():.1f} % | {100 * q[:, 0].mean():.1f} / "
+                     f"{100 * q[:, 1].mean():.1f} % | {share[0]:.1f} / {share[1]:.1f} % | "
+                     f"{worse} |")
+    lines.append("")
     causes_all: Counter = Counter()
     for family in families:
         rows = worst_requests(_samples(args.run, family), args.count,

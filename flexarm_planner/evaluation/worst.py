@@ -72,11 +72,11 @@ def _suppression(method: dict[str, Any]) -> tuple[float, float]:
     return float(s["paper"]), float(s["coupled"])
 
 
-def worst_requests(samples: Sequence[dict[str, Any]], count: int = 10,
+def worst_requests(samples: Sequence[dict[str, Any]], count: int | None = 10,
                    reference: Sequence[dict[str, Any]] | None = None) -> list[WorstRequest]:
-    """The ``count`` requests of ``samples`` (results.json's, with method ``bpnn``) with the
-    largest gap to PSO, largest first; PSO's figures from ``reference`` (the samples of a run
-    on the same requests, None: ``samples`` themselves).  Raises ValueError when a sample has
+    """The ``count`` requests (None: all) of ``samples`` (results.json's, with method
+    ``bpnn``) with the largest gap to PSO, largest first; PSO's figures from ``reference`` (the
+    samples of a run on the same requests, None: ``samples`` themselves).  Raises ValueError when a sample has
     no feasible bpnn or pso answer, or the reference's requests differ."""
     reference = samples if reference is None else reference
     if len(reference) != len(samples):
@@ -95,7 +95,7 @@ def worst_requests(samples: Sequence[dict[str, Any]], count: int = 10,
                                  _suppression(b), _suppression(p), str(b["candidate"]),
                                  knots[1:-1]))
     rows.sort(key=lambda w: -w.gap)
-    return rows[:count]
+    return rows if count is None else rows[:count]
 
 
 def diagnose(planner: Planner, worst: WorstRequest) -> tuple[Cause, str]:
