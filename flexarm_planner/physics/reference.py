@@ -171,7 +171,9 @@ def theorem2_response(arm: ArmParameters, trajectory: Trajectory,
 def simulate_reference(arm: ArmParameters, trajectory: Trajectory, dt: float = 1e-3,
                        t_after: float = 0.0, rtol: float = 1e-11,
                        atol: float = 1e-12) -> VibrationResponse:
-    """Adaptive DOP853 integration of the coupled model (reference for the RK4 stepper)."""
+    """Adaptive DOP853 integration of the coupled model (reference for the RK4 stepper),
+    sampled every ``dt`` s or a little less over the motion and over the ``t_after`` s of
+    holding, the motion's end one of the samples."""
     n = trajectory.n_joints
     k = arm.stiffness
     damping = damping_coefficients(arm)
@@ -187,8 +189,13 @@ def simulate_reference(arm: ArmParameters, trajectory: Trajectory, dt: float = 1
                                                      - damping * (phid - om))])
 
     th0, om0, _ = trajectory.at_time(0.0)
-    steps = n_steps(tf - t0, dt)
-    t_eval = t0 + (tf - t0) * np.arange(steps + 1) / steps
+    # the motion and the hold sampled apart, so that the motion's end is a sample (J, V_end)
+    t_end = trajectory.knot_times[-1]
+    steps = n_steps(t_end - t0, dt)
+    t_eval = t0 + (t_end - t0) * np.arange(steps + 1) / steps
+    if t_after > 0.0:
+        hold = n_steps(t_after, dt)
+        t_eval = np.concatenate([t_eval, t_end + t_after * np.arange(1, hold + 1) / hold])
     sol = solve_ivp(rhs, (t0, tf), np.concatenate([th0, om0]), method="DOP853", rtol=rtol,
                     atol=atol, t_eval=t_eval)
     if not sol.success:
