@@ -8,11 +8,14 @@ applies (:class:`Cause`):
 
 1. ``SAFETY_NET``: the plan is not the refinement's own (the coupled check stepped back, the
    guard or QC answered: its outcome is not PLANNED);
-2. ``LIMITS``: PSO's via-points lie within :data:`~flexarm_planner.physics.box.BOX_MARGIN` of a
+2. ``MODEL``: BPNN is within :data:`MODEL_TOLERANCE` of PSO under the paper model (or above
+   it) and the gap is the coupled model's alone: the refinement found the paper model's
+   optimum, which rings on the coupled arm;
+3. ``LIMITS``: PSO's via-points lie within :data:`~flexarm_planner.physics.box.BOX_MARGIN` of a
    joint limit, where the box map bends the network's corrections and the refinement's steps;
-3. ``REFINEMENT``: :data:`MORE_STEPS` times the refinement's steps from the same start close at
+4. ``REFINEMENT``: :data:`MORE_STEPS` times the refinement's steps from the same start close at
    least half of the gap under the paper model (the refinement stopped early);
-4. ``PROPOSAL``: none of these: the refinement converged, from the network's proposal, in
+5. ``PROPOSAL``: none of these: the refinement converged, from the network's proposal, in
    another basin than PSO's.
 
 Figures are the planner's (paper model, its ``dt``) for the diagnosis, and the evaluation's
@@ -32,15 +35,20 @@ from flexarm_planner.planning.outcome import PlanOutcome
 from flexarm_planner.planning.planner import Planner
 from flexarm_planner.planning.request import validate_request
 
-__all__ = ["Cause", "WorstRequest", "MORE_STEPS", "worst_requests", "diagnose"]
+__all__ = ["Cause", "WorstRequest", "MORE_STEPS", "MODEL_TOLERANCE", "worst_requests",
+           "diagnose"]
 
 #: How many times the planner's refinement steps the REFINEMENT test grants.
 MORE_STEPS = 4
+#: BPNN this close to PSO under the paper model (suppression, 0.02 = 2 points) puts the gap on
+#: the coupled model (the MODEL cause).
+MODEL_TOLERANCE = 0.02
 
 
 class Cause(enum.Enum):
     """Why a request's BPNN answer falls below PSO's (the module docstring's order)."""
     SAFETY_NET = "safety net"
+    MODEL = "paper model's optimum"
     LIMITS = "limits"
     REFINEMENT = "refinement"
     PROPOSAL = "proposal"
@@ -111,6 +119,10 @@ def diagnose(planner: Planner, worst: WorstRequest) -> tuple[Cause, str]:
     figures = f"planner's J: bpnn {100 * supp:.1f} %, pso {100 * supp_pso:.1f} % (paper)"
     if res.outcome is not PlanOutcome.PLANNED:
         return Cause.SAFETY_NET, f"{res.outcome.name.lower()}: {res.note or res.warnings}; " + figures
+    if worst.bpnn[0] >= worst.pso[0] - MODEL_TOLERANCE and worst.bpnn[1] < worst.pso[1]:
+        return Cause.MODEL, (f"paper model {100 * worst.bpnn[0]:.1f} % against PSO's "
+                             f"{100 * worst.pso[0]:.1f} %, coupled {100 * worst.bpnn[1]:.1f} % "
+                             f"against {100 * worst.pso[1]:.1f} %; " + figures)
     pos = worst.pso_via_points[..., 0]
     room = np.minimum(pos - arm.lower, arm.upper - pos)
     if float(room.min()) < BOX_MARGIN:

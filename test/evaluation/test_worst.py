@@ -60,3 +60,12 @@ def test_a_pso_plan_along_a_joint_limit_is_diagnosed_as_limits():
     cause, detail = diagnose(planner, w)
     assert cause is Cause.LIMITS
     assert "via-point 2 of joint 3 is 0.010 rad from its limit" in detail
+
+
+def test_a_gap_on_the_coupled_model_alone_is_the_paper_models_optimum():
+    planner = Planner(default_arm(), model=MODEL)
+    (w,) = worst_requests(_set(), count=1)
+    w = dataclasses.replace(w, bpnn=(0.9, 0.1), pso=(0.89, 0.9))
+    cause, detail = diagnose(planner, w)
+    assert cause is Cause.MODEL
+    assert "paper model 90.0 % against PSO's 89.0 %, coupled 10.0 % against 90.0 %" in detail
