@@ -33,7 +33,6 @@ from flexarm_planner.physics.box import BOX_MARGIN
 from flexarm_planner.physics.trajectory import rest_state
 from flexarm_planner.planning.outcome import PlanOutcome
 from flexarm_planner.planning.planner import Planner
-from flexarm_planner.planning.request import validate_request
 
 __all__ = ["Cause", "WorstRequest", "MORE_STEPS", "MODEL_TOLERANCE", "worst_requests",
            "diagnose"]
@@ -111,9 +110,9 @@ def diagnose(planner: Planner, worst: WorstRequest) -> tuple[Cause, str]:
     replanning it with ``planner`` (a bpnn planner with its model)."""
     arm = planner.arm
     start, goal = rest_state(worst.start), rest_state(worst.goal)
-    res = planner.plan(start, goal, worst.duration, "bpnn")
+    req = planner.request(start, goal, worst.duration, "bpnn")
+    res = planner.plan_request(req)
     supp = 1.0 - res.objective / res.objective_qc
-    req = validate_request(arm, start, goal, worst.duration, "bpnn")
     J_pso = float(planner.scoring.score(req, worst.pso_via_points[None])[0][1])
     supp_pso = 1.0 - J_pso / res.objective_qc
     figures = f"planner's J: bpnn {100 * supp:.1f} %, pso {100 * supp_pso:.1f} % (paper)"

@@ -13,7 +13,7 @@ import enum
 
 import numpy as np
 
-from flexarm_planner.physics.box import box_correction, clear_of_limits
+from flexarm_planner.physics.box import box_correction, boxed_positions, clear_of_limits
 
 __all__ = ["CandidateSource", "Candidate", "QC_CANDIDATE", "Scored", "Proposal", "ROUNDS",
            "HEAD_ROUNDS", "EXEMPLAR_RADIUS", "boxed_via", "boxed_proposal",
@@ -236,10 +236,8 @@ def stepped_via(via: np.ndarray, step: np.ndarray, lower: np.ndarray, upper: np.
     steps, not a check that rejects them.  Bit for bit ``via + step`` where the step leaves
     room to spare."""
     out = via + step
-    if clear_of_limits(out[..., 0], lower, upper):
-        return out
-    p = np.clip(via[..., 0], lower, upper)
-    out[..., 0] = p + box_correction(step[..., 0], upper - p, p - lower)
+    if not clear_of_limits(out[..., 0], lower, upper):
+        out[..., 0] = boxed_positions(via[..., 0], step[..., 0], lower, upper)
     return out
 
 
