@@ -32,6 +32,11 @@ Pinned to one core with one thread; compiled kernels are warmed up first.
      fallbacks and its answers with a warning (targets 0; a clipping warning no longer exists:
      via-points stay inside the limits by construction).  Suppression per family against PSO
      is ``flexarm evaluate --families N``'s.
+  8. The robustness band (issue 33; ``--band-requests``, default 40, 0: skip): the same general
+     requests planned nominally and with a +-20 % stiffness band (``RobustnessBand(0.2)``),
+     alternating, three rounds; each one's median over the best round.  Target: the band plan's
+     median at most 2 x the nominal plan's, both measured in this run.  What the band buys is
+     ``flexarm evaluate --methods qc,bpnn,bpnn_band``'s robustness section (docs/uncertainty.md).
 """
 from __future__ import annotations
 
@@ -56,6 +61,7 @@ from flexarm_planner.physics.arm import default_arm  # noqa: E402
 from flexarm_planner.evaluation.families import RequestFamily, family_requests  # noqa: E402
 from flexarm_planner.evaluation.protocol import (DEVELOPMENT_SEED, evaluation_goals,  # noqa: E402
                                                  general_requests)
+from flexarm_planner.planning.band import RobustnessBand  # noqa: E402
 from flexarm_planner.planning.planner import REFINE_MODEL, REFINE_MODELS, Planner  # noqa: E402
 from flexarm_planner.resources import default_model_path  # noqa: E402
 from flexarm_planner.planning.pso import PsoSettings, pso_search  # noqa: E402
@@ -99,6 +105,9 @@ def main() -> int:
                          f"{REFINE_MODEL}), to compare with the other in one session")
     ap.add_argument("--family-requests", type=int, default=40,
                     help="requests per request family for part 7 (40; 0: skip)")
+    ap.add_argument("--band-requests", type=int, default=40,
+                    help="general requests for part 8, the robustness band's plan time (40; 0: "
+                         "skip)")
     ap.add_argument("--skip-paper", action="store_true",
                     help="skip parts 1-2 (the paper-domain PSO figures, several minutes)")
     args = ap.parse_args()
@@ -262,6 +271,7 @@ def _general_parts(arm, bp, path, args, reps) -> list:
               f"{first_jit * 1e3:8.1f} ms", f"x{first_jit / first:.0f}", None),
              ("  the import itself", f"{imp * 1e3:8.1f} ms", "(info)", None)]
     rows += _family_parts(arm, bp, args.family_requests)
+    rows += _band_parts(arm, bp, args.band_requests)
     # 6. suppression against PSO on general requests
     n = 20 if args.general_goals is None else args.general_goals
     if n > 0:
@@ -304,6 +314,33 @@ def _family_parts(arm, bp, count: int) -> list:
                  ("  fallbacks, answers with a warning", f"{fallbacks:5d}/{warned:5d}", "0 / 0",
                   fallbacks == 0 and warned == 0)]
     return rows
+
+
+def _band_parts(arm, bp, count: int) -> list:
+    # 8. a +-20 % stiffness band's plan time against the nominal plan's, in the same run
+    if count <= 0:
+        return []
+    starts, ends, durs = general_requests(arm, count, DEVELOPMENT_SEED)
+    band = RobustnessBand(stiffness_uncertainty=0.2)
+    bp.plan(starts[0], ends[0], durs[0], "bpnn", band=band)
+    nominal, banded = [], []
+    for _ in range(3):
+        tn, tb = [], []
+        for s, g, d in zip(starts, ends, durs):
+            t = time.perf_counter()
+            bp.plan(s, g, d, "bpnn")
+            tn.append(time.perf_counter() - t)
+            t = time.perf_counter()
+            bp.plan(s, g, d, "bpnn", band=band)
+            tb.append(time.perf_counter() - t)
+        nominal.append(float(np.median(tn)))
+        banded.append(float(np.median(tb)))
+    n, b = min(nominal), min(banded)
+    return [(f"band +-20 % stiffness: BPNN plan, median of {count} (best of 3 rounds)",
+             f"{b * 1e3:8.2f} ms", "(info)", None),
+            ("  the nominal plan of the same requests, same rounds", f"{n * 1e3:8.2f} ms",
+             "(info)", None),
+            ("  band / nominal", f"{b / n:8.2f} x", "<= 2 x", b <= 2.0 * n)]
 
 
 if __name__ == "__main__":

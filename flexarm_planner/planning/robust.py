@@ -14,18 +14,25 @@ and keeps the motor limits at every sampled payload.
   (:data:`~flexarm_planner.planning.candidates.ROUNDS`); the best qualifying one by the band's
   objective, else X0 (the quintic) as the refinement's start.
 * Refinement (``bpnn`` inside the domain): the damped Gauss-Newton steps of
-  :mod:`.refinement` on the band's objective, the systems of the K arms summed
-  (:func:`~flexarm_planner.physics.kernels.blended_normal_equations_kernel`, each weighted by
-  1 / J_qc,k), first on the paper model (``refine`` steps), then on the blended cost with the
-  linearised coupled model (``blended_steps``, ``linearized`` refinement); a step is kept when
-  it lowers the band's (blended) objective and stays no worse than QC at every arm.
-* Coupled check (``coupled_check``): the plan is run on the coupled model of every sampled arm
-  (:meth:`Safeguards.coupled_ratios <flexarm_planner.planning.safeguards.Safeguards.
-  coupled_ratios>`); if it rings more than the quintic on any, the refinement's earlier points
-  are, last first, and the first that rings less everywhere answers; else the quintic.
+  :mod:`.refinement` on the band's objective, first on the paper model (at most
+  :data:`BAND_REFINE_STEPS`), then on the blended cost with the linearised coupled model (at
+  most :data:`BAND_BLENDED_STEPS`, ``linearized`` refinement).  Each step's system is the sum
+  of the band's corner arms' (:attr:`RobustPlanning.corners`: the nominal arm and the softest
+  and stiffest at each sampled payload; :func:`~flexarm_planner.physics.kernels.
+  blended_normal_equations_kernel`, each weighted by 1 / J_qc,k), and the linearised model's
+  share of the blended cost their mean; a step is kept when it lowers that objective and stays
+  no worse than QC (paper model) at every sampled arm.
+* Coupled check (``coupled_check``): the plan is run on the coupled model of the nominal arm
+  and of every other sampled arm where the linearised coupled model does not already put it
+  below :data:`BAND_CHECK_GATE` x that arm's quintic (:meth:`Safeguards.coupled_ratios
+  <flexarm_planner.planning.safeguards.Safeguards.coupled_ratios>`); if it rings more than the
+  quintic on any, the refinement's earlier points are, last first, and the first that rings
+  less everywhere answers; else the quintic.
 
-What a band costs and buys (vibration at the nominal arm, plan time; figures: docs/planning.md,
-"Robustness band"): K times the scoring, the refinement's systems and the checks.
+What a band costs and buys (vibration at the nominal arm, plan time): docs/uncertainty.md.
+The steps' budgets, the corner arms and the gate are what keeps a band plan's time near twice
+the nominal plan's (``benchmarks/bench_planner.py``, part 8) while every sampled arm still
+bounds the answer: K scorings per tried point, 2-3 arms per system.
 
 No ROS imports.
 """
@@ -56,7 +63,23 @@ from flexarm_planner.planning.safeguards import Safeguards
 from flexarm_planner.planning.scoring import Scoring, nearly_out_of_time
 from flexarm_planner.planning.settings import PlannerSettings
 
-__all__ = ["RobustPlanning", "BandOutcome", "band_arms"]
+__all__ = ["RobustPlanning", "BandOutcome", "band_arms", "BAND_REFINE_STEPS",
+           "BAND_BLENDED_STEPS", "BAND_CHECK_GATE"]
+
+#: Paper-model Gauss-Newton steps of a band plan, at most (and at most the planner's
+#: ``refine``): each tried point is scored on every sampled arm, so a band's step costs several
+#: nominal ones; two steps keep the plan time near twice the nominal plan's, and measured as
+#: well as five on the development requests over the band (docs/uncertainty.md).
+BAND_REFINE_STEPS = 2
+#: Blended steps (linearised coupled model) of a band plan, at most (and at most the planner's
+#: ``blended_steps``).
+BAND_BLENDED_STEPS = 2
+#: The coupled check runs a plan on an arm of the band other than the nominal one only where
+#: the linearised coupled model puts it above this multiple of that arm's quintic: a plan that
+#: model puts below half the quintic's vibration did not ring more than the quintic on the
+#: coupled model on any development request of docs/uncertainty.md.  The nominal arm is always
+#: run, as a nominal plan is.
+BAND_CHECK_GATE = 0.5
 
 
 def band_arms(arm: ArmParameters, extra_payload: float, band: RobustnessBand,
@@ -116,6 +139,17 @@ class RobustPlanning:
             self.scorings.append(sc)
             self.refinements.append(rf)
             self.safeguards.append(Safeguards(sc, settings, rf))
+        # the corners: the nominal arm, and the softest and the stiffest arm at each payload
+        factors = np.array([x.stiffness_factor for x in self.samples])
+        payloads = np.array([x.payload for x in self.samples])
+        corners = [0]
+        for q in dict.fromkeys(payloads.tolist()):
+            at = np.flatnonzero(payloads == q)
+            for k in (at[np.argmin(factors[at])], at[np.argmax(factors[at])]):
+                if int(k) not in corners:
+                    corners.append(int(k))
+        #: indices into ``arms`` of the arms whose systems a band step sums (nominal first)
+        self.corners = tuple(corners)
         # the motor limits depend on the payload only: one arm per sampled payload
         seen: dict[float, ArmParameters] = {}
         for s, a in zip(self.samples, self.arms):
@@ -161,6 +195,7 @@ class RobustPlanning:
         settings = self.settings
         refine_on = network and bool(settings.refine or settings.active_blended_steps)
         J_qc0 = np.nan
+        lin_qc: dict[int, float] = {}  # arm index -> the quintic's linearised J (this request)
         for r, factors in enumerate(rounds):
             cands, labels = round_candidates(proposal, x0, via, r, factors)
             Js, inside, knots, coeffs = self.score(req, cands)
@@ -187,10 +222,10 @@ class RobustPlanning:
             path = [best]
             if refine:
                 best, best_ratios, path = self.refine(req, best, best_ratios, t0, J_qc,
-                                                      coeffs[0])
+                                                      coeffs[0], lin_qc)
             if i is None and not best.candidate.refined:
                 continue
-            checked, note = self.check(req, best, path, t0, coeffs[0])
+            checked, note = self.check(req, best, path, t0, coeffs[0], lin_qc)
             if checked is None:
                 return (BandOutcome(None, 1.0, np.ones(len(self.arms)), note, tuple(warnings),
                                     r, rings_more=True), times, J_qc0)
@@ -207,21 +242,25 @@ class RobustPlanning:
 
     # ------------------------------------------------------------------ refinement
     def refine(self, req: PlanRequest, best: Scored, best_ratios: np.ndarray, t0: float,
-               J_qc: np.ndarray, coeffs_qc: np.ndarray
+               J_qc: np.ndarray, coeffs_qc: np.ndarray, lin_qc: dict[int, float]
                ) -> tuple[Scored, np.ndarray, list[Scored]]:
-        """The paper model's ``refine`` steps on the band's objective from ``best``, then
-        ``blended_steps`` steps on the band's blended cost (``linearized`` refinement only).
-        Returns (the plan: the last point, or after blended steps the last one the linearised
-        model puts no worse than QC at every arm, if any; its r_k (K,); every kept point,
-        ``best`` first)."""
+        """The paper model's steps on the band's objective from ``best`` (at most
+        :data:`BAND_REFINE_STEPS` and ``refine``), then steps on the band's blended cost (at
+        most :data:`BAND_BLENDED_STEPS` and ``blended_steps``; ``linearized`` refinement only).
+        ``lin_qc``: the quintic's linearised J per arm index, filled as computed.  Returns (the
+        plan: the last point, or after blended steps the last one the linearised model puts no
+        worse than QC at every corner arm, if any; its r_k (K,); every kept point, ``best``
+        first)."""
         settings = self.settings
         path = [best]
         point, ratios, _ = self.steps(req, best, best_ratios, t0, J_qc, coeffs_qc, linear=False,
-                                      budget=settings.refine, path=path)
-        if settings.active_blended_steps:
+                                      budget=min(settings.refine, BAND_REFINE_STEPS), path=path,
+                                      lin_qc=lin_qc)
+        blended = min(settings.active_blended_steps, BAND_BLENDED_STEPS)
+        if blended:
             last, last_ratios, certified = self.steps(
                 req, point, ratios, t0, J_qc, coeffs_qc, linear=True,
-                budget=settings.active_blended_steps, path=path)
+                budget=blended, path=path, lin_qc=lin_qc)
             if certified is not None:
                 point, ratios = certified
             elif last is not None:
@@ -230,7 +269,7 @@ class RobustPlanning:
 
     def steps(self, req: PlanRequest, best: Scored, best_ratios: np.ndarray, t0: float,
               J_qc: np.ndarray, coeffs_qc: np.ndarray, *, linear: bool, budget: int,
-              path: list[Scored]
+              path: list[Scored], lin_qc: dict[int, float]
               ) -> tuple[Scored, np.ndarray, tuple[Scored, np.ndarray] | None]:
         """Up to ``budget`` Gauss-Newton steps from ``best`` on the band's objective (paper
         model, or ``linear``: the blended cost with the linearised model), each tried at the
@@ -239,9 +278,10 @@ class RobustPlanning:
         motor limits at every payload; the first step retried with more damping as
         :meth:`Refinement.refine_steps` does.  Returns (last point, its r_k, ``linear`` only:
         the last kept point (and its r_k) the linearised model puts no worse than QC at every
-        arm, else None)."""
+        corner arm, else None).  The systems are the corner arms' (:attr:`corners`), and so is
+        the linearised model's share of the blended cost: the mean over them of J_lin / J_lin,qc
+        (``lin_qc``: the quintic's J_lin per arm index, filled as computed)."""
         settings = self.settings
-        K = len(self.arms)
         times = self.scorings[0].times(req)
         start, goal = np.ascontiguousarray(req.start), np.ascontiguousarray(req.goal)
         T = float(req.duration)
@@ -249,19 +289,19 @@ class RobustPlanning:
         w = settings.pso.paper_weight if linear else 1.0
         if not np.all(J_qc > 0.0):
             return best, best_ratios, None
+        corners = self.corners
         if linear:
-            Jl_qc = np.array([float(rf.linear_J(req, times, coeffs_qc[None], h_lin)[0])
-                              for rf in self.refinements])
+            Jl_qc = np.array([self._linear_qc(req, times, coeffs_qc, k, lin_qc)
+                              for k in corners])
             if not np.all(Jl_qc > 0.0):
                 return best, best_ratios, None
             lps = linear_per_segment(req.duration, len(best.via_points) + 1, h_lin)
-            Jl = np.array([float(rf.linear_J(req, times, best.coefficients[None], h_lin)[0])
-                           for rf in self.refinements])
+            Jl = self._corner_linear_J(req, times, best.coefficients)
             cost_best = _band_blended_cost(w, best_ratios, Jl, Jl_qc)
             certified = (best, best_ratios) if np.all(Jl <= Jl_qc) else None
             damping = BLENDED_DAMPING
         else:
-            Jl_qc, lps = np.ones(K), 1
+            Jl_qc, lps = np.ones(len(corners)), 1
             cost_best = float(best_ratios.mean())
             certified = None
             damping = (LINEARIZED_REFINE_DAMPING if settings.active_blended_steps
@@ -280,10 +320,11 @@ class RobustPlanning:
             A = np.zeros((P, P))
             b = np.zeros(P)
             v = np.ascontiguousarray(via)
-            for a, jq, jlq in zip(self.arms, J_qc, Jl_qc):
-                blend = BlendedCost(w, float(jq), lps, LINEAR_STRIDE, float(jlq))
+            for c, jlq in zip(corners, Jl_qc):
+                blend = BlendedCost(w, float(J_qc[c]), lps, LINEAR_STRIDE, float(jlq))
                 blended_normal_equations_kernel(start, goal, v, T, REFINE_PER_SEGMENT,
-                                                a.arrays(), REFINE_STRIDE, blend, A, b, seed)
+                                                self.arms[c].arrays(), REFINE_STRIDE, blend, A,
+                                                b, seed)
             lm_solve_kernel(A, b, lam, step)
             if not np.all(np.isfinite(step)):
                 break
@@ -295,8 +336,7 @@ class RobustPlanning:
                 if not (inside[0] and np.all(r <= 1.0)):
                     continue
                 if linear:
-                    Jl = np.array([float(rf.linear_J(req, times, coeffs, h_lin)[0])
-                                   for rf in self.refinements])
+                    Jl = self._corner_linear_J(req, times, coeffs[0])
                     cost = _band_blended_cost(w, r, Jl, Jl_qc)
                 else:
                     cost = float(r.mean())
@@ -319,19 +359,40 @@ class RobustPlanning:
                 certified = (point, ratios)
         return point, ratios, certified
 
+    # ------------------------------------------------------------------ linearised model
+    def _linear_qc(self, req: PlanRequest, times: np.ndarray, coeffs_qc: np.ndarray, k: int,
+                   lin_qc: dict[int, float]) -> float:
+        """The quintic coeffs_qc's linearised J on arm ``k`` (exact steps of at most the
+        planner's ``linear_step``), from ``lin_qc`` or computed and added there."""
+        if k not in lin_qc:
+            lin_qc[k] = float(self.refinements[k].linear_J(req, times, coeffs_qc[None],
+                                                           self.settings.linear_step)[0])
+        return lin_qc[k]
+
+    def _corner_linear_J(self, req: PlanRequest, times: np.ndarray, coeffs: np.ndarray
+                         ) -> np.ndarray:
+        """The linearised J of the trajectory coeffs (K, n, 6) on each corner arm, (corners,)."""
+        return np.array([float(self.refinements[k].linear_J(req, times, coeffs[None],
+                                                            self.settings.linear_step)[0])
+                         for k in self.corners])
+
     # ------------------------------------------------------------------ coupled check
     def check(self, req: PlanRequest, best: Scored, path: list[Scored], t0: float,
-              coeffs_qc: np.ndarray) -> tuple[Scored | None, str]:
+              coeffs_qc: np.ndarray, lin_qc: dict[int, float]) -> tuple[Scored | None, str]:
         """The coupled check over the band (``coupled_check`` on): ``best`` if it rings no more
-        than the quintic on the coupled model of every sampled arm; else the last earlier point
-        of ``path`` that does (X0 excepted), else None (the quintic answers).  Skipped for X0
-        itself and when the allowed planning time would run out.  Returns (plan or None,
-        note)."""
+        than the quintic on the coupled model of every sampled arm the check runs (the nominal
+        one, and each other one where the linearised model does not put it below
+        :data:`BAND_CHECK_GATE` x that arm's quintic); else the last earlier point of ``path``
+        that does (X0 excepted), else None (the quintic answers).  Skipped for X0 itself and
+        when the allowed planning time would run out.  ``lin_qc``: the quintic's linearised J
+        per arm index, filled as computed.  Returns (plan or None, note)."""
         if (not self.settings.active_coupled_check or best.candidate == QC_CANDIDATE
                 or nearly_out_of_time(req, t0)):
             return best, ""
         times = self.scorings[0].times(req)
-        worst, where = self._coupled_worst(times, coeffs_qc, best.coefficients)
+        qc_J: list[dict[float, float]] = [{} for _ in self.arms]  # per arm: run QC once a step
+        gated = _Gate(self, req, times, coeffs_qc, lin_qc)
+        worst, where = self._coupled_worst(times, coeffs_qc, best.coefficients, qc_J, gated)
         if worst <= 1.0:
             return best, ""
         why = (f"the coupled model predicts that the {best.candidate} plan rings more than the "
@@ -340,20 +401,23 @@ class RobustPlanning:
         for p in path[::-1]:
             if p.candidate.refined >= best.candidate.refined or p.candidate == QC_CANDIDATE:
                 continue
-            r, _ = self._coupled_worst(times, coeffs_qc, p.coefficients)
+            r, _ = self._coupled_worst(times, coeffs_qc, p.coefficients, qc_J, gated)
             if r <= 1.0:
                 return p, f"{why}: answered with the {p.candidate} plan (at most {r:.3f} x)"
         return None, f"{why}, and so do the steps before it: answered with the quintic (qc)"
 
 
-    def _coupled_worst(self, times: np.ndarray, coeffs_qc: np.ndarray, coeffs: np.ndarray
-                       ) -> tuple[float, str]:
-        """The largest coupled J / J_qc of the trajectory coeffs (K, n, 6) over the band's arms,
-        nominal first, and the arm's sample (as text); stops at the first arm where it rings
-        more than the quintic."""
+    def _coupled_worst(self, times: np.ndarray, coeffs_qc: np.ndarray, coeffs: np.ndarray,
+                       qc_J: list[dict[float, float]], gate: "_Gate") -> tuple[float, str]:
+        """The largest coupled J / J_qc of the trajectory coeffs (K, n, 6) over the band's arms
+        that ``gate`` lets through, nominal first, and the arm's sample (as text); stops at the
+        first arm where it rings more than the quintic.  ``qc_J``: per arm, the quintic's
+        coupled J by RK4 step (:meth:`Safeguards.coupled_ratios`)."""
         worst, where = 0.0, ""
-        for s, sg in zip(self.samples, self.safeguards):
-            r = float(sg.coupled_ratios(times, coeffs_qc, coeffs[None])[0][0])
+        for k, (s, sg, qj) in enumerate(zip(self.samples, self.safeguards, qc_J)):
+            if k > 0 and gate.calm(k, coeffs):
+                continue
+            r = float(sg.coupled_ratios(times, coeffs_qc, coeffs[None], qj)[0][0])
             if r > worst:
                 worst, where = r, str(s)
             if worst > 1.0:
@@ -361,13 +425,35 @@ class RobustPlanning:
         return worst, where
 
 
+@dataclasses.dataclass(frozen=True)
+class _Gate:
+    """Which arms the band's coupled check runs: :meth:`calm` says where the linearised coupled
+    model already puts a plan below :data:`BAND_CHECK_GATE` x the arm's quintic (one
+    request's quintic and its linearised J per arm, ``lin_qc``)."""
+
+    planning: RobustPlanning
+    req: PlanRequest
+    times: np.ndarray
+    coeffs_qc: np.ndarray
+    lin_qc: dict[int, float]
+
+    def calm(self, k: int, coeffs: np.ndarray) -> bool:
+        """Whether the trajectory coeffs (K, n, 6) is below the gate on arm ``k``."""
+        p = self.planning
+        Jl_qc = p._linear_qc(self.req, self.times, self.coeffs_qc, k, self.lin_qc)
+        Jl = float(p.refinements[k].linear_J(self.req, self.times, coeffs[None],
+                                             p.settings.linear_step)[0])
+        return bool(Jl_qc > 0.0 and Jl < BAND_CHECK_GATE * Jl_qc)
+
+
 def _band_blended_cost(w: float, ratios: np.ndarray, Jl: np.ndarray, Jl_qc: np.ndarray
                        ) -> float:
-    """The band's blended cost: the mean over its arms of each arm's blended cost
-    (:func:`~flexarm_planner.physics.cost.blended_cost`) from its paper-model ratio r_k = J_k /
-    J_qc,k and its linearised J (K,) against the quintic's (K,)."""
-    return float(np.mean(blended_cost(w, ratios, 1.0, Jl, Jl_qc, np.zeros(len(ratios)), 0.0,
-                                      1)))
+    """The band's blended cost (:func:`~flexarm_planner.physics.cost.blended_cost`): w times
+    the mean over the sampled arms of the paper-model ratio r_k = J_k / J_qc,k (K,), plus 1 - w
+    times the mean over the corner arms of the linearised J (corners,) as a multiple of the
+    quintic's."""
+    return float(blended_cost(w, np.array([ratios.mean()]), 1.0,
+                              np.array([np.mean(Jl / Jl_qc)]), 1.0, np.zeros(1), 0.0, 1)[0])
 
 
 def _ratios(J: np.ndarray, J_qc: np.ndarray) -> np.ndarray:

@@ -93,7 +93,8 @@ class Safeguards:
                 or nearly_out_of_time(req, t0)):
             return best, ""
         times = self.scoring.times(req)
-        ratios, steps = self.coupled_ratios(times, coeffs_qc, best.coefficients[None])
+        qc_J: dict[float, float] = {}
+        ratios, steps = self.coupled_ratios(times, coeffs_qc, best.coefficients[None], qc_J)
         if ratios[0] <= 1.0:
             return best, ""
         why = ringing_note(best.candidate, float(ratios[0]), float(steps[0]))
@@ -103,7 +104,7 @@ class Safeguards:
                    and p.candidate != QC_CANDIDATE]
         if earlier:
             ratios, steps = self.coupled_ratios(times, coeffs_qc,
-                                                np.stack([p.coefficients for p in earlier]))
+                                                np.stack([p.coefficients for p in earlier]), qc_J)
             for p, r, h in zip(earlier, ratios, steps):
                 if r <= 1.0:
                     return p, (f"{why}: answered with the {p.candidate} plan ({r:.3f} x at "
@@ -125,24 +126,34 @@ class Safeguards:
         ratios, steps = self.coupled_ratios(times, coeffs_qc, coeffs[None])
         return (float(ratios[0]), float(steps[0])) if ratios[0] > 1.0 else None
 
-    def coupled_ratios(self, times: np.ndarray, coeffs_qc: np.ndarray, coeffs: np.ndarray
+    def coupled_ratios(self, times: np.ndarray, coeffs_qc: np.ndarray, coeffs: np.ndarray,
+                       qc_J: dict[float, float] | None = None
                        ) -> tuple[np.ndarray, np.ndarray]:
         """J of the coupled model of each trajectory coeffs (B, K, n, 6) over ``times`` as a
         multiple of the quintic's (coeffs_qc (K, n, 6)), (B,): RK4 at :data:`COUPLED_CHECK_STEP`,
         and where that puts a plan above :data:`COUPLED_CHECK_DOUBT` x the quintic but not above
         it (that step damps the arm's stiff mode away), again at half the step; and the step each
-        ratio was taken at, s (B,)."""
+        ratio was taken at, s (B,).
+
+        ``qc_J`` (RK4 step s -> the quintic's coupled J on this arm): the quintic's J at a step
+        found there is not run again, and a step it is run at is added, so that the checks of
+        one request's several plans run its quintic once per step."""
         arm = self.scoring.arm
-        J = coupled_objective_batch(arm, times, np.concatenate([coeffs_qc[None], coeffs]),
-                                    COUPLED_CHECK_STEP)
-        ratios = J[1:] / J[0]
+        qc_J = {} if qc_J is None else qc_J
+
+        def ratios_at(step: float, batch: np.ndarray) -> np.ndarray:
+            if step in qc_J:
+                return coupled_objective_batch(arm, times, batch, step) / qc_J[step]
+            J = coupled_objective_batch(arm, times, np.concatenate([coeffs_qc[None], batch]),
+                                        step)
+            qc_J[step] = float(J[0])
+            return J[1:] / J[0]
+
+        ratios = ratios_at(COUPLED_CHECK_STEP, coeffs)
         steps = np.full(len(ratios), COUPLED_CHECK_STEP)
         doubt = (ratios > COUPLED_CHECK_DOUBT) & (ratios <= 1.0)
         if doubt.any():
-            J = coupled_objective_batch(arm, times,
-                                        np.concatenate([coeffs_qc[None], coeffs[doubt]]),
-                                        COUPLED_CHECK_STEP / 2)
-            ratios[doubt] = J[1:] / J[0]
+            ratios[doubt] = ratios_at(COUPLED_CHECK_STEP / 2, coeffs[doubt])
             steps[doubt] = COUPLED_CHECK_STEP / 2
         return ratios, steps
 

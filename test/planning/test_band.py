@@ -175,3 +175,91 @@ def test_band_with_a_payload_interval_plans_for_the_heaviest_and_lightest(planne
     for q in (0.0, 0.3):
         arm = dataclasses.replace(ARM, payload=ARM.payload + q)
         assert paper_J(arm, res.trajectory) <= paper_J(arm, qc) * (1 + 5e-3)
+
+
+# ---------------------------------------------------------------------------- what a band plan costs
+
+def test_band_steps_sum_the_corner_arms_nominal_softest_and_stiffest(planner):
+    """The systems of a band's steps: the nominal arm and the softest and stiffest sampled arm
+    at each end of the payload interval, not every sampled arm."""
+    stiff = planner.robust_planning(BAND, 0.0)
+    factors = [s.stiffness_factor for s in stiff.samples]
+    assert [factors[k] for k in stiff.corners] == [1.0, 0.8, 1.2]
+    both = planner.robust_planning(RobustnessBand(0.2, 0.0, 0.3), 0.0)
+    picked = {(both.samples[k].stiffness_factor, both.samples[k].payload) for k in both.corners}
+    assert picked == {(1.0, 0.0), (0.8, 0.0), (1.2, 0.0), (0.8, 0.3), (1.2, 0.3)}
+    assert both.corners[0] == 0  # nominal first
+
+
+def test_band_plan_takes_at_most_the_band_budgets_of_steps(planner, requests):
+    """A band plan takes at most BAND_REFINE_STEPS + BAND_BLENDED_STEPS Gauss-Newton steps
+    (each of its tried points is scored on every sampled arm)."""
+    from flexarm_planner.planning.robust import BAND_BLENDED_STEPS, BAND_REFINE_STEPS
+    S, G, T = requests
+    for i in range(len(T)):
+        res = planner.plan(S[i], G[i], T[i], band=BAND)
+        assert res.candidate.refined <= BAND_REFINE_STEPS + BAND_BLENDED_STEPS
+
+
+def test_band_check_runs_the_nominal_arm_and_the_arms_the_linearised_model_doubts(
+        planner, requests, monkeypatch):
+    """The band's coupled check runs the plan on the nominal arm always, and on another sampled
+    arm exactly where the linearised coupled model does not put it below BAND_CHECK_GATE x that
+    arm's quintic."""
+    from flexarm_planner.planning import robust, safeguards
+    S, G, T = requests
+    stiff = planner.robust_planning(BAND, 0.0)
+    ran = []
+    original = safeguards.Safeguards.coupled_ratios
+
+    def counted(self, times, coeffs_qc, coeffs, qc_J=None):
+        ran.append(next(k for k, sg in enumerate(stiff.safeguards) if sg is self))
+        return original(self, times, coeffs_qc, coeffs, qc_J)
+
+    monkeypatch.setattr(safeguards.Safeguards, "coupled_ratios", counted)
+    gated = []
+    original_calm = robust._Gate.calm
+
+    def calm(self, k, coeffs):
+        out = original_calm(self, k, coeffs)
+        gated.append((k, out))
+        return out
+
+    monkeypatch.setattr(robust._Gate, "calm", calm)
+    res = planner.plan(S[0], G[0], T[0], band=BAND)
+    assert res.candidate.refined and "rings more" not in res.note
+    assert ran[0] == 0  # the nominal arm first, ungated
+    assert sorted(ran[1:]) == sorted(k for k, calm_ in gated if not calm_)
+    assert {k for k, _ in gated} == set(range(1, len(stiff.arms)))
+
+
+def test_coupled_ratios_run_the_quintic_once_per_step_with_a_cache(planner, requests,
+                                                                   monkeypatch):
+    """Safeguards.coupled_ratios with a cache of the quintic's coupled J gives the same ratios
+    as without, and runs the quintic once per RK4 step for several plans of one request."""
+    from flexarm_planner.planning import safeguards
+    S, G, T = requests
+    res = planner.plan(S[1], G[1], T[1])
+    sg = planner.safeguards
+    req = planner.request(S[1], G[1], T[1])
+    times = sg.scoring.times(req)
+    coeffs_qc = sg.scoring.score(req, req.x0[None][:0])[3][0]  # the quintic on the plan's knots
+    plan = res.trajectory.coefficients
+    plain = sg.coupled_ratios(times, coeffs_qc, plan[None])
+    batches = []
+    original = safeguards.coupled_objective_batch
+
+    def counted(arm, t, coeffs, dt):
+        batches.append((len(coeffs), dt))
+        return original(arm, t, coeffs, dt)
+
+    monkeypatch.setattr(safeguards, "coupled_objective_batch", counted)
+    cache: dict[float, float] = {}
+    first = sg.coupled_ratios(times, coeffs_qc, plan[None], cache)
+    second = sg.coupled_ratios(times, coeffs_qc, plan[None], cache)
+    np.testing.assert_array_equal(first[0], plain[0])
+    np.testing.assert_array_equal(second[0], plain[0])
+    runs = {dt: sum(n for n, d in batches if d == dt) for _, dt in batches}
+    steps = set(cache)
+    # the quintic once per step, the plan twice per step it was run at
+    assert all(runs[dt] == 1 + 2 for dt in steps)

@@ -216,7 +216,7 @@ def test_when_every_step_rings_more_the_quintic_answers_with_a_note(planners, mo
     checked, _ = planners
     seen = []
 
-    def every_plan_rings(self, times, coeffs_qc, coeffs):
+    def every_plan_rings(self, times, coeffs_qc, coeffs, qc_J=None):
         seen.append(len(coeffs))
         return np.full(len(coeffs), 10.0), np.full(len(coeffs), 2e-3)
 
