@@ -18,8 +18,14 @@ export VENV
 venv:
 	@tools/setup_env.sh
 
+# Two lanes: the tests that start no ROS node on two workers (pytest-xdist; CPU-bound, each
+# worker its own process), then the ROS tests one at a time (their rates and timeouts are
+# measured against the wall clock, which a second worker beside them would disturb). Both run
+# whatever the first gives; the target fails if either does.
 test: venv
-	$(PY) -m pytest -q
+	@$(PY) -m pytest -q -n 2 -m "not ros"; a=$$?; \
+	$(PY) -m pytest -q -m ros; b=$$?; \
+	if [ $$a -ne 0 ] || [ $$b -ne 0 ]; then exit 1; fi
 
 # The quick lane: no ROS nodes or DDS, no test marked slow (pytest.ini). `make test` runs all.
 test-quick: venv

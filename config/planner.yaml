@@ -13,7 +13,8 @@
     bpnn_blended_steps: 2     # linearized: blended Gauss-Newton steps after the paper ones (0 = none)
     bpnn_linear_step: 0.03    # s, longest exact step of the linearised coupled model in them
     bpnn_coupled_guard: true  # paper refinement only: a plan predicted to ring more than its quintic on the coupled arm is refined on the coupled model instead
-    bpnn_coupled_check: true  # linearized refinement only: a plan that rings more than its quintic on the coupled model (RK4 at 2 ms, 1 ms above 0.5 x the quintic's J) is replaced by an earlier step or the quintic
+    bpnn_coupled_check: true  # linearized refinement only: a plan that rings more than its quintic on the coupled model (RK4 at 2 ms, 1 ms above 0.4 x the quintic's J) is replaced by an earlier step or the quintic
+    bpnn_rescue: true         # a plan the network path left poor (the quintic, a stalled refinement, coupled far above paper) is searched again by a short PSO seeded with it (0.2-1 s; outcome SEARCHED)
     pso:
       particles: 99
       iterations: 80

@@ -23,7 +23,12 @@ MAX_LINES = 520
 
 #: Modules still over :data:`MAX_LINES`, each with why it is not split yet; one that is split is
 #: taken off (test_the_long_module_exceptions_are_still_needed).
-LONG_MODULES: dict[str, str] = {}
+LONG_MODULES: dict[str, str] = {
+    "flexarm_planner/planning/planner.py":
+        "the one planning API: scoring, refinement, safeguards, the band and the rescue search "
+        "are modules of their own already; what is left is the selection the three methods "
+        "share and the results it builds, to move into a module of its own (2026-12-24)",
+}
 
 
 def _modules() -> list[Path]:

@@ -143,6 +143,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "check (a refined bpnn plan that rings more than its quintic on "
                              "the coupled model, RK4 at 2 ms, is replaced by an earlier step or "
                              "the quintic; the node's parameter bpnn_coupled_check)")
+    parser.add_argument("--no-rescue", action="store_true",
+                        help="--local: without the rescue search (a bpnn plan the network path "
+                             "left poor is searched again by a short PSO seeded with it; the "
+                             "node's parameter bpnn_rescue)")
     parser.add_argument("--service", default=SERVICE, help=f"service name (default {SERVICE})")
     parser.add_argument("--timeout", type=float, default=10.0, metavar="S",
                         help="seconds to wait for the planner service (default 10)")
@@ -181,6 +185,8 @@ def _plan_local(args: argparse.Namespace) -> dict:
         values["bpnn_coupled_guard"] = False
     if args.no_coupled_check:
         values["bpnn_coupled_check"] = False
+    if args.no_rescue:
+        values["bpnn_rescue"] = False
     try:
         settings = PlannerSettings.from_parameters(values)
     except ValueError as exc:

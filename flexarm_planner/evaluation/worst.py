@@ -6,8 +6,11 @@ suppression (the mean of the paper-model and coupled gaps, from ``flexarm evalua
 results.json samples); :func:`diagnose` replans one of them and names the first cause that
 applies (:class:`Cause`):
 
-1. ``SAFETY_NET``: the plan is not the refinement's own (the coupled check stepped back, the
-   guard or QC answered: its outcome is not PLANNED);
+1. ``RESCUE``: the network path's answer was poor and the rescue search answered
+   (:mod:`flexarm_planner.planning.rescue`, outcome SEARCHED), still short of PSO: its budget
+   is a short search's;
+   ``SAFETY_NET``: else, the plan is not the refinement's own (the coupled check stepped
+   back, the guard or QC answered: its outcome is not PLANNED);
 2. ``MODEL``: BPNN is within :data:`MODEL_TOLERANCE` of PSO under the paper model (or above
    it) and the gap is the coupled model's alone: the refinement found the paper model's
    optimum, which rings on the coupled arm;
@@ -46,6 +49,7 @@ MODEL_TOLERANCE = 0.02
 
 class Cause(enum.Enum):
     """Why a request's BPNN answer falls below PSO's (the module docstring's order)."""
+    RESCUE = "rescue search"
     SAFETY_NET = "safety net"
     MODEL = "paper model's optimum"
     LIMITS = "limits"
@@ -116,6 +120,8 @@ def diagnose(planner: Planner, worst: WorstRequest) -> tuple[Cause, str]:
     J_pso = float(planner.scoring.score(req, worst.pso_via_points[None])[0][1])
     supp_pso = 1.0 - J_pso / res.objective_qc
     figures = f"planner's J: bpnn {100 * supp:.1f} %, pso {100 * supp_pso:.1f} % (paper)"
+    if res.outcome is PlanOutcome.SEARCHED:
+        return Cause.RESCUE, f"{res.note}; " + figures
     if res.outcome is not PlanOutcome.PLANNED:
         return Cause.SAFETY_NET, f"{res.outcome.name.lower()}: {res.note or res.warnings}; " + figures
     if worst.bpnn[0] >= worst.pso[0] - MODEL_TOLERANCE and worst.bpnn[1] < worst.pso[1]:

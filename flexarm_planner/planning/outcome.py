@@ -22,7 +22,7 @@ __all__ = ["PlanOutcome", "plan_outcome"]
 
 class PlanOutcome(enum.IntEnum):
     """How a plan was answered; where it is set: :mod:`flexarm_planner.planning.planner`
-    (``Planner._qc_result``, ``_negligible_result``, ``_select``)."""
+    (``Planner._qc_result``, ``_negligible_result``, ``_select``, ``_rescued``)."""
 
     #: the method's own answer: ``qc``'s quintic, ``pso``'s search run to its end, ``bpnn``'s
     #: first-round candidate (the network, one of its heads or an exemplar), refined and passed
@@ -61,6 +61,11 @@ class PlanOutcome(enum.IntEnum):
     #: the coupled guard caught the refined plan: its unrefined first-round candidate answered
     #: (``note``)
     GUARD_UNREFINED = 10
+    #: the network path's answer was poor (the quintic, a stalled refinement, or a plan the
+    #: coupled check measured far above the paper model's figure): the rescue search seeded by
+    #: it answered, a better plan on the blended cost (``note``; :mod:`.rescue`); not a
+    #: fallback
+    SEARCHED = 11
 
     @property
     def fallback(self) -> bool:

@@ -65,10 +65,11 @@ from flexarm_planner.planning.pso import PsoResult, PsoSettings, SearchCut, pso_
 from flexarm_planner.planning.qc import motion_energy, qc_trajectory, relative_vibration
 from flexarm_planner.planning.refinement import Refinement, linear_per_segment
 from flexarm_planner.planning.request import PlanRequest, check_payload, validate_request
+from flexarm_planner.planning.rescue import RESCUE_PSO, RescueSearch, rescue_reason
 from flexarm_planner.planning.result import PlanResult
 from flexarm_planner.planning.robust import RobustPlanning, band_arms
 from flexarm_planner.planning.safeguards import Safeguards, ringing_note
-from flexarm_planner.planning.scoring import SELECTION_RESERVE, Scoring
+from flexarm_planner.planning.scoring import SELECTION_RESERVE, Scoring, nearly_out_of_time
 from flexarm_planner.planning.settings import (BLENDED_STEPS, LINEAR_STEP, REFINE_MODEL,
                                               REFINE_MODELS, REFINE_STEPS, PlannerSettings)
 
@@ -407,12 +408,13 @@ class Planner:
 
     # ------------------------------------------------------------------ refinement
     def _refine(self, req: PlanRequest, best: Scored, t0: float, J_qc: float,
-                coeffs_qc: np.ndarray) -> tuple[Scored | None, str]:
+                coeffs_qc: np.ndarray) -> tuple[Scored | None, str, float | None]:
         """``best`` refined (:meth:`Refinement.refine
         <flexarm_planner.planning.refinement.Refinement.refine>`), then judged by the coupled
         check (:meth:`Safeguards.check_refined
         <flexarm_planner.planning.safeguards.Safeguards.check_refined>`).  Returns (plan or
-        None: QC answers, note: "" unless the check replaced the plan)."""
+        None: QC answers, note: "" unless the check replaced the plan, the plan's coupled
+        J / J_qc as the check measured it, None where it did not run)."""
         best, path = self.refinement.refine(req, best, t0, J_qc, coeffs_qc)
         return self.safeguards.check_refined(req, best, path, t0, coeffs_qc)
 
@@ -444,9 +446,11 @@ class Planner:
                                 "joint or motor limits, and its correction scaled down rings "
                                 "more than the quintic on the coupled model: answered with the "
                                 "QC trajectory")
-                return self._qc_result(req, J_qc, t0, warnings, fallback=True, note=note,
-                                       deadline_reached=proposal.deadline_reached,
-                                       outcome=PlanOutcome.QC_SCALED_RINGS_MORE)
+                return self._rescued(
+                    req, proposal, t0, times, (coeffs[0], J_qc), (None, None),
+                    self._qc_result(req, J_qc, t0, warnings, fallback=True, note=note,
+                                    deadline_reached=proposal.deadline_reached,
+                                    outcome=PlanOutcome.QC_SCALED_RINGS_MORE))
             if i is not None:
                 if r > 0:
                     warnings.append(f"{proposal.label} plan was worse than the quintic or left "
@@ -458,12 +462,15 @@ class Planner:
             else:
                 continue
             note = ""
+            coupled_ratio = None
             if refine:
                 unrefined = best
-                best, note = self._refine(req, best, t0, J_qc, coeffs[0])
+                best, note, coupled_ratio = self._refine(req, best, t0, J_qc, coeffs[0])
                 if best is None:
-                    return self._qc_result(req, J_qc, t0, warnings, note=note,
-                                           outcome=PlanOutcome.QC_RINGS_MORE)
+                    return self._rescued(
+                        req, proposal, t0, times, (coeffs[0], J_qc), (None, None),
+                        self._qc_result(req, J_qc, t0, warnings, note=note,
+                                        outcome=PlanOutcome.QC_RINGS_MORE))
             if i is None and not best.candidate.refined:  # the refinement did not beat QC either
                 continue
             if r == 0 and proposal.source is CandidateSource.NETWORK and self.coupled_guard:
@@ -476,19 +483,63 @@ class Planner:
             # the scored trajectory itself (what via_point_trajectory would build, tested)
             traj = Trajectory.from_coefficients(times, best.knots, best.coefficients,
                                                 req.joint_names)
-            return PlanResult(traj, best.objective, J_qc, req.method, time.perf_counter() - t0,
-                              warnings, best.candidate, fallback=proposal.fallback or r > 0,
-                              allowed_planning_time=req.allowed_planning_time,
-                              deadline_reached=proposal.deadline_reached, note=note,
-                              outcome=plan_outcome(proposal, r, note, best,
-                                                    unrefined if refine else None,
-                                                    guarded=self.coupled_guard))
+            result = PlanResult(traj, best.objective, J_qc, req.method,
+                                time.perf_counter() - t0, warnings, best.candidate,
+                                fallback=proposal.fallback or r > 0,
+                                allowed_planning_time=req.allowed_planning_time,
+                                deadline_reached=proposal.deadline_reached, note=note,
+                                outcome=plan_outcome(proposal, r, note, best,
+                                                     unrefined if refine else None,
+                                                     guarded=self.coupled_guard))
+            return self._rescued(req, proposal, t0, times, (coeffs[0], J_qc),
+                                 (best, coupled_ratio), result)
         warnings.append(f"{proposal.label} plan was worse than the quintic (QC) or left the joint "
                         "or motor limits, also with its correction scaled down: answered with the "
                         "QC trajectory")
-        return self._qc_result(req, J_qc, t0, warnings, fallback=True,
-                               deadline_reached=proposal.deadline_reached,
-                               outcome=PlanOutcome.QC_NOT_BEATEN)
+        return self._rescued(req, proposal, t0, times, (coeffs[0], J_qc), (None, None),
+                             self._qc_result(req, J_qc, t0, warnings, fallback=True,
+                                             deadline_reached=proposal.deadline_reached,
+                                             outcome=PlanOutcome.QC_NOT_BEATEN))
+
+    # ------------------------------------------------------------------ rescue search
+    def _rescued(self, req: PlanRequest, proposal: Proposal, t0: float, times: np.ndarray,
+                 qc: tuple[np.ndarray, float], plan: tuple[Scored | None, float | None],
+                 result: PlanResult) -> PlanResult:
+        """``result`` (the network path's answer; ``plan``: its Scored, None where the quintic
+        answered, and its coupled J / J_qc as the coupled check measured it; ``qc``: the
+        quintic's coefficients and J), or the rescue search's plan where
+        :func:`~.rescue.rescue_reason` asks for one and it wins (:mod:`.rescue`).  Only for the
+        network's own proposal with ``rescue`` on, not for a fallback's or a band."""
+        settings, (coeffs_qc, J_qc), (best, coupled_ratio) = self.settings, qc, plan
+        if (not settings.rescue or proposal.source is not CandidateSource.NETWORK
+                or proposal.fallback or req.band.active or not J_qc > 0.0
+                or nearly_out_of_time(req, t0)):
+            return result
+        reason = rescue_reason(best is None, 1.0 if best is None else best.objective / J_qc,
+                               coupled_ratio, 0 if best is None else best.candidate.refined,
+                               settings.refine + settings.active_blended_steps)
+        if reason is None:
+            return result
+        deadline = (None if req.allowed_planning_time is None
+                    else t0 + req.allowed_planning_time - SELECTION_RESERVE)
+        found = RescueSearch(self.arm, self.scoring, self.safeguards).run(
+            req, reason, proposal.via if best is None else best.via_points, plan,
+            times=times, coeffs_qc=coeffs_qc, J_qc=J_qc, deadline=deadline,
+            label=str(result.candidate))
+        if found is None:
+            return result
+        cut = found.search.deadline_reached
+        return PlanResult(Trajectory.from_coefficients(times, found.knots, found.coefficients,
+                                                       req.joint_names),
+                          found.objective, J_qc, req.method, time.perf_counter() - t0,
+                          list(result.warnings)
+                          + ([_cut_warning(found.search, RESCUE_PSO, req, "rescue search")]
+                             if cut else []),
+                          Candidate(CandidateSource.PSO), fallback=False,
+                          allowed_planning_time=req.allowed_planning_time,
+                          deadline_reached=cut,
+                          note=found.note + (f"; {result.note}" if result.note else ""),
+                          outcome=PlanOutcome.SEARCHED)
 
 
 def _cut_warning(res: PsoResult, settings: PsoSettings, req: PlanRequest, search: str) -> str:

@@ -79,7 +79,7 @@ class Safeguards:
     refinement: Refinement
 
     def check_refined(self, req: PlanRequest, best: Scored, path: list[Scored], t0: float,
-                      coeffs_qc: np.ndarray) -> tuple[Scored | None, str]:
+                      coeffs_qc: np.ndarray) -> tuple[Scored | None, str, float | None]:
         """The refined plan ``best`` (:meth:`~flexarm_planner.planning.refinement.Refinement.
         refine`, which visited ``path``), checked with ``coupled_check`` against QC (the
         quintic coeffs_qc) under the coupled model itself (:meth:`coupled_ratios`); if it rings
@@ -87,16 +87,18 @@ class Safeguards:
         candidate itself (X0 excepted), and the first that does not answers; if none, None
         (QC).  The check is skipped when the answer is X0 itself (no step kept from the
         quintic), and when the allowed planning time would run out (as the steps stop then).
-        Returns (plan or None, note: "" unless the check replaced the plan)."""
+        Returns (plan or None, note: "" unless the check replaced the plan, the answered
+        plan's coupled J / J_qc as the check measured it: None where it did not run or the
+        quintic answers)."""
         # X0 itself, no step kept: the quintic cannot ring more than itself
         if (not self.settings.active_coupled_check or best.candidate == QC_CANDIDATE
                 or nearly_out_of_time(req, t0)):
-            return best, ""
+            return best, "", None
         times = self.scoring.times(req)
         qc_J: dict[float, float] = {}
         ratios, steps = self.coupled_ratios(times, coeffs_qc, best.coefficients[None], qc_J)
         if ratios[0] <= 1.0:
-            return best, ""
+            return best, "", float(ratios[0])
         why = ringing_note(best.candidate, float(ratios[0]), float(steps[0]))
         # the steps before it, last first; not X0 (the refinement started from QC): QC answers
         earlier = [p for p in path[::-1]
@@ -108,8 +110,9 @@ class Safeguards:
             for p, r, h in zip(earlier, ratios, steps):
                 if r <= 1.0:
                     return p, (f"{why}: answered with the {p.candidate} plan ({r:.3f} x at "
-                               f"{1e3 * h:g} ms)")
-        return None, f"{why}, and so do the steps before it: answered with the quintic (qc)"
+                               f"{1e3 * h:g} ms)"), float(r)
+        return (None, f"{why}, and so do the steps before it: answered with the quintic (qc)",
+                None)
 
     def rings_more(self, req: PlanRequest, t0: float, times: np.ndarray,
                    coeffs_qc: np.ndarray, coeffs: np.ndarray) -> tuple[float, float] | None:

@@ -117,6 +117,11 @@ class PlannerSettings:
             round (the network's correction scaled down) is checked too.  The linearised model
             the blended steps use misjudges some large, fast moves; its cost per plan:
             benchmarks/plan_profile.py, docs/planning.md "The time target".
+        rescue: rescue the network path's poor answers of ``bpnn`` requests inside the
+            domain with a short PSO search seeded by them (:mod:`~flexarm_planner.planning.
+            rescue`: the quintic answered, the refinement stalled at 0.35 x the quintic's J or above,
+            or the coupled check measured far more than the paper model); the result says so
+            (``outcome`` SEARCHED, ``note``).  Node parameter ``bpnn_rescue``.
         band: the robustness band of a request that names none (node parameters
             ``robustness.*``; :class:`~flexarm_planner.planning.band.RobustnessBand`,
             docs/uncertainty.md); ``NOMINAL``: none.
@@ -141,6 +146,7 @@ class PlannerSettings:
     linear_step: float = LINEAR_STEP
     coupled_guard: bool = True
     coupled_check: bool = True
+    rescue: bool = True
     band: RobustnessBand = NOMINAL
 
     def __post_init__(self) -> None:
@@ -167,7 +173,7 @@ class PlannerSettings:
         if not self.negligible_vibration >= 0:
             raise ValueError(f"negligible_vibration must be >= 0, got "
                              f"{self.negligible_vibration}")
-        for name in ("coupled_guard", "coupled_check"):
+        for name in ("coupled_guard", "coupled_check", "rescue"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name} must be true or false, got {getattr(self, name)!r}")
         if self.refine_model == "paper":
@@ -230,7 +236,7 @@ class PlannerSettings:
 PARAMETER_FIELDS = {"bpnn_exemplars": "exemplars", "bpnn_refine": "refine",
                     "bpnn_refine_model": "refine_model", "bpnn_blended_steps": "blended_steps",
                     "bpnn_linear_step": "linear_step", "bpnn_coupled_guard": "coupled_guard",
-                    "bpnn_coupled_check": "coupled_check"}
+                    "bpnn_coupled_check": "coupled_check", "bpnn_rescue": "rescue"}
 #: the PsoSettings fields the node's ``pso.*`` parameters set
 PSO_PARAMETER_FIELDS = ("particles", "iterations", "inertia", "cognitive", "social",
                         "polish_iterations")

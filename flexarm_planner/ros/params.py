@@ -173,6 +173,13 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
                   "refinement step before it that does not, else by the quintic, with a note (a "
                   "scaled-down correction of the selection's second round: by the quintic); "
                   "its cost per plan: docs/planning.md"),
+    ParameterSpec("bpnn_rescue", PLANNER, ParameterKind.BOOL, True,
+                  "a bpnn plan the network path left poor (the quintic answered, the "
+                  "refinement stalled at 0.35 x the quintic's J or above, or the coupled check "
+                  "measured far more than the paper model) is searched again by a short PSO "
+                  "seeded with it (12 x 5 and 20 polish iterations, typically 0.2-1 s), which "
+                  "answers where it is better (outcome SEARCHED, with a note); docs/planning.md "
+                  "'The rescue search'"),
     ParameterSpec("pso.particles", PLANNER, ParameterKind.INTEGER, _PSO.particles,
                   "PSO swarm size (paper: 99)", (1, 10000)),
     ParameterSpec("pso.iterations", PLANNER, ParameterKind.INTEGER, _PSO.iterations,

@@ -69,3 +69,20 @@ def test_a_gap_on_the_coupled_model_alone_is_the_paper_models_optimum():
     cause, detail = diagnose(planner, w)
     assert cause is Cause.MODEL
     assert "paper model 90.0 % against PSO's 89.0 %, coupled 10.0 % against 90.0 %" in detail
+
+
+@pytest.mark.slow
+def test_a_request_the_rescue_search_answered_is_diagnosed_as_rescue():
+    """The at_limit development request 55: the coupled check replaced every refined point by
+    the quintic, and the rescue search answered (outcome SEARCHED)."""
+    from flexarm_planner.evaluation.families import RequestFamily, family_requests
+    from flexarm_planner.evaluation.protocol import DEVELOPMENT_SEED
+
+    arm = default_arm()
+    S, G, T = family_requests(arm, RequestFamily.AT_LIMIT, 56, DEVELOPMENT_SEED)
+    via = x0_via_points(rest_state(S[55]), rest_state(G[55]), T[55], 3)
+    (w,) = worst_requests([_sample(55, S[55], G[55], T[55], (0.3, 0.3), (0.9, 0.9), via)],
+                          count=1)
+    cause, detail = diagnose(Planner(arm, model=MODEL), w)
+    assert cause is Cause.RESCUE
+    assert detail.startswith("the quintic answered: the rescue search seeded by")

@@ -57,7 +57,9 @@ SCALED = ([2.1268, 2.0069, 0.4591], [2.3328, -1.9225, 0.7203], 0.745)         # 
 @pytest.fixture(scope="module")
 def planners():
     model = default_model_path()
-    return Planner(ARM, model=model), Planner(ARM, model=model, coupled_check=False)
+    # the rescue search off in both: these tests are of the check alone (test_rescue.py)
+    return (Planner(ARM, model=model, rescue=False),
+            Planner(ARM, model=model, coupled_check=False, rescue=False))
 
 
 def test_the_judge_reproduces_the_spec_and_the_simulators_rk4():

@@ -42,8 +42,9 @@ CALM = ([0.6491, -1.5979, 1.0884], [2.3184, 1.8788, -1.3771], 1.185)         # r
 @pytest.fixture(scope="module")
 def planners():
     model = default_model_path()
-    return (Planner(ARM, model=model, refine_model="paper"),
-            Planner(ARM, model=model, refine_model="paper", coupled_guard=False))
+    # the rescue search off in both: these tests are of the guard alone (test_rescue.py)
+    return (Planner(ARM, model=model, refine_model="paper", rescue=False),
+            Planner(ARM, model=model, refine_model="paper", coupled_guard=False, rescue=False))
 
 
 @pytest.mark.parametrize("request_", [RINGING, RESCUED], ids=["ringing", "rescued"])

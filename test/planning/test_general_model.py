@@ -25,7 +25,9 @@ TINY = AmortizedSettings(hidden=8, steps=3, batch_size=8, objective_steps=40, va
 def planner(tmp_path_factory):
     path = tmp_path_factory.mktemp("general") / "general.npz"
     train_general(ARM, path, TINY, resume=False)
-    return Planner(ARM, model=path,
+    # the rescue search off: these tests are of the domain and the network path (a tiny
+    # model's poor plans would all be searched again: test_rescue.py)
+    return Planner(ARM, model=path, rescue=False,
                    fallback_pso=PsoSettings(particles=6, iterations=3, polish_iterations=2))
 
 

@@ -112,12 +112,13 @@ def test_a_correction_far_too_large_is_scaled_down_then_replaced_by_the_quintic(
     """The primary head's correction made ``factor`` x larger (its output range scaled): at 10 x
     the first round's 1, 3/4 and 1/2 of it lose to QC, the second round's 1/4 answers; at 40 x
     that loses too and the quintic answers; each a fallback with its warning (without
-    refinement, which would start from X0 instead)."""
+    refinement, which would start from X0 instead, and without the rescue search, which would
+    search from the quintic's answer: test_rescue.py)."""
     from flexarm_planner.planning.bpnn import MinMax
 
     norm = primary.output_norm
     big = dataclasses.replace(primary, output_norm=MinMax(factor * norm.lo, factor * norm.hi))
-    res = Planner(ARM, model=big, refine=0, blended_steps=0, exemplars=0).plan(
+    res = Planner(ARM, model=big, refine=0, blended_steps=0, exemplars=0, rescue=False).plan(
         [0.3, 0.5, -0.3], [1.0, -0.4, 0.9], 1.3, "bpnn")
     assert res.outcome is PlanOutcome[outcome] and res.fallback and res.outcome.fallback
     assert res.candidate.fields() == candidate

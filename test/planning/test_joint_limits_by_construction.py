@@ -35,9 +35,11 @@ def test_requests_at_a_joint_limit_are_planned_on_the_network_path_inside_the_li
     for s, g, d in zip(S, G, T):
         res = planner.plan(s, g, float(d), "bpnn")
         # the network's path: no fallback, no warning (a proposal that does not beat QC
-        # refines from X0, "qc +gnK", still on that path)
+        # refines from X0, "qc +gnK", still on that path; the rescue search may answer after
+        # it, its search box inside the limits too)
         assert res.warnings == [] and not res.fallback, res.warnings
-        assert res.outcome in (PlanOutcome.PLANNED, PlanOutcome.NEGLIGIBLE_VIBRATION)
+        assert res.outcome in (PlanOutcome.PLANNED, PlanOutcome.NEGLIGIBLE_VIBRATION,
+                               PlanOutcome.SEARCHED)
         knots = res.trajectory.knots[:, :, 0]
         assert np.all(knots >= arm.lower) and np.all(knots <= arm.upper)
         assert _dense_excursion(arm, res.trajectory) == 0.0

@@ -37,14 +37,15 @@ def test_the_node_parameter_table_declares_every_setting_at_its_default():
 
 def test_each_parameter_sets_its_own_field():
     changed = {"bpnn_exemplars": 0, "bpnn_refine": 3, "bpnn_blended_steps": 1,
-               "bpnn_linear_step": 0.02, "bpnn_coupled_check": False, "pso.particles": 12,
+               "bpnn_linear_step": 0.02, "bpnn_coupled_check": False, "bpnn_rescue": False,
+               "pso.particles": 12,
                "pso.iterations": 7, "pso.inertia": 0.5, "pso.cognitive": 1.0, "pso.social": 1.1,
                "pso.polish_iterations": 3, "robustness.stiffness_uncertainty": 0.15,
                "robustness.payload_lower": 0.1, "robustness.payload_upper": 0.4}
     s = PlannerSettings.from_parameters(changed)
     assert s.band == RobustnessBand(0.15, 0.1, 0.4)
-    assert (s.exemplars, s.refine, s.blended_steps, s.linear_step, s.coupled_check) == \
-        (0, 3, 1, 0.02, False)
+    assert (s.exemplars, s.refine, s.blended_steps, s.linear_step, s.coupled_check,
+            s.rescue) == (0, 3, 1, 0.02, False, False)
     assert dataclasses.astuple(s.pso)[:5] == (12, 7, 0.5, 1.0, 1.1)
     assert s.pso.polish_iterations == 3
     paper = PlannerSettings.from_parameters({"bpnn_refine_model": "paper",
