@@ -529,16 +529,16 @@ class Planner:
         if found is None:
             return result
         cut = found.search.deadline_reached
+        # the network path's warnings were of the plan the search replaced: said in the note
+        before = "".join(f"; {x}" for x in [result.note, *result.warnings] if x)
         return PlanResult(Trajectory.from_coefficients(times, found.knots, found.coefficients,
                                                        req.joint_names),
                           found.objective, J_qc, req.method, time.perf_counter() - t0,
-                          list(result.warnings)
-                          + ([_cut_warning(found.search, RESCUE_PSO, req, "rescue search")]
-                             if cut else []),
+                          [_cut_warning(found.search, RESCUE_PSO, req, "rescue search")]
+                          if cut else [],
                           Candidate(CandidateSource.PSO), fallback=False,
                           allowed_planning_time=req.allowed_planning_time,
-                          deadline_reached=cut,
-                          note=found.note + (f"; {result.note}" if result.note else ""),
+                          deadline_reached=cut, note=found.note + before,
                           outcome=PlanOutcome.SEARCHED)
 
 

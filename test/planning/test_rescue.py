@@ -97,6 +97,20 @@ def test_rescued_plans_vibrate_far_less_on_the_coupled_arm(planners, at_limit, w
 
 
 @pytest.mark.slow
+def test_a_rescued_scaled_correction_carries_its_warning_in_the_note_not_as_a_warning(planners):
+    """The at_limit request 22: the network's correction was scaled down (a fallback with its
+    warning); the rescue search's plan answers, no fallback, and the note keeps what the
+    network path said."""
+    rescued, plain = planners
+    S, G, T = family_requests(ARM, RequestFamily.AT_LIMIT, 23, DEVELOPMENT_SEED)
+    before = plain.plan(S[22], G[22], T[22])
+    res = rescued.plan(S[22], G[22], T[22])
+    assert before.outcome is PlanOutcome.SCALED_CORRECTION and before.warnings
+    assert res.outcome is PlanOutcome.SEARCHED and not res.fallback and res.warnings == []
+    assert before.warnings[0] in res.note
+
+
+@pytest.mark.slow
 def test_without_the_rescue_the_network_path_answers_as_it_did(planners, at_limit):
     _, plain = planners
     start, goal, T = at_limit[1]
