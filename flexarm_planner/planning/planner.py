@@ -336,7 +336,10 @@ class Planner:
     def searches(self, req: PlanRequest) -> bool:
         """Whether planning ``req`` (from :meth:`request`) starts a PSO search: ``pso``, or
         ``bpnn`` outside the model's domain (the seeded short search).  What a caller planning
-        once warms up for (:meth:`warm_up`): a search's polish imports scipy.optimize."""
+        once warms up for (:meth:`warm_up`): a search's polish imports scipy.optimize.  A
+        ``bpnn`` request inside the domain may still start the rescue search (:mod:`.rescue`),
+        which only its plan can tell: in a process that has not warmed up, that one plan
+        also pays for the import."""
         return req.method == "pso" or bool(self._domain_reasons(req))
 
     # ------------------------------------------------------------------ negligible vibration
