@@ -302,6 +302,9 @@ def fastest_calm_move(planner: Planner, start, goal, method: str, tolerance: flo
     t0 = time.perf_counter()
     settings = settings or CalmSettings()
     tol = validate_tolerance(tolerance)
+    # every scanned duration is a plan of its own: a rescue search per duration would multiply
+    # the scan's time for the same answer (docs/planning.md, "Fastest calm move")
+    planner = planner.without_rescue()
     arm = planner.arm
     req = planner.request(start, goal, settings.max_duration, method, seed,
                           joint_names=joint_names, allowed_planning_time=allowed_planning_time)

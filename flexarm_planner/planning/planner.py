@@ -130,6 +130,7 @@ class Planner:
         self._payload_planners: dict[float, Planner] = {}
         #: band plannings per (band, payload) (:meth:`robust_planning`)
         self._band_plannings: dict[tuple[RobustnessBand, float], RobustPlanning] = {}
+        self._no_rescue: Planner | None = None  # (:meth:`without_rescue`)
 
     # the settings as this planner applies them, derived (a refinement's knobs are off under
     # the other refinement: PlannerSettings.active_*)
@@ -178,6 +179,22 @@ class Planner:
                 Planner(self.arm, model=self.model, settings=self.settings,
                         refine_model="linearized").plan(z, g, 1.0, "bpnn")
 
+    def without_rescue(self) -> "Planner":
+        """This planner with the rescue search off (``rescue=False``; itself when it is off):
+        for callers that plan many durations of one move and keep one of them (the fastest
+        calm move's scan), where a search per scanned duration would multiply the time.  Made
+        once and kept."""
+        if not self.settings.rescue:
+            return self
+        if self._no_rescue is None:
+            clone = copy.copy(self)
+            clone.settings = self.settings.replace(rescue=False)
+            clone.scoring, clone.refinement, clone.safeguards = _rooms(clone.arm, clone.settings)
+            clone._payload_planners, clone._band_plannings = {}, {}
+            clone._no_rescue = clone
+            self._no_rescue = clone
+        return self._no_rescue
+
     #: planners kept per request payload (:meth:`for_payload`), the least recently made dropped
     PAYLOAD_PLANNERS = 8
 
@@ -204,6 +221,7 @@ class Planner:
             clone.extra_payload = p
             clone._payload_planners = {}
             clone._band_plannings = {}  # its own arm's (a copy would share the parent's)
+            clone._no_rescue = None
             if len(self._payload_planners) >= self.PAYLOAD_PLANNERS:
                 self._payload_planners.pop(next(iter(self._payload_planners)))
         self._payload_planners[p] = clone

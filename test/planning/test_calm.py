@@ -189,3 +189,32 @@ def test_no_feasible_duration_up_to_the_longest_is_a_motor_limit_error(planner):
 def test_bad_settings_are_refused(field, value, match):
     with pytest.raises(ValueError, match=match):
         CalmSettings(**{field: value})
+
+
+def test_the_scan_plans_without_the_rescue_search_and_answers_as_a_planner_without_it(
+        monkeypatch):
+    """Each scanned duration is a plan of its own: the scan runs with the rescue search off
+    (Planner.without_rescue), so a planner with it answers what one without it does, and no
+    scanned plan is a rescue's."""
+    from flexarm_planner.planning.outcome import PlanOutcome
+    from flexarm_planner.resources import default_model_path
+
+    with_rescue = Planner(ARM, default_model_path())
+    assert with_rescue.settings.rescue and not with_rescue.without_rescue().settings.rescue
+    assert with_rescue.without_rescue() is with_rescue.without_rescue()  # made once
+    planned = []
+    original = Planner.plan
+
+    def recorded(self, *args, **kwargs):
+        res = original(self, *args, **kwargs)
+        planned.append((self.settings.rescue, res.outcome))
+        return res
+
+    monkeypatch.setattr(Planner, "plan", recorded)
+    a = fastest_calm_move(with_rescue, ZERO, [1.5, -1.0, 2.0], "bpnn", 0.2)
+    b = fastest_calm_move(Planner(ARM, default_model_path(), rescue=False), ZERO,
+                          [1.5, -1.0, 2.0], "bpnn", 0.2)
+    assert a.status is CalmStatus.MET and a.duration == b.duration
+    assert np.array_equal(a.plan.trajectory.knots, b.plan.trajectory.knots)
+    assert planned and not any(rescue for rescue, _ in planned)
+    assert all(outcome is not PlanOutcome.SEARCHED for _, outcome in planned)
