@@ -109,6 +109,8 @@ def main(argv=None) -> int:
             J = judged(res.trajectory)
             for m in models:
                 supp[(w, m)].append(1.0 - J[m] / J_qc[m])
+        # progress (two default PSO searches a request: the run takes a while)
+        print(f"  request {i + 1} of {len(payloads)} done", file=sys.stderr, flush=True)
     print(f"{'planning':<32} {'model':<8} {'mean supp.':>11} {'worst':>8} {'worse than QC':>14}"
           f" {'median time':>12}")
     for w in ways:
