@@ -530,9 +530,12 @@ class Planner:
         answered, and its coupled J / J_qc as the coupled check measured it; ``qc``: the
         quintic's coefficients and J), or the rescue search's plan where
         :func:`~.rescue.rescue_reason` asks for one and it wins (:mod:`.rescue`).  Only for the
-        network's own proposal with ``rescue`` on, not for a fallback's or a band."""
+        network's own proposal with ``rescue`` on and the coupled check running (the
+        ``linearized`` refinement), not for a fallback's or a band."""
         settings, (coeffs_qc, J_qc), (best, coupled_ratio) = self.settings, qc, plan
-        if (not settings.rescue or proposal.source is not CandidateSource.NETWORK
+        # only where the coupled check runs: it judges the rescued plan too
+        if (not settings.rescue or not settings.active_coupled_check
+                or proposal.source is not CandidateSource.NETWORK
                 or proposal.fallback or req.band.active or not J_qc > 0.0
                 or nearly_out_of_time(req, t0)):
             return result

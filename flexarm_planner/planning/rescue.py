@@ -121,7 +121,8 @@ class Rescued:
 @dataclasses.dataclass(frozen=True)
 class RescueSearch:
     """The rescue search of one planner: its arm, its scoring (the selection's checks) and its
-    safeguards (the coupled check's ratios), and the blended cost's paper weight."""
+    safeguards (the coupled check's ratios; the settings' blended-cost weight).  For a planner
+    whose coupled check runs (the caller's condition)."""
 
     arm: ArmParameters
     scoring: Scoring
@@ -146,25 +147,20 @@ class RescueSearch:
             return None
         paper = 1.0 if best is None else best.objective / J_qc
         rescued_paper = float(Js[0]) / J_qc
-        w = settings.pso.paper_weight
-        if settings.active_coupled_check:
-            extra = [] if best is None or coupled_ratio is not None else [best.coefficients]
-            ratios, _ = self.safeguards.coupled_ratios(times, coeffs_qc,
-                                                       np.stack([coeffs[0]] + extra))
-            rescued = (rescued_paper, float(ratios[0]))
-            before = (paper, 1.0 if best is None else
-                      (coupled_ratio if coupled_ratio is not None else float(ratios[1])))
-        else:  # no coupled model to judge by: the paper model alone
-            w, rescued, before = 1.0, (rescued_paper, 0.0), (paper, 0.0)
-        if not rescue_wins(w, before, rescued):
+        # the coupled check's ratios (the plan's own, where its check did not measure it)
+        extra = [] if best is None or coupled_ratio is not None else [best.coefficients]
+        ratios, _ = self.safeguards.coupled_ratios(times, coeffs_qc,
+                                                   np.stack([coeffs[0]] + extra))
+        rescued = (rescued_paper, float(ratios[0]))
+        before = (paper, 1.0 if best is None else
+                  (coupled_ratio if coupled_ratio is not None else float(ratios[1])))
+        if not rescue_wins(settings.pso.paper_weight, before, rescued):
             return None
-        coupled = w < 1.0
-        what = ("" if best is None else f" ({label} plan at {paper:.3f} x the quintic's J"
-                + (f", {before[1]:.3f} x on the coupled model" if coupled else "") + ")")
+        what = ("" if best is None else f" ({label} plan at {paper:.3f} x the quintic's J, "
+                f"{before[1]:.3f} x on the coupled model)")
         note = (f"{reason.value}{what}: the rescue search seeded by "
                 f"{'the network' + chr(39) + 's proposal' if best is None else 'it'} "
                 f"({RESCUE_PSO.particles} particles x {RESCUE_PSO.iterations} iterations, "
                 f"{RESCUE_PSO.polish_iterations} polish iterations) answered, at "
-                f"{rescued[0]:.3f} x the quintic's J"
-                + (f", {rescued[1]:.3f} x on the coupled model" if coupled else ""))
+                f"{rescued[0]:.3f} x the quintic's J, {rescued[1]:.3f} x on the coupled model")
         return Rescued(knots[0], coeffs[0], float(Js[0]), note, found)

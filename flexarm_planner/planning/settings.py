@@ -121,7 +121,8 @@ class PlannerSettings:
             domain with a short PSO search seeded by them (:mod:`~flexarm_planner.planning.
             rescue`: the quintic answered, the refinement stalled at 0.35 x the quintic's J or above,
             or the coupled check measured far more than the paper model); the result says so
-            (``outcome`` SEARCHED, ``note``).  Node parameter ``bpnn_rescue``.
+            (``outcome`` SEARCHED, ``note``).  Only with ``refine_model`` ``linearized``,
+            whose coupled check judges the rescued plan too.  Node parameter ``bpnn_rescue``.
         band: the robustness band of a request that names none (node parameters
             ``robustness.*``; :class:`~flexarm_planner.planning.band.RobustnessBand`,
             docs/uncertainty.md); ``NOMINAL``: none.

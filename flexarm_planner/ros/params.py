@@ -174,7 +174,8 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
                   "scaled-down correction of the selection's second round: by the quintic); "
                   "its cost per plan: docs/planning.md"),
     ParameterSpec("bpnn_rescue", PLANNER, ParameterKind.BOOL, True,
-                  "a bpnn plan the network path left poor (the quintic answered, the "
+                  "with bpnn_refine_model linearized: a bpnn plan the network path left poor "
+                  "(the quintic answered, the "
                   "refinement stalled at 0.35 x the quintic's J or above, or the coupled check "
                   "measured far more than the paper model) is searched again by a short PSO "
                   "seeded with it (12 x 5 and 20 polish iterations, typically 0.2-1 s), which "

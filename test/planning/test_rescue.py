@@ -129,3 +129,14 @@ def test_the_allowed_planning_time_bounds_the_rescue(planners, at_limit):
     assert res.planning_time < 0.3 + 0.05
     qc = qc_trajectory(res.trajectory.knots[0], res.trajectory.knots[-1], T)
     assert paper_J(ARM, res.trajectory) <= paper_J(ARM, qc) * (1 + 5e-3)
+
+
+@pytest.mark.slow
+def test_no_rescue_without_the_coupled_check_to_judge_it():
+    """With the paper refinement (the coupled guard, no coupled check) the rescue search does
+    not run, nothing would judge its plan on the coupled model: the at_limit request 29, whose
+    answer there is the quintic (QC_NOT_BEATEN: a reason to rescue, and a rescue search would
+    win on it), stays so."""
+    S, G, T = family_requests(ARM, RequestFamily.AT_LIMIT, 30, DEVELOPMENT_SEED)
+    res = Planner(ARM, default_model_path(), refine_model="paper").plan(S[29], G[29], T[29])
+    assert res.outcome is PlanOutcome.QC_NOT_BEATEN
