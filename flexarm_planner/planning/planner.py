@@ -546,7 +546,7 @@ class Planner:
             return result
         deadline = (None if req.allowed_planning_time is None
                     else t0 + req.allowed_planning_time - SELECTION_RESERVE)
-        found = RescueSearch(self.arm, self.scoring, self.safeguards).run(
+        found = RescueSearch(self.scoring, self.safeguards).run(
             req, reason, proposal.via if best is None else best.via_points, plan,
             times=times, coeffs_qc=coeffs_qc, J_qc=J_qc, deadline=deadline,
             label=str(result.candidate))

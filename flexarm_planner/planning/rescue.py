@@ -17,15 +17,15 @@ measured figures are):
   moves whose coupling the linearised model of the blended steps misjudges).
 
 For those (:func:`rescue_reason`), the planner runs a short PSO search (:data:`RESCUE_PSO`:
-a few particles, one iteration, then the L-BFGS-B polish on the blended cost with the coupled
-model itself) seeded with the plan (or with the network's proposal where the quintic
-answered), within the request's allowed planning time.  Its result
-goes through the same selection (no worse than QC under the paper model, inside the joint and
-motor limits) and the coupled check, and answers only where its blended cost (w x paper ratio +
-(1 - w) x coupled ratio, w the PSO's ``paper_weight``) is below the plan's
-(:func:`rescue_wins`).
+a small swarm, then the L-BFGS-B polish on the blended cost with the coupled model itself)
+seeded with the plan (or with the network's proposal where the quintic answered), within the
+request's allowed planning time (:class:`RescueSearch`).  Its result goes through the same
+selection (no worse than QC under the paper model, inside the joint and motor limits) and the
+coupled check, and answers only where its blended cost (w x paper ratio + (1 - w) x coupled
+ratio, w the PSO's ``paper_weight``) is below the plan's (:func:`rescue_wins`).
 
-Pure functions and constants; no ROS imports.
+The decision is pure functions and constants; the search is the planner's own rooms
+(scoring, safeguards).  No ROS imports.
 """
 from __future__ import annotations
 
@@ -34,7 +34,6 @@ import enum
 
 import numpy as np
 
-from flexarm_planner.physics.arm import ArmParameters
 from flexarm_planner.planning.candidates import Scored
 from flexarm_planner.planning.pso import PsoResult, PsoSettings, pso_search
 from flexarm_planner.planning.request import PlanRequest
@@ -120,11 +119,10 @@ class Rescued:
 
 @dataclasses.dataclass(frozen=True)
 class RescueSearch:
-    """The rescue search of one planner: its arm, its scoring (the selection's checks) and its
+    """The rescue search of one planner: its scoring (its arm, the selection's checks) and its
     safeguards (the coupled check's ratios; the settings' blended-cost weight).  For a planner
     whose coupled check runs (the caller's condition)."""
 
-    arm: ArmParameters
     scoring: Scoring
     safeguards: Safeguards
 
@@ -138,7 +136,7 @@ class RescueSearch:
         if it passes the selection's checks and :func:`rescue_wins`, else None."""
         settings = self.safeguards.settings
         best, coupled_ratio = plan
-        found = pso_search(self.arm, req.start, req.goal, req.duration, RESCUE_PSO,
+        found = pso_search(self.scoring.arm, req.start, req.goal, req.duration, RESCUE_PSO,
                            seed=req.seed, initial=seed, deadline=deadline)
         Js, feasible, knots, coeffs = self.scoring.score(req, found.via_points[None],
                                                          with_qc=False)
@@ -158,8 +156,8 @@ class RescueSearch:
             return None
         what = ("" if best is None else f" ({label} plan at {paper:.3f} x the quintic's J, "
                 f"{before[1]:.3f} x on the coupled model)")
-        note = (f"{reason.value}{what}: the rescue search seeded by "
-                f"{'the network' + chr(39) + 's proposal' if best is None else 'it'} "
+        seeded = "the network's proposal" if best is None else "it"
+        note = (f"{reason.value}{what}: the rescue search seeded by {seeded} "
                 f"({RESCUE_PSO.particles} particles x {RESCUE_PSO.iterations} iterations, "
                 f"{RESCUE_PSO.polish_iterations} polish iterations) answered, at "
                 f"{rescued[0]:.3f} x the quintic's J, {rescued[1]:.3f} x on the coupled model")

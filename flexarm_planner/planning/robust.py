@@ -29,10 +29,10 @@ and keeps the motor limits at every sampled payload.
   quintic on any, the refinement's earlier points are, last first, and the first that rings
   less everywhere answers; else the quintic.
 
-What a band costs and buys (vibration at the nominal arm, plan time): docs/uncertainty.md.
-The steps' budgets, the corner arms and the gate are what keeps a band plan's time near twice
-the nominal plan's (``benchmarks/bench_planner.py``, part 8) while every sampled arm still
-bounds the answer: K scorings per tried point, 2-3 arms per system.
+What a band costs and buys (vibration at the nominal arm, plan time): docs/uncertainty.md,
+and ``benchmarks/bench_planner.py`` part 8.  The steps' budgets, the corner arms and the gate
+are there for plan time, while every sampled arm still bounds the answer: K scorings per tried
+point, the corner arms' systems per step.
 
 No ROS imports.
 """
@@ -68,16 +68,15 @@ __all__ = ["RobustPlanning", "BandOutcome", "band_arms", "BAND_REFINE_STEPS",
 
 #: Paper-model Gauss-Newton steps of a band plan, at most (and at most the planner's
 #: ``refine``): each tried point is scored on every sampled arm, so a band's step costs several
-#: nominal ones; two steps keep the plan time near twice the nominal plan's, and measured as
-#: well as five on the development requests over the band (docs/uncertainty.md).
+#: nominal ones.  Fewer steps than a nominal plan's, for plan time, at some vibration at the
+#: nominal arm (both measured in docs/uncertainty.md).
 BAND_REFINE_STEPS = 2
 #: Blended steps (linearised coupled model) of a band plan, at most (and at most the planner's
 #: ``blended_steps``).
 BAND_BLENDED_STEPS = 2
 #: The coupled check runs a plan on an arm of the band other than the nominal one only where
-#: the linearised coupled model puts it above this multiple of that arm's quintic: a plan that
-#: model puts below half the quintic's vibration did not ring more than the quintic on the
-#: coupled model on any development request of docs/uncertainty.md.  The nominal arm is always
+#: the linearised coupled model puts it above this multiple of that arm's quintic (how the band's
+#: plans then measure on the coupled simulator: docs/uncertainty.md).  The nominal arm is always
 #: run, as a nominal plan is.
 BAND_CHECK_GATE = 0.5
 
@@ -360,21 +359,25 @@ class RobustPlanning:
         return point, ratios, certified
 
     # ------------------------------------------------------------------ linearised model
+    def _linear_J(self, req: PlanRequest, times: np.ndarray, coeffs: np.ndarray, k: int
+                  ) -> float:
+        """The linearised coupled J of the trajectory coeffs (K, n, 6) on arm ``k`` (exact steps
+        of at most the planner's ``linear_step``)."""
+        return float(self.refinements[k].linear_J(req, times, coeffs[None],
+                                                  self.settings.linear_step)[0])
+
     def _linear_qc(self, req: PlanRequest, times: np.ndarray, coeffs_qc: np.ndarray, k: int,
                    lin_qc: dict[int, float]) -> float:
-        """The quintic coeffs_qc's linearised J on arm ``k`` (exact steps of at most the
-        planner's ``linear_step``), from ``lin_qc`` or computed and added there."""
+        """The quintic coeffs_qc's linearised J on arm ``k``, from ``lin_qc`` or computed and
+        added there."""
         if k not in lin_qc:
-            lin_qc[k] = float(self.refinements[k].linear_J(req, times, coeffs_qc[None],
-                                                           self.settings.linear_step)[0])
+            lin_qc[k] = self._linear_J(req, times, coeffs_qc, k)
         return lin_qc[k]
 
     def _corner_linear_J(self, req: PlanRequest, times: np.ndarray, coeffs: np.ndarray
                          ) -> np.ndarray:
         """The linearised J of the trajectory coeffs (K, n, 6) on each corner arm, (corners,)."""
-        return np.array([float(self.refinements[k].linear_J(req, times, coeffs[None],
-                                                            self.settings.linear_step)[0])
-                         for k in self.corners])
+        return np.array([self._linear_J(req, times, coeffs, k) for k in self.corners])
 
     # ------------------------------------------------------------------ coupled check
     def check(self, req: PlanRequest, best: Scored, path: list[Scored], t0: float,
@@ -441,9 +444,8 @@ class _Gate:
         """Whether the trajectory coeffs (K, n, 6) is below the gate on arm ``k``."""
         p = self.planning
         Jl_qc = p._linear_qc(self.req, self.times, self.coeffs_qc, k, self.lin_qc)
-        Jl = float(p.refinements[k].linear_J(self.req, self.times, coeffs[None],
-                                             p.settings.linear_step)[0])
-        return bool(Jl_qc > 0.0 and Jl < BAND_CHECK_GATE * Jl_qc)
+        return bool(Jl_qc > 0.0
+                    and p._linear_J(self.req, self.times, coeffs, k) < BAND_CHECK_GATE * Jl_qc)
 
 
 def _band_blended_cost(w: float, ratios: np.ndarray, Jl: np.ndarray, Jl_qc: np.ndarray

@@ -231,35 +231,3 @@ def test_band_check_runs_the_nominal_arm_and_the_arms_the_linearised_model_doubt
     assert ran[0] == 0  # the nominal arm first, ungated
     assert sorted(ran[1:]) == sorted(k for k, calm_ in gated if not calm_)
     assert {k for k, _ in gated} == set(range(1, len(stiff.arms)))
-
-
-def test_coupled_ratios_run_the_quintic_once_per_step_with_a_cache(planner, requests,
-                                                                   monkeypatch):
-    """Safeguards.coupled_ratios with a cache of the quintic's coupled J gives the same ratios
-    as without, and runs the quintic once per RK4 step for several plans of one request."""
-    from flexarm_planner.planning import safeguards
-    S, G, T = requests
-    res = planner.plan(S[1], G[1], T[1])
-    sg = planner.safeguards
-    req = planner.request(S[1], G[1], T[1])
-    times = sg.scoring.times(req)
-    coeffs_qc = sg.scoring.score(req, req.x0[None][:0])[3][0]  # the quintic on the plan's knots
-    plan = res.trajectory.coefficients
-    plain = sg.coupled_ratios(times, coeffs_qc, plan[None])
-    batches = []
-    original = safeguards.coupled_objective_batch
-
-    def counted(arm, t, coeffs, dt):
-        batches.append((len(coeffs), dt))
-        return original(arm, t, coeffs, dt)
-
-    monkeypatch.setattr(safeguards, "coupled_objective_batch", counted)
-    cache: dict[float, float] = {}
-    first = sg.coupled_ratios(times, coeffs_qc, plan[None], cache)
-    second = sg.coupled_ratios(times, coeffs_qc, plan[None], cache)
-    np.testing.assert_array_equal(first[0], plain[0])
-    np.testing.assert_array_equal(second[0], plain[0])
-    runs = {dt: sum(n for n, d in batches if d == dt) for _, dt in batches}
-    steps = set(cache)
-    # the quintic once per step, the plan twice per step it was run at
-    assert all(runs[dt] == 1 + 2 for dt in steps)

@@ -191,9 +191,8 @@ def test_the_check_step_tells_the_plans_apart_as_a_fine_integration_does(planner
                 assert coarse == pytest.approx(fine, rel=3e-2)
 
 
-def test_a_calm_plan_passes_the_check_unchanged_at_the_cost_of_one_coupled_run(
-        planners, monkeypatch):
-    checked, unchecked = planners
+def _coupled_runs(monkeypatch) -> list[tuple[int, float]]:
+    """(trajectories, RK4 step s) of every coupled run the safeguards make from now on."""
     calls = []
     original = safeguards.coupled_objective_batch
 
@@ -202,6 +201,13 @@ def test_a_calm_plan_passes_the_check_unchanged_at_the_cost_of_one_coupled_run(
         return original(arm, times, coeffs, dt)
 
     monkeypatch.setattr(safeguards, "coupled_objective_batch", counting)
+    return calls
+
+
+def test_a_calm_plan_passes_the_check_unchanged_at_the_cost_of_one_coupled_run(
+        planners, monkeypatch):
+    checked, unchecked = planners
+    calls = _coupled_runs(monkeypatch)
     res = checked.plan(*CALM, "bpnn")
     before = unchecked.plan(*CALM, "bpnn")
     assert calls == [(2, 2e-3)]                             # the plan and its quintic, once
@@ -209,6 +215,29 @@ def test_a_calm_plan_passes_the_check_unchanged_at_the_cost_of_one_coupled_run(
     assert res.outcome is before.outcome is PlanOutcome.PLANNED
     assert res.candidate == before.candidate and res.objective == before.objective
     assert coupled_J(res.trajectory) < coupled_J_qc(CALM)
+
+
+def test_coupled_ratios_run_the_quintic_once_per_step_with_a_cache(planners, monkeypatch):
+    """Safeguards.coupled_ratios with a cache of the quintic's coupled J gives the same ratios
+    as without, and runs the quintic once per RK4 step for several plans of one request."""
+    checked, _ = planners
+    res = checked.plan(*CALM, "bpnn")
+    sg = checked.safeguards
+    req = checked.request(*CALM)
+    times = sg.scoring.times(req)
+    coeffs_qc = sg.scoring.score(req, req.x0[None][:0])[3][0]  # the quintic on the plan's knots
+    plan = res.trajectory.coefficients
+    plain = sg.coupled_ratios(times, coeffs_qc, plan[None])
+    batches = _coupled_runs(monkeypatch)
+    cache: dict[float, float] = {}
+    first = sg.coupled_ratios(times, coeffs_qc, plan[None], cache)
+    second = sg.coupled_ratios(times, coeffs_qc, plan[None], cache)
+    np.testing.assert_array_equal(first[0], plain[0])
+    np.testing.assert_array_equal(second[0], plain[0])
+    runs = {dt: sum(n for n, d in batches if d == dt) for _, dt in batches}
+    steps = set(cache)
+    # the quintic once per step, the plan twice per step it was run at
+    assert all(runs[dt] == 1 + 2 for dt in steps)
 
 
 def test_when_every_step_rings_more_the_quintic_answers_with_a_note(planners, monkeypatch):
