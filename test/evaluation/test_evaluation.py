@@ -15,6 +15,7 @@ from flexarm_planner.physics.arm import default_arm
 from flexarm_planner.planning.bpnn import BpnnModel
 from flexarm_planner.trainer.train import train_bpnn
 from flexarm_planner.evaluation.protocol import (DEVELOPMENT_SEEDS, FINAL_SEED, HELD_OUT_TOLERANCE,
+                                                 REPEAT_TIMING_BELOW,
                                                  TRAINING_SEEDS, EvaluationConfig, HeldOutError,
                                                  evaluation_goals, general_requests,
                                                  held_out_check, run_evaluation, summarise,
@@ -256,11 +257,15 @@ def test_evaluate_end_to_end(tmp_path, tiny_model, capsys):
     assert len(res["provenance"]["git_commit"]) >= 40
     assert res["provenance"]["command"].startswith("flexarm evaluate")
     # fast plans are also timed repeated (the planner's own speed), slow PSO ones are not
+    # (which plans are fast depends on the machine's load: the count is read from the samples)
     for m in ("qc", "bpnn"):
         rep = res["summary"][m]["planning_time_repeated"]
-        assert rep["count"] == 3 and 0.0 < rep["median"] < 0.05, (m, rep)
+        fast = [s["methods"][m] for s in res["samples"]
+                if s["methods"][m]["planning_time"] < REPEAT_TIMING_BELOW]
+        assert all("planning_time_repeated" in f for f in fast), m
+        assert rep["count"] == len(fast) >= 1 and 0.0 < rep["median"] < 10 * REPEAT_TIMING_BELOW, (m, rep)
     assert all("planning_time_repeated" not in s["methods"]["pso"] or
-               s["methods"]["pso"]["planning_time"] < 0.05 for s in res["samples"])
+               s["methods"]["pso"]["planning_time"] < REPEAT_TIMING_BELOW for s in res["samples"])
     # PSO starts from X0 (never worse than QC) under the model it optimises
     for s in res["samples"]:
         assert s["methods"]["pso"]["suppression"]["paper"] >= -1e-9
