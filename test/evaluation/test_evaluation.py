@@ -263,7 +263,8 @@ def test_evaluate_end_to_end(tmp_path, tiny_model, capsys):
         fast = [s["methods"][m] for s in res["samples"]
                 if s["methods"][m]["planning_time"] < REPEAT_TIMING_BELOW]
         assert all("planning_time_repeated" in f for f in fast), m
-        assert rep["count"] == len(fast) >= 1 and 0.0 < rep["median"] < 10 * REPEAT_TIMING_BELOW, (m, rep)
+        assert rep["count"] == len(fast) >= 1, (m, rep)
+        assert 0.0 < rep["median"] < 10 * REPEAT_TIMING_BELOW, (m, rep)
     assert all("planning_time_repeated" not in s["methods"]["pso"] or
                s["methods"]["pso"]["planning_time"] < REPEAT_TIMING_BELOW for s in res["samples"])
     # PSO starts from X0 (never worse than QC) under the model it optimises
