@@ -10,6 +10,8 @@ Pinned to one core with one thread; compiled kernels are warmed up first.
      with the project's current defaults (which may add a polish stage), for information.
   3. Coupled simulation (RK4) of 1 s of motion at the simulator step 1e-4 s, as a
      real-time factor (target >= 20x).
+  4. The coupled check's J (coupled_objective_batch, RK4 at 2 ms: what a bpnn plan's check
+     runs for the plan and its quintic) of the same 99 trajectories, per trajectory (info).
 """
 from __future__ import annotations
 
@@ -35,7 +37,7 @@ from flexarm_planner.planning.pso import PsoSettings, pso_search  # noqa: E402
 from flexarm_planner.planning.qc import qc_trajectory, via_point_coefficients, x0_via_points  # noqa: E402
 from flexarm_planner.physics.trajectory import rest_state  # noqa: E402
 from flexarm_planner.physics.vibration import objective_batch  # noqa: E402
-from flexarm_planner.physics.coupled import simulate  # noqa: E402
+from flexarm_planner.physics.coupled import coupled_objective_batch, simulate  # noqa: E402
 from flexarm_sim.simulator import CoupledSimulator  # noqa: E402
 
 SIM_STEP = 1e-4
@@ -74,6 +76,7 @@ def main() -> int:
     pso_search(arm, start, goal, duration, PsoSettings(particles=4, iterations=1), seed=0)
     CoupledSimulator(arm, dt=SIM_STEP).step(10)
     simulate(arm, qc, dt=SIM_STEP, record_every=10)
+    coupled_objective_batch(arm, times, coeffs[:2], 2e-3)
 
     # 1. Batched objective.
     tb = _times(lambda: objective_batch(arm, times, coeffs, dt=1e-3), reps_batch)
@@ -106,6 +109,9 @@ def main() -> int:
     rtf_step = duration / np.median(ts)
     rtf_rec = duration / np.median(tr)
 
+    # 4. The coupled check's J.
+    tc = _times(lambda: coupled_objective_batch(arm, times, coeffs, 2e-3), reps_sim)
+
     print("flexarm physics benchmark")
     print(f"  CPU: {_cpu_name()}; pinned: {PINNED}; NUMBA_NUM_THREADS="
           f"{os.environ['NUMBA_NUM_THREADS']}; python {sys.version.split()[0]}, "
@@ -127,6 +133,8 @@ def main() -> int:
          f"{rtf_step:8.1f} x RT", ">= 20x", rtf_step >= 20),
         ("coupled RK4, 1 s motion @ 1e-4 s, simulate (recorded 1 kHz)",
          f"{rtf_rec:8.1f} x RT", ">= 20x", rtf_rec >= 20),
+        ("coupled check's J, 99 traj x 1 s @ 2 ms, per trajectory (median)",
+         f"{np.median(tc) / 99 * 1e6:8.1f} us", "(info)", None),
     ]
     print_table(rows, target_width=16)
     if args.accuracy:

@@ -9,7 +9,7 @@ from numba import njit
 
 from flexarm_planner.physics.kernels.linalg import cholesky_solve
 from flexarm_planner.physics.kernels.quintic import trajectory_state
-from flexarm_planner.physics.kernels.rigid import rigid_arrays
+from flexarm_planner.physics.kernels.rigid import mass_diagonal, rigid_arrays
 
 
 class Rk4Scratch(NamedTuple):
@@ -33,6 +33,8 @@ class Rk4Scratch(NamedTuple):
     #: a stage's state (phi, phi') (n,)
     yp: np.ndarray
     yv: np.ndarray
+    #: a stage's phi'' (n,), before it is copied into kv
+    x: np.ndarray
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -40,33 +42,29 @@ def rk4_scratch(n):
     """A :class:`Rk4Scratch` for n joints."""
     return Rk4Scratch(np.empty((n, n)), np.empty(n), np.zeros(n), np.empty((6, n)), np.empty(n),
                       np.empty(n), np.empty(n), np.empty((4, n)), np.empty((4, n)), np.empty(n),
-                      np.empty(n))
+                      np.empty(n), np.empty(n))
 
 
-@njit(cache=True, nogil=True)
-def _coupled_acceleration(phi, phid, theta, l, m, lg, k, M, c, zeros, work, out):
-    # phi'' into out; l, m, lg, k: the arm's arrays, M, c, zeros, work: fields of the
-    # Rk4Scratch (unpacked once per step: see rigid_arrays)
+# The RK4 step takes the arm's and the scratch's arrays one by one, unpacked once per loop,
+# is inlined into each loop, and writes a stage's rate through x, not through a row view of
+# kv: reading the tuples' fields, making views and calling a function with arrays each step
+# (a reference count increment and decrement per array) were a large share of the coupled
+# check's time (benchmarks/bench_physics.py, part 4; docs/physics.md).
+
+@njit(cache=True, nogil=True, inline="always")
+def _rk4_stages(knot_times, coeffs, t, h, phi, phid, l, m, lg, k, M, c, zeros, work, pos, vel,
+                acc, kv, kp, yp, yv, x):
+    # one classical RK4 step of the coupled model from t to t + h, (phi, phid) in place along
+    # knot_times, coeffs; pos, vel, acc: the commanded state at t on entry (a loop of steps
+    # has it from the step before), at t + h on return
     n = phi.shape[0]
     rigid_arrays(phi, phid, zeros, l, m, lg, M, c, work)
     for i in range(n):
-        out[i] = -c[i] - k[i] * (phi[i] - theta[i])
-    cholesky_solve(M, out)
-
-
-@njit(cache=True, nogil=True)
-def _rk4_step(knot_times, coeffs, t, h, phi, phid, arm, s):
-    # one classical RK4 step of the coupled model from t to t + h, (phi, phid) in place along
-    # knot_times, coeffs; s: the Rk4Scratch, whose pos, vel, acc hold the commanded state at
-    # t + h on return
-    l, m, lg, k = arm.l, arm.m, arm.lg, arm.k
-    M, c, zeros, work = s.M, s.c, s.zeros, s.work
-    pos, vel, acc, kv, kp, yp, yv = s.pos, s.vel, s.acc, s.kv, s.kp, s.yp, s.yv
-    n = phi.shape[0]
-    trajectory_state(knot_times, coeffs, t, pos, vel, acc)
+        x[i] = -c[i] - k[i] * (phi[i] - pos[i])
+    cholesky_solve(M, x)
     for i in range(n):
+        kv[0, i] = x[i]
         kp[0, i] = phid[i]
-    _coupled_acceleration(phi, phid, pos, l, m, lg, k, M, c, zeros, work, kv[0])
     trajectory_state(knot_times, coeffs, t + 0.5 * h, pos, vel, acc)
     for stage in range(1, 4):
         a = 0.5 * h if stage < 3 else h
@@ -76,7 +74,12 @@ def _rk4_step(knot_times, coeffs, t, h, phi, phid, arm, s):
             yp[i] = phi[i] + a * kp[stage - 1, i]
             yv[i] = phid[i] + a * kv[stage - 1, i]
             kp[stage, i] = yv[i]
-        _coupled_acceleration(yp, yv, pos, l, m, lg, k, M, c, zeros, work, kv[stage])
+        rigid_arrays(yp, yv, zeros, l, m, lg, M, c, work)
+        for i in range(n):
+            x[i] = -c[i] - k[i] * (yp[i] - pos[i])
+        cholesky_solve(M, x)
+        for i in range(n):
+            kv[stage, i] = x[i]
     for i in range(n):
         phi[i] += h / 6.0 * (kp[0, i] + 2.0 * kp[1, i] + 2.0 * kp[2, i] + kp[3, i])
         phid[i] += h / 6.0 * (kv[0, i] + 2.0 * kv[1, i] + 2.0 * kv[2, i] + kv[3, i])
@@ -87,8 +90,14 @@ def rk4_advance(knot_times, coeffs, t0, h, steps, phi, phid, arm):
     """Advance (phi, phid) (n,) in place by ``steps`` RK4 steps of h from t0 along
     knot_times (K+1,), coeffs (K, n, 6); records nothing (the real-time simulator)."""
     s = rk4_scratch(phi.shape[0])
+    l, m, lg, k = arm.l, arm.m, arm.lg, arm.k
+    M, c, zeros, work = s.M, s.c, s.zeros, s.work
+    pos, vel, acc, kv, kp, yp, yv, x = s.pos, s.vel, s.acc, s.kv, s.kp, s.yp, s.yv, s.x
     for i in range(steps):
-        _rk4_step(knot_times, coeffs, t0 + i * h, h, phi, phid, arm, s)
+        t = t0 + i * h
+        trajectory_state(knot_times, coeffs, t, pos, vel, acc)
+        _rk4_stages(knot_times, coeffs, t, h, phi, phid, l, m, lg, k, M, c, zeros, work, pos,
+                    vel, acc, kv, kp, yp, yv, x)
 
 
 @njit(cache=True, nogil=True)
@@ -99,13 +108,15 @@ def rk4_record(knot_times, coeffs, t0, h, steps, phi, phid, arm, out, record_eve
     of rows written."""
     n = phi.shape[0]
     sc = rk4_scratch(n)
-    pos, vel = sc.pos, sc.vel
+    l, m, lg, k = arm.l, arm.m, arm.lg, arm.k
+    M, c, zeros, work = sc.M, sc.c, sc.zeros, sc.work
+    pos, vel, acc, kv, kp, yp, yv, x = sc.pos, sc.vel, sc.acc, sc.kv, sc.kp, sc.yp, sc.yv, sc.x
     out_t, out_theta, out_omega, out_phi, out_phid = out.t, out.theta, out.omega, out.phi, \
         out.phid
     rows = out_t.shape[0]
     r = 0
     if rows > 0:
-        trajectory_state(knot_times, coeffs, t0, pos, vel, sc.acc)
+        trajectory_state(knot_times, coeffs, t0, pos, vel, acc)
         out_t[0] = t0
         for i in range(n):
             out_theta[0, i] = pos[i]
@@ -115,7 +126,9 @@ def rk4_record(knot_times, coeffs, t0, h, steps, phi, phid, arm, out, record_eve
         r = 1
     for s in range(steps):
         t = t0 + s * h
-        _rk4_step(knot_times, coeffs, t, h, phi, phid, arm, sc)
+        trajectory_state(knot_times, coeffs, t, pos, vel, acc)
+        _rk4_stages(knot_times, coeffs, t, h, phi, phid, l, m, lg, k, M, c, zeros, work, pos,
+                    vel, acc, kv, kp, yp, yv, x)
         if (s + 1) % record_every == 0 and r < rows:
             out_t[r] = t + h
             for i in range(n):
@@ -141,7 +154,7 @@ def _damped_acceleration(phi, phid, theta, omega, arm, damping, scratch, out):
 
 @njit(cache=True, nogil=True)
 def _damped_rk4_step(knot_times, coeffs, t, h, phi, phid, arm, damping, scratch):
-    # _rk4_step's classical RK4 on _damped_acceleration; scratch: an Rk4Scratch
+    # _rk4_stages' classical RK4 on _damped_acceleration; scratch: an Rk4Scratch
     pos, vel, acc, kv, kp, yp, yv = (scratch.pos, scratch.vel, scratch.acc, scratch.kv,
                                      scratch.kp, scratch.yp, scratch.yv)
     n = phi.shape[0]
@@ -182,8 +195,9 @@ def coupled_objective_kernel(knot_times, coeffs, h, steps, arm, J):
     l, m, lg, k = arm.l, arm.m, arm.lg, arm.k
     n = coeffs.shape[2]
     sc = rk4_scratch(n)
-    c, work, pos, vel, acc = sc.c, sc.work, sc.pos, sc.vel, sc.acc
-    Mc = np.empty((n, n))
+    M, c, zeros, work = sc.M, sc.c, sc.zeros, sc.work
+    pos, vel, acc, kv, kp, yp, yv, x = sc.pos, sc.vel, sc.acc, sc.kv, sc.kp, sc.yp, sc.yv, sc.x
+    Mc = np.empty(n)
     phi = np.empty(n)
     phid = np.empty(n)
     t0 = knot_times[0]
@@ -197,14 +211,16 @@ def coupled_objective_kernel(knot_times, coeffs, h, steps, arm, J):
         V = 0.0
         integral = 0.0
         for s in range(steps):
-            _rk4_step(knot_times, cb, t0 + s * h, h, phi, phid, arm, sc)
+            # (pos, vel, acc: the commanded state at t0 + s h, from the step before)
+            _rk4_stages(knot_times, cb, t0 + s * h, h, phi, phid, l, m, lg, k, M, c, zeros,
+                        work, pos, vel, acc, kv, kp, yp, yv, x)
             # V at t + h with M_ii of the commanded configuration (same formula as the paper's)
-            rigid_arrays(pos, vel, acc, l, m, lg, Mc, c, work)
+            mass_diagonal(pos, l, m, lg, Mc, work)
             Vnew = 0.0
             for i in range(n):
                 d = phi[i] - pos[i]
                 dv = phid[i] - vel[i]
-                Vnew += 0.5 * k[i] * d * d + 0.5 * Mc[i, i] * dv * dv
+                Vnew += 0.5 * k[i] * d * d + 0.5 * Mc[i] * dv * dv
             integral += 0.5 * h * (V + Vnew)
             V = Vnew
         J[b] = V + integral / T

@@ -70,6 +70,36 @@ def rigid_arrays(theta, omega, alpha, l, m, lg, M, tau, work):
 
 
 @njit(cache=True, nogil=True)
+def mass_diagonal(theta, l, m, lg, out, work):
+    """The diagonal M_ii (n,) of :func:`rigid_arrays`' mass matrix at theta into out, bit for
+    bit as it computes them, for O(n^2) of its O(n^3): the coupled model's J needs no more of
+    the commanded configuration's matrix (eq. 45).  ``work`` is (6, n) scratch (rows 0-3 used)."""
+    n = theta.shape[0]
+    ox = work[0]
+    oy = work[1]
+    rx = work[2]
+    ry = work[3]
+    a = 0.0
+    px = 0.0
+    py = 0.0
+    for i in range(n):
+        a += theta[i]
+        c = np.cos(a)
+        s = np.sin(a)
+        ox[i] = px
+        oy[i] = py
+        rx[i] = px + lg[i] * c
+        ry[i] = py + lg[i] * s
+        px += l[i] * c
+        py += l[i] * s
+    for i in range(n):
+        s2 = 0.0
+        for k in range(i, n):
+            s2 += m[k] * ((rx[k] - ox[i]) * (rx[k] - ox[i]) + (ry[k] - oy[i]) * (ry[k] - oy[i]))
+        out[i] = s2
+
+
+@njit(cache=True, nogil=True)
 def rigid_batch_kernel(theta, omega, alpha, arm, M, tau):
     """:func:`rigid_kernel` for B configurations: theta, omega, alpha, tau (B, n), M (B, n, n)."""
     work = np.empty((6, theta.shape[1]))
