@@ -62,8 +62,8 @@ __all__ = [
     "load_extension",
     "signature_matcher", "redundant", "ONLINE_KERNELS",
     "quintic_kernel", "sample_kernel", "x0_kernel", "excursion_kernel", "rigid_batch_kernel",
-    "paper_objective_kernel", "coupled_objective_kernel", "score_kernel",
-    "motion_peaks_kernel", "gauss_newton_kernel", "linear_objective_kernel",
+    "paper_objective_kernel", "paper_objective_stiffness_kernel", "coupled_objective_kernel",
+    "score_kernel", "motion_peaks_kernel", "gauss_newton_kernel", "linear_objective_kernel",
     "blended_gauss_newton_kernel", "blended_normal_equations_kernel", "lm_solve_kernel",
     "nearest_rows_kernel", "NUMBA_ONLY_KERNELS",
     "KERNELS_MODULE", "paper_record_kernel", "positions_batch_kernel", "rk4_record",
@@ -81,8 +81,8 @@ EXTENSION_NAME = "online_kernels"
 #: time, for the argument types the planner's own warm-up passes them.
 ONLINE_KERNELS = (
     "quintic_kernel", "sample_kernel", "x0_kernel", "excursion_kernel", "rigid_batch_kernel",
-    "paper_objective_kernel", "coupled_objective_kernel", "score_kernel",
-    "motion_peaks_kernel", "gauss_newton_kernel", "linear_objective_kernel",
+    "paper_objective_kernel", "paper_objective_stiffness_kernel", "coupled_objective_kernel",
+    "score_kernel", "motion_peaks_kernel", "gauss_newton_kernel", "linear_objective_kernel",
     "blended_gauss_newton_kernel", "blended_normal_equations_kernel", "lm_solve_kernel",
     "nearest_rows_kernel",
 )
@@ -381,6 +381,7 @@ x0_kernel = _online("x0_kernel")
 excursion_kernel = _online("excursion_kernel")
 rigid_batch_kernel = _online("rigid_batch_kernel")
 paper_objective_kernel = _online("paper_objective_kernel")
+paper_objective_stiffness_kernel = _online("paper_objective_stiffness_kernel")
 coupled_objective_kernel = _online("coupled_objective_kernel")
 score_kernel = _online("score_kernel")
 motion_peaks_kernel = _online("motion_peaks_kernel")

@@ -149,6 +149,16 @@ class RobustPlanning:
                     corners.append(int(k))
         #: indices into ``arms`` of the arms whose systems a band step sums (nominal first)
         self.corners = tuple(corners)
+        # arms that differ in their springs only (one payload) share the commanded dynamics of
+        # the paper model's steps: (the index of one of them, the others' indices besides the
+        # nominal arm's, their stiffnesses (F, n)) per group
+        groups: dict[bytes, list[int]] = {}
+        for j, a in enumerate(self.arms):
+            A = a.arrays()
+            groups.setdefault(A.l.tobytes() + A.m.tobytes() + A.lg.tobytes(), []).append(j)
+        self.stiffness_groups = tuple(
+            (idx[0], np.array(rest), np.stack([self.arms[j].arrays().k for j in rest]))
+            for idx in groups.values() for rest in [[j for j in idx if j != 0]] if rest)
         # the motor limits depend on the payload only: one arm per sampled payload
         seen: dict[float, ArmParameters] = {}
         for s, a in zip(self.samples, self.arms):
@@ -162,8 +172,11 @@ class RobustPlanning:
         (C, N, n, 3) on every sampled arm; inside the joint limits (C,); knots and
         coefficients of the trajectories as :meth:`Scoring.score` gives them."""
         J0, inside, knots, coeffs = self.scorings[0].score(req, via_sets, with_qc)
-        Js = [J0] + [sc.score(req, via_sets, with_qc)[0] for sc in self.scorings[1:]]
-        return np.stack(Js), inside, knots, coeffs
+        Js = np.empty((len(self.arms), len(J0)))
+        Js[0] = J0
+        for j, rest, k_arms in self.stiffness_groups:
+            Js[rest] = self.scorings[j].objective_stiffnesses(req, coeffs, k_arms)
+        return Js, inside, knots, coeffs
 
     def within_limits(self, times: np.ndarray, coeffs: np.ndarray) -> bool:
         """Whether the trajectory coeffs (1, K, n, 6) keeps the motor limits at every sampled

@@ -17,7 +17,7 @@ import numpy as np
 from flexarm_planner.physics.arm import ArmParameters
 from flexarm_planner.physics.kernel_types import ScoreBuffers
 from flexarm_planner.physics.limits import limit_ratio
-from flexarm_planner.physics.precompiled import score_kernel
+from flexarm_planner.physics.precompiled import paper_objective_stiffness_kernel, score_kernel
 from flexarm_planner.physics.trajectory import limit_check_times, via_point_times
 from flexarm_planner.physics.vibration import n_steps, objective_step
 from flexarm_planner.planning.request import PlanRequest
@@ -89,6 +89,20 @@ class Scoring:
                      ScoreBuffers(J, excursion, knots, coeffs))
         inside = excursion == 0.0
         return J, inside[1:] if with_qc else inside, knots, coeffs
+
+    def objective_stiffnesses(self, req: PlanRequest, coeffs: np.ndarray, k_arms: np.ndarray
+                              ) -> np.ndarray:
+        """J (F, B) (paper model, at this scoring's step for ``req``) of the trajectories
+        coeffs (B, N+1, n, 6) on F arms that are this scoring's arm with the spring stiffnesses
+        k_arms (F, n), N m/rad: what :meth:`score` of each such arm gives, bit for bit, with
+        the commanded dynamics computed once for all F
+        (:func:`~flexarm_planner.physics.kernels.paper_objective_stiffness_kernel`)."""
+        times, h, steps, _ = duration_constants(req.duration, req.x0.shape[0], self.dt(req))
+        coeffs = np.ascontiguousarray(coeffs, dtype=float)
+        J = np.empty((len(k_arms), len(coeffs)))
+        paper_objective_stiffness_kernel(times, coeffs, times[0], h, steps, self.arm.arrays(),
+                                         np.ascontiguousarray(k_arms, dtype=float), J)
+        return J
 
     def first_within_limits(self, ok: np.ndarray, rank: np.ndarray, times: np.ndarray,
                             coeffs: np.ndarray) -> int | None:

@@ -8,7 +8,7 @@ from flexarm_planner.physics.arm import ArmArrays, default_arm
 from flexarm_planner.physics.kernel_types import CoupledHistory
 from flexarm_planner.physics.trajectory import rest_state
 from flexarm_planner.physics.vibration import n_steps
-from flexarm_planner.planning.qc import qc_trajectory
+from flexarm_planner.planning.qc import qc_trajectory, via_point_coefficients, x0_via_points
 
 ARM = default_arm()
 TRAJ = qc_trajectory(rest_state([0.0, 0.0, 0.0]), rest_state([1.0, 0.5, -1.0]), 1.0)
@@ -42,6 +42,26 @@ def test_paper_record_kernel_steps_as_the_objective_kernel():
     V1 = 0.5 * np.sum(ARM.stiffness * d[1] ** 2) + 0.5 * np.sum(np.diag(M) * v[1] ** 2)
     assert J1[0] == pytest.approx(V1 + 0.5 * h * V1 / h, rel=1e-12)
     assert d[0].tolist() == v[0].tolist() == [0.0] * n and np.abs(d[-1]).max() > 0
+
+
+def test_stiffness_kernel_gives_each_arms_objective_kernel_J_bit_for_bit():
+    """J on several spring sets at once (a band's arms at one payload) is, per arm, what the
+    objective kernel of that arm gives, to the last bit, and it depends on the springs."""
+    start, goal = rest_state([0.0, 0.0, 0.0]), rest_state([1.0, 0.5, -1.0])
+    x0 = x0_via_points(start, goal, 1.2)
+    rng = np.random.default_rng(3)
+    via = x0 + rng.normal(scale=[0.05, 0.2, 1.0], size=(4,) + x0.shape)
+    times, coeffs = via_point_coefficients(start, goal, via, 1.2)
+    h, steps = 1.2 / n_steps(1.2, 1e-3), n_steps(1.2, 1e-3)
+    arms = [ARM.scaled(stiffness_factor=f) for f in (0.8, 1.0, 1.3)]
+    J = np.empty((3, 4))
+    kernels.paper_objective_stiffness_kernel(times, coeffs, 0.0, h, steps, ARM.arrays(),
+                                             np.stack([a.arrays().k for a in arms]), J)
+    for f, a in enumerate(arms):
+        Jf = np.empty(4)
+        kernels.paper_objective_kernel(times, coeffs, 0.0, h, steps, a.arrays(), Jf)
+        np.testing.assert_array_equal(J[f], Jf)
+    assert len(set(J[:, 0].tolist())) == 3
 
 
 def test_rk4_advance_and_rk4_record_reach_the_same_state_bit_for_bit():

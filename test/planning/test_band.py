@@ -191,6 +191,24 @@ def test_band_steps_sum_the_corner_arms_nominal_softest_and_stiffest(planner):
     assert both.corners[0] == 0  # nominal first
 
 
+def test_band_scores_every_sampled_arm_as_that_arms_own_scoring_does(planner, requests):
+    """The band's J of each candidate on each sampled arm (one shared run of the commanded
+    dynamics per payload) is, bit for bit, what that arm's own scoring gives."""
+    S, G, T = requests
+    band = RobustnessBand(0.2, 0.0, 30.0)
+    robust = planner.robust_planning(band, 0.0)
+    assert len({float(robust.samples[j].payload) for j in range(len(robust.samples))}) == 2
+    req = planner.request(S[0], G[0], T[0])
+    cands = req.x0 + np.random.default_rng(5).normal(scale=0.05, size=(3,) + req.x0.shape)
+    Js, inside, knots, coeffs = robust.score(req, cands)
+    assert Js.shape == (len(robust.arms), 4)
+    for k, sc in enumerate(robust.scorings):
+        J, inside_k, knots_k, coeffs_k = sc.score(req, cands)
+        np.testing.assert_array_equal(Js[k], J)
+        np.testing.assert_array_equal(coeffs, coeffs_k)
+    assert len(set(Js[:, 1].tolist())) == len(robust.arms)
+
+
 def test_band_plan_takes_at_most_the_band_budgets_of_steps(planner, requests):
     """A band plan takes at most BAND_REFINE_STEPS + BAND_BLENDED_STEPS Gauss-Newton steps
     (each of its tried points is scored on every sampled arm)."""

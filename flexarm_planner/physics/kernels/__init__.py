@@ -99,7 +99,8 @@ from flexarm_planner.physics.kernels.rigid import (  # noqa: E402
     joint_positions_kernel, motion_peaks_kernel, positions_batch_kernel, rigid_batch_kernel,
     rigid_kernel)
 from flexarm_planner.physics.kernels.paper import (  # noqa: E402
-    exact_step, paper_objective_kernel, paper_record_kernel, score_kernel)
+    exact_step, paper_objective_kernel, paper_objective_stiffness_kernel, paper_record_kernel,
+    score_kernel)
 from flexarm_planner.physics.kernels.coupled import (  # noqa: E402
     coupled_objective_kernel, damped_rk4_advance, rk4_advance, rk4_record)
 from flexarm_planner.physics.kernels.linearised import linear_objective_kernel  # noqa: E402
@@ -114,7 +115,8 @@ __all__ = [
     "excursion_kernel",
     "rigid_kernel", "rigid_batch_kernel", "joint_positions_kernel", "positions_batch_kernel",
     "motion_peaks_kernel",
-    "exact_step", "paper_objective_kernel", "paper_record_kernel", "score_kernel",
+    "exact_step", "paper_objective_kernel", "paper_objective_stiffness_kernel",
+    "paper_record_kernel", "score_kernel",
     "rk4_advance", "damped_rk4_advance", "rk4_record", "coupled_objective_kernel",
     "linear_objective_kernel",
     "gauss_newton_kernel", "blended_gauss_newton_kernel", "blended_normal_equations_kernel",

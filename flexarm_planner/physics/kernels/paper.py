@@ -37,21 +37,30 @@ def _paper_start(M, tau, Mprev, fprev, d, v):
         fprev[i] = tau[i]
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _joint_step(h, k, mass_end, f_end, mass_start, f_start, d, v):
+    """One joint's step h of the paper's model (Theorem 1) from (d, v), given its M_ii and
+    tau_i at the step's start and end: the mass frozen at the mean of the two (second order in
+    h), the forcing linear over the step.  Returns (d, v) at the step's end and the joint's
+    term of V there (eq. 43-45)."""
+    mass = 0.5 * (mass_start + mass_end)  # midpoint freeze: second order in h
+    dn, vn = exact_step(d, v, mass, k, f_start, f_end, h)
+    return dn, vn, 0.5 * k * dn * dn + 0.5 * mass_end * vn * vn
+
+
 @njit(cache=True, nogil=True)
 def _paper_step(h, k, M, tau, Mprev, fprev, d, v):
     """One step h of the paper's model (Theorem 1) per joint, (d, v) in place, given the mass
-    matrix M and torque tau at the step's end and Mprev, fprev at its start (then updated):
-    the mass frozen at the mean of the two (second order in h), the forcing linear over the
-    step.  Returns V at the step's end (eq. 43-45)."""
+    matrix M and torque tau at the step's end and Mprev, fprev at its start (then updated)
+    (:func:`_joint_step`).  Returns V at the step's end (eq. 43-45)."""
     Vnew = 0.0
     for i in range(d.shape[0]):
-        mass = 0.5 * (Mprev[i] + M[i, i])  # midpoint freeze: second order in h
-        dn, vn = exact_step(d[i], v[i], mass, k[i], fprev[i], tau[i], h)
+        dn, vn, Vi = _joint_step(h, k[i], M[i, i], tau[i], Mprev[i], fprev[i], d[i], v[i])
         d[i] = dn
         v[i] = vn
         Mprev[i] = M[i, i]
         fprev[i] = tau[i]
-        Vnew += 0.5 * k[i] * dn * dn + 0.5 * M[i, i] * vn * vn
+        Vnew += Vi
     return Vnew
 
 
@@ -88,6 +97,62 @@ def paper_objective_kernel(knot_times, coeffs, t0, h, steps, arm, J):
             integral += 0.5 * h * (V + Vnew)
             V = Vnew
         J[b] = V + integral / T
+
+
+@njit(cache=True, nogil=True)
+def paper_objective_stiffness_kernel(knot_times, coeffs, t0, h, steps, arm, k_arms, J):
+    """:func:`paper_objective_kernel`'s J, bit for bit, into J (F, B) for the B trajectories
+    coeffs (B, K, n, 6) on F arms that are ``arm`` with other spring stiffnesses, k_arms (F, n)
+    N m/rad (a robustness band's arms at one payload).  The commanded state, mass matrix and
+    torques of a step do not depend on the springs: they are computed once for all F arms."""
+    l, m, lg = arm.l, arm.m, arm.lg
+    B = coeffs.shape[0]
+    n = coeffs.shape[2]
+    F = k_arms.shape[0]
+    pos = np.empty(n)
+    vel = np.empty(n)
+    acc = np.empty(n)
+    M = np.empty((n, n))
+    tau = np.empty(n)
+    Mprev = np.empty(n)
+    fprev = np.empty(n)
+    d = np.empty((F, n))
+    v = np.empty((F, n))
+    V = np.empty(F)
+    integral = np.empty(F)
+    work = np.empty((6, n))
+    T = steps * h
+    for b in range(B):
+        cb = coeffs[b]
+        trajectory_state(knot_times, cb, t0, pos, vel, acc)
+        rigid_arrays(pos, vel, acc, l, m, lg, M, tau, work)
+        for i in range(n):
+            Mprev[i] = M[i, i]
+            fprev[i] = tau[i]
+        for f in range(F):
+            V[f] = 0.0
+            integral[f] = 0.0
+            for i in range(n):
+                d[f, i] = 0.0
+                v[f, i] = 0.0
+        for s in range(steps):
+            trajectory_state(knot_times, cb, t0 + (s + 1) * h, pos, vel, acc)
+            rigid_arrays(pos, vel, acc, l, m, lg, M, tau, work)
+            for f in range(F):
+                Vnew = 0.0
+                for i in range(n):
+                    dn, vn, Vi = _joint_step(h, k_arms[f, i], M[i, i], tau[i], Mprev[i],
+                                             fprev[i], d[f, i], v[f, i])
+                    d[f, i] = dn
+                    v[f, i] = vn
+                    Vnew += Vi
+                integral[f] += 0.5 * h * (V[f] + Vnew)
+                V[f] = Vnew
+            for i in range(n):
+                Mprev[i] = M[i, i]
+                fprev[i] = tau[i]
+        for f in range(F):
+            J[f, b] = V[f] + integral[f] / T
 
 
 @njit(cache=True, nogil=True)
