@@ -66,6 +66,9 @@ from flexarm_planner.planning.settings import PlannerSettings
 __all__ = ["RobustPlanning", "BandOutcome", "band_arms", "BAND_REFINE_STEPS",
            "BAND_BLENDED_STEPS", "BAND_CHECK_GATE"]
 
+#: One request's linearised coupled J, by (arm index, the trajectory's coefficients as bytes)
+LinearCache = dict[tuple[int, bytes], float]
+
 #: Paper-model Gauss-Newton steps of a band plan, at most (and at most the planner's
 #: ``refine``): each tried point is scored on every sampled arm, so a band's step costs several
 #: nominal ones.  Fewer steps than a nominal plan's, for plan time, at some vibration at the
@@ -207,7 +210,7 @@ class RobustPlanning:
         settings = self.settings
         refine_on = network and bool(settings.refine or settings.active_blended_steps)
         J_qc0 = np.nan
-        lin_qc: dict[int, float] = {}  # arm index -> the quintic's linearised J (this request)
+        lin: LinearCache = {}  # this request's linearised J by arm and trajectory
         for r, factors in enumerate(rounds):
             cands, labels = round_candidates(proposal, x0, via, r, factors)
             Js, inside, knots, coeffs = self.score(req, cands)
@@ -234,10 +237,10 @@ class RobustPlanning:
             path = [best]
             if refine:
                 best, best_ratios, path = self.refine(req, best, best_ratios, t0, J_qc,
-                                                      coeffs[0], lin_qc)
+                                                      coeffs[0], lin)
             if i is None and not best.candidate.refined:
                 continue
-            checked, note = self.check(req, best, path, t0, coeffs[0], lin_qc)
+            checked, note = self.check(req, best, path, t0, coeffs[0], lin)
             if checked is None:
                 return (BandOutcome(None, 1.0, np.ones(len(self.arms)), note, tuple(warnings),
                                     r, rings_more=True), times, J_qc0)
@@ -254,12 +257,12 @@ class RobustPlanning:
 
     # ------------------------------------------------------------------ refinement
     def refine(self, req: PlanRequest, best: Scored, best_ratios: np.ndarray, t0: float,
-               J_qc: np.ndarray, coeffs_qc: np.ndarray, lin_qc: dict[int, float]
+               J_qc: np.ndarray, coeffs_qc: np.ndarray, lin: LinearCache
                ) -> tuple[Scored, np.ndarray, list[Scored]]:
         """The paper model's steps on the band's objective from ``best`` (at most
         :data:`BAND_REFINE_STEPS` and ``refine``), then steps on the band's blended cost (at
         most :data:`BAND_BLENDED_STEPS` and ``blended_steps``; ``linearized`` refinement only).
-        ``lin_qc``: the quintic's linearised J per arm index, filled as computed.  Returns (the
+        ``lin``: the request's linearised J cache (:meth:`_linear_J`).  Returns (the
         plan: the last point, or after blended steps the last one the linearised model puts no
         worse than QC at every corner arm, if any; its r_k (K,); every kept point, ``best``
         first)."""
@@ -267,12 +270,12 @@ class RobustPlanning:
         path = [best]
         point, ratios, _ = self.steps(req, best, best_ratios, t0, J_qc, coeffs_qc, linear=False,
                                       budget=min(settings.refine, BAND_REFINE_STEPS), path=path,
-                                      lin_qc=lin_qc)
+                                      lin=lin)
         blended = min(settings.active_blended_steps, BAND_BLENDED_STEPS)
         if blended:
             last, last_ratios, certified = self.steps(
                 req, point, ratios, t0, J_qc, coeffs_qc, linear=True,
-                budget=blended, path=path, lin_qc=lin_qc)
+                budget=blended, path=path, lin=lin)
             if certified is not None:
                 point, ratios = certified
             elif last is not None:
@@ -281,7 +284,7 @@ class RobustPlanning:
 
     def steps(self, req: PlanRequest, best: Scored, best_ratios: np.ndarray, t0: float,
               J_qc: np.ndarray, coeffs_qc: np.ndarray, *, linear: bool, budget: int,
-              path: list[Scored], lin_qc: dict[int, float]
+              path: list[Scored], lin: LinearCache
               ) -> tuple[Scored, np.ndarray, tuple[Scored, np.ndarray] | None]:
         """Up to ``budget`` Gauss-Newton steps from ``best`` on the band's objective (paper
         model, or ``linear``: the blended cost with the linearised model), each tried at the
@@ -292,7 +295,7 @@ class RobustPlanning:
         the last kept point (and its r_k) the linearised model puts no worse than QC at every
         corner arm, else None).  The systems are the corner arms' (:attr:`corners`), and so is
         the linearised model's share of the blended cost: the mean over them of J_lin / J_lin,qc
-        (``lin_qc``: the quintic's J_lin per arm index, filled as computed)."""
+        (``lin``: the request's linearised J cache, :meth:`_linear_J`)."""
         settings = self.settings
         times = self.scorings[0].times(req)
         start, goal = np.ascontiguousarray(req.start), np.ascontiguousarray(req.goal)
@@ -303,12 +306,11 @@ class RobustPlanning:
             return best, best_ratios, None
         corners = self.corners
         if linear:
-            Jl_qc = np.array([self._linear_qc(req, times, coeffs_qc, k, lin_qc)
-                              for k in corners])
+            Jl_qc = self._corner_linear_J(req, times, coeffs_qc, lin)
             if not np.all(Jl_qc > 0.0):
                 return best, best_ratios, None
             lps = linear_per_segment(req.duration, len(best.via_points) + 1, h_lin)
-            Jl = self._corner_linear_J(req, times, best.coefficients)
+            Jl = self._corner_linear_J(req, times, best.coefficients, lin)
             cost_best = _band_blended_cost(w, best_ratios, Jl, Jl_qc)
             certified = (best, best_ratios) if np.all(Jl <= Jl_qc) else None
             damping = BLENDED_DAMPING
@@ -348,7 +350,7 @@ class RobustPlanning:
                 if not (inside[0] and np.all(r <= 1.0)):
                     continue
                 if linear:
-                    Jl = self._corner_linear_J(req, times, coeffs[0])
+                    Jl = self._corner_linear_J(req, times, coeffs[0], lin)
                     cost = _band_blended_cost(w, r, Jl, Jl_qc)
                 else:
                     cost = float(r.mean())
@@ -372,42 +374,40 @@ class RobustPlanning:
         return point, ratios, certified
 
     # ------------------------------------------------------------------ linearised model
-    def _linear_J(self, req: PlanRequest, times: np.ndarray, coeffs: np.ndarray, k: int
-                  ) -> float:
+    def _linear_J(self, req: PlanRequest, times: np.ndarray, coeffs: np.ndarray, k: int,
+                  lin: LinearCache) -> float:
         """The linearised coupled J of the trajectory coeffs (K, n, 6) on arm ``k`` (exact steps
-        of at most the planner's ``linear_step``)."""
-        return float(self.refinements[k].linear_J(req, times, coeffs[None],
-                                                  self.settings.linear_step)[0])
+        of at most the planner's ``linear_step``), from the request's cache ``lin`` (by arm
+        and the trajectory's coefficients) or computed and added there: the steps, the gate
+        and the check look at the same trajectories (the quintic, the kept points) on the
+        same arms."""
+        key = (k, coeffs.tobytes())
+        if key not in lin:
+            lin[key] = float(self.refinements[k].linear_J(req, times, coeffs[None],
+                                                          self.settings.linear_step)[0])
+        return lin[key]
 
-    def _linear_qc(self, req: PlanRequest, times: np.ndarray, coeffs_qc: np.ndarray, k: int,
-                   lin_qc: dict[int, float]) -> float:
-        """The quintic coeffs_qc's linearised J on arm ``k``, from ``lin_qc`` or computed and
-        added there."""
-        if k not in lin_qc:
-            lin_qc[k] = self._linear_J(req, times, coeffs_qc, k)
-        return lin_qc[k]
-
-    def _corner_linear_J(self, req: PlanRequest, times: np.ndarray, coeffs: np.ndarray
-                         ) -> np.ndarray:
+    def _corner_linear_J(self, req: PlanRequest, times: np.ndarray, coeffs: np.ndarray,
+                         lin: LinearCache) -> np.ndarray:
         """The linearised J of the trajectory coeffs (K, n, 6) on each corner arm, (corners,)."""
-        return np.array([self._linear_J(req, times, coeffs, k) for k in self.corners])
+        return np.array([self._linear_J(req, times, coeffs, k, lin) for k in self.corners])
 
     # ------------------------------------------------------------------ coupled check
     def check(self, req: PlanRequest, best: Scored, path: list[Scored], t0: float,
-              coeffs_qc: np.ndarray, lin_qc: dict[int, float]) -> tuple[Scored | None, str]:
+              coeffs_qc: np.ndarray, lin: LinearCache) -> tuple[Scored | None, str]:
         """The coupled check over the band (``coupled_check`` on): ``best`` if it rings no more
         than the quintic on the coupled model of every sampled arm the check runs (the nominal
         one, and each other one where the linearised model does not put it below
         :data:`BAND_CHECK_GATE` x that arm's quintic); else the last earlier point of ``path``
         that does (X0 excepted), else None (the quintic answers).  Skipped for X0 itself and
-        when the allowed planning time would run out.  ``lin_qc``: the quintic's linearised J
-        per arm index, filled as computed.  Returns (plan or None, note)."""
+        when the allowed planning time would run out.  ``lin``: the request's linearised J
+        cache (:meth:`_linear_J`).  Returns (plan or None, note)."""
         if (not self.settings.active_coupled_check or best.candidate == QC_CANDIDATE
                 or nearly_out_of_time(req, t0)):
             return best, ""
         times = self.scorings[0].times(req)
         qc_J: list[dict[float, float]] = [{} for _ in self.arms]  # per arm: run QC once a step
-        gated = _Gate(self, req, times, coeffs_qc, lin_qc)
+        gated = _Gate(self, req, times, coeffs_qc, lin)
         worst, where = self._coupled_worst(times, coeffs_qc, best.coefficients, qc_J, gated)
         if worst <= 1.0:
             return best, ""
@@ -445,20 +445,20 @@ class RobustPlanning:
 class _Gate:
     """Which arms the band's coupled check runs: :meth:`calm` says where the linearised coupled
     model already puts a plan below :data:`BAND_CHECK_GATE` x the arm's quintic (one
-    request's quintic and its linearised J per arm, ``lin_qc``)."""
+    request's quintic and its linearised J cache, ``lin``)."""
 
     planning: RobustPlanning
     req: PlanRequest
     times: np.ndarray
     coeffs_qc: np.ndarray
-    lin_qc: dict[int, float]
+    lin: LinearCache
 
     def calm(self, k: int, coeffs: np.ndarray) -> bool:
         """Whether the trajectory coeffs (K, n, 6) is below the gate on arm ``k``."""
-        p = self.planning
-        Jl_qc = p._linear_qc(self.req, self.times, self.coeffs_qc, k, self.lin_qc)
+        p, req, times, lin = self.planning, self.req, self.times, self.lin
+        Jl_qc = p._linear_J(req, times, self.coeffs_qc, k, lin)
         return bool(Jl_qc > 0.0
-                    and p._linear_J(self.req, self.times, coeffs, k) < BAND_CHECK_GATE * Jl_qc)
+                    and p._linear_J(req, times, coeffs, k, lin) < BAND_CHECK_GATE * Jl_qc)
 
 
 def _band_blended_cost(w: float, ratios: np.ndarray, Jl: np.ndarray, Jl_qc: np.ndarray

@@ -45,40 +45,44 @@ def rk4_scratch(n):
                       np.empty(n), np.empty(n))
 
 
-# The RK4 step takes the arm's and the scratch's arrays one by one, unpacked once per loop,
-# is inlined into each loop, and writes a stage's rate through x, not through a row view of
-# kv: reading the tuples' fields, making views and calling a function with arrays each step
-# (a reference count increment and decrement per array) were a large share of the coupled
-# check's time (benchmarks/bench_physics.py, part 4; docs/physics.md).
+# The RK4 step is inlined into each loop, reads the arm's and the scratch's fields once a
+# step, and writes a stage's rate through x, not through a row view of kv: making views,
+# reading the fields once a stage (an inlined helper for the rate) and calling a compiled
+# function with the arrays each step (a reference count increment and decrement per array)
+# were a large share of the coupled check's time (benchmarks/bench_physics.py, part 4;
+# docs/physics.md).
 
 @njit(cache=True, nogil=True, inline="always")
-def _rk4_stages(knot_times, coeffs, t, h, phi, phid, l, m, lg, k, M, c, zeros, work, pos, vel,
-                acc, kv, kp, yp, yv, x):
+def _rk4_stages(knot_times, coeffs, t, h, phi, phid, arm, s):
     # one classical RK4 step of the coupled model from t to t + h, (phi, phid) in place along
-    # knot_times, coeffs; pos, vel, acc: the commanded state at t on entry (a loop of steps
-    # has it from the step before), at t + h on return
+    # knot_times, coeffs; s: the Rk4Scratch, whose pos, vel, acc are the commanded state at t
+    # on entry (a loop of steps has it from the step before), at t + h on return.  Each
+    # stage's rate: phi'' = M(phi)^-1 (-c(phi, phi') - K (phi - theta)) at the stage's state
+    # (written out here, not a helper: see above)
+    l, m, lg, k = arm.l, arm.m, arm.lg, arm.k
+    M, c, zeros, work = s.M, s.c, s.zeros, s.work
+    pos, vel, acc, kv, kp, yp, yv, x = s.pos, s.vel, s.acc, s.kv, s.kp, s.yp, s.yv, s.x
     n = phi.shape[0]
-    rigid_arrays(phi, phid, zeros, l, m, lg, M, c, work)
-    for i in range(n):
-        x[i] = -c[i] - k[i] * (phi[i] - pos[i])
-    cholesky_solve(M, x)
-    for i in range(n):
-        kv[0, i] = x[i]
-        kp[0, i] = phid[i]
-    trajectory_state(knot_times, coeffs, t + 0.5 * h, pos, vel, acc)
-    for stage in range(1, 4):
-        a = 0.5 * h if stage < 3 else h
-        if stage == 3:
-            trajectory_state(knot_times, coeffs, t + h, pos, vel, acc)
-        for i in range(n):
-            yp[i] = phi[i] + a * kp[stage - 1, i]
-            yv[i] = phid[i] + a * kv[stage - 1, i]
-            kp[stage, i] = yv[i]
+    for stage in range(4):
+        if stage == 0:
+            for i in range(n):
+                yp[i] = phi[i]
+                yv[i] = phid[i]
+        else:
+            if stage == 1:
+                trajectory_state(knot_times, coeffs, t + 0.5 * h, pos, vel, acc)
+            elif stage == 3:
+                trajectory_state(knot_times, coeffs, t + h, pos, vel, acc)
+            a = 0.5 * h if stage < 3 else h
+            for i in range(n):
+                yp[i] = phi[i] + a * kp[stage - 1, i]
+                yv[i] = phid[i] + a * kv[stage - 1, i]
         rigid_arrays(yp, yv, zeros, l, m, lg, M, c, work)
         for i in range(n):
             x[i] = -c[i] - k[i] * (yp[i] - pos[i])
         cholesky_solve(M, x)
         for i in range(n):
+            kp[stage, i] = yv[i]
             kv[stage, i] = x[i]
     for i in range(n):
         phi[i] += h / 6.0 * (kp[0, i] + 2.0 * kp[1, i] + 2.0 * kp[2, i] + kp[3, i])
@@ -90,14 +94,11 @@ def rk4_advance(knot_times, coeffs, t0, h, steps, phi, phid, arm):
     """Advance (phi, phid) (n,) in place by ``steps`` RK4 steps of h from t0 along
     knot_times (K+1,), coeffs (K, n, 6); records nothing (the real-time simulator)."""
     s = rk4_scratch(phi.shape[0])
-    l, m, lg, k = arm.l, arm.m, arm.lg, arm.k
-    M, c, zeros, work = s.M, s.c, s.zeros, s.work
-    pos, vel, acc, kv, kp, yp, yv, x = s.pos, s.vel, s.acc, s.kv, s.kp, s.yp, s.yv, s.x
+    pos, vel, acc = s.pos, s.vel, s.acc
     for i in range(steps):
         t = t0 + i * h
         trajectory_state(knot_times, coeffs, t, pos, vel, acc)
-        _rk4_stages(knot_times, coeffs, t, h, phi, phid, l, m, lg, k, M, c, zeros, work, pos,
-                    vel, acc, kv, kp, yp, yv, x)
+        _rk4_stages(knot_times, coeffs, t, h, phi, phid, arm, s)
 
 
 @njit(cache=True, nogil=True)
@@ -108,9 +109,7 @@ def rk4_record(knot_times, coeffs, t0, h, steps, phi, phid, arm, out, record_eve
     of rows written."""
     n = phi.shape[0]
     sc = rk4_scratch(n)
-    l, m, lg, k = arm.l, arm.m, arm.lg, arm.k
-    M, c, zeros, work = sc.M, sc.c, sc.zeros, sc.work
-    pos, vel, acc, kv, kp, yp, yv, x = sc.pos, sc.vel, sc.acc, sc.kv, sc.kp, sc.yp, sc.yv, sc.x
+    pos, vel, acc = sc.pos, sc.vel, sc.acc
     out_t, out_theta, out_omega, out_phi, out_phid = out.t, out.theta, out.omega, out.phi, \
         out.phid
     rows = out_t.shape[0]
@@ -127,8 +126,7 @@ def rk4_record(knot_times, coeffs, t0, h, steps, phi, phid, arm, out, record_eve
     for s in range(steps):
         t = t0 + s * h
         trajectory_state(knot_times, coeffs, t, pos, vel, acc)
-        _rk4_stages(knot_times, coeffs, t, h, phi, phid, l, m, lg, k, M, c, zeros, work, pos,
-                    vel, acc, kv, kp, yp, yv, x)
+        _rk4_stages(knot_times, coeffs, t, h, phi, phid, arm, sc)
         if (s + 1) % record_every == 0 and r < rows:
             out_t[r] = t + h
             for i in range(n):
@@ -195,8 +193,7 @@ def coupled_objective_kernel(knot_times, coeffs, h, steps, arm, J):
     l, m, lg, k = arm.l, arm.m, arm.lg, arm.k
     n = coeffs.shape[2]
     sc = rk4_scratch(n)
-    M, c, zeros, work = sc.M, sc.c, sc.zeros, sc.work
-    pos, vel, acc, kv, kp, yp, yv, x = sc.pos, sc.vel, sc.acc, sc.kv, sc.kp, sc.yp, sc.yv, sc.x
+    work, pos, vel, acc = sc.work, sc.pos, sc.vel, sc.acc
     Mc = np.empty(n)
     phi = np.empty(n)
     phid = np.empty(n)
@@ -212,8 +209,7 @@ def coupled_objective_kernel(knot_times, coeffs, h, steps, arm, J):
         integral = 0.0
         for s in range(steps):
             # (pos, vel, acc: the commanded state at t0 + s h, from the step before)
-            _rk4_stages(knot_times, cb, t0 + s * h, h, phi, phid, l, m, lg, k, M, c, zeros,
-                        work, pos, vel, acc, kv, kp, yp, yv, x)
+            _rk4_stages(knot_times, cb, t0 + s * h, h, phi, phid, arm, sc)
             # V at t + h with M_ii of the commanded configuration (same formula as the paper's)
             mass_diagonal(pos, l, m, lg, Mc, work)
             Vnew = 0.0
