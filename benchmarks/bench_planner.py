@@ -19,7 +19,11 @@ Pinned to one core with one thread; compiled kernels are warmed up first.
   4. General requests (issue 13; development set, seed 2020, stream 2: rest-to-rest, start and
      goal anywhere in the joint limits, 0.5-2.5 s): one BPNN plan in process over 300
      requests, median and p99; how many left the network path (fallbacks; target 0).
-     Targets: median <= 1 ms, p99 <= 3 ms.
+     Targets: median <= 1 ms, p99 <= 3 ms.  With ``--baseline-tree DIR`` (another checkout of
+     the project with its kernels compiled, e.g. the planner when an issue was filed), the same
+     300 requests are also planned by that tree's planner and shipped model in a subprocess,
+     alternating with this tree's (two runs each); each run's median is printed and the ratio
+     of their means (issue 34: at most 1.1).
   5. The first plan of a fresh process (a subprocess: import, then load the model and plan
      one general request, as the CLI does); target < 50 ms beyond the import.  Median of 3
      processes, and of 3 with FLEXARM_PRECOMPILED=0 (numba's copies of the kernels only, the
@@ -108,6 +112,9 @@ def main() -> int:
     ap.add_argument("--band-requests", type=int, default=40,
                     help="general requests for part 8, the robustness band's plan time (40; 0: "
                          "skip)")
+    ap.add_argument("--baseline-tree", type=Path, default=None,
+                    help="another checkout (kernels compiled) whose planner and models/default.npz "
+                         "plan part 4's requests too, alternating, for the ratio of the medians")
     ap.add_argument("--skip-paper", action="store_true",
                     help="skip parts 1-2 (the paper-domain PSO figures, several minutes)")
     args = ap.parse_args()
@@ -228,6 +235,62 @@ print(t1 - t0, t2 - t1, r.planning_time, int(r.fallback), precompiled.STATUS.val
 """
 
 
+#: Part 4 in another tree (``--baseline-tree``): its planner and shipped model plan the general
+#: development requests once each; prints the median plan time, s.  Uses only what every
+#: version of the project has had since the general planner.
+BASELINE_PART4 = """
+import sys, time
+import numpy as np
+from flexarm_planner.physics.arm import default_arm
+from flexarm_planner.planning.planner import Planner
+from flexarm_planner.evaluation.protocol import DEVELOPMENT_SEED, general_requests
+arm = default_arm()
+bp = Planner(arm, model="models/default.npz")
+starts, ends, durs = general_requests(arm, int(sys.argv[1]), DEVELOPMENT_SEED)
+bp.plan(starts[0], ends[0], durs[0], "bpnn")
+ts = []
+for s, g, d in zip(starts, ends, durs):
+    t = time.perf_counter()
+    bp.plan(s, g, d, "bpnn")
+    ts.append(time.perf_counter() - t)
+print(float(np.median(ts)))
+"""
+
+
+def _plan_times(bp, starts, ends, durs) -> tuple[list[float], int]:
+    """Each general request planned once by ``bp``: (wall times s, fallbacks)."""
+    ts, fallbacks = [], 0
+    for s, g, d in zip(starts, ends, durs):
+        t = time.perf_counter()
+        r = bp.plan(s, g, d, "bpnn")
+        ts.append(time.perf_counter() - t)
+        fallbacks += bool(r.fallback)
+    return ts, fallbacks
+
+
+def _baseline_rows(bp, starts, ends, durs, tree: Path, first: float) -> list:
+    """Part 4 against ``tree``'s planner: this tree's run (median ``first`` s), then the
+    baseline's, this tree's and the baseline's again, in a subprocess for the baseline (same
+    pinned core, one thread)."""
+    import subprocess
+
+    tree = tree.resolve()
+    env = dict(os.environ, PYTHONPATH=str(tree))
+    ours, theirs = [first], []
+    for k in range(2):
+        out = subprocess.run([sys.executable, "-c", BASELINE_PART4, str(len(durs))],
+                             capture_output=True, text=True, env=env, cwd=tree, check=True)
+        theirs.append(float(out.stdout.split()[-1]))
+        if k == 0:
+            ours.append(float(np.median(_plan_times(bp, starts, ends, durs)[0])))
+    ratio = float(np.mean(ours) / np.mean(theirs))
+    return [(f"  baseline {tree.name}: its medians, alternating with this tree's "
+             f"({', '.join(f'{1e3 * x:.3f}' for x in ours)} ms)",
+             ", ".join(f"{1e3 * x:.3f}" for x in theirs) + " ms", "(info)", None),
+            ("  this tree / baseline, mean of the medians", f"{ratio:8.3f} x", "<= 1.1 x",
+             ratio <= 1.1)]
+
+
 def _general_parts(arm, bp, path, args, reps) -> list:
     import subprocess
 
@@ -238,18 +301,15 @@ def _general_parts(arm, bp, path, args, reps) -> list:
     count = 300 if reps >= 200 else 60
     starts, ends, durs = general_requests(arm, count, DEVELOPMENT_SEED)
     bp.plan(starts[0], ends[0], durs[0], "bpnn")
-    ts, fallbacks = [], 0
-    for s, g, d in zip(starts, ends, durs):
-        t = time.perf_counter()
-        r = bp.plan(s, g, d, "bpnn")
-        ts.append(time.perf_counter() - t)
-        fallbacks += bool(r.fallback)
+    ts, fallbacks = _plan_times(bp, starts, ends, durs)
     med, p99 = float(np.median(ts)), float(np.percentile(ts, 99))
     rows += [(f"BPNN plan, general requests, median of {count}", f"{med * 1e3:8.3f} ms",
               "<= 1 ms", med <= 1e-3),
              ("  p99", f"{p99 * 1e3:8.3f} ms", "<= 3 ms", p99 <= 3e-3),
              ("  plans that left the network path (fallbacks)", f"{fallbacks:8d}", "0",
               fallbacks == 0)]
+    if args.baseline_tree is not None:
+        rows += _baseline_rows(bp, starts, ends, durs, args.baseline_tree, med)
     # 5. fresh process
     runs = {"1": [], "0": []}
     status = {}
