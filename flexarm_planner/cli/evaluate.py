@@ -32,9 +32,12 @@ def _methods(text: str) -> tuple[str, ...]:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from flexarm_planner.evaluation.families import RequestFamily
     from flexarm_planner.evaluation.protocol import (ALL_METHODS, DEFAULT_BAND, DEFAULT_FACTORS,
                                                      DEFAULT_METHODS, DEVELOPMENT_SEEDS,
                                                      FINAL_SEED, TRAINING_SEEDS)
+
+    family_names = [f.value for f in RequestFamily if f is not RequestFamily.UNIFORM]
 
     parser.add_argument("--set", dest="goal_set", choices=("final", "development"), default=None,
                         help="which goal set (docs/evaluation.md): final = seed "
@@ -84,6 +87,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "durations; evaluation.families), each family from its own stream "
                              "of the same set and seed, reported in OUT/families/FAMILY/ and "
                              "summed up in one table (default 0: none)")
+    parser.add_argument("--family", action="append", default=None, metavar="NAME",
+                        choices=family_names,
+                        help="with --families: only this family (repeat for several; "
+                             f"{', '.join(family_names)}; default: every one)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--look-log", default=None, metavar="MD",
                         help="the log of looks at the final set that a final-set evaluation "
@@ -206,7 +213,7 @@ def _families(args, config, command, commit) -> int:
 
     rows = []
     for family in RequestFamily:
-        if family is RequestFamily.UNIFORM:
+        if family is RequestFamily.UNIFORM or (args.family and family.value not in args.family):
             continue
         cfg = dataclasses.replace(config, domain="general", family=family.value,
                                   goals=args.families, robustness=False, sample=0)

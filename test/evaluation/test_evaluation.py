@@ -387,3 +387,25 @@ def test_a_log_without_its_table_is_refused(tmp_path):
     log.write_text("## Log of looks at the final set\n\nno table\n")
     with pytest.raises(ValueError, match="section has no table"):
         append_look(log, "| row |")
+
+
+def test_evaluate_families_only_the_named_ones(tmp_path, capsys):
+    """``--family`` (repeatable) limits ``--families N`` to the named families: their reports
+    are written and they alone are in the printed table; an unknown name is refused."""
+    out = tmp_path / "report"
+    rc = cli.main(["evaluate", "--set", "development", "--seed", "7", "--goals", "1",
+                   "--general", "0", "--families", "2", "--family", "at_limit", "--family",
+                   "short_move", "--methods", "qc", "--no-robustness", "--workers", "1",
+                   "--no-progress", "--out", str(out), "--look-log", str(tmp_path / "none.md")])
+    printed = capsys.readouterr().out
+    assert rc == 0
+    assert sorted(p.name for p in (out / "families").iterdir()) == ["at_limit", "short_move"]
+    for name in ("at_limit", "short_move"):
+        res = json.loads((out / "families" / name / "results.json").read_text())
+        assert res["config"]["family"] == name and len(res["samples"]) == 2
+    lines = printed.splitlines()
+    head = next(i for i, x in enumerate(lines) if x.startswith("family"))
+    assert [x.split()[0] for x in lines[head + 1:] if x.strip()] == ["at_limit", "short_move"]
+    with pytest.raises(SystemExit):
+        cli.main(["evaluate", "--families", "2", "--family", "at_the_limit"])
+    assert "invalid choice: 'at_the_limit'" in capsys.readouterr().err
