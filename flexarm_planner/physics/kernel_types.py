@@ -12,7 +12,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-__all__ = ["BlendedCost", "ScoreBuffers", "CoupledHistory", "KERNEL_TUPLES"]
+__all__ = ["BlendedCost", "BandCost", "ScoreBuffers", "CoupledHistory", "KERNEL_TUPLES"]
 
 
 class BlendedCost(NamedTuple):
@@ -30,6 +30,25 @@ class BlendedCost(NamedTuple):
     linear_stride: int
     #: J of QC under the linearised model, the linearised part's scale
     J_linear_qc: float
+
+
+class BandCost(NamedTuple):
+    """The blended cost of a robustness band's Gauss-Newton step on F arms that differ in their
+    springs only (:func:`~flexarm_planner.physics.kernels.band_normal_equations_kernel`): each
+    arm's :class:`BlendedCost` with the shared weight and steps."""
+
+    #: w, the paper model's weight (1: the linearised model is not run)
+    paper_weight: float
+    #: exact steps of the linearised model per segment
+    linear_per_segment: int
+    #: the linearised model's rows are taken every ``linear_stride`` steps
+    linear_stride: int
+    #: the arms' spring stiffnesses (F, n), N m/rad
+    k: np.ndarray
+    #: J of QC under the paper model on each arm (F,), the paper parts' scales
+    J_paper_qc: np.ndarray
+    #: J of QC under the linearised model on each arm (F,), the linearised parts' scales
+    J_linear_qc: np.ndarray
 
 
 class ScoreBuffers(NamedTuple):
@@ -63,4 +82,5 @@ class CoupledHistory(NamedTuple):
 
 #: The NamedTuples a kernel of the ahead-of-time extension may take, by name (the name is
 #: what its manifest records).
-KERNEL_TUPLES = {cls.__name__: cls for cls in (BlendedCost, ScoreBuffers, CoupledHistory)}
+KERNEL_TUPLES = {cls.__name__: cls for cls in (BlendedCost, BandCost, ScoreBuffers,
+                                                   CoupledHistory)}

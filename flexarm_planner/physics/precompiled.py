@@ -64,7 +64,8 @@ __all__ = [
     "quintic_kernel", "sample_kernel", "x0_kernel", "excursion_kernel", "rigid_batch_kernel",
     "paper_objective_kernel", "paper_objective_stiffness_kernel", "coupled_objective_kernel",
     "score_kernel", "motion_peaks_kernel", "gauss_newton_kernel", "linear_objective_kernel",
-    "blended_gauss_newton_kernel", "blended_normal_equations_kernel", "lm_solve_kernel",
+    "linear_objective_stiffness_kernel", "blended_gauss_newton_kernel",
+    "band_normal_equations_kernel", "lm_solve_kernel",
     "nearest_rows_kernel", "NUMBA_ONLY_KERNELS",
     "KERNELS_MODULE", "paper_record_kernel", "positions_batch_kernel", "rk4_record",
     "damped_rk4_advance",
@@ -83,7 +84,8 @@ ONLINE_KERNELS = (
     "quintic_kernel", "sample_kernel", "x0_kernel", "excursion_kernel", "rigid_batch_kernel",
     "paper_objective_kernel", "paper_objective_stiffness_kernel", "coupled_objective_kernel",
     "score_kernel", "motion_peaks_kernel", "gauss_newton_kernel", "linear_objective_kernel",
-    "blended_gauss_newton_kernel", "blended_normal_equations_kernel", "lm_solve_kernel",
+    "linear_objective_stiffness_kernel", "blended_gauss_newton_kernel",
+    "band_normal_equations_kernel", "lm_solve_kernel",
     "nearest_rows_kernel",
 )
 
@@ -387,8 +389,9 @@ score_kernel = _online("score_kernel")
 motion_peaks_kernel = _online("motion_peaks_kernel")
 gauss_newton_kernel = _online("gauss_newton_kernel")
 linear_objective_kernel = _online("linear_objective_kernel")
+linear_objective_stiffness_kernel = _online("linear_objective_stiffness_kernel")
 blended_gauss_newton_kernel = _online("blended_gauss_newton_kernel")
-blended_normal_equations_kernel = _online("blended_normal_equations_kernel")
+band_normal_equations_kernel = _online("band_normal_equations_kernel")
 lm_solve_kernel = _online("lm_solve_kernel")
 nearest_rows_kernel = _online("nearest_rows_kernel")
 paper_record_kernel = _online("paper_record_kernel")

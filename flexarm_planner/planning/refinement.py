@@ -30,7 +30,8 @@ from flexarm_planner.physics.cost import blended_cost
 from flexarm_planner.physics.kernel_types import BlendedCost
 from flexarm_planner.physics.limits import limit_ratio
 from flexarm_planner.physics.precompiled import (blended_gauss_newton_kernel, gauss_newton_kernel,
-                                                 linear_objective_kernel)
+                                                 linear_objective_kernel,
+                                                 linear_objective_stiffness_kernel)
 from flexarm_planner.planning.candidates import Scored, stepped_via
 from flexarm_planner.planning.request import PlanRequest
 from flexarm_planner.planning.scoring import Scoring, nearly_out_of_time
@@ -93,6 +94,19 @@ class Refinement:
         J = np.empty(len(coeffs))
         linear_objective_kernel(times, np.ascontiguousarray(coeffs), req.duration / steps, steps,
                                 self.scoring.arm.arrays(), J)
+        return J
+
+    def linear_J_stiffnesses(self, req: PlanRequest, times: np.ndarray, coeffs: np.ndarray,
+                             step: float, k_arms: np.ndarray) -> np.ndarray:
+        """J (F, B) of :meth:`linear_J` on F arms that are this refinement's arm with the
+        spring stiffnesses k_arms (F, n), N m/rad: what :meth:`linear_J` of each such arm
+        gives, bit for bit, with the commanded motion's matrices computed once for all F
+        (:func:`~flexarm_planner.physics.kernels.linear_objective_stiffness_kernel`)."""
+        steps = linear_per_segment(req.duration, coeffs.shape[1], step) * coeffs.shape[1]
+        J = np.empty((len(k_arms), len(coeffs)))
+        linear_objective_stiffness_kernel(times, np.ascontiguousarray(coeffs),
+                                          req.duration / steps, steps, self.scoring.arm.arrays(),
+                                          np.ascontiguousarray(k_arms, dtype=float), J)
         return J
 
     def blended_gain(self, req: PlanRequest, times: np.ndarray, J: float, inside: bool,

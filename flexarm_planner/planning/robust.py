@@ -18,14 +18,17 @@ and keeps the motor limits at every sampled payload.
   :data:`BAND_REFINE_STEPS`), then on the blended cost with the linearised coupled model (at
   most :data:`BAND_BLENDED_STEPS`, ``linearized`` refinement).  Each step's system is the sum
   of the band's corner arms' (:attr:`RobustPlanning.corners`: the nominal arm and the softest
-  and stiffest at each sampled payload; :func:`~flexarm_planner.physics.kernels.
-  blended_normal_equations_kernel`, each weighted by 1 / J_qc,k), and the linearised model's
+  and stiffest at each sampled payload, each weighted by 1 / J_qc,k; those of one payload from
+  one run of the commanded motion, :func:`~flexarm_planner.physics.kernels.
+  band_normal_equations_kernel`, as :func:`~flexarm_planner.physics.kernels.
+  blended_normal_equations_kernel` of each in turn gives them), and the linearised model's
   share of the blended cost their mean; a step is kept when it lowers that objective and stays
   no worse than QC (paper model) at every sampled arm.
 * Coupled check (``coupled_check``): the plan is run on the coupled model of the nominal arm
   and of every other sampled arm where the linearised coupled model does not already put it
   below :data:`BAND_CHECK_GATE` x that arm's quintic (:meth:`Safeguards.coupled_ratios
-  <flexarm_planner.planning.safeguards.Safeguards.coupled_ratios>`); if it rings more than the
+  <flexarm_planner.planning.safeguards.Safeguards.coupled_ratios>`; such an arm at the finer
+  step at once, since the gate lets through plans near their quintic); if it rings more than the
   quintic on any, the refinement's earlier points are, last first, and the first that rings
   less everywhere answers; else the quintic.
 
@@ -45,10 +48,9 @@ import numpy as np
 
 from flexarm_planner.physics.arm import ArmParameters
 from flexarm_planner.physics.cost import blended_cost
-from flexarm_planner.physics.kernel_types import BlendedCost
+from flexarm_planner.physics.kernel_types import BandCost
 from flexarm_planner.physics.limits import limit_ratio
-from flexarm_planner.physics.precompiled import (blended_normal_equations_kernel,
-                                                 lm_solve_kernel)
+from flexarm_planner.physics.precompiled import band_normal_equations_kernel, lm_solve_kernel
 from flexarm_planner.planning.band import BandSample, RobustnessBand
 from flexarm_planner.planning.candidates import (QC_CANDIDATE, CandidateSource, Proposal, Scored,
                                                  boxed_proposal, round_candidates,
@@ -162,6 +164,20 @@ class RobustPlanning:
         self.stiffness_groups = tuple(
             (idx[0], np.array(rest), np.stack([self.arms[j].arrays().k for j in rest]))
             for idx in groups.values() for rest in [[j for j in idx if j != 0]] if rest)
+        #: per arm, the indices of the arms that differ from it in their springs only (itself
+        #: among them): the linearised model runs them together (:meth:`_linear_Js`)
+        self.spring_mates = tuple(
+            next(tuple(idx) for idx in groups.values() if j in idx) for j in range(len(arms)))
+        # the corners in runs of consecutive spring mates, (first, last + 1) into ``corners``:
+        # a step's systems are summed in the corners' order, a run's from one shared run of the
+        # commanded motion (band_normal_equations_kernel)
+        runs: list[list[int]] = []
+        for at, c in enumerate(self.corners):
+            if runs and c in self.spring_mates[self.corners[runs[-1][0]]]:
+                runs[-1][1] = at + 1
+            else:
+                runs.append([at, at + 1])
+        self.corner_runs = tuple((lo, hi) for lo, hi in runs)
         # the motor limits depend on the payload only: one arm per sampled payload
         seen: dict[float, ArmParameters] = {}
         for s, a in zip(self.samples, self.arms):
@@ -326,7 +342,7 @@ class RobustPlanning:
         P = via.size
         arm = self.scorings[0].arm  # (the joint limits are every band arm's)
         step = np.empty_like(via)
-        seed = np.empty(1)
+        seeds = np.empty(len(corners))  # (the linearised model's J of the seed, unused)
         lam, retries, k = damping, 0, 0
         while k < budget:
             if nearly_out_of_time(req, t0):
@@ -334,11 +350,15 @@ class RobustPlanning:
             A = np.zeros((P, P))
             b = np.zeros(P)
             v = np.ascontiguousarray(via)
-            for c, jlq in zip(corners, Jl_qc):
-                blend = BlendedCost(w, float(J_qc[c]), lps, LINEAR_STRIDE, float(jlq))
-                blended_normal_equations_kernel(start, goal, v, T, REFINE_PER_SEGMENT,
-                                                self.arms[c].arrays(), REFINE_STRIDE, blend, A,
-                                                b, seed)
+            for lo, hi in self.corner_runs:
+                run = corners[lo:hi]
+                cost = BandCost(w, lps, LINEAR_STRIDE,
+                                np.stack([self.arms[c].arrays().k for c in run]),
+                                np.ascontiguousarray(J_qc[list(run)], dtype=float),
+                                np.ascontiguousarray(Jl_qc[lo:hi], dtype=float))
+                band_normal_equations_kernel(start, goal, v, T, REFINE_PER_SEGMENT,
+                                             self.arms[run[0]].arrays(), REFINE_STRIDE, cost, A,
+                                             b, seeds[:hi - lo])
             lm_solve_kernel(A, b, lam, step)
             if not np.all(np.isfinite(step)):
                 break
@@ -374,23 +394,38 @@ class RobustPlanning:
         return point, ratios, certified
 
     # ------------------------------------------------------------------ linearised model
+    def _linear_Js(self, req: PlanRequest, times: np.ndarray, coeffs: np.ndarray,
+                   ks: Sequence[int], lin: LinearCache) -> np.ndarray:
+        """The linearised coupled J of the trajectory coeffs (K, n, 6) on the arms ``ks``
+        (exact steps of at most the planner's ``linear_step``), (len(ks),), from the request's
+        cache ``lin`` (by arm and the trajectory's coefficients) or computed and added there:
+        the steps, the gate and the check look at the same trajectories (the quintic, the kept
+        points) on the same arms.  The missing arms that differ in their springs only are run
+        together (:meth:`Refinement.linear_J_stiffnesses`: each arm's own J, bit for bit)."""
+        traj = coeffs.tobytes()
+        missing = [k for k in dict.fromkeys(ks) if (k, traj) not in lin]
+        while missing:
+            mates = [j for j in missing if j in self.spring_mates[missing[0]]]
+            J = self.refinements[mates[0]].linear_J_stiffnesses(
+                req, times, coeffs[None], self.settings.linear_step,
+                np.stack([self.arms[j].arrays().k for j in mates]))
+            for j, Jj in zip(mates, J[:, 0]):
+                lin[(j, traj)] = float(Jj)
+            missing = [j for j in missing if j not in mates]
+        return np.array([lin[(k, traj)] for k in ks])
+
     def _linear_J(self, req: PlanRequest, times: np.ndarray, coeffs: np.ndarray, k: int,
                   lin: LinearCache) -> float:
-        """The linearised coupled J of the trajectory coeffs (K, n, 6) on arm ``k`` (exact steps
-        of at most the planner's ``linear_step``), from the request's cache ``lin`` (by arm
-        and the trajectory's coefficients) or computed and added there: the steps, the gate
-        and the check look at the same trajectories (the quintic, the kept points) on the
-        same arms."""
-        key = (k, coeffs.tobytes())
-        if key not in lin:
-            lin[key] = float(self.refinements[k].linear_J(req, times, coeffs[None],
-                                                          self.settings.linear_step)[0])
-        return lin[key]
+        """:meth:`_linear_Js` on arm ``k`` alone; the other arms the check's gate may ask
+        next (the arms besides the nominal one that differ from ``k`` in their springs only)
+        are run with it."""
+        mates = [j for j in self.spring_mates[k] if j != 0 or k == 0]
+        return float(self._linear_Js(req, times, coeffs, [k] + mates, lin)[0])
 
     def _corner_linear_J(self, req: PlanRequest, times: np.ndarray, coeffs: np.ndarray,
                          lin: LinearCache) -> np.ndarray:
         """The linearised J of the trajectory coeffs (K, n, 6) on each corner arm, (corners,)."""
-        return np.array([self._linear_J(req, times, coeffs, k, lin) for k in self.corners])
+        return self._linear_Js(req, times, coeffs, self.corners, lin)
 
     # ------------------------------------------------------------------ coupled check
     def check(self, req: PlanRequest, best: Scored, path: list[Scored], t0: float,
@@ -433,7 +468,8 @@ class RobustPlanning:
         for k, (s, sg, qj) in enumerate(zip(self.samples, self.safeguards, qc_J)):
             if k > 0 and gate.calm(k, coeffs):
                 continue
-            r = float(sg.coupled_ratios(times, coeffs_qc, coeffs[None], qj)[0][0])
+            # an arm past the gate is near its quintic: at the finer step at once
+            r = float(sg.coupled_ratios(times, coeffs_qc, coeffs[None], qj, fine=k > 0)[0][0])
             if r > worst:
                 worst, where = r, str(s)
             if worst > 1.0:

@@ -130,13 +130,15 @@ class Safeguards:
         return (float(ratios[0]), float(steps[0])) if ratios[0] > 1.0 else None
 
     def coupled_ratios(self, times: np.ndarray, coeffs_qc: np.ndarray, coeffs: np.ndarray,
-                       qc_J: dict[float, float] | None = None
+                       qc_J: dict[float, float] | None = None, *, fine: bool = False
                        ) -> tuple[np.ndarray, np.ndarray]:
         """J of the coupled model of each trajectory coeffs (B, K, n, 6) over ``times`` as a
         multiple of the quintic's (coeffs_qc (K, n, 6)), (B,): RK4 at :data:`COUPLED_CHECK_STEP`,
         and where that puts a plan above :data:`COUPLED_CHECK_DOUBT` x the quintic but not above
         it (that step damps the arm's stiff mode away), again at half the step; and the step each
-        ratio was taken at, s (B,).
+        ratio was taken at, s (B,).  ``fine``: at half the step at once, for plans already known
+        to be near their quintic (a band's arm that the linearised model's gate lets through:
+        the first step would send nearly every one of them to the second).
 
         ``qc_J`` (RK4 step s -> the quintic's coupled J on this arm): the quintic's J at a step
         found there is not run again, and a step it is run at is added, so that the checks of
@@ -152,6 +154,9 @@ class Safeguards:
             qc_J[step] = float(J[0])
             return J[1:] / J[0]
 
+        if fine:
+            return (ratios_at(COUPLED_CHECK_STEP / 2, coeffs),
+                    np.full(len(coeffs), COUPLED_CHECK_STEP / 2))
         ratios = ratios_at(COUPLED_CHECK_STEP, coeffs)
         steps = np.full(len(ratios), COUPLED_CHECK_STEP)
         doubt = (ratios > COUPLED_CHECK_DOUBT) & (ratios <= 1.0)

@@ -5,7 +5,7 @@ import pytest
 
 from flexarm_planner.physics import kernels
 from flexarm_planner.physics.arm import ArmArrays, default_arm
-from flexarm_planner.physics.kernel_types import CoupledHistory
+from flexarm_planner.physics.kernel_types import BandCost, BlendedCost, CoupledHistory
 from flexarm_planner.physics.trajectory import rest_state
 from flexarm_planner.physics.vibration import n_steps
 from flexarm_planner.planning.qc import qc_trajectory, via_point_coefficients, x0_via_points
@@ -62,6 +62,56 @@ def test_stiffness_kernel_gives_each_arms_objective_kernel_J_bit_for_bit():
         kernels.paper_objective_kernel(times, coeffs, 0.0, h, steps, a.arrays(), Jf)
         np.testing.assert_array_equal(J[f], Jf)
     assert len(set(J[:, 0].tolist())) == 3
+
+
+def test_linear_stiffness_kernel_gives_each_arms_linear_objective_bit_for_bit():
+    """The linearised coupled J on several spring sets at once is, per arm, what the linearised
+    objective kernel of that arm gives, to the last bit, and it depends on the springs."""
+    start, goal = rest_state([0.0, 0.0, 0.0]), rest_state([1.0, 0.5, -1.0])
+    x0 = x0_via_points(start, goal, 1.2)
+    via = x0 + np.random.default_rng(3).normal(scale=[0.05, 0.2, 1.0], size=(4,) + x0.shape)
+    times, coeffs = via_point_coefficients(start, goal, via, 1.2)
+    arms = [ARM.scaled(stiffness_factor=f) for f in (0.8, 1.0, 1.3)]
+    J = np.empty((3, 4))
+    kernels.linear_objective_stiffness_kernel(times, coeffs, 0.03, 40, ARM.arrays(),
+                                              np.stack([a.arrays().k for a in arms]), J)
+    for f, a in enumerate(arms):
+        Jf = np.empty(4)
+        kernels.linear_objective_kernel(times, coeffs, 0.03, 40, a.arrays(), Jf)
+        np.testing.assert_array_equal(J[f], Jf)
+    assert len(set(J[:, 0].tolist())) == 3
+
+
+@pytest.mark.parametrize("paper_weight", [1.0, 0.6])
+def test_band_normal_equations_are_each_arms_blended_system_summed_in_turn(paper_weight):
+    """A band step's system of arms that differ in their springs only (one run of the commanded
+    motion) is, to the last bit, what the blended system of each arm, added in turn, gives;
+    with paper weight 1 the linearised model is not run (its seed J NaN)."""
+    start, goal = rest_state([0.0, 0.0, 0.0]), rest_state([1.0, 0.5, -1.0])
+    x0 = x0_via_points(start, goal, 1.2)
+    via = np.ascontiguousarray(x0 + np.random.default_rng(3).normal(scale=[0.05, 0.2, 1.0],
+                                                                    size=x0.shape))
+    arms = [ARM.scaled(stiffness_factor=f) for f in (1.0, 0.8, 1.2)]
+    J_paper_qc = np.array([3.0, 2.0, 5.0])
+    J_linear_qc = np.array([1.5, 0.7, 2.2])
+    P = via.size
+    A0, b0, seed = np.zeros((P, P)), np.zeros(P), np.empty(1)
+    seeds = []
+    for f, a in enumerate(arms):
+        kernels.blended_normal_equations_kernel(
+            start, goal, via, 1.2, 40, a.arrays(), 4,
+            BlendedCost(paper_weight, J_paper_qc[f], 6, 2, J_linear_qc[f]), A0, b0, seed)
+        seeds.append(seed[0])
+    A1, b1, seeds1 = np.zeros((P, P)), np.zeros(P), np.empty(3)
+    kernels.band_normal_equations_kernel(
+        start, goal, via, 1.2, 40, ARM.arrays(), 4,
+        BandCost(paper_weight, 6, 2, np.stack([a.arrays().k for a in arms]), J_paper_qc,
+                 J_linear_qc), A1, b1, seeds1)
+    np.testing.assert_array_equal(A1, A0)
+    np.testing.assert_array_equal(b1, b0)
+    np.testing.assert_array_equal(seeds1, seeds)
+    assert np.isnan(seeds1).all() == (paper_weight == 1.0)
+    assert np.abs(b1).max() > 0.0
 
 
 def test_rk4_advance_and_rk4_record_reach_the_same_state_bit_for_bit():

@@ -227,12 +227,13 @@ def test_band_check_runs_the_nominal_arm_and_the_arms_the_linearised_model_doubt
     from flexarm_planner.planning import robust, safeguards
     S, G, T = requests
     stiff = planner.robust_planning(BAND, 0.0)
-    ran = []
+    ran, fines = [], []
     original = safeguards.Safeguards.coupled_ratios
 
-    def counted(self, times, coeffs_qc, coeffs, qc_J=None):
+    def counted(self, times, coeffs_qc, coeffs, qc_J=None, *, fine=False):
         ran.append(next(k for k, sg in enumerate(stiff.safeguards) if sg is self))
-        return original(self, times, coeffs_qc, coeffs, qc_J)
+        fines.append(fine)
+        return original(self, times, coeffs_qc, coeffs, qc_J, fine=fine)
 
     monkeypatch.setattr(safeguards.Safeguards, "coupled_ratios", counted)
     gated = []
@@ -249,3 +250,39 @@ def test_band_check_runs_the_nominal_arm_and_the_arms_the_linearised_model_doubt
     assert ran[0] == 0  # the nominal arm first, ungated
     assert sorted(ran[1:]) == sorted(k for k, calm_ in gated if not calm_)
     assert {k for k, _ in gated} == set(range(1, len(stiff.arms)))
+    # the nominal arm at the check's step (the finer one only where it doubts), the arms past
+    # the gate at the finer step at once
+    assert [f for k, f in zip(ran, fines)] == [k != 0 for k in ran]
+
+
+def test_fine_coupled_ratio_is_the_half_step_ratio(planner, requests):
+    """``coupled_ratios(..., fine=True)`` (a band arm past the gate) is the coupled J / J_qc at
+    half the check's step, as the second look takes it, run at once."""
+    from flexarm_planner.physics.coupled import coupled_objective_batch
+    from flexarm_planner.planning.safeguards import COUPLED_CHECK_STEP
+    S, G, T = requests
+    req = planner.request(S[1], G[1], T[1])
+    times = planner.scoring.times(req)
+    cands = req.x0 + np.random.default_rng(7).normal(scale=0.05, size=(1,) + req.x0.shape)
+    _, _, _, coeffs = planner.scoring.score(req, cands)  # QC first, on the same knots
+    ratios, steps = planner.safeguards.coupled_ratios(times, coeffs[0], coeffs[1:], fine=True)
+    J = coupled_objective_batch(ARM, times, coeffs, COUPLED_CHECK_STEP / 2)
+    assert steps.tolist() == [COUPLED_CHECK_STEP / 2]
+    assert ratios[0] == J[1] / J[0] and J[1] != J[0]
+
+
+def test_band_linearised_J_of_spring_mates_is_each_arms_own(planner, requests):
+    """The linearised coupled J of the band's arms that differ in their springs only, from one
+    run of the commanded motion, is bit for bit each arm's own, and differs between them."""
+    S, G, T = requests
+    robust = planner.robust_planning(BAND, 0.0)
+    req = planner.request(S[2], G[2], T[2])
+    times = planner.scoring.times(req)
+    cands = req.x0 + np.random.default_rng(8).normal(scale=0.05, size=(1,) + req.x0.shape)
+    _, _, _, coeffs = planner.scoring.score(req, cands)  # QC and the candidate
+    h = planner.settings.linear_step
+    k_arms = np.stack([a.arrays().k for a in robust.arms])
+    J = robust.refinements[0].linear_J_stiffnesses(req, times, coeffs, h, k_arms)
+    for j, rf in enumerate(robust.refinements):
+        np.testing.assert_array_equal(J[j], rf.linear_J(req, times, coeffs, h))
+    assert len(set(J[:, 0].tolist())) == len(robust.arms)

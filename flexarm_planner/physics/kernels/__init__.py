@@ -103,10 +103,11 @@ from flexarm_planner.physics.kernels.paper import (  # noqa: E402
     score_kernel)
 from flexarm_planner.physics.kernels.coupled import (  # noqa: E402
     coupled_objective_kernel, damped_rk4_advance, rk4_advance, rk4_record)
-from flexarm_planner.physics.kernels.linearised import linear_objective_kernel  # noqa: E402
+from flexarm_planner.physics.kernels.linearised import (  # noqa: E402
+    linear_objective_kernel, linear_objective_stiffness_kernel)
 from flexarm_planner.physics.kernels.gauss_newton import (  # noqa: E402
-    blended_gauss_newton_kernel, blended_normal_equations_kernel, gauss_newton_kernel,
-    lm_solve_kernel)
+    band_normal_equations_kernel, blended_gauss_newton_kernel, blended_normal_equations_kernel,
+    gauss_newton_kernel, lm_solve_kernel)
 from flexarm_planner.physics.kernels.exemplars import nearest_rows_kernel  # noqa: E402
 
 __all__ = [
@@ -118,8 +119,8 @@ __all__ = [
     "exact_step", "paper_objective_kernel", "paper_objective_stiffness_kernel",
     "paper_record_kernel", "score_kernel",
     "rk4_advance", "damped_rk4_advance", "rk4_record", "coupled_objective_kernel",
-    "linear_objective_kernel",
+    "linear_objective_kernel", "linear_objective_stiffness_kernel",
     "gauss_newton_kernel", "blended_gauss_newton_kernel", "blended_normal_equations_kernel",
-    "lm_solve_kernel",
+    "band_normal_equations_kernel", "lm_solve_kernel",
     "nearest_rows_kernel",
 ]

@@ -226,9 +226,175 @@ def blended_normal_equations_kernel(start, goal, via, duration, per_segment, arm
         for s in range(K + 1):
             knot_times[s] = duration * s / K
         J_linear_seed[0] = linear_run(knot_times, coeffs[0], ucoef, duration / K,
-                                      duration / steps, steps, linear_stride, arm, Al, bl)
+                                      duration / steps, steps, linear_stride, arm, arm.k, Al,
+                                      bl)
         wl = (1.0 - paper_weight) / J_linear_qc
         for i in range(P):
             b[i] += wl * bl[i]
             for j in range(i, P):
                 A[i, j] += wl * Al[i, j]
+
+
+@njit(cache=True, nogil=True)
+def _paper_normal_equations_stiffnesses(start, goal, via, duration, per_segment, arm, k_arms,
+                                        stride, A, b):
+    """A[f] (P, P, upper triangle) and b[f] (P,) of :func:`_paper_normal_equations` for each
+    of F arms that are ``arm`` with the springs k_arms (F, n), added, bit for bit as that
+    function gives them per arm: the commanded motion, its rigid dynamics and the forcing's
+    tangents computed once for all F, the deflections and their tangents per arm."""
+    N, n = via.shape[0], via.shape[1]
+    F = k_arms.shape[0]
+    P = N * n * 3
+    l, m, lg = arm.l, arm.m, arm.lg
+    K = N + 1
+    coeffs, ucoef = seed_quintics(start, goal, via, duration)
+    steps = per_segment * K
+    h = duration / steps
+    d = np.zeros((F, n))
+    dv = np.zeros((F, n))
+    Dd = np.zeros((F, n, P))
+    Dv = np.zeros((F, n, P))
+    M = np.empty((n, n))
+    tau = np.empty(n)
+    tp = np.empty(n)
+    Mp = np.empty((n, n))
+    work = np.empty((6, n))
+    pos = np.empty(n)
+    vel = np.empty(n)
+    acc = np.empty(n)
+    Gth = np.empty((n, n))
+    Gom = np.empty((n, n))
+    Dtau = np.empty((n, P))
+    Dprev = np.empty((n, P))
+    Mprev = np.empty(n)
+    fprev = np.empty(n)
+    gd = np.empty(P)
+    eps = 1e-6
+    for s in range(steps + 1):
+        sg = min(s // per_segment, K - 1)
+        loc = (s - sg * per_segment) * h
+        for j in range(n):
+            p_, v_, a_ = segment_state(coeffs[0, sg, j], loc)
+            pos[j] = p_
+            vel[j] = v_
+            acc[j] = a_
+        rigid_arrays(pos, vel, acc, l, m, lg, M, tau, work)
+        for j in range(n):
+            pos[j] += eps
+            rigid_arrays(pos, vel, acc, l, m, lg, Mp, tp, work)
+            pos[j] -= eps
+            for i in range(n):
+                Gth[i, j] = (tp[i] - tau[i]) / eps
+            vel[j] += eps
+            rigid_arrays(pos, vel, acc, l, m, lg, Mp, tp, work)
+            vel[j] -= eps
+            for i in range(n):
+                Gom[i, j] = (tp[i] - tau[i]) / eps
+        forcing_tangent(Gth, Gom, M, sg, loc, ucoef, Dtau)
+        if s == 0:
+            for i in range(n):
+                Mprev[i] = M[i, i]
+                fprev[i] = tau[i]
+                for p in range(P):
+                    Dprev[i, p] = Dtau[i, p]
+            continue
+        if s == steps:
+            wgt = 0.5 * h / duration * stride + 1.0
+        elif s % stride == 0:
+            wgt = h / duration * stride
+        else:
+            wgt = 0.0  # no rows at this step
+        for f in range(F):
+            kf = k_arms[f]
+            Ddf, Dvf = Dd[f], Dv[f]
+            for i in range(n):
+                mass = 0.5 * (Mprev[i] + M[i, i])
+                ki = kf[i]
+                dn, vn = exact_step(d[f, i], dv[f, i], mass, ki, fprev[i], tau[i], h)
+                d[f, i] = dn
+                dv[f, i] = vn
+                w = math.sqrt(ki / mass)
+                cw = math.cos(w * h)
+                sw = math.sin(w * h)
+                for p in range(P):
+                    df0 = Dprev[i, p]
+                    df1 = Dtau[i, p]
+                    dsl = (df1 - df0) / h
+                    a0 = Ddf[i, p]
+                    a1 = Dvf[i, p]
+                    Ddf[i, p] = (cw * a0 + sw / w * a1 + cw * df0 / ki + sw / w * dsl / ki
+                                 - df1 / ki)
+                    Dvf[i, p] = (-w * sw * a0 + cw * a1 - w * sw * df0 / ki + cw * dsl / ki
+                                 - dsl / ki)
+            if wgt == 0.0:
+                continue
+            Af, bf = A[f], b[f]
+            for i in range(n):
+                for q in range(2):
+                    if q == 0:
+                        r, fw, row = d[f, i], 0.5 * wgt * kf[i], Ddf[i]
+                    else:
+                        r, fw, row = dv[f, i], 0.5 * wgt * M[i, i], Dvf[i]
+                    for p in range(P):
+                        gd[p] = fw * row[p]
+                        bf[p] += gd[p] * r
+                    for p in range(P):
+                        gp = gd[p]
+                        for p2 in range(p, P):
+                            Af[p, p2] += gp * row[p2]
+        for i in range(n):
+            Mprev[i] = M[i, i]
+            fprev[i] = tau[i]
+            for p in range(P):
+                Dprev[i, p] = Dtau[i, p]
+
+
+@njit(cache=True, nogil=True)
+def band_normal_equations_kernel(start, goal, via, duration, per_segment, arm, stride, cost,
+                                 A, b, J_linear_seed):
+    """The Gauss-Newton systems of the blended cost on F arms that are ``arm`` with the springs
+    ``cost.k`` (F, n) (a robustness band's arms at one payload; ``cost``: a
+    :class:`~flexarm_planner.physics.kernel_types.BandCost`), summed into A (P, P, upper
+    triangle) and b (P,) in the arms' order, bit for bit as
+    :func:`blended_normal_equations_kernel` of each arm in turn (with its own J_paper_qc and
+    J_linear_qc) sums them: the paper parts from one run of the commanded motion
+    (:func:`_paper_normal_equations_stiffnesses`), the linearised parts per arm.  Writes each
+    arm's seed J of the linearised model into J_linear_seed (F,) (NaN for ``paper_weight``
+    1)."""
+    paper_weight = cost.paper_weight
+    k_arms = cost.k
+    F = k_arms.shape[0]
+    N, n = via.shape[0], via.shape[1]
+    P = N * n * 3
+    Ap = np.zeros((F, P, P))
+    bp = np.zeros((F, P))
+    if paper_weight > 0.0:
+        _paper_normal_equations_stiffnesses(start, goal, via, duration, per_segment, arm,
+                                            k_arms, stride, Ap, bp)
+    K = N + 1
+    coeffs, ucoef = seed_quintics(start, goal, via, duration)
+    steps = cost.linear_per_segment * K
+    knot_times = np.empty(K + 1)
+    for s in range(K + 1):
+        knot_times[s] = duration * s / K
+    Al = np.zeros((P, P))
+    bl = np.zeros(P)
+    for f in range(F):
+        if paper_weight > 0.0:
+            wp = paper_weight / cost.J_paper_qc[f]
+            for i in range(P):
+                b[i] += bp[f, i] * wp
+                for j in range(i, P):
+                    A[i, j] += Ap[f, i, j] * wp
+        J_linear_seed[f] = np.nan
+        if paper_weight < 1.0:
+            Al[:] = 0.0
+            bl[:] = 0.0
+            J_linear_seed[f] = linear_run(knot_times, coeffs[0], ucoef, duration / K,
+                                          duration / steps, steps, cost.linear_stride, arm,
+                                          k_arms[f], Al, bl)
+            wl = (1.0 - paper_weight) / cost.J_linear_qc[f]
+            for i in range(P):
+                b[i] += wl * bl[i]
+                for j in range(i, P):
+                    A[i, j] += wl * Al[i, j]

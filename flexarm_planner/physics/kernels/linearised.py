@@ -53,13 +53,14 @@ class LinearScratch(NamedTuple):
 
 
 @njit(cache=True, nogil=True)
-def _linear_stage(knot_times, coeffs, t, arm, out, sc):
+def _linear_stage(knot_times, coeffs, t, arm, k, out, sc):
     """The linearised coupled model
     (:func:`~flexarm_planner.physics.reference.linearized_objective`, terms ``full``) at time t of
     the commanded motion (knot_times (K+1,), coeffs (K, n, 6)): into ``out`` (a
     :class:`LinearStage`) M (n, n), Minv = M^-1, Kx = K + G_theta, Cx = G_omega (forward
-    differences, step 1e-6); into ``sc`` (a :class:`LinearScratch`) pos, vel, acc and tau (n,)."""
-    l, m, lg, k = arm.l, arm.m, arm.lg, arm.k
+    differences, step 1e-6); into ``sc`` (a :class:`LinearScratch`) pos, vel, acc and tau (n,).
+    The springs K are diag(k) (n,), N m/rad (the arm's own, or zeros for G_theta alone)."""
+    l, m, lg = arm.l, arm.m, arm.lg
     M, Minv, Kx, Cx = out.M, out.Minv, out.Kx, out.Cx
     pos, vel, acc, tau, Mp, tp, chol, e, work = (sc.pos, sc.vel, sc.acc, sc.tau, sc.Mp, sc.tp,
                                                  sc.chol, sc.e, sc.work)
@@ -107,13 +108,13 @@ def _linear_forcing(tau, M, Kx, Cx, k, t, hs, K, ucoef, G, F):
 
 
 @njit(cache=True, nogil=True)
-def _linear_stage_at(knot_times, coeffs, t0, t, arm, hs, K, ucoef, P, out, sc):
-    """:func:`_linear_stage` at t0 + t and the forcing columns out.F (n, 1 + P) there (the P
-    tangents of the unit quintics ``ucoef`` on K segments of hs)."""
-    _linear_stage(knot_times, coeffs, t0 + t, arm, out, sc)
+def _linear_stage_at(knot_times, coeffs, t0, t, arm, k, hs, K, ucoef, P, out, sc):
+    """:func:`_linear_stage` at t0 + t (springs k (n,)) and the forcing columns out.F (n, 1 +
+    P) there (the P tangents of the unit quintics ``ucoef`` on K segments of hs)."""
+    _linear_stage(knot_times, coeffs, t0 + t, arm, k, out, sc)
     tau, F = sc.tau, out.F
     if P > 0:
-        _linear_forcing(tau, out.M, out.Kx, out.Cx, arm.k, t, hs, K, ucoef, sc.G, F)
+        _linear_forcing(tau, out.M, out.Kx, out.Cx, k, t, hs, K, ucoef, sc.G, F)
     else:
         for i in range(tau.shape[0]):
             F[i, 0] = -tau[i]
@@ -194,7 +195,7 @@ def _a_inverse(Binv, C, rd, rv, shift, out, T):
 
 
 @njit(cache=True, nogil=True)
-def linear_run(knot_times, coeffs, ucoef, hs, h, steps, stride, arm, A, b):
+def linear_run(knot_times, coeffs, ucoef, hs, h, steps, stride, arm, k, A, b):
     """The linearised model over ``steps`` exact steps of h from delta = 0 along coeffs (K, n,
     6): per step, the matrices are the mean of those at its ends and the forcing u = M^-1 F
     is linear between its ends' values (:func:`_linear_step_maps`: exact for a frozen model,
@@ -203,9 +204,9 @@ def linear_run(knot_times, coeffs, ucoef, hs, h, steps, stride, arm, A, b):
     quintics, :func:`seed_quintics`; an empty array: none) also the tangents of the P
     via-point values through the same maps, and the Gauss-Newton rows of V (every ``stride``
     steps with weight stride h / T, and V(tf) with weight 1) added into A (P, P upper) and b.
-    Returns J (eq. 53 with V of eq. 43-45, M_ii of the commanded configuration, trapezoid);
-    NaN when the linearised stiffness or the mass is singular."""
-    k = arm.k
+    The springs are k (n,), N m/rad (the arm's ``arm.k``, or a band arm's).  Returns J (eq. 53
+    with V of eq. 43-45, M_ii of the commanded configuration, trapezoid); NaN when the
+    linearised stiffness or the mass is singular."""
     K, n = coeffs.shape[0], coeffs.shape[1]
     P = b.shape[0] if ucoef.shape[0] > 0 else 0
     C = 1 + P
@@ -238,12 +239,12 @@ def linear_run(knot_times, coeffs, ucoef, hs, h, steps, stride, arm, A, b):
     # the model at the step's start (the first step's only) and at its end
     start = LinearStage(Ms[0], Mi, Kxs[0], Cxs[0], F)
     end = LinearStage(Ms[1], Mi, Kxs[1], Cxs[1], F)
-    _linear_stage_at(knot_times, coeffs, t0, 0.0, arm, hs, K, ucoef, P, start, scratch)
+    _linear_stage_at(knot_times, coeffs, t0, 0.0, arm, k, hs, K, ucoef, P, start, scratch)
     matmul(Mi, F, Us[0])
     Vsum = 0.0
     integral = 0.0
     for s in range(steps):
-        _linear_stage_at(knot_times, coeffs, t0, (s + 1) * h, arm, hs, K, ucoef, P, end,
+        _linear_stage_at(knot_times, coeffs, t0, (s + 1) * h, arm, k, hs, K, ucoef, P, end,
                          scratch)
         matmul(Mi, F, Us[1])
         for i in range(n):
@@ -312,4 +313,103 @@ def linear_objective_kernel(knot_times, coeffs, h, steps, arm, J):
     A = np.empty((1, 1))
     b = np.empty(0)
     for q in range(coeffs.shape[0]):
-        J[q] = linear_run(knot_times, coeffs[q], none, 1.0, h, steps, 1, arm, A, b)
+        J[q] = linear_run(knot_times, coeffs[q], none, 1.0, h, steps, 1, arm, arm.k, A, b)
+
+
+@njit(cache=True, nogil=True)
+def _linear_objectives(knot_times, coeffs, h, steps, arm, k_arms, q, J):
+    """J[f, q] for every f of the linearised coupled model of the trajectory coeffs (K, n, 6) on
+    the arms ``arm`` with the springs k_arms (F, n): :func:`linear_run` without tangents for
+    each, bit for bit, the commanded motion's matrices (M, M^-1, G_theta, G_omega, the forcing)
+    computed once for all F; per arm only K + G_theta, the step's maps and the state."""
+    F, n = k_arms.shape
+    T = steps * h
+    zero = np.zeros(n)
+    scratch = LinearScratch(np.empty(n), np.empty(n), np.empty(n), np.empty(n),
+                            np.empty((n, n)), np.empty(n), np.empty((n, n)), np.empty(n),
+                            np.empty((6, n)), np.empty((n, n)))
+    # the step's start (0) and end (1): M, G_theta (Kx of zero springs), G_omega; M^-1 and
+    # the forcing only at the end
+    Ms = np.empty((2, n, n))
+    Gs = np.empty((2, n, n))
+    Cxs = np.empty((2, n, n))
+    Mi = np.empty((n, n))
+    Fc = np.empty((n, 1))
+    Us = np.empty((2, n, 1))
+    Mm = np.empty((n, n))
+    Km = np.empty((n, n))
+    Cm = np.empty((n, n))
+    Phi = np.empty((2 * n, 2 * n))
+    Pm = np.empty((2 * n, n))
+    Qm = np.empty((2 * n, n))
+    sc = (np.empty((n, n)), np.empty((n, n)), np.empty((n, n)), np.empty((n, n)),
+          np.empty((2 * n, 2 * n)), np.empty((2 * n, 2 * n)), np.empty((2 * n, 2 * n)),
+          np.empty((2 * n, 2 * n)))
+    X = np.zeros((F, 2 * n))
+    Xn = np.empty(2 * n)
+    du = np.empty(n)
+    Vsum = np.zeros(F)
+    integral = np.zeros(F)
+    alive = np.ones(F, dtype=np.bool_)
+    t0 = knot_times[0]
+    start = LinearStage(Ms[0], Mi, Gs[0], Cxs[0], Fc)
+    end = LinearStage(Ms[1], Mi, Gs[1], Cxs[1], Fc)
+    _linear_stage(knot_times, coeffs, t0, arm, zero, start, scratch)
+    for i in range(n):
+        Fc[i, 0] = -scratch.tau[i]
+    matmul(Mi, Fc, Us[0])
+    for s in range(steps):
+        _linear_stage(knot_times, coeffs, t0 + (s + 1) * h, arm, zero, end, scratch)
+        for i in range(n):
+            Fc[i, 0] = -scratch.tau[i]
+        matmul(Mi, Fc, Us[1])
+        for i in range(n):
+            for j in range(n):
+                Mm[i, j] = 0.5 * (Ms[0, i, j] + Ms[1, i, j])
+                Cm[i, j] = 0.5 * (Cxs[0, i, j] + Cxs[1, i, j])
+            du[i] = (Us[1, i, 0] - Us[0, i, 0]) / h
+        for f in range(F):
+            if not alive[f]:
+                continue
+            kf = k_arms[f]
+            for i in range(n):  # K + G_theta at both ends, then their mean, as linear_run
+                for j in range(n):
+                    d = kf[i] if i == j else 0.0
+                    Km[i, j] = 0.5 * ((Gs[0, i, j] + d) + (Gs[1, i, j] + d))
+            if not _linear_step_maps(Mm, Km, Cm, h, Phi, Pm, Qm, sc):
+                alive[f] = False
+                continue
+            Xf = X[f]
+            for i in range(2 * n):
+                acc = 0.0
+                for q2 in range(2 * n):
+                    acc += Phi[i, q2] * Xf[q2]
+                for q2 in range(n):
+                    acc += Pm[i, q2] * Us[0, q2, 0] + Qm[i, q2] * du[q2]
+                Xn[i] = acc
+            Vnew = 0.0
+            for i in range(2 * n):
+                Xf[i] = Xn[i]
+            for i in range(n):
+                Vnew += 0.5 * kf[i] * Xf[i] * Xf[i] + 0.5 * Ms[1, i, i] * Xf[n + i] ** 2
+            integral[f] += 0.5 * h * (Vsum[f] + Vnew)
+            Vsum[f] = Vnew
+        for i in range(n):
+            for j in range(n):
+                Ms[0, i, j] = Ms[1, i, j]
+                Gs[0, i, j] = Gs[1, i, j]
+                Cxs[0, i, j] = Cxs[1, i, j]
+            Us[0, i, 0] = Us[1, i, 0]
+    for f in range(F):
+        J[f, q] = Vsum[f] + integral[f] / T if alive[f] else np.nan
+
+
+@njit(cache=True, nogil=True)
+def linear_objective_stiffness_kernel(knot_times, coeffs, h, steps, arm, k_arms, J):
+    """J (F, B) of the linearised coupled model (as :func:`linear_objective_kernel`) of the B
+    trajectories coeffs (B, K, n, 6) over knot_times (K+1,) on F arms that are ``arm`` with the
+    spring stiffnesses k_arms (F, n), N m/rad: what :func:`linear_objective_kernel` of each
+    such arm gives, bit for bit, with the commanded motion's matrices computed once for all F
+    (a robustness band's arms at one payload)."""
+    for q in range(coeffs.shape[0]):
+        _linear_objectives(knot_times, coeffs[q], h, steps, arm, k_arms, q, J)
