@@ -6,6 +6,10 @@
   ros__parameters:
     model_file: ""            # trained BPNN model (.npz); "" = shipped models/default.npz
                               # (bpnn disabled with a warning while it does not exist); "none" = no model
+    payload_model_file: ""    # BPNN model of the bpnn requests carrying a payload (payload > 0; payload 0
+                              # keeps model_file); "" = shipped models/general_families_payload.npz
+                              # (none, with a warning, while it does not exist or is for another
+                              # arm); "none" = no payload model (model_file plans every request)
     default_method: bpnn      # qc | pso | bpnn, used when a request's method is empty
     bpnn_exemplars: 2         # nearest database exemplars a bpnn plan also scores (0 = network alone)
     bpnn_refine: 5            # Gauss-Newton steps on the paper model refining a bpnn plan online (0 = none)

@@ -8,7 +8,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-__all__ = ["PACKAGE", "SOURCE_ROOT", "share_file", "default_arm_file", "default_model_path"]
+__all__ = ["PACKAGE", "SOURCE_ROOT", "share_file", "default_arm_file", "default_model_path",
+           "default_payload_model_path"]
 
 PACKAGE = "flexarm"
 #: the repository root when the package runs from a checkout (editable install)
@@ -38,3 +39,10 @@ def default_arm_file() -> str:
 def default_model_path() -> Path:
     """The shipped model: ``models/default.npz`` in the source tree or the installed share."""
     return share_file("models/default.npz")
+
+
+def default_payload_model_path() -> Path:
+    """The shipped payload model, which plans the requests carrying a tip payload (the
+    planner's ``payload_model``; the default model declares none):
+    ``models/general_families_payload.npz`` in the source tree or the installed share."""
+    return share_file("models/general_families_payload.npz")

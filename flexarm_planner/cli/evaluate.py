@@ -2,6 +2,7 @@
 robustness study; writes a report folder (README.md, results.json, PNG figures).
 
     flexarm evaluate [--set final|development] [--goals 20] [--seed S] [--model PATH]
+                     [--payload-model PATH|none]
                      [--methods qc,pso,bpnn,zv,zvd,zv_mm]
                      [--pso-particles 99 --pso-iterations 80 --pso-polish 100] [--out report/]
                      [--robustness | --no-robustness] [--factors -0.2 -0.1 0.1 0.2] [--workers 2]
@@ -54,6 +55,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--model", default=None,
                         help="BPNN model file (default models/default.npz; bpnn is skipped with a "
                              "note when the default is absent)")
+    parser.add_argument("--payload-model", default=None, metavar="PATH",
+                        help="BPNN model file of the bpnn requests carrying a payload (the "
+                             "planner's payload_model; payload 0 keeps --model), recorded in "
+                             "results.json (default: the shipped "
+                             "models/general_families_payload.npz when the default model is "
+                             "used and it exists for the arm; none: no payload model)")
     parser.add_argument("--methods", type=_methods, default=DEFAULT_METHODS,
                         help="comma-separated methods (default " + ",".join(DEFAULT_METHODS)
                              + "; also " + ",".join(m for m in ALL_METHODS
@@ -101,12 +108,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
 
     from flexarm_planner.physics.arm import ArmParameterError, default_arm, load_arm
-    from flexarm_planner.planning.bpnn import BpnnModel, ModelFileError, shipped_model_for
+    from flexarm_planner.planning.bpnn import (BpnnModel, ModelFileError, shipped_model_for,
+                                               shipped_payload_model_for)
+    from flexarm_planner.planning.planner import Planner
     from flexarm_planner.evaluation.protocol import (FINAL_SEED, EvaluationConfig, run_evaluation,
                                                      uses_model,
                                                      sample_histories)
     from flexarm_planner.provenance import command_line, git_commit
-    from flexarm_planner.resources import default_model_path
+    from flexarm_planner.resources import default_model_path, default_payload_model_path
     from flexarm_planner.planning.pso import PsoSettings
     from flexarm_planner.evaluation.report import write_general_report, write_report
 
@@ -135,6 +144,19 @@ def run(args: argparse.Namespace) -> int:
             print(f"flexarm evaluate: {why}: bpnn is skipped", file=sys.stderr)
         else:
             model = str(default_model_path())
+    payload_model = None
+    if model is not None and args.payload_model and args.payload_model.lower() != "none":
+        try:  # loaded and checked as the planner does (its arm, a payload range above 0 kg)
+            Planner(arm, payload_model=args.payload_model)
+        except ModelFileError as exc:
+            return err(str(exc))
+        payload_model = str(args.payload_model)
+    elif model is not None and args.payload_model is None and not args.model:
+        try:  # the shipped one beside the shipped model, where it is for this arm
+            shipped, _ = shipped_payload_model_for(arm, default_payload_model_path())
+        except ModelFileError as exc:
+            return err(str(exc))
+        payload_model = str(default_payload_model_path()) if shipped is not None else None
     pso_kw = {k: v for k, v in (("particles", args.pso_particles),
                                 ("iterations", args.pso_iterations),
                                 ("polish_iterations", args.pso_polish)) if v is not None}
@@ -148,6 +170,7 @@ def run(args: argparse.Namespace) -> int:
         config = EvaluationConfig(goals=args.goals, seed=seed, goal_set=goal_set,
                                   duration=args.duration,
                                   methods=methods, model=model, pso=pso,
+                                  payload_model=payload_model,
                                   robustness=args.robustness, factors=args.factors,
                                   workers=args.workers, sample=args.sample - 1, arm=arm,
                                   band=args.band)

@@ -19,7 +19,9 @@ into a PlanResult (``ros.conversions.response_to_result``).
 ``--allowed-planning-time S`` bounds the planning (a search answers its best so far at the
 deadline); 0 or absent: the node's ``default_allowed_planning_time`` (service), no limit
 (``--local``).  ``--payload KG`` plans for the arm carrying that mass at its tip besides the
-arm file's payload (0 or absent: none).  Exit status: one per outcome class (:data:`EXIT_STATUS`, printed by ``--help``);
+arm file's payload (0 or absent: none); a bpnn request carrying one is planned by the payload
+model (``--payload-model``, ``--local``: by default the shipped one beside the shipped model;
+the node's ``payload_model_file``).  Exit status: one per outcome class (:data:`EXIT_STATUS`, printed by ``--help``);
 the message is on stderr.
 
 Via the service, a request without a response within ``--response-timeout`` (default 10 s for
@@ -107,8 +109,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--payload", type=float, default=0.0, metavar="KG",
                         help="mass carried at the tip for this motion [kg], besides the arm "
                              "file's payload (0 = none): plan, quintic and motor limits are "
-                             "for the arm carrying it; bpnn outside the model's payload range "
-                             "falls back to a short PSO seeded by the network, with a warning")
+                             "for the arm carrying it; bpnn plans it with the payload model "
+                             "(--payload-model; without one, the model) and, outside that "
+                             "model's payload range, falls back to a short PSO seeded by the "
+                             "network, with a warning")
     parser.add_argument("--allowed-planning-time", type=float, default=0.0, metavar="S",
                         help="longest planning time [s]: a search stops at it and answers its "
                              "best so far (0 = the planner node's default_allowed_planning_time; "
@@ -122,10 +126,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--model", metavar="FILE",
                         help="--local: BPNN model file (default: the shipped model when it was "
                              "trained for --arm's arm; none: no model, bpnn refused)")
+    parser.add_argument("--payload-model", metavar="FILE",
+                        help="--local: BPNN model file of a bpnn request carrying a payload "
+                             "(--payload above 0; payload 0 keeps --model), one that declares a "
+                             "payload range above 0 kg (default: the shipped payload model "
+                             "models/general_families_payload.npz when the shipped model is "
+                             "used and it was trained for --arm's arm; none: no payload model, "
+                             "--model plans the payload too); the node's payload_model_file")
     parser.add_argument("--config", metavar="YAML",
                         help="--local: the planner node's parameter file (config/planner.yaml "
-                             "layout): plan with the settings (bpnn_*, pso.*) and model_file a "
-                             "node started with it uses; the flags below override it")
+                             "layout): plan with the settings (bpnn_*, pso.*), model_file and "
+                             "payload_model_file a node started with it uses; the flags below "
+                             "override it")
     parser.add_argument("--refine-model", choices=REFINE_MODEL_CHOICES, default=None,
                         help="--local: what a bpnn plan's refinement minimises: linearized (the "
                              "default: after the paper model's steps two on the blended cost "
@@ -163,6 +175,29 @@ def _fail(msg: str, status: int) -> int:
     return status
 
 
+def _payload_model(args: argparse.Namespace, arm, configured: Optional[str], shipped: bool):
+    """The payload model ``--local`` plans with (a file name, the shipped one or None):
+    ``--payload-model``, else the ``payload_model_file`` of ``--config`` (``configured``; "" =
+    the shipped one, as the node reads it), else the shipped one where the shipped model
+    plans (``shipped``).  The shipped one is loaded only for a bpnn request carrying a payload
+    (the only request it plans), and only where it was trained for ``arm``."""
+    # imported here as in _plan_local: numpy loads only when planning in process
+    from flexarm_planner.planning.bpnn import shipped_payload_model_for
+    from flexarm_planner.resources import default_payload_model_path
+
+    name = args.payload_model if args.payload_model is not None else configured
+    if name is not None and name.lower() == "none":
+        return None
+    if name:  # a file named
+        return name
+    if (name is None and not shipped) or args.payload <= 0.0 or args.method not in (None, "bpnn"):
+        return None
+    payload_model, why = shipped_payload_model_for(arm, default_payload_model_path())
+    if payload_model is None:
+        print(f"flexarm plan: {why}", file=sys.stderr)
+    return payload_model
+
+
 def _plan_local(args: argparse.Namespace) -> dict:
     # imported here, not at the top: numpy and the compiled kernels load only when planning
     # in process (``flexarm plan --help`` and the service path stay light)
@@ -195,15 +230,19 @@ def _plan_local(args: argparse.Namespace) -> dict:
     model = args.model
     if model is None and values.get("model_file"):  # the file's ("" = the shipped one)
         model = values["model_file"]
+    shipped = False  # whether the shipped model plans
     if model is not None and model.lower() == "none":
         model = None
     elif model is None and args.method in (None, "bpnn"):
         # the shipped model, only where it could be used: it is for one arm, and qc and pso
         # plan any arm without it
         model, why = shipped_model_for(arm, default_model_path())
+        shipped = model is not None
         if model is None and args.method == "bpnn":
             print(f"flexarm plan: {why}", file=sys.stderr)
-    planner = Planner(arm, model=model, settings=settings)
+    planner = Planner(arm, model=model, settings=settings,
+                      payload_model=_payload_model(args, arm, values.get("payload_model_file"),
+                                                   shipped))
     method = args.method or ("bpnn" if planner.model is not None else "qc")
     if args.method is None and planner.model is None:
         print("flexarm plan: no model available, planning with qc", file=sys.stderr)

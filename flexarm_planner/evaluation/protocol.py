@@ -101,6 +101,10 @@ class EvaluationConfig:
     duration: float = 1.0
     methods: tuple[str, ...] = DEFAULT_METHODS
     model: str | None = None          # BPNN model file; None: bpnn is skipped
+    #: the model file of the bpnn requests carrying a payload (the Planner's ``payload_model``;
+    #: None: ``model`` plans them); the evaluation's requests carry none, so their plans are
+    #: ``model``'s either way, and the file is recorded with the run
+    payload_model: str | None = None
     pso: PsoSettings = dataclasses.field(default_factory=PsoSettings)
     robustness: bool = True
     factors: tuple[float, ...] = DEFAULT_FACTORS
@@ -195,7 +199,8 @@ def _measure(resp) -> dict[str, Any]:
 def _init_worker(config: EvaluationConfig) -> None:
     arm = config.arm
     model = config.model if uses_model(config.methods) else None
-    planner = Planner(arm, model=model, pso=config.pso)
+    payload_model = config.payload_model if uses_model(config.methods) else None
+    planner = Planner(arm, model=model, pso=config.pso, payload_model=payload_model)
     _WORKER.clear()
     _WORKER.update(config=config, planner=planner,
                    arms={p["name"]: arm.scaled(p["stiffness_factor"], p["payload_factor"])

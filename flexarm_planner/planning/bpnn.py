@@ -61,7 +61,8 @@ from flexarm_planner.planning.qc import (modal_phase, motion_scale, request_feat
 from flexarm_planner.serialization import jsonable
 
 __all__ = ["FORMAT_VERSION", "READABLE_VERSIONS", "ModelFileError", "BpnnModel", "network_input",
-           "general_input", "arm_carrying", "INPUT_KINDS", "MinMax", "exemplar_key_index"]
+           "general_input", "arm_carrying", "INPUT_KINDS", "MinMax", "exemplar_key_index",
+           "shipped_model_for", "shipped_payload_model_for"]
 
 FORMAT_VERSION = 4  # 2: targets divided by motion_scale; 3: the input kind; 4: heads
 #: versions this flexarm reads (2: the paper's inputs, written before the input kinds; 3: one
@@ -92,6 +93,25 @@ def shipped_model_for(arm: ArmParameters, path: str | Path) -> tuple["BpnnModel 
     except ModelFileError as exc:
         return None, f"the shipped model {path.name} is not for this arm ({exc}): method " \
                      f"'bpnn' is disabled"
+    return model, ""
+
+
+def shipped_payload_model_for(arm: ArmParameters,
+                              path: str | Path) -> tuple["BpnnModel | None", str]:
+    """The shipped payload model at ``path`` (the planner's ``payload_model``) if it was
+    trained for ``arm``, else None and why (a warning: the planner's model then plans the
+    requests carrying a payload too, outside its payload range with the seeded short PSO).  A
+    model file that is there but unreadable raises ModelFileError."""
+    path = Path(path)
+    without = ("bpnn requests carrying a payload are planned with the planner's model (outside "
+               "its payload range: the seeded short PSO, with a warning)")
+    if not path.is_file():
+        return None, f"no shipped payload model ({path} does not exist): {without}"
+    model = BpnnModel.load(path)
+    try:
+        model.check_arm(arm)
+    except ModelFileError as exc:
+        return None, f"the shipped payload model {path.name} is not for this arm ({exc}): {without}"
     return model, ""
 
 

@@ -1,7 +1,9 @@
 """One planning API over the three methods: ``qc``, ``pso`` and ``bpnn``.
 
-    planner = Planner(arm, model="models/default.npz")
+    planner = Planner(arm, model="models/default.npz",
+                      payload_model="models/general_families_payload.npz")
     result = planner.plan(start, goal, duration=1.0, method="bpnn")
+    planner.plan(start, goal, 1.0, "bpnn", payload=50.0)  # planned by the payload model
     result.trajectory.at_time(0.5); result.objective; result.objective_qc; result.warnings
     result.candidate  # Candidate: which candidate was kept (str: "network x0.75")
     result.outcome    # PlanOutcome: how it was answered (PLANNED, OUTSIDE_DOMAIN, ...)
@@ -55,7 +57,7 @@ from flexarm_planner.errors import NoModelError
 from flexarm_planner.physics.arm import ArmParameters
 from flexarm_planner.physics.trajectory import Trajectory
 from flexarm_planner.planning.band import RobustnessBand
-from flexarm_planner.planning.bpnn import BpnnModel
+from flexarm_planner.planning.bpnn import BpnnModel, ModelFileError
 from flexarm_planner.planning.candidates import (EXEMPLAR_RADIUS, QC_CANDIDATE, Candidate,
                                                  CandidateSource, Proposal, Scored,
                                                  boxed_proposal, round_candidates,
@@ -82,6 +84,34 @@ __all__ = ["CandidateSource", "Candidate", "Scored", "PlanResult", "PlanOutcome"
            "LINEAR_STEP"]
 
 
+def _loaded(model: BpnnModel | str | Path | None, arm: ArmParameters) -> BpnnModel | None:
+    """``model`` (a BpnnModel, a path to a model file, or None) loaded and checked for
+    ``arm``: ModelFileError for a file that cannot be read or a model of another arm."""
+    if isinstance(model, (str, Path)):
+        return BpnnModel.load(model, arm)
+    if model is not None:
+        model.check_arm(arm)
+    return model
+
+
+def _payload_model(model: BpnnModel | str | Path | None,
+                   arm: ArmParameters) -> BpnnModel | None:
+    """The payload model (:class:`Planner`'s ``payload_model``) loaded and checked: as
+    :func:`_loaded`, and ModelFileError for one that declares no payload above 0 kg (its
+    :attr:`~flexarm_planner.planning.bpnn.BpnnModel.payload_range` ends at 0: every payload
+    request would be outside its domain)."""
+    name = f"model file {model}" if isinstance(model, (str, Path)) else "the model given"
+    model = _loaded(model, arm)
+    if model is not None:
+        lo, hi = model.payload_range
+        if not hi > 0.0:
+            raise ModelFileError(
+                f"{name} cannot be the payload model: it declares the payload range "
+                f"[{lo:g}, {hi:g}] kg, no payload above 0 kg (a payload model is trained with "
+                "a payload input: `flexarm train general --payload-upper KG`)")
+    return model
+
+
 def _rooms(arm: ArmParameters, settings: PlannerSettings
            ) -> tuple[Scoring, Refinement, Safeguards]:
     """The scoring, the refinement and the safeguards of a planner with ``settings`` for
@@ -100,6 +130,15 @@ class Planner:
             A model for another arm raises ModelFileError.
         settings: every setting, one :class:`~flexarm_planner.planning.settings.
             PlannerSettings` (default: its defaults, the shipped node's).
+        payload_model: the model of the ``bpnn`` requests that carry a payload (a BpnnModel, a
+            path to a model file, or None: ``model`` plans them too), loaded and checked as
+            ``model`` is; one whose payload range ends at 0 kg (it plans no payload) raises
+            ModelFileError.  Requests of payload 0 are planned with ``model``, those carrying a
+            payload by the planners of :meth:`for_payload`, whose :attr:`model` is this one
+            (the shipped payload model, :func:`~flexarm_planner.resources.
+            default_payload_model_path`, takes the payload as a network input; the shipped
+            default model declares no payload: docs/uncertainty.md).  Without it every
+            request is planned with ``model``.
         **changes: settings to change from ``settings`` by name (``Planner(arm, model,
             refine=3)``), checked as ``PlannerSettings`` checks them.
 
@@ -108,11 +147,13 @@ class Planner:
     applies them (a refinement's knobs are off under the other refinement).
 
     Raises ValueError for invalid settings (PlannerSettings), TypeError for an unknown one, and
-    ModelFileError for a model that cannot be used (missing, corrupt, or for another arm).
+    ModelFileError for a model that cannot be used (missing, corrupt, or for another arm) and
+    for a payload model that plans no payload.
     """
 
     def __init__(self, arm: ArmParameters, model: BpnnModel | str | Path | None = None,
-                 settings: PlannerSettings | None = None, **changes):
+                 settings: PlannerSettings | None = None, *,
+                 payload_model: BpnnModel | str | Path | None = None, **changes):
         settings = settings if settings is not None else PlannerSettings()
         if changes:
             settings = settings.replace(**changes)
@@ -120,11 +161,11 @@ class Planner:
         self.arm = arm
         #: the rooms that score, refine and check this planner's candidates, for its arm
         self.scoring, self.refinement, self.safeguards = _rooms(arm, settings)
-        if isinstance(model, (str, Path)):
-            model = BpnnModel.load(model, arm)
-        elif model is not None:
-            model.check_arm(arm)
-        self.model = model
+        #: the model this planner's ``bpnn`` requests are planned with (a planner of
+        #: :meth:`for_payload` carrying a payload: :attr:`payload_model` if there is one)
+        self.model = _loaded(model, arm)
+        #: the model of the requests carrying a payload (None: :attr:`model` plans them)
+        self.payload_model = _payload_model(payload_model, arm)
         #: kg this planner's arm carries besides the arm file's payload (:meth:`for_payload`)
         self.extra_payload = 0.0
         self._payload_planners: dict[float, Planner] = {}
@@ -156,6 +197,7 @@ class Planner:
         for a robustness band (its own two kernels).  (A kernel is loaded per argument type: the request's arrays are read-only, so planning
         through :meth:`plan` is what warms them.)"""
         tiny = Planner(self.arm, model=self.model, settings=self.settings,
+                       payload_model=self.payload_model,
                        pso=dataclasses.replace(self.pso, particles=2, iterations=1,
                                                polish_iterations=1),
                        fallback_pso=dataclasses.replace(self.fallback_pso, particles=2,
@@ -177,6 +219,7 @@ class Planner:
             if self.coupled_guard and self.refine:
                 # the guard's rescue takes the linearised refinement's steps
                 Planner(self.arm, model=self.model, settings=self.settings,
+                        payload_model=self.payload_model,
                         refine_model="linearized").plan(z, g, 1.0, "bpnn")
 
     def without_rescue(self) -> "Planner":
@@ -199,12 +242,13 @@ class Planner:
     PAYLOAD_PLANNERS = 8
 
     def for_payload(self, payload: float) -> "Planner":
-        """This planner (same settings and model) for the arm carrying ``payload`` kg at its tip
+        """This planner (same settings and models) for the arm carrying ``payload`` kg at its tip
         besides the arm file's payload: the physics, the quintic, the motor limits, PSO, the
-        refinement and the coupled check all see that arm.  ``payload`` 0 is this planner.  The
-        model was trained for the arm without it: a ``bpnn`` request whose payload is outside
-        the model's :attr:`~flexarm_planner.planning.bpnn.BpnnModel.payload_range` is outside
-        its domain (the short PSO seeded by the network answers, with a warning).  Kept per
+        refinement and the coupled check all see that arm.  ``payload`` 0 is this planner.  Its
+        :attr:`model` is this planner's :attr:`payload_model` where there is one, else
+        :attr:`model`: a ``bpnn`` request whose payload is outside that model's
+        :attr:`~flexarm_planner.planning.bpnn.BpnnModel.payload_range` is outside its domain
+        (the short PSO seeded by the network answers, with a warning).  Kept per
         payload (the last :data:`PAYLOAD_PLANNERS`).  Raises PlanningRequestError for a
         negative or non-finite payload."""
         p = check_payload(payload)
@@ -219,6 +263,8 @@ class Planner:
             clone.arm = dataclasses.replace(self.arm, payload=self.arm.payload + p)
             clone.scoring, clone.refinement, clone.safeguards = _rooms(clone.arm, self.settings)
             clone.extra_payload = p
+            if self.payload_model is not None:
+                clone.model = self.payload_model
             clone._payload_planners = {}
             clone._band_plannings = {}  # its own arm's (a copy would share the parent's)
             clone._no_rescue = None
@@ -240,11 +286,12 @@ class Planner:
         (a PlanningRequestError with its own code) for ``bpnn`` without a model."""
         planner = self if payload is None else self._carrying(payload)
         band = self.settings.band if band is None else band
-        n_via = self.model.n_via if method == "bpnn" and self.model is not None else self.pso.n_via
+        model = planner.model  # the payload model's for a payload, where there is one
+        n_via = model.n_via if method == "bpnn" and model is not None else self.pso.n_via
         req = validate_request(planner.arm, start, goal, duration, method, joint_names,
                                seed=seed, n_via=n_via, allowed_planning_time=allowed_planning_time,
                                payload=planner.extra_payload, band=band)
-        if req.method == "bpnn" and self.model is None:
+        if req.method == "bpnn" and model is None:
             raise NoModelError("method 'bpnn' needs a trained model; none is loaded "
                                "(train one with `flexarm train`)")
         return req

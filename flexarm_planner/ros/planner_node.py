@@ -58,12 +58,13 @@ from flexarm_planner.errors import (BusyError, ExecutionError, ConfigurationErro
 from flexarm_planner.physics import precompiled
 from flexarm_planner.physics.arm import ArmParameterError
 from flexarm_planner.physics.cost import format_suppression
-from flexarm_planner.planning.bpnn import ModelFileError, shipped_model_for
+from flexarm_planner.planning.bpnn import (ModelFileError, shipped_model_for,
+                                           shipped_payload_model_for)
 from flexarm_planner.planning.calm import CalmSettings, calm_requested, fastest_calm_move
 from flexarm_planner.planning.planner import PlanOutcome, Planner
 from flexarm_planner.planning.request import METHODS
 from flexarm_planner.planning.settings import SETTINGS_PARAMETERS, PlannerSettings
-from flexarm_planner.resources import default_model_path
+from flexarm_planner.resources import default_model_path, default_payload_model_path
 from flexarm_planner.ros.conversions import (calm_result_to_response, error_to_response,
                                              request_to_calm_args, request_to_plan_args,
                                              result_to_response, trajectory_to_msg)
@@ -120,11 +121,22 @@ class PlannerNode(Node):
             self.model_warning = "model_file is 'none': method 'bpnn' is disabled"
         else:
             model = model_file
+        payload_model_file, payload_model, payload_warning = self._payload_model_parameter()
         try:
             self.planner = Planner(self.arm, model=model, settings=settings)
         except ModelFileError as exc:
             self.get_logger().error(f"cannot use model {model}: {exc}")
             raise PlannerStartError(f"cannot use model {model}: {exc}") from None
+        try:  # (a planner of its own: the message names the file that cannot be used)
+            if payload_model is not None:
+                self.planner = Planner(self.arm, model=self.planner.model, settings=settings,
+                                       payload_model=payload_model)
+        except ModelFileError as exc:
+            self.get_logger().error(f"cannot use payload model {payload_model_file}: {exc}")
+            raise PlannerStartError(f"cannot use payload model {payload_model_file}: "
+                                    f"{exc}") from None
+        if payload_warning:
+            self.get_logger().warning(payload_warning)
         if self.model_warning:
             self.get_logger().warning(self.model_warning)
             if self.default_method == "bpnn":
@@ -158,6 +170,10 @@ class PlannerNode(Node):
         self.service = self.create_service(PlanTrajectory, "plan_trajectory", self._on_plan,
                                            qos_profile=service_qos(self.service_depth),
                                            callback_group=self._group)
+        payload_described = "none (payloads planned with the model)"
+        if self.planner.payload_model is not None:
+            lo, hi = self.planner.payload_model.payload_range
+            payload_described = f"{payload_model_file} (payload range {lo:g}-{hi:g} kg)"
         self.get_logger().info(
             f"planner ready: service {self.resolve_service_name('plan_trajectory')}, arm {self.arm.fingerprint()} "
             f"({self.arm.n} joints {list(self.arm.joint_names)}), model "
@@ -169,7 +185,8 @@ class PlannerNode(Node):
             f"blended ({self.planner.refine_model}, linearised step "
             f"{1e3 * self.planner.linear_step:g} ms), coupled "
             f"guard {'on' if self.planner.coupled_guard else 'off'}, coupled check "
-            f"{'on' if self.planner.coupled_check else 'off'}), default "
+            f"{'on' if self.planner.coupled_check else 'off'}), payload model "
+            f"{payload_described}, default "
             f"method "
             f"{self.default_method}, "
             f"pso {settings.pso.particles} particles x {settings.pso.iterations} iterations "
@@ -194,6 +211,23 @@ class PlannerNode(Node):
             self.get_logger().info(response.message)
         else:
             self.get_logger().debug(response.message)
+
+    def _payload_model_parameter(self) -> tuple[str, object, str]:
+        """``payload_model_file`` read: (the file named, the payload model: a file name, the
+        shipped model or None, a warning or "")."""
+        payload_model_file = self.get_parameter("payload_model_file").value
+        if payload_model_file.lower() == "none":
+            return payload_model_file, None, ""
+        if payload_model_file != "":
+            return payload_model_file, payload_model_file, ""
+        payload_model_file = str(default_payload_model_path())  # the shipped one, if for this arm
+        try:
+            shipped, warning = shipped_payload_model_for(self.arm, payload_model_file)
+        except ModelFileError as exc:
+            self.get_logger().error(f"cannot use payload model {payload_model_file}: {exc}")
+            raise PlannerStartError(f"cannot use payload model {payload_model_file}: "
+                                    f"{exc}") from None
+        return payload_model_file, shipped, warning
 
     # ------------------------------------------------------------------ parameters
     def _declare_parameters(self) -> None:

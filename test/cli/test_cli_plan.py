@@ -120,6 +120,37 @@ def test_local_band_is_planned_as_the_core_plans_it():
         [0.0] * 3, GOAL, 1.0, "bpnn", band=RobustnessBand(0.2)))
 
 
+@pytest.mark.parametrize("flags, payload_model", [
+    ([], "shipped"), (["--payload-model", "none"], None),
+    (["--payload-model", "models/general_families_payload.npz"], "shipped")])
+def test_local_payload_is_planned_by_the_payload_model_by_default(flags, payload_model):
+    """--payload with the shipped model: the shipped payload model plans it on the network path
+    as the core's Planner(payload_model=...) does; --payload-model none: the shipped model
+    alone, outside its payload range (the seeded short PSO, a warning)."""
+    from flexarm_planner.physics.arm import default_arm
+    from flexarm_planner.planning.planner import Planner
+    from flexarm_planner.resources import default_model_path, default_payload_model_path
+
+    r = _plan("--local", "--json", "--method", "bpnn", "--payload", "50", *flags, "--goal",
+              *map(str, GOAL))
+    assert r.returncode == 0, r.stderr
+    d = json.loads(r.stdout)
+    expected = Planner(default_arm(), default_model_path(), payload_model=(
+        default_payload_model_path() if payload_model else None)).plan(
+        [0.0] * 3, GOAL, 1.0, "bpnn", payload=50.0)
+    _same_plan(d, expected)
+    outside = [w for w in d["warnings"] if "outside the model's payload range" in w]
+    assert d["fallback"] is (payload_model is None) and bool(outside) is (payload_model is None)
+
+
+def test_local_payload_model_that_plans_no_payload_is_refused():
+    r = _plan("--local", "--method", "bpnn", "--payload", "50", "--payload-model",
+              "models/default.npz", "--goal", *map(str, GOAL))
+    assert r.returncode == 7, r.stderr
+    assert ("model file models/default.npz cannot be the payload model: it declares the payload "
+            "range [0, 0] kg") in r.stderr and "Traceback" not in r.stderr
+
+
 def test_local_allowed_planning_time_cuts_the_search():
     r = _plan("--local", "--json", "--method", "pso", "--allowed-planning-time", "0.2", "--goal",
               *map(str, GOAL))

@@ -409,3 +409,36 @@ def test_evaluate_families_only_the_named_ones(tmp_path, capsys):
     with pytest.raises(SystemExit):
         cli.main(["evaluate", "--families", "2", "--family", "at_the_limit"])
     assert "invalid choice: 'at_the_limit'" in capsys.readouterr().err
+
+
+def test_evaluate_records_the_payload_model_beside_the_shipped_model(tmp_path, capsys):
+    """``--payload-model``: by default the shipped payload model beside the shipped model,
+    recorded in results.json's config (and read back by EvaluationConfig.from_dict); one that
+    declares no payload is refused before anything runs; ``none``: no payload model."""
+    from flexarm_planner.resources import default_model_path, default_payload_model_path
+
+    out = tmp_path / "report"
+    base = ["evaluate", "--set", "development", "--seed", "7", "--goals", "1", "--general", "0",
+            "--methods", "qc,bpnn", "--no-robustness", "--workers", "1", "--no-progress",
+            "--look-log", str(tmp_path / "none.md")]
+    rc = cli.main(base + ["--out", str(out)])
+    assert rc == 0, capsys.readouterr().err
+    res = json.loads((out / "results.json").read_text())
+    assert res["config"]["model"] == str(default_model_path())
+    assert res["config"]["payload_model"] == str(default_payload_model_path())
+    assert EvaluationConfig.from_dict(res["config"]).payload_model == \
+        str(default_payload_model_path())
+    capsys.readouterr()
+    rc = cli.main(base + ["--out", str(tmp_path / "refused"), "--payload-model",
+                          str(default_model_path())])
+    assert rc == 2
+    assert "cannot be the payload model: it declares the payload range [0, 0] kg" in \
+        capsys.readouterr().err
+    assert not (tmp_path / "refused" / "results.json").exists()
+    rc = cli.main(base + ["--out", str(tmp_path / "off"), "--payload-model", "none"])
+    assert rc == 0, capsys.readouterr().err
+    off = json.loads((tmp_path / "off" / "results.json").read_text())
+    assert off["config"]["payload_model"] is None
+    # the evaluation's requests carry no payload: the same plans either way
+    plans = [r["samples"][0]["methods"]["bpnn"]["paper"] for r in (res, off)]
+    assert plans[0] == plans[1]

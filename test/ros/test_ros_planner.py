@@ -10,7 +10,7 @@ import time
 import numpy as np
 import pytest
 
-from conftest import RUN_NAMESPACE, NodeProcess
+from conftest import REPO, RUN_NAMESPACE, NodeProcess
 from support.ros_helpers import GOAL, cli, make_tiny_model, node_and_client
 
 pytestmark = pytest.mark.ros
@@ -35,11 +35,15 @@ def planner(tiny_model):
 
 @pytest.fixture(scope="module")
 def core(tiny_model):
+    """The node's planner in this process: the tiny model and, as the node's default
+    payload_model_file, the shipped payload model."""
     from flexarm_planner.physics.arm import default_arm
     from flexarm_planner.planning.planner import Planner
     from flexarm_planner.planning.pso import PsoSettings
+    from flexarm_planner.resources import default_payload_model_path
 
-    return Planner(default_arm(), model=tiny_model, pso=PsoSettings(**PSO))
+    return Planner(default_arm(), model=tiny_model, pso=PsoSettings(**PSO),
+                   payload_model=default_payload_model_path())
 
 
 def _moving_goal():
@@ -252,6 +256,27 @@ def test_model_for_another_arm_fails_start(tiny_model, tmp_path):
     assert "Traceback" not in node.output
 
 
+@pytest.mark.parametrize("payload_model, reason", [
+    ("two_link_lab.npz", "model is for a 2-joint arm, this arm has 3"),
+    ("tiny", "cannot be the payload model: it declares the payload range [0, 0] kg"),
+])
+def test_a_payload_model_that_cannot_plan_payloads_fails_start(tiny_model, payload_model,
+                                                               reason):
+    """payload_model_file for another arm, or one that declares no payload, fails the start
+    with the file and the reason, as model_file does."""
+    path = tiny_model if payload_model == "tiny" else REPO / "models" / payload_model
+    node = NodeProcess(cli("planner", "--model", str(tiny_model), "--ros-args", "-p",
+                           f"payload_model_file:={path}"))
+    try:
+        rc = node.proc.wait(60)
+    finally:
+        node.stop()
+    assert rc == 1, node.output
+    assert f"cannot use payload model {path}" in node.output and reason in node.output, \
+        node.output
+    assert "Traceback" not in node.output
+
+
 def _planner_in(namespace: str, *args: str):
     """A planner node of its own (``flexarm planner ARGS``) in ``namespace`` and a client of it:
     the module's planner may still be serving RUN_NAMESPACE/plan_trajectory, and a client must not
@@ -311,7 +336,19 @@ def test_a_payload_is_planned_for_as_the_core_plans_it(planner, core, method):
     assert resp.objective_qc != pytest.approx(core.plan([0.0] * 3, GOAL, 1.0, "qc").objective)
     assert resp.objective == pytest.approx(ref.objective, rel=1e-9)
     assert resp.outcome == ref.outcome.value
-    if method == "bpnn":  # the tiny model was trained without payloads
+    if method == "bpnn":  # the node's default payload model plans it, on the network path
+        assert not resp.fallback and resp.outcome != resp.OUTCOME_OUTSIDE_DOMAIN
+        assert not any("payload range" in w for w in resp.warnings), resp.warnings
+
+
+def test_payload_model_file_none_leaves_payloads_to_the_model(tiny_model):
+    """-p payload_model_file:=none: no payload model (the startup line says so), and the tiny
+    model, trained without payloads, answers a payload with the seeded short PSO."""
+    with _planner_in(RUN_NAMESPACE + "_nopayload", "--model", str(tiny_model), "--ros-args",
+                     "-p", "payload_model_file:=none", "-p", "warm_up:=false") as (node, client):
+        assert "payload model none" in node.output
+        resp = client.plan(_req(method="bpnn", payload=50.0))
+        assert resp.success, resp.message
         assert resp.fallback and any("payload 50 kg is outside the model's payload range"
                                      in w for w in resp.warnings), resp.warnings
         assert resp.outcome in (resp.OUTCOME_OUTSIDE_DOMAIN, resp.OUTCOME_SCALED_CORRECTION,
