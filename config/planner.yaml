@@ -8,8 +8,9 @@
                               # (bpnn disabled with a warning while it does not exist); "none" = no model
     payload_model_file: ""    # BPNN model of the bpnn requests carrying a payload (payload > 0; payload 0
                               # keeps model_file); "" = shipped models/general_families_payload.npz
-                              # (none, with a warning, while it does not exist or is for another
-                              # arm); "none" = no payload model (model_file plans every request)
+                              # beside the shipped model (none, with a warning, while it does not
+                              # exist or is for another arm; none beside a model_file of your own);
+                              # "none" = no payload model (model_file plans every request)
     default_method: bpnn      # qc | pso | bpnn, used when a request's method is empty
     bpnn_exemplars: 2         # nearest database exemplars a bpnn plan also scores (0 = network alone)
     bpnn_refine: 5            # Gauss-Newton steps on the paper model refining a bpnn plan online (0 = none)

@@ -356,7 +356,9 @@ def run_evaluation(config: EvaluationConfig, progress: bool = True,
                               starts=starts if config.domain == "general" else None,
                               durations=durations if config.domain == "general" else None)
     provenance = {"git_commit": commit or git_commit(), "command": command,
-                  "model_sha256": file_sha256(config.model) if config.model else None}
+                  "model_sha256": file_sha256(config.model) if config.model else None,
+                  "payload_model_sha256": (file_sha256(config.payload_model)
+                                           if config.payload_model else None)}
     cases = perturbations(config.factors) if config.robustness else []
     t0 = time.perf_counter()
     jobs = [(i, g, st, d) for i, (g, st, d) in enumerate(zip(goals, starts, durations))]

@@ -199,6 +199,10 @@ def _markdown(result, methods, figures, skipped, command) -> str:
     prov = result.get("provenance", {})
     L.append(f"- BPNN model: `{display_path(cfg['model'])}`, sha256 `{prov.get('model_sha256')}`"
              if cfg.get("model") else "- BPNN model: none")
+    if cfg.get("payload_model"):
+        L.append(f"- BPNN payload model (requests carrying a payload): "
+                 f"`{display_path(cfg['payload_model'])}`, sha256 "
+                 f"`{prov.get('payload_model_sha256')}`")
     L.append(f"- Code: git commit `{prov.get('git_commit', 'unknown')}`.")
     L.append(f"- Measured under the paper model (1 ms) and the coupled simulator "
              f"({cfg['sim_dt']:g} s step), both continued {cfg['t_after']:g} s after the motion; "

@@ -142,9 +142,10 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec("payload_model_file", PLANNER, ParameterKind.STRING, "",
                   "BPNN model (.npz) of the bpnn requests carrying a payload (payload > 0; those "
                   "of payload 0 keep model_file), one that declares a payload range above 0 kg; "
-                  "empty = the shipped models/general_families_payload.npz (none, with a "
-                  "warning, while it does not exist or is for another arm); 'none' = no payload "
-                  "model (model_file plans every request)"),
+                  "empty = the shipped models/general_families_payload.npz beside the shipped "
+                  "model (model_file empty; none, with a warning, while it does not exist or is "
+                  "for another arm), none beside a model_file of one's own; 'none' = no "
+                  "payload model (model_file plans every request)"),
     ParameterSpec("default_method", PLANNER, ParameterKind.STRING, "bpnn",
                   "method used when a request's method is empty: " + " | ".join(METHODS),
                   choices=METHODS),

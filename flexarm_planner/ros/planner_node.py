@@ -214,12 +214,16 @@ class PlannerNode(Node):
 
     def _payload_model_parameter(self) -> tuple[str, object, str]:
         """``payload_model_file`` read: (the file named, the payload model: a file name, the
-        shipped model or None, a warning or "")."""
+        shipped model or None, a warning or "").  Empty means the shipped payload model beside
+        the shipped model only (``model_file`` empty too): a model of one's own plans the
+        payloads itself unless a payload model is named."""
         payload_model_file = self.get_parameter("payload_model_file").value
         if payload_model_file.lower() == "none":
             return payload_model_file, None, ""
         if payload_model_file != "":
             return payload_model_file, payload_model_file, ""
+        if self.get_parameter("model_file").value != "":
+            return "none", None, ""
         payload_model_file = str(default_payload_model_path())  # the shipped one, if for this arm
         try:
             shipped, warning = shipped_payload_model_for(self.arm, payload_model_file)

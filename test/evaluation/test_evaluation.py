@@ -4,6 +4,7 @@ tiny BPNN (issue 7)."""
 from __future__ import annotations
 
 import csv
+import hashlib
 import json
 import math
 
@@ -428,6 +429,10 @@ def test_evaluate_records_the_payload_model_beside_the_shipped_model(tmp_path, c
     assert res["config"]["payload_model"] == str(default_payload_model_path())
     assert EvaluationConfig.from_dict(res["config"]).payload_model == \
         str(default_payload_model_path())
+    assert res["provenance"]["payload_model_sha256"] == \
+        hashlib.sha256(default_payload_model_path().read_bytes()).hexdigest()
+    assert res["provenance"]["payload_model_sha256"] != res["provenance"]["model_sha256"]
+    assert res["provenance"]["payload_model_sha256"] in (out / "README.md").read_text()
     capsys.readouterr()
     rc = cli.main(base + ["--out", str(tmp_path / "refused"), "--payload-model",
                           str(default_model_path())])
@@ -439,6 +444,7 @@ def test_evaluate_records_the_payload_model_beside_the_shipped_model(tmp_path, c
     assert rc == 0, capsys.readouterr().err
     off = json.loads((tmp_path / "off" / "results.json").read_text())
     assert off["config"]["payload_model"] is None
+    assert off["provenance"]["payload_model_sha256"] is None
     # the evaluation's requests carry no payload: the same plans either way
     plans = [r["samples"][0]["methods"]["bpnn"]["paper"] for r in (res, off)]
     assert plans[0] == plans[1]

@@ -25,18 +25,22 @@ def tiny_model(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def planner(tiny_model):
+    from flexarm_planner.resources import default_payload_model_path
+
     with node_and_client("planner", "--model", str(tiny_model),
                          "--pso-particles", str(PSO["particles"]),
                          "--pso-iterations", str(PSO["iterations"]),
                          "--pso-polish", str(PSO["polish_iterations"]),
+                         "--ros-args", "-p",
+                         f"payload_model_file:={default_payload_model_path()}",
                          client_name="test_planner_client") as system:
         yield system
 
 
 @pytest.fixture(scope="module")
 def core(tiny_model):
-    """The node's planner in this process: the tiny model and, as the node's default
-    payload_model_file, the shipped payload model."""
+    """The node's planner in this process: the tiny model and, as the node's
+    payload_model_file names it, the shipped payload model."""
     from flexarm_planner.physics.arm import default_arm
     from flexarm_planner.planning.planner import Planner
     from flexarm_planner.planning.pso import PsoSettings
@@ -336,16 +340,19 @@ def test_a_payload_is_planned_for_as_the_core_plans_it(planner, core, method):
     assert resp.objective_qc != pytest.approx(core.plan([0.0] * 3, GOAL, 1.0, "qc").objective)
     assert resp.objective == pytest.approx(ref.objective, rel=1e-9)
     assert resp.outcome == ref.outcome.value
-    if method == "bpnn":  # the node's default payload model plans it, on the network path
+    if method == "bpnn":  # the node's payload model plans it, on the network path
         assert not resp.fallback and resp.outcome != resp.OUTCOME_OUTSIDE_DOMAIN
         assert not any("payload range" in w for w in resp.warnings), resp.warnings
 
 
-def test_payload_model_file_none_leaves_payloads_to_the_model(tiny_model):
-    """-p payload_model_file:=none: no payload model (the startup line says so), and the tiny
-    model, trained without payloads, answers a payload with the seeded short PSO."""
+@pytest.mark.parametrize("payload_args", [["-p", "payload_model_file:=none"], []],
+                         ids=["none", "default beside a model of ones own"])
+def test_payload_model_file_none_leaves_payloads_to_the_model(tiny_model, payload_args):
+    """-p payload_model_file:=none, or its default beside a model_file of one's own: no
+    payload model (the startup line says so), and the tiny model, trained without payloads,
+    answers a payload with the seeded short PSO."""
     with _planner_in(RUN_NAMESPACE + "_nopayload", "--model", str(tiny_model), "--ros-args",
-                     "-p", "payload_model_file:=none", "-p", "warm_up:=false") as (node, client):
+                     *payload_args, "-p", "warm_up:=false") as (node, client):
         assert "payload model none" in node.output
         resp = client.plan(_req(method="bpnn", payload=50.0))
         assert resp.success, resp.message
@@ -353,6 +360,21 @@ def test_payload_model_file_none_leaves_payloads_to_the_model(tiny_model):
                                      in w for w in resp.warnings), resp.warnings
         assert resp.outcome in (resp.OUTCOME_OUTSIDE_DOMAIN, resp.OUTCOME_SCALED_CORRECTION,
                                 resp.OUTCOME_QC_NOT_BEATEN)
+
+
+def test_the_shipped_models_plan_payloads_with_the_shipped_payload_model():
+    """Both model parameters empty (the shipped node): the startup line names the shipped
+    payload model and its range, and a payload is planned on the network path."""
+    from flexarm_planner.resources import default_payload_model_path
+
+    with _planner_in(RUN_NAMESPACE + "_shipped", "--ros-args", "-p", "warm_up:=false") as (
+            node, client):
+        assert (f"payload model {default_payload_model_path()} (payload range 0-250 kg)"
+                in node.output), node.output
+        resp = client.plan(_req(method="bpnn", payload=50.0))
+        assert resp.success, resp.message
+        assert not resp.fallback and resp.outcome != resp.OUTCOME_OUTSIDE_DOMAIN
+        assert not any("payload range" in w for w in resp.warnings), resp.warnings
 
 
 def test_a_robustness_band_is_planned_for_as_the_core_plans_it(planner, core):
