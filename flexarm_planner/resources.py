@@ -9,7 +9,10 @@ from __future__ import annotations
 from pathlib import Path
 
 __all__ = ["PACKAGE", "SOURCE_ROOT", "share_file", "default_arm_file", "default_model_path",
-           "default_payload_model_path"]
+           "default_payload_model_path", "payload_model_choice", "SHIPPED"]
+
+#: :func:`payload_model_choice`'s answer for the shipped payload model
+SHIPPED = ""
 
 PACKAGE = "flexarm"
 #: the repository root when the package runs from a checkout (editable install)
@@ -46,3 +49,20 @@ def default_payload_model_path() -> Path:
     planner's ``payload_model``; the default model declares none):
     ``models/general_families_payload.npz`` in the source tree or the installed share."""
     return share_file("models/general_families_payload.npz")
+
+
+def payload_model_choice(model_file: str | None, payload_model_file: str | None) -> str | None:
+    """Which payload model a planner takes, from its two model settings as text (the node's
+    ``model_file`` and ``payload_model_file``; ``--model`` and ``--payload-model`` of ``flexarm
+    plan --local`` and ``flexarm evaluate``; None, not given, is empty): None for a payload
+    model ``none`` (any case), and for an empty one beside a model of one's own (``model_file``
+    not empty: that model plans the payloads, within its own payload range); the file named;
+    :data:`SHIPPED` for an empty one beside the shipped model (``model_file`` empty), the
+    shipped payload model (:func:`default_payload_model_path`), which the caller checks is there
+    and for its arm (``planning.bpnn.shipped_payload_model_for``)."""
+    named = payload_model_file or ""
+    if named.lower() == "none":
+        return None
+    if named:
+        return named
+    return SHIPPED if not model_file else None

@@ -115,7 +115,8 @@ def run(args: argparse.Namespace) -> int:
                                                      uses_model,
                                                      sample_histories)
     from flexarm_planner.provenance import command_line, git_commit
-    from flexarm_planner.resources import default_model_path, default_payload_model_path
+    from flexarm_planner.resources import (SHIPPED, default_model_path,
+                                           default_payload_model_path, payload_model_choice)
     from flexarm_planner.planning.pso import PsoSettings
     from flexarm_planner.evaluation.report import write_general_report, write_report
 
@@ -145,18 +146,19 @@ def run(args: argparse.Namespace) -> int:
         else:
             model = str(default_model_path())
     payload_model = None
-    if model is not None and args.payload_model and args.payload_model.lower() != "none":
-        try:  # loaded and checked as the planner does (its arm, a payload range above 0 kg)
-            Planner(arm, payload_model=args.payload_model)
-        except ModelFileError as exc:
-            return err(str(exc))
-        payload_model = str(args.payload_model)
-    elif model is not None and args.payload_model is None and not args.model:
+    choice = payload_model_choice(args.model, args.payload_model) if model is not None else None
+    if choice == SHIPPED:
         try:  # the shipped one beside the shipped model, where it is for this arm
             shipped, _ = shipped_payload_model_for(arm, default_payload_model_path())
         except ModelFileError as exc:
             return err(str(exc))
         payload_model = str(default_payload_model_path()) if shipped is not None else None
+    elif choice is not None:
+        try:  # loaded and checked as the planner does (its arm, a payload range above 0 kg)
+            Planner(arm, payload_model=choice)
+        except ModelFileError as exc:
+            return err(str(exc))
+        payload_model = str(choice)
     pso_kw = {k: v for k, v in (("particles", args.pso_particles),
                                 ("iterations", args.pso_iterations),
                                 ("polish_iterations", args.pso_polish)) if v is not None}

@@ -177,20 +177,20 @@ def _fail(msg: str, status: int) -> int:
 
 def _payload_model(args: argparse.Namespace, arm, configured: Optional[str], shipped: bool):
     """The payload model ``--local`` plans with (a file name, the shipped one or None):
-    ``--payload-model``, else the ``payload_model_file`` of ``--config`` (``configured``; "" =
-    the shipped one, as the node reads it), else the shipped one where the shipped model
-    plans (``shipped``).  The shipped one is loaded only for a bpnn request carrying a payload
+    ``--payload-model``, else the ``payload_model_file`` of ``--config`` (``configured``),
+    chosen as the node chooses (:func:`~flexarm_planner.resources.payload_model_choice`): an
+    empty one is the shipped one beside the shipped model (``shipped``: it plans), none beside
+    a model of one's own.  The shipped one is loaded only for a bpnn request carrying a payload
     (the only request it plans), and only where it was trained for ``arm``."""
     # imported here as in _plan_local: numpy loads only when planning in process
     from flexarm_planner.planning.bpnn import shipped_payload_model_for
-    from flexarm_planner.resources import default_payload_model_path
+    from flexarm_planner.resources import SHIPPED, default_payload_model_path, payload_model_choice
 
     name = args.payload_model if args.payload_model is not None else configured
-    if name is not None and name.lower() == "none":
-        return None
-    if name:  # a file named
-        return name
-    if (name is None and not shipped) or args.payload <= 0.0 or args.method not in (None, "bpnn"):
+    choice = payload_model_choice("" if shipped else "own", name)
+    if choice != SHIPPED:  # none, or a file named
+        return choice
+    if args.payload <= 0.0 or args.method not in (None, "bpnn"):
         return None
     payload_model, why = shipped_payload_model_for(arm, default_payload_model_path())
     if payload_model is None:

@@ -64,7 +64,8 @@ from flexarm_planner.planning.calm import CalmSettings, calm_requested, fastest_
 from flexarm_planner.planning.planner import PlanOutcome, Planner
 from flexarm_planner.planning.request import METHODS
 from flexarm_planner.planning.settings import SETTINGS_PARAMETERS, PlannerSettings
-from flexarm_planner.resources import default_model_path, default_payload_model_path
+from flexarm_planner.resources import (SHIPPED, default_model_path, default_payload_model_path,
+                                       payload_model_choice)
 from flexarm_planner.ros.conversions import (calm_result_to_response, error_to_response,
                                              request_to_calm_args, request_to_plan_args,
                                              result_to_response, trajectory_to_msg)
@@ -217,13 +218,12 @@ class PlannerNode(Node):
         shipped model or None, a warning or "").  Empty means the shipped payload model beside
         the shipped model only (``model_file`` empty too): a model of one's own plans the
         payloads itself unless a payload model is named."""
-        payload_model_file = self.get_parameter("payload_model_file").value
-        if payload_model_file.lower() == "none":
-            return payload_model_file, None, ""
-        if payload_model_file != "":
-            return payload_model_file, payload_model_file, ""
-        if self.get_parameter("model_file").value != "":
+        choice = payload_model_choice(self.get_parameter("model_file").value,
+                                      self.get_parameter("payload_model_file").value)
+        if choice is None:
             return "none", None, ""
+        if choice != SHIPPED:
+            return choice, choice, ""
         payload_model_file = str(default_payload_model_path())  # the shipped one, if for this arm
         try:
             shipped, warning = shipped_payload_model_for(self.arm, payload_model_file)

@@ -260,15 +260,12 @@ def test_model_for_another_arm_fails_start(tiny_model, tmp_path):
     assert "Traceback" not in node.output
 
 
-@pytest.mark.parametrize("payload_model, reason", [
-    ("two_link_lab.npz", "model is for a 2-joint arm, this arm has 3"),
-    ("tiny", "cannot be the payload model: it declares the payload range [0, 0] kg"),
-])
-def test_a_payload_model_that_cannot_plan_payloads_fails_start(tiny_model, payload_model,
-                                                               reason):
-    """payload_model_file for another arm, or one that declares no payload, fails the start
-    with the file and the reason, as model_file does."""
-    path = tiny_model if payload_model == "tiny" else REPO / "models" / payload_model
+def test_a_payload_model_for_another_arm_fails_start(tiny_model):
+    """payload_model_file for another arm fails the start with the file and the reason, as
+    model_file does (one that declares no payload is refused by the same path: the Planner's
+    ModelFileError, test/planning/test_payload_model.py)."""
+    path = REPO / "models" / "two_link_lab.npz"
+    reason = "model is for a 2-joint arm, this arm has 3"
     node = NodeProcess(cli("planner", "--model", str(tiny_model), "--ros-args", "-p",
                            f"payload_model_file:={path}"))
     try:
@@ -345,14 +342,13 @@ def test_a_payload_is_planned_for_as_the_core_plans_it(planner, core, method):
         assert not any("payload range" in w for w in resp.warnings), resp.warnings
 
 
-@pytest.mark.parametrize("payload_args", [["-p", "payload_model_file:=none"], []],
-                         ids=["none", "default beside a model of ones own"])
-def test_payload_model_file_none_leaves_payloads_to_the_model(tiny_model, payload_args):
-    """-p payload_model_file:=none, or its default beside a model_file of one's own: no
-    payload model (the startup line says so), and the tiny model, trained without payloads,
-    answers a payload with the seeded short PSO."""
+def test_payload_model_file_default_beside_a_model_of_ones_own_is_none(tiny_model):
+    """payload_model_file empty (its default) beside a model_file of one's own: no payload
+    model (the startup line says so; resources.payload_model_choice, tested in
+    test/test_resources.py), and the tiny model, trained without payloads, answers a payload
+    with the seeded short PSO."""
     with _planner_in(RUN_NAMESPACE + "_nopayload", "--model", str(tiny_model), "--ros-args",
-                     *payload_args, "-p", "warm_up:=false") as (node, client):
+                     "-p", "warm_up:=false") as (node, client):
         assert "payload model none" in node.output
         resp = client.plan(_req(method="bpnn", payload=50.0))
         assert resp.success, resp.message
