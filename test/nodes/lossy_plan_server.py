@@ -9,7 +9,6 @@ request does not block the next one.  Prints "READY" when the service is up.
 """
 import sys
 import threading
-import time
 
 import rclpy
 from rclpy.callback_groups import ReentrantCallbackGroup
@@ -24,13 +23,16 @@ def main():
     node = rclpy.create_node("lossy_plan_server")
     lock = threading.Lock()
     count = [0]
+    # a held answer waits on this, not in a sleep: at shutdown (SIGTERM, SIGINT) the executor
+    # joins its threads, and a held one would keep the process alive for the rest of its delay
+    stopping = threading.Event()
 
     def on_request(req, resp):
         with lock:
             count[0] += 1
             k = count[0]
         if k <= hold:
-            time.sleep(delay)
+            stopping.wait(delay)
         resp.success = True
         resp.message = f"answer {k}"
         resp.method = req.method
@@ -52,6 +54,7 @@ def main():
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        stopping.set()
         node.destroy_node()
         rclpy.try_shutdown()
 
