@@ -42,102 +42,13 @@ def gauss_newton_kernel(start, goal, via, duration, per_segment, arm, damping, s
 
 @njit(cache=True, nogil=True)
 def _paper_normal_equations(start, goal, via, duration, per_segment, arm, stride, A, b):
-    """A (P, P, upper triangle) and b (P,) of :func:`gauss_newton_kernel`'s system, added."""
-    N, n = via.shape[0], via.shape[1]
-    P = N * n * 3
-    l, m, lg, k = arm.l, arm.m, arm.lg, arm.k
-    K = N + 1
-    coeffs, ucoef = seed_quintics(start, goal, via, duration)
-    steps = per_segment * K
-    h = duration / steps
-    d = np.zeros(n)
-    dv = np.zeros(n)
-    Dd = np.zeros((n, P))
-    Dv = np.zeros((n, P))
-    M = np.empty((n, n))
-    tau = np.empty(n)
-    tp = np.empty(n)
-    Mp = np.empty((n, n))
-    work = np.empty((6, n))
-    pos = np.empty(n)
-    vel = np.empty(n)
-    acc = np.empty(n)
-    Gth = np.empty((n, n))
-    Gom = np.empty((n, n))
-    Dtau = np.empty((n, P))
-    Dprev = np.empty((n, P))
-    Mprev = np.empty(n)
-    fprev = np.empty(n)
-    gd = np.empty(P)
-    eps = 1e-6
-    for s in range(steps + 1):
-        sg = min(s // per_segment, K - 1)
-        loc = (s - sg * per_segment) * h
-        for j in range(n):
-            p_, v_, a_ = segment_state(coeffs[0, sg, j], loc)
-            pos[j] = p_
-            vel[j] = v_
-            acc[j] = a_
-        rigid_arrays(pos, vel, acc, l, m, lg, M, tau, work)
-        for j in range(n):
-            pos[j] += eps
-            rigid_arrays(pos, vel, acc, l, m, lg, Mp, tp, work)
-            pos[j] -= eps
-            for i in range(n):
-                Gth[i, j] = (tp[i] - tau[i]) / eps
-            vel[j] += eps
-            rigid_arrays(pos, vel, acc, l, m, lg, Mp, tp, work)
-            vel[j] -= eps
-            for i in range(n):
-                Gom[i, j] = (tp[i] - tau[i]) / eps
-        forcing_tangent(Gth, Gom, M, sg, loc, ucoef, Dtau)
-        if s == 0:
-            for i in range(n):
-                Mprev[i] = M[i, i]
-                fprev[i] = tau[i]
-                for p in range(P):
-                    Dprev[i, p] = Dtau[i, p]
-            continue
-        for i in range(n):
-            mass = 0.5 * (Mprev[i] + M[i, i])
-            ki = k[i]
-            dn, vn = exact_step(d[i], dv[i], mass, ki, fprev[i], tau[i], h)
-            d[i] = dn
-            dv[i] = vn
-            w = math.sqrt(ki / mass)
-            cw = math.cos(w * h)
-            sw = math.sin(w * h)
-            for p in range(P):
-                df0 = Dprev[i, p]
-                df1 = Dtau[i, p]
-                dsl = (df1 - df0) / h
-                a0 = Dd[i, p]
-                a1 = Dv[i, p]
-                Dd[i, p] = cw * a0 + sw / w * a1 + cw * df0 / ki + sw / w * dsl / ki - df1 / ki
-                Dv[i, p] = -w * sw * a0 + cw * a1 - w * sw * df0 / ki + cw * dsl / ki - dsl / ki
-                Dprev[i, p] = df1
-            Mprev[i] = M[i, i]
-            fprev[i] = tau[i]
-        # rows of this step: V_s weighs h / T in the mean (half at the end) plus 1 at the end
-        if s == steps:
-            wgt = 0.5 * h / duration * stride + 1.0
-        elif s % stride == 0:
-            wgt = h / duration * stride
-        else:
-            continue
-        for i in range(n):
-            for q in range(2):
-                if q == 0:
-                    r, f, row = d[i], 0.5 * wgt * k[i], Dd[i]
-                else:
-                    r, f, row = dv[i], 0.5 * wgt * M[i, i], Dv[i]
-                for p in range(P):
-                    gd[p] = f * row[p]
-                    b[p] += gd[p] * r
-                for p in range(P):
-                    gp = gd[p]
-                    for p2 in range(p, P):
-                        A[p, p2] += gp * row[p2]
+    """A (P, P, upper triangle) and b (P,) of :func:`gauss_newton_kernel`'s system, added:
+    :func:`_paper_normal_equations_stiffnesses` for the arm's own springs alone."""
+    P = b.shape[0]
+    k_arm = np.empty((1, arm.k.shape[0]))
+    k_arm[0] = arm.k
+    _paper_normal_equations_stiffnesses(start, goal, via, duration, per_segment, arm, k_arm,
+                                        stride, A.reshape((1, P, P)), b.reshape((1, P)))
 
 
 @njit(cache=True, nogil=True)
@@ -238,10 +149,11 @@ def blended_normal_equations_kernel(start, goal, via, duration, per_segment, arm
 @njit(cache=True, nogil=True)
 def _paper_normal_equations_stiffnesses(start, goal, via, duration, per_segment, arm, k_arms,
                                         stride, A, b):
-    """A[f] (P, P, upper triangle) and b[f] (P,) of :func:`_paper_normal_equations` for each
-    of F arms that are ``arm`` with the springs k_arms (F, n), added, bit for bit as that
-    function gives them per arm: the commanded motion, its rigid dynamics and the forcing's
-    tangents computed once for all F, the deflections and their tangents per arm."""
+    """A[f] (P, P, upper triangle) and b[f] (P,) of the paper model's Gauss-Newton system
+    (:func:`gauss_newton_kernel`) for each of F arms that are ``arm`` with the springs k_arms
+    (F, n), added: the commanded motion, its rigid dynamics and the forcing's tangents computed
+    once for all F, the deflections and their tangents per arm, so that each arm's system is
+    what it alone would give (F = 1: :func:`_paper_normal_equations`)."""
     N, n = via.shape[0], via.shape[1]
     F = k_arms.shape[0]
     P = N * n * 3
@@ -298,6 +210,7 @@ def _paper_normal_equations_stiffnesses(start, goal, via, duration, per_segment,
                 for p in range(P):
                     Dprev[i, p] = Dtau[i, p]
             continue
+        # rows of this step: V_s weighs h / T in the mean (half at the end) plus 1 at the end
         if s == steps:
             wgt = 0.5 * h / duration * stride + 1.0
         elif s % stride == 0:
