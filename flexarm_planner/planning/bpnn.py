@@ -83,17 +83,9 @@ def shipped_model_for(arm: ArmParameters, path: str | Path) -> tuple["BpnnModel 
     """The shipped model at ``path`` if it was trained for ``arm``, else None and why (a
     warning: the planner then plans qc and pso, and refuses bpnn).  A model file that is there
     but unreadable raises ModelFileError."""
-    path = Path(path)
-    if not path.is_file():
-        return None, (f"no shipped model ({path} does not exist): method 'bpnn' is disabled "
-                      f"until one is trained (`{TRAIN_COMMAND}`) or given")
-    model = BpnnModel.load(path)
-    try:
-        model.check_arm(arm)
-    except ModelFileError as exc:
-        return None, f"the shipped model {path.name} is not for this arm ({exc}): method " \
-                     f"'bpnn' is disabled"
-    return model, ""
+    return _shipped_for(arm, path, "model",
+                        f"method 'bpnn' is disabled until one is trained (`{TRAIN_COMMAND}`) or "
+                        "given", "method 'bpnn' is disabled")
 
 
 def shipped_payload_model_for(arm: ArmParameters,
@@ -102,16 +94,23 @@ def shipped_payload_model_for(arm: ArmParameters,
     trained for ``arm``, else None and why (a warning: the planner's model then plans the
     requests carrying a payload too, outside its payload range with the seeded short PSO).  A
     model file that is there but unreadable raises ModelFileError."""
-    path = Path(path)
     without = ("bpnn requests carrying a payload are planned with the planner's model (outside "
                "its payload range: the seeded short PSO, with a warning)")
+    return _shipped_for(arm, path, "payload model", without, without)
+
+
+def _shipped_for(arm: ArmParameters, path: str | Path, name: str, if_missing: str,
+                 if_other_arm: str) -> tuple["BpnnModel | None", str]:
+    """The shipped ``name`` (model or payload model) at ``path`` if it was trained for ``arm``,
+    else None and why, ending in what follows (``if_missing``, ``if_other_arm``)."""
+    path = Path(path)
     if not path.is_file():
-        return None, f"no shipped payload model ({path} does not exist): {without}"
+        return None, f"no shipped {name} ({path} does not exist): {if_missing}"
     model = BpnnModel.load(path)
     try:
         model.check_arm(arm)
     except ModelFileError as exc:
-        return None, f"the shipped payload model {path.name} is not for this arm ({exc}): {without}"
+        return None, f"the shipped {name} {path.name} is not for this arm ({exc}): {if_other_arm}"
     return model, ""
 
 
